@@ -1,0 +1,19 @@
+//! # radar-ism
+//!
+//! A deep inverse sensor model for scanning FMCW radar with calibrated uncertainty, after
+//! Weston, Cen, Newman and Posner, "Probably Unknown: Deep Inverse Sensor Modelling in Radar"
+//! (ICRA 2019). One crate, compiled natively and to WebAssembly.
+//!
+//! The data path reads in one direction: world -> scan and labels ([`sim`], [`navtech`]) ->
+//! CFAR ([`cfar`]) or the model ([`model`]) -> map -> metric ([`eval`]) or picture.
+#![warn(missing_docs)]
+
+pub mod error;
+pub mod geometry;
+pub mod probit;
+
+#[cfg(target_arch = "wasm32")]
+pub mod wasm;
+
+pub use error::{Error, Result};
+pub mod sim;

@@ -1,0 +1,417 @@
+//! The simulator that is this project's data set: procedurally generated towns
+//! ([`world`]), a spinning FMCW radar ([`radar`]) and two roof lidars with the paper's partial
+//! labels and the true occupancy ([`lidar`]).
+//!
+//! A frame is a pure function of `(config, town seed, frame index)`, and a data set of
+//! `(split, seed, index)`: training generates frames on the fly, on any number of threads, and the
+//! same seed gives the same frame bit for bit natively and in wasm (all randomness through
+//! [`rng::SimRng`], all transcendental functions through `libm`). The core has no threads and no
+//! file system, so it runs in the browser too.
+
+pub mod lidar;
+pub mod radar;
+pub mod rng;
+pub mod world;
+
+use crate::error::{Error, Result};
+use crate::geometry::{CartesianGrid, PolarGrid};
+use lidar::{CellPolar, LidarConfig};
+use radar::{Radar, RadarConfig};
+use rng::{SimRng, mix};
+use world::{TownConfig, Vec2, World};
+
+/// Everything that defines a simulated drive.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// The radar's polar grid.
+    pub polar: PolarGrid,
+    /// The label and truth map.
+    pub cartesian: CartesianGrid,
+    /// The town generator.
+    pub town: TownConfig,
+    /// The radar.
+    pub radar: RadarConfig,
+    /// The lidars and labelling.
+    pub lidar: LidarConfig,
+    /// Range of the ego vehicle's speed (m/s).
+    pub ego_speed_mps: [f64; 2],
+    /// Frames per second (the radar's rotation rate).
+    pub frame_rate_hz: f64,
+    /// Frames per drive (a drive is one town and one route).
+    pub frames_per_drive: usize,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            polar: PolarGrid::paper(),
+            cartesian: CartesianGrid::paper(),
+            town: TownConfig::default(),
+            radar: RadarConfig::default(),
+            lidar: LidarConfig::default(),
+            ego_speed_mps: [4.0, 12.0],
+            frame_rate_hz: 4.0,
+            frames_per_drive: 40,
+        }
+    }
+}
+
+impl SimConfig {
+    /// Validates every field, naming the one at fault.
+    pub fn validate(&self) -> Result<()> {
+        PolarGrid::with_offset(self.polar.azimuths, self.polar.range_bins, self.polar.bin_size_m, self.polar.azimuth0_rad)?;
+        CartesianGrid::new(self.cartesian.height, self.cartesian.width, self.cartesian.cell_size_m)?;
+        if self.polar.len() > 4096 * 4096 {
+            return Err(Error::param("polar", "at most 4096 x 4096 cells", self.polar.len()));
+        }
+        self.town.validate()?;
+        self.radar.validate()?;
+        self.lidar.validate()?;
+        let s = self.ego_speed_mps;
+        if !(s[0].is_finite() && s[1].is_finite() && s[0] >= 0.0 && s[1] >= s[0] && s[1] <= 40.0) {
+            return Err(Error::param("ego_speed_mps", "[min, max] within [0, 40] m/s", format!("{s:?}")));
+        }
+        if !(self.frame_rate_hz.is_finite() && self.frame_rate_hz > 0.1 && self.frame_rate_hz <= 100.0) {
+            return Err(Error::param("frame_rate_hz", "a rate in (0.1, 100] Hz", self.frame_rate_hz));
+        }
+        if !(1..=100_000).contains(&self.frames_per_drive) {
+            return Err(Error::param("frames_per_drive", "an integer in [1, 100000]", self.frames_per_drive));
+        }
+        Ok(())
+    }
+
+    /// The native-resolution Navtech profile: 400 x 3768 bins of 0.0438 m.
+    pub fn navtech() -> Self {
+        Self { polar: PolarGrid::navtech(), ..Self::default() }
+    }
+}
+
+/// The ego vehicle's pose in the town frame.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Pose {
+    /// East (m).
+    pub x_m: f64,
+    /// North (m).
+    pub y_m: f64,
+    /// Heading of forward, counter-clockwise from east (rad).
+    pub heading_rad: f64,
+}
+
+/// One frame: the radar scan, the lidar labels and the truth, all at one timestamp.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Scan in `[0, 1]` (the 8-bit value / 255), `azimuths x range_bins`, row-major.
+    pub scan: Vec<f32>,
+    /// The raw 8-bit scan.
+    pub scan_bytes: Vec<u8>,
+    /// Linear received power before compression (relative to mean noise).
+    pub power: Vec<f32>,
+    /// Lidar labels `y` on the Cartesian grid (1 occupied, 0 free).
+    pub labels: Vec<u8>,
+    /// Observability `o` (0 unobserved, 1 observed, 2 partially observed).
+    pub observability: Vec<u8>,
+    /// True occupancy (1 where an object spans the truth band).
+    pub truth: Vec<u8>,
+    /// In-band lidar points, sensor frame (x forward, y right).
+    pub lidar_points: Vec<[f32; 2]>,
+    /// Ego pose.
+    pub pose: Pose,
+    /// Seconds since the drive began (radar and lidar share it).
+    pub timestamp_s: f64,
+}
+
+/// The route of a drive: corner points along streets, driven at constant speed.
+#[derive(Debug, Clone)]
+struct Route {
+    points: Vec<Vec2>,
+    cumulative_m: Vec<f64>,
+    speed_mps: f64,
+}
+
+impl Route {
+    fn new(world: &World, rng: &mut SimRng, speed_mps: f64, length_m: f64) -> Self {
+        let (xs, ys) = world.junctions();
+        let (nx, ny) = (xs.len() as i64, ys.len() as i64);
+        let (mut i, mut j) = (1 + rng.below(nx as u64 - 2) as i64, 1 + rng.below(ny as u64 - 2) as i64);
+        let dirs = [(1i64, 0i64), (0, 1), (-1, 0), (0, -1)];
+        let mut d = rng.below(4) as usize;
+        let mut nodes = vec![(i, j, d)];
+        let mut travelled = 0.0;
+        while travelled < length_m + 200.0 && nodes.len() < 10_000 {
+            let roll = rng.uniform();
+            let mut nd = if roll < 0.5 { d } else if roll < 0.75 { (d + 1) % 4 } else { (d + 3) % 4 };
+            for _ in 0..4 {
+                let (ti, tj) = (i + dirs[nd].0, j + dirs[nd].1);
+                if ti >= 0 && tj >= 0 && ti < nx && tj < ny && nd != (d + 2) % 4 {
+                    break;
+                }
+                nd = (nd + 1) % 4;
+            }
+            let (ti, tj) = (i + dirs[nd].0, j + dirs[nd].1);
+            if !(ti >= 0 && tj >= 0 && ti < nx && tj < ny) {
+                nd = (d + 2) % 4;
+            }
+            let (ni, nj) = (i + dirs[nd].0, j + dirs[nd].1);
+            travelled += (xs[ni as usize] - xs[i as usize]).abs() + (ys[nj as usize] - ys[j as usize]).abs();
+            i = ni;
+            j = nj;
+            d = nd;
+            nodes.push((i, j, d));
+        }
+        // Lane offsets: keep left (UK traffic), a quarter of the road from the centre line.
+        let mut points = Vec::with_capacity(nodes.len() * 2);
+        for w in nodes.windows(2) {
+            let ((i0, j0, _), (i1, j1, dd)) = (w[0], w[1]);
+            let (a, b) = ([xs[i0 as usize], ys[j0 as usize]], [xs[i1 as usize], ys[j1 as usize]]);
+            let horizontal = dirs[dd].1 == 0;
+            let sign = if horizontal { dirs[dd].0 as f64 } else { dirs[dd].1 as f64 };
+            let off = sign * 0.5 * world.half_road_m(horizontal, if horizontal { a[1] } else { a[0] });
+            let shift = if horizontal { [0.0, off] } else { [off, 0.0] };
+            points.push([a[0] + shift[0], a[1] + shift[1]]);
+            points.push([b[0] + shift[0], b[1] + shift[1]]);
+        }
+        let mut cumulative_m = vec![0.0];
+        for w in points.windows(2) {
+            let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
+            cumulative_m.push(cumulative_m.last().unwrap() + d);
+        }
+        Self { points, cumulative_m, speed_mps }
+    }
+
+    fn pose(&self, t_s: f64) -> Pose {
+        let total = *self.cumulative_m.last().unwrap();
+        let s = (self.speed_mps * t_s).clamp(0.0, total);
+        let k = self.cumulative_m.partition_point(|&c| c <= s).clamp(1, self.points.len() - 1);
+        let (a, b) = (self.points[k - 1], self.points[k]);
+        let seg = self.cumulative_m[k] - self.cumulative_m[k - 1];
+        let f = if seg > 1e-9 { (s - self.cumulative_m[k - 1]) / seg } else { 0.0 };
+        // Segments of zero length (lane changes at corners) take the next segment's heading.
+        let mut kk = k;
+        while kk + 1 < self.points.len() && (self.cumulative_m[kk] - self.cumulative_m[kk - 1]) < 1e-9 {
+            kk += 1;
+        }
+        let (ha, hb) = (self.points[kk - 1], self.points[kk]);
+        Pose { x_m: a[0] + f * (b[0] - a[0]), y_m: a[1] + f * (b[1] - a[1]), heading_rad: libm::atan2(hb[1] - ha[1], hb[0] - ha[0]) }
+    }
+}
+
+/// One simulated drive: a town, a route, the sensors.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    config: SimConfig,
+    seed: u64,
+    world: World,
+    route: Route,
+    radar: Radar,
+    cells: CellPolar,
+}
+
+impl Simulator {
+    /// The drive of `seed` under `config` (validated; errors name the field).
+    pub fn new(config: SimConfig, seed: u64) -> Result<Self> {
+        config.validate()?;
+        let world = World::generate(&config.town, mix(seed ^ 0x7057))?;
+        let mut rng = SimRng::stream(seed, 1);
+        let speed = rng.range(config.ego_speed_mps[0], config.ego_speed_mps[1]);
+        let length = speed * config.frames_per_drive as f64 / config.frame_rate_hz;
+        let route = Route::new(&world, &mut rng, speed, length);
+        let radar = Radar::new(config.radar.clone(), config.polar)?;
+        let cells = CellPolar::new(&config.cartesian, config.lidar.label_azimuths);
+        Ok(Self { config, seed, world, route, radar, cells })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// The town.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Number of frames in the drive.
+    pub fn len(&self) -> usize {
+        self.config.frames_per_drive
+    }
+
+    /// Whether the drive has no frames (never: validation requires one).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The ego pose of frame `index`.
+    pub fn pose(&self, index: usize) -> Pose {
+        self.route.pose(index as f64 / self.config.frame_rate_hz)
+    }
+
+    /// Frame `index` of the drive (any index; past the route's end the vehicle waits).
+    pub fn frame(&self, index: usize) -> Frame {
+        let t = index as f64 / self.config.frame_rate_hz;
+        let pose = self.pose(index);
+        let origin = [pose.x_m, pose.y_m];
+        let reach = self.config.lidar.max_range_m.max(self.config.polar.max_range_m()) + 30.0;
+        let scene = self.world.scene(t, origin, reach, 3.0);
+        let frame_seed = mix(self.seed ^ mix(index as u64 + 1));
+        self.frame_of_scene(&scene, pose, t, frame_seed)
+    }
+
+    /// A frame of an explicit scene (tests and hand-made set-ups use this).
+    pub fn frame_of_scene(&self, scene: &world::Scene<'_>, pose: Pose, timestamp_s: f64, frame_seed: u64) -> Frame {
+        let origin = [pose.x_m, pose.y_m];
+        let radar = self.radar.scan(scene, origin, pose.heading_rad, mix(frame_seed ^ 1));
+        let labels = lidar::label(&self.config.lidar, scene, origin, pose.heading_rad, &self.config.cartesian, &self.cells, self.config.polar.max_range_m(), mix(frame_seed ^ 2));
+        let objects: Vec<&world::Object> = scene.objects().collect();
+        let mut truth = lidar::truth(&self.config.lidar, &objects, origin, pose.heading_rad, &self.config.cartesian);
+        let reach = self.config.polar.max_range_m() as f32;
+        for (t, r) in truth.iter_mut().zip(&self.cells_range()) {
+            if *r > reach {
+                *t = 0;
+            }
+        }
+        let scan = radar.bytes.iter().map(|&b| b as f32 / 255.0).collect();
+        Frame {
+            scan,
+            scan_bytes: radar.bytes,
+            power: radar.power,
+            labels: labels.occupancy,
+            observability: labels.observability,
+            truth,
+            lidar_points: labels.points,
+            pose,
+            timestamp_s,
+        }
+    }
+
+    fn cells_range(&self) -> Vec<f32> {
+        let g = &self.config.cartesian;
+        (0..g.len())
+            .map(|c| {
+                let (x, y) = g.cell_centre_m(c / g.width, c % g.width);
+                (x * x + y * y).sqrt() as f32
+            })
+            .collect()
+    }
+
+    /// The radar model.
+    pub fn radar(&self) -> &Radar {
+        &self.radar
+    }
+}
+
+/// Data-set splits; each draws its towns from its own seed stream, so towns are disjoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Split {
+    /// Training towns.
+    Train,
+    /// Validation towns.
+    Validation,
+    /// Test towns.
+    Test,
+}
+
+impl std::str::FromStr for Split {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "train" => Ok(Split::Train),
+            "validation" | "val" => Ok(Split::Validation),
+            "test" => Ok(Split::Test),
+            _ => Err(Error::param("split", "train, validation or test", s)),
+        }
+    }
+}
+
+impl std::fmt::Display for Split {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Split::Train => "train",
+            Split::Validation => "validation",
+            Split::Test => "test",
+        })
+    }
+}
+
+/// A data set: frame `index` of `(split, seed)` is frame `index % frames_per_drive` of drive
+/// `index / frames_per_drive`, whose town and route come from `(split, seed, drive)`.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    /// Configuration of every drive.
+    pub config: SimConfig,
+    /// Which split.
+    pub split: Split,
+    /// The data set's seed.
+    pub seed: u64,
+}
+
+impl Dataset {
+    /// A data set (validated).
+    pub fn new(config: SimConfig, split: Split, seed: u64) -> Result<Self> {
+        config.validate()?;
+        Ok(Self { config, split, seed })
+    }
+
+    /// The seed of drive `drive`.
+    pub fn drive_seed(&self, drive: usize) -> u64 {
+        let split = match self.split {
+            Split::Train => 0x7261_696e,
+            Split::Validation => 0x7661_6c69,
+            Split::Test => 0x7465_7374,
+        };
+        mix(mix(split ^ mix(self.seed)) ^ drive as u64)
+    }
+
+    /// The simulator of drive `drive`.
+    pub fn drive(&self, drive: usize) -> Result<Simulator> {
+        Simulator::new(self.config.clone(), self.drive_seed(drive))
+    }
+
+    /// Frame `index` (a deterministic function of split, seed and index).
+    pub fn frame(&self, index: usize) -> Result<Frame> {
+        let per = self.config.frames_per_drive;
+        Ok(self.drive(index / per)?.frame(index % per))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_configs_name_the_field() {
+        let mut c = SimConfig::default();
+        c.lidar.elevations_deg.clear();
+        assert!(Simulator::new(c, 1).unwrap_err().to_string().contains("lidar.elevations_deg"));
+        let mut c = SimConfig::default();
+        c.radar.height_m = -1.0;
+        assert!(Simulator::new(c, 1).unwrap_err().to_string().contains("radar.height_m"));
+        let mut c = SimConfig::default();
+        c.polar.range_bins = 0;
+        assert!(Simulator::new(c, 1).unwrap_err().to_string().contains("range_bins"));
+        let mut c = SimConfig::default();
+        c.frame_rate_hz = f64::NAN;
+        assert!(Simulator::new(c, 1).unwrap_err().to_string().contains("frame_rate_hz"));
+        let c: std::result::Result<SimConfig, _> = serde_json::from_str(r#"{"bogus": 1}"#);
+        assert!(c.is_err());
+    }
+
+    #[test]
+    fn the_ego_drives_along_streets() {
+        let sim = Simulator::new(SimConfig::default(), 11).unwrap();
+        let a = sim.pose(0);
+        let b = sim.pose(8);
+        let d = ((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)).sqrt();
+        assert!(d > 5.0 && d < 30.0, "moved {d} m in 2 s");
+    }
+
+    #[test]
+    fn splits_use_different_towns() {
+        let c = SimConfig::default();
+        let a = Dataset::new(c.clone(), Split::Train, 0).unwrap();
+        let b = Dataset::new(c, Split::Test, 0).unwrap();
+        assert_ne!(a.drive_seed(0), b.drive_seed(0));
+        assert_ne!(a.drive(0).unwrap().world().statics, b.drive(0).unwrap().world().statics);
+    }
+}

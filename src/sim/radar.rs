@@ -1,0 +1,541 @@
+//! A Navtech CTS350-X-like spinning FMCW radar (no Doppler) over the 2.5D world.
+//!
+//! Per azimuth, several sub-rays across the antenna's beam are cast and **every** surface a ray
+//! meets contributes, attenuated by the two-way transmission of everything in front of it, so
+//! the radar sees past first returns (section III-B of the paper, Fig. 3). The artefacts the
+//! paper names are each modelled and each has a switch in [`Artefacts`]:
+//!
+//! - radar equation: `P = K sigma G^2 / R^4`, with `sigma` the illuminated surface times the
+//!   material's reflectivity and an incidence-angle law (diffuse `cos`, specular `cos^20`);
+//!   thin objects (poles, bollards, trunks, pedestrians) are point scatterers;
+//! - beam pattern: Gaussian main lobe of `beam_width_deg` two-way 3 dB width, plus a flat
+//!   side-lobe floor out to +-10 deg;
+//! - range spread: the FMCW impulse response (a Gaussian main lobe of `range_resolution_m` and
+//!   exponentially decaying range side lobes), so returns bleed along range;
+//! - speckle: extended targets are many random scatterers, so their power is exponential
+//!   (mean 1, std/mean 1); specular glints fluctuate less (Gamma, shape 4);
+//! - thermal noise: an exponential noise floor of mean 1 (all powers are relative to it);
+//! - amplifier saturation: a strong return within `saturation_range_m` compresses the receiver
+//!   and lifts that whole azimuth into a bright radial line;
+//! - phase noise: the local oscillator's phase noise smears strong returns across neighbouring
+//!   azimuths and along range;
+//! - multipath ghosts: a flat reflector (building face, bus side) bounces the beam onto another
+//!   object, whose echo returns the same way and so appears at its mirror image behind the
+//!   reflector, where there is nothing;
+//! - output like the sensor: power in dB, log-compressed over `[floor_db, floor_db + span_db]`
+//!   and quantised to 8 bits.
+
+use super::rng::SimRng;
+use super::world::{Crossing, Kind, Object, Scene, Stamp, Vec2};
+use crate::error::{Error, Result};
+use crate::geometry::PolarGrid;
+
+/// Switches for each artefact (all on by default), so the demo can show each and tests can
+/// isolate it.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Artefacts {
+    /// Multiplicative speckle and the fluctuating noise floor.
+    pub speckle: bool,
+    /// Receiver saturation lines from strong close reflectors.
+    pub saturation: bool,
+    /// Phase-noise smearing of strong returns.
+    pub phase_noise: bool,
+    /// Multipath ghosts behind flat reflectors.
+    pub ghosts: bool,
+    /// Returns from behind the first object met (power transmitted through it).
+    pub second_returns: bool,
+    /// Range and azimuth side lobes of the impulse response and beam.
+    pub side_lobes: bool,
+}
+
+impl Default for Artefacts {
+    fn default() -> Self {
+        Self { speckle: true, saturation: true, phase_noise: true, ghosts: true, second_returns: true, side_lobes: true }
+    }
+}
+
+impl Artefacts {
+    /// Every artefact off: the clean, ideal radar.
+    pub fn none() -> Self {
+        Self { speckle: false, saturation: false, phase_noise: false, ghosts: false, second_returns: false, side_lobes: false }
+    }
+}
+
+/// Radar parameters. Powers are in dB relative to the mean thermal noise.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RadarConfig {
+    /// Height of the antenna above the ground (m).
+    pub height_m: f64,
+    /// Two-way 3 dB beam width in azimuth (deg).
+    pub beam_width_deg: f64,
+    /// Side-lobe level of the two-way beam relative to the main lobe (dB).
+    pub beam_side_lobe_db: f64,
+    /// Sub-rays cast per azimuth across the beam.
+    pub rays_per_azimuth: usize,
+    /// Range resolution (standard deviation of the impulse response's main lobe, m).
+    pub range_resolution_m: f64,
+    /// Range side-lobe level (dB) and decay length (m).
+    pub range_side_lobe_db: f64,
+    /// Decay length of the range side lobes (m).
+    pub range_side_lobe_m: f64,
+    /// System constant: the SNR (dB) of a unit-reflectivity surface filling the beam at 1 m.
+    pub system_db: f64,
+    /// Ground clutter SNR (dB) at 10 m; it falls with the fourth power of range.
+    pub clutter_db_at_10m: f64,
+    /// Fraction of the elevation beam passing over an object lower than the antenna.
+    pub overpass: f64,
+    /// Received power (dB) above which a close return saturates the receiver.
+    pub saturation_db: f64,
+    /// Saturation only arises from returns this close (m).
+    pub saturation_range_m: f64,
+    /// Level of the saturation line above the noise (dB) at the threshold.
+    pub saturation_line_db: f64,
+    /// Power (dB) above which phase noise spreads a return.
+    pub phase_noise_db: f64,
+    /// Relative level of the phase-noise skirt (dB).
+    pub phase_noise_level_db: f64,
+    /// Multipath: strength multiplier of ghost returns (dB).
+    pub ghost_db: f64,
+    /// Bottom of the 8-bit output's range (dB).
+    pub floor_db: f64,
+    /// Span of the 8-bit output (dB).
+    pub span_db: f64,
+    /// Which artefacts are simulated.
+    pub artefacts: Artefacts,
+}
+
+impl Default for RadarConfig {
+    fn default() -> Self {
+        Self {
+            height_m: 2.0,
+            beam_width_deg: 1.8,
+            beam_side_lobe_db: -28.0,
+            rays_per_azimuth: 3,
+            range_resolution_m: 0.18,
+            range_side_lobe_db: -25.0,
+            range_side_lobe_m: 0.6,
+            system_db: 86.0,
+            clutter_db_at_10m: 6.0,
+            overpass: 0.3,
+            saturation_db: 62.0,
+            saturation_range_m: 12.0,
+            saturation_line_db: 14.0,
+            phase_noise_db: 45.0,
+            phase_noise_level_db: -27.0,
+            ghost_db: 0.0,
+            floor_db: -8.0,
+            span_db: 72.0,
+            artefacts: Artefacts::default(),
+        }
+    }
+}
+
+impl RadarConfig {
+    /// Validates every field, naming the one at fault.
+    pub fn validate(&self) -> Result<()> {
+        let check = |name: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(Error::param(format!("radar.{name}"), format!("a value in [{lo}, {hi}]"), v)) }
+        };
+        check("height_m", self.height_m, 0.1, 10.0)?;
+        check("beam_width_deg", self.beam_width_deg, 0.1, 20.0)?;
+        check("beam_side_lobe_db", self.beam_side_lobe_db, -80.0, 0.0)?;
+        check("range_resolution_m", self.range_resolution_m, 0.01, 5.0)?;
+        check("range_side_lobe_db", self.range_side_lobe_db, -80.0, 0.0)?;
+        check("range_side_lobe_m", self.range_side_lobe_m, 0.01, 10.0)?;
+        check("system_db", self.system_db, 0.0, 200.0)?;
+        check("clutter_db_at_10m", self.clutter_db_at_10m, -100.0, 100.0)?;
+        check("overpass", self.overpass, 0.0, 1.0)?;
+        check("saturation_db", self.saturation_db, 0.0, 200.0)?;
+        check("saturation_range_m", self.saturation_range_m, 0.0, 100.0)?;
+        check("saturation_line_db", self.saturation_line_db, 0.0, 100.0)?;
+        check("phase_noise_db", self.phase_noise_db, 0.0, 200.0)?;
+        check("phase_noise_level_db", self.phase_noise_level_db, -100.0, 0.0)?;
+        check("ghost_db", self.ghost_db, -60.0, 30.0)?;
+        check("floor_db", self.floor_db, -60.0, 60.0)?;
+        check("span_db", self.span_db, 1.0, 200.0)?;
+        if !(1..=16).contains(&self.rays_per_azimuth) {
+            return Err(Error::param("radar.rays_per_azimuth", "an integer in [1, 16]", self.rays_per_azimuth));
+        }
+        Ok(())
+    }
+}
+
+fn db(x: f64) -> f64 {
+    libm::pow(10.0, x / 10.0)
+}
+
+fn is_point_scatterer(kind: Kind) -> bool {
+    matches!(kind, Kind::Pole | Kind::Bollard | Kind::Trunk | Kind::Pedestrian)
+}
+
+/// One scan in every form the pipeline needs.
+#[derive(Debug, Clone)]
+pub struct RadarScan {
+    /// Linear received power (relative to mean noise), `azimuths x range_bins`.
+    pub power: Vec<f32>,
+    /// The sensor's 8-bit log-compressed output.
+    pub bytes: Vec<u8>,
+}
+
+/// A radar bound to a polar grid, with its precomputed kernels.
+#[derive(Debug, Clone)]
+pub struct Radar {
+    config: RadarConfig,
+    grid: PolarGrid,
+    /// Two-way main-lobe gains of the sub-rays around an azimuth, offset -k..=k rays.
+    beam: Vec<f64>,
+    /// Range impulse response in bins, centred.
+    range_kernel_half: usize,
+}
+
+impl Radar {
+    /// A radar with `config` on `grid`.
+    pub fn new(config: RadarConfig, grid: PolarGrid) -> Result<Self> {
+        config.validate()?;
+        let rays = grid.azimuths * config.rays_per_azimuth;
+        if rays > 65_536 {
+            return Err(Error::param("radar.rays_per_azimuth", "azimuths x rays_per_azimuth <= 65536", rays));
+        }
+        let ray_step = std::f64::consts::TAU / rays as f64;
+        let theta = config.beam_width_deg.to_radians();
+        let k = ((1.5 * theta) / ray_step).ceil() as usize;
+        let beam: Vec<f64> = (-(k as i64)..=k as i64)
+            .map(|j| {
+                let d = j as f64 * ray_step;
+                libm::exp(-4.0 * std::f64::consts::LN_2 * d * d / (theta * theta))
+            })
+            .collect();
+        let norm: f64 = beam.iter().sum::<f64>() / config.rays_per_azimuth as f64;
+        let beam = beam.into_iter().map(|g| g / norm).collect();
+        let reach_m = 3.0 * config.range_resolution_m + if config.artefacts.side_lobes { 4.0 * config.range_side_lobe_m } else { 0.0 };
+        let range_kernel_half = ((reach_m / grid.bin_size_m).ceil() as usize).clamp(1, 64);
+        Ok(Self { config, grid, beam, range_kernel_half })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &RadarConfig {
+        &self.config
+    }
+
+    /// Deposits power `p` at range `r_m` into one profile with the range impulse response.
+    fn deposit(&self, profile: &mut [f64], r_m: f64, p: f64) {
+        let u = r_m / self.grid.bin_size_m - 0.5;
+        let centre = u.round() as i64;
+        let bins = self.grid.range_bins as i64;
+        let sigma = self.config.range_resolution_m / self.grid.bin_size_m;
+        let side = if self.config.artefacts.side_lobes { db(self.config.range_side_lobe_db) } else { 0.0 };
+        let side_len = self.config.range_side_lobe_m / self.grid.bin_size_m;
+        // Normalise so a deposit carries p in total whatever its sub-bin position.
+        let h = self.range_kernel_half as i64;
+        let mut weights = [0.0f64; 129];
+        let mut total = 0.0;
+        for k in -h..=h {
+            let d = (centre + k) as f64 - u;
+            let w = libm::exp(-0.5 * d * d / (sigma * sigma).max(0.04)) + side * libm::exp(-d.abs() / side_len);
+            weights[(k + h) as usize] = w;
+            total += w;
+        }
+        for k in -h..=h {
+            let b = centre + k;
+            if b >= 0 && b < bins {
+                profile[b as usize] += p * weights[(k + h) as usize] / total;
+            }
+        }
+    }
+
+    /// Simulates one scan of `scene` from the sensor at `origin` facing `heading_rad` (world
+    /// angle of forward, counter-clockwise from X). Azimuths turn clockwise from forward.
+    pub fn scan(&self, scene: &Scene<'_>, origin: Vec2, heading_rad: f64, seed: u64) -> RadarScan {
+        let cfg = &self.config;
+        let art = cfg.artefacts;
+        let (a_n, b_n) = (self.grid.azimuths, self.grid.range_bins);
+        let rpa = cfg.rays_per_azimuth;
+        let rays = a_n * rpa;
+        let ray_step = std::f64::consts::TAU / rays as f64;
+        let max_m = self.grid.max_range_m();
+        let k_sys = db(cfg.system_db);
+        let (fwd, right) = ([libm::cos(heading_rad), libm::sin(heading_rad)], [libm::sin(heading_rad), -libm::cos(heading_rad)]);
+        let to_world = |az: f64| {
+            let (c, s) = (libm::cos(az), libm::sin(az));
+            [c * fwd[0] + s * right[0], c * fwd[1] + s * right[1]]
+        };
+        let ray_angle = |j: usize| self.grid.azimuth0_rad + (j as f64 - (rpa as f64 - 1.0) * 0.5) * ray_step;
+
+        // Per-ray profiles of diffuse and specular power.
+        let mut diffuse = vec![0.0f64; rays * b_n];
+        let mut specular = vec![0.0f64; rays * b_n];
+        let mut stamp = Stamp::default();
+        let mut crossings: Vec<Crossing<'_>> = Vec::new();
+        for j in 0..rays {
+            let dir = to_world(ray_angle(j));
+            scene.cast(origin, dir, max_m, &mut stamp, &mut crossings);
+            let (dp, sp) = (&mut diffuse[j * b_n..(j + 1) * b_n], &mut specular[j * b_n..(j + 1) * b_n]);
+            let mut transmission = 1.0f64;
+            for c in crossings.iter().filter(|c| !is_point_scatterer(c.object.kind)) {
+                if c.hit.inside || c.hit.enter_m < 0.5 {
+                    continue;
+                }
+                let m = c.object.kind.material();
+                let r = c.hit.enter_m;
+                // Surface seen by this ray's angular sector, and the incidence law.
+                let cos_i = -(c.hit.normal[0] * dir[0] + c.hit.normal[1] * dir[1]);
+                let cos_i = cos_i.clamp(0.0, 1.0);
+                let width = r * ray_step;
+                let t2 = transmission * transmission;
+                let r4 = r * r * r * r;
+                if m.volume {
+                    // Foliage scatters through its depth.
+                    let depth = (c.hit.exit_m - r).max(0.3);
+                    let steps = ((depth / self.grid.bin_size_m).ceil() as usize).clamp(1, 40);
+                    for s in 0..steps {
+                        let rr = r + (s as f64 + 0.5) * depth / steps as f64;
+                        let p = k_sys * m.reflectivity * width * (depth / steps as f64) * t2 / (rr * rr * rr * rr);
+                        self.deposit(dp, rr, p);
+                    }
+                } else {
+                    let pd = k_sys * m.reflectivity * (1.0 - m.specularity) * cos_i * width * t2 / r4;
+                    let ps = k_sys * m.reflectivity * m.specularity * 6.0 * libm::pow(cos_i, 20.0) * width * t2 / r4;
+                    self.deposit(dp, r, pd);
+                    self.deposit(sp, r, ps);
+                }
+                if !art.second_returns {
+                    break;
+                }
+                let low = c.object.top_m < cfg.height_m - 0.2;
+                let t = if low { m.radar_transmission + (1.0 - m.radar_transmission) * cfg.overpass } else { m.radar_transmission };
+                transmission *= t;
+                if transmission < 1e-4 {
+                    break;
+                }
+            }
+            // Ground clutter: falls with R^4 (grazing angle and spreading), stops where blocked.
+            let first_block = crossings.iter().find(|c| !is_point_scatterer(c.object.kind) && c.object.kind.material().radar_transmission < 0.5).map(|c| c.hit.enter_m).unwrap_or(f64::INFINITY);
+            let clutter10 = db(cfg.clutter_db_at_10m) / rpa as f64;
+            for b in 0..b_n {
+                let r = self.grid.range_m(b).max(2.0);
+                if r > first_block {
+                    break;
+                }
+                dp[b] += clutter10 * libm::pow(10.0 / r, 4.0) * self.grid.bin_size_m / 0.3;
+            }
+        }
+
+        // Point scatterers (thin objects) with their own attenuation along the line of sight.
+        let side = if art.side_lobes { db(cfg.beam_side_lobe_db) } else { 0.0 };
+        let mut points: Vec<(f64, f64, f64)> = Vec::new(); // (azimuth, range, power before beam gain)
+        for o in scene.objects().filter(|o| is_point_scatterer(o.kind)) {
+            let c = centroid(o);
+            let d = [c[0] - origin[0], c[1] - origin[1]];
+            let r = (d[0] * d[0] + d[1] * d[1]).sqrt();
+            if !(1.0..max_m).contains(&r) {
+                continue;
+            }
+            let dir = [d[0] / r, d[1] / r];
+            let x = dir[0] * fwd[0] + dir[1] * fwd[1];
+            let y = dir[0] * right[0] + dir[1] * right[1];
+            let az = libm::atan2(y, x).rem_euclid(std::f64::consts::TAU);
+            scene.cast(origin, dir, r - 0.3, &mut stamp, &mut crossings);
+            let mut t = 1.0;
+            if art.second_returns {
+                for c in crossings.iter().filter(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside) {
+                    let m = c.object.kind.material();
+                    let low = c.object.top_m < cfg.height_m - 0.2;
+                    t *= if low { m.radar_transmission + (1.0 - m.radar_transmission) * cfg.overpass } else { m.radar_transmission };
+                }
+            } else if crossings.iter().any(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside) {
+                t = 0.0;
+            }
+            let m = o.kind.material();
+            let b = o.bbox();
+            let size = (b[2] - b[0]).max(b[3] - b[1]);
+            let p = k_sys * m.reflectivity * size * 0.5 * t * t / (r * r * r * r);
+            if p > 1e-3 {
+                points.push((az, r, p));
+            }
+        }
+
+        // Beam pattern: per azimuth, the gain-weighted sum of the rays around it.
+        let k = (self.beam.len() / 2) as i64;
+        let mut dif = vec![0.0f64; a_n * b_n];
+        let mut spe = vec![0.0f64; a_n * b_n];
+        for i in 0..a_n {
+            let centre = (i * rpa + rpa / 2) as i64 - if rpa % 2 == 0 { 0 } else { 0 };
+            for (t, &g) in (-k..=k).zip(&self.beam) {
+                let j = (centre + t).rem_euclid(rays as i64) as usize;
+                let (src_d, src_s) = (&diffuse[j * b_n..(j + 1) * b_n], &specular[j * b_n..(j + 1) * b_n]);
+                let (dst_d, dst_s) = (&mut dif[i * b_n..(i + 1) * b_n], &mut spe[i * b_n..(i + 1) * b_n]);
+                for b in 0..b_n {
+                    dst_d[b] += g * src_d[b];
+                    dst_s[b] += g * src_s[b];
+                }
+            }
+        }
+        if side > 0.0 {
+            // Flat side-lobe floor within +-10 deg: a windowed sum over rays via prefix sums.
+            let w = ((10f64.to_radians() / ray_step) as usize).min(rays / 2);
+            let mut prefix = vec![0.0f64; (rays + 1) * b_n];
+            for j in 0..rays {
+                for b in 0..b_n {
+                    prefix[(j + 1) * b_n + b] = prefix[j * b_n + b] + diffuse[j * b_n + b] + specular[j * b_n + b];
+                }
+            }
+            let window = |lo: i64, hi: i64, b: usize| -> f64 {
+                // Sum of rays lo..hi (inclusive), wrapping.
+                let mut s = 0.0;
+                let mut lo = lo;
+                let hi = hi;
+                while lo <= hi {
+                    let start = lo.rem_euclid(rays as i64) as usize;
+                    let len = ((hi - lo + 1) as usize).min(rays - start);
+                    s += prefix[(start + len) * b_n + b] - prefix[start * b_n + b];
+                    lo += len as i64;
+                }
+                s
+            };
+            for i in 0..a_n {
+                let c = (i * rpa + rpa / 2) as i64;
+                for b in 0..b_n {
+                    let total = window(c - w as i64, c + w as i64, b) - window(c - k, c + k, b);
+                    dif[i * b_n + b] += side * total;
+                }
+            }
+        }
+        let step = self.grid.azimuth_step_rad();
+        let theta = cfg.beam_width_deg.to_radians();
+        for &(az, r, p) in &points {
+            let row = (az - self.grid.azimuth0_rad) / step;
+            let reach = ((10f64.to_radians()) / step).ceil() as i64;
+            let c = row.round() as i64;
+            for t in -reach..=reach {
+                let i = (c + t).rem_euclid(a_n as i64) as usize;
+                let d = (c + t) as f64 - row;
+                let da = d * step;
+                let mut g = libm::exp(-4.0 * std::f64::consts::LN_2 * da * da / (theta * theta));
+                if da.abs() > 1.5 * theta {
+                    g = side;
+                }
+                if g > 0.0 {
+                    self.deposit(&mut spe[i * b_n..(i + 1) * b_n], r, p * g);
+                }
+            }
+        }
+
+        // Multipath ghosts along each azimuth's centre ray.
+        if art.ghosts {
+            let ghost_gain = db(cfg.ghost_db);
+            for i in 0..a_n {
+                let dir = to_world(self.grid.azimuth_rad(i));
+                scene.cast(origin, dir, max_m, &mut stamp, &mut crossings);
+                let mut t = 1.0;
+                let mut mirror: Option<(f64, Vec2, f64, *const Object)> = None;
+                for c in crossings.iter().filter(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside) {
+                    let m = c.object.kind.material();
+                    if m.mirror > 0.0 && c.object.top_m >= cfg.height_m {
+                        mirror = Some((c.hit.enter_m, c.hit.normal, m.mirror * t * t, c.object as *const Object));
+                        break;
+                    }
+                    t *= m.radar_transmission;
+                    if t < 1e-3 {
+                        break;
+                    }
+                }
+                let Some((dw, n, strength, source)) = mirror else { continue };
+                let dot = dir[0] * n[0] + dir[1] * n[1];
+                let refl = [dir[0] - 2.0 * dot * n[0], dir[1] - 2.0 * dot * n[1]];
+                let hit = [origin[0] + dir[0] * dw + refl[0] * 1e-3, origin[1] + dir[1] * dw + refl[1] * 1e-3];
+                let rest = max_m - dw;
+                if rest <= 0.5 {
+                    continue;
+                }
+                let mut second: Vec<Crossing<'_>> = Vec::new();
+                scene.cast(hit, refl, rest, &mut stamp, &mut second);
+                if let Some(c) = second.iter().find(|c| !c.hit.inside && !std::ptr::eq(c.object, source) && c.hit.enter_m > 0.3) {
+                    let m = c.object.kind.material();
+                    let total = dw + c.hit.enter_m;
+                    let cos_i = (-(c.hit.normal[0] * refl[0] + c.hit.normal[1] * refl[1])).clamp(0.0, 1.0);
+                    let size = if is_point_scatterer(c.object.kind) { 0.3 } else { total * step };
+                    let p = ghost_gain * k_sys * m.reflectivity * (0.3 + cos_i) * size * strength / (total * total * total * total);
+                    for (t, g) in [(-1i64, 0.5), (0, 1.0), (1, 0.5)] {
+                        let ii = (i as i64 + t).rem_euclid(a_n as i64) as usize;
+                        self.deposit(&mut dif[ii * b_n..(ii + 1) * b_n], total, p * g);
+                    }
+                }
+            }
+        }
+
+        // Phase noise: strong returns leak a skirt across azimuth and range.
+        if art.phase_noise {
+            let thr = db(cfg.phase_noise_db);
+            let level = db(cfg.phase_noise_level_db);
+            let strong: Vec<(usize, usize, f64)> = (0..a_n * b_n)
+                .filter_map(|c| {
+                    let p = dif[c] + spe[c];
+                    (p > thr).then(|| (c / b_n, c % b_n, p))
+                })
+                .collect();
+            let (ka, kb) = (5i64, ((1.5 / self.grid.bin_size_m).ceil() as i64).clamp(2, 40));
+            for (i, b, p) in strong {
+                for da in -ka..=ka {
+                    let ii = (i as i64 + da).rem_euclid(a_n as i64) as usize;
+                    for dbin in -kb..=kb {
+                        if da == 0 && dbin == 0 {
+                            continue;
+                        }
+                        let bb = b as i64 + dbin;
+                        if bb < 0 || bb >= b_n as i64 {
+                            continue;
+                        }
+                        let w = level * libm::exp(-(da.abs() as f64) / 1.5 - (dbin.abs() as f64) / (kb as f64 * 0.4));
+                        dif[ii * b_n + bb as usize] += p * w;
+                    }
+                }
+            }
+        }
+
+        // Saturation: a strong close return lifts the whole azimuth.
+        if art.saturation {
+            let thr = db(cfg.saturation_db);
+            let near_bins = ((cfg.saturation_range_m / self.grid.bin_size_m) as usize).min(b_n);
+            for i in 0..a_n {
+                let peak = (0..near_bins).map(|b| dif[i * b_n + b] + spe[i * b_n + b]).fold(0.0, f64::max);
+                if peak > thr {
+                    let lift = db(cfg.saturation_line_db) * libm::sqrt(peak / thr);
+                    for b in 0..b_n {
+                        let r = self.grid.range_m(b);
+                        dif[i * b_n + b] += lift * (0.35 + libm::exp(-r / 40.0));
+                    }
+                }
+            }
+        }
+
+        // Speckle, thermal noise, log compression, 8-bit quantisation.
+        let mut rng = SimRng::new(seed);
+        let mut power = vec![0.0f32; a_n * b_n];
+        let mut bytes = vec![0u8; a_n * b_n];
+        for c in 0..a_n * b_n {
+            let p = if art.speckle {
+                let gamma4 = 0.25 * (rng.exp1() + rng.exp1() + rng.exp1() + rng.exp1());
+                dif[c] * rng.exp1() + spe[c] * gamma4 + rng.exp1()
+            } else {
+                dif[c] + spe[c] + 1.0
+            };
+            power[c] = p as f32;
+            let v = ((10.0 * libm::log10(p) - cfg.floor_db) / cfg.span_db).clamp(0.0, 1.0);
+            bytes[c] = libm::round(v * 255.0) as u8;
+        }
+        RadarScan { power, bytes }
+    }
+
+    /// Linear power of an 8-bit value (the inverse of the log compression, to within a step).
+    pub fn byte_to_power(&self, v: u8) -> f64 {
+        db(self.config.floor_db + v as f64 / 255.0 * self.config.span_db)
+    }
+}
+
+fn centroid(o: &Object) -> Vec2 {
+    let n = o.footprint.len() as f64;
+    let s = o.footprint.iter().fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+    [s[0] / n, s[1] / n]
+}
