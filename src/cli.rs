@@ -1,5 +1,11 @@
 use clap::{Parser, Subcommand};
-use radar_ism::probit;
+use indicatif::{ProgressBar, ProgressStyle};
+use radar_ism::geometry::PolarToCartesian;
+use radar_ism::navtech::NavtechScan;
+use radar_ism::sim::{Dataset, SimConfig, Split};
+use radar_ism::{Error, Result, figures, probit};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Deep inverse sensor model for scanning radar (Weston et al., ICRA 2019).
@@ -27,9 +33,143 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Simulate frames of a split and write them (Navtech PNG + .npy scans, label PNGs, manifest).
+    Simulate {
+        #[command(flatten)]
+        data: DataArgs,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write pictures like the paper's Fig. 2 and 3.
+        #[arg(long)]
+        png: bool,
+    },
 }
 
-fn run(cli: Cli) -> radar_ism::Result<()> {
+/// Which frames.
+#[derive(clap::Args, Clone)]
+struct DataArgs {
+    /// train, validation or test.
+    #[arg(long, default_value = "test")]
+    split: Split,
+    /// Number of frames.
+    #[arg(long, default_value_t = 100)]
+    count: usize,
+    /// Data-set seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Simulator configuration (JSON; missing fields take defaults).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Use the native-resolution Navtech profile (400 x 3768 bins of 0.0438 m).
+    #[arg(long)]
+    navtech: bool,
+}
+
+impl DataArgs {
+    fn dataset(&self) -> Result<Dataset> {
+        let config = match &self.config {
+            Some(p) => serde_json::from_slice(&std::fs::read(p)?).map_err(|e| Error::data(format!("{}: {e}", p.display())))?,
+            None if self.navtech => SimConfig::navtech(),
+            None => SimConfig::default(),
+        };
+        if self.count == 0 || self.count > 10_000_000 {
+            return Err(Error::param("count", "an integer in [1, 1e7]", self.count));
+        }
+        Dataset::new(config, self.split, self.seed)
+    }
+}
+
+fn progress(len: usize, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len as u64);
+    bar.set_style(ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} {per_sec} eta {eta}").expect("template").progress_chars("=> "));
+    bar.set_message(what.to_string());
+    bar
+}
+
+/// Writes `data` to `path` atomically (temporary file + rename).
+fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
+    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
+    std::fs::write(&tmp, data)?;
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
+
+fn write_npy_f32(path: &Path, shape: &[u64], data: &[f32]) -> Result<()> {
+    let mut bytes = Vec::new();
+    {
+        use npyz::WriterBuilder;
+        let mut w = npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut bytes).begin_nd().map_err(|e| Error::Io(e.to_string()))?;
+        w.extend(data.iter().copied()).map_err(|e| Error::Io(e.to_string()))?;
+        w.finish().map_err(|e| Error::Io(e.to_string()))?;
+    }
+    write_atomic(path, &bytes)
+}
+
+fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
+    let ds = data.dataset()?;
+    std::fs::create_dir_all(out)?;
+    let cfg = ds.config.clone();
+    let sampler = PolarToCartesian::new(cfg.polar, cfg.cartesian);
+    let bar = progress(data.count, "simulating");
+    let entries: Vec<serde_json::Value> = (0..data.count)
+        .into_par_iter()
+        .map(|i| -> Result<serde_json::Value> {
+            let f = ds.frame(i)?;
+            let stem = format!("{i:06}");
+            let start_us = 1_600_000_000_000_000i64 + (f.timestamp_s * 1e6) as i64 + ds.drive_seed(i / cfg.frames_per_drive) as i64 % 1_000_000_000;
+            let nav = NavtechScan::from_grid(&cfg.polar, &f.scan_bytes, start_us, (1e6 / cfg.frame_rate_hz) as i64)?;
+            write_atomic(&out.join(format!("{stem}.png")), &nav.encode_png()?)?;
+            write_npy_f32(&out.join(format!("{stem}.scan.npy")), &[cfg.polar.azimuths as u64, cfg.polar.range_bins as u64], &f.scan)?;
+            let g = cfg.cartesian;
+            write_atomic(&out.join(format!("{stem}.labels.png")), &radar_ism::render::png_grey(g.width, g.height, &f.labels)?)?;
+            write_atomic(&out.join(format!("{stem}.observability.png")), &radar_ism::render::png_grey(g.width, g.height, &f.observability)?)?;
+            write_atomic(&out.join(format!("{stem}.truth.png")), &radar_ism::render::png_grey(g.width, g.height, &f.truth)?)?;
+            if png {
+                let fig = figures::Picture::row(&[
+                    figures::radar_with_lidar(&sampler, &f.scan, &f.lidar_points)?,
+                    figures::label_map(&g, &f.labels, &f.observability)?,
+                    figures::binary_map(&g, &f.truth)?,
+                ])?;
+                write_atomic(&out.join(format!("{stem}.fig2.png")), &fig.png()?)?;
+                let fig3 = figures::cartesian_radar(&sampler, &f.scan)?;
+                write_atomic(&out.join(format!("{stem}.fig3.png")), &fig3.png()?)?;
+            }
+            bar.inc(1);
+            Ok(serde_json::json!({
+                "index": i,
+                "scan_png": format!("{stem}.png"),
+                "scan_npy": format!("{stem}.scan.npy"),
+                "labels": format!("{stem}.labels.png"),
+                "observability": format!("{stem}.observability.png"),
+                "truth": format!("{stem}.truth.png"),
+                "pose": f.pose,
+                "timestamp_s": f.timestamp_s,
+                "drive_seed": ds.drive_seed(i / cfg.frames_per_drive).to_string(),
+            }))
+        })
+        .collect::<Result<_>>()?;
+    bar.finish();
+    let manifest = serde_json::json!({
+        "split": ds.split,
+        "seed": ds.seed,
+        "count": data.count,
+        "config": cfg,
+        "encoding": {
+            "scan_png": "Navtech polar layout (int64 LE timestamp, uint16 LE encoder /5600*2pi, valid byte, 8-bit power per bin)",
+            "scan_npy": "f32 [azimuths, range_bins] in [0, 1] (the 8-bit power / 255)",
+            "labels": "8-bit grey, 1 occupied, 0 free (meaningful where observability is 1)",
+            "observability": "8-bit grey, 0 unobserved, 1 observed, 2 partially observed",
+            "truth": "8-bit grey, 1 where an object spans the truth height band",
+        },
+        "frames": entries,
+    });
+    write_atomic(&out.join("manifest.json"), serde_json::to_string_pretty(&manifest).expect("json").as_bytes())?;
+    eprintln!("wrote {} frames to {}", data.count, out.display());
+    Ok(())
+}
+
+fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Probit { mu, gamma, samples, seed } => {
             let q = probit::quadrature(mu, gamma)?;
@@ -40,6 +180,7 @@ fn run(cli: Cli) -> radar_ism::Result<()> {
             println!("monte-carlo ({samples} samples, seed {seed})       = {mc:.6}  (error {:+.2e})", mc - q);
             println!("quadrature (true integral)                        = {q:.6}");
         }
+        Command::Simulate { data, out, png } => simulate(&data, &out, png)?,
     }
     Ok(())
 }

@@ -9,8 +9,11 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod figures;
 pub mod geometry;
+pub mod navtech;
 pub mod probit;
+pub mod render;
 
 #[cfg(target_arch = "wasm32")]
 pub mod wasm;

@@ -223,7 +223,7 @@ mod tests {
         let mu = [-3.0f32, -0.5, 0.0, 0.7, 4.0];
         let gamma = [0.0f32, 0.3, 2.0, 5.0, 20.0];
         let t = analytic_tensor(Tensor::<1>::from_floats(mu, &device), Tensor::<1>::from_floats(gamma, &device));
-        let got = t.into_data().into_vec::<f32>().unwrap();
+        let got = t.into_data().try_into_vec::<f32>().unwrap();
         let want = analytic_slice(&mu, &gamma).unwrap();
         for (a, b) in got.iter().zip(&want) {
             assert!((a - b).abs() < 1e-6, "{a} vs {b}");

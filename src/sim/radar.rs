@@ -82,8 +82,16 @@ pub struct RadarConfig {
     pub range_side_lobe_m: f64,
     /// System constant: the SNR (dB) of a unit-reflectivity surface filling the beam at 1 m.
     pub system_db: f64,
-    /// Ground clutter SNR (dB) at 10 m; it falls with the fourth power of range.
+    /// Ground clutter SNR (dB) at 10 m before range gain; it falls with the fourth power of range.
     pub clutter_db_at_10m: f64,
+    /// Range gain: FMCW receivers high-pass filter the beat signal, whose frequency grows with
+    /// range, which amplifies far returns as `(r / range_gain_ref_m)^range_gain_exponent`.
+    pub range_gain_exponent: f64,
+    /// Reference range of the range gain (m).
+    pub range_gain_ref_m: f64,
+    /// Depth (m) of the scattering tail behind a solid face (rough brick, car bodies, the beam's
+    /// elevation footprint), which makes returns a few bins thick as in real scans.
+    pub surface_depth_m: f64,
     /// Fraction of the elevation beam passing over an object lower than the antenna.
     pub overpass: f64,
     /// Received power (dB) above which a close return saturates the receiver.
@@ -116,13 +124,16 @@ impl Default for RadarConfig {
             range_resolution_m: 0.18,
             range_side_lobe_db: -25.0,
             range_side_lobe_m: 0.6,
-            system_db: 86.0,
+            system_db: 92.0,
             clutter_db_at_10m: 6.0,
+            range_gain_exponent: 2.0,
+            range_gain_ref_m: 10.0,
+            surface_depth_m: 0.6,
             overpass: 0.3,
-            saturation_db: 62.0,
+            saturation_db: 50.0,
             saturation_range_m: 12.0,
             saturation_line_db: 14.0,
-            phase_noise_db: 45.0,
+            phase_noise_db: 44.0,
             phase_noise_level_db: -27.0,
             ghost_db: 0.0,
             floor_db: -8.0,
@@ -146,6 +157,9 @@ impl RadarConfig {
         check("range_side_lobe_m", self.range_side_lobe_m, 0.01, 10.0)?;
         check("system_db", self.system_db, 0.0, 200.0)?;
         check("clutter_db_at_10m", self.clutter_db_at_10m, -100.0, 100.0)?;
+        check("range_gain_exponent", self.range_gain_exponent, 0.0, 4.0)?;
+        check("range_gain_ref_m", self.range_gain_ref_m, 0.1, 1000.0)?;
+        check("surface_depth_m", self.surface_depth_m, 0.0, 10.0)?;
         check("overpass", self.overpass, 0.0, 1.0)?;
         check("saturation_db", self.saturation_db, 0.0, 200.0)?;
         check("saturation_range_m", self.saturation_range_m, 0.0, 100.0)?;
@@ -299,6 +313,11 @@ impl Radar {
                     let ps = k_sys * m.reflectivity * m.specularity * 6.0 * libm::pow(cos_i, 20.0) * width * t2 / r4;
                     self.deposit(dp, r, pd);
                     self.deposit(sp, r, ps);
+                    if cfg.surface_depth_m > 0.0 {
+                        for (k, w) in [(0.5, 0.35), (1.0, 0.2), (1.6, 0.1)] {
+                            self.deposit(dp, r + k * cfg.surface_depth_m, (pd + 0.3 * ps) * w);
+                        }
+                    }
                 }
                 if !art.second_returns {
                     break;
@@ -422,6 +441,17 @@ impl Radar {
             }
         }
 
+        // Range gain of the receiver's high-pass filter (signal only; noise is added later).
+        if cfg.range_gain_exponent > 0.0 {
+            let gain: Vec<f64> = (0..b_n).map(|b| libm::pow(self.grid.range_m(b) / cfg.range_gain_ref_m, cfg.range_gain_exponent)).collect();
+            for i in 0..a_n {
+                for b in 0..b_n {
+                    dif[i * b_n + b] *= gain[b];
+                    spe[i * b_n + b] *= gain[b];
+                }
+            }
+        }
+
         // Multipath ghosts along each azimuth's centre ray.
         if art.ghosts {
             let ghost_gain = db(cfg.ghost_db);
@@ -456,7 +486,7 @@ impl Radar {
                     let total = dw + c.hit.enter_m;
                     let cos_i = (-(c.hit.normal[0] * refl[0] + c.hit.normal[1] * refl[1])).clamp(0.0, 1.0);
                     let size = if is_point_scatterer(c.object.kind) { 0.3 } else { total * step };
-                    let p = ghost_gain * k_sys * m.reflectivity * (0.3 + cos_i) * size * strength / (total * total * total * total);
+                    let p = ghost_gain * k_sys * m.reflectivity * (0.3 + cos_i) * size * strength / (total * total * total * total) * libm::pow(total / cfg.range_gain_ref_m, cfg.range_gain_exponent);
                     for (t, g) in [(-1i64, 0.5), (0, 1.0), (1, 0.5)] {
                         let ii = (i as i64 + t).rem_euclid(a_n as i64) as usize;
                         self.deposit(&mut dif[ii * b_n..(ii + 1) * b_n], total, p * g);

@@ -1,0 +1,77 @@
+//! Figures like the paper's: Fig. 2 (Cartesian radar with the lidar points over it, and the
+//! label map), Fig. 3 (raw radar), Fig. 5 (detectors side by side, segmentation by gamma).
+//! Each returns RGBA bytes with their size, so the CLI writes PNGs and the browser draws them.
+
+use crate::error::Result;
+use crate::geometry::{CartesianGrid, PolarToCartesian};
+use crate::render::{self, Colormap};
+
+/// An RGBA picture.
+#[derive(Debug, Clone)]
+pub struct Picture {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// RGBA bytes.
+    pub rgba: Vec<u8>,
+}
+
+impl Picture {
+    /// Encodes as PNG.
+    pub fn png(&self) -> Result<Vec<u8>> {
+        render::png_rgba(self.width, self.height, &self.rgba)
+    }
+
+    /// Side by side with a 6-pixel gap.
+    pub fn row(pictures: &[Picture]) -> Result<Picture> {
+        let parts: Vec<(usize, usize, &[u8])> = pictures.iter().map(|p| (p.width, p.height, p.rgba.as_slice())).collect();
+        let (width, height, rgba) = render::hstack(&parts, 6, [40, 40, 40, 255])?;
+        Ok(Picture { width, height, rgba })
+    }
+}
+
+/// The scan resampled to the Cartesian grid, in grey.
+pub fn cartesian_radar(sampler: &PolarToCartesian, scan: &[f32]) -> Result<Picture> {
+    let cart = sampler.sample(scan, 0.0)?;
+    let g = sampler.cartesian;
+    Ok(Picture { width: g.width, height: g.height, rgba: render::colorize(&cart, Colormap::Greys, 0.0, 1.0)? })
+}
+
+/// The polar scan as an image (azimuth down, range right).
+pub fn polar_radar(scan: &[f32], azimuths: usize, range_bins: usize) -> Result<Picture> {
+    crate::error::ensure_len("scan", scan.len(), azimuths * range_bins, "azimuths x range_bins")?;
+    Ok(Picture { width: range_bins, height: azimuths, rgba: render::colorize(scan, Colormap::Greys, 0.0, 1.0)? })
+}
+
+/// Fig. 2, left: the Cartesian radar with the lidar points (red) over it.
+pub fn radar_with_lidar(sampler: &PolarToCartesian, scan: &[f32], points: &[[f32; 2]]) -> Result<Picture> {
+    let mut p = cartesian_radar(sampler, scan)?;
+    let g: CartesianGrid = sampler.cartesian;
+    for q in points {
+        if let Some((r, c)) = g.cell_of(q[0] as f64, q[1] as f64) {
+            let k = (r * g.width + c) * 4;
+            p.rgba[k..k + 4].copy_from_slice(&[230, 30, 30, 255]);
+        }
+    }
+    Ok(p)
+}
+
+/// Fig. 2, right: the partial labels (occupied white, free black, partial dark grey,
+/// unobserved light grey).
+pub fn label_map(grid: &CartesianGrid, labels: &[u8], observability: &[u8]) -> Result<Picture> {
+    Ok(Picture { width: grid.width, height: grid.height, rgba: render::labels_rgba(labels, observability)? })
+}
+
+/// A binary map: occupied white, free black.
+pub fn binary_map(grid: &CartesianGrid, occupied: &[u8]) -> Result<Picture> {
+    crate::error::ensure_len("map", occupied.len(), grid.len(), "height x width")?;
+    let rgba = occupied.iter().flat_map(|&o| if o > 0 { [255, 255, 255, 255] } else { [0, 0, 0, 255] }).collect();
+    Ok(Picture { width: grid.width, height: grid.height, rgba })
+}
+
+/// A continuous map through a colour map.
+pub fn heat_map(grid: &CartesianGrid, values: &[f32], map: Colormap, vmin: f32, vmax: f32) -> Result<Picture> {
+    crate::error::ensure_len("map", values.len(), grid.len(), "height x width")?;
+    Ok(Picture { width: grid.width, height: grid.height, rgba: render::colorize(values, map, vmin, vmax)? })
+}

@@ -1,0 +1,420 @@
+//! Real Navtech scans: the polar PNG layout of Oxford Radar RobotCar and Boreas.
+//!
+//! A scan is an 8-bit greyscale PNG with one row per azimuth (usually 400). Each row holds:
+//! - bytes 0-7: the azimuth's UNIX timestamp in microseconds, `int64`, **little-endian** (the
+//!   Oxford SDK's `load_radar` reads them with numpy's native `view(np.int64)` on x86, and Boreas'
+//!   `pyboreas` does the same);
+//! - bytes 8-9: the encoder value, `uint16`, little-endian; azimuth = value / 5600 * 2 pi;
+//! - byte 10: valid flag (255 = valid) in Oxford; unused in Boreas (we read it the same way and
+//!   treat Boreas rows as valid unless the byte is 0 on every row);
+//! - bytes 11..: the power of each range bin, 0-255.
+//!
+//! Range resolution is not stored in the file, so it is a parameter: Oxford's CTS350-X uses
+//! 0.0438 m per bin (the documented figure; the SDK's code hard-codes 0.0432 m, which we do not
+//! follow because the data set's documentation and the sensor's configuration say 0.0438 m);
+//! Boreas uses 0.0596 m before 2021-09-21 and 0.04381 m after.
+
+use crate::error::{Error, Result};
+use crate::geometry::PolarGrid;
+
+/// Columns of metadata before the power bins.
+pub const META_COLUMNS: usize = 11;
+/// Encoder counts per revolution.
+pub const ENCODER_SIZE: f64 = 5600.0;
+/// Upper bounds so no file allocates without bound.
+pub const MAX_ROWS: usize = 8192;
+/// Upper bound on range bins per row.
+pub const MAX_BINS: usize = 16_384;
+
+/// Known data-set layouts (bins and bin size).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Layout {
+    /// Oxford Radar RobotCar: 3768 bins of 0.0438 m.
+    Oxford,
+    /// Boreas before 2021-09-21: 3360 bins of 0.0596 m.
+    BoreasEarly,
+    /// Boreas from 2021-09-21: 3360 bins of 0.04381 m.
+    BoreasLate,
+}
+
+impl Layout {
+    /// Metres per range bin.
+    pub fn range_resolution_m(self) -> f64 {
+        match self {
+            Layout::Oxford => 0.0438,
+            Layout::BoreasEarly => 0.0596,
+            Layout::BoreasLate => 0.04381,
+        }
+    }
+
+    /// Range bins per row.
+    pub fn bins(self) -> usize {
+        match self {
+            Layout::Oxford => 3768,
+            Layout::BoreasEarly | Layout::BoreasLate => 3360,
+        }
+    }
+
+    /// The layout of a file by its bin count (Boreas defaults to the later resolution).
+    pub fn guess(bins: usize) -> Option<Self> {
+        match bins {
+            3768 => Some(Layout::Oxford),
+            3360 => Some(Layout::BoreasLate),
+            _ => None,
+        }
+    }
+}
+
+/// A decoded Navtech scan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NavtechScan {
+    /// Per-azimuth UNIX timestamps (microseconds).
+    pub timestamps_us: Vec<i64>,
+    /// Per-azimuth encoder values (0..5600).
+    pub encoders: Vec<u16>,
+    /// Per-azimuth validity.
+    pub valid: Vec<bool>,
+    /// Power bytes, `rows x bins`, row-major.
+    pub power: Vec<u8>,
+    /// Range bins per row.
+    pub bins: usize,
+    /// Metres per range bin.
+    pub range_resolution_m: f64,
+}
+
+impl NavtechScan {
+    /// Number of azimuth rows.
+    pub fn rows(&self) -> usize {
+        self.encoders.len()
+    }
+
+    /// Azimuth of row `i` in radians (from its encoder value).
+    pub fn azimuth_rad(&self, i: usize) -> f64 {
+        self.encoders[i] as f64 / ENCODER_SIZE * std::f64::consts::TAU
+    }
+
+    /// A scan on a uniform grid from 8-bit powers, e.g. the simulator's output.
+    pub fn from_grid(grid: &PolarGrid, power: &[u8], start_us: i64, rotation_us: i64) -> Result<Self> {
+        crate::error::ensure_len("power", power.len(), grid.len(), "azimuths x range_bins")?;
+        let rows = grid.azimuths;
+        Ok(Self {
+            timestamps_us: (0..rows).map(|i| start_us + rotation_us * i as i64 / rows as i64).collect(),
+            encoders: (0..rows).map(|i| (libm::round(grid.azimuth_rad(i).rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU * ENCODER_SIZE) as u16) % ENCODER_SIZE as u16).collect(),
+            valid: vec![true; rows],
+            power: power.to_vec(),
+            bins: grid.range_bins,
+            range_resolution_m: grid.bin_size_m,
+        })
+    }
+
+    /// Encodes into the PNG layout.
+    pub fn encode_png(&self) -> Result<Vec<u8>> {
+        let rows = self.rows();
+        if rows == 0 || self.bins == 0 {
+            return Err(Error::data("cannot encode an empty scan"));
+        }
+        crate::error::ensure_len("power", self.power.len(), rows * self.bins, "rows x bins")?;
+        let width = META_COLUMNS + self.bins;
+        let mut raw = Vec::with_capacity(rows * width);
+        for i in 0..rows {
+            raw.extend_from_slice(&self.timestamps_us[i].to_le_bytes());
+            raw.extend_from_slice(&self.encoders[i].to_le_bytes());
+            raw.push(if self.valid[i] { 255 } else { 0 });
+            raw.extend_from_slice(&self.power[i * self.bins..(i + 1) * self.bins]);
+        }
+        let mut out = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut out, width as u32, rows as u32);
+            enc.set_color(png::ColorType::Grayscale);
+            enc.set_depth(png::BitDepth::Eight);
+            enc.set_compression(png::Compression::Fast);
+            let mut w = enc.write_header().map_err(|e| Error::Io(e.to_string()))?;
+            w.write_image_data(&raw).map_err(|e| Error::Io(e.to_string()))?;
+        }
+        Ok(out)
+    }
+
+    /// Decodes a PNG in the Navtech layout. `range_resolution_m` of `None` guesses it from the
+    /// bin count (Oxford 3768, Boreas 3360) and otherwise errors.
+    pub fn decode_png(bytes: &[u8], range_resolution_m: Option<f64>) -> Result<Self> {
+        if bytes.is_empty() {
+            return Err(Error::data("empty file: expected a Navtech polar PNG"));
+        }
+        let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+        decoder.set_limits(png::Limits { bytes: 64 << 20 });
+        let mut reader = decoder.read_info().map_err(|e| Error::data(format!("not a readable PNG: {e}")))?;
+        let info = reader.info();
+        let (width, height) = (info.width as usize, info.height as usize);
+        if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
+            return Err(Error::Unsupported(format!("Navtech scans are 8-bit greyscale PNGs, got {:?} at {:?} bits", info.color_type, info.bit_depth)));
+        }
+        if height == 0 || height > MAX_ROWS {
+            return Err(Error::data(format!("expected 1 to {MAX_ROWS} azimuth rows, got {height}")));
+        }
+        if width <= META_COLUMNS || width > META_COLUMNS + MAX_BINS {
+            return Err(Error::data(format!("expected {META_COLUMNS} metadata columns plus 1 to {MAX_BINS} range bins per row, got a width of {width}")));
+        }
+        let mut buf = vec![0u8; reader.output_buffer_size().ok_or_else(|| Error::Limit("PNG too large".into()))?];
+        let frame = reader.next_frame(&mut buf).map_err(|e| Error::data(format!("corrupt PNG data: {e}")))?;
+        let line = frame.line_size;
+        let bins = width - META_COLUMNS;
+        let resolution = match range_resolution_m {
+            Some(r) if r.is_finite() && r > 0.0 && r < 10.0 => r,
+            Some(r) => return Err(Error::param("range_resolution_m", "a bin size in (0, 10) m", r)),
+            None => Layout::guess(bins)
+                .map(Layout::range_resolution_m)
+                .ok_or_else(|| Error::data(format!("cannot tell the range resolution of a scan with {bins} bins (Oxford has 3768, Boreas 3360): give it explicitly")))?,
+        };
+        let mut scan = NavtechScan {
+            timestamps_us: Vec::with_capacity(height),
+            encoders: Vec::with_capacity(height),
+            valid: Vec::with_capacity(height),
+            power: Vec::with_capacity(height * bins),
+            bins,
+            range_resolution_m: resolution,
+        };
+        for i in 0..height {
+            let row = &buf[i * line..i * line + width];
+            scan.timestamps_us.push(i64::from_le_bytes(row[0..8].try_into().expect("8 bytes")));
+            let enc = u16::from_le_bytes([row[8], row[9]]);
+            if enc as f64 >= ENCODER_SIZE {
+                return Err(Error::data(format!("row {i}: encoder value {enc} outside [0, 5600)")));
+            }
+            scan.encoders.push(enc);
+            scan.valid.push(row[10] == 255);
+            scan.power.extend_from_slice(&row[META_COLUMNS..]);
+        }
+        // Boreas leaves the valid byte unused (0): then every row counts as valid.
+        if scan.valid.iter().all(|v| !v) {
+            scan.valid.iter_mut().for_each(|v| *v = true);
+        }
+        Ok(scan)
+    }
+
+    /// Resamples onto a model's polar grid in `[0, 1]`: range bins averaged into the grid's
+    /// bins (source bin centres within each target bin), azimuths interpolated linearly from the
+    /// encoder angles of the valid rows (not assumed uniform), wrapping at 360 degrees.
+    pub fn to_polar_grid(&self, grid: &PolarGrid) -> Result<Vec<f32>> {
+        let rows: Vec<usize> = (0..self.rows()).filter(|&i| self.valid[i]).collect();
+        if rows.is_empty() {
+            return Err(Error::data("the scan has no valid azimuth rows"));
+        }
+        // Range pooling: each target bin averages the source bins whose centres fall inside it.
+        let mut pooled = vec![0f32; rows.len() * grid.range_bins];
+        let mut starts = Vec::with_capacity(grid.range_bins + 1);
+        for j in 0..=grid.range_bins {
+            let edge = j as f64 * grid.bin_size_m / self.range_resolution_m - 0.5;
+            starts.push((edge.ceil().max(0.0) as usize).min(self.bins));
+        }
+        for (k, &i) in rows.iter().enumerate() {
+            let src = &self.power[i * self.bins..(i + 1) * self.bins];
+            let dst = &mut pooled[k * grid.range_bins..(k + 1) * grid.range_bins];
+            for j in 0..grid.range_bins {
+                let (a, b) = (starts[j], starts[j + 1]);
+                if b > a {
+                    let s: u32 = src[a..b].iter().map(|&v| v as u32).sum();
+                    dst[j] = s as f32 / (255.0 * (b - a) as f32);
+                } else {
+                    // Target bins finer than the source: nearest source bin.
+                    let c = (((j as f64 + 0.5) * grid.bin_size_m / self.range_resolution_m - 0.5).round().max(0.0) as usize).min(self.bins - 1);
+                    dst[j] = src[c] as f32 / 255.0;
+                }
+            }
+        }
+        // Azimuth interpolation over the rows sorted by angle.
+        let mut order: Vec<(f64, usize)> = rows.iter().enumerate().map(|(k, &i)| (self.azimuth_rad(i), k)).collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let tau = std::f64::consts::TAU;
+        let mut out = vec![0f32; grid.len()];
+        for i in 0..grid.azimuths {
+            let a = grid.azimuth_rad(i).rem_euclid(tau);
+            let p = order.partition_point(|o| o.0 <= a);
+            let (lo, hi) = (if p == 0 { order[order.len() - 1] } else { order[p - 1] }, if p == order.len() { order[0] } else { order[p] });
+            let span = (hi.0 - lo.0).rem_euclid(tau);
+            let f = if span > 1e-12 { ((a - lo.0).rem_euclid(tau) / span) as f32 } else { 0.0 };
+            let (l, h) = (&pooled[lo.1 * grid.range_bins..(lo.1 + 1) * grid.range_bins], &pooled[hi.1 * grid.range_bins..(hi.1 + 1) * grid.range_bins]);
+            for j in 0..grid.range_bins {
+                out[i * grid.range_bins + j] = l[j] * (1.0 - f) + h[j] * f;
+            }
+        }
+        Ok(out)
+    }
+
+    /// The Oxford SDK's `radar_polar_to_cartesian`: a `width x width` image of `resolution_m`
+    /// cells, x forward (up), y right, bilinear in (range, azimuth) with the SDK's
+    /// `sample_u = (range - res / 2) / res`, `sample_v = (angle - azimuth[0]) / step`, zero
+    /// outside, and with `interpolate_crossover` the seam between the last and first row blended.
+    pub fn to_cartesian(&self, resolution_m: f64, width: usize, interpolate_crossover: bool) -> Result<Vec<f32>> {
+        if !(resolution_m.is_finite() && resolution_m > 0.0) {
+            return Err(Error::param("resolution_m", "a positive cell size", resolution_m));
+        }
+        if width == 0 || width > 8192 {
+            return Err(Error::param("width", "an image width in [1, 8192]", width));
+        }
+        let rows = self.rows();
+        if rows < 2 {
+            return Err(Error::data(format!("expected at least 2 azimuth rows, got {rows}")));
+        }
+        let min_range = if width % 2 == 0 { (width as f64 / 2.0 - 0.5) * resolution_m } else { (width / 2) as f64 * resolution_m };
+        let step = self.azimuth_rad(1) - self.azimuth_rad(0);
+        if step.abs() < 1e-12 {
+            return Err(Error::data("the first two azimuths are equal: cannot infer the step"));
+        }
+        let a0 = self.azimuth_rad(0);
+        let res = self.range_resolution_m;
+        let mut out = vec![0f32; width * width];
+        let px = |v: i64, u: i64| -> f32 {
+            // Row v of the (optionally padded) polar image, column u; zero outside.
+            let (v, u) = if interpolate_crossover { (v - 1, u) } else { (v, u) };
+            let v = if interpolate_crossover { v.rem_euclid(rows as i64) } else { v };
+            if v < 0 || v >= rows as i64 || u < 0 || u >= self.bins as i64 {
+                0.0
+            } else {
+                self.power[v as usize * self.bins + u as usize] as f32 / 255.0
+            }
+        };
+        for r in 0..width {
+            let x = min_range - r as f64 * (2.0 * min_range) / (width.max(2) - 1) as f64;
+            for c in 0..width {
+                let y = -min_range + c as f64 * (2.0 * min_range) / (width.max(2) - 1) as f64;
+                let range = (x * x + y * y).sqrt();
+                let mut angle = libm::atan2(y, x);
+                if angle < 0.0 {
+                    angle += std::f64::consts::TAU;
+                }
+                let u = (range - res / 2.0) / res;
+                let mut v = (angle - a0) / step;
+                if interpolate_crossover {
+                    v += 1.0;
+                }
+                let (u0, v0) = (u.floor(), v.floor());
+                let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
+                let (u0, v0) = (u0 as i64, v0 as i64);
+                out[r * width + c] = px(v0, u0) * (1.0 - fu) * (1.0 - fv) + px(v0, u0 + 1) * fu * (1.0 - fv) + px(v0 + 1, u0) * (1.0 - fu) * fv + px(v0 + 1, u0 + 1) * fu * fv;
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn uniform_scan(rows: usize, bins: usize, res: f64) -> NavtechScan {
+        let grid = PolarGrid::new(rows, bins, res).unwrap();
+        let power: Vec<u8> = (0..rows * bins).map(|i| ((i * 7) % 256) as u8).collect();
+        NavtechScan::from_grid(&grid, &power, 1_500_000_000_000_000, 250_000).unwrap()
+    }
+
+    #[test]
+    fn png_round_trip_is_exact() {
+        let s = uniform_scan(400, 3768, 0.0438);
+        let png = s.encode_png().unwrap();
+        let d = NavtechScan::decode_png(&png, None).unwrap();
+        assert_eq!(d, s);
+        assert_eq!(d.encoders[100], 1400);
+        assert!((d.azimuth_rad(100) - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn metadata_bytes_are_little_endian() {
+        let s = uniform_scan(4, 5, 0.3);
+        let png = s.encode_png().unwrap();
+        let mut dec = png::Decoder::new(std::io::Cursor::new(&png)).read_info().unwrap();
+        let mut buf = vec![0; dec.output_buffer_size().unwrap()];
+        dec.next_frame(&mut buf).unwrap();
+        let t = 1_500_000_000_000_000i64;
+        assert_eq!(&buf[0..8], &t.to_le_bytes());
+        // Row 1: encoder 1400 = 0x0578, little-endian.
+        assert_eq!(&buf[16 + 8..16 + 10], &[0x78, 0x05]);
+        assert_eq!(buf[16 + 10], 255);
+    }
+
+    #[test]
+    fn bad_files_get_errors_not_panics() {
+        assert!(NavtechScan::decode_png(&[], None).unwrap_err().to_string().contains("empty"));
+        assert!(NavtechScan::decode_png(b"not a png at all", None).is_err());
+        let png = uniform_scan(400, 3768, 0.0438).encode_png().unwrap();
+        let e = NavtechScan::decode_png(&png[..png.len() / 2], None).unwrap_err().to_string();
+        assert!(e.contains("corrupt") || e.contains("PNG"), "{e}");
+        // Unknown bin counts need an explicit resolution.
+        let png = uniform_scan(8, 100, 0.3).encode_png().unwrap();
+        assert!(NavtechScan::decode_png(&png, None).unwrap_err().to_string().contains("100 bins"));
+        assert!(NavtechScan::decode_png(&png, Some(0.3)).is_ok());
+        // 16-bit PNGs are not Navtech scans.
+        let mut out = Vec::new();
+        {
+            let mut e = png::Encoder::new(&mut out, 20, 2);
+            e.set_color(png::ColorType::Grayscale);
+            e.set_depth(png::BitDepth::Sixteen);
+            e.write_header().unwrap().write_image_data(&[0u8; 80]).unwrap();
+        }
+        assert!(matches!(NavtechScan::decode_png(&out, Some(0.3)), Err(Error::Unsupported(_))));
+        // Too narrow: only metadata.
+        let mut out = Vec::new();
+        {
+            let mut e = png::Encoder::new(&mut out, 11, 2);
+            e.set_color(png::ColorType::Grayscale);
+            e.write_header().unwrap().write_image_data(&[0u8; 22]).unwrap();
+        }
+        assert!(NavtechScan::decode_png(&out, Some(0.3)).unwrap_err().to_string().contains("width of 11"));
+    }
+
+    #[test]
+    fn range_pooling_averages_bins() {
+        let grid = PolarGrid::new(4, 6, 0.1).unwrap();
+        let power: Vec<u8> = (0..24).map(|i| (i % 6) as u8 * 10).collect();
+        let s = NavtechScan::from_grid(&grid, &power, 0, 1000).unwrap();
+        let coarse = PolarGrid::new(4, 3, 0.2).unwrap();
+        let p = s.to_polar_grid(&coarse).unwrap();
+        for (j, want) in [5.0f32, 25.0, 45.0].iter().enumerate() {
+            assert!((p[j] * 255.0 - want).abs() < 1e-3, "{j}: {}", p[j] * 255.0);
+        }
+    }
+
+    #[test]
+    fn azimuths_come_from_encoders_and_invalid_rows_are_skipped() {
+        let grid = PolarGrid::new(4, 2, 1.0).unwrap();
+        let power = vec![0, 0, 100, 100, 200, 200, 50, 50];
+        let mut s = NavtechScan::from_grid(&grid, &power, 0, 1000).unwrap();
+        // Row 1 invalid: the model row at 90 degrees interpolates rows 0 and 2.
+        s.valid[1] = false;
+        let p = s.to_polar_grid(&grid).unwrap();
+        assert!((p[2] * 255.0 - 100.0).abs() < 1e-3, "{}", p[2] * 255.0);
+        // Shuffled rows give the same result: angles come from the encoders, not the order.
+        let mut t = s.clone();
+        t.encoders.swap(0, 3);
+        t.valid.swap(0, 3);
+        t.timestamps_us.swap(0, 3);
+        let (a, b) = t.power.split_at_mut(6);
+        a[0..2].swap_with_slice(&mut b[0..2]);
+        assert_eq!(t.to_polar_grid(&grid).unwrap(), p);
+    }
+
+    #[test]
+    fn cartesian_image_follows_the_sdk() {
+        // A bright row at azimuth 90 degrees (right): the right half of the middle row is bright.
+        let grid = PolarGrid::new(400, 100, 1.0).unwrap();
+        let mut power = vec![0u8; grid.len()];
+        for j in 0..100 {
+            power[100 * 100 + j] = 255;
+        }
+        let s = NavtechScan::from_grid(&grid, &power, 0, 1000).unwrap();
+        let img = s.to_cartesian(1.0, 101, true).unwrap();
+        assert!(img[50 * 101 + 90] > 0.9, "right of centre is bright");
+        assert!(img[50 * 101 + 10] < 0.01, "left of centre is dark");
+        assert!(img[10 * 101 + 50] < 0.01, "ahead is dark");
+        // Bilinear on a range ramp: exact.
+        let ramp: Vec<u8> = (0..grid.len()).map(|i| (i % 100) as u8).collect();
+        let s = NavtechScan::from_grid(&grid, &ramp, 0, 1000).unwrap();
+        let img = s.to_cartesian(0.5, 100, true).unwrap();
+        let (r, c) = (20usize, 70usize);
+        let min_range = 49.5 * 0.5;
+        let x = min_range - r as f64 * 0.5;
+        let y = -min_range + c as f64 * 0.5;
+        let want = ((x * x + y * y).sqrt() - 0.5) / 255.0;
+        assert!((img[r * 100 + c] as f64 - want).abs() < 1e-4);
+    }
+}
