@@ -11,6 +11,8 @@
 pub mod error;
 pub mod figures;
 pub mod geometry;
+pub mod loss;
+pub mod model;
 pub mod navtech;
 pub mod probit;
 pub mod render;

@@ -1,0 +1,422 @@
+//! The deep inverse sensor model (section III and Fig. 4 of the paper): a polar encoder, polar
+//! transformer units carrying each encoder level to the Cartesian grid at that level's scale
+//! (the skip connections), and a Cartesian decoder ending in two heads, the logit `mu` and the
+//! standard deviation `gamma`, combined by the probit head (eq. analytic_approx) into `p`.
+//!
+//! Choices, and why:
+//! - 3x3 kernels instead of the paper's 4x4: an odd kernel pads symmetrically (no half-cell
+//!   shift between polar and Cartesian features) and costs 9/16 of the FLOPs; two stacked 3x3
+//!   convolutions per level see 5x5, more than one 4x4.
+//! - **Circular padding in azimuth**: the scan wraps at 360 degrees, so the row before row 0 is
+//!   the last row; zero padding would draw a seam. Range is zero padded.
+//! - The Cartesian decoder is narrower than the encoder: the full-resolution 600 x 600 levels
+//!   dominate the cost (see BENCHMARKS.md), so channels there are few.
+//! - `gamma = softplus(.) + gamma_floor` keeps the standard deviation positive and its
+//!   gradient alive.
+//!
+//! One code path for training (autodiff device), native inference, Node and the browser: the
+//! module never names a backend, the caller's `Device` picks it.
+
+use crate::error::Error;
+type Res<T> = std::result::Result<T, Error>;
+use crate::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
+use burn::config::Config;
+use burn::module::Module;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::PaddingConfig2d;
+use burn::tensor::activation::{relu, softplus};
+use burn::tensor::module::max_pool2d;
+use burn::tensor::ops::MaxPoolOptions;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+
+/// Architecture of the deep ISM.
+#[derive(Config, Debug, PartialEq)]
+pub struct IsmConfig {
+    /// Name of the variant (`fast`, `large`, ...).
+    #[config(default = "String::from(\"fast\")")]
+    pub name: String,
+    /// Channels of the polar encoder, one entry per level (level 0 at full resolution).
+    pub encoder_channels: Vec<usize>,
+    /// Channels of the Cartesian decoder, per level (same count as the encoder).
+    pub decoder_channels: Vec<usize>,
+    /// Convolutions per Cartesian decoder level, per level (level 0 at full resolution).
+    pub decoder_convs: Vec<usize>,
+    /// Convolution kernel size (odd).
+    #[config(default = 3)]
+    pub kernel: usize,
+    /// Floor added to the softplus of gamma.
+    #[config(default = 1e-3)]
+    pub gamma_floor: f64,
+    /// The radar's polar grid the model reads.
+    pub polar: PolarGrid,
+    /// The Cartesian map the model writes.
+    pub cartesian: CartesianGrid,
+}
+
+impl IsmConfig {
+    /// The fast variant for the CPU fallback (about 2.4 GFLOP per 600 x 600 frame).
+    pub fn fast() -> Self {
+        Self::new(vec![8, 16, 32, 48], vec![8, 12, 24, 32], vec![1, 1, 2, 2], PolarGrid::paper(), CartesianGrid::paper())
+    }
+
+    /// A larger variant (for a GPU or patient CPUs).
+    pub fn large() -> Self {
+        Self::new(vec![16, 32, 64, 128], vec![16, 24, 48, 64], vec![2, 2, 2, 2], PolarGrid::paper(), CartesianGrid::paper()).with_name("large".into())
+    }
+
+    /// A named variant.
+    pub fn variant(name: &str) -> Res<Self> {
+        match name {
+            "fast" => Ok(Self::fast()),
+            "large" => Ok(Self::large()),
+            "tiny" => Ok(Self::new(vec![4, 8], vec![4, 8], vec![1, 1], PolarGrid::new(32, 24, 1.0)?, CartesianGrid::new(40, 40, 1.2)?).with_name("tiny".into())),
+            _ => Err(Error::param("variant", "fast, large or tiny", name)),
+        }
+    }
+
+    /// Validates the architecture against its grids.
+    pub fn validate(&self) -> Res<()> {
+        let levels = self.encoder_channels.len();
+        if levels == 0 || levels > 6 {
+            return Err(Error::param("encoder_channels", "1 to 6 levels", levels));
+        }
+        if self.decoder_channels.len() != levels || self.decoder_convs.len() != levels {
+            return Err(Error::param("decoder_channels / decoder_convs", format!("{levels} entries, one per encoder level"), format!("{} / {}", self.decoder_channels.len(), self.decoder_convs.len())));
+        }
+        if self.encoder_channels.iter().chain(&self.decoder_channels).any(|&c| c == 0 || c > 1024) {
+            return Err(Error::param("channels", "1 to 1024 per level", format!("{:?} / {:?}", self.encoder_channels, self.decoder_channels)));
+        }
+        if self.decoder_convs.iter().any(|&c| c == 0 || c > 4) {
+            return Err(Error::param("decoder_convs", "1 to 4 per level", format!("{:?}", self.decoder_convs)));
+        }
+        if self.kernel % 2 == 0 || self.kernel > 7 {
+            return Err(Error::param("kernel", "an odd size up to 7", self.kernel));
+        }
+        if !(self.gamma_floor.is_finite() && self.gamma_floor > 0.0) {
+            return Err(Error::param("gamma_floor", "a positive number", self.gamma_floor));
+        }
+        PolarToCartesian::pyramid(self.polar, self.cartesian, levels)?;
+        Ok(())
+    }
+
+    /// Builds the model with freshly initialised weights.
+    pub fn init(&self, device: &Device) -> Res<Ism> {
+        self.validate()?;
+        let k = self.kernel;
+        let pad = k / 2;
+        let polar_conv = |i: usize, o: usize| {
+            // Azimuth is padded circularly by hand; range zero-padded by the convolution.
+            Conv2dConfig::new([i, o], [k, k]).with_padding(PaddingConfig2d::Explicit(0, pad, 0, pad)).init(device)
+        };
+        let cart_conv = |i: usize, o: usize| Conv2dConfig::new([i, o], [k, k]).with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad)).init(device);
+        let levels = self.encoder_channels.len();
+        let mut encoder = Vec::new();
+        let mut cin = 1;
+        for &c in &self.encoder_channels {
+            encoder.push(polar_conv(cin, c));
+            encoder.push(polar_conv(c, c));
+            cin = c;
+        }
+        // Decoder: from the coarsest level up. Level l takes the upsampled level l+1 (if any)
+        // concatenated with the skip of encoder level l.
+        let mut decoder = Vec::new();
+        for l in (0..levels).rev() {
+            let below = if l + 1 < levels { self.decoder_channels[l + 1] } else { 0 };
+            let mut i = below + self.encoder_channels[l];
+            for _ in 0..self.decoder_convs[l] {
+                decoder.push(cart_conv(i, self.decoder_channels[l]));
+                i = self.decoder_channels[l];
+            }
+        }
+        let head = Conv2dConfig::new([self.decoder_channels[0], 2], [1, 1]).init(device);
+        let samplers = PolarToCartesian::pyramid(self.polar, self.cartesian, levels)?.iter().map(|s| Sampler::new(s, device)).collect();
+        Ok(Ism { encoder, decoder, head, samplers, config: self.clone() })
+    }
+
+    /// Multiply-accumulate FLOPs (2 per MAC) of one frame, counting convolutions and samplers.
+    pub fn flops_per_frame(&self) -> Res<u64> {
+        self.validate()?;
+        let k2 = (self.kernel * self.kernel) as u64;
+        let levels = self.encoder_channels.len();
+        let pyr = PolarToCartesian::pyramid(self.polar, self.cartesian, levels)?;
+        let mut flops = 0u64;
+        let mut cin = 1u64;
+        for (l, &c) in self.encoder_channels.iter().enumerate() {
+            let px = pyr[l].polar.len() as u64;
+            flops += 2 * px * k2 * (cin * c as u64 + (c * c) as u64);
+            cin = c as u64;
+        }
+        for l in (0..levels).rev() {
+            let px = pyr[l].cartesian.len() as u64;
+            flops += 8 * px * self.encoder_channels[l] as u64;
+            let below = if l + 1 < levels { self.decoder_channels[l + 1] } else { 0 };
+            let mut i = (below + self.encoder_channels[l]) as u64;
+            for _ in 0..self.decoder_convs[l] {
+                flops += 2 * px * k2 * i * self.decoder_channels[l] as u64;
+                i = self.decoder_channels[l] as u64;
+            }
+        }
+        flops += 2 * self.cartesian.len() as u64 * 2 * self.decoder_channels[0] as u64;
+        Ok(flops)
+    }
+}
+
+/// The fixed polar-to-Cartesian bilinear sampler as a tensor op (a polar transformer unit).
+#[derive(Debug, Clone)]
+pub struct Sampler {
+    /// Flat polar indices, four per Cartesian cell: `[4 * H * W]`.
+    index: Tensor<1, Int>,
+    /// Bilinear weights: `[1, 1, H * W, 4]`.
+    weight: Tensor<4>,
+    polar: PolarGrid,
+    cartesian: CartesianGrid,
+}
+
+impl Sampler {
+    /// Uploads a precomputed sampler to `device`.
+    pub fn new(s: &PolarToCartesian, device: &Device) -> Self {
+        let n = s.cartesian.len();
+        let index = Tensor::<1, Int>::from_data(TensorData::new(s.index.iter().map(|&i| i as i64).collect::<Vec<_>>(), [4 * n]), device);
+        let weight = Tensor::<4>::from_data(TensorData::new(s.weight.clone(), [1, 1, n, 4]), device);
+        Self { index, weight, polar: s.polar, cartesian: s.cartesian }
+    }
+
+    /// Resamples polar features onto the Cartesian grid, differentiably.
+    ///
+    /// # Shapes
+    /// - `x`: `[batch, channels, azimuths, range_bins]`
+    /// - returns `[batch, channels, height, width]`
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let [b, c, a, r] = x.dims();
+        debug_assert_eq!((a, r), (self.polar.azimuths, self.polar.range_bins));
+        let n = self.cartesian.len();
+        let flat = x.reshape([b, c, a * r]);
+        let picked = flat.select(2, self.index.clone()).reshape([b, c, n, 4]); // [b, c, n, 4]
+        let mixed = picked.mul(self.weight.clone()).sum_dim(3); // [b, c, n, 1]
+        mixed.reshape([b, c, self.cartesian.height, self.cartesian.width])
+    }
+}
+
+/// The deep ISM.
+#[derive(Module, Debug)]
+pub struct Ism {
+    encoder: Vec<Conv2d>,
+    decoder: Vec<Conv2d>,
+    head: Conv2d,
+    #[module(skip)]
+    samplers: Vec<Sampler>,
+    #[module(skip)]
+    config: IsmConfig,
+}
+
+/// The model's outputs.
+#[derive(Debug, Clone)]
+pub struct IsmOutput {
+    /// Logit mean `mu`: `[batch, 1, height, width]`.
+    pub mu: Tensor<4>,
+    /// Logit standard deviation `gamma > 0`: `[batch, 1, height, width]`.
+    pub gamma: Tensor<4>,
+}
+
+impl IsmOutput {
+    /// The occupancy probability through the probit head, eq. (analytic_approx).
+    pub fn probability(&self) -> Tensor<4> {
+        crate::probit::analytic_tensor(self.mu.clone(), self.gamma.clone())
+    }
+}
+
+/// Pads the azimuth axis (dim 2) circularly by `p` rows on each side.
+///
+/// # Shapes
+/// - `x`: `[batch, channels, azimuths, range_bins]` -> `[batch, channels, azimuths + 2p, range_bins]`
+pub fn circular_pad_azimuth(x: Tensor<4>, p: usize) -> Tensor<4> {
+    if p == 0 {
+        return x;
+    }
+    let a = x.dims()[2];
+    let top = x.clone().narrow(2, a - p, p);
+    let bottom = x.clone().narrow(2, 0, p);
+    Tensor::cat(vec![top, x, bottom], 2)
+}
+
+fn pool2(x: Tensor<4>) -> Tensor<4> {
+    max_pool2d(x, MaxPoolOptions { kernel_size: [2, 2], stride: [2, 2], padding: [(0, 0), (0, 0)], dilation: [1, 1], ceil_mode: false })
+}
+
+/// Nearest-neighbour upsampling by 2 in both spatial axes.
+///
+/// # Shapes
+/// - `x`: `[batch, channels, h, w]` -> `[batch, channels, 2h, 2w]`
+pub fn upsample2(x: Tensor<4>) -> Tensor<4> {
+    let [b, c, h, w] = x.dims();
+    let x: Tensor<6> = x.reshape([b, c, h, 1, w, 1]);
+    x.repeat_dim(3, 2).repeat_dim(5, 2).reshape([b, c, 2 * h, 2 * w])
+}
+
+impl Ism {
+    /// The architecture.
+    pub fn config(&self) -> &IsmConfig {
+        &self.config
+    }
+
+    /// Runs the network.
+    ///
+    /// # Shapes
+    /// - `scan`: `[batch, 1, azimuths, range_bins]`, values in `[0, 1]`
+    /// - returns `mu`, `gamma`: `[batch, 1, height, width]`
+    pub fn forward(&self, scan: Tensor<4>) -> IsmOutput {
+        let cfg = &self.config;
+        let pad = cfg.kernel / 2;
+        let levels = cfg.encoder_channels.len();
+        // Centre the input roughly (scans sit mostly in [0.1, 0.5]).
+        let mut x = scan.sub_scalar(0.25).mul_scalar(4.0);
+        let mut skips = Vec::with_capacity(levels);
+        for l in 0..levels {
+            if l > 0 {
+                x = pool2(x);
+            }
+            x = relu(self.encoder[2 * l].forward(circular_pad_azimuth(x, pad)));
+            x = relu(self.encoder[2 * l + 1].forward(circular_pad_azimuth(x, pad)));
+            skips.push(self.samplers[l].forward(x.clone())); // [b, c_l, H / 2^l, W / 2^l]
+        }
+        let mut conv = self.decoder.iter();
+        let mut y: Option<Tensor<4>> = None;
+        for l in (0..levels).rev() {
+            let skip = skips[l].clone();
+            let mut z = match y.take() {
+                Some(below) => Tensor::cat(vec![upsample2(below), skip], 1),
+                None => skip,
+            };
+            for _ in 0..cfg.decoder_convs[l] {
+                z = relu(conv.next().expect("decoder layer").forward(z));
+            }
+            y = Some(z);
+        }
+        let out = self.head.forward(y.expect("decoder output")); // [b, 2, H, W]
+        let [b, _, h, w] = out.dims();
+        let mu = out.clone().narrow(1, 0, 1).reshape([b, 1, h, w]);
+        let gamma = softplus(out.narrow(1, 1, 1), 1.0).add_scalar(cfg.gamma_floor);
+        IsmOutput { mu, gamma }
+    }
+
+    /// Serialises the weights (burnpack bytes).
+    pub fn to_bytes(self) -> Res<Vec<u8>> {
+        let bytes = self.into_record().into_bytes().map_err(|e| Error::Io(e.to_string()))?;
+        Ok(bytes.to_vec())
+    }
+
+    /// Loads weights saved by [`Ism::to_bytes`] into a model of `config`, rejecting weights of
+    /// another architecture or truncated files with an error that says so.
+    pub fn from_bytes(config: &IsmConfig, bytes: &[u8], device: &Device) -> Res<Self> {
+        if bytes.is_empty() {
+            return Err(Error::data("empty weights file"));
+        }
+        let model = config.init(device)?;
+        let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes.to_vec()))
+            .map_err(|e| Error::data(format!("weights are not a readable burnpack record ({} bytes): {e}", bytes.len())))?;
+        model.try_load_record(record).map_err(|e| Error::Unsupported(format!("weights do not fit the {} architecture {:?}/{:?}: {e}", config.name, config.encoder_channels, config.decoder_channels)))
+    }
+}
+
+/// Turns a batch of scans (each `azimuths * range_bins`, values in `[0, 1]`) into the model's
+/// input tensor, checking lengths and values first (burn panics on bad shapes).
+pub fn scans_to_tensor(scans: &[&[f32]], polar: &PolarGrid, device: &Device) -> Res<Tensor<4>> {
+    if scans.is_empty() {
+        return Err(Error::data("empty batch: expected at least one scan"));
+    }
+    let n = polar.len();
+    let mut data = Vec::with_capacity(scans.len() * n);
+    for (i, s) in scans.iter().enumerate() {
+        crate::error::ensure_len(&format!("scan {i}"), s.len(), n, &format!("{} azimuths x {} range bins", polar.azimuths, polar.range_bins))?;
+        if let Some(k) = s.iter().position(|v| !(v.is_finite() && (0.0..=1.0).contains(v))) {
+            return Err(Error::data(format!("scan {i}[{k}] is {}, expected a value in [0, 1]", s[k])));
+        }
+        data.extend_from_slice(s);
+    }
+    Ok(Tensor::from_data(TensorData::new(data, [scans.len(), 1, polar.azimuths, polar.range_bins]), device))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn device() -> Device {
+        Device::flex()
+    }
+
+    #[test]
+    fn tiny_model_has_the_documented_shapes() {
+        let cfg = IsmConfig::variant("tiny").unwrap();
+        let m = cfg.init(&device()).unwrap();
+        let x = Tensor::<4>::zeros([2, 1, 32, 24], &device());
+        let out = m.forward(x);
+        assert_eq!(out.mu.dims(), [2, 1, 40, 40]);
+        let g = out.gamma.clone().into_data().try_into_vec::<f32>().unwrap();
+        assert!(g.iter().all(|v| *v >= 1e-3));
+        let p = out.probability().into_data().try_into_vec::<f32>().unwrap();
+        assert!(p.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    #[test]
+    fn circular_padding_wraps_azimuth() {
+        let x = Tensor::<4>::from_data(TensorData::new((0..8).map(|v| v as f32).collect::<Vec<_>>(), [1, 1, 4, 2]), &device());
+        let y = circular_pad_azimuth(x, 1).into_data().try_into_vec::<f32>().unwrap();
+        assert_eq!(y, vec![6.0, 7.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn sampler_op_matches_the_slice_sampler() {
+        let polar = PolarGrid::new(16, 10, 1.0).unwrap();
+        let cart = CartesianGrid::new(20, 20, 1.0).unwrap();
+        let s = PolarToCartesian::new(polar, cart);
+        let scan: Vec<f32> = (0..polar.len()).map(|i| ((i * 37) % 17) as f32 / 17.0).collect();
+        let want = s.sample(&scan, 0.0).unwrap();
+        let op = Sampler::new(&s, &device());
+        let got = op.forward(Tensor::from_data(TensorData::new(scan, [1, 1, 16, 10]), &device())).into_data().try_into_vec::<f32>().unwrap();
+        for (a, b) in got.iter().zip(&want) {
+            assert!((a - b).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn upsample_repeats_cells() {
+        let x = Tensor::<4>::from_data(TensorData::new(vec![1.0f32, 2.0, 3.0, 4.0], [1, 1, 2, 2]), &device());
+        let y = upsample2(x).into_data().try_into_vec::<f32>().unwrap();
+        assert_eq!(&y[0..4], &[1.0, 1.0, 2.0, 2.0]);
+        assert_eq!(&y[8..12], &[3.0, 3.0, 4.0, 4.0]);
+    }
+
+    #[test]
+    fn weights_round_trip_and_reject_other_architectures() {
+        let cfg = IsmConfig::variant("tiny").unwrap();
+        let m = cfg.init(&device()).unwrap();
+        let x = Tensor::<4>::ones([1, 1, 32, 24], &device()).mul_scalar(0.3);
+        let before = m.forward(x.clone()).mu.into_data().try_into_vec::<f32>().unwrap();
+        let bytes = m.to_bytes().unwrap();
+        let m2 = Ism::from_bytes(&cfg, &bytes, &device()).unwrap();
+        let after = m2.forward(x).mu.into_data().try_into_vec::<f32>().unwrap();
+        assert_eq!(before, after);
+        let mut other = cfg.clone();
+        other.encoder_channels = vec![5, 8];
+        assert!(Ism::from_bytes(&other, &bytes, &device()).is_err());
+        assert!(Ism::from_bytes(&cfg, &bytes[..bytes.len() / 2], &device()).is_err());
+        assert!(Ism::from_bytes(&cfg, &[], &device()).is_err());
+    }
+
+    #[test]
+    fn bad_scans_are_rejected_before_burn() {
+        let polar = PolarGrid::new(16, 10, 1.0).unwrap();
+        let short = vec![0.0f32; 159];
+        assert!(scans_to_tensor(&[&short], &polar, &device()).unwrap_err().to_string().contains("159"));
+        let mut nan = vec![0.0f32; 160];
+        nan[3] = f32::NAN;
+        assert!(scans_to_tensor(&[&nan], &polar, &device()).is_err());
+        assert!(scans_to_tensor(&[], &polar, &device()).is_err());
+    }
+
+    #[test]
+    fn flops_are_counted() {
+        let f = IsmConfig::fast().flops_per_frame().unwrap();
+        assert!(f > 1_000_000_000 && f < 5_000_000_000, "{f}");
+    }
+}
