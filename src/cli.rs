@@ -44,6 +44,42 @@ enum Command {
         #[arg(long)]
         png: bool,
     },
+    /// Train the deep ISM on frames generated on the fly (resumes from OUT/checkpoint).
+    Train {
+        /// Model variant: fast or large.
+        #[arg(long, default_value = "fast")]
+        variant: String,
+        /// Output folder (weights, config, metrics.csv, checkpoint/).
+        #[arg(long)]
+        out: PathBuf,
+        /// Training budget in minutes of wall time (across resumes).
+        #[arg(long, default_value_t = 60.0)]
+        minutes: f64,
+        /// Frames per step.
+        #[arg(long, default_value_t = 4)]
+        batch: usize,
+        /// Likelihood importance omega.
+        #[arg(long, default_value_t = 1.0)]
+        omega: f64,
+        /// Occupied-class weight alpha.
+        #[arg(long, default_value_t = 0.5)]
+        alpha: f64,
+        /// Reparameterised samples L.
+        #[arg(long, default_value_t = 25)]
+        samples: usize,
+        /// Learning rate.
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// Frames per epoch.
+        #[arg(long, default_value_t = 400)]
+        epoch_frames: usize,
+        /// CPU backend: flex or ndarray.
+        #[arg(long, default_value = "flex")]
+        backend: String,
+        /// Training stream seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
 }
 
 /// Which frames.
@@ -181,6 +217,18 @@ fn run(cli: Cli) -> Result<()> {
             println!("quadrature (true integral)                        = {q:.6}");
         }
         Command::Simulate { data, out, png } => simulate(&data, &out, png)?,
+        Command::Train { variant, out, minutes, batch, omega, alpha, samples, lr, epoch_frames, backend, seed } => {
+            let mut cfg = radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);
+            cfg.minutes = minutes;
+            cfg.batch = batch;
+            cfg.loss = radar_ism::loss::LossConfig { samples, alpha, omega };
+            cfg.learning_rate = lr;
+            cfg.epoch_frames = epoch_frames;
+            cfg.backend = backend;
+            cfg.seed = seed;
+            let w = radar_ism::train::train(&cfg, &out)?;
+            eprintln!("weights written to {}", w.display());
+        }
     }
     Ok(())
 }

@@ -436,3 +436,61 @@ mod tests {
         assert!(e.contains("31") && e.contains("32"), "{e}");
     }
 }
+
+/// Rotates a Cartesian map about the sensor by `angle_rad` in azimuth (clockwise seen from
+/// above, as azimuth turns), nearest neighbour; cells whose source lies off the grid get `fill`.
+/// Shifting a polar scan by `k` rows rotates its Cartesian picture by `k * 2 pi / azimuths`: this
+/// rotates the label maps to match (the paper's rotation augmentation).
+pub fn rotate_map_nearest<T: Copy>(map: &[T], grid: &CartesianGrid, angle_rad: f64, fill: T) -> Vec<T> {
+    assert_eq!(map.len(), grid.len());
+    let (s, c) = (angle_rad.sin(), angle_rad.cos());
+    let mut out = Vec::with_capacity(map.len());
+    for row in 0..grid.height {
+        for col in 0..grid.width {
+            let (x, y) = grid.cell_centre_m(row, col);
+            // Inverse rotation: the source of (x, y) lies at azimuth - angle.
+            let (sx, sy) = (x * c + y * s, -x * s + y * c);
+            out.push(match grid.cell_of(sx, sy) {
+                Some((r, k)) => map[r * grid.width + k],
+                None => fill,
+            });
+        }
+    }
+    out
+}
+
+/// Shifts a polar scan by `k` rows (row `i` moves to row `i + k`), i.e. rotates it by
+/// `k * 2 pi / azimuths` in azimuth.
+pub fn shift_azimuth<T: Copy>(scan: &[T], grid: &PolarGrid, k: usize) -> Vec<T> {
+    assert_eq!(scan.len(), grid.len());
+    let (a, r) = (grid.azimuths, grid.range_bins);
+    let mut out = Vec::with_capacity(scan.len());
+    for i in 0..a {
+        let src = (i + a - k % a) % a;
+        out.extend_from_slice(&scan[src * r..(src + 1) * r]);
+    }
+    out
+}
+
+#[cfg(test)]
+mod rotation_tests {
+    use super::*;
+
+    #[test]
+    fn shifting_the_scan_and_rotating_the_map_agree() {
+        let polar = PolarGrid::paper();
+        let cart = CartesianGrid::paper();
+        let s = PolarToCartesian::new(polar, cart);
+        let mut scan = vec![0.0f32; polar.len()];
+        for j in 100..150 {
+            scan[20 * polar.range_bins + j] = 1.0;
+        }
+        let k = 57;
+        let a = s.sample(&shift_azimuth(&scan, &polar, k), 0.0).unwrap();
+        let b = rotate_map_nearest(&s.sample(&scan, 0.0).unwrap(), &cart, k as f64 * polar.azimuth_step_rad(), 0.0);
+        let bright = |m: &[f32]| m.iter().enumerate().filter(|(_, v)| **v > 0.5).map(|(i, _)| i).collect::<std::collections::HashSet<_>>();
+        let (ba, bb) = (bright(&a), bright(&b));
+        let common = ba.intersection(&bb).count() as f64;
+        assert!(common / ba.len().max(1) as f64 > 0.8, "{} {} {}", ba.len(), bb.len(), common);
+    }
+}

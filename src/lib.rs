@@ -9,6 +9,7 @@
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod eval;
 pub mod figures;
 pub mod geometry;
 pub mod loss;
@@ -22,3 +23,5 @@ pub mod wasm;
 
 pub use error::{Error, Result};
 pub mod sim;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod train;

@@ -25,8 +25,8 @@ use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::PaddingConfig2d;
 use burn::tensor::activation::{relu, softplus};
-use burn::tensor::module::max_pool2d;
-use burn::tensor::ops::MaxPoolOptions;
+use burn::tensor::module::{interpolate, max_pool2d};
+use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 /// Architecture of the deep ISM.
@@ -41,7 +41,10 @@ pub struct IsmConfig {
     pub decoder_channels: Vec<usize>,
     /// Convolutions per Cartesian decoder level, per level (level 0 at full resolution).
     pub decoder_convs: Vec<usize>,
-    /// Convolution kernel size (odd).
+    /// Kernel size of the decoder's convolutions, per level (odd; 1 at the finest levels
+    /// keeps the full-resolution cost low).
+    pub decoder_kernels: Vec<usize>,
+    /// Convolution kernel size of the polar encoder (odd).
     #[config(default = 3)]
     pub kernel: usize,
     /// Floor added to the softplus of gamma.
@@ -54,14 +57,16 @@ pub struct IsmConfig {
 }
 
 impl IsmConfig {
-    /// The fast variant for the CPU fallback (about 2.4 GFLOP per 600 x 600 frame).
+    /// The fast variant for the CPU fallback (about 1 GFLOP per 600 x 600 frame): spatial
+    /// reasoning in the polar encoder (occlusion runs along rays) and the coarse Cartesian
+    /// levels, 1x1 mixing at the two finest.
     pub fn fast() -> Self {
-        Self::new(vec![8, 16, 32, 48], vec![8, 12, 24, 32], vec![1, 1, 2, 2], PolarGrid::paper(), CartesianGrid::paper())
+        Self::new(vec![8, 16, 24, 32], vec![8, 8, 12, 16], vec![1, 1, 1, 1], vec![1, 1, 3, 3], PolarGrid::paper(), CartesianGrid::paper())
     }
 
     /// A larger variant (for a GPU or patient CPUs).
     pub fn large() -> Self {
-        Self::new(vec![16, 32, 64, 128], vec![16, 24, 48, 64], vec![2, 2, 2, 2], PolarGrid::paper(), CartesianGrid::paper()).with_name("large".into())
+        Self::new(vec![16, 32, 64, 128], vec![16, 24, 48, 64], vec![2, 2, 2, 2], vec![3, 3, 3, 3], PolarGrid::paper(), CartesianGrid::paper()).with_name("large".into())
     }
 
     /// A named variant.
@@ -69,7 +74,7 @@ impl IsmConfig {
         match name {
             "fast" => Ok(Self::fast()),
             "large" => Ok(Self::large()),
-            "tiny" => Ok(Self::new(vec![4, 8], vec![4, 8], vec![1, 1], PolarGrid::new(32, 24, 1.0)?, CartesianGrid::new(40, 40, 1.2)?).with_name("tiny".into())),
+            "tiny" => Ok(Self::new(vec![4, 8], vec![4, 8], vec![1, 1], vec![1, 3], PolarGrid::new(32, 24, 1.0)?, CartesianGrid::new(40, 40, 1.2)?).with_name("tiny".into())),
             _ => Err(Error::param("variant", "fast, large or tiny", name)),
         }
     }
@@ -79,6 +84,9 @@ impl IsmConfig {
         let levels = self.encoder_channels.len();
         if levels == 0 || levels > 6 {
             return Err(Error::param("encoder_channels", "1 to 6 levels", levels));
+        }
+        if self.decoder_kernels.len() != levels || self.decoder_kernels.iter().any(|k| k % 2 == 0 || *k > 7) {
+            return Err(Error::param("decoder_kernels", format!("{levels} odd sizes up to 7"), format!("{:?}", self.decoder_kernels)));
         }
         if self.decoder_channels.len() != levels || self.decoder_convs.len() != levels {
             return Err(Error::param("decoder_channels / decoder_convs", format!("{levels} entries, one per encoder level"), format!("{} / {}", self.decoder_channels.len(), self.decoder_convs.len())));
@@ -108,7 +116,7 @@ impl IsmConfig {
             // Azimuth is padded circularly by hand; range zero-padded by the convolution.
             Conv2dConfig::new([i, o], [k, k]).with_padding(PaddingConfig2d::Explicit(0, pad, 0, pad)).init(device)
         };
-        let cart_conv = |i: usize, o: usize| Conv2dConfig::new([i, o], [k, k]).with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad)).init(device);
+        let cart_conv = |i: usize, o: usize, k: usize| Conv2dConfig::new([i, o], [k, k]).with_padding(PaddingConfig2d::Explicit(k / 2, k / 2, k / 2, k / 2)).init(device);
         let levels = self.encoder_channels.len();
         let mut encoder = Vec::new();
         let mut cin = 1;
@@ -124,7 +132,7 @@ impl IsmConfig {
             let below = if l + 1 < levels { self.decoder_channels[l + 1] } else { 0 };
             let mut i = below + self.encoder_channels[l];
             for _ in 0..self.decoder_convs[l] {
-                decoder.push(cart_conv(i, self.decoder_channels[l]));
+                decoder.push(cart_conv(i, self.decoder_channels[l], self.decoder_kernels[l]));
                 i = self.decoder_channels[l];
             }
         }
@@ -151,8 +159,9 @@ impl IsmConfig {
             flops += 8 * px * self.encoder_channels[l] as u64;
             let below = if l + 1 < levels { self.decoder_channels[l + 1] } else { 0 };
             let mut i = (below + self.encoder_channels[l]) as u64;
+            let kd = (self.decoder_kernels[l] * self.decoder_kernels[l]) as u64;
             for _ in 0..self.decoder_convs[l] {
-                flops += 2 * px * k2 * i * self.decoder_channels[l] as u64;
+                flops += 2 * px * kd * i * self.decoder_channels[l] as u64;
                 i = self.decoder_channels[l] as u64;
             }
         }
@@ -166,8 +175,8 @@ impl IsmConfig {
 pub struct Sampler {
     /// Flat polar indices, four per Cartesian cell: `[4 * H * W]`.
     index: Tensor<1, Int>,
-    /// Bilinear weights: `[1, 1, H * W, 4]`.
-    weight: Tensor<4>,
+    /// Bilinear weights: `[1, H * W, 4]`.
+    weight: Tensor<3>,
     polar: PolarGrid,
     cartesian: CartesianGrid,
 }
@@ -177,7 +186,7 @@ impl Sampler {
     pub fn new(s: &PolarToCartesian, device: &Device) -> Self {
         let n = s.cartesian.len();
         let index = Tensor::<1, Int>::from_data(TensorData::new(s.index.iter().map(|&i| i as i64).collect::<Vec<_>>(), [4 * n]), device);
-        let weight = Tensor::<4>::from_data(TensorData::new(s.weight.clone(), [1, 1, n, 4]), device);
+        let weight = Tensor::<3>::from_data(TensorData::new(s.weight.clone(), [1, n, 4]), device);
         Self { index, weight, polar: s.polar, cartesian: s.cartesian }
     }
 
@@ -190,9 +199,10 @@ impl Sampler {
         let [b, c, a, r] = x.dims();
         debug_assert_eq!((a, r), (self.polar.azimuths, self.polar.range_bins));
         let n = self.cartesian.len();
-        let flat = x.reshape([b, c, a * r]);
-        let picked = flat.select(2, self.index.clone()).reshape([b, c, n, 4]); // [b, c, n, 4]
-        let mixed = picked.mul(self.weight.clone()).sum_dim(3); // [b, c, n, 1]
+        // 2D gathers take burn's bulk path; N-D ones index element by element.
+        let flat: Tensor<2> = x.reshape([b * c, a * r]);
+        let picked: Tensor<3> = flat.select(1, self.index.clone()).reshape([b * c, n, 4]);
+        let mixed = picked.mul(self.weight.clone()).sum_dim(2); // [b * c, n, 1]
         mixed.reshape([b, c, self.cartesian.height, self.cartesian.width])
     }
 }
@@ -248,9 +258,11 @@ fn pool2(x: Tensor<4>) -> Tensor<4> {
 /// # Shapes
 /// - `x`: `[batch, channels, h, w]` -> `[batch, channels, 2h, 2w]`
 pub fn upsample2(x: Tensor<4>) -> Tensor<4> {
-    let [b, c, h, w] = x.dims();
-    let x: Tensor<6> = x.reshape([b, c, h, 1, w, 1]);
-    x.repeat_dim(3, 2).repeat_dim(5, 2).reshape([b, c, 2 * h, 2 * w])
+    let [_, _, h, w] = x.dims();
+    let mut options = InterpolateOptions::new(InterpolateMode::Nearest);
+    options.align_corners = false;
+    options.output_size = Some([2 * h, 2 * w]);
+    interpolate(x, options)
 }
 
 impl Ism {
@@ -417,6 +429,6 @@ mod tests {
     #[test]
     fn flops_are_counted() {
         let f = IsmConfig::fast().flops_per_frame().unwrap();
-        assert!(f > 1_000_000_000 && f < 5_000_000_000, "{f}");
+        assert!(f > 500_000_000 && f < 2_000_000_000, "{f}");
     }
 }

@@ -1,0 +1,281 @@
+//! The paper's evaluation protocol (section IV-B, Table I): IoU of the occupied class and of the
+//! free class, and their mean, over observed cells (`o = 1`), with a 2 m x 2 m square at the map's
+//! centre (the vehicle) treated as unobserved. Counts are **accumulated over the whole split**
+//! (not averaged per frame).
+//!
+//! Because the simulator knows the truth, the same counts are also taken against the true
+//! occupancy in every cell within radar range, and in occluded cells alone (`o = 0` or `2`).
+//! For models with uncertainty: AUROC of `gamma` separating occluded from observed cells, and
+//! the expected calibration error of `p` on observed cells, with its reliability diagram.
+
+use crate::geometry::CartesianGrid;
+
+/// Which cells a score counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Region {
+    /// Observed cells against the lidar labels (the paper's protocol).
+    Observed,
+    /// Every cell within radar range against the truth.
+    Truth,
+    /// Occluded cells (`o` 0 or 2) within radar range against the truth.
+    Occluded,
+}
+
+/// A 2x2 confusion matrix with occupied as the positive class.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Confusion {
+    /// Predicted occupied, occupied.
+    pub tp: u64,
+    /// Predicted occupied, free.
+    pub fp: u64,
+    /// Predicted free, occupied.
+    pub fn_: u64,
+    /// Predicted free, free.
+    pub tn: u64,
+}
+
+impl Confusion {
+    /// Adds one cell.
+    pub fn add(&mut self, predicted: bool, actual: bool) {
+        match (predicted, actual) {
+            (true, true) => self.tp += 1,
+            (true, false) => self.fp += 1,
+            (false, true) => self.fn_ += 1,
+            (false, false) => self.tn += 1,
+        }
+    }
+
+    /// Adds another matrix.
+    pub fn merge(&mut self, o: &Confusion) {
+        self.tp += o.tp;
+        self.fp += o.fp;
+        self.fn_ += o.fn_;
+        self.tn += o.tn;
+    }
+
+    /// IoU of the occupied class: `TP / (TP + FP + FN)`.
+    pub fn iou_occupied(&self) -> f64 {
+        ratio(self.tp, self.tp + self.fp + self.fn_)
+    }
+
+    /// IoU of the free class: `TN / (TN + FN + FP)`.
+    pub fn iou_free(&self) -> f64 {
+        ratio(self.tn, self.tn + self.fn_ + self.fp)
+    }
+
+    /// Mean of the two IoUs.
+    pub fn iou_mean(&self) -> f64 {
+        0.5 * (self.iou_occupied() + self.iou_free())
+    }
+
+    /// Cells counted.
+    pub fn total(&self) -> u64 {
+        self.tp + self.fp + self.fn_ + self.tn
+    }
+}
+
+fn ratio(a: u64, b: u64) -> f64 {
+    if b == 0 { 0.0 } else { a as f64 / b as f64 }
+}
+
+/// Per-cell masks of a grid shared by all frames: the vehicle square and the radar's reach.
+#[derive(Debug, Clone)]
+pub struct Masks {
+    /// Cells of the 2 m x 2 m vehicle square at the centre.
+    pub vehicle: Vec<bool>,
+    /// Cells within radar range.
+    pub in_range: Vec<bool>,
+}
+
+impl Masks {
+    /// The masks of `grid` for a radar of reach `range_m`.
+    pub fn new(grid: &CartesianGrid, range_m: f64) -> Self {
+        let mut vehicle = vec![false; grid.len()];
+        let mut in_range = vec![false; grid.len()];
+        for r in 0..grid.height {
+            for c in 0..grid.width {
+                let (x, y) = grid.cell_centre_m(r, c);
+                vehicle[r * grid.width + c] = x.abs() < 1.0 && y.abs() < 1.0;
+                in_range[r * grid.width + c] = (x * x + y * y).sqrt() <= range_m;
+            }
+        }
+        Self { vehicle, in_range }
+    }
+}
+
+/// Counts of one or more frames for the three regions.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Scores {
+    /// Observed cells against the labels.
+    pub observed: Confusion,
+    /// All cells in range against the truth.
+    pub truth: Confusion,
+    /// Occluded cells in range against the truth.
+    pub occluded: Confusion,
+}
+
+impl Scores {
+    /// Adds another set of counts.
+    pub fn merge(&mut self, o: &Scores) {
+        self.observed.merge(&o.observed);
+        self.truth.merge(&o.truth);
+        self.occluded.merge(&o.occluded);
+    }
+}
+
+/// Scores one predicted binary map (`predicted[c]` true = occupied) of one frame.
+pub fn score_frame(predicted: &[bool], labels: &[u8], observability: &[u8], truth: &[u8], masks: &Masks) -> Scores {
+    let mut s = Scores::default();
+    for c in 0..predicted.len() {
+        if masks.vehicle[c] || !masks.in_range[c] {
+            continue;
+        }
+        let p = predicted[c];
+        if observability[c] == 1 {
+            s.observed.add(p, labels[c] == 1);
+        }
+        s.truth.add(p, truth[c] == 1);
+        if observability[c] != 1 {
+            s.occluded.add(p, truth[c] == 1);
+        }
+    }
+    s
+}
+
+/// Area under the ROC curve of `score` separating positives from negatives (ties count half),
+/// from histograms of `bins` equal-width bins over `[lo, hi]`; exact up to the binning.
+#[derive(Debug, Clone)]
+pub struct RocHistogram {
+    lo: f64,
+    hi: f64,
+    positives: Vec<u64>,
+    negatives: Vec<u64>,
+}
+
+impl RocHistogram {
+    /// An empty histogram over `[lo, hi]` (values outside are clamped).
+    pub fn new(lo: f64, hi: f64, bins: usize) -> Self {
+        Self { lo, hi, positives: vec![0; bins], negatives: vec![0; bins] }
+    }
+
+    fn bin(&self, v: f64) -> usize {
+        let n = self.positives.len();
+        (((v - self.lo) / (self.hi - self.lo) * n as f64).floor().max(0.0) as usize).min(n - 1)
+    }
+
+    /// Adds one value.
+    pub fn add(&mut self, value: f64, positive: bool) {
+        let b = self.bin(value);
+        if positive { self.positives[b] += 1 } else { self.negatives[b] += 1 }
+    }
+
+    /// AUROC: the probability that a random positive scores above a random negative.
+    pub fn auroc(&self) -> f64 {
+        let (p, n): (u64, u64) = (self.positives.iter().sum(), self.negatives.iter().sum());
+        if p == 0 || n == 0 {
+            return 0.5;
+        }
+        let mut below = 0u64;
+        let mut area = 0.0;
+        for b in 0..self.positives.len() {
+            area += self.positives[b] as f64 * (below as f64 + 0.5 * self.negatives[b] as f64);
+            below += self.negatives[b];
+        }
+        area / (p as f64 * n as f64)
+    }
+}
+
+/// Reliability of probabilities: per confidence bin, the mean prediction and the observed
+/// frequency, and the expected calibration error.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Calibration {
+    /// Cells per bin.
+    pub count: Vec<u64>,
+    /// Sum of predicted probabilities per bin.
+    pub sum_p: Vec<f64>,
+    /// Occupied cells per bin.
+    pub positives: Vec<u64>,
+}
+
+impl Calibration {
+    /// `bins` equal-width bins over `[0, 1]`.
+    pub fn new(bins: usize) -> Self {
+        Self { count: vec![0; bins], sum_p: vec![0.0; bins], positives: vec![0; bins] }
+    }
+
+    /// Adds one prediction and its outcome.
+    pub fn add(&mut self, p: f64, occupied: bool) {
+        let n = self.count.len();
+        let b = ((p * n as f64) as usize).min(n - 1);
+        self.count[b] += 1;
+        self.sum_p[b] += p;
+        self.positives[b] += occupied as u64;
+    }
+
+    /// Expected calibration error: `sum_b n_b / N |mean p_b - freq_b|`.
+    pub fn ece(&self) -> f64 {
+        let total: u64 = self.count.iter().sum();
+        if total == 0 {
+            return 0.0;
+        }
+        (0..self.count.len())
+            .filter(|&b| self.count[b] > 0)
+            .map(|b| {
+                let n = self.count[b] as f64;
+                (n / total as f64) * (self.sum_p[b] / n - self.positives[b] as f64 / n).abs()
+            })
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn iou_of_a_known_confusion_matrix() {
+        let c = Confusion { tp: 2, fp: 1, fn_: 1, tn: 6 };
+        assert!((c.iou_occupied() - 0.5).abs() < 1e-12);
+        assert!((c.iou_free() - 0.75).abs() < 1e-12);
+        assert!((c.iou_mean() - 0.625).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_vehicle_square_and_unobserved_cells_are_excluded() {
+        let g = CartesianGrid::new(20, 20, 0.3).unwrap();
+        let m = Masks::new(&g, 100.0);
+        // A 2 m square of 0.3 m cells: the 6 x 6 cells whose centres lie within +-1 m.
+        assert_eq!(m.vehicle.iter().filter(|v| **v).count(), 36);
+        let n = g.len();
+        let predicted = vec![true; n];
+        let labels = vec![1u8; n];
+        let mut obs = vec![1u8; n];
+        obs[0] = 0;
+        let s = score_frame(&predicted, &labels, &obs, &labels, &m);
+        assert_eq!(s.observed.total(), (n - 36 - 1) as u64);
+        assert_eq!(s.occluded.total(), 1);
+        assert_eq!(s.truth.total(), (n - 36) as u64);
+    }
+
+    #[test]
+    fn auroc_and_ece_behave() {
+        let mut r = RocHistogram::new(0.0, 1.0, 100);
+        for i in 0..100 {
+            r.add(0.5 + i as f64 / 250.0, true);
+            r.add(i as f64 / 250.0, false);
+        }
+        assert!(r.auroc() > 0.99);
+        let mut r2 = RocHistogram::new(0.0, 1.0, 10);
+        r2.add(0.3, true);
+        r2.add(0.3, false);
+        assert!((r2.auroc() - 0.5).abs() < 1e-12);
+        let mut c = Calibration::new(10);
+        for i in 0..1000 {
+            c.add(0.25, i % 4 == 0);
+        }
+        assert!(c.ece() < 1e-9);
+        let mut c = Calibration::new(10);
+        c.add(0.95, false);
+        assert!((c.ece() - 0.95).abs() < 1e-9);
+    }
+}

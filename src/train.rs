@@ -1,0 +1,258 @@
+//! Training (native only): Adam at 1e-3 on frames generated on the fly from the training split,
+//! each randomly rotated about the origin (an azimuth shift of the scan with the label maps
+//! rotated to match, as the paper), minimising eq. (final_loss); validation IoU every epoch,
+//! checkpoints with resume, a progress bar and a metrics CSV.
+
+use crate::error::{Error, Result};
+use crate::eval::{Confusion, Masks};
+use crate::geometry::{rotate_map_nearest, shift_azimuth};
+use crate::loss::{LossConfig, Targets, variational_loss};
+use crate::model::{Ism, IsmConfig, scans_to_tensor};
+use crate::sim::{Dataset, Frame, SimConfig, Split};
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Tensor, TensorData};
+use rayon::prelude::*;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Everything a training run depends on (saved as `train.json` beside the weights).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct TrainConfig {
+    /// The architecture.
+    pub model: IsmConfig,
+    /// The loss.
+    pub loss: LossConfig,
+    /// The simulator producing the frames.
+    pub sim: SimConfig,
+    /// Frames per step.
+    pub batch: usize,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// Wall-clock budget of training (minutes, across resumes).
+    pub minutes: f64,
+    /// Frames per epoch (validation after each).
+    pub epoch_frames: usize,
+    /// Validation frames (fixed).
+    pub validation_frames: usize,
+    /// Seed of the training stream.
+    pub seed: u64,
+    /// Minutes between checkpoints.
+    pub checkpoint_minutes: f64,
+    /// CPU backend: `flex` or `ndarray`.
+    pub backend: String,
+}
+
+impl TrainConfig {
+    /// Defaults for a variant.
+    pub fn new(model: IsmConfig) -> Self {
+        let sim = SimConfig { polar: model.polar, cartesian: model.cartesian, ..SimConfig::default() };
+        Self { model, loss: LossConfig::default(), sim, batch: 4, learning_rate: 1e-3, minutes: 60.0, epoch_frames: 400, validation_frames: 24, seed: 1, checkpoint_minutes: 5.0, backend: "flex".into() }
+    }
+
+    fn validate(&self) -> Result<()> {
+        self.model.validate()?;
+        self.loss.validate()?;
+        self.sim.validate()?;
+        if self.sim.polar != self.model.polar || self.sim.cartesian != self.model.cartesian {
+            return Err(Error::param("sim grids", "the model's polar and Cartesian grids", "other grids"));
+        }
+        if !(1..=64).contains(&self.batch) {
+            return Err(Error::param("batch", "1 to 64", self.batch));
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate < 1.0) {
+            return Err(Error::param("learning_rate", "a rate in (0, 1)", self.learning_rate));
+        }
+        Ok(())
+    }
+}
+
+/// The CPU device named `backend` (with autodiff when `train`).
+pub fn cpu_device(backend: &str, train: bool) -> Result<Device> {
+    #[allow(deprecated)]
+    let d = match backend {
+        "flex" => Device::flex(),
+        "ndarray" => Device::ndarray(),
+        _ => return Err(Error::param("backend", "flex or ndarray", backend)),
+    };
+    Ok(if train { d.autodiff() } else { d })
+}
+
+/// A training example: scan and targets after augmentation.
+pub struct Example {
+    /// Scan `[azimuths * range_bins]`.
+    pub scan: Vec<f32>,
+    /// `y`.
+    pub labels: Vec<u8>,
+    /// `o`.
+    pub observability: Vec<u8>,
+}
+
+/// Rotates a frame by `k` azimuth rows: scan shifted, label maps rotated to match.
+pub fn rotate_example(frame: &Frame, sim: &SimConfig, k: usize) -> Example {
+    let angle = k as f64 * sim.polar.azimuth_step_rad();
+    Example {
+        scan: shift_azimuth(&frame.scan, &sim.polar, k),
+        labels: rotate_map_nearest(&frame.labels, &sim.cartesian, angle, 0),
+        observability: rotate_map_nearest(&frame.observability, &sim.cartesian, angle, 0),
+    }
+}
+
+/// Batch targets as tensors.
+pub fn targets(examples: &[Example], cfg: &IsmConfig, device: &Device) -> Targets {
+    let (h, w) = (cfg.cartesian.height, cfg.cartesian.width);
+    let b = examples.len();
+    let mut y = Vec::with_capacity(b * h * w);
+    let mut obs = Vec::with_capacity(b * h * w);
+    let mut un = Vec::with_capacity(b * h * w);
+    let masks = Masks::new(&cfg.cartesian, f64::INFINITY);
+    for e in examples {
+        for c in 0..h * w {
+            // The vehicle's own square carries no label.
+            let o = if masks.vehicle[c] { 2 } else { e.observability[c] };
+            y.push(e.labels[c] as f32);
+            obs.push((o == 1) as u8 as f32);
+            un.push((o == 0) as u8 as f32);
+        }
+    }
+    let t = |v: Vec<f32>| Tensor::<4>::from_data(TensorData::new(v, [b, 1, h, w]), device);
+    Targets { occupied: t(y), observed: t(obs), unobserved: t(un) }
+}
+
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+struct State {
+    step: u64,
+    frames_seen: u64,
+    elapsed_s: f64,
+    epoch: u64,
+    best_val_mean_iou: f64,
+}
+
+/// Validation IoU on fixed frames (the paper's protocol).
+pub fn validate(model: &Ism, frames: &[Frame], device: &Device) -> Result<Confusion> {
+    let cfg = model.config().clone();
+    let masks = Masks::new(&cfg.cartesian, cfg.polar.max_range_m());
+    let mut total = Confusion::default();
+    for chunk in frames.chunks(4) {
+        let scans: Vec<&[f32]> = chunk.iter().map(|f| f.scan.as_slice()).collect();
+        let x = scans_to_tensor(&scans, &cfg.polar, device)?;
+        let p = model.forward(x).probability().into_data().try_into_vec::<f32>().map_err(|e| Error::data(format!("{e:?}")))?;
+        let n = cfg.cartesian.len();
+        for (k, f) in chunk.iter().enumerate() {
+            let pred: Vec<bool> = p[k * n..(k + 1) * n].iter().map(|&v| v > 0.5).collect();
+            total.merge(&crate::eval::score_frame(&pred, &f.labels, &f.observability, &f.truth, &masks).observed);
+        }
+    }
+    Ok(total)
+}
+
+/// Trains into `out` (resuming from its checkpoint if one exists).
+pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
+    cfg.validate()?;
+    std::fs::create_dir_all(out.join("checkpoint"))?;
+    let device = cpu_device(&cfg.backend, true)?;
+    let infer_device = cpu_device(&cfg.backend, false)?;
+    let ck = out.join("checkpoint");
+    let (mut model, mut optim, mut state) = if ck.join("state.json").exists() {
+        let state: State = serde_json::from_slice(&std::fs::read(ck.join("state.json"))?).map_err(|e| Error::data(e.to_string()))?;
+        let model = Ism::from_bytes(&cfg.model, &std::fs::read(ck.join("model.bpk"))?, &device)?;
+        let record = burn::optim::OptimizerRecord::load(ck.join("optim.bpk")).map_err(|e| Error::Io(e.to_string()))?;
+        let optim = AdamConfig::new().init().load_record(record);
+        eprintln!("resuming at step {} ({} frames, {:.1} min)", state.step, state.frames_seen, state.elapsed_s / 60.0);
+        (model, optim, state)
+    } else {
+        (cfg.model.init(&device)?, AdamConfig::new().init(), State::default())
+    };
+    std::fs::write(out.join("train.json"), serde_json::to_string_pretty(cfg).expect("json"))?;
+    let train_set = Dataset::new(cfg.sim.clone(), Split::Train, cfg.seed)?;
+    let val_set = Dataset::new(cfg.sim.clone(), Split::Validation, cfg.seed)?;
+    let val_frames: Vec<Frame> = (0..cfg.validation_frames).into_par_iter().map(|i| val_set.frame(i * 7)).collect::<Result<_>>()?;
+    let metrics_path = out.join("metrics.csv");
+    let new_file = !metrics_path.exists();
+    let mut metrics = std::fs::OpenOptions::new().create(true).append(true).open(&metrics_path)?;
+    if new_file {
+        writeln!(metrics, "step,epoch,frames_seen,elapsed_s,loss,likelihood,kl,frames_per_s,val_occupied_iou,val_free_iou,val_mean_iou")?;
+    }
+    let budget_s = cfg.minutes * 60.0;
+    let bar = indicatif::ProgressBar::new(budget_s as u64);
+    bar.set_style(indicatif::ProgressStyle::with_template("train [{bar:30}] {pos}/{len}s {msg}").expect("template").progress_chars("=> "));
+    let session = Instant::now();
+    let start_elapsed = state.elapsed_s;
+    let mut last_ck = Instant::now();
+    let per = cfg.sim.frames_per_drive as u64;
+    let (mut run_loss, mut run_lik, mut run_kl, mut run_n) = (0.0, 0.0, 0.0, 0u32);
+    while state.elapsed_s < budget_s {
+        let t0 = Instant::now();
+        // Frames of the step: spread over drives (one frame per drive per step) for diversity.
+        let base = state.frames_seen;
+        let examples: Vec<Example> = (0..cfg.batch as u64)
+            .into_par_iter()
+            .map(|k| {
+                let i = base + k;
+                let index = ((i * 2_654_435_761) % (1u64 << 40)) / per * per + (i % per);
+                let f = train_set.frame(index as usize)?;
+                let rot = crate::sim::rng::mix(cfg.seed ^ i) as usize % cfg.sim.polar.azimuths;
+                Ok(rotate_example(&f, &cfg.sim, rot))
+            })
+            .collect::<Result<_>>()?;
+        let scans: Vec<&[f32]> = examples.iter().map(|e| e.scan.as_slice()).collect();
+        let x = scans_to_tensor(&scans, &cfg.model.polar, &device)?;
+        let t = targets(&examples, &cfg.model, &device);
+        let outp = model.forward(x);
+        let parts = variational_loss(&outp, &t, &cfg.loss);
+        let grads = parts.total.backward();
+        let values = [parts.total.clone(), parts.likelihood.clone(), parts.kl.clone()].map(|v| v.into_data().try_into_vec::<f32>().map(|v| v[0] as f64).unwrap_or(f64::NAN));
+        if !values[0].is_finite() {
+            return Err(Error::data(format!("loss became {} at step {}", values[0], state.step)));
+        }
+        let grads = GradientsParams::from_grads(grads, &model);
+        model = optim.step(cfg.learning_rate, model, grads);
+        state.step += 1;
+        state.frames_seen += cfg.batch as u64;
+        state.elapsed_s = start_elapsed + session.elapsed().as_secs_f64();
+        run_loss += values[0];
+        run_lik += values[1];
+        run_kl += values[2];
+        run_n += 1;
+        let fps = cfg.batch as f64 / t0.elapsed().as_secs_f64();
+        bar.set_position(state.elapsed_s.min(budget_s) as u64);
+        bar.set_message(format!("step {} loss {:.4} (lik {:.4} kl {:.4}) {:.2} frames/s", state.step, values[0], values[1], values[2], fps));
+        let epoch_done = state.frames_seen / cfg.epoch_frames as u64 > state.epoch;
+        let finished = state.elapsed_s >= budget_s;
+        let (mut vo, mut vf, mut vm) = (f64::NAN, f64::NAN, f64::NAN);
+        if epoch_done || finished {
+            state.epoch = state.frames_seen / cfg.epoch_frames as u64;
+            let c = validate(&model.valid(), &val_frames, &infer_device)?;
+            (vo, vf, vm) = (c.iou_occupied(), c.iou_free(), c.iou_mean());
+            bar.println(format!("epoch {} ({} frames): validation IoU occupied {vo:.3} free {vf:.3} mean {vm:.3}", state.epoch, state.frames_seen));
+            state.best_val_mean_iou = state.best_val_mean_iou.max(vm);
+        }
+        if run_n >= 10 || epoch_done || finished {
+            writeln!(metrics, "{},{},{},{:.1},{:.5},{:.5},{:.5},{:.3},{vo:.4},{vf:.4},{vm:.4}", state.step, state.epoch, state.frames_seen, state.elapsed_s, run_loss / run_n as f64, run_lik / run_n as f64, run_kl / run_n as f64, fps)?;
+            metrics.flush()?;
+            (run_loss, run_lik, run_kl, run_n) = (0.0, 0.0, 0.0, 0);
+        }
+        if last_ck.elapsed().as_secs_f64() > cfg.checkpoint_minutes * 60.0 || finished {
+            save_checkpoint(&ck, &model, &optim, &state)?;
+            last_ck = Instant::now();
+        }
+    }
+    bar.finish();
+    let weights = out.join("model.bpk");
+    std::fs::write(&weights, model.valid().to_bytes()?)?;
+    std::fs::write(out.join("model.json"), serde_json::to_string_pretty(&cfg.model).expect("json"))?;
+    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&serde_json::json!({"steps": state.step, "frames_seen": state.frames_seen, "elapsed_s": state.elapsed_s, "best_val_mean_iou": state.best_val_mean_iou, "batch": cfg.batch, "backend": cfg.backend})).expect("json"))?;
+    Ok(weights)
+}
+
+fn save_checkpoint(dir: &Path, model: &Ism, optim: &burn::optim::ModuleOptimizer, state: &State) -> Result<()> {
+    let tmp = dir.join("model.bpk.tmp");
+    std::fs::write(&tmp, model.clone().to_bytes()?)?;
+    std::fs::rename(&tmp, dir.join("model.bpk"))?;
+    optim.to_record().save(dir.join("optim.bpk.tmp")).map_err(|e| Error::Io(e.to_string()))?;
+    std::fs::rename(dir.join("optim.bpk.tmp"), dir.join("optim.bpk"))?;
+    std::fs::write(dir.join("state.json.tmp"), serde_json::to_string(state).expect("json"))?;
+    std::fs::rename(dir.join("state.json.tmp"), dir.join("state.json"))?;
+    Ok(())
+}
