@@ -44,6 +44,23 @@ enum Command {
         #[arg(long)]
         png: bool,
     },
+    /// Grid-search each detector's parameters on the training split (max mean IoU) and write them.
+    TuneBaselines {
+        /// Training frames to tune on.
+        #[arg(long, default_value_t = 48)]
+        count: usize,
+        /// Data-set seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Where to write the chosen parameters.
+        #[arg(long, default_value = "results/tuned-baselines.json")]
+        out: PathBuf,
+    },
+    /// Score detectors (and deep models) with the paper's IoU protocol and print Table I.
+    Eval {
+        #[command(flatten)]
+        data: EvalArgs,
+    },
     /// Train the deep ISM on frames generated on the fly (resumes from OUT/checkpoint).
     Train {
         /// Model variant: fast or large.
@@ -80,6 +97,35 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+}
+
+/// What `eval` scores.
+#[derive(clap::Args, Clone)]
+struct EvalArgs {
+    /// train, validation or test.
+    #[arg(long, default_value = "test")]
+    split: Split,
+    /// Number of frames.
+    #[arg(long, default_value_t = 1000)]
+    count: usize,
+    /// Data-set seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Comma-separated method ids (default: every detector, and deep-ism if a model ships).
+    #[arg(long)]
+    methods: Option<String>,
+    /// Tuned detector parameters.
+    #[arg(long, default_value = "results/tuned-baselines.json")]
+    baselines: PathBuf,
+    /// Shipped models index.
+    #[arg(long, default_value = "www/models/index.json")]
+    models: PathBuf,
+    /// Write the numbers as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write side-by-side pictures of the first frames (Fig. 5) into this folder.
+    #[arg(long)]
+    png: Option<PathBuf>,
 }
 
 /// Which frames.
@@ -205,6 +251,105 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
     Ok(())
 }
 
+fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
+    let ds = Dataset::new(SimConfig::default(), Split::Train, seed)?;
+    let sampler = PolarToCartesian::new(ds.config.polar, ds.config.cartesian);
+    eprintln!("generating {count} training frames");
+    let frames = radar_ism::baselines::frames(&ds, count)?;
+    let grid = radar_ism::baselines::grid();
+    let total: usize = grid.iter().map(|g| g.1.len()).sum();
+    let bar = progress(total, "tuning");
+    let span = radar_ism::cfar::DEFAULT_SPAN_DB;
+    let mut chosen = Vec::new();
+    let mut report = Vec::new();
+    for (id, candidates) in &grid {
+        let mut best: Option<(f64, radar_ism::cfar::Detector, radar_ism::eval::Confusion)> = None;
+        for d in candidates {
+            let s = radar_ism::baselines::score(std::slice::from_ref(d), &frames, &sampler, span)?[0];
+            let m = s.observed.iou_mean();
+            if best.as_ref().is_none_or(|b| m > b.0) {
+                best = Some((m, *d, s.observed));
+            }
+            bar.inc(1);
+        }
+        let (m, d, c) = best.expect("candidates");
+        bar.println(format!("{id}: best mean IoU {m:.3} (occupied {:.3}, free {:.3}) with {}", c.iou_occupied(), c.iou_free(), serde_json::to_string(&d).expect("json")));
+        chosen.push(d);
+        report.push(serde_json::json!({"method": id, "train_mean_iou": m, "train_occupied_iou": c.iou_occupied(), "train_free_iou": c.iou_free(), "candidates": candidates.len()}));
+    }
+    bar.finish();
+    if let Some(dir) = out.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let json = serde_json::json!({
+        "command": format!("radar-ism tune-baselines --count {count} --seed {seed}"),
+        "split": "train", "seed": seed, "count": count, "span_db": span,
+        "detectors": chosen, "search": report,
+    });
+    write_atomic(out, serde_json::to_string_pretty(&json).expect("json").as_bytes())?;
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+fn load_detectors(path: &Path) -> Result<Vec<radar_ism::cfar::Detector>> {
+    let text = std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e} (run `radar-ism tune-baselines` first)", path.display())))?;
+    let v: serde_json::Value = serde_json::from_slice(&text).map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
+    serde_json::from_value(v["detectors"].clone()).map_err(|e| Error::data(format!("{}: detectors: {e}", path.display())))
+}
+
+fn eval(args: &EvalArgs) -> Result<()> {
+    let detectors = load_detectors(&args.baselines)?;
+    let models = radar_ism::zoo::Zoo::load(&args.models).ok();
+    let wanted: Vec<String> = match &args.methods {
+        Some(m) => m.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect(),
+        None => {
+            let mut v: Vec<String> = detectors.iter().map(|d| d.id().to_string()).collect();
+            if let Some(z) = &models {
+                v.extend(z.method_ids());
+            }
+            v
+        }
+    };
+    let mut methods: Vec<radar_ism::zoo::Method> = Vec::new();
+    for id in &wanted {
+        if let Some(d) = detectors.iter().find(|d| d.id() == id) {
+            methods.push(radar_ism::zoo::Method::Detector(*d));
+        } else if id == "deep-ism" || id.starts_with("deep-ism:") {
+            let z = models.as_ref().ok_or_else(|| Error::data(format!("method {id} needs shipped models: {} is missing or unreadable", args.models.display())))?;
+            methods.push(radar_ism::zoo::Method::Deep(z.model(id)?));
+        } else {
+            return Err(Error::param("methods", "ids among cfar-1d-polar, cfar-2d-cartesian, static-threshold, os-cfar-1d, deep-ism, deep-ism:NAME", id));
+        }
+    }
+    if args.count == 0 || args.count > 1_000_000 {
+        return Err(Error::param("count", "an integer in [1, 1e6]", args.count));
+    }
+    let ds = Dataset::new(SimConfig::default(), args.split, args.seed)?;
+    let bar = progress(args.count, "evaluating");
+    let result = radar_ism::zoo::evaluate(&methods, &ds, args.count, args.png.as_deref(), &|| bar.inc(1))?;
+    bar.finish();
+    let table = |rows: &[radar_ism::eval::Row]| radar_ism::eval::markdown(rows);
+    println!("Split {} (seed {}), {} frames. IoU counts are accumulated over the whole split, not averaged per frame.\n", args.split, args.seed, args.count);
+    println!("Against the lidar labels, observed cells (the paper's Table I):\n\n{}", table(&result.observed));
+    println!("Against the true occupancy, every cell within radar range:\n\n{}", table(&result.truth));
+    println!("Against the true occupancy, occluded cells only (o = 0 or 2):\n\n{}", table(&result.occluded));
+    for r in result.observed.iter().filter(|r| r.auroc_occlusion.is_some()) {
+        println!("{}: AUROC of gamma for occluded vs observed cells {:.3}, ECE of p on observed cells {:.3}", r.method, r.auroc_occlusion.unwrap_or(0.0), r.ece.unwrap_or(0.0));
+    }
+    if let Some(path) = &args.json {
+        let json = serde_json::json!({
+            "split": args.split, "seed": args.seed, "count": args.count,
+            "observed": result.observed, "truth": result.truth, "occluded": result.occluded,
+            "note": "IoU counts accumulated over the whole split",
+        });
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        write_atomic(path, serde_json::to_string_pretty(&json).expect("json").as_bytes())?;
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Probit { mu, gamma, samples, seed } => {
@@ -217,6 +362,8 @@ fn run(cli: Cli) -> Result<()> {
             println!("quadrature (true integral)                        = {q:.6}");
         }
         Command::Simulate { data, out, png } => simulate(&data, &out, png)?,
+        Command::TuneBaselines { count, seed, out } => tune_baselines(count, seed, &out)?,
+        Command::Eval { data } => eval(&data)?,
         Command::Train { variant, out, minutes, batch, omega, alpha, samples, lr, epoch_frames, backend, seed } => {
             let mut cfg = radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);
             cfg.minutes = minutes;

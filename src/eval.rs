@@ -279,3 +279,38 @@ mod tests {
         assert!((c.ece() - 0.95).abs() < 1e-9);
     }
 }
+
+/// A row of a results table.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Row {
+    /// Method id (`cfar-1d-polar`, `deep-ism`, ...).
+    pub method: String,
+    /// IoU of the occupied class.
+    pub occupied: f64,
+    /// IoU of the free class.
+    pub free: f64,
+    /// Mean IoU.
+    pub mean: f64,
+    /// AUROC of gamma separating occluded from observed cells (deep models only).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub auroc_occlusion: Option<f64>,
+    /// Expected calibration error of p on observed cells (deep models only).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub ece: Option<f64>,
+}
+
+impl Row {
+    /// A row from counts.
+    pub fn new(method: &str, c: &Confusion) -> Self {
+        Self { method: method.to_string(), occupied: c.iou_occupied(), free: c.iou_free(), mean: c.iou_mean(), auroc_occlusion: None, ece: None }
+    }
+}
+
+/// Markdown table `Method | Occupied | Free | Mean`.
+pub fn markdown(rows: &[Row]) -> String {
+    let mut s = String::from("| Method | Occupied | Free | Mean |\n|---|---|---|---|\n");
+    for r in rows {
+        s.push_str(&format!("| {} | {:.3} | {:.3} | {:.3} |\n", r.method, r.occupied, r.free, r.mean));
+    }
+    s
+}

@@ -8,6 +8,9 @@
 //! CFAR ([`cfar`]) or the model ([`model`]) -> map -> metric ([`eval`]) or picture.
 #![warn(missing_docs)]
 
+#[cfg(not(target_arch = "wasm32"))]
+pub mod baselines;
+pub mod cfar;
 pub mod error;
 pub mod eval;
 pub mod figures;
@@ -25,3 +28,5 @@ pub use error::{Error, Result};
 pub mod sim;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod train;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod zoo;

@@ -171,6 +171,7 @@ mod tests {
     }
 
     #[test]
+    #[cfg(not(target_arch = "wasm32"))]
     fn gradients_reach_both_heads() {
         let d = Device::flex().autodiff();
         let mu = t4(vec![0.3, -0.2, 0.5, 0.1], &d).require_grad();

@@ -136,7 +136,12 @@ impl IsmConfig {
                 i = self.decoder_channels[l];
             }
         }
-        let head = Conv2dConfig::new([self.decoder_channels[0], 2], [1, 1]).init(device);
+        let mut head = Conv2dConfig::new([self.decoder_channels[0], 2], [1, 1]).init(device);
+        // Start from the prior of a typical map rather than from noise: mu at the logit of the
+        // occupied fraction of observed cells (~5 %), gamma at 0.5. Adam moves a bias by about
+        // the learning rate per step, so without this the first thousands of steps only learn
+        // these two numbers.
+        head.bias = Some(burn::module::Param::from_tensor(Tensor::<1>::from_floats([-3.0f32, -0.433], device)));
         let samplers = PolarToCartesian::pyramid(self.polar, self.cartesian, levels)?.iter().map(|s| Sampler::new(s, device)).collect();
         Ok(Ism { encoder, decoder, head, samplers, config: self.clone() })
     }

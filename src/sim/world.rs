@@ -482,6 +482,12 @@ impl World {
         Ok(Self { statics, movers, extent, streets, xs, ys, index })
     }
 
+    /// A world of the given static objects and no town (for hand-made scenes and tests).
+    pub fn from_objects(statics: Vec<Object>, extent: [f64; 4]) -> Self {
+        let index = GridIndex::new(&statics, extent);
+        Self { statics, movers: Vec::new(), extent, streets: Vec::new(), xs: vec![extent[0], extent[2]], ys: vec![extent[1], extent[3]], index }
+    }
+
     /// The junction coordinates `(xs, ys)`: vertical streets at `x in xs`, horizontal at `y in ys`.
     pub fn junctions(&self) -> (&[f64], &[f64]) {
         (&self.xs, &self.ys)

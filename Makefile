@@ -1,0 +1,35 @@
+# radar-ism: `make demo` builds the wasm package and serves the demo; `make test` runs every test.
+# Both install what is missing first (idempotent, fast when everything is there).
+
+SHELL := /bin/bash
+export CARGO_TARGET_DIR ?= /var/cache/radar-ism/target
+export XDG_RUNTIME_DIR ?= /tmp
+export WASM_BINDGEN_TEST_TIMEOUT ?= 300
+PORT ?= 8080
+WASM_BINDGEN_VERSION := 0.2.130
+
+.PHONY: setup demo test test-native test-wasm-node test-wasm-browser test-web pkg site
+
+setup:
+	@bash scripts/setup.sh $(WASM_BINDGEN_VERSION)
+
+# The browser package (pkg/) and the Node package (pkg-node/).
+pkg: setup
+	wasm-pack build --target web --release --out-dir pkg
+	wasm-pack build --target nodejs --release --out-dir pkg-node
+	@ln -sfn ../pkg www/pkg
+
+demo: pkg
+	@echo "radar-ism demo: http://127.0.0.1:$(PORT)/"
+	python3 -m http.server $(PORT) --bind 127.0.0.1 --directory www
+
+test: setup test-native test-wasm-node test-wasm-browser
+
+test-native:
+	cargo test --release
+
+test-wasm-node:
+	wasm-pack test --node --release
+
+test-wasm-browser:
+	wasm-pack test --headless --chrome --release --features wgpu

@@ -1,0 +1,67 @@
+//! Tuning and scoring of the classical detectors over a split (native only; the detectors
+//! themselves live in `cfar` and run in wasm too). Grid search maximises the mean IoU on the
+//! training split, as the paper did.
+
+use crate::cfar::{CaCfar, Detector, OsCfar, StaticThreshold};
+use crate::error::Result;
+use crate::eval::{Masks, Scores, score_frame};
+use crate::geometry::PolarToCartesian;
+use crate::sim::{Dataset, Frame};
+use rayon::prelude::*;
+
+/// The candidate parameters of each detector.
+pub fn grid() -> Vec<(&'static str, Vec<Detector>)> {
+    let pfas = [1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 1e-4];
+    let mut ca1 = Vec::new();
+    let mut os = Vec::new();
+    for &guard in &[1usize, 2, 4] {
+        for &train in &[4usize, 8, 16, 32] {
+            for &pfa in &pfas {
+                ca1.push(Detector::Cfar1dPolar(CaCfar { guard, train, pfa }));
+            }
+        }
+        for &train in &[8usize, 16] {
+            for &rank in &[0.5, 0.75] {
+                for &pfa in &pfas {
+                    os.push(Detector::OsCfar1d(OsCfar { guard, train, rank, pfa }));
+                }
+            }
+        }
+    }
+    let mut ca2 = Vec::new();
+    for &guard in &[1usize, 2, 3] {
+        for &train in &[1usize, 2, 4] {
+            for &pfa in &pfas {
+                ca2.push(Detector::Cfar2dCartesian(CaCfar { guard, train, pfa }));
+            }
+        }
+    }
+    let st = (10..=40).map(|k| Detector::StaticThreshold(StaticThreshold { threshold: k as f64 * 0.02 })).collect();
+    vec![("cfar-1d-polar", ca1), ("cfar-2d-cartesian", ca2), ("static-threshold", st), ("os-cfar-1d", os)]
+}
+
+/// Scores `detectors` on `frames`, returning one set of counts per detector.
+pub fn score(detectors: &[Detector], frames: &[Frame], sampler: &PolarToCartesian, span_db: f64) -> Result<Vec<Scores>> {
+    let masks = Masks::new(&sampler.cartesian, sampler.polar.max_range_m());
+    let per_frame: Vec<Vec<Scores>> = frames
+        .par_iter()
+        .map(|f| {
+            detectors
+                .iter()
+                .map(|d| Ok(score_frame(&d.detect(&f.scan, sampler, span_db)?, &f.labels, &f.observability, &f.truth, &masks)))
+                .collect::<Result<Vec<_>>>()
+        })
+        .collect::<Result<_>>()?;
+    let mut total = vec![Scores::default(); detectors.len()];
+    for s in per_frame {
+        for (t, x) in total.iter_mut().zip(&s) {
+            t.merge(x);
+        }
+    }
+    Ok(total)
+}
+
+/// Generates frames `0..count` of a data set in parallel.
+pub fn frames(ds: &Dataset, count: usize) -> Result<Vec<Frame>> {
+    (0..count).into_par_iter().map(|i| ds.frame(i)).collect()
+}

@@ -1,0 +1,484 @@
+//! Classical detectors, the paper's baselines (section IV-B): cell-averaging CFAR in 1D along
+//! range on the polar scan and in 2D on the Cartesian scan, static thresholding, and
+//! ordered-statistic CFAR in 1D (a standard stronger baseline the paper did not try).
+//!
+//! All run on linear power, recovered from the log-compressed scan (`scan in [0, 1]` spans
+//! `span_db` decibels). Costs are O(N) per scan: window sums come from prefix sums (1D) and
+//! summed-area tables (2D), order statistics from a sliding 256-bin histogram.
+//!
+//! Edges: near the ends of a range line (1D) or the grid (2D) the training window is cut to the
+//! cells that exist, and the threshold factor is recomputed for that smaller count, so the false
+//! alarm rate stays the design `pfa` (a cell with no training cell at all is never a detection).
+
+use crate::error::{Error, Result};
+use crate::geometry::{PolarGrid, PolarToCartesian};
+
+/// How a `[0, 1]` scan value maps to power: `P = 10^(value * span_db / 10)`.
+pub const DEFAULT_SPAN_DB: f64 = 72.0;
+
+/// Cell-averaging CFAR parameters (1D: cells along range; 2D: the square's half-widths).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaCfar {
+    /// Guard cells on each side of the cell under test.
+    pub guard: usize,
+    /// Training cells on each side (2D: ring width).
+    pub train: usize,
+    /// Design probability of false alarm.
+    pub pfa: f64,
+}
+
+/// Ordered-statistic CFAR parameters.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OsCfar {
+    /// Guard cells on each side.
+    pub guard: usize,
+    /// Training cells on each side.
+    pub train: usize,
+    /// Rank of the order statistic as a fraction of the training cells (0.75 is usual).
+    pub rank: f64,
+    /// Design probability of false alarm.
+    pub pfa: f64,
+}
+
+/// Static threshold on the scan value (`[0, 1]`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StaticThreshold {
+    /// Cells above this value are occupied.
+    pub threshold: f64,
+}
+
+fn check_pfa(pfa: f64) -> Result<()> {
+    if pfa.is_finite() && pfa > 0.0 && pfa < 1.0 { Ok(()) } else { Err(Error::param("pfa", "a probability in (0, 1)", pfa)) }
+}
+
+/// The square-law CA-CFAR threshold factor for `n` training cells:
+/// `alpha = n (pfa^(-1/n) - 1)`.
+pub fn ca_alpha(n: usize, pfa: f64) -> f64 {
+    n as f64 * (libm::pow(pfa, -1.0 / n as f64) - 1.0)
+}
+
+/// The OS-CFAR threshold factor: solves `pfa = prod_{i=0}^{k-1} (n - i) / (n - i + alpha)`
+/// (Rohling 1983) for `alpha` by bisection.
+pub fn os_alpha(n: usize, k: usize, pfa: f64) -> f64 {
+    let f = |a: f64| (0..k).map(|i| ((n - i) as f64 / ((n - i) as f64 + a)).ln()).sum::<f64>() - pfa.ln();
+    let (mut lo, mut hi) = (0.0, 1.0);
+    while f(hi) > 0.0 && hi < 1e12 {
+        hi *= 2.0;
+    }
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid) > 0.0 { lo = mid } else { hi = mid }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Linear power of a `[0, 1]` scan.
+pub fn to_power(scan: &[f32], span_db: f64) -> Vec<f64> {
+    let k = span_db / 10.0 * std::f64::consts::LN_10;
+    scan.iter().map(|&v| (v as f64 * k).exp()).collect()
+}
+
+impl CaCfar {
+    /// Validates against a line of `len` cells.
+    pub fn validate(&self, len: usize) -> Result<()> {
+        check_pfa(self.pfa)?;
+        if self.train == 0 {
+            return Err(Error::param("train", "at least 1 training cell", 0));
+        }
+        if 2 * (self.guard + self.train) + 1 > len {
+            return Err(Error::param("guard + train", format!("a window of at most {len} cells (2 (guard + train) + 1)"), 2 * (self.guard + self.train) + 1));
+        }
+        Ok(())
+    }
+
+    /// 1D CA-CFAR along range on every azimuth of a polar scan: true where occupied.
+    pub fn detect_polar(&self, scan: &[f32], grid: &PolarGrid, span_db: f64) -> Result<Vec<bool>> {
+        crate::error::ensure_len("scan", scan.len(), grid.len(), "azimuths x range_bins")?;
+        self.validate(grid.range_bins)?;
+        let power = to_power(scan, span_db);
+        let r = grid.range_bins;
+        let mut out = vec![false; scan.len()];
+        let mut prefix = vec![0.0f64; r + 1];
+        let full = 2 * self.train;
+        let alpha_full = ca_alpha(full, self.pfa);
+        let mut alpha_cache = vec![0.0f64; full + 1];
+        for (n, a) in alpha_cache.iter_mut().enumerate().skip(1) {
+            *a = ca_alpha(n, self.pfa);
+        }
+        let (g, t) = (self.guard as i64, self.train as i64);
+        for i in 0..grid.azimuths {
+            let line = &power[i * r..(i + 1) * r];
+            for j in 0..r {
+                prefix[j + 1] = prefix[j] + line[j];
+            }
+            let sum = |a: i64, b: i64| -> (f64, usize) {
+                // Cells a..=b clipped to the line.
+                let (a, b) = (a.max(0), b.min(r as i64 - 1));
+                if a > b { (0.0, 0) } else { (prefix[b as usize + 1] - prefix[a as usize], (b - a + 1) as usize) }
+            };
+            for j in 0..r as i64 {
+                let (sl, nl) = sum(j - g - t, j - g - 1);
+                let (sr, nr) = sum(j + g + 1, j + g + t);
+                let n = nl + nr;
+                if n == 0 {
+                    continue;
+                }
+                let alpha = if n == full { alpha_full } else { alpha_cache[n] };
+                out[i * r + j as usize] = line[j as usize] > alpha * (sl + sr) / n as f64;
+            }
+        }
+        Ok(out)
+    }
+
+    /// 2D CA-CFAR on a Cartesian power image (`inside` marks cells within radar range; cells
+    /// outside are neither tested nor used for training): a square training ring of width
+    /// `train` around a guard square of half-width `guard`.
+    pub fn detect_cartesian(&self, image: &[f64], inside: &[bool], width: usize, height: usize) -> Result<Vec<bool>> {
+        crate::error::ensure_len("image", image.len(), width * height, "height x width")?;
+        check_pfa(self.pfa)?;
+        if self.train == 0 {
+            return Err(Error::param("train", "at least 1 training cell", 0));
+        }
+        if 2 * (self.guard + self.train) + 1 > width.min(height) {
+            return Err(Error::param("guard + train", format!("a window of at most {} cells", width.min(height)), 2 * (self.guard + self.train) + 1));
+        }
+        // Summed-area tables of power and of valid cells.
+        let w1 = width + 1;
+        let mut sat = vec![0.0f64; w1 * (height + 1)];
+        let mut cnt = vec![0u32; w1 * (height + 1)];
+        for r in 0..height {
+            let (mut row_s, mut row_c) = (0.0, 0u32);
+            for c in 0..width {
+                if inside[r * width + c] {
+                    row_s += image[r * width + c];
+                    row_c += 1;
+                }
+                sat[(r + 1) * w1 + c + 1] = sat[r * w1 + c + 1] + row_s;
+                cnt[(r + 1) * w1 + c + 1] = cnt[r * w1 + c + 1] + row_c;
+            }
+        }
+        let boxed = |r: i64, c: i64, h: i64| -> (f64, i64) {
+            let (r0, c0) = ((r - h).max(0) as usize, (c - h).max(0) as usize);
+            let (r1, c1) = (((r + h + 1) as usize).min(height), ((c + h + 1) as usize).min(width));
+            let s = sat[r1 * w1 + c1] - sat[r0 * w1 + c1] - sat[r1 * w1 + c0] + sat[r0 * w1 + c0];
+            let n = cnt[r1 * w1 + c1] as i64 - cnt[r0 * w1 + c1] as i64 - cnt[r1 * w1 + c0] as i64 + cnt[r0 * w1 + c0] as i64;
+            (s, n)
+        };
+        let (g, t) = (self.guard as i64, self.train as i64);
+        let full = ((2 * (g + t) + 1).pow(2) - (2 * g + 1).pow(2)) as usize;
+        let alpha_full = ca_alpha(full, self.pfa);
+        let mut out = vec![false; width * height];
+        for r in 0..height as i64 {
+            for c in 0..width as i64 {
+                let k = r as usize * width + c as usize;
+                if !inside[k] {
+                    continue;
+                }
+                let (so, no) = boxed(r, c, g + t);
+                let (si, ni) = boxed(r, c, g);
+                let n = (no - ni) as usize;
+                if n == 0 {
+                    continue;
+                }
+                let alpha = if n == full { alpha_full } else { ca_alpha(n, self.pfa) };
+                out[k] = image[k] > alpha * (so - si) / n as f64;
+            }
+        }
+        Ok(out)
+    }
+}
+
+impl OsCfar {
+    /// Validates against a line of `len` cells.
+    pub fn validate(&self, len: usize) -> Result<()> {
+        check_pfa(self.pfa)?;
+        if self.train == 0 {
+            return Err(Error::param("train", "at least 1 training cell", 0));
+        }
+        if !(self.rank.is_finite() && self.rank > 0.0 && self.rank <= 1.0) {
+            return Err(Error::param("rank", "a fraction in (0, 1]", self.rank));
+        }
+        if 2 * (self.guard + self.train) + 1 > len {
+            return Err(Error::param("guard + train", format!("a window of at most {len} cells"), 2 * (self.guard + self.train) + 1));
+        }
+        Ok(())
+    }
+
+    /// 1D OS-CFAR along range: the noise level is the `rank`-th order statistic of the training
+    /// cells (robust to interfering targets in the window). Scan values are quantised to 256
+    /// levels (as the sensor's bytes), so a sliding histogram gives the order statistic.
+    pub fn detect_polar(&self, scan: &[f32], grid: &PolarGrid, span_db: f64) -> Result<Vec<bool>> {
+        crate::error::ensure_len("scan", scan.len(), grid.len(), "azimuths x range_bins")?;
+        self.validate(grid.range_bins)?;
+        let r = grid.range_bins;
+        let level: Vec<u8> = scan.iter().map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
+        let lin: Vec<f64> = (0..256).map(|b| libm::pow(10.0, b as f64 / 255.0 * span_db / 10.0)).collect();
+        let (g, t) = (self.guard as i64, self.train as i64);
+        let mut alphas = vec![0.0; 2 * self.train + 1];
+        for (n, a) in alphas.iter_mut().enumerate().skip(1) {
+            let k = ((self.rank * n as f64).ceil() as usize).clamp(1, n);
+            *a = os_alpha(n, k, self.pfa);
+        }
+        let mut out = vec![false; scan.len()];
+        for i in 0..grid.azimuths {
+            let line = &level[i * r..(i + 1) * r];
+            let mut hist = [0u32; 256];
+            let mut n = 0usize;
+            let in_window = |j: i64, c: i64| -> bool { let d = (c - j).abs(); d > g && d <= g + t };
+            // Window of cell 0.
+            for c in 0..r as i64 {
+                if in_window(0, c) {
+                    hist[line[c as usize] as usize] += 1;
+                    n += 1;
+                }
+            }
+            for j in 0..r as i64 {
+                if j > 0 {
+                    // Slide: leaving and entering cells on both sides.
+                    for c in [j - 1 - g - t, j - g - 1, j + g, j + g + t] {
+                        if c >= 0 && c < r as i64 {
+                            let was = in_window(j - 1, c);
+                            let is = in_window(j, c);
+                            if was != is {
+                                let b = line[c as usize] as usize;
+                                if is { hist[b] += 1; n += 1; } else { hist[b] -= 1; n -= 1; }
+                            }
+                        }
+                    }
+                }
+                if n == 0 {
+                    continue;
+                }
+                let k = ((self.rank * n as f64).ceil() as usize).clamp(1, n);
+                let mut acc = 0u32;
+                let mut stat = 255usize;
+                for (b, &h) in hist.iter().enumerate() {
+                    acc += h;
+                    if acc as usize >= k {
+                        stat = b;
+                        break;
+                    }
+                }
+                out[i * r + j as usize] = lin[line[j as usize] as usize] > alphas[n] * lin[stat];
+            }
+        }
+        Ok(out)
+    }
+}
+
+impl StaticThreshold {
+    /// Thresholds a polar scan.
+    pub fn detect_polar(&self, scan: &[f32]) -> Result<Vec<bool>> {
+        if !(self.threshold.is_finite() && (0.0..=1.0).contains(&self.threshold)) {
+            return Err(Error::param("threshold", "a value in [0, 1]", self.threshold));
+        }
+        Ok(scan.iter().map(|&v| v as f64 > self.threshold).collect())
+    }
+}
+
+/// Polar detections onto the Cartesian grid (nearest polar cell of each Cartesian cell).
+pub fn polar_to_map(detections: &[bool], sampler: &PolarToCartesian) -> Result<Vec<bool>> {
+    sampler.sample_nearest(detections, false)
+}
+
+/// The Cartesian linear-power image of a scan (bilinear in power) for 2D CFAR.
+pub fn cartesian_power(scan: &[f32], sampler: &PolarToCartesian, span_db: f64) -> Result<Vec<f64>> {
+    let p: Vec<f32> = to_power(scan, span_db).into_iter().map(|v| v as f32).collect();
+    Ok(sampler.sample(&p, 0.0)?.into_iter().map(|v| v as f64).collect())
+}
+
+/// A detector with its parameters, as tuned and scored by `eval`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "method")]
+pub enum Detector {
+    /// CA-CFAR along range on the polar scan.
+    #[serde(rename = "cfar-1d-polar")]
+    Cfar1dPolar(CaCfar),
+    /// CA-CFAR on the Cartesian scan.
+    #[serde(rename = "cfar-2d-cartesian")]
+    Cfar2dCartesian(CaCfar),
+    /// Static threshold on the polar scan.
+    #[serde(rename = "static-threshold")]
+    StaticThreshold(StaticThreshold),
+    /// OS-CFAR along range on the polar scan.
+    #[serde(rename = "os-cfar-1d")]
+    OsCfar1d(OsCfar),
+}
+
+impl Detector {
+    /// The method id used in tables and JSON.
+    pub fn id(&self) -> &'static str {
+        match self {
+            Detector::Cfar1dPolar(_) => "cfar-1d-polar",
+            Detector::Cfar2dCartesian(_) => "cfar-2d-cartesian",
+            Detector::StaticThreshold(_) => "static-threshold",
+            Detector::OsCfar1d(_) => "os-cfar-1d",
+        }
+    }
+
+    /// The occupancy map (true = occupied) of a polar scan on the sampler's Cartesian grid.
+    pub fn detect(&self, scan: &[f32], sampler: &PolarToCartesian, span_db: f64) -> Result<Vec<bool>> {
+        crate::error::ensure_finite("scan", scan)?;
+        match self {
+            Detector::Cfar1dPolar(p) => polar_to_map(&p.detect_polar(scan, &sampler.polar, span_db)?, sampler),
+            Detector::OsCfar1d(p) => polar_to_map(&p.detect_polar(scan, &sampler.polar, span_db)?, sampler),
+            Detector::StaticThreshold(p) => polar_to_map(&p.detect_polar(scan)?, sampler),
+            Detector::Cfar2dCartesian(p) => {
+                let img = cartesian_power(scan, sampler, span_db)?;
+                p.detect_cartesian(&img, &sampler.inside, sampler.cartesian.width, sampler.cartesian.height)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::rng::SimRng;
+
+    /// Scan value of a linear power.
+    fn value(p: f64) -> f32 {
+        (10.0 * p.log10() / DEFAULT_SPAN_DB) as f32
+    }
+
+    fn noise_line(len: usize, seed: u64) -> Vec<f64> {
+        let mut r = SimRng::new(seed);
+        (0..len).map(|_| 1.0 + r.exp1()).collect()
+    }
+
+    #[test]
+    fn a_single_target_in_flat_noise_is_detected_alone() {
+        let grid = PolarGrid::new(4, 200, 0.3).unwrap();
+        let mut scan = vec![value(2.0); grid.len()];
+        scan[100] = value(500.0);
+        let d = CaCfar { guard: 2, train: 8, pfa: 1e-3 }.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
+        assert!(d[100]);
+        assert_eq!(d.iter().filter(|v| **v).count(), 1);
+    }
+
+    #[test]
+    fn guard_cells_keep_a_wide_target_from_masking_itself() {
+        let grid = PolarGrid::new(4, 200, 0.3).unwrap();
+        let mut scan = vec![value(2.0); grid.len()];
+        for j in 98..=102 {
+            scan[j] = value(500.0);
+        }
+        let with_guard = CaCfar { guard: 3, train: 8, pfa: 1e-3 }.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
+        let without = CaCfar { guard: 0, train: 8, pfa: 1e-3 }.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
+        assert!(with_guard[100], "the centre of a wide target is found with guard cells");
+        assert!(!without[100], "without guard cells the target inflates its own noise estimate");
+    }
+
+    #[test]
+    fn the_threshold_falls_as_pfa_rises() {
+        assert!(ca_alpha(16, 1e-2) < ca_alpha(16, 1e-4));
+        assert!(os_alpha(16, 12, 1e-2) < os_alpha(16, 12, 1e-4));
+        // Known value: n = 16, pfa = 1e-3 -> alpha = 16 (10^(3/16) - 1) = 8.638.
+        assert!((ca_alpha(16, 1e-3) - 8.6385).abs() < 1e-3);
+        // The realised false-alarm rate on exponential noise matches the design.
+        let grid = PolarGrid::new(200, 400, 0.3).unwrap();
+        let mut r = SimRng::new(9);
+        let scan: Vec<f32> = (0..grid.len()).map(|_| value(r.exp1().max(1e-3))).collect();
+        let d = CaCfar { guard: 1, train: 16, pfa: 1e-2 }.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
+        let rate = d.iter().filter(|v| **v).count() as f64 / d.len() as f64;
+        assert!((rate - 1e-2).abs() < 4e-3, "false alarm rate {rate}");
+    }
+
+    #[test]
+    fn prefix_sum_cfar_matches_a_naive_implementation() {
+        let grid = PolarGrid::new(6, 120, 0.3).unwrap();
+        let mut scan = Vec::new();
+        for i in 0..6 {
+            scan.extend(noise_line(120, i).into_iter().map(|p| value(p * if i == 2 { 50.0 } else { 1.0 })));
+        }
+        for (g, t, pfa) in [(0, 4, 1e-2), (2, 8, 1e-3), (5, 3, 0.1)] {
+            let cfar = CaCfar { guard: g, train: t, pfa };
+            let fast = cfar.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
+            let p = to_power(&scan, DEFAULT_SPAN_DB);
+            for i in 0..6 {
+                for j in 0..120i64 {
+                    let mut sum = 0.0;
+                    let mut n = 0;
+                    for c in 0..120i64 {
+                        let d = (c - j).abs();
+                        if d > g as i64 && d <= (g + t) as i64 {
+                            sum += p[i * 120 + c as usize];
+                            n += 1;
+                        }
+                    }
+                    let naive = p[i * 120 + j as usize] > ca_alpha(n, pfa) * sum / n as f64;
+                    assert_eq!(fast[i * 120 + j as usize], naive, "g {g} t {t} at {i},{j}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn os_cfar_matches_a_naive_implementation() {
+        let grid = PolarGrid::new(4, 90, 0.3).unwrap();
+        let mut scan = Vec::new();
+        for i in 0..4 {
+            scan.extend(noise_line(90, 10 + i).into_iter().map(value));
+        }
+        scan.iter_mut().for_each(|v| *v = (*v * 255.0).round() / 255.0);
+        let os = OsCfar { guard: 2, train: 6, rank: 0.75, pfa: 1e-2 };
+        let fast = os.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
+        for i in 0..4 {
+            for j in 0..90i64 {
+                let mut w: Vec<u8> = (0..90i64).filter(|c| { let d = (c - j).abs(); d > 2 && d <= 8 }).map(|c| (scan[i * 90 + c as usize] * 255.0).round() as u8).collect();
+                w.sort();
+                let n = w.len();
+                let k = ((0.75 * n as f64).ceil() as usize).clamp(1, n);
+                let lin = |b: u8| 10f64.powf(b as f64 / 255.0 * DEFAULT_SPAN_DB / 10.0);
+                let naive = lin((scan[i * 90 + j as usize] * 255.0).round() as u8) > os_alpha(n, k, 1e-2) * lin(w[k - 1]);
+                assert_eq!(fast[i * 90 + j as usize], naive, "{i},{j}");
+            }
+        }
+    }
+
+    #[test]
+    fn cartesian_cfar_matches_a_naive_implementation() {
+        let (w, h) = (30, 24);
+        let mut r = SimRng::new(4);
+        let img: Vec<f64> = (0..w * h).map(|i| r.exp1() * if i == 300 { 80.0 } else { 1.0 }).collect();
+        let inside: Vec<bool> = (0..w * h).map(|i| i % 17 != 0).collect();
+        let cfar = CaCfar { guard: 1, train: 2, pfa: 1e-2 };
+        let fast = cfar.detect_cartesian(&img, &inside, w, h).unwrap();
+        for rr in 0..h as i64 {
+            for cc in 0..w as i64 {
+                let k = rr as usize * w + cc as usize;
+                if !inside[k] {
+                    assert!(!fast[k]);
+                    continue;
+                }
+                let (mut s, mut n) = (0.0, 0);
+                for dr in -3i64..=3 {
+                    for dc in -3i64..=3 {
+                        let (y, x) = (rr + dr, cc + dc);
+                        if dr.abs().max(dc.abs()) <= 1 || y < 0 || x < 0 || y >= h as i64 || x >= w as i64 || !inside[y as usize * w + x as usize] {
+                            continue;
+                        }
+                        s += img[y as usize * w + x as usize];
+                        n += 1;
+                    }
+                }
+                assert_eq!(fast[k], img[k] > ca_alpha(n, 1e-2) * s / n as f64, "{rr},{cc}");
+            }
+        }
+    }
+
+    #[test]
+    fn bad_parameters_are_errors() {
+        let grid = PolarGrid::new(4, 20, 0.3).unwrap();
+        let scan = vec![0.1f32; grid.len()];
+        assert!(CaCfar { guard: 5, train: 6, pfa: 1e-3 }.detect_polar(&scan, &grid, 72.0).unwrap_err().to_string().contains("window"));
+        assert!(CaCfar { guard: 1, train: 2, pfa: 1.5 }.detect_polar(&scan, &grid, 72.0).is_err());
+        assert!(CaCfar { guard: 1, train: 0, pfa: 0.1 }.detect_polar(&scan, &grid, 72.0).is_err());
+        assert!(OsCfar { guard: 1, train: 2, rank: 0.0, pfa: 0.1 }.detect_polar(&scan, &grid, 72.0).is_err());
+        assert!(StaticThreshold { threshold: f64::NAN }.detect_polar(&scan).is_err());
+        assert!(CaCfar { guard: 1, train: 2, pfa: 0.1 }.detect_polar(&scan[1..], &grid, 72.0).is_err());
+    }
+}

@@ -1,0 +1,273 @@
+//! The shipped models (`www/models/index.json`: name, weights, config, omega, training summary,
+//! test metrics) and the split-level evaluation of every method, classical or deep (native only).
+
+use crate::cfar::{DEFAULT_SPAN_DB, Detector};
+use crate::error::{Error, Result};
+use crate::eval::{Calibration, Masks, RocHistogram, Row, Scores, score_frame};
+use crate::figures::{self, Picture};
+use crate::geometry::PolarToCartesian;
+use crate::model::{Ism, IsmConfig, scans_to_tensor};
+use crate::render::Colormap;
+use crate::sim::{Dataset, Frame};
+use burn::tensor::Device;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// One entry of `index.json`.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Variant {
+    /// Variant name (`fast`, `omega10`, ...).
+    pub name: String,
+    /// Weights file, relative to the index.
+    pub weights: String,
+    /// Architecture file, relative to the index.
+    pub config: String,
+    /// The omega it was trained with.
+    pub omega: f64,
+    /// Free-form training summary.
+    #[serde(default)]
+    pub training: serde_json::Value,
+    /// Free-form test metrics.
+    #[serde(default)]
+    pub test: serde_json::Value,
+}
+
+/// `index.json`.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Index {
+    /// The variant behind the method id `deep-ism`.
+    pub default: String,
+    /// All variants.
+    pub variants: Vec<Variant>,
+}
+
+/// The shipped models.
+#[derive(Debug, Clone)]
+pub struct Zoo {
+    dir: PathBuf,
+    /// The index.
+    pub index: Index,
+}
+
+/// A loaded deep model.
+#[derive(Debug)]
+pub struct DeepModel {
+    /// Method id (`deep-ism` or `deep-ism:NAME`).
+    pub id: String,
+    /// The network.
+    pub model: Ism,
+    /// Its device.
+    pub device: Device,
+}
+
+impl Zoo {
+    /// Reads an index file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+        let index: Index = serde_json::from_slice(&text).map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
+        Ok(Self { dir: path.parent().unwrap_or(Path::new(".")).to_path_buf(), index })
+    }
+
+    /// Method ids of the shipped variants: the default as `deep-ism`, others as `deep-ism:NAME`.
+    pub fn method_ids(&self) -> Vec<String> {
+        self.index.variants.iter().map(|v| if v.name == self.index.default { "deep-ism".to_string() } else { format!("deep-ism:{}", v.name) }).collect()
+    }
+
+    /// Loads the model behind a method id on the flex CPU device.
+    pub fn model(&self, id: &str) -> Result<DeepModel> {
+        let name = if id == "deep-ism" { self.index.default.as_str() } else { id.trim_start_matches("deep-ism:") };
+        let v = self.index.variants.iter().find(|v| v.name == name).ok_or_else(|| Error::param("model", format!("one of {:?}", self.index.variants.iter().map(|v| &v.name).collect::<Vec<_>>()), name))?;
+        let config: IsmConfig = serde_json::from_slice(&std::fs::read(self.dir.join(&v.config))?).map_err(|e| Error::data(format!("{}: {e}", v.config)))?;
+        let device = Device::flex();
+        let model = Ism::from_bytes(&config, &std::fs::read(self.dir.join(&v.weights))?, &device)?;
+        Ok(DeepModel { id: id.to_string(), model, device })
+    }
+}
+
+/// A method to score.
+#[derive(Debug)]
+pub enum Method {
+    /// A classical detector.
+    Detector(Detector),
+    /// A deep model.
+    Deep(DeepModel),
+}
+
+impl Method {
+    fn id(&self) -> String {
+        match self {
+            Method::Detector(d) => d.id().to_string(),
+            Method::Deep(m) => m.id.clone(),
+        }
+    }
+}
+
+/// The three tables of an evaluation.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// Observed cells against the labels.
+    pub observed: Vec<Row>,
+    /// All in-range cells against the truth.
+    pub truth: Vec<Row>,
+    /// Occluded cells against the truth.
+    pub occluded: Vec<Row>,
+}
+
+/// The deep model's maps of one frame.
+pub struct DeepMaps {
+    /// Probability.
+    pub p: Vec<f32>,
+    /// Standard deviation of the logit.
+    pub gamma: Vec<f32>,
+}
+
+/// Runs a deep model on frames (batches of 4).
+pub fn infer(m: &DeepModel, frames: &[Frame]) -> Result<Vec<DeepMaps>> {
+    let cfg = m.model.config();
+    let n = cfg.cartesian.len();
+    let mut out = Vec::with_capacity(frames.len());
+    for chunk in frames.chunks(4) {
+        let scans: Vec<&[f32]> = chunk.iter().map(|f| f.scan.as_slice()).collect();
+        let o = m.model.forward(scans_to_tensor(&scans, &cfg.polar, &m.device)?);
+        let p = o.probability().into_data().try_into_vec::<f32>().map_err(|e| Error::data(format!("{e:?}")))?;
+        let g = o.gamma.into_data().try_into_vec::<f32>().map_err(|e| Error::data(format!("{e:?}")))?;
+        for k in 0..chunk.len() {
+            out.push(DeepMaps { p: p[k * n..(k + 1) * n].to_vec(), gamma: g[k * n..(k + 1) * n].to_vec() });
+        }
+    }
+    Ok(out)
+}
+
+/// Scores `methods` on frames `0..count` of `ds`; `tick` is called once per frame. With `png`,
+/// writes Fig. 5-like pictures of the first frames there.
+pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Path>, tick: &(dyn Fn() + Sync)) -> Result<Evaluation> {
+    let sampler = PolarToCartesian::new(ds.config.polar, ds.config.cartesian);
+    let masks = Masks::new(&sampler.cartesian, sampler.polar.max_range_m());
+    let mut scores = vec![Scores::default(); methods.len()];
+    let mut rocs: Vec<RocHistogram> = methods.iter().map(|_| RocHistogram::new(0.0, 8.0, 4000)).collect();
+    let mut cals: Vec<Calibration> = methods.iter().map(|_| Calibration::new(10)).collect();
+    if let Some(dir) = png {
+        std::fs::create_dir_all(dir)?;
+    }
+    let chunk = 32;
+    for start in (0..count).step_by(chunk) {
+        let frames: Vec<Frame> = (start..(start + chunk).min(count)).into_par_iter().map(|i| ds.frame(i)).collect::<Result<_>>()?;
+        let mut maps: Vec<Vec<Vec<bool>>> = Vec::new(); // [method][frame]
+        for (mi, m) in methods.iter().enumerate() {
+            match m {
+                Method::Detector(d) => {
+                    let det: Vec<Vec<bool>> = frames.par_iter().map(|f| d.detect(&f.scan, &sampler, DEFAULT_SPAN_DB)).collect::<Result<_>>()?;
+                    maps.push(det);
+                }
+                Method::Deep(model) => {
+                    let out = infer(model, &frames)?;
+                    for (f, o) in frames.iter().zip(&out) {
+                        for c in 0..f.labels.len() {
+                            if masks.vehicle[c] || !masks.in_range[c] {
+                                continue;
+                            }
+                            rocs[mi].add(o.gamma[c] as f64, f.observability[c] != 1);
+                            if f.observability[c] == 1 {
+                                cals[mi].add(o.p[c] as f64, f.labels[c] == 1);
+                            }
+                        }
+                    }
+                    if let (Some(dir), true) = (png, start == 0) {
+                        for (k, (f, o)) in frames.iter().zip(&out).enumerate().take(4) {
+                            deep_pictures(dir, k, &model.id, f, o, &sampler)?;
+                        }
+                    }
+                    maps.push(out.into_iter().map(|o| o.p.iter().map(|&p| p > 0.5).collect()).collect());
+                }
+            }
+        }
+        for (mi, per_frame) in maps.iter().enumerate() {
+            for (f, pred) in frames.iter().zip(per_frame) {
+                scores[mi].merge(&score_frame(pred, &f.labels, &f.observability, &f.truth, &masks));
+            }
+        }
+        if let (Some(dir), true) = (png, start == 0) {
+            for (k, f) in frames.iter().enumerate().take(4) {
+                let mut row = vec![figures::cartesian_radar(&sampler, &f.scan)?, figures::label_map(&sampler.cartesian, &f.labels, &f.observability)?];
+                for per_frame in &maps {
+                    let occ: Vec<u8> = per_frame[k].iter().map(|&b| b as u8).collect();
+                    row.push(figures::binary_map(&sampler.cartesian, &occ)?);
+                }
+                std::fs::write(dir.join(format!("frame{k}_methods.png")), Picture::row(&row)?.png()?)?;
+            }
+            let names: Vec<String> = methods.iter().map(Method::id).collect();
+            std::fs::write(dir.join("README.txt"), format!("frameK_methods.png: scan (Cartesian), lidar labels, then each method's map (white occupied, black free), in this order: {}\n", names.join(", ")))?;
+        }
+        for _ in 0..frames.len() {
+            tick();
+        }
+    }
+    let mut ev = Evaluation { observed: Vec::new(), truth: Vec::new(), occluded: Vec::new() };
+    for (mi, m) in methods.iter().enumerate() {
+        let id = m.id();
+        let mut row = Row::new(&id, &scores[mi].observed);
+        if let Method::Deep(_) = m {
+            row.auroc_occlusion = Some(rocs[mi].auroc());
+            row.ece = Some(cals[mi].ece());
+            if let Some(dir) = png {
+                std::fs::write(dir.join(format!("{}_reliability.png", id.replace(':', "_"))), reliability_picture(&cals[mi]).png()?)?;
+            }
+        }
+        ev.observed.push(row);
+        ev.truth.push(Row::new(&id, &scores[mi].truth));
+        ev.occluded.push(Row::new(&id, &scores[mi].occluded));
+    }
+    Ok(ev)
+}
+
+/// Fig. 5(d): segmentation into occupied / free / unknown at increasing gamma thresholds, beside
+/// p and gamma.
+fn deep_pictures(dir: &Path, k: usize, id: &str, f: &Frame, o: &DeepMaps, sampler: &PolarToCartesian) -> Result<()> {
+    let g = sampler.cartesian;
+    let mut row = vec![figures::heat_map(&g, &o.p, Colormap::Greys, 0.0, 1.0)?, figures::heat_map(&g, &o.gamma, Colormap::Inferno, 0.0, 2.0)?];
+    let mut sorted: Vec<f32> = o.gamma.clone();
+    sorted.sort_by(f32::total_cmp);
+    for q in [0.25, 0.5, 0.75] {
+        let t = sorted[((sorted.len() - 1) as f64 * q) as usize];
+        let seg = crate::render::segmentation_rgba(&segment(&o.p, &o.gamma, t));
+        row.push(Picture { width: g.width, height: g.height, rgba: seg });
+    }
+    let _ = f;
+    std::fs::write(dir.join(format!("frame{k}_{}_uncertainty.png", id.replace(':', "_"))), Picture::row(&row)?.png()?)?;
+    Ok(())
+}
+
+/// Occupied / free / unknown: cells with `gamma` above the threshold are unknown (Fig. 5(d)).
+pub fn segment(p: &[f32], gamma: &[f32], gamma_threshold: f32) -> Vec<u8> {
+    p.iter()
+        .zip(gamma)
+        .map(|(&p, &g)| if g > gamma_threshold { crate::render::segment::UNKNOWN } else if p > 0.5 { crate::render::segment::OCCUPIED } else { crate::render::segment::FREE })
+        .collect()
+}
+
+/// A reliability diagram: per bin, the observed frequency (bar) against the diagonal.
+fn reliability_picture(c: &Calibration) -> Picture {
+    let (w, h) = (400usize, 400usize);
+    let mut rgba = vec![255u8; w * h * 4];
+    let n = c.count.len();
+    let bw = w / n;
+    for b in 0..n {
+        if c.count[b] == 0 {
+            continue;
+        }
+        let freq = c.positives[b] as f64 / c.count[b] as f64;
+        let top = h - (freq * h as f64) as usize;
+        for y in top..h {
+            for x in b * bw + 2..(b + 1) * bw - 2 {
+                let k = (y * w + x) * 4;
+                rgba[k..k + 3].copy_from_slice(&[60, 110, 200]);
+            }
+        }
+    }
+    for i in 0..w {
+        let y = h - 1 - i * h / w;
+        let k = (y * w + i) * 4;
+        rgba[k..k + 3].copy_from_slice(&[200, 30, 30]);
+    }
+    Picture { width: w, height: h, rgba }
+}
