@@ -61,6 +61,40 @@ enum Command {
         #[command(flatten)]
         data: EvalArgs,
     },
+    /// The Cartesian picture of a Navtech polar PNG (Oxford SDK convention), 8-bit greyscale.
+    Cart {
+        /// The scan (Navtech polar PNG).
+        scan: PathBuf,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+        /// Metres per Cartesian pixel.
+        #[arg(long, default_value_t = 0.25)]
+        resolution: f64,
+        /// Image width in pixels.
+        #[arg(long, default_value_t = 501)]
+        width: usize,
+        /// Metres per range bin (default: guessed from the bin count).
+        #[arg(long)]
+        range_resolution: Option<f64>,
+    },
+    /// Run the shipped deep ISM on a Navtech polar PNG: occupancy and uncertainty as PNG and .npy.
+    Infer {
+        /// The scan (Navtech polar PNG).
+        scan: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Model: deep-ism or deep-ism:NAME.
+        #[arg(long, default_value = "deep-ism")]
+        model: String,
+        /// Shipped models index.
+        #[arg(long, default_value = "www/models/index.json")]
+        models: PathBuf,
+        /// Metres per range bin (default: guessed from the bin count).
+        #[arg(long)]
+        range_resolution: Option<f64>,
+    },
     /// Train the deep ISM on frames generated on the fly (resumes from OUT/checkpoint).
     Train {
         /// Model variant: fast or large.
@@ -364,6 +398,30 @@ fn run(cli: Cli) -> Result<()> {
         Command::Simulate { data, out, png } => simulate(&data, &out, png)?,
         Command::TuneBaselines { count, seed, out } => tune_baselines(count, seed, &out)?,
         Command::Eval { data } => eval(&data)?,
+        Command::Cart { scan, out, resolution, width, range_resolution } => {
+            let s = NavtechScan::decode_png(&std::fs::read(&scan)?, range_resolution).map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
+            let img = s.to_cartesian(resolution, width, true)?;
+            let bytes: Vec<u8> = img.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
+            write_atomic(&out, &radar_ism::render::png_grey(width, width, &bytes)?)?;
+            eprintln!("wrote {} ({width} x {width} px of {resolution} m)", out.display());
+        }
+        Command::Infer { scan, out, model, models, range_resolution } => {
+            let zoo = radar_ism::zoo::Zoo::load(&models)?;
+            let m = zoo.model(&model)?;
+            let s = NavtechScan::decode_png(&std::fs::read(&scan)?, range_resolution).map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
+            let cfg = m.model.config().clone();
+            let polar = s.to_polar_grid(&cfg.polar)?;
+            let frame = radar_ism::sim::Frame { scan: polar, scan_bytes: vec![], power: vec![], labels: vec![], observability: vec![], truth: vec![], lidar_points: vec![], pose: radar_ism::sim::Pose { x_m: 0.0, y_m: 0.0, heading_rad: 0.0 }, timestamp_s: 0.0 };
+            let maps = radar_ism::zoo::infer(&m, std::slice::from_ref(&frame))?;
+            std::fs::create_dir_all(&out)?;
+            let g = cfg.cartesian;
+            let stem = scan.file_stem().and_then(|s| s.to_str()).unwrap_or("scan");
+            write_atomic(&out.join(format!("{stem}.p.png")), &figures::heat_map(&g, &maps[0].p, radar_ism::render::Colormap::Greys, 0.0, 1.0)?.png()?)?;
+            write_atomic(&out.join(format!("{stem}.gamma.png")), &figures::heat_map(&g, &maps[0].gamma, radar_ism::render::Colormap::Inferno, 0.0, 2.0)?.png()?)?;
+            write_npy_f32(&out.join(format!("{stem}.p.npy")), &[g.height as u64, g.width as u64], &maps[0].p)?;
+            write_npy_f32(&out.join(format!("{stem}.gamma.npy")), &[g.height as u64, g.width as u64], &maps[0].gamma)?;
+            eprintln!("wrote occupancy and uncertainty of {} to {}", scan.display(), out.display());
+        }
         Command::Train { variant, out, minutes, batch, omega, alpha, samples, lr, epoch_frames, backend, seed } => {
             let mut cfg = radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);
             cfg.minutes = minutes;

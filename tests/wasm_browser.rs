@@ -19,3 +19,54 @@ fn resampling_runs_in_the_browser() {
     let cart = wasm::polar_to_cartesian(&vec![0.5f32; 32 * 24], 32, 24, 1.0, 40, 1.0).unwrap();
     assert!((cart[20 * 40 + 20] - 0.5).abs() < 1e-6);
 }
+
+use serde::Serialize;
+
+fn f32s(bytes: &[u8]) -> Vec<f32> {
+    bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+}
+
+fn options(backend: &str) -> wasm_bindgen::JsValue {
+    let cfg: serde_json::Value = serde_json::from_str(include_str!("fixtures/tiny.json")).unwrap();
+    serde_json::json!({ "backend": backend, "config": cfg }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap()
+}
+
+async fn probability(backend: &str) -> (String, Option<String>, Vec<f32>) {
+    let ism = wasm::Ism::create(include_bytes!("fixtures/tiny.bpk").to_vec(), options(backend)).await.unwrap();
+    let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
+    let map = ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32, 24).await.unwrap();
+    (ism.backend(), ism.fallback_reason(), map.probability())
+}
+
+#[wasm_bindgen_test]
+async fn cpu_inference_in_the_browser_equals_native() {
+    let (backend, _, p) = probability("cpu").await;
+    assert_eq!(backend, "cpu");
+    let want = f32s(include_bytes!("fixtures/tiny_p.f32"));
+    let worst = p.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "{worst}");
+}
+
+/// With the `wgpu` feature and Chromium's `--enable-unsafe-webgpu`, WebGPU runs on the
+/// SwiftShader adapter and must agree with the CPU; `auto` lands on WebGPU and says nothing.
+#[cfg(feature = "wgpu")]
+#[wasm_bindgen_test]
+async fn webgpu_agrees_with_the_cpu() {
+    let (backend, why, gpu) = probability("auto").await;
+    assert_eq!(backend, "webgpu", "auto fell back: {why:?}");
+    assert!(why.is_none());
+    let (_, _, cpu) = probability("cpu").await;
+    let worst = gpu.iter().zip(&cpu).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-3, "webgpu vs cpu {worst}");
+}
+
+/// Without WebGPU support compiled in, `auto` lands on the CPU and says why, and asking for
+/// `webgpu` explicitly is an error.
+#[cfg(not(feature = "wgpu"))]
+#[wasm_bindgen_test]
+async fn auto_falls_back_to_the_cpu_and_says_why() {
+    let (backend, why, _) = probability("auto").await;
+    assert_eq!(backend, "cpu");
+    assert!(why.unwrap().contains("wgpu"));
+    assert!(wasm::Ism::create(include_bytes!("fixtures/tiny.bpk").to_vec(), options("webgpu")).await.is_err());
+}

@@ -51,3 +51,71 @@ fn the_simulator_gives_the_native_frame_bit_for_bit() {
     }
     assert_eq!(format!("{h:016x}"), include_str!("fixtures/frame_hash.txt").trim());
 }
+
+fn f32s(bytes: &[u8]) -> Vec<f32> {
+    bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+}
+
+fn tiny_options(backend: &str) -> wasm_bindgen::JsValue {
+    let cfg: serde_json::Value = serde_json::from_str(include_str!("fixtures/tiny.json")).unwrap();
+    let o = serde_json::json!({ "backend": backend, "config": cfg });
+    o.serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap()
+}
+
+use serde::Serialize;
+
+#[wasm_bindgen_test]
+async fn cpu_inference_equals_the_native_result() {
+    let ism = wasm::Ism::create(include_bytes!("fixtures/tiny.bpk").to_vec(), tiny_options("cpu")).await.unwrap();
+    assert_eq!(ism.backend(), "cpu");
+    let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
+    let map = ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32, 24).await.unwrap();
+    let want = f32s(include_bytes!("fixtures/tiny_p.f32"));
+    let p = map.probability();
+    assert_eq!((map.width(), map.height()), (40, 40));
+    let worst = p.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "wasm vs native {worst}");
+    assert!(map.gamma().iter().all(|g| *g > 0.0));
+    let seg = map.segment(0.5).unwrap();
+    assert!(seg.iter().all(|c| *c <= 2));
+    assert!(map.segment(f32::NAN).is_err());
+}
+
+#[wasm_bindgen_test]
+async fn bad_model_inputs_are_errors() {
+    let w = include_bytes!("fixtures/tiny.bpk").to_vec();
+    // Unknown backend, unknown option, truncated weights, wrong architecture, wrong scan.
+    assert!(wasm::Ism::create(w.clone(), tiny_options("tpu")).await.is_err());
+    let bogus = serde_json::json!({ "backend": "cpu", "speed": 3 }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap();
+    assert!(wasm::Ism::create(w.clone(), bogus).await.is_err());
+    assert!(wasm::Ism::create(w[..w.len() / 2].to_vec(), tiny_options("cpu")).await.is_err());
+    let fast = serde_json::json!({ "backend": "cpu", "variant": "fast" }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap();
+    assert!(wasm::Ism::create(w.clone(), fast).await.is_err());
+    let ism = wasm::Ism::create(w, tiny_options("cpu")).await.unwrap();
+    assert!(ism.infer(js_sys::Float32Array::new_with_length(10).into(), 32, 24).await.is_err());
+    assert!(ism.infer(js_sys::Float32Array::new_with_length(32 * 24).into(), 30, 24).await.is_err());
+    let mut nan = vec![0.1f32; 32 * 24];
+    nan[5] = f32::NAN;
+    assert!(ism.infer(js_sys::Float32Array::from(nan.as_slice()).into(), 32, 24).await.is_err());
+    assert!(ism.infer(wasm_bindgen::JsValue::from_str("scan"), 32, 24).await.is_err());
+}
+
+#[wasm_bindgen_test]
+fn detectors_and_drives_run_in_wasm() {
+    let drive = wasm::Drive::new(7, wasm_bindgen::JsValue::UNDEFINED).unwrap();
+    let f = drive.frame(2);
+    assert_eq!(f.scan().len(), 400 * 300);
+    let opts = serde_json::json!({ "method": "cfar-1d-polar", "guard": 1, "train": 32, "pfa": 1e-3 }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap();
+    let map = wasm::detect(&f.scan(), opts).unwrap();
+    assert_eq!(map.len(), 600 * 600);
+    let iou = wasm::frame_iou(&map, &f.labels(), &f.observability(), &f.truth()).unwrap();
+    assert!(iou[1] > 0.5, "free IoU {}", iou[1]);
+    let bad = serde_json::json!({ "method": "cfar-1d-polar", "guard": 1, "train": 500, "pfa": 1e-3 }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap();
+    assert!(wasm::detect(&f.scan(), bad).is_err());
+    let bogus = serde_json::json!({ "speckel": false }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap();
+    assert!(wasm::Drive::new(7, bogus).is_err());
+    let png = f.navtech_png().unwrap();
+    let back = wasm::decode_navtech_png(&png, 0.3).unwrap();
+    assert_eq!(back, f.scan());
+    assert!(wasm::decode_navtech_png(&png[..100], 0.3).is_err());
+}

@@ -1,7 +1,14 @@
-//! The JavaScript API (wasm-bindgen). Thin bindings: each export checks its inputs, calls the
-//! library and returns `Result<_, JsError>` whose message says what was expected and what came.
+//! The JavaScript API (wasm-bindgen). Thin bindings over the library: each export checks its
+//! inputs and returns `Result<_, JsError>` whose message says what was expected and what came.
+//! Typed arrays in, fresh typed-array copies out; options as plain objects (serde-wasm-bindgen,
+//! unknown keys rejected).
 
+use crate::cfar::{CaCfar, DEFAULT_SPAN_DB, Detector, OsCfar, StaticThreshold};
 use crate::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
+use crate::model::{Ism as Network, IsmConfig, scans_to_tensor};
+use crate::render::Colormap;
+use crate::sim::{SimConfig, Simulator};
+use burn::tensor::Device;
 use wasm_bindgen::prelude::*;
 
 fn js(e: crate::Error) -> JsError {
@@ -37,16 +44,383 @@ pub fn probit_quadrature(mu: f64, gamma: f64) -> Result<f64, JsError> {
 /// grid of `cellSizeM` metres with the sensor at the centre (Oxford SDK convention: forward up).
 /// Cells beyond the radar's range are 0.
 #[wasm_bindgen(js_name = polarToCartesian)]
-pub fn polar_to_cartesian(
-    scan: &[f32],
-    azimuths: usize,
-    range_bins: usize,
-    bin_size_m: f64,
-    width: usize,
-    cell_size_m: f64,
-) -> Result<Vec<f32>, JsError> {
+pub fn polar_to_cartesian(scan: &[f32], azimuths: usize, range_bins: usize, bin_size_m: f64, width: usize, cell_size_m: f64) -> Result<Vec<f32>, JsError> {
     let polar = PolarGrid::new(azimuths, range_bins, bin_size_m).map_err(js)?;
     let cart = CartesianGrid::new(width, width, cell_size_m).map_err(js)?;
     crate::error::ensure_finite("scan", scan).map_err(js)?;
     PolarToCartesian::new(polar, cart).sample(scan, 0.0).map_err(js)
+}
+
+/// Colour-maps values into RGBA bytes for a canvas `ImageData` (`map`: greys, viridis, inferno).
+#[wasm_bindgen(js_name = colorize)]
+pub fn colorize(values: &[f32], map: &str, vmin: f32, vmax: f32) -> Result<Vec<u8>, JsError> {
+    let m: Colormap = map.parse().map_err(js)?;
+    crate::render::colorize(values, m, vmin, vmax).map_err(js)
+}
+
+/// Legend of a colour map: `n` entries of `[value, r, g, b]`, flattened.
+#[wasm_bindgen(js_name = colormapLegend)]
+pub fn colormap_legend(map: &str, vmin: f32, vmax: f32, n: usize) -> Result<Vec<f32>, JsError> {
+    let m: Colormap = map.parse().map_err(js)?;
+    Ok(crate::render::legend(m, vmin, vmax, n.min(256)).into_iter().flat_map(|(v, c)| [v, c[0] as f32, c[1] as f32, c[2] as f32]).collect())
+}
+
+/// RGBA of the paper's label map (occupied white, free black, partial dark grey, unobserved
+/// light grey).
+#[wasm_bindgen(js_name = labelsRgba)]
+pub fn labels_rgba(labels: &[u8], observability: &[u8]) -> Result<Vec<u8>, JsError> {
+    crate::render::labels_rgba(labels, observability).map_err(js)
+}
+
+/// RGBA of a segmentation (0 free black, 1 occupied white, 2 unknown grey).
+#[wasm_bindgen(js_name = segmentationRgba)]
+pub fn segmentation_rgba(classes: &[u8]) -> Vec<u8> {
+    crate::render::segmentation_rgba(classes)
+}
+
+/// Options of a simulated drive.
+#[derive(serde::Deserialize, Default)]
+#[serde(deny_unknown_fields, rename_all = "camelCase")]
+struct DriveOptions {
+    speckle: Option<bool>,
+    saturation: Option<bool>,
+    phase_noise: Option<bool>,
+    ghosts: Option<bool>,
+    second_returns: Option<bool>,
+    side_lobes: Option<bool>,
+}
+
+/// A simulated drive: frames of a procedurally generated town (the same seed gives the same
+/// frames as the native simulator, bit for bit).
+#[wasm_bindgen]
+pub struct Drive {
+    sim: Simulator,
+}
+
+/// One simulated frame.
+#[wasm_bindgen]
+pub struct SimFrame {
+    frame: crate::sim::Frame,
+}
+
+#[wasm_bindgen]
+impl Drive {
+    /// A drive of `seed`; `options` may switch artefacts off: `{ speckle, saturation,
+    /// phaseNoise, ghosts, secondReturns, sideLobes }` (booleans).
+    #[wasm_bindgen(constructor)]
+    pub fn new(seed: u32, options: JsValue) -> Result<Drive, JsError> {
+        let o: DriveOptions = if options.is_undefined() || options.is_null() { DriveOptions::default() } else { serde_wasm_bindgen::from_value(options).map_err(|e| JsError::new(&format!("drive options: {e}")))? };
+        let mut cfg = SimConfig::default();
+        let a = &mut cfg.radar.artefacts;
+        a.speckle = o.speckle.unwrap_or(a.speckle);
+        a.saturation = o.saturation.unwrap_or(a.saturation);
+        a.phase_noise = o.phase_noise.unwrap_or(a.phase_noise);
+        a.ghosts = o.ghosts.unwrap_or(a.ghosts);
+        a.second_returns = o.second_returns.unwrap_or(a.second_returns);
+        a.side_lobes = o.side_lobes.unwrap_or(a.side_lobes);
+        cfg.frames_per_drive = 100_000;
+        Ok(Drive { sim: Simulator::new(cfg, seed as u64).map_err(js)? })
+    }
+
+    /// Frame `index` (4 Hz).
+    pub fn frame(&self, index: u32) -> SimFrame {
+        SimFrame { frame: self.sim.frame(index as usize) }
+    }
+
+    /// Azimuths of the scans.
+    #[wasm_bindgen(getter)]
+    pub fn azimuths(&self) -> usize {
+        self.sim.config().polar.azimuths
+    }
+
+    /// Range bins of the scans.
+    #[wasm_bindgen(getter, js_name = rangeBins)]
+    pub fn range_bins(&self) -> usize {
+        self.sim.config().polar.range_bins
+    }
+
+    /// Side of the Cartesian maps (cells).
+    #[wasm_bindgen(getter, js_name = mapSize)]
+    pub fn map_size(&self) -> usize {
+        self.sim.config().cartesian.width
+    }
+}
+
+#[wasm_bindgen]
+impl SimFrame {
+    /// The scan in `[0, 1]` (`azimuths x rangeBins`).
+    #[wasm_bindgen(getter)]
+    pub fn scan(&self) -> Vec<f32> {
+        self.frame.scan.clone()
+    }
+    /// The raw 8-bit scan.
+    #[wasm_bindgen(getter, js_name = scanBytes)]
+    pub fn scan_bytes(&self) -> Vec<u8> {
+        self.frame.scan_bytes.clone()
+    }
+    /// Lidar labels (1 occupied, 0 free).
+    #[wasm_bindgen(getter)]
+    pub fn labels(&self) -> Vec<u8> {
+        self.frame.labels.clone()
+    }
+    /// Observability (0 unobserved, 1 observed, 2 partially observed).
+    #[wasm_bindgen(getter)]
+    pub fn observability(&self) -> Vec<u8> {
+        self.frame.observability.clone()
+    }
+    /// True occupancy.
+    #[wasm_bindgen(getter)]
+    pub fn truth(&self) -> Vec<u8> {
+        self.frame.truth.clone()
+    }
+    /// Ego pose `[x_m, y_m, heading_rad]`.
+    #[wasm_bindgen(getter)]
+    pub fn pose(&self) -> Vec<f64> {
+        vec![self.frame.pose.x_m, self.frame.pose.y_m, self.frame.pose.heading_rad]
+    }
+    /// Seconds since the drive began.
+    #[wasm_bindgen(getter)]
+    pub fn timestamp(&self) -> f64 {
+        self.frame.timestamp_s
+    }
+    /// The scan in the Navtech polar PNG layout (Oxford Radar RobotCar), for download or tests.
+    #[wasm_bindgen(js_name = navtechPng)]
+    pub fn navtech_png(&self) -> Result<Vec<u8>, JsError> {
+        let g = PolarGrid::paper();
+        crate::navtech::NavtechScan::from_grid(&g, &self.frame.scan_bytes, (self.frame.timestamp_s * 1e6) as i64, 250_000).and_then(|s| s.encode_png()).map_err(js)
+    }
+}
+
+/// Decodes a Navtech polar PNG (Oxford / Boreas layout) and resamples it onto the model's
+/// 400 x 300 grid of 0.3 m bins: a `Float32Array` in `[0, 1]`. `rangeResolutionM` of 0 guesses
+/// it from the bin count.
+#[wasm_bindgen(js_name = decodeNavtechPng)]
+pub fn decode_navtech_png(bytes: &[u8], range_resolution_m: f64) -> Result<Vec<f32>, JsError> {
+    let res = if range_resolution_m == 0.0 { None } else { Some(range_resolution_m) };
+    let scan = crate::navtech::NavtechScan::decode_png(bytes, res).map_err(js)?;
+    scan.to_polar_grid(&PolarGrid::paper()).map_err(js)
+}
+
+/// Options of a detector run.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields, tag = "method")]
+enum DetectorOptions {
+    #[serde(rename = "cfar-1d-polar")]
+    Cfar1d { guard: usize, train: usize, pfa: f64 },
+    #[serde(rename = "cfar-2d-cartesian")]
+    Cfar2d { guard: usize, train: usize, pfa: f64 },
+    #[serde(rename = "static-threshold")]
+    Static { threshold: f64 },
+    #[serde(rename = "os-cfar-1d")]
+    Os { guard: usize, train: usize, rank: f64, pfa: f64 },
+}
+
+/// Runs a classical detector on a 400 x 300 scan and returns the 600 x 600 map (1 occupied).
+/// `options`: `{ method: "cfar-1d-polar", guard, train, pfa }`, `"cfar-2d-cartesian"` (same
+/// fields), `{ method: "static-threshold", threshold }` or `{ method: "os-cfar-1d", guard, train,
+/// rank, pfa }`.
+#[wasm_bindgen(js_name = detect)]
+pub fn detect(scan: &[f32], options: JsValue) -> Result<Vec<u8>, JsError> {
+    let o: DetectorOptions = serde_wasm_bindgen::from_value(options).map_err(|e| JsError::new(&format!("detector options: {e}")))?;
+    let d = match o {
+        DetectorOptions::Cfar1d { guard, train, pfa } => Detector::Cfar1dPolar(CaCfar { guard, train, pfa }),
+        DetectorOptions::Cfar2d { guard, train, pfa } => Detector::Cfar2dCartesian(CaCfar { guard, train, pfa }),
+        DetectorOptions::Static { threshold } => Detector::StaticThreshold(StaticThreshold { threshold }),
+        DetectorOptions::Os { guard, train, rank, pfa } => Detector::OsCfar1d(OsCfar { guard, train, rank, pfa }),
+    };
+    let sampler = sampler();
+    crate::error::ensure_len("scan", scan.len(), sampler.polar.len(), "400 azimuths x 300 range bins").map_err(js)?;
+    Ok(d.detect(scan, sampler, DEFAULT_SPAN_DB).map_err(js)?.into_iter().map(|b| b as u8).collect())
+}
+
+fn sampler() -> &'static PolarToCartesian {
+    static S: std::sync::OnceLock<PolarToCartesian> = std::sync::OnceLock::new();
+    S.get_or_init(PolarToCartesian::paper)
+}
+
+/// IoU of a binary map (1 occupied) against the labels over observed cells, the paper's
+/// protocol for one frame: `[occupied, free, mean]`.
+#[wasm_bindgen(js_name = frameIou)]
+pub fn frame_iou(predicted: &[u8], labels: &[u8], observability: &[u8], truth: &[u8]) -> Result<Vec<f64>, JsError> {
+    let n = predicted.len();
+    for (name, len) in [("labels", labels.len()), ("observability", observability.len()), ("truth", truth.len())] {
+        crate::error::ensure_len(name, len, n, "one per map cell").map_err(js)?;
+    }
+    let g = CartesianGrid::paper();
+    crate::error::ensure_len("map", n, g.len(), "600 x 600 cells").map_err(js)?;
+    let masks = crate::eval::Masks::new(&g, PolarGrid::paper().max_range_m());
+    let p: Vec<bool> = predicted.iter().map(|&v| v > 0).collect();
+    let s = crate::eval::score_frame(&p, labels, observability, truth, &masks).observed;
+    Ok(vec![s.iou_occupied(), s.iou_free(), s.iou_mean()])
+}
+
+/// Options of [`Ism::create`].
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct IsmOptions {
+    #[serde(default = "auto")]
+    backend: String,
+    #[serde(default)]
+    config: Option<IsmConfig>,
+    #[serde(default)]
+    variant: Option<String>,
+}
+
+fn auto() -> String {
+    "auto".into()
+}
+
+/// The deep inverse sensor model in the browser or Node.
+#[wasm_bindgen]
+pub struct Ism {
+    model: Network,
+    device: Device,
+    backend: String,
+    fallback_reason: Option<String>,
+}
+
+/// Occupancy with uncertainty on the Cartesian grid.
+#[wasm_bindgen]
+pub struct OccupancyMap {
+    p: Vec<f32>,
+    mu: Vec<f32>,
+    gamma: Vec<f32>,
+    width: usize,
+    height: usize,
+    resolution: f64,
+}
+
+#[cfg(feature = "wgpu")]
+async fn webgpu_device() -> Result<Device, String> {
+    thread_local! {
+        static DEVICE: std::cell::RefCell<Option<Device>> = const { std::cell::RefCell::new(None) };
+    }
+    if let Some(d) = DEVICE.with(|d| d.borrow().clone()) {
+        return Ok(d);
+    }
+    let gpu = js_sys::Reflect::get(&js_sys::global(), &JsValue::from_str("navigator"))
+        .ok()
+        .filter(|n| !n.is_undefined())
+        .and_then(|n| js_sys::Reflect::get(&n, &JsValue::from_str("gpu")).ok())
+        .filter(|g| !g.is_undefined() && !g.is_null());
+    if gpu.is_none() {
+        return Err("navigator.gpu is missing (no WebGPU in this browser or runtime)".into());
+    }
+    let d = Device::wgpu_options().init_async().await.map_err(|e| format!("WebGPU initialisation failed: {e:?}"))?;
+    DEVICE.with(|slot| *slot.borrow_mut() = Some(d.clone()));
+    Ok(d)
+}
+
+#[wasm_bindgen]
+impl Ism {
+    /// Loads weights (burnpack bytes) with `options`: `{ backend: "auto" | "webgpu" | "cpu",
+    /// config?: <the variant's JSON config>, variant?: "fast" | "large" }`. `auto` tries WebGPU
+    /// and falls back to the CPU (burn's flex backend), saying why in `fallbackReason`.
+    pub async fn create(weights: Vec<u8>, options: JsValue) -> Result<Ism, JsError> {
+        let o: IsmOptions = if options.is_undefined() || options.is_null() { IsmOptions { backend: auto(), config: None, variant: None } } else { serde_wasm_bindgen::from_value(options).map_err(|e| JsError::new(&format!("Ism options: {e}")))? };
+        let config = match (o.config, o.variant) {
+            (Some(c), _) => c,
+            (None, Some(v)) => IsmConfig::variant(&v).map_err(js)?,
+            (None, None) => IsmConfig::fast(),
+        };
+        let (device, backend, fallback_reason) = match o.backend.as_str() {
+            "cpu" => (Device::flex(), "cpu".to_string(), None),
+            "webgpu" | "auto" => {
+                #[cfg(feature = "wgpu")]
+                let r = webgpu_device().await;
+                #[cfg(not(feature = "wgpu"))]
+                let r: Result<Device, String> = Err("this build has no WebGPU support (built without the wgpu feature)".into());
+                match r {
+                    Ok(d) => (d, "webgpu".to_string(), None),
+                    Err(why) if o.backend == "auto" => (Device::flex(), "cpu".to_string(), Some(why)),
+                    Err(why) => return Err(JsError::new(&format!("backend webgpu unavailable: {why}"))),
+                }
+            }
+            other => return Err(JsError::new(&format!("unknown backend {other:?}: expected \"auto\", \"webgpu\" or \"cpu\""))),
+        };
+        let model = Network::from_bytes(&config, &weights, &device).map_err(js)?;
+        Ok(Ism { model, device, backend, fallback_reason })
+    }
+
+    /// `"webgpu"` or `"cpu"`.
+    #[wasm_bindgen(getter)]
+    pub fn backend(&self) -> String {
+        self.backend.clone()
+    }
+
+    /// Why `auto` fell back to the CPU (undefined if it did not).
+    #[wasm_bindgen(getter, js_name = fallbackReason)]
+    pub fn fallback_reason(&self) -> Option<String> {
+        self.fallback_reason.clone()
+    }
+
+    /// Runs the model on one scan (`Float32Array` in `[0, 1]` or `Uint8Array` of raw bytes) of
+    /// `azimuths x rangeBins`, which must match the model's grid.
+    pub async fn infer(&self, scan: JsValue, azimuths: usize, range_bins: usize) -> Result<OccupancyMap, JsError> {
+        let cfg = self.model.config();
+        if azimuths != cfg.polar.azimuths || range_bins != cfg.polar.range_bins {
+            return Err(JsError::new(&format!("scan shape {azimuths} x {range_bins} does not match the model's {} x {}", cfg.polar.azimuths, cfg.polar.range_bins)));
+        }
+        let values: Vec<f32> = if let Some(a) = scan.dyn_ref::<js_sys::Float32Array>() {
+            a.to_vec()
+        } else if let Some(a) = scan.dyn_ref::<js_sys::Uint8Array>() {
+            a.to_vec().into_iter().map(|b| b as f32 / 255.0).collect()
+        } else {
+            return Err(JsError::new("scan must be a Float32Array (values in [0, 1]) or a Uint8Array (raw 8-bit)"));
+        };
+        let x = scans_to_tensor(&[&values], &cfg.polar, &self.device).map_err(js)?;
+        let out = self.model.forward(x);
+        let p = out.probability();
+        let read = |t: burn::tensor::Tensor<4>| async move { t.into_data_async().await.map_err(|e| JsError::new(&format!("reading the result: {e:?}")))?.try_into_vec::<f32>().map_err(|e| JsError::new(&format!("{e:?}"))) };
+        let p = read(p).await?;
+        let mu = read(out.mu).await?;
+        let gamma = read(out.gamma).await?;
+        Ok(OccupancyMap { p, mu, gamma, width: cfg.cartesian.width, height: cfg.cartesian.height, resolution: cfg.cartesian.cell_size_m })
+    }
+}
+
+#[wasm_bindgen]
+impl OccupancyMap {
+    /// Occupancy probability per cell (row-major, forward up).
+    #[wasm_bindgen(getter)]
+    pub fn probability(&self) -> Vec<f32> {
+        self.p.clone()
+    }
+    /// Logit mean.
+    #[wasm_bindgen(getter)]
+    pub fn mu(&self) -> Vec<f32> {
+        self.mu.clone()
+    }
+    /// Logit standard deviation.
+    #[wasm_bindgen(getter)]
+    pub fn gamma(&self) -> Vec<f32> {
+        self.gamma.clone()
+    }
+    /// Columns.
+    #[wasm_bindgen(getter)]
+    pub fn width(&self) -> usize {
+        self.width
+    }
+    /// Rows.
+    #[wasm_bindgen(getter)]
+    pub fn height(&self) -> usize {
+        self.height
+    }
+    /// Metres per cell.
+    #[wasm_bindgen(getter)]
+    pub fn resolution(&self) -> f64 {
+        self.resolution
+    }
+    /// Occupied (1) / free (0) / unknown (2): cells whose gamma exceeds the threshold are unknown.
+    pub fn segment(&self, gamma_threshold: f32) -> Result<Vec<u8>, JsError> {
+        if !gamma_threshold.is_finite() || gamma_threshold < 0.0 {
+            return Err(JsError::new(&format!("gammaThreshold must be a finite number >= 0, got {gamma_threshold}")));
+        }
+        Ok(self
+            .p
+            .iter()
+            .zip(&self.gamma)
+            .map(|(&p, &g)| if g > gamma_threshold { crate::render::segment::UNKNOWN } else if p > 0.5 { crate::render::segment::OCCUPIED } else { crate::render::segment::FREE })
+            .collect())
+    }
 }

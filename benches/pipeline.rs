@@ -1,0 +1,67 @@
+//! One run, one machine: simulator frames/s (one thread), CA-CFAR and OS-CFAR on a
+//! full-resolution Navtech scan, Navtech PNG decode + resample, and the paper-grid detectors.
+//! `cargo bench --bench pipeline`. Figures go to BENCHMARKS.md with the command and machine.
+
+use radar_ism::cfar::{CaCfar, DEFAULT_SPAN_DB, Detector, OsCfar, StaticThreshold};
+use radar_ism::geometry::{PolarGrid, PolarToCartesian};
+use radar_ism::navtech::NavtechScan;
+use radar_ism::sim::{SimConfig, Simulator};
+use std::time::Instant;
+
+fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    let mut t: Vec<f64> = (0..runs)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[runs / 2]
+}
+
+fn main() {
+    let sim = Simulator::new(SimConfig::default(), 7).unwrap();
+    let mut i = 0;
+    let frame_ms = median_ms(15, || {
+        let _ = sim.frame(i);
+        i += 1;
+    });
+    println!("simulator, default frame (radar 400x300 + lidar + labels + truth 600x600): {frame_ms:.1} ms = {:.1} frames/s on one thread", 1e3 / frame_ms);
+
+    let nav = Simulator::new(SimConfig::navtech(), 7).unwrap();
+    let f = nav.frame(0);
+    let g = PolarGrid::navtech();
+    let cfar = CaCfar { guard: 2, train: 16, pfa: 1e-3 };
+    let ca_ms = median_ms(11, || {
+        let _ = cfar.detect_polar(&f.scan, &g, DEFAULT_SPAN_DB).unwrap();
+    });
+    println!("CA-CFAR 1D on a full-resolution Navtech scan (400 x 3768): {ca_ms:.2} ms");
+    let os = OsCfar { guard: 2, train: 16, rank: 0.75, pfa: 1e-3 };
+    let os_ms = median_ms(5, || {
+        let _ = os.detect_polar(&f.scan, &g, DEFAULT_SPAN_DB).unwrap();
+    });
+    println!("OS-CFAR 1D on the same scan: {os_ms:.2} ms");
+    let png = NavtechScan::from_grid(&g, &f.scan_bytes, 0, 250_000).unwrap().encode_png().unwrap();
+    let paper = PolarGrid::paper();
+    let dec_ms = median_ms(11, || {
+        let s = NavtechScan::decode_png(&png, None).unwrap();
+        let _ = s.to_polar_grid(&paper).unwrap();
+    });
+    println!("Navtech PNG decode + resample to 400 x 300 (400 x 3768 source, {} KB PNG): {dec_ms:.2} ms", png.len() / 1024);
+
+    let f = sim.frame(3);
+    let sampler = PolarToCartesian::paper();
+    for d in [
+        Detector::Cfar1dPolar(CaCfar { guard: 1, train: 32, pfa: 1e-3 }),
+        Detector::Cfar2dCartesian(CaCfar { guard: 3, train: 4, pfa: 1e-2 }),
+        Detector::StaticThreshold(StaticThreshold { threshold: 0.44 }),
+        Detector::OsCfar1d(OsCfar { guard: 1, train: 16, rank: 0.75, pfa: 1e-4 }),
+    ] {
+        let ms = median_ms(11, || {
+            let _ = d.detect(&f.scan, &sampler, DEFAULT_SPAN_DB).unwrap();
+        });
+        println!("{} on the paper grid, to the 600 x 600 map: {ms:.2} ms", d.id());
+    }
+}

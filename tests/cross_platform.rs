@@ -1,0 +1,41 @@
+//! Fixtures that tie the wasm build to the native one: a tiny model's weights, a scan and the
+//! native output. `tests/wasm_node.rs` runs the same weights on the same scan in wasm and must
+//! agree within 1e-5. Refresh with `RADAR_ISM_BLESS=1 cargo test --test cross_platform`.
+
+use burn::tensor::Device;
+use radar_ism::model::{Ism, IsmConfig, scans_to_tensor};
+
+fn fixture(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
+}
+
+fn f32s(bytes: &[u8]) -> Vec<f32> {
+    bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+}
+
+#[test]
+fn native_output_of_the_tiny_fixture_model_is_stable() {
+    let cfg = IsmConfig::variant("tiny").unwrap();
+    let device = Device::flex();
+    if std::env::var("RADAR_ISM_BLESS").is_ok() {
+        let model = cfg.init(&device).unwrap();
+        std::fs::write(fixture("tiny.bpk"), model.to_bytes().unwrap()).unwrap();
+        let scan: Vec<f32> = (0..cfg.polar.len()).map(|i| ((i * 7919) % 1000) as f32 / 1000.0).collect();
+        std::fs::write(fixture("tiny_scan.f32"), scan.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()).unwrap();
+    }
+    let model = Ism::from_bytes(&cfg, &std::fs::read(fixture("tiny.bpk")).unwrap(), &device).unwrap();
+    let scan = f32s(&std::fs::read(fixture("tiny_scan.f32")).unwrap());
+    let out = model.forward(scans_to_tensor(&[&scan], &cfg.polar, &device).unwrap());
+    let p = out.probability().into_data().try_into_vec::<f32>().unwrap();
+    if std::env::var("RADAR_ISM_BLESS").is_ok() {
+        std::fs::write(fixture("tiny_p.f32"), p.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()).unwrap();
+        std::fs::write(fixture("tiny.json"), serde_json::to_string_pretty(&cfg).unwrap()).unwrap();
+    }
+    let want = f32s(&std::fs::read(fixture("tiny_p.f32")).unwrap());
+    assert_eq!(p.len(), want.len());
+    let worst = p.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-6, "native output moved by {worst}");
+    // A random model is not constant: the comparison has something to compare.
+    let spread = p.iter().fold(0.0f32, |m, v| m.max(*v)) - p.iter().fold(1.0f32, |m, v| m.min(*v));
+    assert!(spread > 1e-3, "spread {spread}");
+}

@@ -1,0 +1,207 @@
+// The page: controls, canvases, hover read-out, share links and the teaching panel. Inference
+// runs in worker.js.
+import init, * as ism from './pkg/radar_ism.js';
+
+const $ = (id) => document.getElementById(id);
+const params = new URLSearchParams(location.hash.slice(1));
+const state = {
+  seed: Number(params.get('seed') ?? 7), frame: Number(params.get('frame') ?? 0), playing: params.get('play') === '1',
+  speed: Number(params.get('speed') ?? 1), gamma: Number(params.get('gamma') ?? 1), model: params.get('model') || null,
+  artefacts: Object.fromEntries(['speckle', 'saturation', 'phaseNoise', 'ghosts', 'secondReturns'].map((k) => [k, params.get(k) !== '0'])),
+  busy: false, last: null, frames: 0, started: performance.now(),
+};
+window.radarIsm = state; // for the end-to-end test and the curious
+
+function progress(fraction, text) {
+  $('bar').style.width = `${Math.round(fraction * 100)}%`;
+  $('progress-text').textContent = text;
+  $('progress').style.display = fraction >= 1 ? 'none' : 'block';
+}
+
+function draw(id, rgba, w, h) {
+  const c = $(id);
+  if (c.width !== w) c.width = w;
+  if (c.height !== h) c.height = h;
+  c.getContext('2d').putImageData(new ImageData(rgba, w, h), 0, 0);
+}
+
+function segment(p, gamma, t) {
+  const rgba = new Uint8ClampedArray(p.length * 4);
+  for (let i = 0; i < p.length; i++) {
+    const v = gamma[i] > t ? 128 : p[i] > 0.5 ? 255 : 0;
+    rgba[4 * i] = rgba[4 * i + 1] = rgba[4 * i + 2] = v; rgba[4 * i + 3] = 255;
+  }
+  return rgba;
+}
+
+function redrawSegmentation() {
+  const f = state.last;
+  if (f && f.pValues) draw('c-seg', segment(f.pValues, f.gammaValues, state.gamma), 600, 600);
+}
+
+function showFrame(f) {
+  state.last = f;
+  draw('c-polar', f.polar, 300, 400);
+  draw('c-cart', f.cart, 600, 600);
+  if (f.labels) draw('c-labels', f.labels, 600, 600);
+  draw('c-cfar', f.cfar, 600, 600);
+  if (f.p) { draw('c-p', f.p, 600, 600); draw('c-gamma', f.gamma, 600, 600); redrawSegmentation(); }
+  const rows = [];
+  const fmt = (v) => (v === undefined ? '–' : v.toFixed(3));
+  if (f.iouCfar) rows.push(`<tr><td>CFAR</td><td>${fmt(f.iouCfar[0])}</td><td>${fmt(f.iouCfar[1])}</td><td>${fmt(f.iouCfar[2])}</td></tr>`);
+  if (f.iouModel) rows.push(`<tr><td>deep ISM</td><td>${fmt(f.iouModel[0])}</td><td>${fmt(f.iouModel[1])}</td><td>${fmt(f.iouModel[2])}</td></tr>`);
+  if (!f.iouCfar) rows.push(`<tr><td colspan="4">${f.name ?? 'dropped scan'}: no labels</td></tr>`);
+  $('iou').tBodies[0].innerHTML = rows.join('');
+  state.frames += 1;
+  const fps = state.frames / ((performance.now() - state.started) / 1000);
+  $('timing').textContent = `frame ${f.index >= 0 ? f.index : '–'} · model ${f.timings.model ? f.timings.model.toFixed(0) + ' ms' : 'n/a'} · CFAR ${f.timings.cfar.toFixed(0)} ms · ${fps.toFixed(1)} frames/s`;
+}
+
+const worker = new Worker('./worker.js', { type: 'module' });
+let pending = null;
+worker.onmessage = (e) => {
+  const m = e.data;
+  if (m.error) { console.warn('worker:', m.error); $('progress-text').textContent = m.error; state.busy = false; return; }
+  if (m.status === 'progress') progress(0.3 + 0.7 * m.fraction, `loading ${m.what}…`);
+  if (m.status === 'ready') { progress(0.3, 'module ready, loading the model…'); newDrive(); }
+  if (m.status === 'model') {
+    progress(1, '');
+    const b = $('backend');
+    if (m.info) {
+      b.textContent = m.info.backend === 'webgpu' ? 'WebGPU' : 'CPU';
+      b.className = `badge ${m.info.backend === 'webgpu' ? '' : 'cpu'}`;
+      b.title = m.info.fallbackReason ? `fell back to the CPU: ${m.info.fallbackReason}` : 'running on WebGPU';
+      if (m.info.fallbackReason) b.textContent += ` (fallback: ${m.info.fallbackReason})`;
+      const sel = $('model');
+      sel.innerHTML = m.info.variants.map((v) => `<option ${v === m.info.name ? 'selected' : ''}>${v}</option>`).join('');
+    } else {
+      b.textContent = 'no model'; b.className = 'badge cpu'; b.title = m.error || '';
+    }
+    requestFrame();
+  }
+  if (m.frame) { state.busy = false; showFrame(m.frame); if (pending) { const p = pending; pending = null; p(); } }
+};
+
+function requestFrame() {
+  if (state.busy) { pending = requestFrame; return; }
+  state.busy = true;
+  worker.postMessage({ type: 'frame', index: state.frame });
+  $('frame').value = state.frame;
+}
+
+function newDrive() {
+  worker.postMessage({ type: 'drive', seed: state.seed, artefacts: state.artefacts });
+}
+
+let timer = null;
+function setPlaying(on) {
+  state.playing = on;
+  $('play').textContent = on ? '⏸ pause' : '▶ play';
+  clearInterval(timer);
+  if (on) timer = setInterval(() => { if (!state.busy) { state.frame += 1; requestFrame(); } }, 250 / state.speed);
+}
+
+$('play').onclick = () => setPlaying(!state.playing);
+$('step').onclick = () => { state.frame += 1; requestFrame(); };
+$('seed').value = state.seed;
+$('seed').onchange = () => { state.seed = Number($('seed').value) >>> 0; state.frame = 0; newDrive(); requestFrame(); };
+$('frame').onchange = () => { state.frame = Math.max(0, Number($('frame').value) | 0); requestFrame(); };
+$('speed').value = String(state.speed);
+$('speed').onchange = () => { state.speed = Number($('speed').value); setPlaying(state.playing); };
+for (const k of Object.keys(state.artefacts)) {
+  $(k).checked = state.artefacts[k];
+  $(k).onchange = () => { state.artefacts[k] = $(k).checked; newDrive(); requestFrame(); };
+}
+$('model').onchange = () => worker.postMessage({ type: 'model', name: $('model').value });
+$('gamma').value = state.gamma;
+$('gamma-value').textContent = state.gamma.toFixed(2);
+$('gamma').oninput = () => { state.gamma = Number($('gamma').value); $('gamma-value').textContent = state.gamma.toFixed(2); redrawSegmentation(); };
+$('share').onclick = async () => {
+  const p = new URLSearchParams({ seed: state.seed, frame: state.frame, gamma: state.gamma, speed: state.speed, model: $('model').value || '' });
+  for (const [k, v] of Object.entries(state.artefacts)) if (!v) p.set(k, '0');
+  location.hash = p.toString();
+  try { await navigator.clipboard.writeText(location.href); $('share').textContent = 'link copied'; } catch { $('share').textContent = 'link in the address bar'; }
+};
+
+// Hover read-out.
+for (const id of ['c-cart', 'c-labels', 'c-p', 'c-gamma', 'c-seg', 'c-cfar']) {
+  $(id).addEventListener('mousemove', (e) => {
+    const f = state.last;
+    if (!f) return;
+    const r = e.target.getBoundingClientRect();
+    const col = Math.floor(((e.clientX - r.left) / r.width) * 600);
+    const row = Math.floor(((e.clientY - r.top) / r.height) * 600);
+    const x = (299.5 - row) * 0.3, y = (col - 299.5) * 0.3;
+    const range = Math.hypot(x, y);
+    const az = ((Math.atan2(y, x) * 180) / Math.PI + 360) % 360;
+    const i = row * 600 + col;
+    const lab = f.obsValues ? ['unobserved', f.labelValues[i] ? 'occupied' : 'free', 'partially observed'][f.obsValues[i]] : 'no label';
+    const model = f.pValues ? ` · p ${f.pValues[i].toFixed(3)} · μ ${f.muValues[i].toFixed(2)} · γ ${f.gammaValues[i].toFixed(2)}` : '';
+    $('hover').textContent = `range ${range.toFixed(1)} m · azimuth ${az.toFixed(1)}°${model} · label ${lab}`;
+  });
+}
+
+// Drop a Navtech PNG.
+const drop = $('drop');
+drop.ondragover = (e) => { e.preventDefault(); drop.classList.add('over'); };
+drop.ondragleave = () => drop.classList.remove('over');
+drop.ondrop = async (e) => {
+  e.preventDefault(); drop.classList.remove('over');
+  const file = e.dataTransfer.files[0];
+  if (!file) return;
+  setPlaying(false);
+  worker.postMessage({ type: 'png', bytes: await file.arrayBuffer(), name: file.name });
+};
+window.radarIsmDropPng = (bytes, name) => { setPlaying(false); worker.postMessage({ type: 'png', bytes, name }); };
+
+// Teaching panel (main thread: cheap).
+const MUS = [-1, -0.3, 0.01, 0.3, 1];
+const COLOURS = ['#d9b310', '#888', '#7b3fa0', '#2a6fd6', '#d23c3c'];
+function teach() {
+  const mu = Number($('t-mu').value), gamma = Number($('t-gamma').value), L = 10 ** Number($('t-l').value);
+  $('t-mu-v').textContent = mu.toFixed(2); $('t-gamma-v').textContent = gamma.toFixed(2); $('t-l-v').textContent = $('t-l').value;
+  const a = ism.probitAnalytic(Float32Array.of(mu), Float32Array.of(gamma))[0];
+  const q = ism.probitQuadrature(mu, gamma);
+  const mc = ism.probitMonteCarlo(mu, gamma, L, 1);
+  $('t-a').textContent = a.toFixed(4); $('t-mc').textContent = mc.toFixed(4); $('t-q').textContent = q.toFixed(4);
+  window.radarIsmTeach = { mu, gamma, L, analytic: a, monteCarlo: mc, quadrature: q };
+  const c = $('c-teach'), g = c.getContext('2d');
+  g.clearRect(0, 0, c.width, c.height);
+  const X = (v) => 40 + (v / 10) * (c.width - 60), Y = (p) => c.height - 30 - ((p - 0.2) / 0.6) * (c.height - 50);
+  g.strokeStyle = '#999'; g.beginPath(); g.moveTo(40, 10); g.lineTo(40, c.height - 30); g.lineTo(c.width - 20, c.height - 30); g.stroke();
+  g.fillStyle = '#333'; g.font = '11px sans-serif';
+  for (const p of [0.3, 0.5, 0.7]) g.fillText(p.toFixed(1), 12, Y(p) + 4);
+  for (const v of [0, 2, 4, 6, 8, 10]) g.fillText(String(v), X(v) - 3, c.height - 14);
+  g.fillText('γ', c.width - 16, c.height - 14);
+  MUS.forEach((m, k) => {
+    const gs = Float32Array.from({ length: 101 }, (_, i) => i / 10);
+    const ps = ism.probitAnalytic(new Float32Array(101).fill(m), gs);
+    g.strokeStyle = COLOURS[k]; g.beginPath();
+    gs.forEach((gv, i) => (i ? g.lineTo(X(gv), Y(ps[i])) : g.moveTo(X(gv), Y(ps[i]))));
+    g.stroke();
+    g.fillStyle = COLOURS[k];
+    for (let i = 0; i <= 10; i++) {
+      const p = ism.probitMonteCarlo(m, i, Math.min(L, 100000), 10 + i);
+      g.beginPath(); g.arc(X(i), Y(p), 3, 0, 2 * Math.PI); g.fill();
+    }
+  });
+  g.strokeStyle = '#000'; g.beginPath(); g.arc(X(gamma), Y(a), 5, 0, 2 * Math.PI); g.stroke();
+}
+
+(async () => {
+  await init();
+  for (const id of ['t-mu', 't-gamma', 't-l']) $(id).oninput = teach;
+  teach();
+  const legend = ism.colormapLegend('inferno', 0, 2, 5);
+  let html = '';
+  for (let i = 0; i < legend.length; i += 4) html += `<i class="sw" style="background: rgb(${legend[i + 1]},${legend[i + 2]},${legend[i + 3]})"></i>${legend[i].toFixed(1)}`;
+  $('legend-gamma').innerHTML = html;
+  let baselines = { method: 'cfar-1d-polar', guard: 1, train: 32, pfa: 1e-3 };
+  try {
+    const tuned = await (await fetch('models/baselines.json')).json();
+    const d = tuned.detectors.find((x) => x.method === 'cfar-1d-polar');
+    if (d) baselines = d;
+  } catch { /* the defaults above */ }
+  worker.postMessage({ type: 'init', baselines, model: state.model });
+  setPlaying(state.playing);
+})();

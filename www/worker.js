@@ -1,0 +1,122 @@
+// Inference worker: owns the wasm module, the simulated drive, the detector and the model, so
+// the page never stutters. Messages in: {type: 'init'|'drive'|'frame'|'model'|'png'}; out:
+// {status}, {frame}, {error}.
+import init, * as ism from './pkg/radar_ism.js';
+
+let drive = null;
+let model = null;
+let baselines = null;
+let modelInfo = null;
+
+async function cachedFetch(url, onProgress) {
+  const cache = 'caches' in self ? await caches.open('radar-ism-models-v1') : null;
+  if (cache) {
+    const hit = await cache.match(url);
+    if (hit) return new Uint8Array(await hit.arrayBuffer());
+  }
+  const res = await fetch(url);
+  if (!res.ok) throw new Error(`${url}: HTTP ${res.status}`);
+  const total = Number(res.headers.get('content-length')) || 0;
+  const reader = res.body.getReader();
+  const chunks = [];
+  let got = 0;
+  for (;;) {
+    const { done, value } = await reader.read();
+    if (done) break;
+    chunks.push(value);
+    got += value.length;
+    onProgress(total ? got / total : 0.5);
+  }
+  const bytes = new Uint8Array(got);
+  let o = 0;
+  for (const c of chunks) { bytes.set(c, o); o += c.length; }
+  if (cache) await cache.put(url, new Response(bytes.slice()));
+  return bytes;
+}
+
+async function loadModel(name) {
+  model = null;
+  const index = await (await fetch('models/index.json')).json();
+  const v = index.variants.find((x) => x.name === (name || index.default));
+  if (!v) throw new Error(`no model ${name}`);
+  const config = await (await fetch(`models/${v.config}`)).json();
+  const weights = await cachedFetch(`models/${v.weights}`, (f) => postMessage({ status: 'progress', what: `weights ${v.name}`, fraction: f }));
+  model = await ism.Ism.create(weights, { backend: 'auto', config });
+  modelInfo = { name: v.name, backend: model.backend, fallbackReason: model.fallbackReason ?? null, variants: index.variants.map((x) => x.name), omega: v.omega };
+  return modelInfo;
+}
+
+function rgba(bytes) { return new Uint8ClampedArray(bytes.buffer, bytes.byteOffset, bytes.length); }
+
+async function run(scan, labels, observability, truth, t0) {
+  const out = { timings: {} };
+  const transfer = [];
+  const put = (k, v) => { out[k] = v; transfer.push(v.buffer); };
+  put('polar', rgba(ism.colorize(scan, 'greys', 0, 1)));
+  put('cart', rgba(ism.colorize(ism.polarToCartesian(scan, 400, 300, 0.3, 600, 0.3), 'greys', 0, 1)));
+  if (labels) put('labels', rgba(ism.labelsRgba(labels, observability)));
+  const c0 = performance.now();
+  const cfar = ism.detect(scan, baselines);
+  out.timings.cfar = performance.now() - c0;
+  put('cfar', rgba(ism.colorize(Float32Array.from(cfar), 'greys', 0, 1)));
+  if (labels) out.iouCfar = Array.from(ism.frameIou(cfar, labels, observability, truth));
+  if (model) {
+    const m0 = performance.now();
+    const map = await model.infer(scan, 400, 300);
+    out.timings.model = performance.now() - m0;
+    const p = map.probability;
+    const gamma = map.gamma;
+    const mu = map.mu;
+    put('p', rgba(ism.colorize(p, 'greys', 0, 1)));
+    put('gamma', rgba(ism.colorize(gamma, 'inferno', 0, 2)));
+    put('pValues', p);
+    put('gammaValues', gamma);
+    put('muValues', mu);
+    if (labels) {
+      const occ = new Uint8Array(p.length);
+      for (let i = 0; i < p.length; i++) occ[i] = p[i] > 0.5 ? 1 : 0;
+      out.iouModel = Array.from(ism.frameIou(occ, labels, observability, truth));
+    }
+    map.free();
+  }
+  if (labels) { put('labelValues', labels); put('obsValues', observability); }
+  out.timings.total = performance.now() - t0;
+  return [out, transfer];
+}
+
+self.onmessage = async (e) => {
+  const m = e.data;
+  try {
+    if (m.type === 'init') {
+      await init();
+      baselines = m.baselines;
+      postMessage({ status: 'ready' });
+      try {
+        postMessage({ status: 'model', info: await loadModel(m.model) });
+      } catch (err) {
+        postMessage({ status: 'model', info: null, error: String(err) });
+      }
+    } else if (m.type === 'drive') {
+      if (drive) drive.free();
+      drive = new ism.Drive(m.seed >>> 0, m.artefacts);
+    } else if (m.type === 'model') {
+      postMessage({ status: 'model', info: await loadModel(m.name) });
+    } else if (m.type === 'frame') {
+      const t0 = performance.now();
+      const f = drive.frame(m.index);
+      const [out, transfer] = await run(f.scan, f.labels, f.observability, f.truth, t0);
+      f.free();
+      out.index = m.index;
+      postMessage({ frame: out }, transfer);
+    } else if (m.type === 'png') {
+      const t0 = performance.now();
+      const scan = ism.decodeNavtechPng(new Uint8Array(m.bytes), 0);
+      const [out, transfer] = await run(scan, null, null, null, t0);
+      out.index = -1;
+      out.name = m.name;
+      postMessage({ frame: out }, transfer);
+    }
+  } catch (err) {
+    postMessage({ error: String(err && err.message ? err.message : err) });
+  }
+};
