@@ -26,7 +26,7 @@ demo: pkg
 test: setup test-native test-wasm-node test-wasm-browser
 
 test-native:
-	cargo test --release
+	cargo test
 
 test-wasm-node:
 	wasm-pack test --node --release

@@ -2,6 +2,8 @@
 //! mutation sweep over a valid scan (a cheap, deterministic stand-in for coverage-guided fuzzing,
 //! run on every `cargo test`), plus hand-made cases.
 
+#![cfg(not(target_arch = "wasm32"))]
+
 use radar_ism::geometry::PolarGrid;
 use radar_ism::navtech::NavtechScan;
 use radar_ism::sim::rng::SimRng;

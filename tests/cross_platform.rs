@@ -2,6 +2,8 @@
 //! native output. `tests/wasm_node.rs` runs the same weights on the same scan in wasm and must
 //! agree within 1e-5. Refresh with `RADAR_ISM_BLESS=1 cargo test --test cross_platform`.
 
+#![cfg(not(target_arch = "wasm32"))]
+
 use burn::tensor::Device;
 use radar_ism::model::{Ism, IsmConfig, scans_to_tensor};
 

@@ -2,6 +2,8 @@
 //! checked on generated towns. Every test compares against a condition that a broken effect
 //! would fail.
 
+#![cfg(not(target_arch = "wasm32"))]
+
 use radar_ism::geometry::{CartesianGrid, PolarGrid, to_polar};
 use radar_ism::sim::radar::Artefacts;
 use radar_ism::sim::world::{Kind, Object, Scene, World};
