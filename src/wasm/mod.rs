@@ -109,6 +109,15 @@ impl Drive {
     /// phaseNoise, ghosts, secondReturns, sideLobes }` (booleans).
     #[wasm_bindgen(constructor)]
     pub fn new(seed: u32, options: JsValue) -> Result<Drive, JsError> {
+        const ALLOWED: [&str; 6] = ["speckle", "saturation", "phaseNoise", "ghosts", "secondReturns", "sideLobes"];
+        if options.is_object() {
+            for k in js_sys::Object::keys(options.unchecked_ref()).iter() {
+                let k = k.as_string().unwrap_or_default();
+                if !ALLOWED.contains(&k.as_str()) {
+                    return Err(JsError::new(&format!("unknown drive option {k:?}: expected one of {ALLOWED:?}")));
+                }
+            }
+        }
         let o: DriveOptions = if options.is_undefined() || options.is_null() { DriveOptions::default() } else { serde_wasm_bindgen::from_value(options).map_err(|e| JsError::new(&format!("drive options: {e}")))? };
         let mut cfg = SimConfig::default();
         let a = &mut cfg.radar.artefacts;
