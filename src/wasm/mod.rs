@@ -111,7 +111,8 @@ impl Drive {
     pub fn new(seed: u32, options: JsValue) -> Result<Drive, JsError> {
         const ALLOWED: [&str; 6] = ["speckle", "saturation", "phaseNoise", "ghosts", "secondReturns", "sideLobes"];
         if options.is_object() {
-            for k in js_sys::Object::keys(options.unchecked_ref()).iter() {
+            let object: &js_sys::Object = options.unchecked_ref::<js_sys::Object>();
+            for k in js_sys::Object::keys(object).iter() {
                 let k = k.as_string().unwrap_or_default();
                 if !ALLOWED.contains(&k.as_str()) {
                     return Err(JsError::new(&format!("unknown drive option {k:?}: expected one of {ALLOWED:?}")));
