@@ -307,7 +307,8 @@ fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
             bar.inc(1);
         }
         let (m, d, c) = best.expect("candidates");
-        bar.println(format!("{id}: best mean IoU {m:.3} (occupied {:.3}, free {:.3}) with {}", c.iou_occupied(), c.iou_free(), serde_json::to_string(&d).expect("json")));
+        let log = |line: String| if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) };
+        log(format!("{id}: best mean IoU {m:.3} (occupied {:.3}, free {:.3}) with {}", c.iou_occupied(), c.iou_free(), serde_json::to_string(&d).expect("json")));
         chosen.push(d);
         report.push(serde_json::json!({"method": id, "train_mean_iou": m, "train_occupied_iou": c.iou_occupied(), "train_free_iou": c.iou_free(), "candidates": candidates.len()}));
     }

@@ -240,6 +240,45 @@ impl IsmOutput {
     }
 }
 
+/// Applies `layer` (stride 1, whose own padding is `(pad_h, pad_w)` zeros) choosing the
+/// kernel by what is being computed, with identical results (tested):
+/// - 1x1 layers are a matrix product over channels, always: burn-flex's direct convolution
+///   takes ~30x longer than the product in the backward pass (`cargo bench --bench
+///   conv_grad`);
+/// - larger kernels use burn's convolution for inference (fastest forward) and, when the
+///   weights track gradients (training), im2col + matrix product, whose backward pass is
+///   2-3x faster on the CPU than the direct convolution's.
+///
+/// # Shapes
+/// - `x`: `[batch, c_in, h, w]` -> `[batch, c_out, h + 2 pad_h - k + 1, w + 2 pad_w - k + 1]`
+pub fn conv(layer: &Conv2d, x: Tensor<4>, pad_h: usize, pad_w: usize) -> Tensor<4> {
+    let weight = layer.weight.val();
+    let [o, c, kh, kw] = weight.dims();
+    if kh * kw > 1 && !weight.is_require_grad() {
+        return layer.forward(x);
+    }
+    let x = if pad_h + pad_w > 0 { x.pad((pad_w, pad_w, pad_h, pad_h), burn::tensor::ops::PadMode::Constant(0.0)) } else { x };
+    let [b, _, h, w] = x.dims();
+    let (oh, ow) = (h + 1 - kh, w + 1 - kw);
+    let cols: Tensor<3> = if kh * kw == 1 {
+        x.reshape([b, c, h * w])
+    } else {
+        let mut shifts = Vec::with_capacity(kh * kw);
+        for i in 0..kh {
+            for j in 0..kw {
+                shifts.push(x.clone().narrow(2, i, oh).narrow(3, j, ow));
+            }
+        }
+        // [b, c, kh * kw, oh, ow]: the (c, i, j) order of the weight's flattening.
+        Tensor::stack::<5>(shifts, 2).reshape([b, c * kh * kw, oh * ow])
+    };
+    let mut y = weight.reshape([1, o, c * kh * kw]).matmul(cols);
+    if let Some(bias) = &layer.bias {
+        y = y.add(bias.val().reshape([1, o, 1]));
+    }
+    y.reshape([b, o, oh, ow])
+}
+
 /// Pads the azimuth axis (dim 2) circularly by `p` rows on each side.
 ///
 /// # Shapes
@@ -292,11 +331,11 @@ impl Ism {
             if l > 0 {
                 x = pool2(x);
             }
-            x = relu(self.encoder[2 * l].forward(circular_pad_azimuth(x, pad)));
-            x = relu(self.encoder[2 * l + 1].forward(circular_pad_azimuth(x, pad)));
+            x = relu(conv(&self.encoder[2 * l], circular_pad_azimuth(x, pad), 0, pad));
+            x = relu(conv(&self.encoder[2 * l + 1], circular_pad_azimuth(x, pad), 0, pad));
             skips.push(self.samplers[l].forward(x.clone())); // [b, c_l, H / 2^l, W / 2^l]
         }
-        let mut conv = self.decoder.iter();
+        let mut layers = self.decoder.iter();
         let mut y: Option<Tensor<4>> = None;
         for l in (0..levels).rev() {
             let skip = skips[l].clone();
@@ -304,12 +343,13 @@ impl Ism {
                 Some(below) => Tensor::cat(vec![upsample2(below), skip], 1),
                 None => skip,
             };
+            let p = cfg.decoder_kernels[l] / 2;
             for _ in 0..cfg.decoder_convs[l] {
-                z = relu(conv.next().expect("decoder layer").forward(z));
+                z = relu(conv(layers.next().expect("decoder layer"), z, p, p));
             }
             y = Some(z);
         }
-        let out = self.head.forward(y.expect("decoder output")); // [b, 2, H, W]
+        let out = conv(&self.head, y.expect("decoder output"), 0, 0); // [b, 2, H, W]
         let [b, _, h, w] = out.dims();
         let mu = out.clone().narrow(1, 0, 1).reshape([b, 1, h, w]);
         let gamma = softplus(out.narrow(1, 1, 1), 1.0).add_scalar(cfg.gamma_floor);
@@ -372,6 +412,23 @@ mod tests {
         assert!(g.iter().all(|v| *v >= 1e-3));
         let p = out.probability().into_data().try_into_vec::<f32>().unwrap();
         assert!(p.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    #[test]
+    fn training_kernels_match_burns_convolution() {
+        let train = Device::flex().autodiff();
+        for (k, pad_h, pad_w) in [(3usize, 0usize, 1usize), (3, 1, 1), (5, 2, 2), (1, 0, 0)] {
+            let layer = Conv2dConfig::new([3, 4], [k, k]).with_padding(PaddingConfig2d::Explicit(pad_h, pad_w, pad_h, pad_w)).init(&train);
+            let x = Tensor::<4>::random([2, 3, 9, 7], burn::tensor::Distribution::Default, &train);
+            let ours = conv(&layer, x.clone(), pad_h, pad_w);
+            assert_eq!(ours.dims(), layer.forward(x.clone()).dims());
+            let diff: f32 = (ours - layer.forward(x.clone())).abs().max().into_scalar();
+            assert!(diff < 1e-5, "k {k}: im2col differs from burn by {diff}");
+            // Inference takes burn's own kernel for k > 1 and the product for 1x1.
+            let plain = layer.valid();
+            let diff: f32 = (conv(&plain, x.clone().inner(), pad_h, pad_w) - plain.forward(x.inner())).abs().max().into_scalar();
+            assert!(diff < 1e-5, "k {k}: inference path differs by {diff}");
+        }
     }
 
     #[test]

@@ -217,7 +217,12 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
         run_n += 1;
         let fps = cfg.batch as f64 / t0.elapsed().as_secs_f64();
         bar.set_position(state.elapsed_s.min(budget_s) as u64);
-        bar.set_message(format!("step {} loss {:.4} (lik {:.4} kl {:.4}) {:.2} frames/s", state.step, values[0], values[1], values[2], fps));
+        let msg = format!("step {} loss {:.4} (lik {:.4} kl {:.4}) {:.2} frames/s", state.step, values[0], values[1], values[2], fps);
+        // Without a terminal the bar draws nothing: log plain lines instead.
+        if bar.is_hidden() && state.step % 10 == 0 {
+            eprintln!("[{:.1} min] {msg}", state.elapsed_s / 60.0);
+        }
+        bar.set_message(msg);
         let epoch_done = state.frames_seen / cfg.epoch_frames as u64 > state.epoch;
         let finished = state.elapsed_s >= budget_s;
         let (mut vo, mut vf, mut vm) = (f64::NAN, f64::NAN, f64::NAN);
@@ -225,7 +230,12 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
             state.epoch = state.frames_seen / cfg.epoch_frames as u64;
             let c = validate(&model.valid(), &val_frames, &infer_device)?;
             (vo, vf, vm) = (c.iou_occupied(), c.iou_free(), c.iou_mean());
-            bar.println(format!("epoch {} ({} frames): validation IoU occupied {vo:.3} free {vf:.3} mean {vm:.3}", state.epoch, state.frames_seen));
+            let line = format!("epoch {} ({} frames): validation IoU occupied {vo:.3} free {vf:.3} mean {vm:.3}", state.epoch, state.frames_seen);
+            if bar.is_hidden() {
+                eprintln!("{line}");
+            } else {
+                bar.println(line);
+            }
             state.best_val_mean_iou = state.best_val_mean_iou.max(vm);
         }
         if run_n >= 10 || epoch_done || finished {
