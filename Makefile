@@ -8,22 +8,24 @@ export WASM_BINDGEN_TEST_TIMEOUT ?= 300
 PORT ?= 8080
 WASM_BINDGEN_VERSION := 0.2.130
 
-.PHONY: setup demo test test-native test-wasm-node test-wasm-browser test-web pkg site
+.PHONY: setup demo test test-native test-wasm-node test-wasm-browser test-node-cli test-web pkg pkg-node site
 
 setup:
 	@bash scripts/setup.sh $(WASM_BINDGEN_VERSION)
 
 # The browser package (pkg/) and the Node package (pkg-node/).
-pkg: setup
+pkg: setup pkg-node
 	wasm-pack build --target web --release --out-dir pkg
-	wasm-pack build --target nodejs --release --out-dir pkg-node
 	@ln -sfn ../pkg www/pkg
+
+pkg-node: setup
+	wasm-pack build --target nodejs --release --out-dir pkg-node
 
 demo: pkg
 	@echo "radar-ism demo: http://127.0.0.1:$(PORT)/"
 	python3 -m http.server $(PORT) --bind 127.0.0.1 --directory www
 
-test: setup test-native test-wasm-node test-wasm-browser
+test: setup test-native test-wasm-node test-wasm-browser test-node-cli
 
 test-native:
 	cargo test
@@ -33,3 +35,7 @@ test-wasm-node:
 
 test-wasm-browser:
 	wasm-pack test --headless --chrome --release --features wgpu
+
+# The Node batch-inference CLI (www/cli.mjs) under node's own test runner.
+test-node-cli: pkg-node
+	node --test tests/node/

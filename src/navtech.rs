@@ -36,6 +36,8 @@ pub enum Layout {
     BoreasEarly,
     /// Boreas from 2021-09-21: 3360 bins of 0.04381 m.
     BoreasLate,
+    /// The simulator's default profile (`PolarGrid::paper`): 300 bins of 0.3 m.
+    Simulated,
 }
 
 impl Layout {
@@ -45,6 +47,7 @@ impl Layout {
             Layout::Oxford => 0.0438,
             Layout::BoreasEarly => 0.0596,
             Layout::BoreasLate => 0.04381,
+            Layout::Simulated => 0.3,
         }
     }
 
@@ -53,6 +56,7 @@ impl Layout {
         match self {
             Layout::Oxford => 3768,
             Layout::BoreasEarly | Layout::BoreasLate => 3360,
+            Layout::Simulated => 300,
         }
     }
 
@@ -61,6 +65,7 @@ impl Layout {
         match bins {
             3768 => Some(Layout::Oxford),
             3360 => Some(Layout::BoreasLate),
+            300 => Some(Layout::Simulated),
             _ => None,
         }
     }
@@ -136,7 +141,7 @@ impl NavtechScan {
     }
 
     /// Decodes a PNG in the Navtech layout. `range_resolution_m` of `None` guesses it from the
-    /// bin count (Oxford 3768, Boreas 3360) and otherwise errors.
+    /// bin count (Oxford 3768, Boreas 3360, the simulator 300) and otherwise errors.
     pub fn decode_png(bytes: &[u8], range_resolution_m: Option<f64>) -> Result<Self> {
         if bytes.is_empty() {
             return Err(Error::data("empty file: expected a Navtech polar PNG"));
@@ -164,7 +169,7 @@ impl NavtechScan {
             Some(r) => return Err(Error::param("range_resolution_m", "a bin size in (0, 10) m", r)),
             None => Layout::guess(bins)
                 .map(Layout::range_resolution_m)
-                .ok_or_else(|| Error::data(format!("cannot tell the range resolution of a scan with {bins} bins (Oxford has 3768, Boreas 3360): give it explicitly")))?,
+                .ok_or_else(|| Error::data(format!("cannot tell the range resolution of a scan with {bins} bins (Oxford has 3768, Boreas 3360, the simulator 300): give it explicitly")))?,
         };
         let mut scan = NavtechScan {
             timestamps_us: Vec::with_capacity(height),

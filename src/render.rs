@@ -142,6 +142,30 @@ pub fn png_grey(width: usize, height: usize, grey: &[u8]) -> Result<Vec<u8>> {
     encode(width, height, grey, png::ColorType::Grayscale, 1)
 }
 
+/// Decodes an 8-bit greyscale PNG (label, observability and truth maps as the simulator
+/// writes them) into `(width, height, bytes)`, refusing other formats and images over 64 MiB.
+pub fn decode_grey_png(bytes: &[u8]) -> Result<(usize, usize, Vec<u8>)> {
+    if bytes.is_empty() {
+        return Err(Error::data("empty file: expected an 8-bit greyscale PNG"));
+    }
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    decoder.set_limits(png::Limits { bytes: 64 << 20 });
+    let mut reader = decoder.read_info().map_err(|e| Error::data(format!("not a readable PNG: {e}")))?;
+    let info = reader.info();
+    let (width, height) = (info.width as usize, info.height as usize);
+    if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
+        return Err(Error::Unsupported(format!("expected an 8-bit greyscale PNG, got {:?} at {:?} bits", info.color_type, info.bit_depth)));
+    }
+    let mut buf = vec![0u8; reader.output_buffer_size().ok_or_else(|| Error::Limit("PNG too large".into()))?];
+    let frame = reader.next_frame(&mut buf).map_err(|e| Error::data(format!("corrupt PNG data: {e}")))?;
+    let line = frame.line_size;
+    let mut out = Vec::with_capacity(width * height);
+    for row in buf.chunks(line).take(height) {
+        out.extend_from_slice(&row[..width]);
+    }
+    Ok((width, height, out))
+}
+
 fn encode(width: usize, height: usize, data: &[u8], color: png::ColorType, channels: usize) -> Result<Vec<u8>> {
     crate::error::ensure_len("image", data.len(), width * height * channels, &format!("{width} x {height} x {channels}"))?;
     let mut out = Vec::new();
@@ -175,6 +199,17 @@ pub fn hstack(images: &[(usize, usize, &[u8])], gap: usize, background: [u8; 4])
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn grey_png_round_trips_and_rejects_other_images() {
+        let grey: Vec<u8> = (0..35).map(|v| (v * 7) as u8).collect();
+        let png = png_grey(7, 5, &grey).unwrap();
+        assert_eq!(decode_grey_png(&png).unwrap(), (7, 5, grey));
+        let rgba = png_rgba(2, 2, &[9; 16]).unwrap();
+        assert!(decode_grey_png(&rgba).unwrap_err().to_string().contains("greyscale"));
+        assert!(decode_grey_png(&png[..png.len() / 2]).is_err());
+        assert!(decode_grey_png(&[]).is_err());
+    }
 
     #[test]
     fn colour_maps_hit_their_ends() {

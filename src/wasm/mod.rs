@@ -264,6 +264,125 @@ pub fn frame_iou(predicted: &[u8], labels: &[u8], observability: &[u8], truth: &
     Ok(vec![s.iou_occupied(), s.iou_free(), s.iou_mean()])
 }
 
+/// Encodes RGBA bytes (from `colorize`, `labelsRgba`, ...) of a `width x height` image as a
+/// PNG file.
+#[wasm_bindgen(js_name = encodePngRgba)]
+pub fn encode_png_rgba(rgba: &[u8], width: usize, height: usize) -> Result<Vec<u8>, JsError> {
+    check_image_size(width, height)?;
+    crate::render::png_rgba(width, height, rgba).map_err(js)
+}
+
+/// Encodes 8-bit grey bytes of a `width x height` image as a PNG file.
+#[wasm_bindgen(js_name = encodePngGrey)]
+pub fn encode_png_grey(grey: &[u8], width: usize, height: usize) -> Result<Vec<u8>, JsError> {
+    check_image_size(width, height)?;
+    crate::render::png_grey(width, height, grey).map_err(js)
+}
+
+fn check_image_size(width: usize, height: usize) -> Result<(), JsError> {
+    if width == 0 || height == 0 || width > 16384 || height > 16384 {
+        return Err(JsError::new(&format!("image size {width} x {height}: expected 1 to 16384 pixels a side")));
+    }
+    Ok(())
+}
+
+/// An 8-bit greyscale image.
+#[wasm_bindgen]
+pub struct GreyImage {
+    width: usize,
+    height: usize,
+    data: Vec<u8>,
+}
+
+#[wasm_bindgen]
+impl GreyImage {
+    /// Pixels per row.
+    #[wasm_bindgen(getter)]
+    pub fn width(&self) -> usize {
+        self.width
+    }
+    /// Rows.
+    #[wasm_bindgen(getter)]
+    pub fn height(&self) -> usize {
+        self.height
+    }
+    /// Row-major bytes (a copy).
+    #[wasm_bindgen(getter)]
+    pub fn data(&self) -> Vec<u8> {
+        self.data.clone()
+    }
+}
+
+/// Decodes an 8-bit greyscale PNG (the simulator's label, observability and truth maps).
+#[wasm_bindgen(js_name = decodeGreyPng)]
+pub fn decode_grey_png(bytes: &[u8]) -> Result<GreyImage, JsError> {
+    let (width, height, data) = crate::render::decode_grey_png(bytes).map_err(js)?;
+    Ok(GreyImage { width, height, data })
+}
+
+/// Accumulates the paper's IoU counts over many frames (counts summed over the set, not IoU
+/// averaged per frame), on the default 600 x 600 map.
+#[wasm_bindgen]
+pub struct IouAccumulator {
+    scores: crate::eval::Scores,
+    frames: u32,
+    masks: crate::eval::Masks,
+}
+
+impl Default for IouAccumulator {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+#[wasm_bindgen]
+impl IouAccumulator {
+    /// An empty accumulator.
+    #[wasm_bindgen(constructor)]
+    pub fn new() -> IouAccumulator {
+        let g = CartesianGrid::paper();
+        IouAccumulator { scores: Default::default(), frames: 0, masks: crate::eval::Masks::new(&g, PolarGrid::paper().max_range_m()) }
+    }
+
+    /// Adds one frame: a binary map (non-zero occupied) with its labels, observability and
+    /// truth, all 600 x 600.
+    pub fn add(&mut self, predicted: &[u8], labels: &[u8], observability: &[u8], truth: &[u8]) -> Result<(), JsError> {
+        let n = self.masks.vehicle.len();
+        for (name, len) in [("map", predicted.len()), ("labels", labels.len()), ("observability", observability.len()), ("truth", truth.len())] {
+            crate::error::ensure_len(name, len, n, "600 x 600 cells").map_err(js)?;
+        }
+        let p: Vec<bool> = predicted.iter().map(|&v| v > 0).collect();
+        self.scores.merge(&crate::eval::score_frame(&p, labels, observability, truth, &self.masks));
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Frames added.
+    #[wasm_bindgen(getter)]
+    pub fn frames(&self) -> u32 {
+        self.frames
+    }
+
+    /// `[occupied, free, mean]` IoU over observed cells against the labels (the paper's Table I).
+    pub fn observed(&self) -> Vec<f64> {
+        iou3(&self.scores.observed)
+    }
+
+    /// `[occupied, free, mean]` IoU against the true occupancy of all cells in range.
+    pub fn truth(&self) -> Vec<f64> {
+        iou3(&self.scores.truth)
+    }
+
+    /// `[occupied, free, mean]` IoU against the truth in occluded cells (o = 0 or 2).
+    pub fn occluded(&self) -> Vec<f64> {
+        iou3(&self.scores.occluded)
+    }
+}
+
+fn iou3(c: &crate::eval::Confusion) -> Vec<f64> {
+    vec![c.iou_occupied(), c.iou_free(), c.iou_mean()]
+}
+
 /// Options of [`Ism::create`].
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1,0 +1,325 @@
+#!/usr/bin/env node
+// Batch inference over a folder of radar scans with the wasm build of radar-ism (pkg-node/,
+// built by `make pkg`): the same model code path as the browser demo and the native library.
+//
+//   node www/cli.mjs infer IN_DIR --out OUT_DIR [--model NAME|WEIGHTS.bpk] [--workers N]
+//                    [--gamma-threshold G] [--range-resolution M] [--backend auto|cpu]
+//
+// Scans: Navtech-layout polar PNGs (Oxford Radar RobotCar / Boreas, and what `radar-ism
+// simulate` writes) and `.npy` (f32 or u8, 400 x 300). Per scan it writes, each atomically
+// (temporary file + rename): STEM.p.npy, STEM.gamma.npy, STEM.occupancy.png,
+// STEM.uncertainty.png, STEM.segmentation.png. When STEM.labels.png, STEM.observability.png and
+// STEM.truth.png sit beside a scan (simulator output), the summary adds the paper's IoU table
+// for the model and the tuned 1D CFAR. Progress goes to stderr; summary.json and summary.md to
+// OUT_DIR. Exit code: 0 all scans done, 1 some failed (each named on stderr), 2 bad usage.
+
+import { parseArgs } from 'node:util';
+import { Worker, isMainThread, parentPort, workerData, threadId } from 'node:worker_threads';
+import { createRequire } from 'node:module';
+import { fileURLToPath } from 'node:url';
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+
+const here = path.dirname(fileURLToPath(import.meta.url));
+const LABEL_SUFFIXES = ['.labels.png', '.observability.png', '.truth.png', '.fig2.png', '.fig3.png',
+  '.occupancy.png', '.uncertainty.png', '.segmentation.png', '.p.npy', '.gamma.npy'];
+const WORKER_ROLE = 'radar-ism-cli-worker';
+const AZIMUTHS = 400;
+const RANGE_BINS = 300;
+
+const USAGE = `usage: node www/cli.mjs infer IN_DIR --out OUT_DIR [options]
+
+options:
+  --model NAME|FILE.bpk    shipped variant from www/models/index.json (default: its default)
+                           or a weights file with its config FILE.json beside it
+  --workers N              parallel worker threads (default 1)
+  --gamma-threshold G      cells with gamma above G are unknown in the segmentation (default 1)
+  --range-resolution M     metres per range bin of the PNG scans (default: from the bin count)
+  --backend auto|cpu       inference backend (default cpu; Node has no WebGPU)
+  -h, --help               this text`;
+
+class UsageError extends Error {}
+
+function loadWasm() {
+  const require = createRequire(import.meta.url);
+  const pkg = path.join(here, '..', 'pkg-node', 'radar_ism.js');
+  if (!fs.existsSync(pkg)) throw new UsageError(`${pkg} is missing: build it with \`make pkg\``);
+  return require(pkg);
+}
+
+/** Writes `data` to `file` so that a reader never sees half of it. */
+function writeAtomic(file, data) {
+  const tmp = `${file}.tmp-${process.pid}-${threadId}`;
+  fs.writeFileSync(tmp, data);
+  fs.renameSync(tmp, file);
+}
+
+// ---- .npy (format version 1.0 and 2.0/3.0 headers) --------------------------------------
+
+/** Parses an `.npy` file of little-endian f32 or u8 into { shape, data: Float32Array }. */
+export function readNpy(bytes) {
+  const magic = [0x93, 0x4e, 0x55, 0x4d, 0x50, 0x59];
+  if (bytes.length < 10 || !magic.every((b, i) => bytes[i] === b)) throw new Error('not an .npy file (no \\x93NUMPY magic)');
+  const major = bytes[6];
+  const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
+  const [headerLen, start] = major === 1 ? [view.getUint16(8, true), 10] : [view.getUint32(8, true), 12];
+  if (start + headerLen > bytes.length) throw new Error('truncated .npy header');
+  const header = new TextDecoder('latin1').decode(bytes.subarray(start, start + headerLen));
+  const descr = /'descr':\s*'([^']+)'/.exec(header)?.[1];
+  const fortran = /'fortran_order':\s*(True|False)/.exec(header)?.[1];
+  const shapeText = /'shape':\s*\(([^)]*)\)/.exec(header)?.[1];
+  if (!descr || !fortran || shapeText === undefined) throw new Error(`unreadable .npy header: ${header.trim()}`);
+  if (fortran === 'True') throw new Error('Fortran-ordered .npy arrays are not supported: save it C-ordered');
+  const shape = shapeText.split(',').map((s) => s.trim()).filter(Boolean).map(Number);
+  const count = shape.reduce((a, b) => a * b, 1);
+  const body = bytes.subarray(start + headerLen);
+  let data;
+  if (descr === '<f4') {
+    if (body.length < count * 4) throw new Error(`truncated .npy data: ${body.length} bytes for ${count} f32 values`);
+    data = new Float32Array(body.slice(0, count * 4).buffer);
+  } else if (descr === '|u1' || descr === '<u1') {
+    if (body.length < count) throw new Error(`truncated .npy data: ${body.length} bytes for ${count} u8 values`);
+    data = Float32Array.from(body.subarray(0, count), (v) => v / 255);
+  } else {
+    throw new Error(`.npy dtype ${descr}: expected little-endian f32 ('<f4') or u8 ('|u1')`);
+  }
+  return { shape, data };
+}
+
+/** Serialises a C-ordered little-endian f32 array as `.npy` (version 1.0). */
+export function npyBytes(shape, data) {
+  const dims = shape.length === 1 ? `${shape[0]},` : shape.join(', ');
+  let header = `{'descr': '<f4', 'fortran_order': False, 'shape': (${dims}), }`;
+  const pad = 64 - ((10 + header.length + 1) % 64);
+  header += ' '.repeat(pad % 64) + '\n';
+  const out = new Uint8Array(10 + header.length + data.length * 4);
+  out.set([0x93, 0x4e, 0x55, 0x4d, 0x50, 0x59, 1, 0]);
+  new DataView(out.buffer).setUint16(8, header.length, true);
+  out.set(new TextEncoder().encode(header), 10);
+  out.set(new Uint8Array(data.buffer, data.byteOffset, data.length * 4), 10 + header.length);
+  return out;
+}
+
+// ---- the folder ---------------------------------------------------------------------------
+
+/** Scans of a folder: { stem, file } sorted by name; a PNG wins over the simulator's .scan.npy twin. */
+export function listScans(dir) {
+  const names = fs.readdirSync(dir).filter((n) => fs.statSync(path.join(dir, n)).isFile());
+  const byStem = new Map();
+  for (const name of names.sort()) {
+    if (LABEL_SUFFIXES.some((s) => name.endsWith(s))) continue;
+    let stem;
+    if (name.endsWith('.png')) stem = name.slice(0, -4);
+    else if (name.endsWith('.scan.npy')) stem = name.slice(0, -9);
+    else if (name.endsWith('.npy')) stem = name.slice(0, -4);
+    else continue;
+    const prev = byStem.get(stem);
+    if (!prev || name.endsWith('.png')) byStem.set(stem, name);
+  }
+  return [...byStem.entries()].map(([stem, file]) => ({ stem, file }));
+}
+
+function resolveModel(spec) {
+  const models = path.join(here, 'models');
+  if (spec && spec.endsWith('.bpk')) {
+    const config = spec.replace(/\.bpk$/, '.json');
+    for (const f of [spec, config]) if (!fs.existsSync(f)) throw new UsageError(`--model ${spec}: ${f} does not exist`);
+    return { name: path.basename(spec, '.bpk'), weights: path.resolve(spec), config: path.resolve(config) };
+  }
+  const index = JSON.parse(fs.readFileSync(path.join(models, 'index.json'), 'utf8'));
+  const name = spec ? spec.replace(/^deep-ism:/, '') : index.default;
+  const v = index.variants.find((x) => x.name === name);
+  if (!v) throw new UsageError(`--model ${spec}: expected one of ${index.variants.map((x) => x.name).join(', ')} or a .bpk file`);
+  return { name: v.name, weights: path.join(models, v.weights), config: path.join(models, v.config) };
+}
+
+function baselineOptions() {
+  const file = path.join(here, 'models', 'baselines.json');
+  const tuned = JSON.parse(fs.readFileSync(file, 'utf8'));
+  return tuned.detectors.find((d) => d.method === 'cfar-1d-polar');
+}
+
+// ---- worker: one wasm instance and model per thread ------------------------------------------
+
+async function workerMain() {
+  const ism = loadWasm();
+  const { model, backend, inDir, outDir, gammaThreshold, rangeResolution } = workerData;
+  const net = await ism.Ism.create(new Uint8Array(fs.readFileSync(model.weights)), { backend, config: JSON.parse(fs.readFileSync(model.config, 'utf8')) });
+  const cfar = baselineOptions();
+  parentPort.postMessage({ type: 'ready', backend: net.backend, fallbackReason: net.fallbackReason ?? null });
+  parentPort.on('message', async (job) => {
+    if (job.type === 'exit') { parentPort.close(); return; }
+    const t0 = performance.now();
+    try {
+      const bytes = new Uint8Array(fs.readFileSync(path.join(inDir, job.file)));
+      let scan;
+      if (job.file.endsWith('.png')) {
+        scan = ism.decodeNavtechPng(bytes, rangeResolution);
+      } else {
+        const npy = readNpy(bytes);
+        if (npy.data.length !== AZIMUTHS * RANGE_BINS) throw new Error(`.npy shape [${npy.shape}]: expected ${AZIMUTHS} x ${RANGE_BINS} values`);
+        if (!npy.data.every(Number.isFinite)) throw new Error('.npy scan holds NaN or infinite values');
+        scan = npy.data;
+      }
+      const tDecode = performance.now();
+      const map = await net.infer(scan, AZIMUTHS, RANGE_BINS);
+      const tInfer = performance.now();
+      const [w, h] = [map.width, map.height];
+      const p = map.probability;
+      const gamma = map.gamma;
+      const base = path.join(outDir, job.stem);
+      writeAtomic(`${base}.p.npy`, npyBytes([h, w], p));
+      writeAtomic(`${base}.gamma.npy`, npyBytes([h, w], gamma));
+      writeAtomic(`${base}.occupancy.png`, ism.encodePngRgba(ism.colorize(p, 'greys', 0, 1), w, h));
+      writeAtomic(`${base}.uncertainty.png`, ism.encodePngRgba(ism.colorize(gamma, 'inferno', 0, 2), w, h));
+      writeAtomic(`${base}.segmentation.png`, ism.encodePngRgba(ism.segmentationRgba(map.segment(gammaThreshold)), w, h));
+      const result = { type: 'done', file: job.file, ok: true, ms: { decode: tDecode - t0, infer: tInfer - tDecode, total: performance.now() - t0 } };
+      const transfer = [];
+      const labelFiles = ['labels', 'observability', 'truth'].map((k) => path.join(inDir, `${job.stem}.${k}.png`));
+      if (labelFiles.every((f) => fs.existsSync(f))) {
+        const [labels, observability, truth] = labelFiles.map((f) => {
+          const img = ism.decodeGreyPng(new Uint8Array(fs.readFileSync(f)));
+          if (img.width !== w || img.height !== h) throw new Error(`${path.basename(f)} is ${img.width} x ${img.height}, the map ${w} x ${h}`);
+          return img.data;
+        });
+        const occupied = Uint8Array.from(p, (v) => (v > 0.5 ? 1 : 0));
+        const cfarMap = ism.detect(scan, cfar);
+        result.labelled = { occupied, cfar: cfarMap, labels, observability, truth };
+        transfer.push(occupied.buffer, cfarMap.buffer, labels.buffer, observability.buffer, truth.buffer);
+      }
+      map.free();
+      parentPort.postMessage(result, transfer);
+    } catch (e) {
+      parentPort.postMessage({ type: 'done', file: job.file, ok: false, error: String(e?.message ?? e), ms: { total: performance.now() - t0 } });
+    }
+  });
+}
+
+// ---- main thread ------------------------------------------------------------------------------
+
+function parse(argv) {
+  let parsed;
+  try {
+    parsed = parseArgs({
+    args: argv,
+    allowPositionals: true,
+    options: {
+      out: { type: 'string' },
+      model: { type: 'string' },
+      workers: { type: 'string', default: '1' },
+      'gamma-threshold': { type: 'string', default: '1' },
+      'range-resolution': { type: 'string', default: '0' },
+      backend: { type: 'string', default: 'cpu' },
+      help: { type: 'boolean', short: 'h' },
+    },
+    });
+  } catch (e) {
+    throw new UsageError(e.message);
+  }
+  const { values, positionals } = parsed;
+  if (values.help) { console.log(USAGE); process.exit(0); }
+  const [command, inDir, ...rest] = positionals;
+  if (command !== 'infer') throw new UsageError(`unknown command ${command ?? '(none)'}: expected \`infer\``);
+  if (!inDir || rest.length) throw new UsageError('expected exactly one input folder');
+  if (!fs.existsSync(inDir) || !fs.statSync(inDir).isDirectory()) throw new UsageError(`${inDir} is not a folder`);
+  if (!values.out) throw new UsageError('--out OUT_DIR is required');
+  const workers = Number(values.workers);
+  if (!Number.isInteger(workers) || workers < 1 || workers > 64) throw new UsageError(`--workers ${values.workers}: expected an integer from 1 to 64`);
+  const gammaThreshold = Number(values['gamma-threshold']);
+  if (!Number.isFinite(gammaThreshold) || gammaThreshold < 0) throw new UsageError(`--gamma-threshold ${values['gamma-threshold']}: expected a number >= 0`);
+  const rangeResolution = Number(values['range-resolution']);
+  if (!Number.isFinite(rangeResolution) || rangeResolution < 0) throw new UsageError(`--range-resolution ${values['range-resolution']}: expected metres per bin (0 guesses)`);
+  if (!['auto', 'cpu'].includes(values.backend)) throw new UsageError(`--backend ${values.backend}: expected auto or cpu`);
+  return { inDir: path.resolve(inDir), outDir: path.resolve(values.out), model: resolveModel(values.model), workers, gammaThreshold, rangeResolution, backend: values.backend };
+}
+
+function markdownTable(rows) {
+  const f = (v) => (Number.isFinite(v) ? v.toFixed(3) : 'n/a');
+  return ['| Method | Occupied | Free | Mean |', '| --- | --- | --- | --- |', ...rows.map((r) => `| ${r.method} | ${f(r.occupied)} | ${f(r.free)} | ${f(r.mean)} |`)].join('\n');
+}
+
+async function main() {
+  const opts = parse(process.argv.slice(2));
+  fs.mkdirSync(opts.outDir, { recursive: true });
+  const scans = listScans(opts.inDir);
+  if (!scans.length) throw new UsageError(`${opts.inDir} holds no .png or .npy scans`);
+  const ism = loadWasm();
+  const acc = { model: new ism.IouAccumulator(), cfar: new ism.IouAccumulator() };
+  const results = [];
+  const started = performance.now();
+  const tty = process.stderr.isTTY;
+  let next = 0;
+  let done = 0;
+  let backendInfo = null;
+  const progress = (r) => {
+    const line = `[${done}/${scans.length}] ${r.file}: ${r.ok ? `ok, ${r.ms.total.toFixed(0)} ms` : `FAILED: ${r.error}`}`;
+    if (tty && r.ok) process.stderr.write(`\r\x1b[2K${line}`);
+    else process.stderr.write(`${tty ? '\r\x1b[2K' : ''}${line}\n`);
+  };
+  const nWorkers = Math.min(opts.workers, scans.length);
+  await Promise.all(Array.from({ length: nWorkers }, () => new Promise((resolve, reject) => {
+    const worker = new Worker(fileURLToPath(import.meta.url), { workerData: { ...opts, role: WORKER_ROLE } });
+    const feed = () => {
+      if (next < scans.length) worker.postMessage(scans[next++]);
+      else worker.postMessage({ type: 'exit' });
+    };
+    worker.on('message', (m) => {
+      if (m.type === 'fatal') { reject(new Error(`worker failed to start: ${m.error}`)); return; }
+      if (m.type === 'ready') { backendInfo ??= { backend: m.backend, fallbackReason: m.fallbackReason }; feed(); return; }
+      done += 1;
+      if (m.labelled) {
+        const { occupied, cfar, labels, observability, truth } = m.labelled;
+        acc.model.add(occupied, labels, observability, truth);
+        acc.cfar.add(cfar, labels, observability, truth);
+        delete m.labelled;
+      }
+      results.push(m);
+      progress(m);
+      feed();
+    });
+    worker.on('error', reject);
+    worker.on('exit', (code) => (code === 0 ? resolve() : reject(new Error(`worker stopped with code ${code}`))));
+  })));
+  if (tty) process.stderr.write('\n');
+  const seconds = (performance.now() - started) / 1000;
+  const failed = results.filter((r) => !r.ok);
+  const ok = results.filter((r) => r.ok);
+  const row = (method, a, key) => { const [occupied, free, mean] = a[key](); return { method, occupied, free, mean }; };
+  const summary = {
+    model: opts.model.name,
+    backend: backendInfo?.backend ?? null,
+    fallback_reason: backendInfo?.fallbackReason ?? null,
+    workers: nWorkers,
+    scans: scans.length,
+    processed: ok.length,
+    failed: failed.map((r) => ({ file: r.file, error: r.error })),
+    seconds,
+    frames_per_s: ok.length / seconds,
+    mean_infer_ms: ok.length ? ok.reduce((s, r) => s + r.ms.infer, 0) / ok.length : null,
+    gamma_threshold: opts.gammaThreshold,
+    files: results.sort((a, b) => a.file.localeCompare(b.file)).map(({ file, ok: good, error, ms }) => ({ file, ok: good, error, ms })),
+  };
+  let md = `# Batch inference: ${ok.length} of ${scans.length} scans, model ${opts.model.name} (${summary.backend}), ${nWorkers} worker(s), ${summary.frames_per_s.toFixed(2)} frames/s\n`;
+  if (acc.model.frames > 0) {
+    const table = (key) => [row(`deep-ism:${opts.model.name}`, acc.model, key), row('cfar-1d-polar', acc.cfar, key)];
+    summary.iou = { frames: acc.model.frames, counts: 'summed over the frames, not averaged per frame', observed: table('observed'), truth: table('truth'), occluded: table('occluded') };
+    md += `\nIoU over the ${acc.model.frames} labelled frames (counts summed over the set), observed cells against the lidar labels:\n\n${markdownTable(summary.iou.observed)}\n`;
+    md += `\nAgainst the true occupancy of all cells in range:\n\n${markdownTable(summary.iou.truth)}\n`;
+  }
+  if (failed.length) md += `\nFailed:\n${failed.map((r) => `- ${r.file}: ${r.error}`).join('\n')}\n`;
+  writeAtomic(path.join(opts.outDir, 'summary.json'), JSON.stringify(summary, null, 2));
+  writeAtomic(path.join(opts.outDir, 'summary.md'), md);
+  process.stdout.write(md);
+  return failed.length ? 1 : 0;
+}
+
+const invokedDirectly = process.argv[1] && path.resolve(process.argv[1]) === fileURLToPath(import.meta.url);
+if (isMainThread && invokedDirectly) {
+  main().then((code) => { process.exitCode = code; }, (e) => {
+    process.stderr.write(`error: ${e.message}\n${e instanceof UsageError ? `\n${USAGE}\n` : ''}`);
+    process.exitCode = e instanceof UsageError ? 2 : 1;
+  });
+} else if (!isMainThread && workerData?.role === WORKER_ROLE) {
+  workerMain().catch((e) => { parentPort.postMessage({ type: 'fatal', error: String(e?.message ?? e) }); process.exit(3); });
+}
