@@ -143,26 +143,16 @@ impl NavtechScan {
     /// Decodes a PNG in the Navtech layout. `range_resolution_m` of `None` guesses it from the
     /// bin count (Oxford 3768, Boreas 3360, the simulator 300) and otherwise errors.
     pub fn decode_png(bytes: &[u8], range_resolution_m: Option<f64>) -> Result<Self> {
-        if bytes.is_empty() {
-            return Err(Error::data("empty file: expected a Navtech polar PNG"));
-        }
-        let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
-        decoder.set_limits(png::Limits { bytes: 64 << 20 });
-        let mut reader = decoder.read_info().map_err(|e| Error::data(format!("not a readable PNG: {e}")))?;
-        let info = reader.info();
-        let (width, height) = (info.width as usize, info.height as usize);
-        if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
-            return Err(Error::Unsupported(format!("Navtech scans are 8-bit greyscale PNGs, got {:?} at {:?} bits", info.color_type, info.bit_depth)));
-        }
+        let (width, height, pixels) = crate::render::decode_grey_png(bytes).map_err(|e| match e {
+            Error::Unsupported(m) => Error::Unsupported(format!("Navtech scans are 8-bit greyscale PNGs: {m}")),
+            other => other,
+        })?;
         if height == 0 || height > MAX_ROWS {
             return Err(Error::data(format!("expected 1 to {MAX_ROWS} azimuth rows, got {height}")));
         }
         if width <= META_COLUMNS || width > META_COLUMNS + MAX_BINS {
             return Err(Error::data(format!("expected {META_COLUMNS} metadata columns plus 1 to {MAX_BINS} range bins per row, got a width of {width}")));
         }
-        let mut buf = vec![0u8; reader.output_buffer_size().ok_or_else(|| Error::Limit("PNG too large".into()))?];
-        let frame = reader.next_frame(&mut buf).map_err(|e| Error::data(format!("corrupt PNG data: {e}")))?;
-        let line = frame.line_size;
         let bins = width - META_COLUMNS;
         let resolution = match range_resolution_m {
             Some(r) if r.is_finite() && r > 0.0 && r < 10.0 => r,
@@ -179,8 +169,7 @@ impl NavtechScan {
             bins,
             range_resolution_m: resolution,
         };
-        for i in 0..height {
-            let row = &buf[i * line..i * line + width];
+        for (i, row) in pixels.chunks_exact(width).enumerate() {
             scan.timestamps_us.push(i64::from_le_bytes(row[0..8].try_into().expect("8 bytes")));
             let enc = u16::from_le_bytes([row[8], row[9]]);
             if enc as f64 >= ENCODER_SIZE {

@@ -286,31 +286,19 @@ fn check_image_size(width: usize, height: usize) -> Result<(), JsError> {
     Ok(())
 }
 
-/// An 8-bit greyscale image.
-#[wasm_bindgen]
+/// An 8-bit greyscale image: `width` pixels per row, `height` rows, row-major `data` (a copy
+/// on each read).
+#[wasm_bindgen(getter_with_clone)]
 pub struct GreyImage {
-    width: usize,
-    height: usize,
-    data: Vec<u8>,
-}
-
-#[wasm_bindgen]
-impl GreyImage {
     /// Pixels per row.
-    #[wasm_bindgen(getter)]
-    pub fn width(&self) -> usize {
-        self.width
-    }
+    #[wasm_bindgen(readonly)]
+    pub width: usize,
     /// Rows.
-    #[wasm_bindgen(getter)]
-    pub fn height(&self) -> usize {
-        self.height
-    }
-    /// Row-major bytes (a copy).
-    #[wasm_bindgen(getter)]
-    pub fn data(&self) -> Vec<u8> {
-        self.data.clone()
-    }
+    #[wasm_bindgen(readonly)]
+    pub height: usize,
+    /// Row-major bytes.
+    #[wasm_bindgen(readonly)]
+    pub data: Vec<u8>,
 }
 
 /// Decodes an 8-bit greyscale PNG (the simulator's label, observability and truth maps).
