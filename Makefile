@@ -8,7 +8,7 @@ export WASM_BINDGEN_TEST_TIMEOUT ?= 300
 PORT ?= 8080
 WASM_BINDGEN_VERSION := 0.2.130
 
-.PHONY: setup demo test test-native test-wasm-node test-wasm-browser test-node-cli test-web pkg pkg-node site
+.PHONY: setup demo test test-native test-wasm-node test-wasm-browser test-node-cli test-e2e pkg pkg-node site
 
 setup:
 	@bash scripts/setup.sh $(WASM_BINDGEN_VERSION)
@@ -25,7 +25,7 @@ demo: pkg
 	@echo "radar-ism demo: http://127.0.0.1:$(PORT)/"
 	python3 -m http.server $(PORT) --bind 127.0.0.1 --directory www
 
-test: setup test-native test-wasm-node test-wasm-browser test-node-cli
+test: setup test-native test-wasm-node test-wasm-browser test-node-cli test-e2e
 
 test-native:
 	cargo test
@@ -39,3 +39,11 @@ test-wasm-browser:
 # The Node batch-inference CLI (www/cli.mjs) under node's own test runner.
 test-node-cli: pkg-node
 	node --test tests/node/
+
+# The demo in headless Chromium (playwright-core from package-lock.json, Debian's browser);
+# screenshots and measurements land in tests/e2e/artifacts/.
+test-e2e: pkg node_modules/.package-lock.json
+	node --test tests/e2e/
+
+node_modules/.package-lock.json: package-lock.json
+	npm ci --no-audit --no-fund

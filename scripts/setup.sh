@@ -12,6 +12,10 @@ if ! command -v chromium >/dev/null || ! command -v chromedriver >/dev/null; the
   apt-get update -q
   DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium chromium-driver mesa-vulkan-drivers
 fi
+if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
+  apt-get update -q
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -q nodejs npm
+fi
 if ! command -v wasm-pack >/dev/null; then
   cargo install --locked wasm-pack --version 0.15.1
 fi

@@ -25,12 +25,27 @@ function draw(id, rgba, w, h) {
   c.getContext('2d').putImageData(new ImageData(rgba, w, h), 0, 0);
 }
 
+// Cells beyond the radar's 90 m reach (the map's corners) carry no measurement: drawn in the
+// panel's colour rather than as a prediction.
+const OUTSIDE = [27, 30, 35];
+const inRange = (() => {
+  const m = new Uint8Array(600 * 600);
+  for (let r = 0; r < 600; r++) for (let c = 0; c < 600; c++) m[r * 600 + c] = (r - 299.5) ** 2 + (c - 299.5) ** 2 <= 300 ** 2 ? 1 : 0;
+  return m;
+})();
+
 function segment(p, gamma, t) {
   const rgba = new Uint8ClampedArray(p.length * 4);
   for (let i = 0; i < p.length; i++) {
     const v = gamma[i] > t ? 128 : p[i] > 0.5 ? 255 : 0;
-    rgba[4 * i] = rgba[4 * i + 1] = rgba[4 * i + 2] = v; rgba[4 * i + 3] = 255;
+    if (inRange[i]) { rgba[4 * i] = rgba[4 * i + 1] = rgba[4 * i + 2] = v; } else { [rgba[4 * i], rgba[4 * i + 1], rgba[4 * i + 2]] = OUTSIDE; }
+    rgba[4 * i + 3] = 255;
   }
+  return rgba;
+}
+
+function maskOutside(rgba) {
+  for (let i = 0; i < inRange.length; i++) if (!inRange[i]) { rgba[4 * i] = OUTSIDE[0]; rgba[4 * i + 1] = OUTSIDE[1]; rgba[4 * i + 2] = OUTSIDE[2]; }
   return rgba;
 }
 
@@ -44,8 +59,15 @@ function showFrame(f) {
   draw('c-polar', f.polar, 300, 400);
   draw('c-cart', f.cart, 600, 600);
   if (f.labels) draw('c-labels', f.labels, 600, 600);
+  else {
+    // A dropped real scan has no lidar: say so instead of leaving the last frame's labels.
+    const g = $('c-labels').getContext('2d');
+    g.fillStyle = `rgb(${OUTSIDE.join(',')})`; g.fillRect(0, 0, 600, 600);
+    g.fillStyle = '#8a8f98'; g.font = '28px system-ui, sans-serif'; g.textAlign = 'center';
+    g.fillText('no lidar labels for this scan', 300, 300);
+  }
   draw('c-cfar', f.cfar, 600, 600);
-  if (f.p) { draw('c-p', f.p, 600, 600); draw('c-gamma', f.gamma, 600, 600); redrawSegmentation(); }
+  if (f.p) { draw('c-p', maskOutside(f.p), 600, 600); draw('c-gamma', maskOutside(f.gamma), 600, 600); redrawSegmentation(); }
   const rows = [];
   const fmt = (v) => (v === undefined ? '–' : v.toFixed(3));
   if (f.iouCfar) rows.push(`<tr><td>CFAR</td><td>${fmt(f.iouCfar[0])}</td><td>${fmt(f.iouCfar[1])}</td><td>${fmt(f.iouCfar[2])}</td></tr>`);
@@ -53,7 +75,10 @@ function showFrame(f) {
   if (!f.iouCfar) rows.push(`<tr><td colspan="4">${f.name ?? 'dropped scan'}: no labels</td></tr>`);
   $('iou').tBodies[0].innerHTML = rows.join('');
   state.frames += 1;
-  const fps = state.frames / ((performance.now() - state.started) / 1000);
+  // Rate over the last frames only, so pauses and drops do not dilute it.
+  const now = performance.now();
+  state.recent = [...(state.recent ?? []), now].slice(-9);
+  const fps = state.recent.length > 1 ? (state.recent.length - 1) / ((now - state.recent[0]) / 1000) : 0;
   $('timing').textContent = `frame ${f.index >= 0 ? f.index : '–'} · model ${f.timings.model ? f.timings.model.toFixed(0) + ' ms' : 'n/a'} · CFAR ${f.timings.cfar.toFixed(0)} ms · ${fps.toFixed(1)} frames/s`;
 }
 
@@ -71,7 +96,8 @@ worker.onmessage = (e) => {
       b.textContent = m.info.backend === 'webgpu' ? 'WebGPU' : 'CPU';
       b.className = `badge ${m.info.backend === 'webgpu' ? '' : 'cpu'}`;
       b.title = m.info.fallbackReason ? `fell back to the CPU: ${m.info.fallbackReason}` : 'running on WebGPU';
-      if (m.info.fallbackReason) b.textContent += ` (fallback: ${m.info.fallbackReason})`;
+      $('backend-why').textContent = m.info.fallbackReason ? `CPU fallback: ${m.info.fallbackReason}` : '';
+      $('backend-why').title = m.info.fallbackReason ?? '';
       const sel = $('model');
       sel.innerHTML = m.info.variants.map((v) => `<option ${v === m.info.name ? 'selected' : ''}>${v}</option>`).join('');
     } else {
@@ -172,7 +198,7 @@ function teach() {
   g.fillStyle = '#333'; g.font = '11px sans-serif';
   for (const p of [0.3, 0.5, 0.7]) g.fillText(p.toFixed(1), 12, Y(p) + 4);
   for (const v of [0, 2, 4, 6, 8, 10]) g.fillText(String(v), X(v) - 3, c.height - 14);
-  g.fillText('γ', c.width - 16, c.height - 14);
+  g.fillText('γ', c.width - 14, c.height - 34);
   MUS.forEach((m, k) => {
     const gs = Float32Array.from({ length: 101 }, (_, i) => i / 10);
     const ps = ism.probitAnalytic(new Float32Array(101).fill(m), gs);

@@ -7,6 +7,7 @@ let drive = null;
 let model = null;
 let baselines = null;
 let modelInfo = null;
+let wasm = null; // the module's exports, for its memory size
 
 async function cachedFetch(url, onProgress) {
   const cache = 'caches' in self ? await caches.open('radar-ism-models-v1') : null;
@@ -81,6 +82,8 @@ async function run(scan, labels, observability, truth, t0) {
   }
   if (labels) { put('labelValues', labels); put('obsValues', observability); }
   out.timings.total = performance.now() - t0;
+  // Memory, so that a long stream can be checked for growth (the end-to-end test does).
+  out.memory = { wasmBytes: wasm ? wasm.memory.buffer.byteLength : null, jsHeapBytes: performance.memory ? performance.memory.usedJSHeapSize : null };
   return [out, transfer];
 }
 
@@ -88,7 +91,7 @@ self.onmessage = async (e) => {
   const m = e.data;
   try {
     if (m.type === 'init') {
-      await init();
+      wasm = await init();
       baselines = m.baselines;
       postMessage({ status: 'ready' });
       try {

@@ -1,0 +1,145 @@
+// End-to-end test of the browser demo: serves www/ (with the pkg/ that `make pkg` builds),
+// drives Debian's Chromium headless through playwright-core (no browser download) and checks
+// what a visitor sees. Screenshots go to tests/e2e/artifacts/ (git-ignored).
+//
+// Measurements (time to first drawn map, frame rate while playing, memory over a stream) are
+// printed and written to tests/e2e/artifacts/measurements.json; `E2E_FRAMES=1000` streams
+// that many frames for the memory check (default 40, to keep the test command short).
+import test from 'node:test';
+import assert from 'node:assert/strict';
+import http from 'node:http';
+import fs from 'node:fs';
+import path from 'node:path';
+import { createRequire } from 'node:module';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+
+const root = path.join(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
+const www = path.join(root, 'www');
+const artifacts = path.join(root, 'tests', 'e2e', 'artifacts');
+const ism = createRequire(import.meta.url)(path.join(root, 'pkg-node', 'radar_ism.js'));
+const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
+const STREAM_FRAMES = Number(process.env.E2E_FRAMES ?? 40);
+const TYPES = { '.html': 'text/html', '.js': 'text/javascript', '.mjs': 'text/javascript', '.css': 'text/css', '.json': 'application/json', '.wasm': 'application/wasm', '.png': 'image/png', '.bpk': 'application/octet-stream', '.csv': 'text/csv' };
+
+function serve() {
+  const server = http.createServer((req, res) => {
+    const url = new URL(req.url, 'http://x');
+    const file = path.join(www, decodeURIComponent(url.pathname === '/' ? '/index.html' : url.pathname));
+    if (!file.startsWith(www) || !fs.existsSync(file) || !fs.statSync(file).isFile()) { res.writeHead(404).end('not found'); return; }
+    res.writeHead(200, { 'content-type': TYPES[path.extname(file)] ?? 'application/octet-stream' });
+    fs.createReadStream(file).pipe(res);
+  });
+  return new Promise((resolve) => server.listen(0, '127.0.0.1', () => resolve(server)));
+}
+
+// A signature of every canvas: a hash of its pixels and whether it holds more than one colour.
+const signatures = () => Object.fromEntries([...document.querySelectorAll('main canvas')].map((c) => {
+  const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+  let h = 2166136261;
+  let first = -1;
+  let varied = false;
+  for (let i = 0; i < d.length; i += 4) {
+    const v = (d[i] << 16) | (d[i + 1] << 8) | d[i + 2];
+    if (first < 0) first = v; else if (v !== first) varied = true;
+    h = Math.imul(h ^ v, 16777619);
+  }
+  return [c.id, { hash: h >>> 0, varied }];
+}));
+
+test('the demo streams, draws every map and teaches', async (t) => {
+  fs.mkdirSync(artifacts, { recursive: true });
+  assert.ok(fs.existsSync(path.join(www, 'pkg', 'radar_ism.js')), 'www/pkg is missing: run `make pkg`');
+  const server = await serve();
+  const url = `http://127.0.0.1:${server.address().port}/`;
+  const browser = await chromium.launch({ executablePath: CHROMIUM, args: ['--no-sandbox', '--disable-dev-shm-usage', '--disable-gpu'] });
+  t.after(async () => { await browser.close(); server.close(); });
+  const page = await browser.newPage({ viewport: { width: 1440, height: 1100 } });
+  const problems = [];
+  // The one warning the test itself causes (its repeated getImageData) is not the page's.
+  const ours = /Canvas2D: Multiple readback operations using getImageData/;
+  page.on('console', (m) => { if ((m.type() === 'error' || m.type() === 'warning') && !ours.test(m.text())) problems.push(`${m.type()}: ${m.text()}`); });
+  page.on('pageerror', (e) => problems.push(`page error: ${e.message}`));
+  const measurements = {};
+
+  const t0 = Date.now();
+  await page.goto(url);
+  await page.waitForFunction(() => window.radarIsm?.last?.pValues, null, { timeout: 120_000 });
+  measurements.first_map_ms = Date.now() - t0;
+  await page.screenshot({ path: path.join(artifacts, '1-first-frame.png'), fullPage: true });
+
+  // No GPU here: the badge says CPU and why.
+  const badge = await page.textContent('#backend');
+  assert.match(badge, /^CPU/, `backend badge: ${badge}`);
+  assert.match(await page.getAttribute('#backend', 'title'), /fell back to the CPU: .+/);
+
+  // Every map is drawn and the next frame changes every one of them.
+  const before = await page.evaluate(signatures);
+  for (const [id, s] of Object.entries(before)) assert.ok(s.varied, `${id} is blank`);
+  const frames0 = await page.evaluate(() => window.radarIsm.frames);
+  await page.click('#step');
+  await page.waitForFunction((n) => window.radarIsm.frames > n, frames0);
+  const after = await page.evaluate(signatures);
+  for (const id of Object.keys(before)) assert.notEqual(after[id].hash, before[id].hash, `${id} did not change with the frame`);
+  const iouRows = await page.$$eval('#iou tbody tr', (rows) => rows.map((r) => r.textContent));
+  assert.equal(iouRows.length, 2, iouRows.join(' | '));
+  assert.match(iouRows[0], /^CFAR(0\.\d{3}){3}$/);
+  assert.match(iouRows[1], /^deep ISM(0\.\d{3}){3}$/);
+
+  // The gamma slider changes the segmentation.
+  const seg0 = (await page.evaluate(signatures))['c-seg'].hash;
+  await page.$eval('#gamma', (el) => { el.value = '0.05'; el.dispatchEvent(new Event('input')); });
+  const seg1 = (await page.evaluate(signatures))['c-seg'].hash;
+  assert.notEqual(seg1, seg0, 'moving the gamma threshold left the segmentation unchanged');
+  assert.equal(await page.textContent('#gamma-value'), '0.05');
+  await page.$eval('#gamma', (el) => { el.value = '1'; el.dispatchEvent(new Event('input')); });
+  assert.equal((await page.evaluate(signatures))['c-seg'].hash, seg0, 'the threshold back at 1 gives the first segmentation again');
+
+  // Hovering a map reads a cell.
+  const box = await page.locator('#c-p').boundingBox();
+  await page.mouse.move(box.x + box.width * 0.75, box.y + box.height * 0.5);
+  assert.match(await page.textContent('#hover'), /range 4\d\.\d m · azimuth (89|90)\.\d° · p 0\.\d{3} · μ -?\d+\.\d\d · γ \d+\.\d\d · label \w+/);
+
+  // The teaching panel shows what the library computes.
+  await page.$eval('#t-mu', (el) => { el.value = '0.7'; el.dispatchEvent(new Event('input')); });
+  await page.$eval('#t-gamma', (el) => { el.value = '3.5'; el.dispatchEvent(new Event('input')); });
+  const shown = await page.evaluate(() => ({ a: document.getElementById('t-a').textContent, mc: document.getElementById('t-mc').textContent, q: document.getElementById('t-q').textContent, L: window.radarIsmTeach.L }));
+  assert.equal(shown.a, ism.probitAnalytic(Float32Array.of(0.7), Float32Array.of(3.5))[0].toFixed(4));
+  assert.equal(shown.q, ism.probitQuadrature(0.7, 3.5).toFixed(4));
+  assert.equal(shown.mc, ism.probitMonteCarlo(0.7, 3.5, shown.L, 1).toFixed(4));
+  await page.locator('#teach').screenshot({ path: path.join(artifacts, '2-teaching-panel.png') });
+
+  // Playing streams at the radar's rate or better; memory stays flat over the stream.
+  const start = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now(), memory: window.radarIsm.last.memory }));
+  await page.click('#play');
+  await page.waitForFunction((n) => window.radarIsm.frames >= n, start.frames + STREAM_FRAMES, { timeout: 60_000 + STREAM_FRAMES * 2_000, polling: 200 });
+  const stop = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now(), memory: window.radarIsm.last.memory, model: window.radarIsm.last.timings.model }));
+  await page.click('#play');
+  measurements.frames_streamed = stop.frames - start.frames;
+  measurements.stream_frames_per_s = (stop.frames - start.frames) / ((stop.t - start.t) / 1000);
+  measurements.model_ms_last_frame = stop.model;
+  measurements.memory_before_stream = start.memory;
+  measurements.memory_after_stream = stop.memory;
+  // wasm memory never shrinks, so a leak of even one map per frame shows as growth here.
+  assert.ok(stop.memory.wasmBytes <= start.memory.wasmBytes * 1.1, `wasm memory grew from ${start.memory.wasmBytes} to ${stop.memory.wasmBytes} bytes over ${measurements.frames_streamed} frames`);
+  await page.screenshot({ path: path.join(artifacts, '3-after-stream.png'), fullPage: true });
+
+  // Dropping a Navtech PNG made by the simulator runs CFAR and the model on it.
+  const png = new ism.Drive(3, {}).frame(5).navtechPng();
+  const dataTransfer = await page.evaluateHandle((bytes) => {
+    const dt = new DataTransfer();
+    dt.items.add(new File([new Uint8Array(bytes)], 'dropped-scan.png', { type: 'image/png' }));
+    return dt;
+  }, [...png]);
+  const dropFrames = await page.evaluate(() => window.radarIsm.frames);
+  await page.dispatchEvent('#drop', 'drop', { dataTransfer });
+  await page.waitForFunction((n) => window.radarIsm.frames > n && window.radarIsm.last.name === 'dropped-scan.png', dropFrames, { timeout: 30_000 });
+  const dropped = await page.evaluate(signatures);
+  for (const id of ['c-polar', 'c-cart', 'c-p', 'c-gamma', 'c-seg', 'c-cfar']) assert.ok(dropped[id].varied, `${id} blank after the drop`);
+  assert.match(await page.textContent('#iou tbody'), /dropped-scan\.png: no labels/);
+  await page.screenshot({ path: path.join(artifacts, '4-dropped-png.png'), fullPage: true });
+
+  fs.writeFileSync(path.join(artifacts, 'measurements.json'), JSON.stringify(measurements, null, 2));
+  console.log('demo measurements:', JSON.stringify(measurements));
+  assert.deepEqual(problems, [], `console errors or warnings:\n${problems.join('\n')}`);
+});
