@@ -13,10 +13,13 @@ WASM_BINDGEN_VERSION := 0.2.130
 setup:
 	@bash scripts/setup.sh $(WASM_BINDGEN_VERSION)
 
-# The browser package (pkg/) and the Node package (pkg-node/).
+# The browser packages (pkg/: CPU only; pkg-webgpu/: with burn-wgpu, loaded only where a
+# WebGPU adapter exists) and the Node package (pkg-node/).
 pkg: setup pkg-node
 	wasm-pack build --target web --release --out-dir pkg
+	wasm-pack build --target web --release --out-dir pkg-webgpu --features wgpu
 	@ln -sfn ../pkg www/pkg
+	@ln -sfn ../pkg-webgpu www/pkg-webgpu
 
 pkg-node: setup
 	wasm-pack build --target nodejs --release --out-dir pkg-node

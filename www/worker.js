@@ -1,13 +1,46 @@
 // Inference worker: owns the wasm module, the simulated drive, the detector and the model, so
 // the page never stutters. Messages in: {type: 'init'|'drive'|'frame'|'model'|'png'}; out:
 // {status}, {frame}, {error}.
-import init, * as ism from './pkg/radar_ism.js';
+//
+// Two builds of the same crate: pkg/ (CPU only, ~10x smaller) and pkg-webgpu/ (with burn-wgpu).
+// The worker downloads the WebGPU build only where a WebGPU adapter exists, so most visitors
+// without one pay for the small build.
+let ism = null; // the loaded build's exports
+let cpuOnlyReason = null; // why the CPU build was chosen, if it was
+
+async function loadBuild() {
+  let reason = null;
+  if (!('gpu' in navigator) || !navigator.gpu) reason = 'navigator.gpu is missing (no WebGPU in this browser)';
+  else {
+    try {
+      if (!(await navigator.gpu.requestAdapter())) reason = 'no WebGPU adapter found';
+    } catch (e) {
+      reason = `WebGPU adapter request failed: ${e}`;
+    }
+  }
+  if (!reason) {
+    try {
+      const mod = await import('./pkg-webgpu/radar_ism.js');
+      const exports = await mod.default();
+      ism = mod;
+      return exports;
+    } catch (e) {
+      reason = `the WebGPU build did not load: ${e}`;
+    }
+  }
+  const mod = await import('./pkg/radar_ism.js');
+  const exports = await mod.default();
+  ism = mod;
+  cpuOnlyReason = reason;
+  return exports;
+}
 
 let drive = null;
 let model = null;
 let baselines = null;
 let modelInfo = null;
 let wasm = null; // the module's exports, for its memory size
+let modelState = null; // weights and config of the loaded model, to rebuild it on the CPU
 
 async function cachedFetch(url, onProgress) {
   const cache = 'caches' in self ? await caches.open('radar-ism-models-v1') : null;
@@ -42,8 +75,9 @@ async function loadModel(name) {
   if (!v) throw new Error(`no model ${name}`);
   const config = await (await fetch(`models/${v.config}`)).json();
   const weights = await cachedFetch(`models/${v.weights}`, (f) => postMessage({ status: 'progress', what: `weights ${v.name}`, fraction: f }));
-  model = await ism.Ism.create(weights, { backend: 'auto', config });
-  modelInfo = { name: v.name, backend: model.backend, fallbackReason: model.fallbackReason ?? null, variants: index.variants.map((x) => x.name), omega: v.omega };
+  model = await ism.Ism.create(weights, { backend: cpuOnlyReason ? 'cpu' : 'auto', config });
+  modelState = { weights, config };
+  modelInfo = { name: v.name, backend: model.backend, fallbackReason: cpuOnlyReason ?? model.fallbackReason ?? null, variants: index.variants.map((x) => x.name), omega: v.omega };
   return modelInfo;
 }
 
@@ -63,7 +97,17 @@ async function run(scan, labels, observability, truth, t0) {
   if (labels) out.iouCfar = Array.from(ism.frameIou(cfar, labels, observability, truth));
   if (model) {
     const m0 = performance.now();
-    const map = await model.infer(scan, 400, 300);
+    let map;
+    try {
+      map = await model.infer(scan, 400, 300);
+    } catch (err) {
+      if (model.backend !== 'webgpu') throw err;
+      // A lost GPU device (driver reset, tab in the background too long): carry on on the CPU.
+      model = await ism.Ism.create(modelState.weights, { backend: 'cpu', config: modelState.config });
+      modelInfo = { ...modelInfo, backend: 'cpu', fallbackReason: `WebGPU failed mid-stream: ${err?.message ?? err}` };
+      postMessage({ status: 'model', info: modelInfo });
+      map = await model.infer(scan, 400, 300);
+    }
     out.timings.model = performance.now() - m0;
     const p = map.probability;
     const gamma = map.gamma;
@@ -91,7 +135,7 @@ self.onmessage = async (e) => {
   const m = e.data;
   try {
     if (m.type === 'init') {
-      wasm = await init();
+      wasm = await loadBuild();
       baselines = m.baselines;
       postMessage({ status: 'ready' });
       try {

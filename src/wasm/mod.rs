@@ -243,6 +243,16 @@ pub fn detect(scan: &[f32], options: JsValue) -> Result<Vec<u8>, JsError> {
     Ok(d.detect(scan, sampler, DEFAULT_SPAN_DB).map_err(js)?.into_iter().map(|b| b as u8).collect())
 }
 
+/// 1D CA-CFAR along range on a polar scan of any size (e.g. a full-resolution Navtech scan of
+/// 400 x 3768): polar detections, 1 where occupied. Values in `[0, 1]` (the sensor's bytes /
+/// 255), compressed over the simulator's dynamic range.
+#[wasm_bindgen(js_name = cfarPolar)]
+pub fn cfar_polar(scan: &[f32], azimuths: usize, range_bins: usize, guard: usize, train: usize, pfa: f64) -> Result<Vec<u8>, JsError> {
+    let grid = PolarGrid::new(azimuths, range_bins, 1.0).map_err(js)?;
+    let hits = CaCfar { guard, train, pfa }.detect_polar(scan, &grid, DEFAULT_SPAN_DB).map_err(js)?;
+    Ok(hits.into_iter().map(|b| b as u8).collect())
+}
+
 fn sampler() -> &'static PolarToCartesian {
     static S: std::sync::OnceLock<PolarToCartesian> = std::sync::OnceLock::new();
     S.get_or_init(PolarToCartesian::paper)

@@ -143,3 +143,27 @@ test('the demo streams, draws every map and teaches', async (t) => {
   console.log('demo measurements:', JSON.stringify(measurements));
   assert.deepEqual(problems, [], `console errors or warnings:\n${problems.join('\n')}`);
 });
+
+test('with a WebGPU adapter the demo loads the WebGPU build and draws on it', async (t) => {
+  assert.ok(fs.existsSync(path.join(www, 'pkg-webgpu', 'radar_ism.js')), 'www/pkg-webgpu is missing: run `make pkg`');
+  const server = await serve();
+  const url = `http://127.0.0.1:${server.address().port}/`;
+  // SwiftShader's software WebGPU adapter, as in the wasm browser tests.
+  const browser = await chromium.launch({ executablePath: CHROMIUM, args: ['--no-sandbox', '--disable-dev-shm-usage', '--enable-unsafe-webgpu'] });
+  t.after(async () => { await browser.close(); server.close(); });
+  const page = await browser.newPage({ viewport: { width: 1440, height: 1100 } });
+  const problems = [];
+  page.on('pageerror', (e) => problems.push(`page error: ${e.message}`));
+  page.on('console', (m) => { if (m.type() === 'error') problems.push(`error: ${m.text()}`); });
+  const t0 = Date.now();
+  await page.goto(url);
+  await page.waitForFunction(() => window.radarIsm?.last?.pValues, null, { timeout: 240_000 });
+  const firstMapMs = Date.now() - t0;
+  assert.equal(await page.textContent('#backend'), 'WebGPU');
+  const s = await page.evaluate(signatures);
+  for (const id of ['c-p', 'c-gamma', 'c-seg']) assert.ok(s[id].varied, `${id} is blank on WebGPU`);
+  await page.screenshot({ path: path.join(artifacts, '5-webgpu.png'), fullPage: true });
+  const model = await page.evaluate(() => window.radarIsm.last.timings.model);
+  console.log('webgpu (SwiftShader) measurements:', JSON.stringify({ first_map_ms: firstMapMs, model_ms: model }));
+  assert.deepEqual(problems, []);
+});
