@@ -24,6 +24,13 @@ pkg: setup pkg-node
 pkg-node: setup
 	wasm-pack build --target nodejs --release --out-dir pkg-node
 
+# A self-contained static site in dist/ (symlinks resolved), publishable on any static host.
+site: pkg
+	rm -rf dist && mkdir -p dist
+	cp -rL www/index.html www/app.js www/worker.js www/style.css www/favicon.svg www/models www/pkg www/pkg-webgpu dist/
+	rm -f dist/pkg*/.gitignore dist/pkg*/package.json dist/pkg*/README.md
+	@echo "static site in dist/ ($$(du -sh dist | cut -f1)): serve it from any static host"
+
 demo: pkg
 	@echo "radar-ism demo: http://127.0.0.1:$(PORT)/"
 	python3 -m http.server $(PORT) --bind 127.0.0.1 --directory www

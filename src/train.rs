@@ -68,13 +68,20 @@ impl TrainConfig {
     }
 }
 
-/// The CPU device named `backend` (with autodiff when `train`).
+/// The device named `backend`: `flex` or `ndarray` (CPU), or `wgpu` with the `wgpu` feature;
+/// with autodiff when `train`.
 pub fn cpu_device(backend: &str, train: bool) -> Result<Device> {
     #[allow(deprecated)]
     let d = match backend {
         "flex" => Device::flex(),
         "ndarray" => Device::ndarray(),
-        _ => return Err(Error::param("backend", "flex or ndarray", backend)),
+        // A GPU (or Mesa's llvmpipe Vulkan on a machine without one), natively.
+        #[cfg(feature = "wgpu")]
+        "wgpu" => Device::wgpu_options().init().map_err(|e| Error::Unsupported(format!("wgpu device: {e:?}")))?,
+        #[cfg(feature = "wgpu")]
+        _ => return Err(Error::param("backend", "flex, ndarray or wgpu", backend)),
+        #[cfg(not(feature = "wgpu"))]
+        _ => return Err(Error::param("backend", "flex or ndarray (wgpu needs the wgpu feature)", backend)),
     };
     Ok(if train { d.autodiff() } else { d })
 }
