@@ -7,7 +7,8 @@
 // that many frames for the memory check (default 40, to keep the test command short).
 import test from 'node:test';
 import assert from 'node:assert/strict';
-import http from 'node:http';
+import net from 'node:net';
+import { spawn } from 'node:child_process';
 import fs from 'node:fs';
 import path from 'node:path';
 import { createRequire } from 'node:module';
@@ -20,17 +21,18 @@ const artifacts = path.join(root, 'tests', 'e2e', 'artifacts');
 const ism = createRequire(import.meta.url)(path.join(root, 'pkg-node', 'radar_ism.js'));
 const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const STREAM_FRAMES = Number(process.env.E2E_FRAMES ?? 40);
-const TYPES = { '.html': 'text/html', '.js': 'text/javascript', '.mjs': 'text/javascript', '.css': 'text/css', '.json': 'application/json', '.wasm': 'application/wasm', '.png': 'image/png', '.bpk': 'application/octet-stream', '.csv': 'text/csv' };
 
-function serve() {
-  const server = http.createServer((req, res) => {
-    const url = new URL(req.url, 'http://x');
-    const file = path.join(www, decodeURIComponent(url.pathname === '/' ? '/index.html' : url.pathname));
-    if (!file.startsWith(www) || !fs.existsSync(file) || !fs.statSync(file).isFile()) { res.writeHead(404).end('not found'); return; }
-    res.writeHead(200, { 'content-type': TYPES[path.extname(file)] ?? 'application/octet-stream' });
-    fs.createReadStream(file).pipe(res);
-  });
-  return new Promise((resolve) => server.listen(0, '127.0.0.1', () => resolve(server)));
+// The very server `make demo` runs (python3 -m http.server on 127.0.0.1), on a free port.
+async function serve() {
+  const port = await new Promise((resolve) => { const probe = net.createServer().listen(0, '127.0.0.1', () => { const p = probe.address().port; probe.close(() => resolve(p)); }); });
+  const child = spawn('python3', ['-m', 'http.server', String(port), '--bind', '127.0.0.1', '--directory', www], { stdio: 'ignore' });
+  const url = `http://127.0.0.1:${port}/`;
+  for (let i = 0; i < 100; i++) {
+    try { if ((await fetch(url)).ok) return { url, close: () => child.kill() }; } catch { /* not up yet */ }
+    await new Promise((r) => setTimeout(r, 100));
+  }
+  child.kill();
+  throw new Error('the demo server did not come up');
 }
 
 // A signature of every canvas: a hash of its pixels and whether it holds more than one colour.
@@ -51,7 +53,7 @@ test('the demo streams, draws every map and teaches', async (t) => {
   fs.mkdirSync(artifacts, { recursive: true });
   assert.ok(fs.existsSync(path.join(www, 'pkg', 'radar_ism.js')), 'www/pkg is missing: run `make pkg`');
   const server = await serve();
-  const url = `http://127.0.0.1:${server.address().port}/`;
+  const { url } = server;
   const browser = await chromium.launch({ executablePath: CHROMIUM, args: ['--no-sandbox', '--disable-dev-shm-usage', '--disable-gpu'] });
   t.after(async () => { await browser.close(); server.close(); });
   const page = await browser.newPage({ viewport: { width: 1440, height: 1100 } });
@@ -147,7 +149,7 @@ test('the demo streams, draws every map and teaches', async (t) => {
 test('with a WebGPU adapter the demo loads the WebGPU build and draws on it', async (t) => {
   assert.ok(fs.existsSync(path.join(www, 'pkg-webgpu', 'radar_ism.js')), 'www/pkg-webgpu is missing: run `make pkg`');
   const server = await serve();
-  const url = `http://127.0.0.1:${server.address().port}/`;
+  const { url } = server;
   // SwiftShader's software WebGPU adapter, as in the wasm browser tests.
   const browser = await chromium.launch({ executablePath: CHROMIUM, args: ['--no-sandbox', '--disable-dev-shm-usage', '--enable-unsafe-webgpu'] });
   t.after(async () => { await browser.close(); server.close(); });
