@@ -310,6 +310,12 @@ mod tests {
         assert_eq!(d, s);
         assert_eq!(d.encoders[100], 1400);
         assert!((d.azimuth_rad(100) - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        // The simulator's own scans (300 bins of 0.3 m) are recognised too; others need the
+        // resolution spelt out.
+        let sim = NavtechScan::decode_png(&uniform_scan(4, 300, 0.3).encode_png().unwrap(), None).unwrap();
+        assert_eq!(sim.range_resolution_m, 0.3);
+        let odd = NavtechScan::decode_png(&uniform_scan(4, 301, 0.3).encode_png().unwrap(), None).unwrap_err();
+        assert!(odd.to_string().contains("301 bins"), "{odd}");
     }
 
     #[test]

@@ -11,6 +11,20 @@ use crate::sim::{SimConfig, Simulator};
 use burn::tensor::Device;
 use wasm_bindgen::prelude::*;
 
+#[wasm_bindgen(typescript_custom_section)]
+const OPTION_TYPES: &str = r#"
+/** Options of `new Drive(seed, options)`: artefacts to switch off (all on by default). */
+export interface DriveOptions { speckle?: boolean; saturation?: boolean; phaseNoise?: boolean; ghosts?: boolean; secondReturns?: boolean; sideLobes?: boolean; }
+/** A classical detector and its parameters, as in `www/models/baselines.json`. */
+export type DetectorOptions =
+  | { method: "cfar-1d-polar"; guard: number; train: number; pfa: number }
+  | { method: "cfar-2d-cartesian"; guard: number; train: number; pfa: number }
+  | { method: "static-threshold"; threshold: number }
+  | { method: "os-cfar-1d"; guard: number; train: number; rank: number; pfa: number };
+/** Options of `Ism.create`: the backend, and the architecture as its JSON config or a variant name. */
+export interface IsmOptions { backend?: "auto" | "webgpu" | "cpu"; config?: object; variant?: "fast" | "large"; }
+"#;
+
 fn js(e: crate::Error) -> JsError {
     JsError::new(&e.to_string())
 }
@@ -108,7 +122,7 @@ impl Drive {
     /// A drive of `seed`; `options` may switch artefacts off: `{ speckle, saturation,
     /// phaseNoise, ghosts, secondReturns, sideLobes }` (booleans).
     #[wasm_bindgen(constructor)]
-    pub fn new(seed: u32, options: JsValue) -> Result<Drive, JsError> {
+    pub fn new(seed: u32, #[wasm_bindgen(unchecked_param_type = "DriveOptions | undefined")] options: JsValue) -> Result<Drive, JsError> {
         const ALLOWED: [&str; 6] = ["speckle", "saturation", "phaseNoise", "ghosts", "secondReturns", "sideLobes"];
         if options.is_object() {
             let object: &js_sys::Object = options.unchecked_ref::<js_sys::Object>();
@@ -230,7 +244,7 @@ enum DetectorOptions {
 /// fields), `{ method: "static-threshold", threshold }` or `{ method: "os-cfar-1d", guard, train,
 /// rank, pfa }`.
 #[wasm_bindgen(js_name = detect)]
-pub fn detect(scan: &[f32], options: JsValue) -> Result<Vec<u8>, JsError> {
+pub fn detect(scan: &[f32], #[wasm_bindgen(unchecked_param_type = "DetectorOptions")] options: JsValue) -> Result<Vec<u8>, JsError> {
     let o: DetectorOptions = serde_wasm_bindgen::from_value(options).map_err(|e| JsError::new(&format!("detector options: {e}")))?;
     let d = match o {
         DetectorOptions::Cfar1d { guard, train, pfa } => Detector::Cfar1dPolar(CaCfar { guard, train, pfa }),
@@ -443,7 +457,7 @@ impl Ism {
     /// Loads weights (burnpack bytes) with `options`: `{ backend: "auto" | "webgpu" | "cpu",
     /// config?: <the variant's JSON config>, variant?: "fast" | "large" }`. `auto` tries WebGPU
     /// and falls back to the CPU (burn's flex backend), saying why in `fallbackReason`.
-    pub async fn create(weights: Vec<u8>, options: JsValue) -> Result<Ism, JsError> {
+    pub async fn create(weights: Vec<u8>, #[wasm_bindgen(unchecked_param_type = "IsmOptions | undefined")] options: JsValue) -> Result<Ism, JsError> {
         let o: IsmOptions = if options.is_undefined() || options.is_null() { IsmOptions { backend: auto(), config: None, variant: None } } else { serde_wasm_bindgen::from_value(options).map_err(|e| JsError::new(&format!("Ism options: {e}")))? };
         let config = match (o.config, o.variant) {
             (Some(c), _) => c,
@@ -483,7 +497,7 @@ impl Ism {
 
     /// Runs the model on one scan (`Float32Array` in `[0, 1]` or `Uint8Array` of raw bytes) of
     /// `azimuths x rangeBins`, which must match the model's grid.
-    pub async fn infer(&self, scan: JsValue, azimuths: usize, range_bins: usize) -> Result<OccupancyMap, JsError> {
+    pub async fn infer(&self, #[wasm_bindgen(unchecked_param_type = "Float32Array | Uint8Array")] scan: JsValue, azimuths: usize, range_bins: usize) -> Result<OccupancyMap, JsError> {
         let cfg = self.model.config();
         if azimuths != cfg.polar.azimuths || range_bins != cfg.polar.range_bins {
             return Err(JsError::new(&format!("scan shape {azimuths} x {range_bins} does not match the model's {} x {}", cfg.polar.azimuths, cfg.polar.range_bins)));
