@@ -11,7 +11,10 @@ import os from 'node:os';
 import path from 'node:path';
 
 const root = path.join(path.dirname(fileURLToPath(import.meta.url)), '..');
-const ism = createRequire(import.meta.url)(path.join(root, 'pkg-node', 'radar_ism.js'));
+// RADAR_ISM_PKG=DIR times another build (e.g. one with +simd128); the CLI part needs pkg-node/.
+const pkgDir = process.env.RADAR_ISM_PKG ?? path.join(root, 'pkg-node');
+const ism = createRequire(import.meta.url)(path.join(path.resolve(pkgDir), 'radar_ism.js'));
+console.log(`build: ${pkgDir}`);
 
 async function medianMs(runs, f) {
   await f();
@@ -62,7 +65,7 @@ console.log(`wasm model inference (${v.name}, CPU, batch 1): ${out.model_inferen
 const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-bench-'));
 const count = Number(process.env.BENCH_SCANS ?? 16);
 for (let k = 0; k < count; k++) fs.writeFileSync(path.join(dir, `s${String(k).padStart(3, '0')}.png`), drive.frame(100 + k).navtechPng());
-for (const workers of [1, 2]) {
+for (const workers of process.env.RADAR_ISM_PKG ? [] : [1, 2]) {
   const dest = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-bench-out-'));
   const r = spawnSync(process.execPath, [path.join(root, 'www', 'cli.mjs'), 'infer', dir, '--out', dest, '--workers', String(workers)], { encoding: 'utf8' });
   if (r.status !== 0) throw new Error(`cli failed: ${r.stderr}`);

@@ -22,7 +22,7 @@ export type DetectorOptions =
   | { method: "static-threshold"; threshold: number }
   | { method: "os-cfar-1d"; guard: number; train: number; rank: number; pfa: number };
 /** Options of `Ism.create`: the backend, and the architecture as its JSON config or a variant name. */
-export interface IsmOptions { backend?: "auto" | "webgpu" | "cpu"; config?: object; variant?: "fast" | "large"; }
+export interface IsmOptions { backend?: "auto" | "webgpu" | "cpu" | "cpu-ndarray"; config?: object; variant?: "fast" | "large"; }
 "#;
 
 fn js(e: crate::Error) -> JsError {
@@ -455,7 +455,8 @@ async fn webgpu_device() -> Result<Device, String> {
 #[wasm_bindgen]
 impl Ism {
     /// Loads weights (burnpack bytes) with `options`: `{ backend: "auto" | "webgpu" | "cpu",
-    /// config?: <the variant's JSON config>, variant?: "fast" | "large" }`. `auto` tries WebGPU
+    /// config?: <the variant's JSON config>, variant?: "fast" | "large" }` (`"cpu-ndarray"` picks
+    /// burn's ndarray backend instead of flex, for comparison). `auto` tries WebGPU
     /// and falls back to the CPU (burn's flex backend), saying why in `fallbackReason`.
     pub async fn create(weights: Vec<u8>, #[wasm_bindgen(unchecked_param_type = "IsmOptions | undefined")] options: JsValue) -> Result<Ism, JsError> {
         let o: IsmOptions = if options.is_undefined() || options.is_null() { IsmOptions { backend: auto(), config: None, variant: None } } else { serde_wasm_bindgen::from_value(options).map_err(|e| JsError::new(&format!("Ism options: {e}")))? };
@@ -466,6 +467,10 @@ impl Ism {
         };
         let (device, backend, fallback_reason) = match o.backend.as_str() {
             "cpu" => (Device::flex(), "cpu".to_string(), None),
+            // burn's other CPU backend, kept selectable so that the choice of flex stays
+            // measurable (`benches/wasm_cpu_backends.mjs`).
+            #[allow(deprecated)]
+            "cpu-ndarray" => (Device::ndarray(), "cpu-ndarray".to_string(), None),
             "webgpu" | "auto" => {
                 #[cfg(feature = "wgpu")]
                 let r = webgpu_device().await;
@@ -477,7 +482,7 @@ impl Ism {
                     Err(why) => return Err(JsError::new(&format!("backend webgpu unavailable: {why}"))),
                 }
             }
-            other => return Err(JsError::new(&format!("unknown backend {other:?}: expected \"auto\", \"webgpu\" or \"cpu\""))),
+            other => return Err(JsError::new(&format!("unknown backend {other:?}: expected \"auto\", \"webgpu\", \"cpu\" or \"cpu-ndarray\""))),
         };
         let model = Network::from_bytes(&config, &weights, &device).map_err(js)?;
         Ok(Ism { model, device, backend, fallback_reason })
