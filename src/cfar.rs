@@ -77,8 +77,36 @@ pub fn os_alpha(n: usize, k: usize, pfa: f64) -> f64 {
 
 /// Linear power of a `[0, 1]` scan.
 pub fn to_power(scan: &[f32], span_db: f64) -> Vec<f64> {
-    let k = span_db / 10.0 * std::f64::consts::LN_10;
-    scan.iter().map(|&v| (v as f64 * k).exp()).collect()
+    let mut out = vec![0.0; scan.len()];
+    PowerTable::new(span_db).convert(scan, &mut out);
+    out
+}
+
+/// The exponential of [`to_power`] for the 256 values a sensor byte can take, so that scans
+/// of 8-bit data (every real scan, every simulated one) skip the `exp` per cell: the table
+/// holds exactly what `exp` gives, and other values still take `exp`.
+struct PowerTable {
+    k: f64,
+    table: [f64; 256],
+    /// `q / 255` as f32, the value a byte `q` arrives as.
+    levels: [f32; 256],
+}
+
+impl PowerTable {
+    fn new(span_db: f64) -> Self {
+        let k = span_db / 10.0 * std::f64::consts::LN_10;
+        let table = std::array::from_fn(|q| ((q as f32 / 255.0) as f64 * k).exp());
+        let levels = std::array::from_fn(|q| q as f32 / 255.0);
+        Self { k, table, levels }
+    }
+
+    fn convert(&self, scan: &[f32], out: &mut [f64]) {
+        for (o, &v) in out.iter_mut().zip(scan) {
+            let q = (v * 255.0).round();
+            let byte = if (0.0..=255.0).contains(&q) { q as usize } else { 0 };
+            *o = if self.levels[byte] == v { self.table[byte] } else { (v as f64 * self.k).exp() };
+        }
+    }
 }
 
 impl CaCfar {
@@ -98,9 +126,10 @@ impl CaCfar {
     pub fn detect_polar(&self, scan: &[f32], grid: &PolarGrid, span_db: f64) -> Result<Vec<bool>> {
         crate::error::ensure_len("scan", scan.len(), grid.len(), "azimuths x range_bins")?;
         self.validate(grid.range_bins)?;
-        let power = to_power(scan, span_db);
+        let table = PowerTable::new(span_db);
         let r = grid.range_bins;
         let mut out = vec![false; scan.len()];
+        let mut line = vec![0.0f64; r];
         let mut prefix = vec![0.0f64; r + 1];
         let full = 2 * self.train;
         let alpha_full = ca_alpha(full, self.pfa);
@@ -110,7 +139,7 @@ impl CaCfar {
         }
         let (g, t) = (self.guard as i64, self.train as i64);
         for i in 0..grid.azimuths {
-            let line = &power[i * r..(i + 1) * r];
+            table.convert(&scan[i * r..(i + 1) * r], &mut line);
             for j in 0..r {
                 prefix[j + 1] = prefix[j] + line[j];
             }
@@ -119,7 +148,17 @@ impl CaCfar {
                 let (a, b) = (a.max(0), b.min(r as i64 - 1));
                 if a > b { (0.0, 0) } else { (prefix[b as usize + 1] - prefix[a as usize], (b - a + 1) as usize) }
             };
-            for j in 0..r as i64 {
+            let row = &mut out[i * r..(i + 1) * r];
+            // Interior cells have both training windows whole: no clipping, one scale.
+            let (lo, hi) = ((g + t) as usize, (r as i64 - g - t).max(0) as usize);
+            let scale = alpha_full / full as f64;
+            let (gu, tu) = (g as usize, t as usize);
+            for j in lo..hi.max(lo) {
+                let noise = prefix[j - gu] - prefix[j - gu - tu] + prefix[j + gu + tu + 1] - prefix[j + gu + 1];
+                row[j] = line[j] > scale * noise;
+            }
+            for j in (0..lo.min(r)).chain(hi.max(lo)..r) {
+                let j = j as i64;
                 let (sl, nl) = sum(j - g - t, j - g - 1);
                 let (sr, nr) = sum(j + g + 1, j + g + t);
                 let n = nl + nr;
@@ -127,7 +166,7 @@ impl CaCfar {
                     continue;
                 }
                 let alpha = if n == full { alpha_full } else { alpha_cache[n] };
-                out[i * r + j as usize] = line[j as usize] > alpha * (sl + sr) / n as f64;
+                row[j as usize] = line[j as usize] > alpha * (sl + sr) / n as f64;
             }
         }
         Ok(out)
