@@ -414,6 +414,8 @@ mod tests {
         assert!(p.iter().all(|v| (0.0..=1.0).contains(v)));
     }
 
+    // Autodiff is native-only (training does not ship to wasm).
+    #[cfg(not(target_arch = "wasm32"))]
     #[test]
     fn training_kernels_match_burns_convolution() {
         let train = Device::flex().autodiff();
