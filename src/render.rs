@@ -142,6 +142,9 @@ pub fn png_grey(width: usize, height: usize, grey: &[u8]) -> Result<Vec<u8>> {
     encode(width, height, grey, png::ColorType::Grayscale, 1)
 }
 
+/// The most pixels [`decode_grey_png`] reads (64 Mi: a full Navtech scan has 1.5 Mi).
+pub const MAX_PNG_PIXELS: u64 = 64 << 20;
+
 /// Decodes an 8-bit greyscale PNG (label, observability and truth maps as the simulator
 /// writes them) into `(width, height, bytes)`, refusing other formats and images over 64 MiB.
 pub fn decode_grey_png(bytes: &[u8]) -> Result<(usize, usize, Vec<u8>)> {
@@ -155,6 +158,11 @@ pub fn decode_grey_png(bytes: &[u8]) -> Result<(usize, usize, Vec<u8>)> {
     let (width, height) = (info.width as usize, info.height as usize);
     if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
         return Err(Error::Unsupported(format!("expected an 8-bit greyscale PNG, got {:?} at {:?} bits", info.color_type, info.bit_depth)));
+    }
+    // The header's size is the file's claim, not a fact: bound it before allocating (a fuzzed
+    // header asked for 15 TB; tests/fixtures/fuzz/).
+    if width as u64 * height as u64 > MAX_PNG_PIXELS {
+        return Err(Error::Limit(format!("a {width} x {height} PNG: at most {MAX_PNG_PIXELS} pixels are read")));
     }
     let mut buf = vec![0u8; reader.output_buffer_size().ok_or_else(|| Error::Limit("PNG too large".into()))?];
     let frame = reader.next_frame(&mut buf).map_err(|e| Error::data(format!("corrupt PNG data: {e}")))?;

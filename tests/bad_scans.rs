@@ -70,3 +70,19 @@ fn hand_made_bad_inputs_say_what_is_wrong() {
     }
     assert!(NavtechScan::decode_png(&out, Some(0.3)).unwrap_err().to_string().contains("greyscale"));
 }
+
+/// Inputs `cargo +nightly fuzz run navtech_decode` found (kept in tests/fixtures/fuzz/): each
+/// must give an error, quickly and without a huge allocation.
+#[test]
+fn fuzzer_findings_stay_fixed() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).expect("tests/fixtures/fuzz") {
+        let bytes = std::fs::read(entry.unwrap().path()).unwrap();
+        for resolution in [None, Some(0.0438)] {
+            assert!(NavtechScan::decode_png(&bytes, resolution).is_err());
+        }
+        seen += 1;
+    }
+    assert!(seen > 0, "no fuzzer findings in {}", dir.display());
+}
