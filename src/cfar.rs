@@ -90,24 +90,60 @@ struct PowerTable {
     table: [f64; 256],
     /// `q / 255` as f32, the value a byte `q` arrives as.
     levels: [f32; 256],
+    /// Whether `(q as f64 / 255) as f32`, a product in the vectorised check, gives exactly
+    /// `levels` for every byte (it does in IEEE arithmetic: checked, not assumed).
+    levels_by_product: bool,
 }
 
 impl PowerTable {
     fn new(span_db: f64) -> Self {
         let k = span_db / 10.0 * std::f64::consts::LN_10;
         let table = std::array::from_fn(|q| ((q as f32 / 255.0) as f64 * k).exp());
-        let levels = std::array::from_fn(|q| q as f32 / 255.0);
-        Self { k, table, levels }
+        let levels: [f32; 256] = std::array::from_fn(|q| q as f32 / 255.0);
+        let levels_by_product = levels.iter().enumerate().all(|(q, &l)| (q as f64 * (1.0 / 255.0)) as f32 == l);
+        Self { k, table, levels, levels_by_product }
     }
 
     fn convert(&self, scan: &[f32], out: &mut [f64]) {
         for (o, &v) in out.iter_mut().zip(scan) {
-            let q = (v * 255.0).round();
-            let byte = if (0.0..=255.0).contains(&q) { q as usize } else { 0 };
-            *o = if self.levels[byte] == v { self.table[byte] } else { (v as f64 * self.k).exp() };
+            *o = self.power(v);
         }
     }
+
+    /// [`PowerTable::convert`] of one range line, faster where every value is a byte's level:
+    /// rounding and the exactness check are then one vectorised pass, the powers table reads.
+    fn convert_line(&self, scan: &[f32], bytes: &mut [u8], out: &mut [f64]) {
+        let mut exact = self.levels_by_product;
+        for (b, &v) in bytes.iter_mut().zip(scan) {
+            // Adding 2^23 rounds `v * 255` in [0, 256) to an integer held in the low mantissa
+            // bits; any other value gives some byte whose level is not `v`, so not exact.
+            let q = (v * 255.0 + 8_388_608.0).to_bits() as u8;
+            exact &= (q as f64 * (1.0 / 255.0)) as f32 == v;
+            *b = q;
+        }
+        if exact {
+            for (o, &b) in out.iter_mut().zip(bytes.iter()) {
+                *o = self.table[b as usize];
+            }
+        } else {
+            self.convert(scan, out);
+        }
+    }
+
+    #[inline(always)]
+    fn power(&self, v: f32) -> f64 {
+        // `v * 255 + 0.5` truncated rounds the values in [0, 1] (a call to `round` is a libm
+        // call on baseline x86-64); a wrong guess only costs the `exp` below, because the
+        // table is used only where the byte's level is exactly `v` (and then holds exactly what the
+        // `exp` gives), so masking any other guess into the table is safe.
+        let byte = (v * 255.0 + 0.5) as i32 as usize & 255;
+        if self.levels[byte] == v { self.table[byte] } else { (v as f64 * self.k).exp() }
+    }
 }
+
+/// Azimuths processed together by [`CaCfar::detect_polar`]: their prefix sums are independent
+/// chains of additions, so interleaving them hides the latency of each addition.
+const CFAR_LANES: usize = 4;
 
 impl CaCfar {
     /// Validates against a line of `len` cells.
@@ -129,8 +165,9 @@ impl CaCfar {
         let table = PowerTable::new(span_db);
         let r = grid.range_bins;
         let mut out = vec![false; scan.len()];
-        let mut line = vec![0.0f64; r];
-        let mut prefix = vec![0.0f64; r + 1];
+        let mut lines = vec![0.0f64; CFAR_LANES * r];
+        let mut bytes = vec![0u8; r];
+        let mut prefixes = vec![0.0f64; CFAR_LANES * (r + 1)];
         let full = 2 * self.train;
         let alpha_full = ca_alpha(full, self.pfa);
         let mut alpha_cache = vec![0.0f64; full + 1];
@@ -138,35 +175,55 @@ impl CaCfar {
             *a = ca_alpha(n, self.pfa);
         }
         let (g, t) = (self.guard as i64, self.train as i64);
-        for i in 0..grid.azimuths {
-            table.convert(&scan[i * r..(i + 1) * r], &mut line);
+        let (gu, tu) = (self.guard, self.train);
+        let scale = alpha_full / full as f64;
+        for first in (0..grid.azimuths).step_by(CFAR_LANES) {
+            let count = CFAR_LANES.min(grid.azimuths - first);
+            for lane in 0..count {
+                let i = first + lane;
+                table.convert_line(&scan[i * r..(i + 1) * r], &mut bytes, &mut lines[lane * r..(lane + 1) * r]);
+            }
+            // Lanes past `count` (the last block) hold earlier lines: summed, never read.
+            let mut acc = [0.0f64; CFAR_LANES];
             for j in 0..r {
-                prefix[j + 1] = prefix[j] + line[j];
-            }
-            let sum = |a: i64, b: i64| -> (f64, usize) {
-                // Cells a..=b clipped to the line.
-                let (a, b) = (a.max(0), b.min(r as i64 - 1));
-                if a > b { (0.0, 0) } else { (prefix[b as usize + 1] - prefix[a as usize], (b - a + 1) as usize) }
-            };
-            let row = &mut out[i * r..(i + 1) * r];
-            // Interior cells have both training windows whole: no clipping, one scale.
-            let (lo, hi) = ((g + t) as usize, (r as i64 - g - t).max(0) as usize);
-            let scale = alpha_full / full as f64;
-            let (gu, tu) = (g as usize, t as usize);
-            for j in lo..hi.max(lo) {
-                let noise = prefix[j - gu] - prefix[j - gu - tu] + prefix[j + gu + tu + 1] - prefix[j + gu + 1];
-                row[j] = line[j] > scale * noise;
-            }
-            for j in (0..lo.min(r)).chain(hi.max(lo)..r) {
-                let j = j as i64;
-                let (sl, nl) = sum(j - g - t, j - g - 1);
-                let (sr, nr) = sum(j + g + 1, j + g + t);
-                let n = nl + nr;
-                if n == 0 {
-                    continue;
+                for (lane, a) in acc.iter_mut().enumerate() {
+                    *a += lines[lane * r + j];
+                    prefixes[lane * (r + 1) + j + 1] = *a;
                 }
-                let alpha = if n == full { alpha_full } else { alpha_cache[n] };
-                row[j as usize] = line[j as usize] > alpha * (sl + sr) / n as f64;
+            }
+            for lane in 0..count {
+                let i = first + lane;
+                let line = &lines[lane * r..(lane + 1) * r];
+                let prefix = &prefixes[lane * (r + 1)..(lane + 1) * (r + 1)];
+                let row = &mut out[i * r..(i + 1) * r];
+                // Interior cells have both training windows whole: no clipping, one scale.
+                let (lo, hi) = (gu + tu, r.saturating_sub(gu + tu).max(gu + tu));
+                if lo < hi {
+                    let left_far = &prefix[lo - gu - tu..hi - gu - tu];
+                    let left_near = &prefix[lo - gu..hi - gu];
+                    let right_near = &prefix[lo + gu + 1..hi + gu + 1];
+                    let right_far = &prefix[lo + gu + tu + 1..hi + gu + tu + 1];
+                    let windows = left_far.iter().zip(left_near).zip(right_near.iter().zip(right_far));
+                    for ((cell, &power), ((&lf, &ln), (&rn, &rf))) in row[lo..hi].iter_mut().zip(&line[lo..hi]).zip(windows) {
+                        *cell = power > scale * (ln - lf + rf - rn);
+                    }
+                }
+                let sum = |a: i64, b: i64| -> (f64, usize) {
+                    // Cells a..=b clipped to the line.
+                    let (a, b) = (a.max(0), b.min(r as i64 - 1));
+                    if a > b { (0.0, 0) } else { (prefix[b as usize + 1] - prefix[a as usize], (b - a + 1) as usize) }
+                };
+                for j in (0..lo.min(r)).chain(hi.max(lo).min(r)..r) {
+                    let j = j as i64;
+                    let (sl, nl) = sum(j - g - t, j - g - 1);
+                    let (sr, nr) = sum(j + g + 1, j + g + t);
+                    let n = nl + nr;
+                    if n == 0 {
+                        continue;
+                    }
+                    let alpha = if n == full { alpha_full } else { alpha_cache[n] };
+                    row[j as usize] = line[j as usize] > alpha * (sl + sr) / n as f64;
+                }
             }
         }
         Ok(out)
@@ -426,31 +483,63 @@ mod tests {
         assert!((rate - 1e-2).abs() < 4e-3, "false alarm rate {rate}");
     }
 
+    /// CA-CFAR cell by cell, with the power from `exp` directly (no table).
+    fn naive_ca(cfar: &CaCfar, scan: &[f32], azimuths: usize, bins: usize) -> Vec<bool> {
+        let k = DEFAULT_SPAN_DB / 10.0 * std::f64::consts::LN_10;
+        let p: Vec<f64> = scan.iter().map(|&v| (v as f64 * k).exp()).collect();
+        let (g, t) = (cfar.guard as i64, cfar.train as i64);
+        let mut out = vec![false; scan.len()];
+        for i in 0..azimuths {
+            for j in 0..bins as i64 {
+                let mut sum = 0.0;
+                let mut n = 0;
+                for c in 0..bins as i64 {
+                    let d = (c - j).abs();
+                    if d > g && d <= g + t {
+                        sum += p[i * bins + c as usize];
+                        n += 1;
+                    }
+                }
+                out[i * bins + j as usize] = n > 0 && p[i * bins + j as usize] > ca_alpha(n, cfar.pfa) * sum / n as f64;
+            }
+        }
+        out
+    }
+
     #[test]
     fn prefix_sum_cfar_matches_a_naive_implementation() {
-        let grid = PolarGrid::new(6, 120, 0.3).unwrap();
+        // 7 azimuths: one whole block of lanes and a partial one. Real-valued scans take the
+        // `exp` path, byte-quantised ones (every sensor's) the table.
+        let grid = PolarGrid::new(7, 120, 0.3).unwrap();
         let mut scan = Vec::new();
-        for i in 0..6 {
+        for i in 0..7 {
             scan.extend(noise_line(120, i).into_iter().map(|p| value(p * if i == 2 { 50.0 } else { 1.0 })));
         }
-        for (g, t, pfa) in [(0, 4, 1e-2), (2, 8, 1e-3), (5, 3, 0.1)] {
-            let cfar = CaCfar { guard: g, train: t, pfa };
-            let fast = cfar.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
-            let p = to_power(&scan, DEFAULT_SPAN_DB);
-            for i in 0..6 {
-                for j in 0..120i64 {
-                    let mut sum = 0.0;
-                    let mut n = 0;
-                    for c in 0..120i64 {
-                        let d = (c - j).abs();
-                        if d > g as i64 && d <= (g + t) as i64 {
-                            sum += p[i * 120 + c as usize];
-                            n += 1;
-                        }
-                    }
-                    let naive = p[i * 120 + j as usize] > ca_alpha(n, pfa) * sum / n as f64;
-                    assert_eq!(fast[i * 120 + j as usize], naive, "g {g} t {t} at {i},{j}");
+        let bytes: Vec<f32> = scan.iter().map(|&v| (v * 255.0).round() / 255.0).collect();
+        for scan in [&scan, &bytes] {
+            for (g, t, pfa) in [(0, 4, 1e-2), (2, 8, 1e-3), (5, 3, 0.1), (0, 59, 1e-3)] {
+                let cfar = CaCfar { guard: g, train: t, pfa };
+                let fast = cfar.detect_polar(scan, &grid, DEFAULT_SPAN_DB).unwrap();
+                let naive = naive_ca(&cfar, scan, 7, 120);
+                for (k, (f, n)) in fast.iter().zip(&naive).enumerate() {
+                    assert_eq!(f, n, "g {g} t {t} at {},{}", k / 120, k % 120);
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn the_byte_table_gives_what_exp_gives() {
+        let table = PowerTable::new(DEFAULT_SPAN_DB);
+        assert!(table.levels_by_product, "(q / 255) as a product differs from the division");
+        let exp = |v: f32| (v as f64 * table.k).exp();
+        let levels: Vec<f32> = (0..=255).map(|q| q as f32 / 255.0).collect();
+        let odd = [0.5f32, -0.0, -1.0 / 255.0, 1.0 + 1.0 / 255.0, 2.0, 1e9, -1e9, f32::NAN, f32::INFINITY, 0.1];
+        for line in [levels.clone(), odd.to_vec(), levels.iter().chain(&odd).copied().collect()] {
+            let (mut bytes, mut out) = (vec![0u8; line.len()], vec![0.0f64; line.len()]);
+            table.convert_line(&line, &mut bytes, &mut out);
+            for (&v, &p) in line.iter().zip(&out) {
+                assert!(p == exp(v) || (p.is_nan() && v.is_nan()), "{v}: {p} vs {}", exp(v));
             }
         }
     }
