@@ -202,6 +202,14 @@ pub struct Radar {
     beam: Vec<f64>,
     /// Range impulse response in bins, centred.
     range_kernel_half: usize,
+    /// Linear level of the range side lobes (0 without them).
+    range_side_lobe: f64,
+    /// Per range bin: `(10 m / r)^4`, the ground clutter's fall-off (r at least 2 m).
+    clutter_falloff: Vec<f64>,
+    /// Per range bin: `exp(-r / 40 m)`, the saturation line's fade.
+    saturation_fade: Vec<f64>,
+    /// Per range bin: the receiver's range gain `(r / r_ref)^exponent`.
+    range_gain: Vec<f64>,
 }
 
 impl Radar {
@@ -225,7 +233,12 @@ impl Radar {
         let beam = beam.into_iter().map(|g| g / norm).collect();
         let reach_m = 3.0 * config.range_resolution_m + if config.artefacts.side_lobes { 4.0 * config.range_side_lobe_m } else { 0.0 };
         let range_kernel_half = ((reach_m / grid.bin_size_m).ceil() as usize).clamp(1, 64);
-        Ok(Self { config, grid, beam, range_kernel_half })
+        // Per-bin factors that every ray or azimuth would otherwise recompute with `pow`/`exp`.
+        let range_side_lobe = if config.artefacts.side_lobes { db(config.range_side_lobe_db) } else { 0.0 };
+        let clutter_falloff = (0..grid.range_bins).map(|b| libm::pow(10.0 / grid.range_m(b).max(2.0), 4.0)).collect();
+        let saturation_fade = (0..grid.range_bins).map(|b| libm::exp(-grid.range_m(b) / 40.0)).collect();
+        let range_gain = (0..grid.range_bins).map(|b| libm::pow(grid.range_m(b) / config.range_gain_ref_m, config.range_gain_exponent)).collect();
+        Ok(Self { config, grid, beam, range_kernel_half, range_side_lobe, clutter_falloff, saturation_fade, range_gain })
     }
 
     /// The configuration.
@@ -239,7 +252,7 @@ impl Radar {
         let centre = u.round() as i64;
         let bins = self.grid.range_bins as i64;
         let sigma = self.config.range_resolution_m / self.grid.bin_size_m;
-        let side = if self.config.artefacts.side_lobes { db(self.config.range_side_lobe_db) } else { 0.0 };
+        let side = self.range_side_lobe;
         let side_len = self.config.range_side_lobe_m / self.grid.bin_size_m;
         // Normalise so a deposit carries p in total whatever its sub-bin position.
         let h = self.range_kernel_half as i64;
@@ -333,11 +346,10 @@ impl Radar {
             let first_block = crossings.iter().find(|c| !is_point_scatterer(c.object.kind) && c.object.kind.material().radar_transmission < 0.5).map(|c| c.hit.enter_m).unwrap_or(f64::INFINITY);
             let clutter10 = db(cfg.clutter_db_at_10m) / rpa as f64;
             for b in 0..b_n {
-                let r = self.grid.range_m(b).max(2.0);
-                if r > first_block {
+                if self.grid.range_m(b).max(2.0) > first_block {
                     break;
                 }
-                dp[b] += clutter10 * libm::pow(10.0 / r, 4.0) * self.grid.bin_size_m / 0.3;
+                dp[b] += clutter10 * self.clutter_falloff[b] * self.grid.bin_size_m / 0.3;
             }
         }
 
@@ -443,7 +455,7 @@ impl Radar {
 
         // Range gain of the receiver's high-pass filter (signal only; noise is added later).
         if cfg.range_gain_exponent > 0.0 {
-            let gain: Vec<f64> = (0..b_n).map(|b| libm::pow(self.grid.range_m(b) / cfg.range_gain_ref_m, cfg.range_gain_exponent)).collect();
+            let gain = &self.range_gain;
             for i in 0..a_n {
                 for b in 0..b_n {
                     dif[i * b_n + b] *= gain[b];
@@ -506,6 +518,10 @@ impl Radar {
                 })
                 .collect();
             let (ka, kb) = (5i64, ((1.5 / self.grid.bin_size_m).ceil() as i64).clamp(2, 40));
+            let skirt: Vec<f64> = (-ka..=ka)
+                .flat_map(|da| (-kb..=kb).map(move |dbin| level * libm::exp(-(da.abs() as f64) / 1.5 - (dbin.abs() as f64) / (kb as f64 * 0.4))))
+                .collect();
+            let skirt_row = (2 * kb + 1) as usize;
             for (i, b, p) in strong {
                 for da in -ka..=ka {
                     let ii = (i as i64 + da).rem_euclid(a_n as i64) as usize;
@@ -517,7 +533,7 @@ impl Radar {
                         if bb < 0 || bb >= b_n as i64 {
                             continue;
                         }
-                        let w = level * libm::exp(-(da.abs() as f64) / 1.5 - (dbin.abs() as f64) / (kb as f64 * 0.4));
+                        let w = skirt[(da + ka) as usize * skirt_row + (dbin + kb) as usize];
                         dif[ii * b_n + bb as usize] += p * w;
                     }
                 }
@@ -533,8 +549,7 @@ impl Radar {
                 if peak > thr {
                     let lift = db(cfg.saturation_line_db) * libm::sqrt(peak / thr);
                     for b in 0..b_n {
-                        let r = self.grid.range_m(b);
-                        dif[i * b_n + b] += lift * (0.35 + libm::exp(-r / 40.0));
+                        dif[i * b_n + b] += lift * (0.35 + self.saturation_fade[b]);
                     }
                 }
             }
