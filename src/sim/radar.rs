@@ -180,6 +180,33 @@ fn db(x: f64) -> f64 {
     libm::pow(10.0, x / 10.0)
 }
 
+/// Sub-bin offsets at which the range impulse response is tabulated: a return's range is
+/// placed to 1/64 of a bin (4.7 mm on the default grid, 0.7 mm on Navtech's), far below the
+/// 0.18 m range resolution, and a deposit costs multiply-adds instead of two `exp` per tap.
+const RANGE_PHASES: usize = 64;
+
+/// The range impulse response (a Gaussian main lobe of `range_resolution_m`, exponential side
+/// lobes of `range_side_lobe_m` at `range_side_lobe_db`) for every tabulated sub-bin offset.
+fn range_kernel(config: &RadarConfig, grid: &PolarGrid, half: usize) -> Vec<f64> {
+    let sigma = config.range_resolution_m / grid.bin_size_m;
+    let side = if config.artefacts.side_lobes { db(config.range_side_lobe_db) } else { 0.0 };
+    let side_len = config.range_side_lobe_m / grid.bin_size_m;
+    let h = half as i64;
+    let mut kernel = Vec::with_capacity((RANGE_PHASES + 1) * (2 * half + 1));
+    for phase in 0..=RANGE_PHASES {
+        let offset = phase as f64 / RANGE_PHASES as f64 - 0.5;
+        let taps: Vec<f64> = (-h..=h)
+            .map(|k| {
+                let d = k as f64 - offset;
+                libm::exp(-0.5 * d * d / (sigma * sigma).max(0.04)) + side * libm::exp(-d.abs() / side_len)
+            })
+            .collect();
+        let total: f64 = taps.iter().sum();
+        kernel.extend(taps.into_iter().map(|w| w / total));
+    }
+    kernel
+}
+
 fn is_point_scatterer(kind: Kind) -> bool {
     matches!(kind, Kind::Pole | Kind::Bollard | Kind::Trunk | Kind::Pedestrian)
 }
@@ -202,8 +229,10 @@ pub struct Radar {
     beam: Vec<f64>,
     /// Range impulse response in bins, centred.
     range_kernel_half: usize,
-    /// Linear level of the range side lobes (0 without them).
-    range_side_lobe: f64,
+    /// The range impulse response, normalised to carry a deposit's power in total, at
+    /// `RANGE_PHASES + 1` sub-bin offsets of the return (`-0.5 ..= 0.5` bin from the
+    /// nearest bin centre), `2 range_kernel_half + 1` taps each.
+    range_kernel: Vec<f64>,
     /// Per range bin: `(10 m / r)^4`, the ground clutter's fall-off (r at least 2 m).
     clutter_falloff: Vec<f64>,
     /// Per range bin: `exp(-r / 40 m)`, the saturation line's fade.
@@ -234,11 +263,11 @@ impl Radar {
         let reach_m = 3.0 * config.range_resolution_m + if config.artefacts.side_lobes { 4.0 * config.range_side_lobe_m } else { 0.0 };
         let range_kernel_half = ((reach_m / grid.bin_size_m).ceil() as usize).clamp(1, 64);
         // Per-bin factors that every ray or azimuth would otherwise recompute with `pow`/`exp`.
-        let range_side_lobe = if config.artefacts.side_lobes { db(config.range_side_lobe_db) } else { 0.0 };
+        let range_kernel = range_kernel(&config, &grid, range_kernel_half);
         let clutter_falloff = (0..grid.range_bins).map(|b| libm::pow(10.0 / grid.range_m(b).max(2.0), 4.0)).collect();
         let saturation_fade = (0..grid.range_bins).map(|b| libm::exp(-grid.range_m(b) / 40.0)).collect();
         let range_gain = (0..grid.range_bins).map(|b| libm::pow(grid.range_m(b) / config.range_gain_ref_m, config.range_gain_exponent)).collect();
-        Ok(Self { config, grid, beam, range_kernel_half, range_side_lobe, clutter_falloff, saturation_fade, range_gain })
+        Ok(Self { config, grid, beam, range_kernel_half, range_kernel, clutter_falloff, saturation_fade, range_gain })
     }
 
     /// The configuration.
@@ -249,26 +278,16 @@ impl Radar {
     /// Deposits power `p` at range `r_m` into one profile with the range impulse response.
     fn deposit(&self, profile: &mut [f64], r_m: f64, p: f64) {
         let u = r_m / self.grid.bin_size_m - 0.5;
-        let centre = u.round() as i64;
-        let bins = self.grid.range_bins as i64;
-        let sigma = self.config.range_resolution_m / self.grid.bin_size_m;
-        let side = self.range_side_lobe;
-        let side_len = self.config.range_side_lobe_m / self.grid.bin_size_m;
-        // Normalise so a deposit carries p in total whatever its sub-bin position.
+        let centre = u.round();
+        let phase = (((u - centre) + 0.5) * RANGE_PHASES as f64).round().clamp(0.0, RANGE_PHASES as f64) as usize;
         let h = self.range_kernel_half as i64;
-        let mut weights = [0.0f64; 129];
-        let mut total = 0.0;
-        for k in -h..=h {
-            let d = (centre + k) as f64 - u;
-            let w = libm::exp(-0.5 * d * d / (sigma * sigma).max(0.04)) + side * libm::exp(-d.abs() / side_len);
-            weights[(k + h) as usize] = w;
-            total += w;
-        }
-        for k in -h..=h {
-            let b = centre + k;
-            if b >= 0 && b < bins {
-                profile[b as usize] += p * weights[(k + h) as usize] / total;
-            }
+        let taps = 2 * self.range_kernel_half + 1;
+        let weights = &self.range_kernel[phase * taps..(phase + 1) * taps];
+        let first = centre as i64 - h;
+        let bins = self.grid.range_bins as i64;
+        let (lo, hi) = ((-first).clamp(0, taps as i64) as usize, (bins - first).clamp(0, taps as i64) as usize);
+        for (k, &w) in weights.iter().enumerate().take(hi).skip(lo) {
+            profile[(first + k as i64) as usize] += p * w;
         }
     }
 
@@ -561,7 +580,7 @@ impl Radar {
         let mut bytes = vec![0u8; a_n * b_n];
         for c in 0..a_n * b_n {
             let p = if art.speckle {
-                let gamma4 = 0.25 * (rng.exp1() + rng.exp1() + rng.exp1() + rng.exp1());
+                let gamma4 = 0.25 * rng.erlang(4);
                 dif[c] * rng.exp1() + spe[c] * gamma4 + rng.exp1()
             } else {
                 dif[c] + spe[c] + 1.0

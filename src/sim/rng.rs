@@ -45,6 +45,13 @@ impl SimRng {
         -libm::log(1.0 - self.uniform())
     }
 
+    /// Gamma(k, 1) for a whole `k`: the sum of `k` standard exponentials, drawn as minus the
+    /// log of a product of `k` uniforms in (0, 1] (one `log` instead of `k`).
+    pub fn erlang(&mut self, k: u32) -> f64 {
+        let product: f64 = (0..k).map(|_| 1.0 - self.uniform()).product();
+        -libm::log(product)
+    }
+
     /// Standard normal (Box-Muller).
     pub fn normal(&mut self) -> f64 {
         let u1 = 1.0 - self.uniform();
