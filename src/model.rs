@@ -343,7 +343,33 @@ pub fn circular_pad_azimuth(x: Tensor<4>, p: usize) -> Tensor<4> {
 }
 
 fn pool2(x: Tensor<4>) -> Tensor<4> {
+    let device = x.device();
+    if !device.is_autodiff() && is_cpu(&device) {
+        if let Some(y) = pool2_host(&x) {
+            return y;
+        }
+    }
     max_pool2d(x, MaxPoolOptions { kernel_size: [2, 2], stride: [2, 2], padding: [(0, 0), (0, 0)], dilation: [1, 1], ceil_mode: false })
+}
+
+/// [`pool2`] as a loop on the host (CPU devices; burn-flex's pooling also computes indices and
+/// took 8% of an inference). Odd trailing rows and columns are dropped, as `ceil_mode: false`.
+/// `None` when the tensor does not hold f32.
+fn pool2_host(x: &Tensor<4>) -> Option<Tensor<4>> {
+    let [b, c, h, w] = x.dims();
+    let (oh, ow) = (h / 2, w / 2);
+    let data = x.clone().into_data();
+    let src = data.as_slice::<f32>().ok()?;
+    let mut out = vec![0f32; b * c * oh * ow];
+    for (plane, dst) in src.chunks_exact(h * w).zip(out.chunks_exact_mut(oh * ow)) {
+        for (i, row) in dst.chunks_exact_mut(ow).enumerate() {
+            let (top, bottom) = (&plane[2 * i * w..(2 * i + 1) * w], &plane[(2 * i + 1) * w..(2 * i + 2) * w]);
+            for (j, o) in row.iter_mut().enumerate() {
+                *o = top[2 * j].max(top[2 * j + 1]).max(bottom[2 * j].max(bottom[2 * j + 1]));
+            }
+        }
+    }
+    Some(Tensor::from_data(TensorData::new(out, [b, c, oh, ow]), &x.device()))
 }
 
 /// Nearest-neighbour upsampling by 2 in both spatial axes.
@@ -518,6 +544,15 @@ mod tests {
         for (a, b) in host.iter().zip(&tensor) {
             assert!((a - b).abs() < 1e-6, "{a} vs {b}");
         }
+    }
+
+    #[test]
+    fn host_pooling_equals_burns_max_pool() {
+        let x = Tensor::<4>::random([2, 3, 9, 7], burn::tensor::Distribution::Default, &device());
+        let want = max_pool2d(x.clone(), MaxPoolOptions { kernel_size: [2, 2], stride: [2, 2], padding: [(0, 0), (0, 0)], dilation: [1, 1], ceil_mode: false });
+        let got = pool2_host(&x).unwrap();
+        assert_eq!(got.dims(), [2, 3, 4, 3]);
+        assert_eq!(got.into_data().try_into_vec::<f32>().unwrap(), want.into_data().try_into_vec::<f32>().unwrap());
     }
 
     #[test]
