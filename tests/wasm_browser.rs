@@ -60,6 +60,30 @@ async fn webgpu_agrees_with_the_cpu() {
     assert!(worst < 1e-3, "webgpu vs cpu {worst}");
 }
 
+/// A GPU lost mid-stream: the failing inference is redone on the CPU, later ones stay there,
+/// and `fallbackReason` says what happened.
+#[cfg(feature = "wgpu")]
+#[wasm_bindgen_test]
+async fn a_gpu_lost_mid_stream_falls_back_to_the_cpu_and_carries_on() {
+    let ism = wasm::Ism::create(include_bytes!("fixtures/tiny.bpk").to_vec(), options("auto")).await.unwrap();
+    assert_eq!(ism.backend(), "webgpu");
+    let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
+    let input = || -> wasm_bindgen::JsValue { js_sys::Float32Array::from(scan.as_slice()).into() };
+    let first = ism.infer(input(), 32, 24).await.unwrap().probability();
+    ism.simulate_gpu_loss();
+    let during = ism.infer(input(), 32, 24).await.expect("the frame the GPU was lost on is redone on the CPU").probability();
+    assert_eq!(ism.backend(), "cpu");
+    assert!(ism.fallback_reason().unwrap().contains("WebGPU failed while streaming"));
+    let after = ism.infer(input(), 32, 24).await.unwrap().probability();
+    let want = f32s(include_bytes!("fixtures/tiny_p.f32"));
+    for p in [&during, &after] {
+        let worst = p.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "cpu after the loss {worst}");
+    }
+    let worst = first.iter().zip(&during).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-3, "webgpu before vs cpu after {worst}");
+}
+
 /// Without WebGPU support compiled in, `auto` lands on the CPU and says why, and asking for
 /// `webgpu` explicitly is an error.
 #[cfg(not(feature = "wgpu"))]

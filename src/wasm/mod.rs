@@ -414,10 +414,31 @@ fn auto() -> String {
 /// The deep inverse sensor model in the browser or Node.
 #[wasm_bindgen]
 pub struct Ism {
+    /// Replaced when WebGPU fails mid-stream and the model moves to the CPU.
+    state: std::cell::RefCell<IsmState>,
+    /// Kept to rebuild the model on the CPU.
+    weights: Vec<u8>,
+    config: IsmConfig,
+    /// Set by [`Ism::simulate_gpu_loss`]: the next WebGPU run fails as a lost device would.
+    fail_next_gpu_run: std::cell::Cell<bool>,
+}
+
+struct IsmState {
     model: Network,
     device: Device,
     backend: String,
     fallback_reason: Option<String>,
+}
+
+/// One forward pass and the asynchronous readback (WebGPU never blocks).
+async fn run_model(model: &Network, x: burn::tensor::Tensor<4>, config: &IsmConfig) -> Result<OccupancyMap, String> {
+    let out = model.forward(x);
+    let p = out.probability();
+    let read = |t: burn::tensor::Tensor<4>| async move { t.into_data_async().await.map_err(|e| format!("reading the result: {e:?}"))?.try_into_vec::<f32>().map_err(|e| format!("{e:?}")) };
+    let p = read(p).await?;
+    let mu = read(out.mu).await?;
+    let gamma = read(out.gamma).await?;
+    Ok(OccupancyMap { p, mu, gamma, width: config.cartesian.width, height: config.cartesian.height, resolution: config.cartesian.cell_size_m })
 }
 
 /// Occupancy with uncertainty on the Cartesian grid.
@@ -485,25 +506,33 @@ impl Ism {
             other => return Err(JsError::new(&format!("unknown backend {other:?}: expected \"auto\", \"webgpu\", \"cpu\" or \"cpu-ndarray\""))),
         };
         let model = Network::from_bytes(&config, &weights, &device).map_err(js)?;
-        Ok(Ism { model, device, backend, fallback_reason })
+        Ok(Ism { state: std::cell::RefCell::new(IsmState { model, device, backend, fallback_reason }), weights, config, fail_next_gpu_run: std::cell::Cell::new(false) })
     }
 
-    /// `"webgpu"` or `"cpu"`.
+    /// `"webgpu"` or `"cpu"` (`"cpu"` also after WebGPU failed mid-stream).
     #[wasm_bindgen(getter)]
     pub fn backend(&self) -> String {
-        self.backend.clone()
+        self.state.borrow().backend.clone()
     }
 
-    /// Why `auto` fell back to the CPU (undefined if it did not).
+    /// Why the model runs on the CPU although `auto` or `webgpu` was asked for: WebGPU was
+    /// unavailable at creation, or failed later while streaming (undefined if neither).
     #[wasm_bindgen(getter, js_name = fallbackReason)]
     pub fn fallback_reason(&self) -> Option<String> {
-        self.fallback_reason.clone()
+        self.state.borrow().fallback_reason.clone()
+    }
+
+    /// Makes the next WebGPU inference fail as a lost GPU device would (its readback errors),
+    /// so that the fallback to the CPU can be exercised; no effect on the CPU backend.
+    #[wasm_bindgen(js_name = simulateGpuLoss)]
+    pub fn simulate_gpu_loss(&self) {
+        self.fail_next_gpu_run.set(true);
     }
 
     /// Runs the model on one scan (`Float32Array` in `[0, 1]` or `Uint8Array` of raw bytes) of
     /// `azimuths x rangeBins`, which must match the model's grid.
     pub async fn infer(&self, #[wasm_bindgen(unchecked_param_type = "Float32Array | Uint8Array")] scan: JsValue, azimuths: usize, range_bins: usize) -> Result<OccupancyMap, JsError> {
-        let cfg = self.model.config();
+        let cfg = self.config.clone();
         if azimuths != cfg.polar.azimuths || range_bins != cfg.polar.range_bins {
             return Err(JsError::new(&format!("scan shape {azimuths} x {range_bins} does not match the model's {} x {}", cfg.polar.azimuths, cfg.polar.range_bins)));
         }
@@ -514,14 +543,30 @@ impl Ism {
         } else {
             return Err(JsError::new("scan must be a Float32Array (values in [0, 1]) or a Uint8Array (raw 8-bit)"));
         };
-        let x = scans_to_tensor(&[&values], &cfg.polar, &self.device).map_err(js)?;
-        let out = self.model.forward(x);
-        let p = out.probability();
-        let read = |t: burn::tensor::Tensor<4>| async move { t.into_data_async().await.map_err(|e| JsError::new(&format!("reading the result: {e:?}")))?.try_into_vec::<f32>().map_err(|e| JsError::new(&format!("{e:?}"))) };
-        let p = read(p).await?;
-        let mu = read(out.mu).await?;
-        let gamma = read(out.gamma).await?;
-        Ok(OccupancyMap { p, mu, gamma, width: cfg.cartesian.width, height: cfg.cartesian.height, resolution: cfg.cartesian.cell_size_m })
+        // Clones share the weights; no borrow is held across an await.
+        let (model, device, backend) = {
+            let s = self.state.borrow();
+            (s.model.clone(), s.device.clone(), s.backend.clone())
+        };
+        // Bad input is the caller's error on any backend, so it is checked before running.
+        let x = scans_to_tensor(&[&values], &cfg.polar, &device).map_err(js)?;
+        let result = if backend == "webgpu" && self.fail_next_gpu_run.replace(false) {
+            Err("the GPU device was lost (simulated)".to_string())
+        } else {
+            run_model(&model, x, &cfg).await
+        };
+        match result {
+            Ok(map) => Ok(map),
+            // A lost or failing GPU mid-stream: rebuild on the CPU and carry on.
+            Err(why) if backend == "webgpu" => {
+                let cpu = Device::flex();
+                let model = Network::from_bytes(&self.config, &self.weights, &cpu).map_err(js)?;
+                *self.state.borrow_mut() = IsmState { model: model.clone(), device: cpu.clone(), backend: "cpu".into(), fallback_reason: Some(format!("WebGPU failed while streaming ({why}); running on the CPU since")) };
+                let x = scans_to_tensor(&[&values], &cfg.polar, &cpu).map_err(js)?;
+                run_model(&model, x, &cfg).await.map_err(|e| JsError::new(&e))
+            }
+            Err(why) => Err(JsError::new(&why)),
+        }
     }
 }
 
