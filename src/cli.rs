@@ -244,8 +244,8 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
             if png {
                 let fig = figures::Picture::row(&[
                     figures::radar_with_lidar(&sampler, &f.scan, &f.lidar_points)?,
-                    figures::label_map(&g, &f.labels, &f.observability)?,
-                    figures::binary_map(&g, &f.truth)?,
+                    figures::label_map(&g, &f.labels, &f.observability)?.mask_outside(&sampler.inside),
+                    figures::binary_map(&g, &f.truth)?.mask_outside(&sampler.inside),
                 ])?;
                 write_atomic(&out.join(format!("{stem}.fig2.png")), &fig.png()?)?;
                 let fig3 = figures::cartesian_radar(&sampler, &f.scan)?;
@@ -417,8 +417,9 @@ fn run(cli: Cli) -> Result<()> {
             std::fs::create_dir_all(&out)?;
             let g = cfg.cartesian;
             let stem = scan.file_stem().and_then(|s| s.to_str()).unwrap_or("scan");
-            write_atomic(&out.join(format!("{stem}.p.png")), &figures::heat_map(&g, &maps[0].p, radar_ism::render::Colormap::Greys, 0.0, 1.0)?.png()?)?;
-            write_atomic(&out.join(format!("{stem}.gamma.png")), &figures::heat_map(&g, &maps[0].gamma, radar_ism::render::Colormap::Inferno, 0.0, 2.0)?.png()?)?;
+            let inside = radar_ism::geometry::PolarToCartesian::new(cfg.polar, cfg.cartesian).inside;
+            write_atomic(&out.join(format!("{stem}.p.png")), &figures::heat_map(&g, &maps[0].p, radar_ism::render::Colormap::Greys, 0.0, 1.0)?.mask_outside(&inside).png()?)?;
+            write_atomic(&out.join(format!("{stem}.gamma.png")), &figures::heat_map(&g, &maps[0].gamma, radar_ism::render::Colormap::Inferno, 0.0, 2.0)?.mask_outside(&inside).png()?)?;
             write_npy_f32(&out.join(format!("{stem}.p.npy")), &[g.height as u64, g.width as u64], &maps[0].p)?;
             write_npy_f32(&out.join(format!("{stem}.gamma.npy")), &[g.height as u64, g.width as u64], &maps[0].gamma)?;
             eprintln!("wrote occupancy and uncertainty of {} to {}", scan.display(), out.display());

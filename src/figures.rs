@@ -6,6 +6,9 @@ use crate::error::Result;
 use crate::geometry::{CartesianGrid, PolarToCartesian};
 use crate::render::{self, Colormap};
 
+/// Colour of cells beyond the radar's reach (the demo's panel colour).
+pub const OUTSIDE_RGBA: [u8; 4] = [27, 30, 35, 255];
+
 /// An RGBA picture.
 #[derive(Debug, Clone)]
 pub struct Picture {
@@ -23,6 +26,19 @@ impl Picture {
         render::png_rgba(self.width, self.height, &self.rgba)
     }
 
+    /// Paints the cells beyond the radar's reach (`inside` false, the map's corners) in the
+    /// panel colour: they carry no measurement, and a prediction drawn there would mislead.
+    pub fn mask_outside(mut self, inside: &[bool]) -> Self {
+        if inside.len() == self.width * self.height {
+            for (px, &keep) in self.rgba.chunks_exact_mut(4).zip(inside) {
+                if !keep {
+                    px.copy_from_slice(&OUTSIDE_RGBA);
+                }
+            }
+        }
+        self
+    }
+
     /// Side by side with a 6-pixel gap.
     pub fn row(pictures: &[Picture]) -> Result<Picture> {
         let parts: Vec<(usize, usize, &[u8])> = pictures.iter().map(|p| (p.width, p.height, p.rgba.as_slice())).collect();
@@ -35,7 +51,7 @@ impl Picture {
 pub fn cartesian_radar(sampler: &PolarToCartesian, scan: &[f32]) -> Result<Picture> {
     let cart = sampler.sample(scan, 0.0)?;
     let g = sampler.cartesian;
-    Ok(Picture { width: g.width, height: g.height, rgba: render::colorize(&cart, Colormap::Greys, 0.0, 1.0)? })
+    Ok(Picture { width: g.width, height: g.height, rgba: render::colorize(&cart, Colormap::Greys, 0.0, 1.0)? }.mask_outside(&sampler.inside))
 }
 
 /// The polar scan as an image (azimuth down, range right).
@@ -48,6 +64,7 @@ pub fn polar_radar(scan: &[f32], azimuths: usize, range_bins: usize) -> Result<P
 pub fn radar_with_lidar(sampler: &PolarToCartesian, scan: &[f32], points: &[[f32; 2]]) -> Result<Picture> {
     let mut p = cartesian_radar(sampler, scan)?;
     let g: CartesianGrid = sampler.cartesian;
+    // Lidar points beyond the radar's reach are drawn too: the lidar sees farther.
     for q in points {
         if let Some((r, c)) = g.cell_of(q[0] as f64, q[1] as f64) {
             let k = (r * g.width + c) * 4;
@@ -74,4 +91,18 @@ pub fn binary_map(grid: &CartesianGrid, occupied: &[u8]) -> Result<Picture> {
 pub fn heat_map(grid: &CartesianGrid, values: &[f32], map: Colormap, vmin: f32, vmax: f32) -> Result<Picture> {
     crate::error::ensure_len("map", values.len(), grid.len(), "height x width")?;
     Ok(Picture { width: grid.width, height: grid.height, rgba: render::colorize(values, map, vmin, vmax)? })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cells_beyond_the_radars_reach_are_painted_as_outside() {
+        let sampler = PolarToCartesian::new(crate::geometry::PolarGrid::new(16, 10, 1.0).unwrap(), CartesianGrid::new(30, 30, 1.0).unwrap());
+        let p = heat_map(&sampler.cartesian, &[1.0; 900], Colormap::Greys, 0.0, 1.0).unwrap().mask_outside(&sampler.inside);
+        assert_eq!(&p.rgba[0..4], &OUTSIDE_RGBA, "a corner");
+        let centre = (15 * 30 + 15) * 4;
+        assert_ne!(&p.rgba[centre..centre + 4], &OUTSIDE_RGBA, "the centre");
+    }
 }

@@ -188,10 +188,10 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
         }
         if let (Some(dir), true) = (png, start == 0) {
             for (k, f) in frames.iter().enumerate().take(4) {
-                let mut row = vec![figures::cartesian_radar(&sampler, &f.scan)?, figures::label_map(&sampler.cartesian, &f.labels, &f.observability)?];
+                let mut row = vec![figures::cartesian_radar(&sampler, &f.scan)?, figures::label_map(&sampler.cartesian, &f.labels, &f.observability)?.mask_outside(&sampler.inside)];
                 for per_frame in &maps {
                     let occ: Vec<u8> = per_frame[k].iter().map(|&b| b as u8).collect();
-                    row.push(figures::binary_map(&sampler.cartesian, &occ)?);
+                    row.push(figures::binary_map(&sampler.cartesian, &occ)?.mask_outside(&sampler.inside));
                 }
                 std::fs::write(dir.join(format!("frame{k}_methods.png")), Picture::row(&row)?.png()?)?;
             }
@@ -224,13 +224,13 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
 /// p and gamma.
 fn deep_pictures(dir: &Path, k: usize, id: &str, f: &Frame, o: &DeepMaps, sampler: &PolarToCartesian) -> Result<()> {
     let g = sampler.cartesian;
-    let mut row = vec![figures::heat_map(&g, &o.p, Colormap::Greys, 0.0, 1.0)?, figures::heat_map(&g, &o.gamma, Colormap::Inferno, 0.0, 2.0)?];
+    let mut row = vec![figures::heat_map(&g, &o.p, Colormap::Greys, 0.0, 1.0)?.mask_outside(&sampler.inside), figures::heat_map(&g, &o.gamma, Colormap::Inferno, 0.0, 2.0)?.mask_outside(&sampler.inside)];
     let mut sorted: Vec<f32> = o.gamma.clone();
     sorted.sort_by(f32::total_cmp);
     for q in [0.25, 0.5, 0.75] {
         let t = sorted[((sorted.len() - 1) as f64 * q) as usize];
         let seg = crate::render::segmentation_rgba(&segment(&o.p, &o.gamma, t));
-        row.push(Picture { width: g.width, height: g.height, rgba: seg });
+        row.push(Picture { width: g.width, height: g.height, rgba: seg }.mask_outside(&sampler.inside));
     }
     let _ = f;
     std::fs::write(dir.join(format!("frame{k}_{}_uncertainty.png", id.replace(':', "_"))), Picture::row(&row)?.png()?)?;

@@ -41,6 +41,19 @@ options:
 
 class UsageError extends Error {}
 
+
+// Cells beyond the radar's reach (the map's corners, outside the inscribed circle) carry no
+// measurement: painted in the demo's panel colour rather than as a prediction.
+function maskOutside(rgba, w, h) {
+  const [cy, cx, r2] = [(h - 1) / 2, (w - 1) / 2, (Math.min(w, h) / 2) ** 2];
+  for (let r = 0; r < h; r++) {
+    for (let c = 0; c < w; c++) {
+      if ((r - cy) ** 2 + (c - cx) ** 2 > r2) rgba.set([27, 30, 35, 255], 4 * (r * w + c));
+    }
+  }
+  return rgba;
+}
+
 function loadWasm() {
   const require = createRequire(import.meta.url);
   const pkg = path.join(here, '..', 'pkg-node', 'radar_ism.js');
@@ -171,9 +184,9 @@ async function workerMain() {
       const base = path.join(outDir, job.stem);
       writeAtomic(`${base}.p.npy`, npyBytes([h, w], p));
       writeAtomic(`${base}.gamma.npy`, npyBytes([h, w], gamma));
-      writeAtomic(`${base}.occupancy.png`, ism.encodePngRgba(ism.colorize(p, 'greys', 0, 1), w, h));
-      writeAtomic(`${base}.uncertainty.png`, ism.encodePngRgba(ism.colorize(gamma, 'inferno', 0, 2), w, h));
-      writeAtomic(`${base}.segmentation.png`, ism.encodePngRgba(ism.segmentationRgba(map.segment(gammaThreshold)), w, h));
+      writeAtomic(`${base}.occupancy.png`, ism.encodePngRgba(maskOutside(ism.colorize(p, 'greys', 0, 1), w, h), w, h));
+      writeAtomic(`${base}.uncertainty.png`, ism.encodePngRgba(maskOutside(ism.colorize(gamma, 'inferno', 0, 2), w, h), w, h));
+      writeAtomic(`${base}.segmentation.png`, ism.encodePngRgba(maskOutside(ism.segmentationRgba(map.segment(gammaThreshold)), w, h), w, h));
       const result = { type: 'done', file: job.file, ok: true, ms: { decode: tDecode - t0, infer: tInfer - tDecode, total: performance.now() - t0 } };
       const transfer = [];
       const labelFiles = ['labels', 'observability', 'truth'].map((k) => path.join(inDir, `${job.stem}.${k}.png`));
