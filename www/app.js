@@ -82,14 +82,38 @@ function showFrame(f) {
   $('timing').textContent = `frame ${f.index >= 0 ? f.index : '–'} · model ${f.timings.model ? f.timings.model.toFixed(0) + ' ms' : 'n/a'} · CFAR ${f.timings.cfar.toFixed(0)} ms · ${fps.toFixed(1)} frames/s`;
 }
 
-const worker = new Worker('./worker.js', { type: 'module' });
-let pending = null;
-worker.onmessage = (e) => {
-  const m = e.data;
-  if (m.error) { console.warn('worker:', m.error); $('progress-text').textContent = m.error; state.busy = false; return; }
+// Two workers on two or more cores, each with its own module, drive and model, take
+// alternate frames: one frame's simulation and inference then overlaps the next one's, which
+// is what lets the CPU fallback keep up with the radar's 4 Hz. Frames are shown in order; one
+// that arrives after a newer one is dropped.
+const WORKERS = Math.max(1, Math.min(2, navigator.hardwareConcurrency || 1));
+const workers = Array.from({ length: WORKERS }, (_, id) => {
+  const w = new Worker('./worker.js', { type: 'module' });
+  w.id = id;
+  w.busy = false;
+  w.ready = false;
+  w.memory = null;
+  w.onmessage = (e) => onWorkerMessage(w, e.data);
+  return w;
+});
+state.workers = WORKERS;
+const broadcast = (message) => workers.forEach((w) => w.postMessage(message));
+let pending = false; // a frame was asked for while every worker was busy
+let shownIndex = -Infinity; // the newest frame index drawn since the last seek
+let seekId = 0; // bumped by seeks, so frames asked for before one are not drawn after it
+
+function onWorkerMessage(w, m) {
+  if (m.error) { console.warn(`worker ${w.id}:`, m.error); $('progress-text').textContent = m.error; w.busy = false; state.busy = workers.every((x) => x.busy); return; }
+  // Its module is loaded: give it the drive (the model is loading meanwhile).
+  if (m.status === 'ready') w.postMessage({ type: 'drive', seed: state.seed, artefacts: state.artefacts });
+  if (w.id !== 0 && (m.status === 'progress' || m.status === 'model')) {
+    if (m.status === 'model') { w.ready = true; if (pending) requestFrame(); }
+    return; // worker 0 speaks for the model and the badge
+  }
   if (m.status === 'progress') progress(0.3 + 0.7 * m.fraction, `loading ${m.what}…`);
-  if (m.status === 'ready') { progress(0.3, 'module ready, loading the model…'); newDrive(); }
+  if (m.status === 'ready') { progress(0.3, 'module ready, loading the model…'); }
   if (m.status === 'model') {
+    w.ready = true;
     progress(1, '');
     const b = $('backend');
     if (m.info) {
@@ -105,18 +129,47 @@ worker.onmessage = (e) => {
     }
     requestFrame();
   }
-  if (m.frame) { state.busy = false; showFrame(m.frame); if (pending) { const p = pending; pending = null; p(); } }
-};
+  if (m.frame) {
+    w.busy = false;
+    state.busy = workers.every((x) => x.busy);
+    w.memory = m.frame.memory;
+    // The memory of every worker together, so that growth in any of them shows.
+    const sum = (k) => (workers.every((x) => x.memory && x.memory[k] !== null) ? workers.reduce((a, x) => a + x.memory[k], 0) : null);
+    m.frame.memory = { wasmBytes: sum('wasmBytes'), jsHeapBytes: sum('jsHeapBytes'), perWorker: workers.map((x) => x.memory) };
+    const current = m.frame.seek === seekId;
+    if (current && (m.frame.index === -1 || m.frame.index > shownIndex)) {
+      if (m.frame.index >= 0) shownIndex = m.frame.index;
+      showFrame(m.frame);
+    }
+    if (pending) requestFrame();
+    else advance();
+  }
+}
 
+function idleWorker() {
+  return workers.find((w) => !w.busy && w.ready) ?? null;
+}
+
+// Shows `state.frame` (a seek: step, seed, artefacts, frame box).
 function requestFrame() {
-  if (state.busy) { pending = requestFrame; return; }
-  state.busy = true;
-  worker.postMessage({ type: 'frame', index: state.frame });
-  $('frame').value = state.frame;
+  shownIndex = -Infinity;
+  seekId += 1;
+  sendFrame(state.frame);
+}
+
+function sendFrame(index) {
+  const w = idleWorker();
+  if (!w) { pending = true; return false; }
+  pending = false;
+  w.busy = true;
+  state.busy = workers.every((x) => x.busy);
+  w.postMessage({ type: 'frame', index, seek: seekId });
+  $('frame').value = index;
+  return true;
 }
 
 function newDrive() {
-  worker.postMessage({ type: 'drive', seed: state.seed, artefacts: state.artefacts });
+  broadcast({ type: 'drive', seed: state.seed, artefacts: state.artefacts });
 }
 
 let timer = null;
@@ -124,7 +177,21 @@ function setPlaying(on) {
   state.playing = on;
   $('play').textContent = on ? '⏸ pause' : '▶ play';
   clearInterval(timer);
-  if (on) timer = setInterval(() => { if (!state.busy) { state.frame += 1; requestFrame(); } }, 250 / state.speed);
+  // Playing advances without seeking: frames in flight on the other worker still count.
+  if (on) timer = setInterval(advance, 250 / state.speed);
+}
+
+// The next frame of the stream, if a worker is free and the radar's clock (250 ms a frame at
+// 1x) says it is due. Called by the timer and whenever a worker finishes, so a free worker
+// does not wait for the next tick.
+let lastSent = 0;
+function advance() {
+  if (!state.playing || !idleWorker()) return;
+  const now = performance.now();
+  if (now - lastSent < 250 / state.speed - 4) return;
+  lastSent = now;
+  state.frame += 1;
+  sendFrame(state.frame);
 }
 
 $('play').onclick = () => setPlaying(!state.playing);
@@ -138,7 +205,7 @@ for (const k of Object.keys(state.artefacts)) {
   $(k).checked = state.artefacts[k];
   $(k).onchange = () => { state.artefacts[k] = $(k).checked; newDrive(); requestFrame(); };
 }
-$('model').onchange = () => worker.postMessage({ type: 'model', name: $('model').value });
+$('model').onchange = () => { workers.forEach((w) => { w.ready = false; }); broadcast({ type: 'model', name: $('model').value }); };
 $('gamma').value = state.gamma;
 $('gamma-value').textContent = state.gamma.toFixed(2);
 $('gamma').oninput = () => { state.gamma = Number($('gamma').value); $('gamma-value').textContent = state.gamma.toFixed(2); redrawSegmentation(); };
@@ -176,9 +243,14 @@ drop.ondrop = async (e) => {
   const file = e.dataTransfer.files[0];
   if (!file) return;
   setPlaying(false);
-  worker.postMessage({ type: 'png', bytes: await file.arrayBuffer(), name: file.name });
+  pngToWorker(await file.arrayBuffer(), file.name);
 };
-window.radarIsmDropPng = (bytes, name) => { setPlaying(false); worker.postMessage({ type: 'png', bytes, name }); };
+function pngToWorker(bytes, name) {
+  seekId += 1;
+  workers[0].busy = true;
+  workers[0].postMessage({ type: 'png', bytes, name, seek: seekId });
+}
+window.radarIsmDropPng = (bytes, name) => { setPlaying(false); pngToWorker(bytes, name); };
 
 // Teaching panel (main thread: cheap).
 const MUS = [-1, -0.3, 0.01, 0.3, 1];
@@ -228,6 +300,6 @@ function teach() {
     const d = tuned.detectors.find((x) => x.method === 'cfar-1d-polar');
     if (d) baselines = d;
   } catch { /* the defaults above */ }
-  worker.postMessage({ type: 'init', baselines, model: state.model });
+  broadcast({ type: 'init', baselines, model: state.model });
   setPlaying(state.playing);
 })();

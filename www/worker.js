@@ -108,6 +108,11 @@ async function run(scan, labels, observability, truth, t0) {
       postMessage({ status: 'model', info: modelInfo });
       map = await model.infer(scan, 400, 300);
     }
+    if (model.backend !== modelInfo.backend) {
+      // The library moved the model to the CPU itself (WebGPU failed on this frame).
+      modelInfo = { ...modelInfo, backend: model.backend, fallbackReason: model.fallbackReason };
+      postMessage({ status: 'model', info: modelInfo });
+    }
     out.timings.model = performance.now() - m0;
     const p = map.probability;
     const gamma = map.gamma;
@@ -154,12 +159,14 @@ self.onmessage = async (e) => {
       const [out, transfer] = await run(f.scan, f.labels, f.observability, f.truth, t0);
       f.free();
       out.index = m.index;
+      out.seek = m.seek;
       postMessage({ frame: out }, transfer);
     } else if (m.type === 'png') {
       const t0 = performance.now();
       const scan = ism.decodeNavtechPng(new Uint8Array(m.bytes), 0);
       const [out, transfer] = await run(scan, null, null, null, t0);
       out.index = -1;
+      out.seek = m.seek;
       out.name = m.name;
       postMessage({ frame: out }, transfer);
     }

@@ -112,11 +112,23 @@ test('the demo streams, draws every map and teaches', async (t) => {
   await page.locator('#teach').screenshot({ path: path.join(artifacts, '2-teaching-panel.png') });
 
   // Playing streams at the radar's rate or better; memory stays flat over the stream.
-  const start = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now(), memory: window.radarIsm.last.memory }));
   await page.click('#play');
+  // Warm-up: every worker has run frames and sized its heap (the page sums their memory, null
+  // until each has reported), then the rate and the memory are measured over the stream.
+  const warm = await page.evaluate(() => window.radarIsm.frames);
+  await page.waitForFunction((n) => window.radarIsm.frames >= n && window.radarIsm.last.memory.wasmBytes !== null, warm + 6, { timeout: 60_000, polling: 100 });
+  const start = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now(), memory: window.radarIsm.last.memory, workers: window.radarIsm.workers }));
   await page.waitForFunction((n) => window.radarIsm.frames >= n, start.frames + STREAM_FRAMES, { timeout: 60_000 + STREAM_FRAMES * 2_000, polling: 200 });
   const stop = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now(), memory: window.radarIsm.last.memory, model: window.radarIsm.last.timings.model }));
+  // At 2x the page asks for 8 frames a second: what it delivers is the most it can do.
+  await page.selectOption('#speed', '2');
+  const fast = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now() }));
+  await page.waitForFunction((n) => window.radarIsm.frames >= n, fast.frames + 20, { timeout: 60_000, polling: 100 });
+  const fastStop = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now() }));
+  measurements.max_frames_per_s = (fastStop.frames - fast.frames) / ((fastStop.t - fast.t) / 1000);
+  await page.selectOption('#speed', '1');
   await page.click('#play');
+  measurements.workers = start.workers;
   measurements.frames_streamed = stop.frames - start.frames;
   measurements.stream_frames_per_s = (stop.frames - start.frames) / ((stop.t - start.t) / 1000);
   measurements.model_ms_last_frame = stop.model;
