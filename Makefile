@@ -15,14 +15,19 @@ setup:
 
 # The browser packages (pkg/: CPU only; pkg-webgpu/: with burn-wgpu, loaded only where a
 # WebGPU adapter exists) and the Node package (pkg-node/).
+# wasm-strip removes the custom sections (function names for debuggers and profilers), which
+# nothing loads at run time: -8% gzip for pkg/, -18% for pkg-webgpu/ (BENCHMARKS.md).
 pkg: setup pkg-node
 	wasm-pack build --target web --release --out-dir pkg
+	wasm-strip pkg/radar_ism_bg.wasm
 	wasm-pack build --target web --release --out-dir pkg-webgpu --features wgpu
+	wasm-strip pkg-webgpu/radar_ism_bg.wasm
 	@ln -sfn ../pkg www/pkg
 	@ln -sfn ../pkg-webgpu www/pkg-webgpu
 
 pkg-node: setup
 	wasm-pack build --target nodejs --release --out-dir pkg-node
+	wasm-strip pkg-node/radar_ism_bg.wasm
 
 # A self-contained static site in dist/ (symlinks resolved), publishable on any static host.
 site: pkg

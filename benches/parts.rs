@@ -18,7 +18,8 @@ fn main() {
     let d = radar_ism::train::cpu_device(&backend, false).unwrap();
     let s = Sampler::new(&PolarToCartesian::new(PolarGrid::paper(), CartesianGrid::paper()), &d);
     let x8 = Tensor::<4>::random([1, 8, 400, 300], Distribution::Default, &d);
-    time("sampler 8ch 400x300 -> 600x600", || s.forward(x8.clone()));
+    time("sampler 8ch 400x300 -> 600x600 (host loop, inference on CPU)", || s.forward(x8.clone()));
+    time("sampler 8ch 400x300 -> 600x600 (tensor ops, training and WebGPU)", || s.forward_tensor(x8.clone()));
     time("circular pad 8ch", || circular_pad_azimuth(x8.clone(), 1));
     let c = burn::nn::conv::Conv2dConfig::new([8, 8], [3, 3]).with_padding(burn::nn::PaddingConfig2d::Explicit(0, 1, 0, 1)).init(&d);
     time("conv3x3 8->8 at 402x300", || c.forward(circular_pad_azimuth(x8.clone(), 1)));

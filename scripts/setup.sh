@@ -12,6 +12,11 @@ if ! command -v chromium >/dev/null || ! command -v chromedriver >/dev/null; the
   apt-get update -q
   DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium chromium-driver mesa-vulkan-drivers
 fi
+# wabt's wasm-strip drops the name section from the packages (1 MB of the WebGPU build's gzip).
+if ! command -v wasm-strip >/dev/null; then
+  apt-get update -q
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -q wabt
+fi
 if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
   apt-get update -q
   DEBIAN_FRONTEND=noninteractive apt-get install -y -q nodejs npm

@@ -117,6 +117,15 @@ test('the demo streams, draws every map and teaches', async (t) => {
   // until each has reported), then the rate and the memory are measured over the stream.
   const warm = await page.evaluate(() => window.radarIsm.frames);
   await page.waitForFunction((n) => window.radarIsm.frames >= n && window.radarIsm.last.memory.wasmBytes !== null, warm + 6, { timeout: 60_000, polling: 100 });
+  // The page's JS heap after a full garbage collection, through the DevTools protocol (the
+  // workers' JS heaps are not reachable this way; their wasm memory is in the frames).
+  const cdp = await page.context().newCDPSession(page);
+  await cdp.send('Performance.enable');
+  const jsHeap = async () => {
+    await cdp.send('HeapProfiler.collectGarbage');
+    return (await cdp.send('Performance.getMetrics')).metrics.find((m) => m.name === 'JSHeapUsedSize').value;
+  };
+  const heapBefore = await jsHeap();
   const start = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now(), memory: window.radarIsm.last.memory, workers: window.radarIsm.workers }));
   await page.waitForFunction((n) => window.radarIsm.frames >= n, start.frames + STREAM_FRAMES, { timeout: 60_000 + STREAM_FRAMES * 2_000, polling: 200 });
   const stop = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now(), memory: window.radarIsm.last.memory, model: window.radarIsm.last.timings.model }));
@@ -134,6 +143,10 @@ test('the demo streams, draws every map and teaches', async (t) => {
   measurements.model_ms_last_frame = stop.model;
   measurements.memory_before_stream = start.memory;
   measurements.memory_after_stream = stop.memory;
+  measurements.page_js_heap_before_stream = heapBefore;
+  measurements.page_js_heap_after_stream = await jsHeap();
+  // A retained frame (six 600 x 600 RGBA images, 8.6 MB) would show; allow a few MB of noise.
+  assert.ok(measurements.page_js_heap_after_stream <= heapBefore + 4e6, `page JS heap grew from ${heapBefore} to ${measurements.page_js_heap_after_stream} bytes over ${measurements.frames_streamed} frames`);
   // wasm memory never shrinks, so a leak of even one map per frame shows as growth here.
   assert.ok(stop.memory.wasmBytes <= start.memory.wasmBytes * 1.1, `wasm memory grew from ${start.memory.wasmBytes} to ${stop.memory.wasmBytes} bytes over ${measurements.frames_streamed} frames`);
   await page.screenshot({ path: path.join(artifacts, '3-after-stream.png'), fullPage: true });
