@@ -56,6 +56,8 @@ function redrawSegmentation() {
 
 function showFrame(f) {
   state.last = f;
+  // The box and share links name the frame on screen, not the one a worker is computing.
+  if (f.index >= 0) $('frame').value = f.index;
   draw('c-polar', f.polar, 300, 400);
   draw('c-cart', f.cart, 600, 600);
   if (f.labels) draw('c-labels', f.labels, 600, 600);
@@ -164,7 +166,6 @@ function sendFrame(index) {
   w.busy = true;
   state.busy = workers.every((x) => x.busy);
   w.postMessage({ type: 'frame', index, seek: seekId });
-  $('frame').value = index;
   return true;
 }
 
@@ -210,7 +211,7 @@ $('gamma').value = state.gamma;
 $('gamma-value').textContent = state.gamma.toFixed(2);
 $('gamma').oninput = () => { state.gamma = Number($('gamma').value); $('gamma-value').textContent = state.gamma.toFixed(2); redrawSegmentation(); };
 $('share').onclick = async () => {
-  const p = new URLSearchParams({ seed: state.seed, frame: state.frame, gamma: state.gamma, speed: state.speed, model: $('model').value || '' });
+  const p = new URLSearchParams({ seed: state.seed, frame: state.last && state.last.index >= 0 ? state.last.index : state.frame, gamma: state.gamma, speed: state.speed, model: $('model').value || '' });
   for (const [k, v] of Object.entries(state.artefacts)) if (!v) p.set(k, '0');
   location.hash = p.toString();
   try { await navigator.clipboard.writeText(location.href); $('share').textContent = 'link copied'; } catch { $('share').textContent = 'link in the address bar'; }
