@@ -8,7 +8,7 @@ export WASM_BINDGEN_TEST_TIMEOUT ?= 300
 PORT ?= 8080
 WASM_BINDGEN_VERSION := 0.2.130
 
-.PHONY: setup demo test test-native test-wasm-node test-wasm-browser test-node-cli test-e2e pkg pkg-node site
+.PHONY: setup demo test test-native test-wasm-node test-wasm-browser test-node-cli test-e2e pkg pkg-node pkg-small site
 
 setup:
 	@bash scripts/setup.sh $(WASM_BINDGEN_VERSION)
@@ -24,6 +24,12 @@ pkg: setup pkg-node
 	wasm-strip pkg-webgpu/radar_ism_bg.wasm
 	@ln -sfn ../pkg www/pkg
 	@ln -sfn ../pkg-webgpu www/pkg-webgpu
+
+# The size-optimised browser package (CPU only): smaller, slower; not what the demo loads.
+pkg-small: setup
+	wasm-pack build --target web --profile wasm-size --out-dir pkg-small
+	wasm-strip pkg-small/radar_ism_bg.wasm
+	@echo "pkg-small/radar_ism_bg.wasm: $$(stat -c %s pkg-small/radar_ism_bg.wasm) bytes, $$(gzip -9c pkg-small/radar_ism_bg.wasm | wc -c) gzip"
 
 pkg-node: setup
 	wasm-pack build --target nodejs --release --out-dir pkg-node
