@@ -40,7 +40,6 @@ let model = null;
 let baselines = null;
 let modelInfo = null;
 let wasm = null; // the module's exports, for its memory size
-let modelState = null; // weights and config of the loaded model, to rebuild it on the CPU
 
 async function cachedFetch(url, onProgress) {
   const cache = 'caches' in self ? await caches.open('radar-ism-models-v1') : null;
@@ -76,7 +75,6 @@ async function loadModel(name) {
   const config = await (await fetch(`models/${v.config}`)).json();
   const weights = await cachedFetch(`models/${v.weights}`, (f) => postMessage({ status: 'progress', what: `weights ${v.name}`, fraction: f }));
   model = await ism.Ism.create(weights, { backend: cpuOnlyReason ? 'cpu' : 'auto', config });
-  modelState = { weights, config };
   modelInfo = { name: v.name, backend: model.backend, fallbackReason: cpuOnlyReason ?? model.fallbackReason ?? null, variants: index.variants.map((x) => x.name), omega: v.omega };
   return modelInfo;
 }
@@ -97,19 +95,10 @@ async function run(scan, labels, observability, truth, t0) {
   if (labels) out.iouCfar = Array.from(ism.frameIou(cfar, labels, observability, truth));
   if (model) {
     const m0 = performance.now();
-    let map;
-    try {
-      map = await model.infer(scan, 400, 300);
-    } catch (err) {
-      if (model.backend !== 'webgpu') throw err;
-      // A lost GPU device (driver reset, tab in the background too long): carry on on the CPU.
-      model = await ism.Ism.create(modelState.weights, { backend: 'cpu', config: modelState.config });
-      modelInfo = { ...modelInfo, backend: 'cpu', fallbackReason: `WebGPU failed mid-stream: ${err?.message ?? err}` };
-      postMessage({ status: 'model', info: modelInfo });
-      map = await model.infer(scan, 400, 300);
-    }
+    const map = await model.infer(scan, 400, 300);
     if (model.backend !== modelInfo.backend) {
-      // The library moved the model to the CPU itself (WebGPU failed on this frame).
+      // The library moved the model to the CPU itself (WebGPU failed on this frame, which it
+      // redid on the CPU): show it on the badge.
       modelInfo = { ...modelInfo, backend: model.backend, fallbackReason: model.fallbackReason };
       postMessage({ status: 'model', info: modelInfo });
     }
