@@ -1,5 +1,5 @@
 //! Times the deep ISM's parts natively: inference forward, and a training step split into
-//! forward, loss and backward. `cargo bench --bench model_step -- [variant] [backend] [batch]`.
+//! forward, loss and backward. `cargo bench --bench model_step -- [variant] [backend] [batch] [--inference-only]`.
 
 use burn::tensor::{Device, Tensor};
 use radar_ism::loss::{LossConfig, Targets, variational_loss};
@@ -27,14 +27,22 @@ fn main() {
     for _ in 0..2 {
         sync(model.forward(x.clone()).probability());
     }
-    let mut times = Vec::new();
-    for _ in 0..5 {
-        let t = Instant::now();
-        sync(model.forward(x.clone()).probability());
-        times.push(ms(t));
+    let median_ms = |f: &dyn Fn()| {
+        let mut times: Vec<f64> = (0..5)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                ms(t)
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        times[2]
+    };
+    println!("inference forward, batch 1: median {:.1} ms", median_ms(&|| sync(model.forward(x.clone()).probability())));
+    println!("inference forward as burn tensor ops (the training and WebGPU path), batch 1: median {:.1} ms", median_ms(&|| sync(model.forward_tensor(x.clone()).probability())));
+    if std::env::args().any(|a| a == "--inference-only") {
+        return;
     }
-    times.sort_by(f64::total_cmp);
-    println!("inference forward, batch 1: median {:.1} ms", times[2]);
 
     let tdev: Device = radar_ism::train::cpu_device(backend, true).expect("backend");
     let model = cfg.init(&tdev).expect("model");

@@ -29,6 +29,8 @@ use burn::tensor::module::{interpolate, max_pool2d};
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
+mod cpu;
+
 /// Architecture of the deep ISM.
 #[derive(Config, Debug, PartialEq)]
 pub struct IsmConfig {
@@ -395,7 +397,50 @@ impl Ism {
     /// # Shapes
     /// - `scan`: `[batch, 1, azimuths, range_bins]`, values in `[0, 1]`
     /// - returns `mu`, `gamma`: `[batch, 1, height, width]`
+    ///
+    /// Without gradients on a CPU device the whole pass runs as plain loops (`model::cpu`:
+    /// 3-4x faster than burn's ops at this network's few channels, the same maps within
+    /// float rounding, tested); otherwise as burn tensor ops ([`Ism::forward_tensor`]), which
+    /// autodiff and WebGPU need.
     pub fn forward(&self, scan: Tensor<4>) -> IsmOutput {
+        let device = scan.device();
+        if !device.is_autodiff() && is_cpu(&device) {
+            if let Some(out) = self.forward_cpu(&scan) {
+                return out;
+            }
+        }
+        self.forward_tensor(scan)
+    }
+
+    /// [`Ism::forward`] on the host (CPU devices only). `None` when it does not apply (tensors
+    /// not of f32, a decoder level without convolutions).
+    pub fn forward_cpu(&self, scan: &Tensor<4>) -> Option<IsmOutput> {
+        let cfg = &self.config;
+        if cfg.decoder_convs.contains(&0) {
+            return None;
+        }
+        let [b, _, a, r] = scan.dims();
+        let net = cpu::CpuIsm {
+            encoder: self.encoder.iter().map(cpu::Layer::new).collect::<Option<_>>()?,
+            decoder: self.decoder.iter().map(cpu::Layer::new).collect::<Option<_>>()?,
+            head: cpu::Layer::new(&self.head)?,
+        };
+        let samplers: Vec<&PolarToCartesian> = self.samplers.iter().map(|s| s.host.as_ref()).collect();
+        let data = scan.clone().into_data();
+        let scans = data.as_slice::<f32>().ok()?;
+        let (h, w) = (cfg.cartesian.height, cfg.cartesian.width);
+        let (mut mu, mut gamma) = (Vec::with_capacity(b * h * w), Vec::with_capacity(b * h * w));
+        for s in scans.chunks_exact(a * r) {
+            let maps = net.forward(cfg, &samplers, s);
+            mu.extend_from_slice(&maps.mu);
+            gamma.extend_from_slice(&maps.gamma);
+        }
+        let device = scan.device();
+        Some(IsmOutput { mu: Tensor::from_data(TensorData::new(mu, [b, 1, h, w]), &device), gamma: Tensor::from_data(TensorData::new(gamma, [b, 1, h, w]), &device) })
+    }
+
+    /// [`Ism::forward`] as burn tensor ops, on any device.
+    pub fn forward_tensor(&self, scan: Tensor<4>) -> IsmOutput {
         let cfg = &self.config;
         let pad = cfg.kernel / 2;
         let levels = cfg.encoder_channels.len();
@@ -487,6 +532,34 @@ mod tests {
         assert!(g.iter().all(|v| *v >= 1e-3));
         let p = out.probability().into_data().try_into_vec::<f32>().unwrap();
         assert!(p.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+
+    fn assert_cpu_equals_tensor_path(cfg: &IsmConfig, batch: usize) {
+        let m = cfg.init(&device()).unwrap();
+        let (a, r) = (cfg.polar.azimuths, cfg.polar.range_bins);
+        // A scan with structure in both axes, including the azimuth seam.
+        let scan: Vec<f32> = (0..batch * a * r).map(|i| (((i * 7919) % 1000) as f32 / 1000.0 * ((i % r) as f32 / r as f32)).clamp(0.0, 1.0)).collect();
+        let x = Tensor::<4>::from_data(TensorData::new(scan, [batch, 1, a, r]), &device());
+        let host = m.forward_cpu(&x).expect("cpu path applies");
+        let reference = m.forward_tensor(x);
+        for (name, got, want) in [("mu", host.mu, reference.mu), ("gamma", host.gamma, reference.gamma)] {
+            assert_eq!(got.dims(), want.dims(), "{name}");
+            let (got, want) = (got.into_data().try_to_vec::<f32>().unwrap(), want.into_data().try_to_vec::<f32>().unwrap());
+            let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
+            let worst = got.iter().zip(&want).map(|(g, w)| (g - w).abs()).fold(0f32, f32::max);
+            assert!(worst <= 1e-5 * scale.max(1.0), "{name}: worst difference {worst} (scale {scale})");
+        }
+    }
+
+    #[test]
+    fn cpu_forward_equals_the_tensor_ops() {
+        assert_cpu_equals_tensor_path(&IsmConfig::variant("tiny").unwrap(), 2);
+    }
+
+    #[test]
+    fn cpu_forward_equals_the_tensor_ops_at_full_size() {
+        // Odd level sizes (400 x 300 pools to 50 x 37) and partial column strips.
+        assert_cpu_equals_tensor_path(&IsmConfig::fast(), 1);
     }
 
     // Autodiff is native-only (training does not ship to wasm).
