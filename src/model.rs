@@ -415,15 +415,21 @@ impl Ism {
     /// [`Ism::forward`] on the host (CPU devices only). `None` when it does not apply (tensors
     /// not of f32, a decoder level without convolutions).
     pub fn forward_cpu(&self, scan: &Tensor<4>) -> Option<IsmOutput> {
+        self.cpu_pass(scan, false)
+    }
+
+    /// [`Ism::forward_cpu`], with the plain-loop convolution kernel when `portable` (the
+    /// vector kernels are picked by the build and the CPU; this tests the fallback too).
+    fn cpu_pass(&self, scan: &Tensor<4>, portable: bool) -> Option<IsmOutput> {
         let cfg = &self.config;
         if cfg.decoder_convs.contains(&0) {
             return None;
         }
         let [b, _, a, r] = scan.dims();
         let net = cpu::CpuIsm {
-            encoder: self.encoder.iter().map(cpu::Layer::new).collect::<Option<_>>()?,
-            decoder: self.decoder.iter().map(cpu::Layer::new).collect::<Option<_>>()?,
-            head: cpu::Layer::new(&self.head)?,
+            encoder: self.encoder.iter().map(|l| cpu::Layer::new(l, portable)).collect::<Option<_>>()?,
+            decoder: self.decoder.iter().map(|l| cpu::Layer::new(l, portable)).collect::<Option<_>>()?,
+            head: cpu::Layer::new(&self.head, portable)?,
         };
         let samplers: Vec<&PolarToCartesian> = self.samplers.iter().map(|s| s.host.as_ref()).collect();
         let data = scan.clone().into_data();
@@ -540,14 +546,16 @@ mod tests {
         // A scan with structure in both axes, including the azimuth seam.
         let scan: Vec<f32> = (0..batch * a * r).map(|i| (((i * 7919) % 1000) as f32 / 1000.0 * ((i % r) as f32 / r as f32)).clamp(0.0, 1.0)).collect();
         let x = Tensor::<4>::from_data(TensorData::new(scan, [batch, 1, a, r]), &device());
-        let host = m.forward_cpu(&x).expect("cpu path applies");
-        let reference = m.forward_tensor(x);
-        for (name, got, want) in [("mu", host.mu, reference.mu), ("gamma", host.gamma, reference.gamma)] {
+        let reference = m.forward_tensor(x.clone());
+        for portable in [false, true] {
+            let host = m.cpu_pass(&x, portable).expect("cpu path applies");
+            for (name, got, want) in [("mu", host.mu, reference.mu.clone()), ("gamma", host.gamma, reference.gamma.clone())] {
             assert_eq!(got.dims(), want.dims(), "{name}");
             let (got, want) = (got.into_data().try_to_vec::<f32>().unwrap(), want.into_data().try_to_vec::<f32>().unwrap());
             let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
             let worst = got.iter().zip(&want).map(|(g, w)| (g - w).abs()).fold(0f32, f32::max);
-            assert!(worst <= 1e-5 * scale.max(1.0), "{name}: worst difference {worst} (scale {scale})");
+            assert!(worst <= 1e-5 * scale.max(1.0), "{name}, portable kernel {portable}: worst difference {worst} (scale {scale})");
+            }
         }
     }
 

@@ -25,6 +25,48 @@ use burn::nn::conv::Conv2d;
 /// Output channels computed together (the weights broadcast per input load).
 const OB: usize = 4;
 
+/// Output columns the plain-loop kernel computes together.
+const PORTABLE_STRIP: usize = 8;
+
+/// The widest strip of any kernel (AVX2: two vectors of 8); scratch rows are padded to it.
+const MAX_STRIP: usize = 16;
+
+thread_local! {
+    /// Buffers of earlier passes on this thread, reused: a pass allocates ~60 MB in large
+    /// buffers, and fresh ones cost a page fault per 4 KB (a fifth of a native pass).
+    static SCRATCH: std::cell::RefCell<Vec<Vec<f32>>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// A buffer of `len` floats, from [`SCRATCH`] when one is large enough: its contents are
+/// whatever was there (callers overwrite every element).
+fn take(len: usize) -> Vec<f32> {
+    let reused = SCRATCH.with_borrow_mut(|pool| {
+        let best = pool.iter().enumerate().filter(|(_, v)| v.capacity() >= len).min_by_key(|(_, v)| v.capacity()).map(|(i, _)| i);
+        best.map(|i| pool.swap_remove(i))
+    });
+    let mut v = reused.unwrap_or_default();
+    // Only a grown tail is written: zeroing whole buffers was a sixth of a pass.
+    v.truncate(len);
+    v.resize(len, 0.0);
+    v
+}
+
+/// Returns a buffer to [`SCRATCH`].
+fn give(v: Vec<f32>) {
+    SCRATCH.with_borrow_mut(|pool| pool.push(v));
+}
+
+/// Runs `f` on each of `items`: on rayon's threads natively, in turn in wasm.
+fn for_each<T: Send>(items: impl IntoIterator<Item = T>, f: impl Fn(T) + Sync + Send) {
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        use rayon::prelude::*;
+        items.into_iter().collect::<Vec<_>>().into_par_iter().for_each(f);
+    }
+    #[cfg(target_arch = "wasm32")]
+    items.into_iter().for_each(f);
+}
+
 /// A stack of zero-initialised padded planes: `channels x rows x stride`.
 struct Padded {
     data: Vec<f32>,
@@ -33,48 +75,71 @@ struct Padded {
     stride: usize,
 }
 
+impl Drop for Padded {
+    fn drop(&mut self) {
+        give(std::mem::take(&mut self.data));
+    }
+}
+
 impl Padded {
-    fn zeros(channels: usize, rows: usize, stride: usize) -> Self {
-        Self { data: vec![0.0; channels * rows * stride], channels, rows, stride }
+    /// Planes whose contents are undefined until [`Padded::fill`] or
+    /// [`Padded::fill_upsampled`] writes each channel, borders included.
+    fn new(channels: usize, rows: usize, stride: usize) -> Self {
+        Self { data: take(channels * rows * stride), channels, rows, stride }
     }
 
     fn plane_len(&self) -> usize {
         self.rows * self.stride
     }
 
-    /// Copies `src` (`channels x h x w`) into channels `c0..`, offset by `pad` rows and columns;
-    /// with `circular_rows` the `pad` rows above and below wrap around (the azimuth axis).
+    /// Copies `src` (`channels x h x w`) into channels `c0..`, offset by `pad` rows and columns,
+    /// zeros around it; with `circular_rows` the `pad` rows above and below wrap around instead
+    /// (the azimuth axis).
     fn fill(&mut self, c0: usize, src: &[f32], h: usize, w: usize, pad: usize, circular_rows: bool) {
-        let plane = self.plane_len();
-        let stride = self.stride;
+        let (plane, stride, rows) = (self.plane_len(), self.stride, self.rows);
         for (c, s) in src.chunks_exact(h * w).enumerate() {
             let dst = &mut self.data[(c0 + c) * plane..(c0 + c + 1) * plane];
-            for y in 0..h {
-                dst[(y + pad) * stride + pad..][..w].copy_from_slice(&s[y * w..(y + 1) * w]);
-            }
-            if circular_rows {
-                for p in 0..pad {
-                    let (above, below) = (h - pad + p, p);
-                    dst[p * stride + pad..][..w].copy_from_slice(&s[above * w..(above + 1) * w]);
-                    dst[(h + pad + p) * stride + pad..][..w].copy_from_slice(&s[below * w..(below + 1) * w]);
+            for (y, row) in dst.chunks_exact_mut(stride).enumerate() {
+                let source = if (pad..pad + h).contains(&y) {
+                    Some(y - pad)
+                } else if circular_rows && y < pad {
+                    Some(h + y - pad)
+                } else if circular_rows && y < h + 2 * pad {
+                    Some(y - pad - h)
+                } else {
+                    None
+                };
+                match source {
+                    Some(sy) => {
+                        row[..pad].fill(0.0);
+                        row[pad..pad + w].copy_from_slice(&s[sy * w..(sy + 1) * w]);
+                        row[pad + w..].fill(0.0);
+                    }
+                    None => row.fill(0.0),
                 }
             }
+            debug_assert_eq!(dst.len(), rows * stride);
         }
     }
 
     /// Copies `src` (`channels x h x w`) upsampled 2x (nearest) into channels `c0..`, offset
-    /// by `pad`.
+    /// by `pad`, zeros around it.
     fn fill_upsampled(&mut self, c0: usize, src: &[f32], h: usize, w: usize, pad: usize) {
-        let plane = self.plane_len();
-        let stride = self.stride;
+        let (plane, stride) = (self.plane_len(), self.stride);
         for (c, s) in src.chunks_exact(h * w).enumerate() {
             let dst = &mut self.data[(c0 + c) * plane..(c0 + c + 1) * plane];
-            for y in 0..2 * h {
-                let row = &mut dst[(y + pad) * stride + pad..][..2 * w];
-                for (pair, &v) in row.chunks_exact_mut(2).zip(&s[(y / 2) * w..(y / 2 + 1) * w]) {
+            for (y, row) in dst.chunks_exact_mut(stride).enumerate() {
+                if !(pad..pad + 2 * h).contains(&y) {
+                    row.fill(0.0);
+                    continue;
+                }
+                let sy = (y - pad) / 2;
+                row[..pad].fill(0.0);
+                for (pair, &v) in row[pad..pad + 2 * w].chunks_exact_mut(2).zip(&s[sy * w..(sy + 1) * w]) {
                     pair[0] = v;
                     pair[1] = v;
                 }
+                row[pad + 2 * w..].fill(0.0);
             }
         }
     }
@@ -88,10 +153,12 @@ pub(super) struct Layer {
     c_in: usize,
     c_out: usize,
     k: usize,
+    /// Use the plain-loop kernel even where a vector kernel exists (its test).
+    portable: bool,
 }
 
 impl Layer {
-    pub(super) fn new(conv: &Conv2d) -> Option<Self> {
+    pub(super) fn new(conv: &Conv2d, portable: bool) -> Option<Self> {
         let w = conv.weight.val();
         let [c_out, c_in, k, k2] = w.dims();
         if k != k2 {
@@ -113,23 +180,13 @@ impl Layer {
             Some(b) => b.val().into_data().as_slice::<f32>().ok()?.to_vec(),
             None => vec![0.0; c_out],
         };
-        Some(Self { weights, bias, c_in, c_out, k })
-    }
-
-    /// Output columns computed together by the kernel picked for this machine.
-    fn strip_width() -> usize {
-        #[cfg(target_arch = "x86_64")]
-        if has_avx2_fma() {
-            return 16;
-        }
-        8
+        Some(Self { weights, bias, c_in, c_out, k, portable })
     }
 
     /// The scratch buffer this layer reads for an `h x w` output: `k - 1` rows and columns of
     /// padding, rows wide enough for whole strips.
     fn padded_input(&self, h: usize, w: usize) -> Padded {
-        let s = Self::strip_width();
-        Padded::zeros(self.c_in, h + self.k - 1, w.div_ceil(s) * s + self.k - 1)
+        Padded::new(self.c_in, h + self.k - 1, w.div_ceil(MAX_STRIP) * MAX_STRIP + self.k - 1)
     }
 
     /// `out[o][y][x] = act(bias[o] + sum w[o][c][i][j] src[c][y + i][x + j])` for an `h x w`
@@ -137,7 +194,7 @@ impl Layer {
     fn forward(&self, src: &Padded, h: usize, w: usize, relu: bool) -> Vec<f32> {
         debug_assert_eq!(src.channels, self.c_in);
         debug_assert!(src.rows >= h + self.k - 1);
-        let mut out = vec![0f32; self.c_out * h * w];
+        let mut out = take(self.c_out * h * w);
         // Tasks: (block, first row, the block's planes restricted to a band of rows).
         let band = band_rows(h, self.c_out.div_ceil(OB));
         let mut tasks: Vec<(usize, usize, Vec<&mut [f32]>)> = Vec::new();
@@ -147,30 +204,16 @@ impl Layer {
                 tasks.push((b, y0, planes.iter_mut().map(|p| p.next().expect("band")).collect()));
             }
         }
-        let run = |(b, y0, mut planes): (usize, usize, Vec<&mut [f32]>)| self.block_rows(src, b, y0, w, relu, &mut planes);
-        #[cfg(not(target_arch = "wasm32"))]
-        {
-            use rayon::prelude::*;
-            tasks.into_par_iter().for_each(run);
-        }
-        #[cfg(target_arch = "wasm32")]
-        tasks.into_iter().for_each(run);
+        for_each(tasks, |(b, y0, mut planes)| self.block_rows(src, b, y0, w, relu, &mut planes));
         out
     }
 
     /// Rows `y0..` of output block `b`, written into `planes` (one slice per output channel).
     fn block_rows(&self, src: &Padded, b: usize, y0: usize, w: usize, relu: bool, planes: &mut [&mut [f32]]) {
-        let rows = planes[0].len() / w;
         let wb = &self.weights[b * self.c_in * self.k * self.k * OB..][..self.c_in * self.k * self.k * OB];
         let bias: [f32; OB] = std::array::from_fn(|o| self.bias.get(b * OB + o).copied().unwrap_or(0.0));
-        let geometry = Geometry { plane: src.plane_len(), stride: src.stride, c_in: self.c_in, k: self.k };
-        #[cfg(target_arch = "x86_64")]
-        if has_avx2_fma() {
-            // SAFETY: the CPU has AVX2 and FMA (checked at run time just above).
-            unsafe { rows_avx2(&src.data, geometry, wb, bias, y0, rows, w, relu, planes) };
-            return;
-        }
-        rows_generic::<8, false>(&src.data, geometry, wb, bias, y0, rows, w, relu, planes);
+        let job = Job { src: &src.data, plane: src.plane_len(), stride: src.stride, c_in: self.c_in, weights: wb, bias, y0, w, relu };
+        run_kernel(&job, self.k, planes, self.portable);
     }
 }
 
@@ -185,87 +228,206 @@ fn has_avx2_fma() -> bool {
     std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
 }
 
-#[derive(Clone, Copy)]
-struct Geometry {
+/// What one task of a layer reads.
+struct Job<'a> {
+    /// Padded input planes.
+    src: &'a [f32],
     plane: usize,
     stride: usize,
     c_in: usize,
-    k: usize,
+    /// This block's weights, `[c_in][k][k][OB]`.
+    weights: &'a [f32],
+    bias: [f32; OB],
+    /// First output row of the task.
+    y0: usize,
+    /// Output width.
+    w: usize,
+    relu: bool,
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn rows_avx2(src: &[f32], g: Geometry, wb: &[f32], bias: [f32; OB], y0: usize, rows: usize, w: usize, relu: bool, planes: &mut [&mut [f32]]) {
-    rows_generic::<16, true>(src, g, wb, bias, y0, rows, w, relu, planes)
-}
-
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn rows_generic<const XS: usize, const FMA: bool>(src: &[f32], g: Geometry, wb: &[f32], bias: [f32; OB], y0: usize, rows: usize, w: usize, relu: bool, planes: &mut [&mut [f32]]) {
-    for r in 0..rows {
-        let y = y0 + r;
-        for x0 in (0..w).step_by(XS) {
-            let acc = strip::<XS, FMA>(src, g, wb, y, x0);
-            let n = XS.min(w - x0);
-            for (o, plane) in planes.iter_mut().enumerate() {
-                let dst = &mut plane[r * w + x0..][..n];
-                for (d, &a) in dst.iter_mut().zip(&acc[o]) {
-                    let v = a + bias[o];
-                    *d = if relu { v.max(0.0) } else { v };
-                }
-            }
-        }
-    }
-}
-
-/// The [`OB`] x `XS` accumulators of output row `y`, columns `x0..x0 + XS`.
-#[inline(always)]
-fn strip<const XS: usize, const FMA: bool>(src: &[f32], g: Geometry, wb: &[f32], y: usize, x0: usize) -> [[f32; XS]; OB] {
-    let mut acc = [[0f32; XS]; OB];
-    let taps = g.k * g.k;
-    for c in 0..g.c_in {
-        let base = c * g.plane + y * g.stride + x0;
-        let wc = &wb[c * taps * OB..][..taps * OB];
-        for i in 0..g.k {
-            let row = &src[base + i * g.stride..][..XS + g.k - 1];
-            for j in 0..g.k {
-                let input: &[f32; XS] = row[j..j + XS].try_into().expect("strip");
-                let wt: &[f32; OB] = wc[(i * g.k + j) * OB..][..OB].try_into().expect("weights");
-                for o in 0..OB {
-                    for l in 0..XS {
-                        acc[o][l] = if FMA { input[l].mul_add(wt[o], acc[o][l]) } else { acc[o][l] + input[l] * wt[o] };
+/// Defines a convolution kernel over one vector type: `OB` output channels x `VS` vectors of
+/// columns held in registers while the input channels and taps stream past; one vector load
+/// per tap and vector feeds `OB` multiply-adds. (Written with explicit vectors: LLVM's
+/// auto-vectoriser kept the accumulators of the plain loop in memory, or not in vectors.)
+macro_rules! simd_kernel {
+    ($(#[$attr:meta])* $name:ident, $lanes:expr, $load:expr, $splat:expr, $madd:expr, $store:expr) => {
+        $(#[$attr])*
+        unsafe fn $name<const K: usize>(job: &Job, planes: &mut [&mut [f32]]) {
+            const VS: usize = 2;
+            const XS: usize = VS * $lanes;
+            let w = job.w;
+            let rows = planes[0].len() / w;
+            let zero = $splat(0.0);
+            for r in 0..rows {
+                let y = job.y0 + r;
+                for x0 in (0..w).step_by(XS) {
+                    let mut acc = [[zero; VS]; OB];
+                    for c in 0..job.c_in {
+                        let base = c * job.plane + y * job.stride + x0;
+                        let wc = &job.weights[c * K * K * OB..][..K * K * OB];
+                        for i in 0..K {
+                            let row = &job.src[base + i * job.stride..][..XS + K - 1];
+                            for j in 0..K {
+                                let input: [_; VS] = std::array::from_fn(|v| unsafe { $load(row[j + v * $lanes..][..$lanes].as_ptr()) });
+                                for o in 0..OB {
+                                    let wt = $splat(wc[(i * K + j) * OB + o]);
+                                    for v in 0..VS {
+                                        acc[o][v] = $madd(input[v], wt, acc[o][v]);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    let n = XS.min(w - x0);
+                    for (o, plane) in planes.iter_mut().enumerate() {
+                        let mut lanes = [0f32; XS];
+                        for v in 0..VS {
+                            unsafe { $store(lanes[v * $lanes..][..$lanes].as_mut_ptr(), acc[o][v]) };
+                        }
+                        for (d, &a) in plane[r * w + x0..][..n].iter_mut().zip(&lanes) {
+                            let v = a + job.bias[o];
+                            *d = if job.relu { v.max(0.0) } else { v };
+                        }
                     }
                 }
             }
         }
+    };
+}
+
+#[cfg(target_arch = "x86_64")]
+simd_kernel!(
+    #[target_feature(enable = "avx2,fma")]
+    kernel_avx2,
+    8,
+    std::arch::x86_64::_mm256_loadu_ps,
+    std::arch::x86_64::_mm256_set1_ps,
+    std::arch::x86_64::_mm256_fmadd_ps,
+    std::arch::x86_64::_mm256_storeu_ps
+);
+
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+simd_kernel!(
+    kernel_simd128,
+    4,
+    |p: *const f32| core::arch::wasm32::v128_load(p as *const core::arch::wasm32::v128),
+    core::arch::wasm32::f32x4_splat,
+    |a, b, c| core::arch::wasm32::f32x4_add(core::arch::wasm32::f32x4_mul(a, b), c),
+    |p: *mut f32, v| core::arch::wasm32::v128_store(p as *mut core::arch::wasm32::v128, v)
+);
+
+/// The kernel for `k` (the sizes the configs allow: odd, up to 7) on the best vector unit this
+/// build and machine have; `portable` forces the plain-loop kernel (for its test).
+fn run_kernel(job: &Job, k: usize, planes: &mut [&mut [f32]], portable: bool) {
+    macro_rules! by_size {
+        ($kernel:ident) => {
+            match k {
+                1 => $kernel::<1>(job, planes),
+                3 => $kernel::<3>(job, planes),
+                5 => $kernel::<5>(job, planes),
+                7 => $kernel::<7>(job, planes),
+                _ => unreachable!("IsmConfig::validate allows odd kernels up to 7, got {k}"),
+            }
+        };
     }
-    acc
+    #[cfg(target_arch = "x86_64")]
+    if !portable && has_avx2_fma() {
+        // SAFETY: the CPU has AVX2 and FMA (checked at run time just above).
+        unsafe { by_size!(kernel_avx2) };
+        return;
+    }
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    if !portable {
+        // SAFETY: the build targets SIMD128, so the module only loads where it exists.
+        unsafe { by_size!(kernel_simd128) };
+        return;
+    }
+    let _ = portable;
+    kernel_portable(job, k, planes);
+}
+
+/// The kernel as plain loops, for builds without a vector kernel: `OB` x 8 accumulators.
+fn kernel_portable(job: &Job, k: usize, planes: &mut [&mut [f32]]) {
+    const XS: usize = PORTABLE_STRIP;
+    let w = job.w;
+    let rows = planes[0].len() / w;
+    for r in 0..rows {
+        let y = job.y0 + r;
+        for x0 in (0..w).step_by(XS) {
+            let mut acc = [[0f32; XS]; OB];
+            for c in 0..job.c_in {
+                let base = c * job.plane + y * job.stride + x0;
+                let wc = &job.weights[c * k * k * OB..][..k * k * OB];
+                for i in 0..k {
+                    let row = &job.src[base + i * job.stride..][..XS + k - 1];
+                    for j in 0..k {
+                        let input: &[f32; XS] = row[j..j + XS].try_into().expect("strip");
+                        for o in 0..OB {
+                            let wt = wc[(i * k + j) * OB + o];
+                            for l in 0..XS {
+                                acc[o][l] += input[l] * wt;
+                            }
+                        }
+                    }
+                }
+            }
+            let n = XS.min(w - x0);
+            for (o, plane) in planes.iter_mut().enumerate() {
+                for (d, &a) in plane[r * w + x0..][..n].iter_mut().zip(&acc[o]) {
+                    let v = a + job.bias[o];
+                    *d = if job.relu { v.max(0.0) } else { v };
+                }
+            }
+        }
+    }
 }
 
 /// 2x2 max pooling of `src` (`channels x h x w`), dropping an odd last row or column.
 fn pool2(src: &[f32], h: usize, w: usize) -> Vec<f32> {
     let (oh, ow) = (h / 2, w / 2);
-    let mut out = Vec::with_capacity(src.len() / (h * w) * oh * ow);
-    for plane in src.chunks_exact(h * w) {
-        for i in 0..oh {
+    let mut out = take(src.len() / (h * w) * oh * ow);
+    for_each(src.chunks_exact(h * w).zip(out.chunks_exact_mut(oh * ow)), |(plane, dst)| {
+        for (i, row) in dst.chunks_exact_mut(ow).enumerate() {
             let (top, bottom) = (&plane[2 * i * w..][..w], &plane[(2 * i + 1) * w..][..w]);
-            out.extend((0..ow).map(|j| top[2 * j].max(top[2 * j + 1]).max(bottom[2 * j].max(bottom[2 * j + 1]))));
+            for (j, o) in row.iter_mut().enumerate() {
+                *o = top[2 * j].max(top[2 * j + 1]).max(bottom[2 * j].max(bottom[2 * j + 1]));
+            }
         }
-    }
+    });
     out
 }
 
-/// The polar transformer unit on `src` (`channels x azimuths x range_bins`).
+/// The polar transformer unit on `src` (`channels x azimuths x range_bins`). The source is
+/// first interleaved (`[azimuth][range][channel]`), so that each of a cell's four neighbours is
+/// one cache line of all its channels rather than one line per channel, and the bilinear table
+/// is read once for all channels.
 fn resample(s: &PolarToCartesian, src: &[f32]) -> Vec<f32> {
     let n = s.cartesian.len();
-    let channels = src.len() / s.polar.len();
-    let mut out = vec![0f32; channels * n];
-    for (plane, dst) in src.chunks_exact(s.polar.len()).zip(out.chunks_exact_mut(n)) {
-        for ((o, i), wt) in dst.iter_mut().zip(s.index.chunks_exact(4)).zip(s.weight.chunks_exact(4)) {
-            *o = plane[i[0] as usize] * wt[0] + plane[i[1] as usize] * wt[1] + plane[i[2] as usize] * wt[2] + plane[i[3] as usize] * wt[3];
+    let m = s.polar.len();
+    let channels = src.len() / m;
+    let mut interleaved = take(src.len());
+    for (c, plane) in src.chunks_exact(m).enumerate() {
+        for (p, &v) in plane.iter().enumerate() {
+            interleaved[p * channels + c] = v;
         }
     }
+    let mut out = take(channels * n);
+    let band = n.div_ceil(16);
+    let mut planes: Vec<_> = out.chunks_mut(n).map(|p| p.chunks_mut(band)).collect();
+    let tasks: Vec<(usize, Vec<&mut [f32]>)> = (0..n.div_ceil(band)).map(|t| (t * band, planes.iter_mut().map(|p| p.next().expect("band")).collect())).collect();
+    let interleaved_ref = &interleaved;
+    for_each(tasks, |(first, mut dst)| {
+        let cells = dst[0].len();
+        let (index, weight) = (&s.index[4 * first..4 * (first + cells)], &s.weight[4 * first..4 * (first + cells)]);
+        for (cell, (i, wt)) in index.chunks_exact(4).zip(weight.chunks_exact(4)).enumerate() {
+            let at = |k: usize| &interleaved_ref[i[k] as usize * channels..][..channels];
+            let (a, b, c, d) = (at(0), at(1), at(2), at(3));
+            for (ch, plane) in dst.iter_mut().enumerate() {
+                plane[cell] = a[ch] * wt[0] + b[ch] * wt[1] + c[ch] * wt[2] + d[ch] * wt[3];
+            }
+        }
+    });
+    give(interleaved);
     out
 }
 
@@ -288,21 +450,25 @@ impl CpuIsm {
     pub(super) fn forward(&self, cfg: &super::IsmConfig, samplers: &[&PolarToCartesian], scan: &[f32]) -> Maps {
         let levels = cfg.encoder_channels.len();
         let (mut h, mut w) = (cfg.polar.azimuths, cfg.polar.range_bins);
-        let mut x: Vec<f32> = scan.iter().map(|&v| (v - 0.25) * 4.0).collect();
+        let mut x = take(scan.len());
+        for (o, &v) in x.iter_mut().zip(scan) {
+            *o = (v - 0.25) * 4.0;
+        }
         let mut skips = Vec::with_capacity(levels);
         for l in 0..levels {
             if l > 0 {
-                x = pool2(&x, h, w);
+                let pooled = pool2(&x, h, w);
+                give(std::mem::replace(&mut x, pooled));
                 (h, w) = (h / 2, w / 2);
             }
             for layer in &self.encoder[2 * l..2 * l + 2] {
-                let pad = layer.k / 2;
                 let mut input = layer.padded_input(h, w);
-                input.fill(0, &x, h, w, pad, true);
-                x = layer.forward(&input, h, w, true);
+                input.fill(0, &x, h, w, layer.k / 2, true);
+                give(std::mem::replace(&mut x, layer.forward(&input, h, w, true)));
             }
             skips.push(resample(samplers[l], &x));
         }
+        give(x);
         let mut layers = self.decoder.iter();
         let mut below: Option<(Vec<f32>, usize, usize)> = None;
         for l in (0..levels).rev() {
@@ -315,25 +481,33 @@ impl CpuIsm {
                 let mut input = layer.padded_input(h, w);
                 match below.take().filter(|_| n == 0) {
                     Some((coarse, ch, cw)) => {
-                        let c_coarse = coarse.len() / (ch * cw);
                         input.fill_upsampled(0, &coarse, ch, cw, pad);
-                        input.fill(c_coarse, &z, h, w, pad, false);
+                        input.fill(coarse.len() / (ch * cw), &z, h, w, pad, false);
+                        give(coarse);
                     }
                     None => input.fill(0, &z, h, w, pad, false),
                 }
-                z = layer.forward(&input, h, w, true);
+                give(std::mem::replace(&mut z, layer.forward(&input, h, w, true)));
             }
             below = Some((z, h, w));
         }
         let (y, h, w) = below.expect("decoder output");
         let mut input = self.head.padded_input(h, w);
         input.fill(0, &y, h, w, 0, false);
+        give(y);
         let out = self.head.forward(&input, h, w, false);
         let (mu, raw_gamma) = out.split_at(h * w);
         let floor = cfg.gamma_floor as f32;
-        // softplus as burn computes it (log1p(exp(x))), with the linear tail for large x where
-        // exp overflows.
-        let gamma = raw_gamma[..h * w].iter().map(|&v| if v > 20.0 { v + floor } else { v.exp().ln_1p() + floor }).collect();
-        Maps { mu: mu.to_vec(), gamma }
+        let mut gamma = vec![0f32; h * w];
+        // softplus as burn computes it (log1p(exp(x))), with the linear tail where exp would
+        // overflow.
+        for_each(gamma.chunks_mut(w).zip(raw_gamma.chunks(w)), |(dst, src)| {
+            for (g, &v) in dst.iter_mut().zip(src) {
+                *g = if v > 20.0 { v + floor } else { v.exp().ln_1p() + floor };
+            }
+        });
+        let maps = Maps { mu: mu.to_vec(), gamma };
+        give(out);
+        maps
     }
 }
