@@ -278,17 +278,13 @@ macro_rules! simd_kernel {
                             }
                         }
                     }
-                    let n = XS.min(w - x0);
-                    for (o, plane) in planes.iter_mut().enumerate() {
-                        let mut lanes = [0f32; XS];
+                    let mut sums = [[0f32; XS]; OB];
+                    for (lanes, acc) in sums.iter_mut().zip(&acc) {
                         for v in 0..VS {
-                            unsafe { $store(lanes[v * $lanes..][..$lanes].as_mut_ptr(), acc[o][v]) };
-                        }
-                        for (d, &a) in plane[r * w + x0..][..n].iter_mut().zip(&lanes) {
-                            let v = a + job.bias[o];
-                            *d = if job.relu { v.max(0.0) } else { v };
+                            unsafe { $store(lanes[v * $lanes..][..$lanes].as_mut_ptr(), acc[v]) };
                         }
                     }
+                    write_strip(job, planes, r, x0, &sums);
                 }
             }
         }
@@ -371,13 +367,20 @@ fn kernel_portable(job: &Job, k: usize, planes: &mut [&mut [f32]]) {
                     }
                 }
             }
-            let n = XS.min(w - x0);
-            for (o, plane) in planes.iter_mut().enumerate() {
-                for (d, &a) in plane[r * w + x0..][..n].iter_mut().zip(&acc[o]) {
-                    let v = a + job.bias[o];
-                    *d = if job.relu { v.max(0.0) } else { v };
-                }
-            }
+            write_strip(job, planes, r, x0, &acc);
+        }
+    }
+}
+
+/// Writes a strip's sums (row `r` of the task, columns `x0..`) with bias and activation.
+#[inline(always)]
+fn write_strip<const XS: usize>(job: &Job, planes: &mut [&mut [f32]], r: usize, x0: usize, sums: &[[f32; XS]; OB]) {
+    let w = job.w;
+    let n = XS.min(w - x0);
+    for ((plane, sums), bias) in planes.iter_mut().zip(sums).zip(job.bias) {
+        for (d, &a) in plane[r * w + x0..][..n].iter_mut().zip(sums) {
+            let v = a + bias;
+            *d = if job.relu { v.max(0.0) } else { v };
         }
     }
 }
