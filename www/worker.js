@@ -8,7 +8,16 @@
 let ism = null; // the loaded build's exports
 let cpuOnlyReason = null; // why the CPU build was chosen, if it was
 
+// A module whose one function uses a SIMD128 instruction (i8x16.splat, then
+// i8x16.popcnt): both builds are compiled for SIMD128 (the model's convolution kernel is
+// written for it), so an engine without it (before Chrome 91, Firefox 89, Safari 16.4) is told
+// so instead of failing with a compile error.
+const SIMD_PROBE = new Uint8Array([0, 97, 115, 109, 1, 0, 0, 0, 1, 5, 1, 96, 0, 1, 123, 3, 2, 1, 0, 10, 10, 1, 8, 0, 65, 0, 253, 15, 253, 98, 11]);
+
 async function loadBuild() {
+  if (!WebAssembly.validate(SIMD_PROBE)) {
+    throw new Error('this browser runs WebAssembly without SIMD128, which radar-ism needs (Chrome 91+, Firefox 89+, Safari 16.4+)');
+  }
   let reason = null;
   if (!('gpu' in navigator) || !navigator.gpu) reason = 'navigator.gpu is missing (no WebGPU in this browser)';
   else {
