@@ -380,9 +380,17 @@ fn write_strip<const XS: usize>(job: &Job, planes: &mut [&mut [f32]], r: usize, 
     for ((plane, sums), bias) in planes.iter_mut().zip(sums).zip(job.bias) {
         for (d, &a) in plane[r * w + x0..][..n].iter_mut().zip(sums) {
             let v = a + bias;
-            *d = if job.relu { v.max(0.0) } else { v };
+            *d = if job.relu { larger(v, 0.0) } else { v };
         }
     }
+}
+
+/// The larger of two values. `f32::max` is a call to libm's `fmaxf` in wasm (a tenth of a
+/// wasm pass, for its NaN rules); this differs from it only for NaN features, which checked
+/// scans and finite weights do not produce.
+#[inline(always)]
+fn larger(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
 }
 
 /// 2x2 max pooling of `src` (`channels x h x w`), dropping an odd last row or column.
@@ -393,7 +401,7 @@ fn pool2(src: &[f32], h: usize, w: usize) -> Vec<f32> {
         for (i, row) in dst.chunks_exact_mut(ow).enumerate() {
             let (top, bottom) = (&plane[2 * i * w..][..w], &plane[(2 * i + 1) * w..][..w]);
             for (j, o) in row.iter_mut().enumerate() {
-                *o = top[2 * j].max(top[2 * j + 1]).max(bottom[2 * j].max(bottom[2 * j + 1]));
+                *o = larger(larger(top[2 * j], top[2 * j + 1]), larger(bottom[2 * j], bottom[2 * j + 1]));
             }
         }
     });
