@@ -4,9 +4,10 @@
 //
 //   node benches/wasm_cpu_backends.mjs [EXTRA_PKG_DIR ...]
 //
-// pkg-node/ is always timed; pass another nodejs build to compare, e.g. the +simd128 one:
-//   CARGO_TARGET_DIR=/var/cache/radar-ism/target-simd RUSTFLAGS="-C target-feature=+simd128" \
-//     wasm-pack build --target nodejs --release --out-dir /tmp/pkg-node-simd
+// pkg-node/ (SIMD128, .cargo/config.toml) is always timed; pass another nodejs build to
+// compare, e.g. one without SIMD128 (which runs the plain-loop convolution kernel):
+//   CARGO_TARGET_DIR=/var/cache/radar-ism/target-nosimd RUSTFLAGS="-C target-feature=-simd128" \
+//     wasm-pack build --target nodejs --release --out-dir /tmp/pkg-node-nosimd
 import { createRequire } from 'node:module';
 import { fileURLToPath } from 'node:url';
 import fs from 'node:fs';

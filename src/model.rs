@@ -398,13 +398,13 @@ impl Ism {
     /// - `scan`: `[batch, 1, azimuths, range_bins]`, values in `[0, 1]`
     /// - returns `mu`, `gamma`: `[batch, 1, height, width]`
     ///
-    /// Without gradients on a CPU device the whole pass runs as plain loops (`model::cpu`:
-    /// 3-4x faster than burn's ops at this network's few channels, the same maps within
-    /// float rounding, tested); otherwise as burn tensor ops ([`Ism::forward_tensor`]), which
-    /// autodiff and WebGPU need.
+    /// Without gradients on a CPU device with a vector kernel (AVX2 + FMA, wasm SIMD128) the
+    /// whole pass runs as plain loops (`model::cpu`: 3x faster than burn's ops natively and in
+    /// wasm at this network's few channels, the same maps within float rounding, tested);
+    /// otherwise as burn tensor ops ([`Ism::forward_tensor`]), which autodiff and WebGPU need.
     pub fn forward(&self, scan: Tensor<4>) -> IsmOutput {
         let device = scan.device();
-        if !device.is_autodiff() && is_cpu(&device) {
+        if !device.is_autodiff() && is_cpu(&device) && cpu::has_vector_kernel() {
             if let Some(out) = self.forward_cpu(&scan) {
                 return out;
             }

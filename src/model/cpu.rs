@@ -312,6 +312,19 @@ simd_kernel!(
     |p: *mut f32, v| core::arch::wasm32::v128_store(p as *mut core::arch::wasm32::v128, v)
 );
 
+/// Whether this build and CPU have a vector kernel (AVX2 + FMA natively, SIMD128 in wasm).
+/// Without one [`Ism::forward`](super::Ism::forward) keeps burn's tensor ops: in a wasm build
+/// without SIMD128 the plain-loop kernel took 357 ms a pass against their 305 ms
+/// (`benches/wasm_cpu_backends.mjs`, BENCHMARKS.md).
+pub(super) fn has_vector_kernel() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return has_avx2_fma();
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    return true;
+    #[allow(unreachable_code)]
+    false
+}
+
 /// The kernel for `k` (the sizes the configs allow: odd, up to 7) on the best vector unit this
 /// build and machine have; `portable` forces the plain-loop kernel (for its test).
 fn run_kernel(job: &Job, k: usize, planes: &mut [&mut [f32]], portable: bool) {
