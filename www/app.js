@@ -148,8 +148,15 @@ function onWorkerMessage(w, m) {
   }
 }
 
+// The free worker that was sent a frame least recently: turns alternate even when one worker
+// alone keeps up (then both stay warm, and both report their memory).
+let sent = 0;
 function idleWorker() {
-  return workers.find((w) => !w.busy && w.ready) ?? null;
+  const free = workers.filter((w) => !w.busy && w.ready);
+  if (!free.length) return null;
+  const w = free.reduce((a, b) => ((a.turn ?? -1) <= (b.turn ?? -1) ? a : b));
+  w.turn = sent++;
+  return w;
 }
 
 // Shows `state.frame` (a seek: step, seed, artefacts, frame box).
@@ -187,7 +194,7 @@ function setPlaying(on) {
 // does not wait for the next tick.
 let lastSent = 0;
 function advance() {
-  if (!state.playing || !idleWorker()) return;
+  if (!state.playing || !workers.some((w) => !w.busy && w.ready)) return;
   const now = performance.now();
   if (now - lastSent < 250 / state.speed - 4) return;
   lastSent = now;
