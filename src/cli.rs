@@ -95,6 +95,16 @@ enum Command {
         #[arg(long)]
         range_resolution: Option<f64>,
     },
+    /// Plot training runs (metrics.csv files written by `train`): loss and validation occupied
+    /// IoU against frames seen, one curve per file.
+    PlotTraining {
+        /// metrics.csv files (each curve is named after its file).
+        #[arg(required = true)]
+        metrics: Vec<PathBuf>,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Train the deep ISM on frames generated on the fly (resumes from OUT/checkpoint).
     Train {
         /// Model variant: fast or large.
@@ -371,10 +381,21 @@ fn eval(args: &EvalArgs) -> Result<()> {
     for r in result.observed.iter().filter(|r| r.auroc_occlusion.is_some()) {
         println!("{}: AUROC of gamma for occluded vs observed cells {:.3}, ECE of p on observed cells {:.3}", r.method, r.auroc_occlusion.unwrap_or(0.0), r.ece.unwrap_or(0.0));
     }
+    for r in &result.occluded_calibration {
+        println!(
+            "\n{}: p against the truth in occluded cells ({} cells, {:.3} truly occupied), by deciles of gamma; ECE against the truth {:.3}; mean |p - 0.5| {:.3} in the more uncertain half of them, {:.3} on observed cells:\n",
+            r.method, r.cells, r.truth_occupied, r.ece_truth, r.uncertain_half_mean_gap, r.observed_mean_gap
+        );
+        println!("| gamma | cells | mean p | truly occupied | mean abs(p - 0.5) |\n|---|---|---|---|---|");
+        for b in &r.bins {
+            println!("| {:.3} - {:.3} | {} | {:.3} | {:.3} | {:.3} |", b.gamma_lo, b.gamma_hi, b.cells, b.mean_p, b.truth_occupied, b.mean_gap);
+        }
+    }
     if let Some(path) = &args.json {
         let json = serde_json::json!({
             "split": args.split, "seed": args.seed, "count": args.count,
             "observed": result.observed, "truth": result.truth, "occluded": result.occluded,
+            "occluded_calibration": result.occluded_calibration,
             "note": "IoU counts accumulated over the whole split",
         });
         if let Some(dir) = path.parent() {
@@ -382,6 +403,56 @@ fn eval(args: &EvalArgs) -> Result<()> {
         }
         write_atomic(path, serde_json::to_string_pretty(&json).expect("json").as_bytes())?;
     }
+    Ok(())
+}
+
+/// Columns `names` of a metrics CSV written by `train` (`NaN` where a value is missing).
+fn read_metrics(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
+    let idx: Vec<usize> = names
+        .iter()
+        .map(|n| header.iter().position(|h| h == n).ok_or_else(|| Error::data(format!("{}: no column {n} (header: {})", path.display(), header.join(",")))))
+        .collect::<Result<_>>()?;
+    let mut cols = vec![Vec::new(); names.len()];
+    for (row, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let fields: Vec<&str> = line.split(',').collect();
+        for (k, &i) in idx.iter().enumerate() {
+            let v = fields.get(i).ok_or_else(|| Error::data(format!("{}: row {} has {} fields, expected at least {}", path.display(), row + 2, fields.len(), i + 1)))?;
+            cols[k].push(v.trim().parse::<f64>().map_err(|e| Error::data(format!("{}: row {}: {v:?}: {e}", path.display(), row + 2)))?);
+        }
+    }
+    Ok(cols)
+}
+
+fn plot_training(metrics: &[PathBuf], out: &Path) -> Result<()> {
+    let mut loss = Vec::new();
+    let mut val = Vec::new();
+    for path in metrics {
+        let c = read_metrics(path, &["frames_seen", "loss", "val_occupied_iou"])?;
+        // runs/NAME/metrics.csv is named NAME, www/models/NAME.metrics.csv too.
+        let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("run").trim_end_matches(".metrics");
+        let name = match (stem, path.parent().and_then(|d| d.file_name()).and_then(|d| d.to_str())) {
+            ("metrics", Some(dir)) => dir.to_string(),
+            _ => stem.to_string(),
+        };
+        // Batches of 4 make the logged loss noisy: an exponential moving average over ~10 logs.
+        let mut ema = f64::NAN;
+        let smoothed: Vec<(f64, f64)> = c[0].iter().zip(&c[1]).map(|(&x, &y)| {
+            ema = if ema.is_nan() { y } else { 0.9 * ema + 0.1 * y };
+            (x, ema)
+        }).collect();
+        loss.push((name.clone(), smoothed));
+        val.push((name, c[0].iter().zip(&c[2]).filter(|(_, y)| y.is_finite()).map(|(&x, &y)| (x, y)).collect::<Vec<_>>()));
+    }
+    fn as_curves(v: &[(String, Vec<(f64, f64)>)]) -> Vec<radar_ism::plots::Curve<'_>> {
+        v.iter().map(|(n, p)| (n.as_str(), p.clone())).collect()
+    }
+    let left = radar_ism::plots::training_curves(&as_curves(&loss), "training loss, eq. (final_loss) (moving average)", "frames seen", "loss")?;
+    let right = radar_ism::plots::training_curves(&as_curves(&val), "validation occupied IoU", "frames seen", "IoU")?;
+    write_atomic(out, &figures::Picture::row(&[left, right])?.png()?)?;
+    eprintln!("wrote {}", out.display());
     Ok(())
 }
 
@@ -424,6 +495,7 @@ fn run(cli: Cli) -> Result<()> {
             write_npy_f32(&out.join(format!("{stem}.gamma.npy")), &[g.height as u64, g.width as u64], &maps[0].gamma)?;
             eprintln!("wrote occupancy and uncertainty of {} to {}", scan.display(), out.display());
         }
+        Command::PlotTraining { metrics, out } => plot_training(&metrics, &out)?,
         Command::Train { variant, out, minutes, batch, omega, alpha, samples, lr, epoch_frames, backend, seed } => {
             let mut cfg = radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);
             cfg.minutes = minutes;

@@ -6,7 +6,8 @@
 //! Because the simulator knows the truth, the same counts are also taken against the true
 //! occupancy in every cell within radar range, and in occluded cells alone (`o = 0` or `2`).
 //! For models with uncertainty: AUROC of `gamma` separating occluded from observed cells, and
-//! the expected calibration error of `p` on observed cells, with its reliability diagram.
+//! the expected calibration error of `p` on observed cells, with its reliability diagram, and `p`
+//! against the truth in occluded cells by deciles of `gamma` ([`OccludedCalibration`]).
 
 use crate::geometry::CartesianGrid;
 
@@ -228,6 +229,103 @@ impl Calibration {
     }
 }
 
+/// `p` against the true occupancy in occluded cells, by how uncertain the model says it is
+/// (section IV-C): where `gamma` is large the model claims it cannot know, and the KL term of
+/// eq. (final_loss) pulls such cells to the prior N(0, 1), whose probit, eq. (analytic_approx), is 0.5.
+/// A fine histogram over `gamma` is kept, so that [`Self::quantile_bins`] can report bins of
+/// equal cell counts (deciles of `gamma` among occluded cells) whatever the model's scale.
+#[derive(Debug, Clone)]
+pub struct OccludedCalibration {
+    lo: f64,
+    hi: f64,
+    count: Vec<u64>,
+    sum_p: Vec<f64>,
+    sum_gap: Vec<f64>,
+    occupied: Vec<u64>,
+    /// `p` against the truth, by bins of `p`.
+    pub against_truth: Calibration,
+}
+
+/// One bin of [`OccludedCalibration::quantile_bins`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct GammaBin {
+    /// Lowest `gamma` of the bin (histogram resolution).
+    pub gamma_lo: f64,
+    /// Highest `gamma` of the bin.
+    pub gamma_hi: f64,
+    /// Occluded cells in the bin.
+    pub cells: u64,
+    /// Mean `p`.
+    pub mean_p: f64,
+    /// Fraction of the bin's cells that are truly occupied.
+    pub truth_occupied: f64,
+    /// Mean `|p - 0.5|`: 0 where the model says "unknown", 0.5 where it is certain.
+    pub mean_gap: f64,
+}
+
+impl OccludedCalibration {
+    /// An empty record; `gamma` is histogrammed in `bins` bins over `[lo, hi]` (clamped).
+    pub fn new(lo: f64, hi: f64, bins: usize) -> Self {
+        Self { lo, hi, count: vec![0; bins], sum_p: vec![0.0; bins], sum_gap: vec![0.0; bins], occupied: vec![0; bins], against_truth: Calibration::new(10) }
+    }
+
+    /// Adds one occluded cell.
+    pub fn add(&mut self, gamma: f64, p: f64, truly_occupied: bool) {
+        let n = self.count.len();
+        let b = (((gamma - self.lo) / (self.hi - self.lo) * n as f64).floor().max(0.0) as usize).min(n - 1);
+        self.count[b] += 1;
+        self.sum_p[b] += p;
+        self.sum_gap[b] += (p - 0.5).abs();
+        self.occupied[b] += truly_occupied as u64;
+        self.against_truth.add(p, truly_occupied);
+    }
+
+    /// Cells added.
+    pub fn cells(&self) -> u64 {
+        self.count.iter().sum()
+    }
+
+    /// `parts` bins of (as near as the histogram allows) equal cell counts, in increasing
+    /// `gamma`; empty bins are left out.
+    pub fn quantile_bins(&self, parts: usize) -> Vec<GammaBin> {
+        let total = self.cells();
+        let width = (self.hi - self.lo) / self.count.len() as f64;
+        let mut out = Vec::new();
+        let (mut start, mut acc) = (0usize, GammaBin { gamma_lo: 0.0, gamma_hi: 0.0, cells: 0, mean_p: 0.0, truth_occupied: 0.0, mean_gap: 0.0 });
+        let mut seen = 0u64;
+        for b in 0..self.count.len() {
+            if acc.cells == 0 {
+                start = b;
+            }
+            acc.cells += self.count[b];
+            acc.mean_p += self.sum_p[b];
+            acc.truth_occupied += self.occupied[b] as f64;
+            acc.mean_gap += self.sum_gap[b];
+            seen += self.count[b];
+            let boundary = (out.len() as u64 + 1) * total / parts.max(1) as u64;
+            if acc.cells > 0 && (seen >= boundary || b + 1 == self.count.len()) {
+                let n = acc.cells as f64;
+                out.push(GammaBin {
+                    gamma_lo: self.lo + start as f64 * width,
+                    gamma_hi: self.lo + (b + 1) as f64 * width,
+                    cells: acc.cells,
+                    mean_p: acc.mean_p / n,
+                    truth_occupied: acc.truth_occupied / n,
+                    mean_gap: acc.mean_gap / n,
+                });
+                acc = GammaBin { gamma_lo: 0.0, gamma_hi: 0.0, cells: 0, mean_p: 0.0, truth_occupied: 0.0, mean_gap: 0.0 };
+            }
+        }
+        out
+    }
+
+    /// Fraction of the occluded cells that are truly occupied.
+    pub fn truth_occupied(&self) -> f64 {
+        let n = self.cells();
+        if n == 0 { 0.0 } else { self.occupied.iter().sum::<u64>() as f64 / n as f64 }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -277,6 +375,34 @@ mod tests {
         let mut c = Calibration::new(10);
         c.add(0.95, false);
         assert!((c.ece() - 0.95).abs() < 1e-9);
+    }
+
+    #[test]
+    fn occluded_calibration_bins_hold_equal_counts_and_the_right_means() {
+        let mut c = OccludedCalibration::new(0.0, 4.0, 400);
+        // 1000 cells with gamma spread over [0, 2); the uncertain half says 0.5, the rest 0.9.
+        for i in 0..1000 {
+            let gamma = i as f64 * 0.002;
+            let p = if gamma >= 1.0 { 0.5 } else { 0.9 };
+            c.add(gamma, p, i % 5 == 0);
+        }
+        let bins = c.quantile_bins(4);
+        assert_eq!(bins.len(), 4);
+        assert!(bins.iter().all(|b| b.cells == 250), "{bins:?}");
+        assert!((bins[0].mean_p - 0.9).abs() < 1e-12 && (bins[3].mean_p - 0.5).abs() < 1e-12);
+        assert!((bins[0].mean_gap - 0.4).abs() < 1e-12 && bins[3].mean_gap.abs() < 1e-12);
+        assert!((bins[2].gamma_lo - 1.0).abs() < 1e-9 && (bins[3].gamma_hi - 2.0).abs() < 1e-9);
+        assert!((c.truth_occupied() - 0.2).abs() < 1e-12);
+        assert!(bins.iter().all(|b| (b.truth_occupied - 0.2).abs() < 1e-12));
+        // Half the cells say 0.9 against a truth of 0.2, half 0.5: ECE = (0.7 + 0.3) / 2.
+        assert!((c.against_truth.ece() - 0.5).abs() < 1e-9, "{}", c.against_truth.ece());
+    }
+
+    #[test]
+    fn occluded_calibration_of_nothing_is_empty() {
+        let c = OccludedCalibration::new(0.0, 8.0, 100);
+        assert!(c.quantile_bins(10).is_empty());
+        assert_eq!(c.truth_occupied(), 0.0);
     }
 }
 

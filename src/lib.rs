@@ -18,6 +18,8 @@ pub mod geometry;
 pub mod loss;
 pub mod model;
 pub mod navtech;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod plots;
 pub mod probit;
 pub mod render;
 

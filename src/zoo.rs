@@ -3,7 +3,7 @@
 
 use crate::cfar::{DEFAULT_SPAN_DB, Detector};
 use crate::error::{Error, Result};
-use crate::eval::{Calibration, Masks, RocHistogram, Row, Scores, score_frame};
+use crate::eval::{Calibration, GammaBin, Masks, OccludedCalibration, RocHistogram, Row, Scores, score_frame};
 use crate::figures::{self, Picture};
 use crate::geometry::PolarToCartesian;
 use crate::model::{Ism, IsmConfig, scans_to_tensor};
@@ -111,6 +111,29 @@ pub struct Evaluation {
     pub truth: Vec<Row>,
     /// Occluded cells against the truth.
     pub occluded: Vec<Row>,
+    /// Deep models only: `p` against the truth in occluded cells, by deciles of `gamma`.
+    pub occluded_calibration: Vec<OccludedReport>,
+}
+
+/// How a deep model's `p` sits against the truth in occluded cells (o = 0 or 2), by how
+/// uncertain the model says it is.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct OccludedReport {
+    /// Method id.
+    pub method: String,
+    /// Occluded cells scored.
+    pub cells: u64,
+    /// Fraction of them truly occupied (what a p calibrated to the truth would average).
+    pub truth_occupied: f64,
+    /// Expected calibration error of `p` against the truth in occluded cells.
+    pub ece_truth: f64,
+    /// Mean `|p - 0.5|` over the occluded cells of the upper five deciles of `gamma`: near 0
+    /// where the model, unsure, says "unknown".
+    pub uncertain_half_mean_gap: f64,
+    /// Mean `|p - 0.5|` over observed cells, for comparison.
+    pub observed_mean_gap: f64,
+    /// Deciles of `gamma` among occluded cells, in increasing `gamma`.
+    pub bins: Vec<GammaBin>,
 }
 
 /// The deep model's maps of one frame.
@@ -146,6 +169,8 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
     let mut scores = vec![Scores::default(); methods.len()];
     let mut rocs: Vec<RocHistogram> = methods.iter().map(|_| RocHistogram::new(0.0, 8.0, 4000)).collect();
     let mut cals: Vec<Calibration> = methods.iter().map(|_| Calibration::new(10)).collect();
+    let mut occluded_cals: Vec<OccludedCalibration> = methods.iter().map(|_| OccludedCalibration::new(0.0, 8.0, 4000)).collect();
+    let mut observed_gap: Vec<(f64, u64)> = vec![(0.0, 0); methods.len()];
     if let Some(dir) = png {
         std::fs::create_dir_all(dir)?;
     }
@@ -169,6 +194,10 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
                             rocs[mi].add(o.gamma[c] as f64, f.observability[c] != 1);
                             if f.observability[c] == 1 {
                                 cals[mi].add(o.p[c] as f64, f.labels[c] == 1);
+                                observed_gap[mi].0 += (o.p[c] as f64 - 0.5).abs();
+                                observed_gap[mi].1 += 1;
+                            } else {
+                                occluded_cals[mi].add(o.gamma[c] as f64, o.p[c] as f64, f.truth[c] == 1);
                             }
                         }
                     }
@@ -196,13 +225,19 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
                 std::fs::write(dir.join(format!("frame{k}_methods.png")), Picture::row(&row)?.png()?)?;
             }
             let names: Vec<String> = methods.iter().map(Method::id).collect();
-            std::fs::write(dir.join("README.txt"), format!("frameK_methods.png: scan (Cartesian), lidar labels, then each method's map (white occupied, black free), in this order: {}\n", names.join(", ")))?;
+            std::fs::write(dir.join("README.txt"), format!(
+                    "frameK_methods.png: scan (Cartesian), lidar labels, then each method's map (white occupied, black free), in this order: {}\n\
+                     frameK_MODEL_uncertainty.png: p, gamma (0 to 2), then occupied / free / unknown at the 25th, 50th and 75th percentile of gamma (Fig. 5(d))\n\
+                     MODEL_reliability.png: observed cells, per bin of p the fraction labelled occupied (bars) and the bin's mean p (dots), against the diagonal\n\
+                     MODEL_occluded_calibration.png: occluded cells, per decile of gamma (most certain left) the mean p and the fraction truly occupied; p = 0.5 is unknown\n",
+                    names.join(", ")
+                ))?;
         }
         for _ in 0..frames.len() {
             tick();
         }
     }
-    let mut ev = Evaluation { observed: Vec::new(), truth: Vec::new(), occluded: Vec::new() };
+    let mut ev = Evaluation { observed: Vec::new(), truth: Vec::new(), occluded: Vec::new(), occluded_calibration: Vec::new() };
     for (mi, m) in methods.iter().enumerate() {
         let id = m.id();
         let mut row = Row::new(&id, &scores[mi].observed);
@@ -210,8 +245,25 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
             row.auroc_occlusion = Some(rocs[mi].auroc());
             row.ece = Some(cals[mi].ece());
             if let Some(dir) = png {
-                std::fs::write(dir.join(format!("{}_reliability.png", id.replace(':', "_"))), reliability_picture(&cals[mi]).png()?)?;
+                std::fs::write(dir.join(format!("{}_reliability.png", id.replace(':', "_"))), crate::plots::reliability_diagram(&cals[mi], &format!("{id}, observed cells"))?.png()?)?;
             }
+            let oc = &occluded_cals[mi];
+            let bins = oc.quantile_bins(10);
+            let upper = &bins[bins.len() / 2..];
+            let upper_cells: u64 = upper.iter().map(|b| b.cells).sum();
+            let report = OccludedReport {
+                method: id.clone(),
+                cells: oc.cells(),
+                truth_occupied: oc.truth_occupied(),
+                ece_truth: oc.against_truth.ece(),
+                uncertain_half_mean_gap: upper.iter().map(|b| b.mean_gap * b.cells as f64).sum::<f64>() / upper_cells.max(1) as f64,
+                observed_mean_gap: observed_gap[mi].0 / observed_gap[mi].1.max(1) as f64,
+                bins,
+            };
+            if let Some(dir) = png {
+                std::fs::write(dir.join(format!("{}_occluded_calibration.png", id.replace(':', "_"))), crate::plots::occluded_calibration(&report.bins, &format!("{id}: p against the truth in occluded cells"))?.png()?)?;
+            }
+            ev.occluded_calibration.push(report);
         }
         ev.observed.push(row);
         ev.truth.push(Row::new(&id, &scores[mi].truth));
@@ -245,29 +297,3 @@ pub fn segment(p: &[f32], gamma: &[f32], gamma_threshold: f32) -> Vec<u8> {
         .collect()
 }
 
-/// A reliability diagram: per bin, the observed frequency (bar) against the diagonal.
-fn reliability_picture(c: &Calibration) -> Picture {
-    let (w, h) = (400usize, 400usize);
-    let mut rgba = vec![255u8; w * h * 4];
-    let n = c.count.len();
-    let bw = w / n;
-    for b in 0..n {
-        if c.count[b] == 0 {
-            continue;
-        }
-        let freq = c.positives[b] as f64 / c.count[b] as f64;
-        let top = h - (freq * h as f64) as usize;
-        for y in top..h {
-            for x in b * bw + 2..(b + 1) * bw - 2 {
-                let k = (y * w + x) * 4;
-                rgba[k..k + 3].copy_from_slice(&[60, 110, 200]);
-            }
-        }
-    }
-    for i in 0..w {
-        let y = h - 1 - i * h / w;
-        let k = (y * w + i) * 4;
-        rgba[k..k + 3].copy_from_slice(&[200, 30, 30]);
-    }
-    Picture { width: w, height: h, rgba }
-}
