@@ -104,6 +104,9 @@ enum Command {
         /// Output PNG.
         #[arg(long)]
         out: PathBuf,
+        /// Only points at or after this many frames seen (e.g. to look at a fine-tune).
+        #[arg(long, default_value_t = 0.0)]
+        from_frames: f64,
     },
     /// Train the deep ISM on frames generated on the fly (resumes from OUT/checkpoint).
     Train {
@@ -426,7 +429,7 @@ fn read_metrics(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
     Ok(cols)
 }
 
-fn plot_training(metrics: &[PathBuf], out: &Path) -> Result<()> {
+fn plot_training(metrics: &[PathBuf], out: &Path, from_frames: f64) -> Result<()> {
     let mut loss = Vec::new();
     let mut val = Vec::new();
     for path in metrics {
@@ -443,8 +446,8 @@ fn plot_training(metrics: &[PathBuf], out: &Path) -> Result<()> {
             ema = if ema.is_nan() { y } else { 0.9 * ema + 0.1 * y };
             (x, ema)
         }).collect();
-        loss.push((name.clone(), smoothed));
-        val.push((name, c[0].iter().zip(&c[2]).filter(|(_, y)| y.is_finite()).map(|(&x, &y)| (x, y)).collect::<Vec<_>>()));
+        loss.push((name.clone(), smoothed.into_iter().filter(|&(x, _)| x >= from_frames).collect()));
+        val.push((name, c[0].iter().zip(&c[2]).filter(|&(&x, y)| y.is_finite() && x >= from_frames).map(|(&x, &y)| (x, y)).collect::<Vec<_>>()));
     }
     fn as_curves(v: &[(String, Vec<(f64, f64)>)]) -> Vec<radar_ism::plots::Curve<'_>> {
         v.iter().map(|(n, p)| (n.as_str(), p.clone())).collect()
@@ -495,7 +498,7 @@ fn run(cli: Cli) -> Result<()> {
             write_npy_f32(&out.join(format!("{stem}.gamma.npy")), &[g.height as u64, g.width as u64], &maps[0].gamma)?;
             eprintln!("wrote occupancy and uncertainty of {} to {}", scan.display(), out.display());
         }
-        Command::PlotTraining { metrics, out } => plot_training(&metrics, &out)?,
+        Command::PlotTraining { metrics, out, from_frames } => plot_training(&metrics, &out, from_frames)?,
         Command::Train { variant, out, minutes, batch, omega, alpha, samples, lr, epoch_frames, backend, seed } => {
             let mut cfg = radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);
             cfg.minutes = minutes;
