@@ -3,8 +3,8 @@
 # empty CARGO_HOME (so the crates.io index and every crate are downloaded again, and wasm-pack and
 # wasm-bindgen-cli are built from source again), an empty npm cache and an empty cargo target
 # dir. Only the Rust toolchain itself (rustup's toolchains) and the Debian packages are reused;
-# with `--apt` the Debian packages that setup.sh installs are downloaded and reinstalled first and
-# timed too (needs root).
+# with `--apt` the Debian packages that setup.sh installs (but Node.js) are downloaded and
+# reinstalled first and timed too (needs root).
 #
 #   bash scripts/time-cold-ci.sh [--apt] [WORKDIR]      (WORKDIR defaults to /tmp/radar-ism-cold)
 #
@@ -25,7 +25,9 @@ git clone -q "$repo_root" "$work/repo"
 start=$(date +%s)
 if (( apt )); then
   apt-get update -q >"$work/apt.log" 2>&1
-  DEBIAN_FRONTEND=noninteractive apt-get install --reinstall -y -q chromium chromium-driver mesa-vulkan-drivers wabt nodejs npm >>"$work/apt.log" 2>&1
+  # Node.js is left out: a machine image may ship NodeSource's nodejs (with npm inside, in
+  # conflict with Debian's npm), which setup.sh leaves alone.
+  DEBIAN_FRONTEND=noninteractive apt-get install --reinstall -y -q chromium chromium-driver mesa-vulkan-drivers wabt >>"$work/apt.log" 2>&1
   echo "Debian packages (download + reinstall): $(( $(date +%s) - start )) s"
 fi
 
