@@ -36,3 +36,23 @@ fn shipped_weights_decode_and_give_the_recorded_validation_iou() {
         assert!((got[1] - want["free_iou"].as_f64().unwrap()).abs() < 1e-3, "{id}: free IoU {} vs recorded {}", got[1], want["free_iou"]);
     }
 }
+
+/// Issue 5's calibration claim for the shipped default model, on a few validation frames: in
+/// the occluded cells where gamma is largest the model says "unknown" (p near 0.5), far more
+/// than on observed cells; and the report's deciles cover every occluded cell once.
+#[test]
+fn where_the_shipped_model_is_unsure_in_occluded_space_p_sits_near_one_half() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/models");
+    let zoo = Zoo::load(&dir.join("index.json")).unwrap();
+    let model = zoo.model("deep-ism").unwrap();
+    let ds = Dataset::new(SimConfig::default(), Split::Validation, 1).unwrap();
+    let ev = radar_ism::zoo::evaluate(&[radar_ism::zoo::Method::Deep(model)], &ds, 3, None, &|| {}).unwrap();
+    let r = &ev.occluded_calibration[0];
+    assert_eq!(r.bins.len(), 10, "{:?}", r.bins);
+    assert_eq!(r.bins.iter().map(|b| b.cells).sum::<u64>(), r.cells);
+    assert!(r.bins.windows(2).all(|w| w[0].gamma_hi <= w[1].gamma_lo + 1e-9), "deciles in increasing gamma");
+    assert!(r.bins.iter().all(|b| (0.0..=1.0).contains(&b.mean_p) && (0.0..=1.0).contains(&b.truth_occupied)));
+    // 0.009 on the 1000 test frames (MODEL.md), 0.353 on observed cells.
+    assert!(r.uncertain_half_mean_gap < 0.05, "uncertain half of occluded cells: mean |p - 0.5| = {}", r.uncertain_half_mean_gap);
+    assert!(r.observed_mean_gap > 4.0 * r.uncertain_half_mean_gap, "observed {} vs occluded {}", r.observed_mean_gap, r.uncertain_half_mean_gap);
+}
