@@ -409,7 +409,8 @@ fn eval(args: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
-/// Columns `names` of a metrics CSV written by `train` (`NaN` where a value is missing).
+/// Columns `names` of a metrics CSV written by `train` (which writes `NaN` where a row has no
+/// validation); a missing column or field is an error naming the file and row.
 fn read_metrics(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
     let mut lines = text.lines();

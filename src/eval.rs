@@ -143,6 +143,11 @@ pub fn score_frame(predicted: &[bool], labels: &[u8], observability: &[u8], trut
     s
 }
 
+/// The bin of `v` among `n` equal-width bins over `[lo, hi]`, values outside clamped.
+fn histogram_bin(lo: f64, hi: f64, n: usize, v: f64) -> usize {
+    (((v - lo) / (hi - lo) * n as f64).floor().max(0.0) as usize).min(n - 1)
+}
+
 /// Area under the ROC curve of `score` separating positives from negatives (ties count half),
 /// from histograms of `bins` equal-width bins over `[lo, hi]`; exact up to the binning.
 #[derive(Debug, Clone)]
@@ -160,8 +165,7 @@ impl RocHistogram {
     }
 
     fn bin(&self, v: f64) -> usize {
-        let n = self.positives.len();
-        (((v - self.lo) / (self.hi - self.lo) * n as f64).floor().max(0.0) as usize).min(n - 1)
+        histogram_bin(self.lo, self.hi, self.positives.len(), v)
     }
 
     /// Adds one value.
@@ -271,8 +275,7 @@ impl OccludedCalibration {
 
     /// Adds one occluded cell.
     pub fn add(&mut self, gamma: f64, p: f64, truly_occupied: bool) {
-        let n = self.count.len();
-        let b = (((gamma - self.lo) / (self.hi - self.lo) * n as f64).floor().max(0.0) as usize).min(n - 1);
+        let b = histogram_bin(self.lo, self.hi, self.count.len(), gamma);
         self.count[b] += 1;
         self.sum_p[b] += p;
         self.sum_gap[b] += (p - 0.5).abs();
