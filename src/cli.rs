@@ -61,6 +61,44 @@ enum Command {
         #[command(flatten)]
         data: EvalArgs,
     },
+    /// Compare real Navtech scans with simulated ones imitating the same sensor, statistic by
+    /// statistic (table, JSON and pictures in OUT).
+    Realism {
+        /// Folder of real Navtech polar PNGs.
+        #[arg(long, default_value = "www/samples/oxford-radar-robotcar")]
+        real: PathBuf,
+        /// Simulated scans to compare (one per drive of the training split).
+        #[arg(long, default_value_t = 40)]
+        sim_count: usize,
+        /// Simulator configuration (JSON; missing fields take defaults).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, default_value = "results/realism")]
+        out: PathBuf,
+        /// Metres per range bin of the real scans (default: guessed from the bin count).
+        #[arg(long)]
+        range_resolution: Option<f64>,
+    },
+    /// Label-free checks of a model on real Navtech scans (strict CFAR detections held, line of
+    /// sight free, silence not occupied), with a picture of every scan, into OUT.
+    RealEval {
+        /// Folder of real Navtech polar PNGs.
+        #[arg(long, default_value = "www/samples/oxford-radar-robotcar")]
+        real: PathBuf,
+        /// Models to check: deep-ism or deep-ism:NAME, comma-separated.
+        #[arg(long, default_value = "deep-ism")]
+        models: String,
+        /// Shipped models index.
+        #[arg(long, default_value = "www/models/index.json")]
+        index: PathBuf,
+        /// Output folder.
+        #[arg(long, default_value = "results/real")]
+        out: PathBuf,
+        /// Metres per range bin of the real scans (default: guessed from the bin count).
+        #[arg(long)]
+        range_resolution: Option<f64>,
+    },
     /// The Cartesian picture of a Navtech polar PNG (Oxford SDK convention), 8-bit greyscale.
     Cart {
         /// The scan (Navtech polar PNG).
@@ -143,6 +181,10 @@ enum Command {
         /// Training stream seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Start from these weights (of the same variant) instead of a fresh initialisation
+        /// (ignored when OUT/checkpoint exists, which resumes instead).
+        #[arg(long)]
+        init: Option<PathBuf>,
     },
 }
 
@@ -247,7 +289,11 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
             let f = ds.frame(i)?;
             let stem = format!("{i:06}");
             let start_us = 1_600_000_000_000_000i64 + (f.timestamp_s * 1e6) as i64 + ds.drive_seed(i / cfg.frames_per_drive) as i64 % 1_000_000_000;
-            let nav = NavtechScan::from_grid(&cfg.polar, &f.scan_bytes, start_us, (1e6 / cfg.frame_rate_hz) as i64)?;
+            // The scan as its sensor wrote it (native bins, like a real data set's file).
+            let nav = match &f.native {
+                Some(native) => NavtechScan { timestamps_us: native.timestamps_us.iter().map(|t| t + start_us - (f.timestamp_s * 1e6) as i64).collect(), ..native.clone() },
+                None => NavtechScan::from_grid(&cfg.polar, &f.scan_bytes, start_us, (1e6 / cfg.frame_rate_hz) as i64)?,
+            };
             write_atomic(&out.join(format!("{stem}.png")), &nav.encode_png()?)?;
             write_npy_f32(&out.join(format!("{stem}.scan.npy")), &[cfg.polar.azimuths as u64, cfg.polar.range_bins as u64], &f.scan)?;
             let g = cfg.cartesian;
@@ -274,6 +320,8 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
                 "truth": format!("{stem}.truth.png"),
                 "pose": f.pose,
                 "timestamp_s": f.timestamp_s,
+                "range_resolution_m": nav.range_resolution_m,
+                "range_bins": nav.bins,
                 "drive_seed": ds.drive_seed(i / cfg.frames_per_drive).to_string(),
             }))
         })
@@ -285,8 +333,8 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
         "count": data.count,
         "config": cfg,
         "encoding": {
-            "scan_png": "Navtech polar layout (int64 LE timestamp, uint16 LE encoder /5600*2pi, valid byte, 8-bit power per bin)",
-            "scan_npy": "f32 [azimuths, range_bins] in [0, 1] (the 8-bit power / 255)",
+            "scan_png": "Navtech polar layout (int64 LE timestamp, uint16 LE encoder /5600*2pi, valid byte, 8-bit power per bin) at the drive's sensor's native bins (range_resolution_m, range_bins per frame)",
+            "scan_npy": "f32 [azimuths, range_bins] in [0, 1] on the model's polar grid (the native scan resampled as a real scan is)",
             "labels": "8-bit grey, 1 occupied, 0 free (meaningful where observability is 1)",
             "observability": "8-bit grey, 0 unobserved, 1 observed, 2 partially observed",
             "truth": "8-bit grey, 1 where an object spans the truth height band",
@@ -460,6 +508,183 @@ fn plot_training(metrics: &[PathBuf], out: &Path, from_frames: f64) -> Result<()
     Ok(())
 }
 
+/// The Navtech PNGs of a folder, sorted by name, decoded.
+fn read_real_scans(dir: &Path, range_resolution: Option<f64>) -> Result<Vec<(String, NavtechScan)>> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("png")) && p.is_file())
+        .collect();
+    paths.sort();
+    if paths.is_empty() {
+        return Err(Error::data(format!("{}: no .png scans in the folder", dir.display())));
+    }
+    paths
+        .iter()
+        .map(|p| {
+            let bytes = std::fs::read(p).map_err(|e| Error::Io(format!("{}: {e}", p.display())))?;
+            let scan = NavtechScan::decode_png(&bytes, range_resolution).map_err(|e| Error::data(format!("{}: {e}", p.display())))?;
+            Ok((p.file_stem().and_then(|s| s.to_str()).unwrap_or("scan").to_string(), scan))
+        })
+        .collect()
+}
+
+fn realism(real_dir: &Path, sim_count: usize, config: Option<&Path>, out: &Path, range_resolution: Option<f64>) -> Result<()> {
+    use radar_ism::navtech::Layout;
+    use radar_ism::realism::{ScanStats, compare, markdown};
+    if !(1..=10_000).contains(&sim_count) {
+        return Err(Error::param("sim-count", "1 to 10000 scans", sim_count));
+    }
+    let real = read_real_scans(real_dir, range_resolution)?;
+    let model_grid = radar_ism::geometry::PolarGrid::paper();
+    let bin = real[0].1.range_resolution_m;
+    let layout = [Layout::Oxford, Layout::BoreasEarly, Layout::BoreasLate, Layout::Radiate]
+        .into_iter()
+        .min_by(|a, b| (a.range_resolution_m() - bin).abs().total_cmp(&(b.range_resolution_m() - bin).abs()))
+        .expect("layouts");
+    let mut config: SimConfig = match config {
+        Some(p) => serde_json::from_slice(&std::fs::read(p)?).map_err(|e| Error::data(format!("{}: {e}", p.display())))?,
+        None => SimConfig::default(),
+    };
+    config.sensor.layouts = vec![layout];
+    let ds = Dataset::new(config.clone(), Split::Train, 0)?;
+    let bar = progress(sim_count, "simulating");
+    let sims: Vec<NavtechScan> = (0..sim_count)
+        .into_par_iter()
+        .map(|k| {
+            let f = ds.frame(k * config.frames_per_drive + 10)?;
+            bar.inc(1);
+            f.native.ok_or_else(|| Error::data("the simulator rendered on the model grid"))
+        })
+        .collect::<Result<_>>()?;
+    bar.finish();
+    let real_stats: Vec<ScanStats> = real.iter().map(|(_, s)| ScanStats::of(s, &model_grid)).collect::<Result<_>>()?;
+    let sim_stats: Vec<ScanStats> = sims.par_iter().map(|s| ScanStats::of(s, &model_grid)).collect::<Result<_>>()?;
+    let rows = compare(&real_stats, &sim_stats)?;
+    std::fs::create_dir_all(out)?;
+    let within = rows.iter().filter(|r| r.within).count();
+    let head = format!(
+        "# Realism: {} real scans ({}) against {} simulated scans imitating {:?} ({} bins of {} m)
+
+Command: `radar-ism realism --real {} --sim-count {sim_count} --out {}`, commit {}, {}.
+
+{within} of {} statistics of the simulator lie within the real scans' spread (their range widened by one standard deviation).
+
+",
+        real.len(),
+        real_dir.display(),
+        sim_count,
+        layout,
+        sims[0].bins,
+        sims[0].range_resolution_m,
+        real_dir.display(),
+        out.display(),
+        option_env!("RADAR_ISM_COMMIT").unwrap_or("(see git log)"),
+        today(),
+        rows.len()
+    );
+    let md = format!("{head}{}", markdown(&rows));
+    write_atomic(&out.join("realism.md"), md.as_bytes())?;
+    write_atomic(&out.join("realism.json"), serde_json::to_string_pretty(&serde_json::json!({"real": real_dir, "layout": layout, "sim_count": sim_count, "statistics": rows})).expect("json").as_bytes())?;
+    // Side by side: what the sensor wrote (top) and what the network reads (bottom).
+    let sampler = PolarToCartesian::new(model_grid, radar_ism::geometry::CartesianGrid::paper());
+    let picks: Vec<&NavtechScan> = [&real[0].1, &real[real.len() / 2].1].into_iter().chain(sims.iter().take(3)).collect();
+    let mut top = Vec::new();
+    let mut bottom = Vec::new();
+    for s in &picks {
+        let polar = s.to_polar_grid(&model_grid)?;
+        top.push(figures::cartesian_radar(&sampler, &polar)?);
+        let x: Vec<f32> = radar_ism::model::input::normalise(&polar, model_grid.azimuths, model_grid.range_bins).iter().map(|v| (v * 0.5 + 0.1).clamp(0.0, 1.0)).collect();
+        bottom.push(figures::cartesian_radar(&sampler, &x)?);
+    }
+    write_atomic(&out.join("real_vs_sim.png"), &figures::Picture::row(&top)?.png()?)?;
+    write_atomic(&out.join("real_vs_sim_input.png"), &figures::Picture::row(&bottom)?.png()?)?;
+    print!("{md}");
+    eprintln!("wrote {}/realism.md, realism.json, real_vs_sim.png (2 real, 3 simulated; the 8-bit scans) and real_vs_sim_input.png (what the network reads)", out.display());
+    Ok(())
+}
+
+fn real_eval(real_dir: &Path, models: &str, index: &Path, out: &Path, range_resolution: Option<f64>) -> Result<()> {
+    use radar_ism::proxy::{ProxyCounts, ProxyMasks, meets_targets};
+    let real = read_real_scans(real_dir, range_resolution)?;
+    let zoo = radar_ism::zoo::Zoo::load(index)?;
+    std::fs::create_dir_all(out)?;
+    let mut md = format!(
+        "# Label-free checks on {} real scans ({})
+
+Command: `radar-ism real-eval --real {} --models {models} --out {}`, {}. Occupied means p > 0.65. Targets (issue 15): strict-CFAR cells called occupied >= 0.70, line-of-sight cells not occupied >= 0.80, silent cells occupied < 0.10.
+
+| model | scan | strict-CFAR cells occupied | line of sight not occupied | silent cells occupied | mean p | targets met |
+|---|---|---|---|---|---|---|
+",
+        real.len(),
+        real_dir.display(),
+        real_dir.display(),
+        out.display(),
+        today()
+    );
+    let mut json = Vec::new();
+    for id in models.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let m = zoo.model(id)?;
+        let cfg = m.model.config().clone();
+        let sampler = PolarToCartesian::new(cfg.polar, cfg.cartesian);
+        let mut total = ProxyCounts::default();
+        let mut per_scan = Vec::new();
+        for (stem, scan) in &real {
+            let polar = scan.to_polar_grid(&cfg.polar)?;
+            let maps = radar_ism::zoo::infer_scans(&m, &[polar.as_slice()])?;
+            let masks = ProxyMasks::of(scan, &sampler)?;
+            let counts = ProxyCounts::of(&maps[0].p, &masks);
+            total.merge(&counts);
+            let f = counts.fractions();
+            let inside: Vec<f32> = maps[0].p.iter().zip(&sampler.inside).filter(|(_, i)| **i).map(|(p, _)| *p).collect();
+            let mean_p = inside.iter().sum::<f32>() as f64 / inside.len().max(1) as f64;
+            md.push_str(&format!("| {id} | {stem} | {:.3} | {:.3} | {:.3} | {mean_p:.3} | {} |
+", f.0, f.1, f.2, if meets_targets(f) { "yes" } else { "no" }));
+            per_scan.push(serde_json::json!({"scan": stem, "detections_held": f.0, "line_of_sight_free": f.1, "silence_occupied": f.2, "mean_p": mean_p, "counts": counts}));
+            let g = cfg.cartesian;
+            let mut sorted = maps[0].gamma.clone();
+            sorted.sort_by(f32::total_cmp);
+            let seg = radar_ism::render::segmentation_rgba(&radar_ism::zoo::segment(&maps[0].p, &maps[0].gamma, sorted[sorted.len() / 2]));
+            let cfar: Vec<u8> = masks.detected.iter().map(|&d| d as u8).collect();
+            let row = figures::Picture::row(&[
+                figures::cartesian_radar(&sampler, &polar)?,
+                figures::heat_map(&g, &maps[0].p, radar_ism::render::Colormap::Greys, 0.0, 1.0)?.mask_outside(&sampler.inside),
+                figures::heat_map(&g, &maps[0].gamma, radar_ism::render::Colormap::Inferno, 0.0, 2.0)?.mask_outside(&sampler.inside),
+                figures::Picture { width: g.width, height: g.height, rgba: seg }.mask_outside(&sampler.inside),
+                figures::binary_map(&g, &cfar)?.mask_outside(&sampler.inside),
+            ])?;
+            write_atomic(&out.join(format!("{}_{stem}.png", id.replace(':', "_"))), &row.png()?)?;
+        }
+        let f = total.fractions();
+        md.push_str(&format!("| **{id}** | **all {} scans** | **{:.3}** | **{:.3}** | **{:.3}** | | **{}** |
+", real.len(), f.0, f.1, f.2, if meets_targets(f) { "yes" } else { "no" }));
+        json.push(serde_json::json!({"model": id, "detections_held": f.0, "line_of_sight_free": f.1, "silence_occupied": f.2, "meets_targets": meets_targets(f), "counts": total, "scans": per_scan}));
+    }
+    md.push_str("
+Pictures: `MODEL_SCAN.png` = scan (Cartesian, 0.3 m), p, gamma (0 to 2), segmentation at the median gamma (occupied / free / unknown), strict CA-CFAR detections.
+");
+    write_atomic(&out.join("real-eval.md"), md.as_bytes())?;
+    write_atomic(&out.join("real-eval.json"), serde_json::to_string_pretty(&json).expect("json").as_bytes())?;
+    print!("{md}");
+    Ok(())
+}
+
+/// Today's date (UTC) as YYYY-MM-DD, for the provenance lines of results.
+fn today() -> String {
+    let days = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs() / 86_400).unwrap_or(0) as i64;
+    // Civil-from-days (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    format!("{:04}-{m:02}-{d:02}", era * 400 + yoe + (m <= 2) as i64)
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Probit { mu, gamma, samples, seed } => {
@@ -487,8 +712,7 @@ fn run(cli: Cli) -> Result<()> {
             let s = NavtechScan::decode_png(&std::fs::read(&scan)?, range_resolution).map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
             let cfg = m.model.config().clone();
             let polar = s.to_polar_grid(&cfg.polar)?;
-            let frame = radar_ism::sim::Frame { scan: polar, scan_bytes: vec![], power: vec![], labels: vec![], observability: vec![], truth: vec![], lidar_points: vec![], pose: radar_ism::sim::Pose { x_m: 0.0, y_m: 0.0, heading_rad: 0.0 }, timestamp_s: 0.0 };
-            let maps = radar_ism::zoo::infer(&m, std::slice::from_ref(&frame))?;
+            let maps = radar_ism::zoo::infer_scans(&m, &[polar.as_slice()])?;
             std::fs::create_dir_all(&out)?;
             let g = cfg.cartesian;
             let stem = scan.file_stem().and_then(|s| s.to_str()).unwrap_or("scan");
@@ -499,8 +723,10 @@ fn run(cli: Cli) -> Result<()> {
             write_npy_f32(&out.join(format!("{stem}.gamma.npy")), &[g.height as u64, g.width as u64], &maps[0].gamma)?;
             eprintln!("wrote occupancy and uncertainty of {} to {}", scan.display(), out.display());
         }
+        Command::Realism { real, sim_count, config, out, range_resolution } => realism(&real, sim_count, config.as_deref(), &out, range_resolution)?,
+        Command::RealEval { real, models, index, out, range_resolution } => real_eval(&real, &models, &index, &out, range_resolution)?,
         Command::PlotTraining { metrics, out, from_frames } => plot_training(&metrics, &out, from_frames)?,
-        Command::Train { variant, out, minutes, batch, omega, alpha, samples, lr, epoch_frames, backend, seed } => {
+        Command::Train { variant, out, minutes, batch, omega, alpha, samples, lr, epoch_frames, backend, seed, init } => {
             let mut cfg = radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);
             cfg.minutes = minutes;
             cfg.batch = batch;
@@ -509,6 +735,7 @@ fn run(cli: Cli) -> Result<()> {
             cfg.epoch_frames = epoch_frames;
             cfg.backend = backend;
             cfg.seed = seed;
+            cfg.init = init;
             let w = radar_ism::train::train(&cfg, &out)?;
             eprintln!("weights written to {}", w.display());
         }

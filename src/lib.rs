@@ -21,6 +21,10 @@ pub mod navtech;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod plots;
 pub mod probit;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod proxy;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod realism;
 pub mod render;
 
 #[cfg(target_arch = "wasm32")]

@@ -30,6 +30,7 @@ use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 mod cpu;
+pub mod input;
 
 /// Architecture of the deep ISM.
 #[derive(Config, Debug, PartialEq)]
@@ -56,6 +57,21 @@ pub struct IsmConfig {
     pub polar: PolarGrid,
     /// The Cartesian map the model writes.
     pub cartesian: CartesianGrid,
+    /// What the network sees of a scan. Weights saved before this field existed read raw values
+    /// (the default when a config omits it); the shipped variants read the noise-floor input.
+    #[config(default = "InputMode::Raw")]
+    pub input: InputMode,
+}
+
+/// The representation of a scan the network reads (see [`input`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InputMode {
+    /// The 8-bit value / 255, as the sensor wrote it: tied to one sensor's gain and compression.
+    Raw,
+    /// The power above the local noise floor in units of the noise spread
+    /// ([`input::normalise`]): the same for any gain, floor or compression.
+    NoiseFloor,
 }
 
 impl IsmConfig {
@@ -63,12 +79,12 @@ impl IsmConfig {
     /// reasoning in the polar encoder (occlusion runs along rays) and the coarse Cartesian
     /// levels, 1x1 mixing at the two finest.
     pub fn fast() -> Self {
-        Self::new(vec![8, 16, 24, 32], vec![8, 8, 12, 16], vec![1, 1, 1, 1], vec![1, 1, 3, 3], PolarGrid::paper(), CartesianGrid::paper())
+        Self::new(vec![8, 16, 24, 32], vec![8, 8, 12, 16], vec![1, 1, 1, 1], vec![1, 1, 3, 3], PolarGrid::paper(), CartesianGrid::paper()).with_input(InputMode::NoiseFloor)
     }
 
     /// A larger variant (for a GPU or patient CPUs).
     pub fn large() -> Self {
-        Self::new(vec![16, 32, 64, 128], vec![16, 24, 48, 64], vec![2, 2, 2, 2], vec![3, 3, 3, 3], PolarGrid::paper(), CartesianGrid::paper()).with_name("large".into())
+        Self::new(vec![16, 32, 64, 128], vec![16, 24, 48, 64], vec![2, 2, 2, 2], vec![3, 3, 3, 3], PolarGrid::paper(), CartesianGrid::paper()).with_name("large".into()).with_input(InputMode::NoiseFloor)
     }
 
     /// A named variant.
@@ -395,7 +411,7 @@ impl Ism {
     /// Runs the network.
     ///
     /// # Shapes
-    /// - `scan`: `[batch, 1, azimuths, range_bins]`, values in `[0, 1]`
+    /// - `scan`: `[batch, 1, azimuths, range_bins]`, as [`scans_to_tensor`] makes it (normalised against the noise floor)
     /// - returns `mu`, `gamma`: `[batch, 1, height, width]`
     ///
     /// Without gradients on a CPU device with a vector kernel (AVX2 + FMA, wasm SIMD128) the
@@ -502,8 +518,12 @@ impl Ism {
 }
 
 /// Turns a batch of scans (each `azimuths * range_bins`, values in `[0, 1]`) into the model's
-/// input tensor, checking lengths and values first (burn panics on bad shapes).
-pub fn scans_to_tensor(scans: &[&[f32]], polar: &PolarGrid, device: &Device) -> Res<Tensor<4>> {
+/// input tensor, checking lengths and values first (burn panics on bad shapes). With
+/// [`InputMode::NoiseFloor`] each scan is normalised against its own noise floor
+/// ([`input::normalise`]), so the network never sees a sensor's gain or compression; every
+/// caller (training, native, Node, the browser) comes here.
+pub fn scans_to_tensor(scans: &[&[f32]], config: &IsmConfig, device: &Device) -> Res<Tensor<4>> {
+    let polar = &config.polar;
     if scans.is_empty() {
         return Err(Error::data("empty batch: expected at least one scan"));
     }
@@ -514,7 +534,10 @@ pub fn scans_to_tensor(scans: &[&[f32]], polar: &PolarGrid, device: &Device) -> 
         if let Some(k) = s.iter().position(|v| !(v.is_finite() && (0.0..=1.0).contains(v))) {
             return Err(Error::data(format!("scan {i}[{k}] is {}, expected a value in [0, 1]", s[k])));
         }
-        data.extend_from_slice(s);
+        match config.input {
+            InputMode::Raw => data.extend_from_slice(s),
+            InputMode::NoiseFloor => data.extend(input::normalise(s, polar.azimuths, polar.range_bins)),
+        }
     }
     Ok(Tensor::from_data(TensorData::new(data, [scans.len(), 1, polar.azimuths, polar.range_bins]), device))
 }
@@ -663,13 +686,31 @@ mod tests {
 
     #[test]
     fn bad_scans_are_rejected_before_burn() {
-        let polar = PolarGrid::new(16, 10, 1.0).unwrap();
+        let mut cfg = IsmConfig::fast();
+        cfg.polar = PolarGrid::new(16, 10, 1.0).unwrap();
         let short = vec![0.0f32; 159];
-        assert!(scans_to_tensor(&[&short], &polar, &device()).unwrap_err().to_string().contains("159"));
+        assert!(scans_to_tensor(&[&short], &cfg, &device()).unwrap_err().to_string().contains("159"));
         let mut nan = vec![0.0f32; 160];
         nan[3] = f32::NAN;
-        assert!(scans_to_tensor(&[&nan], &polar, &device()).is_err());
-        assert!(scans_to_tensor(&[], &polar, &device()).is_err());
+        assert!(scans_to_tensor(&[&nan], &cfg, &device()).is_err());
+        assert!(scans_to_tensor(&[], &cfg, &device()).is_err());
+    }
+
+    #[test]
+    fn the_input_mode_decides_what_the_network_reads() {
+        let mut cfg = IsmConfig::fast();
+        cfg.polar = PolarGrid::new(16, 10, 1.0).unwrap();
+        let scan: Vec<f32> = (0..160).map(|i| 0.1 + 0.01 * (i % 7) as f32).collect();
+        let read = |cfg: &IsmConfig| scans_to_tensor(&[&scan], cfg, &device()).unwrap().into_data().to_vec::<f32>().unwrap();
+        assert_eq!(cfg.input, InputMode::NoiseFloor);
+        assert_eq!(read(&cfg), input::normalise(&scan, 16, 10));
+        cfg.input = InputMode::Raw;
+        assert_eq!(read(&cfg), scan);
+        // Weights saved before the field existed read raw values.
+        let mut json: serde_json::Value = serde_json::to_value(IsmConfig::fast()).unwrap();
+        json.as_object_mut().unwrap().remove("input");
+        let old: IsmConfig = serde_json::from_value(json).unwrap();
+        assert_eq!(old.input, InputMode::Raw);
     }
 
     #[test]

@@ -26,6 +26,11 @@ pub const MAX_ROWS: usize = 8192;
 /// Upper bound on range bins per row.
 pub const MAX_BINS: usize = 16_384;
 
+/// 2021-09-21 00:00 UTC in UNIX microseconds: Boreas scans from then on have 0.04381 m bins.
+pub const BOREAS_RECONFIGURED_US: i64 = 1_632_182_400_000_000;
+/// 2015-01-01 in UNIX microseconds: row timestamps before it are not real times.
+const PLAUSIBLE_SINCE_US: i64 = 1_420_070_400_000_000;
+
 /// Known data-set layouts (bins and bin size).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -36,6 +41,8 @@ pub enum Layout {
     BoreasEarly,
     /// Boreas from 2021-09-21: 3360 bins of 0.04381 m.
     BoreasLate,
+    /// RADIATE's Navtech CTS350-X: 576 bins of 0.1736 m (100 m).
+    Radiate,
     /// The simulator's default profile (`PolarGrid::paper`): 300 bins of 0.3 m.
     Simulated,
 }
@@ -47,6 +54,7 @@ impl Layout {
             Layout::Oxford => 0.0438,
             Layout::BoreasEarly => 0.0596,
             Layout::BoreasLate => 0.04381,
+            Layout::Radiate => 0.1736,
             Layout::Simulated => 0.3,
         }
     }
@@ -56,11 +64,20 @@ impl Layout {
         match self {
             Layout::Oxford => 3768,
             Layout::BoreasEarly | Layout::BoreasLate => 3360,
+            Layout::Radiate => 576,
             Layout::Simulated => 300,
         }
     }
 
-    /// The layout of a file by its bin count (Boreas defaults to the later resolution).
+    /// The Boreas layout in use at `timestamp_us` (UNIX microseconds): Boreas' radar was
+    /// reconfigured on 2021-09-21 from 0.0596 m to 0.04381 m bins at the same bin count, so the
+    /// time decides, as pyboreas' `load_radar` does with the file name's timestamp.
+    pub fn boreas_at(timestamp_us: i64) -> Self {
+        if timestamp_us < BOREAS_RECONFIGURED_US { Layout::BoreasEarly } else { Layout::BoreasLate }
+    }
+
+    /// The layout of a file by its bin count (3360 bins are Boreas, whose resolution needs the
+    /// scan's time: [`Layout::boreas_at`]; this returns the later one).
     pub fn guess(bins: usize) -> Option<Self> {
         match bins {
             3768 => Some(Layout::Oxford),
@@ -157,6 +174,17 @@ impl NavtechScan {
         let resolution = match range_resolution_m {
             Some(r) if r.is_finite() && r > 0.0 && r < 10.0 => r,
             Some(r) => return Err(Error::param("range_resolution_m", "a bin size in (0, 10) m", r)),
+            None if bins == Layout::BoreasLate.bins() => {
+                // Boreas: the resolution follows the scan's time (its rows carry it, the same
+                // microseconds as the file name pyboreas reads).
+                let mut times: Vec<i64> = pixels.chunks_exact(width).map(|row| i64::from_le_bytes(row[0..8].try_into().expect("8 bytes"))).collect();
+                times.sort_unstable();
+                let t = times[times.len() / 2];
+                if t < PLAUSIBLE_SINCE_US {
+                    return Err(Error::data(format!("a scan of 3360 bins is Boreas, whose bin size (0.0596 m before 2021-09-21, 0.04381 m after) follows its time, but its rows carry no real timestamp (median {t} us): give the range resolution explicitly")));
+                }
+                Layout::boreas_at(t).range_resolution_m()
+            }
             None => Layout::guess(bins)
                 .map(Layout::range_resolution_m)
                 .ok_or_else(|| Error::data(format!("cannot tell the range resolution of a scan with {bins} bins (Oxford has 3768, Boreas 3360, the simulator 300): give it explicitly")))?,
@@ -360,6 +388,23 @@ mod tests {
             e.write_header().unwrap().write_image_data(&[0u8; 22]).unwrap();
         }
         assert!(NavtechScan::decode_png(&out, Some(0.3)).unwrap_err().to_string().contains("width of 11"));
+    }
+
+    #[test]
+    fn boreas_resolution_follows_the_scan_time() {
+        let mut early = uniform_scan(4, 3360, 0.0596);
+        early.timestamps_us = vec![1_606_417_230_036_848; 4]; // 2020-11-26
+        let d = NavtechScan::decode_png(&early.encode_png().unwrap(), None).unwrap();
+        assert_eq!(d.range_resolution_m, 0.0596);
+        let mut late = uniform_scan(4, 3360, 0.04381);
+        late.timestamps_us = vec![1_637_161_524_000_000; 4]; // 2021-11-17
+        let d = NavtechScan::decode_png(&late.encode_png().unwrap(), None).unwrap();
+        assert_eq!(d.range_resolution_m, 0.04381);
+        let mut untimed = uniform_scan(4, 3360, 0.04381);
+        untimed.timestamps_us = vec![0; 4];
+        let e = NavtechScan::decode_png(&untimed.encode_png().unwrap(), None).unwrap_err().to_string();
+        assert!(e.contains("timestamp"), "{e}");
+        assert!(NavtechScan::decode_png(&untimed.encode_png().unwrap(), Some(0.0596)).is_ok());
     }
 
     #[test]

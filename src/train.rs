@@ -42,13 +42,16 @@ pub struct TrainConfig {
     pub checkpoint_minutes: f64,
     /// CPU backend: `flex` or `ndarray`.
     pub backend: String,
+    /// Weights to start from (a fine-tune) instead of a fresh initialisation.
+    #[serde(default)]
+    pub init: Option<PathBuf>,
 }
 
 impl TrainConfig {
     /// Defaults for a variant.
     pub fn new(model: IsmConfig) -> Self {
         let sim = SimConfig { polar: model.polar, cartesian: model.cartesian, ..SimConfig::default() };
-        Self { model, loss: LossConfig::default(), sim, batch: 4, learning_rate: 1e-3, minutes: 60.0, epoch_frames: 400, validation_frames: 24, seed: 1, checkpoint_minutes: 5.0, backend: "flex".into() }
+        Self { model, loss: LossConfig::default(), sim, batch: 4, learning_rate: 1e-3, minutes: 60.0, epoch_frames: 400, validation_frames: 24, seed: 1, checkpoint_minutes: 5.0, backend: "flex".into(), init: None }
     }
 
     fn validate(&self) -> Result<()> {
@@ -57,6 +60,12 @@ impl TrainConfig {
         self.sim.validate()?;
         if self.sim.polar != self.model.polar || self.sim.cartesian != self.model.cartesian {
             return Err(Error::param("sim grids", "the model's polar and Cartesian grids", "other grids"));
+        }
+        if self.epoch_frames == 0 {
+            return Err(Error::param("epoch_frames", "at least 1 frame per epoch", 0));
+        }
+        if !(self.minutes.is_finite() && self.minutes > 0.0) {
+            return Err(Error::param("minutes", "a positive number of minutes", self.minutes));
         }
         if !(1..=64).contains(&self.batch) {
             return Err(Error::param("batch", "1 to 64", self.batch));
@@ -143,7 +152,7 @@ pub fn validate(model: &Ism, frames: &[Frame], device: &Device) -> Result<Confus
     let mut total = Confusion::default();
     for chunk in frames.chunks(4) {
         let scans: Vec<&[f32]> = chunk.iter().map(|f| f.scan.as_slice()).collect();
-        let x = scans_to_tensor(&scans, &cfg.polar, device)?;
+        let x = scans_to_tensor(&scans, &cfg, device)?;
         let p = model.forward(x).probability().into_data().try_into_vec::<f32>().map_err(|e| Error::data(format!("{e:?}")))?;
         let n = cfg.cartesian.len();
         for (k, f) in chunk.iter().enumerate() {
@@ -168,6 +177,10 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
         let optim = AdamConfig::new().init().load_record(record);
         eprintln!("resuming at step {} ({} frames, {:.1} min)", state.step, state.frames_seen, state.elapsed_s / 60.0);
         (model, optim, state)
+    } else if let Some(init) = &cfg.init {
+        let bytes = std::fs::read(init).map_err(|e| Error::Io(format!("{}: {e}", init.display())))?;
+        eprintln!("starting from {}", init.display());
+        (Ism::from_bytes(&cfg.model, &bytes, &device)?, AdamConfig::new().init(), State::default())
     } else {
         (cfg.model.init(&device)?, AdamConfig::new().init(), State::default())
     };
@@ -204,7 +217,7 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
             })
             .collect::<Result<_>>()?;
         let scans: Vec<&[f32]> = examples.iter().map(|e| e.scan.as_slice()).collect();
-        let x = scans_to_tensor(&scans, &cfg.model.polar, &device)?;
+        let x = scans_to_tensor(&scans, &cfg.model, &device)?;
         let t = targets(&examples, &cfg.model, &device);
         let outp = model.forward(x);
         let parts = variational_loss(&outp, &t, &cfg.loss);

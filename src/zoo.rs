@@ -146,12 +146,19 @@ pub struct DeepMaps {
 
 /// Runs a deep model on frames (batches of 4).
 pub fn infer(m: &DeepModel, frames: &[Frame]) -> Result<Vec<DeepMaps>> {
+    let scans: Vec<&[f32]> = frames.iter().map(|f| f.scan.as_slice()).collect();
+    infer_scans(m, &scans)
+}
+
+/// Runs a deep model on scans on its polar grid (values in `[0, 1]`), in batches of 4: real
+/// scans after [`crate::navtech::NavtechScan::to_polar_grid`], or simulated ones.
+pub fn infer_scans(m: &DeepModel, all: &[&[f32]]) -> Result<Vec<DeepMaps>> {
     let cfg = m.model.config();
     let n = cfg.cartesian.len();
-    let mut out = Vec::with_capacity(frames.len());
-    for chunk in frames.chunks(4) {
-        let scans: Vec<&[f32]> = chunk.iter().map(|f| f.scan.as_slice()).collect();
-        let o = m.model.forward(scans_to_tensor(&scans, &cfg.polar, &m.device)?);
+    let mut out = Vec::with_capacity(all.len());
+    for chunk in all.chunks(4) {
+        let scans: Vec<&[f32]> = chunk.to_vec();
+        let o = m.model.forward(scans_to_tensor(&scans, cfg, &m.device)?);
         let p = o.probability().into_data().try_into_vec::<f32>().map_err(|e| Error::data(format!("{e:?}")))?;
         let g = o.gamma.into_data().try_into_vec::<f32>().map_err(|e| Error::data(format!("{e:?}")))?;
         for k in 0..chunk.len() {

@@ -27,7 +27,7 @@ fn native_output_of_the_tiny_fixture_model_is_stable() {
     }
     let model = Ism::from_bytes(&cfg, &std::fs::read(fixture("tiny.bpk")).unwrap(), &device).unwrap();
     let scan = f32s(&std::fs::read(fixture("tiny_scan.f32")).unwrap());
-    let out = model.forward(scans_to_tensor(&[&scan], &cfg.polar, &device).unwrap());
+    let out = model.forward(scans_to_tensor(&[&scan], &cfg, &device).unwrap());
     let p = out.probability().into_data().try_into_vec::<f32>().unwrap();
     if std::env::var("RADAR_ISM_BLESS").is_ok() {
         std::fs::write(fixture("tiny_p.f32"), p.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()).unwrap();

@@ -15,6 +15,7 @@ pub mod world;
 
 use crate::error::{Error, Result};
 use crate::geometry::{CartesianGrid, PolarGrid};
+use crate::navtech::{Layout, NavtechScan};
 use lidar::{CellPolar, LidarConfig};
 use radar::{Radar, RadarConfig};
 use rng::{SimRng, mix};
@@ -30,8 +31,10 @@ pub struct SimConfig {
     pub cartesian: CartesianGrid,
     /// The town generator.
     pub town: TownConfig,
-    /// The radar.
+    /// The radar (the base that each drive's sensor draw varies).
     pub radar: RadarConfig,
+    /// Which real sensors a drive's radar imitates, drawn per drive.
+    pub sensor: SensorConfig,
     /// The lidars and labelling.
     pub lidar: LidarConfig,
     /// Range of the ego vehicle's speed (m/s).
@@ -49,6 +52,7 @@ impl Default for SimConfig {
             cartesian: CartesianGrid::paper(),
             town: TownConfig::default(),
             radar: RadarConfig::default(),
+            sensor: SensorConfig::default(),
             lidar: LidarConfig::default(),
             ego_speed_mps: [4.0, 12.0],
             frame_rate_hz: 4.0,
@@ -67,6 +71,7 @@ impl SimConfig {
         }
         self.town.validate()?;
         self.radar.validate()?;
+        self.sensor.validate()?;
         self.lidar.validate()?;
         let s = self.ego_speed_mps;
         if !(s[0].is_finite() && s[1].is_finite() && s[0] >= 0.0 && s[1] >= s[0] && s[1] <= 40.0) {
@@ -87,6 +92,99 @@ impl SimConfig {
     }
 }
 
+/// Which radars the simulator imitates. Each drive draws one native layout (its range bins and
+/// bin size) and, with `vary`, its gain, clutter, range gain and 8-bit compression within what
+/// real sensors show; the scan is rendered at the native bins and resampled onto the model's
+/// polar grid by [`NavtechScan::to_polar_grid`], exactly as a real scan is.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    /// Native layouts drawn from, uniformly. [`Layout::Simulated`] renders on the model's own
+    /// grid with the base radar unchanged (fast; the simulator before issue 15).
+    pub layouts: Vec<Layout>,
+    /// Whether each drive varies the base radar within real sensors' spread.
+    pub vary: bool,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        Self { layouts: vec![Layout::Oxford, Layout::BoreasEarly, Layout::BoreasLate, Layout::Radiate], vary: true }
+    }
+}
+
+impl SensorConfig {
+    /// The old simulator: the model's grid, the base radar as configured.
+    pub fn model_grid() -> Self {
+        Self { layouts: vec![Layout::Simulated], vary: false }
+    }
+
+    /// Validates the fields.
+    pub fn validate(&self) -> Result<()> {
+        if self.layouts.is_empty() || self.layouts.len() > 16 {
+            return Err(Error::param("sensor.layouts", "1 to 16 layouts", self.layouts.len()));
+        }
+        Ok(())
+    }
+
+    /// The sensor of one drive: its native grid (covering `polar`'s reach) and radar.
+    ///
+    /// The spreads are what real Navtech scans show (`radar-ism realism`): Oxford's CTS350-X
+    /// quantises whole power levels at 2 counts per dB with a third of its noise at 0, and its
+    /// bins are correlated over ~0.2 m; gains and clutter differ by several dB between units,
+    /// mounts and streets.
+    pub fn draw(&self, base: &RadarConfig, polar: &PolarGrid, rng: &mut SimRng) -> Result<(PolarGrid, RadarConfig)> {
+        let layout = self.layouts[rng.below(self.layouts.len() as u64) as usize];
+        let mut radar = base.clone();
+        if layout == Layout::Simulated {
+            return Ok((*polar, radar));
+        }
+        let bin = layout.range_resolution_m();
+        // Render only as far as the model reads (and a few bins more for the pooling's edge).
+        let bins = ((polar.max_range_m() / bin).ceil() as usize + 4).min(layout.bins());
+        let native = PolarGrid::with_offset(polar.azimuths, bins, bin, polar.azimuth0_rad)?;
+        radar.integer_levels = true;
+        radar.span_db = 127.5;
+        radar.floor_db = -6.7;
+        let radiate = layout == Layout::Radiate;
+        radar.range_resolution_m = if radiate { 0.3 } else { 0.2 };
+        radar.speckle_range_m = if radiate { 0.35 } else { 0.3 };
+        // Real streets are brighter than the first simulator's, relative to the noise, and their
+        // clutter falls more slowly with range (`radar-ism realism`).
+        radar.system_db += 12.0;
+        radar.saturation_db += 12.0;
+        radar.phase_noise_db += 12.0;
+        radar.clutter_db_at_10m -= 10.0;
+        radar.clutter_exponent = 2.0;
+        // The beat signal's high-pass filter darkens the near range more steeply than R^2.
+        radar.range_gain_exponent = 2.8;
+        radar.near_rolloff_m = 10.0;
+        // Neighbouring azimuths of a real scan are correlated 0.5 and walls spread over ~2 m
+        // across azimuth: the effective beam is wider than the 1.8 degrees of the data sheet.
+        radar.beam_width_deg = 2.6;
+        // A real antenna's side lobes sit lower than the first simulator's: its floor between
+        // walls is thermal noise, not smeared wall power.
+        radar.beam_side_lobe_db = -34.0;
+        radar.range_side_lobe_db = -30.0;
+        if self.vary {
+            radar.system_db += rng.range(-6.0, 6.0);
+            radar.clutter_db_at_10m += rng.range(-4.0, 4.0);
+            radar.clutter_exponent += rng.range(-0.5, 0.5);
+            radar.range_gain_exponent = rng.range(2.4, 3.2);
+            radar.span_db = 255.0 / rng.range(1.6, 3.2);
+            radar.floor_db = rng.range(-8.5, -5.0);
+            radar.speckle_range_m *= rng.range(0.8, 1.25);
+            radar.range_resolution_m *= rng.range(0.8, 1.25);
+            radar.saturation_db += rng.range(-4.0, 4.0);
+            radar.beam_width_deg *= rng.range(0.85, 1.15);
+            radar.near_rolloff_m *= rng.range(0.7, 1.3);
+            radar.beam_side_lobe_db += rng.range(-4.0, 4.0);
+            radar.range_side_lobe_db += rng.range(-4.0, 4.0);
+        }
+        radar.validate()?;
+        Ok((native, radar))
+    }
+}
+
 /// The ego vehicle's pose in the town frame.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Pose {
@@ -103,10 +201,13 @@ pub struct Pose {
 pub struct Frame {
     /// Scan in `[0, 1]` (the 8-bit value / 255), `azimuths x range_bins`, row-major.
     pub scan: Vec<f32>,
-    /// The raw 8-bit scan.
+    /// The 8-bit scan on the model's polar grid (`scan` x 255, rounded).
     pub scan_bytes: Vec<u8>,
-    /// Linear received power before compression (relative to mean noise).
+    /// Linear received power before compression (relative to mean noise), on the model's polar
+    /// grid (the mean over the native bins pooled into each).
     pub power: Vec<f32>,
+    /// The scan as the sensor wrote it, at its native range bins (what a real data set holds).
+    pub native: Option<NavtechScan>,
     /// Lidar labels `y` on the Cartesian grid (1 occupied, 0 free).
     pub labels: Vec<u8>,
     /// Observability `o` (0 unobserved, 1 observed, 2 partially observed).
@@ -171,6 +272,24 @@ impl Route {
             points.push([a[0] + shift[0], a[1] + shift[1]]);
             points.push([b[0] + shift[0], b[1] + shift[1]]);
         }
+        // Bend the route with the town: corners densified to 2 m steps first, so it follows
+        // the curve of its street.
+        let warp = world.warp;
+        let points = if warp.is_identity() {
+            points
+        } else {
+            let mut dense = Vec::with_capacity(points.len() * 8);
+            for w in points.windows(2) {
+                let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
+                let n = ((d / 2.0).ceil() as usize).max(1);
+                for k in 0..n {
+                    let t = k as f64 / n as f64;
+                    dense.push(warp.apply([w[0][0] + (w[1][0] - w[0][0]) * t, w[0][1] + (w[1][1] - w[0][1]) * t]));
+                }
+            }
+            dense.push(warp.apply(*points.last().expect("a route has points")));
+            dense
+        };
         let mut cumulative_m = vec![0.0];
         for w in points.windows(2) {
             let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
@@ -204,6 +323,7 @@ pub struct Simulator {
     world: World,
     route: Route,
     radar: Radar,
+    native: PolarGrid,
     cells: CellPolar,
 }
 
@@ -216,9 +336,11 @@ impl Simulator {
         let speed = rng.range(config.ego_speed_mps[0], config.ego_speed_mps[1]);
         let length = speed * config.frames_per_drive as f64 / config.frame_rate_hz;
         let route = Route::new(&world, &mut rng, speed, length);
-        let radar = Radar::new(config.radar.clone(), config.polar)?;
+        let mut sensor_rng = SimRng::stream(seed, 2);
+        let (native, radar_config) = config.sensor.draw(&config.radar, &config.polar, &mut sensor_rng)?;
+        let radar = Radar::new(radar_config, native)?;
         let cells = CellPolar::new(&config.cartesian, config.lidar.label_azimuths);
-        Ok(Self { config, seed, world, route, radar, cells })
+        Ok(Self { config, seed, world, route, radar, native, cells })
     }
 
     /// The configuration.
@@ -270,11 +392,20 @@ impl Simulator {
                 *t = 0;
             }
         }
-        let scan = radar.bytes.iter().map(|&b| b as f32 / 255.0).collect();
+        let (scan, power, native) = if self.native == self.config.polar {
+            (radar.bytes.iter().map(|&b| b as f32 / 255.0).collect(), radar.power, None)
+        } else {
+            let rotation_us = (1e6 / self.config.frame_rate_hz) as i64;
+            let nav = NavtechScan::from_grid(&self.native, &radar.bytes, (timestamp_s * 1e6) as i64, rotation_us).expect("the native grid matches the radar's output");
+            let scan = nav.to_polar_grid(&self.config.polar).expect("a simulated scan has valid rows");
+            (scan, pool_power(&radar.power, &self.native, &self.config.polar), Some(nav))
+        };
+        let scan_bytes = scan.iter().map(|&v| libm::roundf(v * 255.0) as u8).collect();
         Frame {
             scan,
-            scan_bytes: radar.bytes,
-            power: radar.power,
+            scan_bytes,
+            power,
+            native,
             labels: labels.occupancy,
             observability: labels.observability,
             truth,
@@ -298,6 +429,26 @@ impl Simulator {
     pub fn radar(&self) -> &Radar {
         &self.radar
     }
+
+    /// The grid the radar renders on: the drawn sensor's native bins (or the model's grid).
+    pub fn native_grid(&self) -> &PolarGrid {
+        &self.native
+    }
+}
+
+/// Mean linear power of the native bins whose centres fall in each bin of `polar` (same
+/// azimuth rows).
+fn pool_power(power: &[f32], native: &PolarGrid, polar: &PolarGrid) -> Vec<f32> {
+    let mut out = vec![0f32; polar.len()];
+    for i in 0..polar.azimuths {
+        let src = &power[i * native.range_bins..(i + 1) * native.range_bins];
+        for j in 0..polar.range_bins {
+            let a = ((j as f64 * polar.bin_size_m / native.bin_size_m - 0.5).ceil().max(0.0) as usize).min(native.range_bins);
+            let b = (((j + 1) as f64 * polar.bin_size_m / native.bin_size_m - 0.5).ceil().max(0.0) as usize).min(native.range_bins);
+            out[i * polar.range_bins + j] = if b > a { src[a..b].iter().sum::<f32>() / (b - a) as f32 } else { src[a.min(native.range_bins - 1)] };
+        }
+    }
+    out
 }
 
 /// Data-set splits; each draws its towns from its own seed stream, so towns are disjoint.
@@ -310,6 +461,9 @@ pub enum Split {
     Validation,
     /// Test towns.
     Test,
+    /// Out-of-distribution test towns: their own seed stream and only
+    /// [`world::TownStyle::Organic`], a layout never drawn for training.
+    Ood,
 }
 
 impl std::str::FromStr for Split {
@@ -319,7 +473,8 @@ impl std::str::FromStr for Split {
             "train" => Ok(Split::Train),
             "validation" | "val" => Ok(Split::Validation),
             "test" => Ok(Split::Test),
-            _ => Err(Error::param("split", "train, validation or test", s)),
+            "ood" => Ok(Split::Ood),
+            _ => Err(Error::param("split", "train, validation, test or ood", s)),
         }
     }
 }
@@ -330,6 +485,7 @@ impl std::fmt::Display for Split {
             Split::Train => "train",
             Split::Validation => "validation",
             Split::Test => "test",
+            Split::Ood => "ood",
         })
     }
 }
@@ -359,13 +515,24 @@ impl Dataset {
             Split::Train => 0x7261_696e,
             Split::Validation => 0x7661_6c69,
             Split::Test => 0x7465_7374,
+            Split::Ood => 0x6f6f_6421,
         };
         mix(mix(split ^ mix(self.seed)) ^ drive as u64)
     }
 
     /// The simulator of drive `drive`.
     pub fn drive(&self, drive: usize) -> Result<Simulator> {
-        Simulator::new(self.config.clone(), self.drive_seed(drive))
+        let mut config = self.config.clone();
+        if self.split == Split::Ood {
+            config.town.styles = vec![world::TownStyle::Organic];
+        } else {
+            // The held-out style never reaches training, validation or the in-distribution test.
+            config.town.styles.retain(|s| *s != world::TownStyle::Organic);
+            if config.town.styles.is_empty() {
+                return Err(Error::param("town.styles", "at least one style other than organic (kept for the ood split)", "only organic"));
+            }
+        }
+        Simulator::new(config, self.drive_seed(drive))
     }
 
     /// Frame `index` (a deterministic function of split, seed and index).

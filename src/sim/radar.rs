@@ -82,13 +82,20 @@ pub struct RadarConfig {
     pub range_side_lobe_m: f64,
     /// System constant: the SNR (dB) of a unit-reflectivity surface filling the beam at 1 m.
     pub system_db: f64,
-    /// Ground clutter SNR (dB) at 10 m before range gain; it falls with the fourth power of range.
+    /// Ground clutter SNR (dB) at 10 m before range gain; it falls as `(10 m / r)^clutter_exponent`.
     pub clutter_db_at_10m: f64,
+    /// Fall-off exponent of ground clutter with range (4 for a flat surface at a grazing angle
+    /// that shrinks with range; real streets fall more slowly: kerbs, verges, parked cars).
+    pub clutter_exponent: f64,
     /// Range gain: FMCW receivers high-pass filter the beat signal, whose frequency grows with
     /// range, which amplifies far returns as `(r / range_gain_ref_m)^range_gain_exponent`.
     pub range_gain_exponent: f64,
     /// Reference range of the range gain (m).
     pub range_gain_ref_m: f64,
+    /// Near-range roll-off (m): the antenna's elevation beam looks over what is close, so
+    /// returns within a few metres lose `1 - exp(-(r / near_rolloff_m)^2)` of their power
+    /// (real scans are darker at 2-10 m than at 10-30 m). 0 turns it off.
+    pub near_rolloff_m: f64,
     /// Depth (m) of the scattering tail behind a solid face (rough brick, car bodies, the beam's
     /// elevation footprint), which makes returns a few bins thick as in real scans.
     pub surface_depth_m: f64,
@@ -108,8 +115,18 @@ pub struct RadarConfig {
     pub ghost_db: f64,
     /// Bottom of the 8-bit output's range (dB).
     pub floor_db: f64,
-    /// Span of the 8-bit output (dB).
+    /// Span of the 8-bit output (dB): `255 / span_db` counts per dB (Oxford's CTS350-X writes
+    /// 2 counts per dB, so its span is 127.5 dB).
     pub span_db: f64,
+    /// Whether the receiver quantises power to whole multiples of `floor_db` before the log
+    /// (as the CTS350-X does: its values are `2 x 10 log10(n)` for whole `n`, so 0 is followed
+    /// by 6, 9, 12, ... and a third of the noise reads 0).
+    pub integer_levels: bool,
+    /// Correlation length (Gaussian sigma, m) of speckle and noise along range: the range
+    /// impulse response spans several bins of a finely sampled sensor (Oxford's bins are
+    /// correlated 0.95 at one bin and 0.5 at six), so neighbouring bins do not fluctuate
+    /// independently. 0 draws each bin independently.
+    pub speckle_range_m: f64,
     /// Which artefacts are simulated.
     pub artefacts: Artefacts,
 }
@@ -126,8 +143,10 @@ impl Default for RadarConfig {
             range_side_lobe_m: 0.6,
             system_db: 92.0,
             clutter_db_at_10m: 6.0,
+            clutter_exponent: 4.0,
             range_gain_exponent: 2.0,
             range_gain_ref_m: 10.0,
+            near_rolloff_m: 0.0,
             surface_depth_m: 0.6,
             overpass: 0.3,
             saturation_db: 50.0,
@@ -138,6 +157,8 @@ impl Default for RadarConfig {
             ghost_db: 0.0,
             floor_db: -8.0,
             span_db: 72.0,
+            integer_levels: false,
+            speckle_range_m: 0.0,
             artefacts: Artefacts::default(),
         }
     }
@@ -158,7 +179,9 @@ impl RadarConfig {
         check("system_db", self.system_db, 0.0, 200.0)?;
         check("clutter_db_at_10m", self.clutter_db_at_10m, -100.0, 100.0)?;
         check("range_gain_exponent", self.range_gain_exponent, 0.0, 4.0)?;
+        check("clutter_exponent", self.clutter_exponent, 0.0, 6.0)?;
         check("range_gain_ref_m", self.range_gain_ref_m, 0.1, 1000.0)?;
+        check("near_rolloff_m", self.near_rolloff_m, 0.0, 50.0)?;
         check("surface_depth_m", self.surface_depth_m, 0.0, 10.0)?;
         check("overpass", self.overpass, 0.0, 1.0)?;
         check("saturation_db", self.saturation_db, 0.0, 200.0)?;
@@ -169,6 +192,7 @@ impl RadarConfig {
         check("ghost_db", self.ghost_db, -60.0, 30.0)?;
         check("floor_db", self.floor_db, -60.0, 60.0)?;
         check("span_db", self.span_db, 1.0, 200.0)?;
+        check("speckle_range_m", self.speckle_range_m, 0.0, 5.0)?;
         if !(1..=16).contains(&self.rays_per_azimuth) {
             return Err(Error::param("radar.rays_per_azimuth", "an integer in [1, 16]", self.rays_per_azimuth));
         }
@@ -184,6 +208,10 @@ fn db(x: f64) -> f64 {
 /// placed to 1/64 of a bin (4.7 mm on the default grid, 0.7 mm on Navtech's), far below the
 /// 0.18 m range resolution, and a deposit costs multiply-adds instead of two `exp` per tap.
 const RANGE_PHASES: usize = 64;
+
+/// Weight of each neighbouring azimuth in the signal's speckle amplitude (see `Radar::scan`):
+/// intensity correlation between neighbours `(2c / (1 + 2c^2))^2 = 0.49` for `c = 0.6`.
+const AZIMUTH_SPECKLE_TAP: f64 = 0.6;
 
 /// The range impulse response (a Gaussian main lobe of `range_resolution_m`, exponential side
 /// lobes of `range_side_lobe_m` at `range_side_lobe_db`) for every tabulated sub-bin offset.
@@ -233,7 +261,7 @@ pub struct Radar {
     /// `RANGE_PHASES + 1` sub-bin offsets of the return (`-0.5 ..= 0.5` bin from the
     /// nearest bin centre), `2 range_kernel_half + 1` taps each.
     range_kernel: Vec<f64>,
-    /// Per range bin: `(10 m / r)^4`, the ground clutter's fall-off (r at least 2 m).
+    /// Per range bin: `(10 m / r)^clutter_exponent`, the ground clutter's fall-off (r at least 2 m).
     clutter_falloff: Vec<f64>,
     /// Per range bin: `exp(-r / 40 m)`, the saturation line's fade.
     saturation_fade: Vec<f64>,
@@ -264,9 +292,15 @@ impl Radar {
         let range_kernel_half = ((reach_m / grid.bin_size_m).ceil() as usize).clamp(1, 64);
         // Per-bin factors that every ray or azimuth would otherwise recompute with `pow`/`exp`.
         let range_kernel = range_kernel(&config, &grid, range_kernel_half);
-        let clutter_falloff = (0..grid.range_bins).map(|b| libm::pow(10.0 / grid.range_m(b).max(2.0), 4.0)).collect();
+        let clutter_falloff = (0..grid.range_bins).map(|b| libm::pow(10.0 / grid.range_m(b).max(2.0), config.clutter_exponent)).collect();
         let saturation_fade = (0..grid.range_bins).map(|b| libm::exp(-grid.range_m(b) / 40.0)).collect();
-        let range_gain = (0..grid.range_bins).map(|b| libm::pow(grid.range_m(b) / config.range_gain_ref_m, config.range_gain_exponent)).collect();
+        let range_gain = (0..grid.range_bins)
+            .map(|b| {
+                let r = grid.range_m(b);
+                let near = if config.near_rolloff_m > 0.0 { 1.0 - libm::exp(-(r / config.near_rolloff_m).powi(2)) } else { 1.0 };
+                libm::pow(r / config.range_gain_ref_m, config.range_gain_exponent) * near
+            })
+            .collect();
         Ok(Self { config, grid, beam, range_kernel_half, range_kernel, clutter_falloff, saturation_fade, range_gain })
     }
 
@@ -411,7 +445,7 @@ impl Radar {
         let mut dif = vec![0.0f64; a_n * b_n];
         let mut spe = vec![0.0f64; a_n * b_n];
         for i in 0..a_n {
-            let centre = (i * rpa + rpa / 2) as i64 - if rpa % 2 == 0 { 0 } else { 0 };
+            let centre = (i * rpa + rpa / 2) as i64;
             for (t, &g) in (-k..=k).zip(&self.beam) {
                 let j = (centre + t).rem_euclid(rays as i64) as usize;
                 let (src_d, src_s) = (&diffuse[j * b_n..(j + 1) * b_n], &specular[j * b_n..(j + 1) * b_n]);
@@ -473,7 +507,7 @@ impl Radar {
         }
 
         // Range gain of the receiver's high-pass filter (signal only; noise is added later).
-        if cfg.range_gain_exponent > 0.0 {
+        if cfg.range_gain_exponent > 0.0 || cfg.near_rolloff_m > 0.0 {
             let gain = &self.range_gain;
             for i in 0..a_n {
                 for b in 0..b_n {
@@ -578,23 +612,94 @@ impl Radar {
         let mut rng = SimRng::new(seed);
         let mut power = vec![0.0f32; a_n * b_n];
         let mut bytes = vec![0u8; a_n * b_n];
-        for c in 0..a_n * b_n {
-            let p = if art.speckle {
-                let gamma4 = 0.25 * rng.erlang(4);
-                dif[c] * rng.exp1() + spe[c] * gamma4 + rng.exp1()
-            } else {
-                dif[c] + spe[c] + 1.0
-            };
-            power[c] = p as f32;
-            let v = ((10.0 * libm::log10(p) - cfg.floor_db) / cfg.span_db).clamp(0.0, 1.0);
-            bytes[c] = libm::round(v * 255.0) as u8;
+        let taps = speckle_taps(cfg.speckle_range_m, self.grid.bin_size_m);
+        if art.speckle && !taps.is_empty() {
+            // Signal and noise as complex amplitudes, each a white complex Gaussian smoothed
+            // along range (unit mean power), added before the detector takes |.|^2. The
+            // signal's speckle is also shared by neighbouring azimuths, whose beams overlap
+            // (amplitude taps [c, 1, c]: Oxford's neighbouring rows correlate ~0.5 in
+            // intensity); the thermal noise of each azimuth is its own.
+            let mut field_s = vec![[0.0f64; 2]; a_n * b_n];
+            for row in field_s.chunks_exact_mut(b_n) {
+                correlated_field(&mut rng, &taps, row);
+            }
+            let c = AZIMUTH_SPECKLE_TAP;
+            let norm = 1.0 / libm::sqrt(1.0 + 2.0 * c * c);
+            let mut field_n = vec![[0.0f64; 2]; b_n];
+            for i in 0..a_n {
+                correlated_field(&mut rng, &taps, &mut field_n);
+                let (prev, next) = ((i + a_n - 1) % a_n, (i + 1) % a_n);
+                for k in 0..b_n {
+                    let cell = i * b_n + k;
+                    let z = |j: usize, part: usize| field_s[j * b_n + k][part];
+                    let (zr, zi) = ((z(i, 0) + c * (z(prev, 0) + z(next, 0))) * norm, (z(i, 1) + c * (z(prev, 1) + z(next, 1))) * norm);
+                    let a = libm::sqrt(dif[cell]);
+                    let (re, im) = (a * zr + field_n[k][0], a * zi + field_n[k][1]);
+                    power[cell] = (re * re + im * im + spe[cell] * 0.25 * rng.erlang(4)) as f32;
+                }
+            }
+        } else {
+            for c in 0..a_n * b_n {
+                power[c] = if art.speckle {
+                    let gamma4 = 0.25 * rng.erlang(4);
+                    dif[c] * rng.exp1() + spe[c] * gamma4 + rng.exp1()
+                } else {
+                    dif[c] + spe[c] + 1.0
+                } as f32;
+            }
+        }
+        for (b, &p) in bytes.iter_mut().zip(&power) {
+            *b = self.compress(p as f64);
         }
         RadarScan { power, bytes }
+    }
+
+    /// The sensor's 8-bit value of linear power `p` (relative to the mean noise).
+    pub fn compress(&self, p: f64) -> u8 {
+        let cfg = &self.config;
+        let db_above_floor = if cfg.integer_levels {
+            let n = libm::floor(p / db(cfg.floor_db));
+            if n < 1.0 { 0.0 } else { 10.0 * libm::log10(n) }
+        } else {
+            10.0 * libm::log10(p) - cfg.floor_db
+        };
+        libm::round((db_above_floor / cfg.span_db).clamp(0.0, 1.0) * 255.0) as u8
     }
 
     /// Linear power of an 8-bit value (the inverse of the log compression, to within a step).
     pub fn byte_to_power(&self, v: u8) -> f64 {
         db(self.config.floor_db + v as f64 / 255.0 * self.config.span_db)
+    }
+}
+
+/// Taps (unit energy) of the Gaussian smoothing that gives speckle a correlation length of
+/// `sigma_m` along range (intensity correlation `exp(-d^2 / 2 sigma^2)`); empty when the bins are
+/// coarser than the correlation, which then draws bins independently.
+fn speckle_taps(sigma_m: f64, bin_m: f64) -> Vec<f64> {
+    // The amplitude kernel's sigma is sigma / sqrt(2) so that the intensity's is sigma.
+    let s = sigma_m / bin_m / std::f64::consts::SQRT_2;
+    if s < 0.5 {
+        return Vec::new();
+    }
+    let half = (3.0 * s).ceil() as i64;
+    let taps: Vec<f64> = (-half..=half).map(|k| libm::exp(-0.5 * (k * k) as f64 / (s * s))).collect();
+    let energy = taps.iter().map(|t| t * t).sum::<f64>().sqrt();
+    taps.into_iter().map(|t| t / energy).collect()
+}
+
+/// Fills `out` with a complex Gaussian field of unit mean power, correlated along the row by
+/// `taps` (a white field convolved with them).
+fn correlated_field(rng: &mut SimRng, taps: &[f64], out: &mut [[f64; 2]]) {
+    let half = taps.len() / 2;
+    let n = out.len();
+    let white: Vec<[f64; 2]> = (0..n + 2 * half).map(|_| [rng.normal() * std::f64::consts::FRAC_1_SQRT_2, rng.normal() * std::f64::consts::FRAC_1_SQRT_2]).collect();
+    for (k, o) in out.iter_mut().enumerate() {
+        let mut acc = [0.0, 0.0];
+        for (t, w) in taps.iter().zip(&white[k..k + taps.len()]) {
+            acc[0] += t * w[0];
+            acc[1] += t * w[1];
+        }
+        *o = acc;
     }
 }
 

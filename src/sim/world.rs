@@ -261,6 +261,149 @@ impl Mover {
     }
 }
 
+/// How a town is laid out, drawn per drive. Every style starts from blocks between streets
+/// and is then bent by a smooth [`Warp`], so streets curve, junctions meet at oblique angles
+/// and buildings stand at the road's local angle, not the sensor's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TownStyle {
+    /// Straight streets at right angles (the first simulator's only town).
+    Grid,
+    /// Straight streets meeting at oblique angles (48 to 73 degrees).
+    Oblique,
+    /// Gently curving streets (radius down to ~100 m), junctions off square.
+    Curved,
+    /// Narrow street canyons lined with continuous tall frontages, like central Oxford.
+    Canyon,
+    /// Wide blocks of low houses behind fences, walls, hedges and trees, curved roads.
+    Suburban,
+    /// Strongly curved and sheared streets of mixed density: a layout no other style reaches,
+    /// kept for the out-of-distribution split ([`crate::sim::Split::Ood`]).
+    Organic,
+}
+
+impl TownStyle {
+    /// The styles drawn for the training, validation and test splits.
+    pub const IN_DISTRIBUTION: [TownStyle; 5] = [TownStyle::Grid, TownStyle::Oblique, TownStyle::Curved, TownStyle::Canyon, TownStyle::Suburban];
+
+    /// The town generator's parameters for this style, from `base`.
+    pub fn adapt(self, base: &TownConfig) -> TownConfig {
+        let mut c = base.clone();
+        match self {
+            TownStyle::Grid | TownStyle::Oblique | TownStyle::Curved => {}
+            TownStyle::Canyon => {
+                c.block_pitch_m = [40.0, 70.0];
+                c.road_width_m = [6.0, 9.0];
+                c.pavement_m = 2.0;
+                c.building_height_m = [10.0, 25.0];
+                c.traffic_per_100m *= 1.5;
+                c.pedestrians_per_100m *= 2.0;
+            }
+            TownStyle::Suburban => {
+                c.block_pitch_m = [80.0, 140.0];
+                c.road_width_m = [7.0, 11.0];
+                c.pavement_m = 2.5;
+                c.building_height_m = [5.0, 9.0];
+                c.traffic_per_100m *= 0.5;
+                c.pedestrians_per_100m *= 0.3;
+            }
+            TownStyle::Organic => {
+                c.block_pitch_m = [45.0, 110.0];
+                c.road_width_m = [7.0, 13.0];
+                c.building_height_m = [6.0, 22.0];
+            }
+        }
+        c
+    }
+
+    /// Lot parameters: (frontage range, setback range, fraction of lots with a building).
+    fn lots(self) -> ([f64; 2], [f64; 2], f64) {
+        match self {
+            TownStyle::Canyon => ([12.0, 30.0], [0.0, 0.6], 0.95),
+            TownStyle::Suburban => ([10.0, 18.0], [3.0, 9.0], 0.55),
+            _ => ([10.0, 30.0], [0.5, 5.0], 0.7),
+        }
+    }
+
+    /// A random bend of this style.
+    fn warp(self, rng: &mut SimRng) -> Warp {
+        let sign = if rng.chance(0.5) { 1.0 } else { -1.0 };
+        let (shear, amplitude, wavelength) = match self {
+            TownStyle::Grid => (0.0, [0.0, 0.0], [200.0, 200.0]),
+            TownStyle::Oblique => (sign * rng.range(0.3, 0.9), [0.0, 0.0], [200.0, 200.0]),
+            TownStyle::Curved => (sign * rng.range(0.0, 0.3), [rng.range(5.0, 14.0), rng.range(5.0, 14.0)], [rng.range(200.0, 350.0), rng.range(200.0, 350.0)]),
+            TownStyle::Canyon => (sign * rng.range(0.0, 0.4), [rng.range(2.0, 8.0), rng.range(2.0, 8.0)], [rng.range(150.0, 300.0), rng.range(150.0, 300.0)]),
+            TownStyle::Suburban => (sign * rng.range(0.0, 0.5), [rng.range(6.0, 15.0), rng.range(6.0, 15.0)], [rng.range(220.0, 400.0), rng.range(220.0, 400.0)]),
+            TownStyle::Organic => (sign * rng.range(0.5, 1.0), [rng.range(15.0, 24.0), rng.range(15.0, 24.0)], [rng.range(130.0, 190.0), rng.range(130.0, 190.0)]),
+        };
+        Warp { shear, amplitude, wavelength, phase: [rng.range(0.0, std::f64::consts::TAU), rng.range(0.0, std::f64::consts::TAU)] }
+    }
+}
+
+/// A smooth bend of the plane applied to a town laid out on blocks: first a sinusoidal
+/// displacement of each axis by the other (curving streets), then a shear (oblique junctions).
+/// Objects are bent at their vertices, after long ones are cut into short pieces
+/// ([`Warp::MAX_PIECE_M`]), so they stay convex and follow the curve of their street.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Warp {
+    /// `x += shear * y` after the bend.
+    pub shear: f64,
+    /// Amplitude (m) of the displacement of x by y, and of y by x.
+    pub amplitude: [f64; 2],
+    /// Wavelength (m) of each displacement.
+    pub wavelength: [f64; 2],
+    /// Phase of each displacement.
+    pub phase: [f64; 2],
+}
+
+impl Warp {
+    /// Longest side (m) an object keeps through the bend before it is cut.
+    pub const MAX_PIECE_M: f64 = 6.0;
+
+    /// The identity.
+    pub fn none() -> Self {
+        Self { shear: 0.0, amplitude: [0.0, 0.0], wavelength: [1.0, 1.0], phase: [0.0, 0.0] }
+    }
+
+    /// Whether this warp moves nothing.
+    pub fn is_identity(&self) -> bool {
+        self.shear == 0.0 && self.amplitude == [0.0, 0.0]
+    }
+
+    /// Where the point `p` of the block layout lands.
+    pub fn apply(&self, p: Vec2) -> Vec2 {
+        let tau = std::f64::consts::TAU;
+        let x = p[0] + self.amplitude[0] * libm::sin(tau * p[1] / self.wavelength[0] + self.phase[0]);
+        let y = p[1] + self.amplitude[1] * libm::sin(tau * p[0] / self.wavelength[1] + self.phase[1]);
+        [x + self.shear * y, y]
+    }
+
+    /// `o` bent, as one or more objects (rectangles longer than [`Warp::MAX_PIECE_M`] are
+    /// cut along their length first).
+    pub fn object(&self, o: &Object, out: &mut Vec<Object>) {
+        if self.is_identity() {
+            out.push(o.clone());
+            return;
+        }
+        let f = &o.footprint;
+        if f.len() == 4 {
+            let len = |a: Vec2, b: Vec2| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+            // Rotate the corners so that edge 0-1 (and 3-2) is the long side.
+            let (c0, c1, c2, c3) = if len(f[0], f[1]) >= len(f[1], f[2]) { (f[0], f[1], f[2], f[3]) } else { (f[1], f[2], f[3], f[0]) };
+            let pieces = ((len(c0, c1) / Self::MAX_PIECE_M).ceil() as usize).max(1);
+            let lerp = |a: Vec2, b: Vec2, t: f64| [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t];
+            for k in 0..pieces {
+                let (t0, t1) = (k as f64 / pieces as f64, (k + 1) as f64 / pieces as f64);
+                // c0 -> c1 runs along one long side, c3 -> c2 along the other (counter-clockwise order kept).
+                let quad = [lerp(c0, c1, t0), lerp(c0, c1, t1), lerp(c3, c2, t1), lerp(c3, c2, t0)];
+                out.push(Object { footprint: quad.iter().map(|&p| self.apply(p)).collect(), ..o.clone() });
+            }
+        } else {
+            out.push(Object { footprint: f.iter().map(|&p| self.apply(p)).collect(), ..o.clone() });
+        }
+    }
+}
+
 /// Parameters of the town generator.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -281,6 +424,8 @@ pub struct TownConfig {
     pub pedestrians_per_100m: f64,
     /// Probability that a kerbside slot holds a parked car.
     pub parked_fraction: f64,
+    /// Layout styles, one drawn per town (uniformly).
+    pub styles: Vec<TownStyle>,
 }
 
 impl Default for TownConfig {
@@ -294,6 +439,7 @@ impl Default for TownConfig {
             traffic_per_100m: 1.0,
             pedestrians_per_100m: 1.5,
             parked_fraction: 0.45,
+            styles: TownStyle::IN_DISTRIBUTION.to_vec(),
         }
     }
 }
@@ -321,6 +467,9 @@ impl TownConfig {
         scalar("town.traffic_per_100m", self.traffic_per_100m, 0.0, 10.0)?;
         scalar("town.pedestrians_per_100m", self.pedestrians_per_100m, 0.0, 20.0)?;
         scalar("town.parked_fraction", self.parked_fraction, 0.0, 1.0)?;
+        if self.styles.is_empty() {
+            return Err(Error::param("town.styles", "at least one style", "none"));
+        }
         if self.block_pitch_m[0] < self.road_width_m[1] + 2.0 * self.pavement_m + 10.0 {
             return Err(Error::param("town.block_pitch_m", "a minimum pitch leaving >= 10 m of block beside the widest road", format!("{:?}", self.block_pitch_m)));
         }
@@ -350,6 +499,11 @@ pub struct World {
     xs: Vec<f64>,
     ys: Vec<f64>,
     index: GridIndex,
+    /// The layout style of this town.
+    pub style: TownStyle,
+    /// The bend from the block layout (in which streets, junctions and movers' lanes are
+    /// defined) to the world.
+    pub warp: Warp,
 }
 
 const CELL_M: f64 = 8.0;
@@ -359,6 +513,9 @@ impl World {
     pub fn generate(config: &TownConfig, seed: u64) -> Result<Self> {
         config.validate()?;
         let mut rng = SimRng::new(seed);
+        let style = config.styles[rng.below(config.styles.len() as u64) as usize];
+        let warp = style.warp(&mut rng);
+        let config = &style.adapt(config);
         let mut xs = vec![0.0];
         let mut ys = vec![0.0];
         for _ in 0..config.blocks {
@@ -384,7 +541,7 @@ impl World {
                 let x1 = xs[bx + 1] - half_road(false, xs[bx + 1]) - pave;
                 let y0 = ys[by] + half_road(true, ys[by]) + pave;
                 let y1 = ys[by + 1] - half_road(true, ys[by + 1]) - pave;
-                generate_block(&mut rng, config, [x0, y0, x1, y1], &mut statics);
+                generate_block(&mut rng, config, style, [x0, y0, x1, y1], &mut statics);
             }
         }
         // Kerbside: parked cars, poles, trees, bollards, kerbs along every street.
@@ -477,15 +634,28 @@ impl World {
                 }
             }
         }
-        let extent = [lo_x - 20.0, lo_y - 20.0, hi_x + 20.0, hi_y + 20.0];
+        let mut bent = Vec::with_capacity(statics.len() * 2);
+        for o in &statics {
+            warp.object(o, &mut bent);
+        }
+        let statics = bent;
+        let corners = [[lo_x - 20.0, lo_y - 20.0], [hi_x + 20.0, lo_y - 20.0], [hi_x + 20.0, hi_y + 20.0], [lo_x - 20.0, hi_y + 20.0]];
+        let margin = warp.amplitude[0].abs().max(warp.amplitude[1].abs()) * (1.0 + warp.shear.abs());
+        let moved: Vec<Vec2> = corners.iter().map(|&c| warp.apply(c)).collect();
+        let extent = [
+            moved.iter().map(|c| c[0]).fold(f64::INFINITY, f64::min) - margin,
+            moved.iter().map(|c| c[1]).fold(f64::INFINITY, f64::min) - margin,
+            moved.iter().map(|c| c[0]).fold(f64::NEG_INFINITY, f64::max) + margin,
+            moved.iter().map(|c| c[1]).fold(f64::NEG_INFINITY, f64::max) + margin,
+        ];
         let index = GridIndex::new(&statics, extent);
-        Ok(Self { statics, movers, extent, streets, xs, ys, index })
+        Ok(Self { statics, movers, extent, streets, xs, ys, index, style, warp })
     }
 
     /// A world of the given static objects and no town (for hand-made scenes and tests).
     pub fn from_objects(statics: Vec<Object>, extent: [f64; 4]) -> Self {
         let index = GridIndex::new(&statics, extent);
-        Self { statics, movers: Vec::new(), extent, streets: Vec::new(), xs: vec![extent[0], extent[2]], ys: vec![extent[1], extent[3]], index }
+        Self { statics, movers: Vec::new(), extent, streets: Vec::new(), xs: vec![extent[0], extent[2]], ys: vec![extent[1], extent[3]], index, style: TownStyle::Grid, warp: Warp::none() }
     }
 
     /// The junction coordinates `(xs, ys)`: vertical streets at `x in xs`, horizontal at `y in ys`.
@@ -501,10 +671,12 @@ impl World {
     /// The scene at time `t_s` around `centre` within `radius_m`: the statics index plus the
     /// movers of that instant (those within `clear_m` of `centre`, where the ego drives, left out).
     pub fn scene(&self, t_s: f64, centre: Vec2, radius_m: f64, clear_m: f64) -> Scene<'_> {
-        let dynamics = self
-            .movers
-            .iter()
-            .map(|m| m.at(t_s))
+        let mut bent = Vec::new();
+        for m in &self.movers {
+            self.warp.object(&m.at(t_s), &mut bent);
+        }
+        let dynamics = bent
+            .into_iter()
             .filter(|o| {
                 let b = o.bbox();
                 let dx = (centre[0] - centre[0].clamp(b[0], b[2])).abs();
@@ -518,14 +690,32 @@ impl World {
 }
 
 /// Adds buildings, walls, fences and glass fronts to one block `[x0, y0, x1, y1]`.
-fn generate_block(rng: &mut SimRng, config: &TownConfig, b: [f64; 4], out: &mut Vec<Object>) {
+fn generate_block(rng: &mut SimRng, config: &TownConfig, town: TownStyle, b: [f64; 4], out: &mut Vec<Object>) {
     let [x0, y0, x1, y1] = b;
     let (w, h) = (x1 - x0, y1 - y0);
     if w < 8.0 || h < 8.0 {
         return;
     }
     let style = rng.below(10);
-    if style == 0 {
+    if style == 1 && town != TownStyle::Canyon && w > 20.0 && h > 20.0 {
+        // A car park: rows of parked cars across the block behind a low wall on one side.
+        let top = rng.range(0.5, 1.0);
+        out.push(Object::rect([0.5 * (x0 + x1), y0 + 0.25], 0.0, w, 0.5, 0.0, top, Kind::Wall));
+        let mut y = y0 + 4.0;
+        while y + 2.5 < y1 - 2.0 {
+            let mut x = x0 + 2.0;
+            while x + 2.5 < x1 - 2.0 {
+                if rng.chance(0.7) {
+                    out.push(Object::rect([x + 1.2, y + rng.range(-0.2, 0.2)], std::f64::consts::FRAC_PI_2, rng.range(4.0, 4.8), rng.range(1.7, 1.9), 0.2, rng.range(1.4, 1.9), Kind::ParkedCar));
+                }
+                x += 2.6;
+            }
+            // Two rows nose to nose, then an aisle.
+            y += if ((y - y0) / 5.0) as i64 % 2 == 0 { 5.0 } else { 7.5 };
+        }
+        return;
+    }
+    if style == 0 || (town == TownStyle::Suburban && style == 2) {
         // A park: trees and a fence or low wall around it.
         let kind = if rng.chance(0.5) { Kind::Fence } else { Kind::Wall };
         let top = if kind == Kind::Wall { rng.range(0.6, 1.1) } else { rng.range(1.2, 2.0) };
@@ -551,12 +741,13 @@ fn generate_block(rng: &mut SimRng, config: &TownConfig, b: [f64; 4], out: &mut 
         ([x0, y1], [0.0, -1.0], h),
     ];
     let max_depth = 0.5 * w.min(h) - 1.0;
+    let (frontage_m, setback_m, built) = town.lots();
     for (corner, dir, length) in sides {
         let inward = [-dir[1], dir[0]];
         let mut s = 0.0;
         while s < length - 6.0 {
-            let frontage = rng.range(10.0, 30.0).min(length - s);
-            let setback = rng.range(0.5, 5.0);
+            let frontage = rng.range(frontage_m[0], frontage_m[1]).min(length - s);
+            let setback = rng.range(setback_m[0], setback_m[1]);
             let depth = rng.range(10.0, 25.0).min(max_depth - setback);
             if depth < 4.0 {
                 break;
@@ -568,6 +759,7 @@ fn generate_block(rng: &mut SimRng, config: &TownConfig, b: [f64; 4], out: &mut 
             ];
             let heading = libm::atan2(dir[1], dir[0]);
             let roll = rng.below(10);
+            let roll = if rng.uniform() < built { roll % 7 } else { 7 + roll % 3 };
             if roll < 7 {
                 let height = rng.range(config.building_height_m[0], config.building_height_m[1]);
                 out.push(Object::rect(c, heading, frontage - rng.range(0.0, 2.0), depth, 0.0, height, Kind::Building));
@@ -578,10 +770,12 @@ fn generate_block(rng: &mut SimRng, config: &TownConfig, b: [f64; 4], out: &mut 
                 }
             } else {
                 // A front yard with a wall or fence on the lot line (walls may be below the lidar band).
-                let kind = if roll == 7 { Kind::Wall } else { Kind::Fence };
+                let kind = if roll == 7 { Kind::Wall } else if town == TownStyle::Suburban && roll == 9 { Kind::Canopy } else { Kind::Fence };
                 let top = if kind == Kind::Wall { rng.range(0.5, 2.0) } else { rng.range(1.0, 2.0) };
-                let f = [corner[0] + dir[0] * along + inward[0] * 0.3, corner[1] + dir[1] * along + inward[1] * 0.3];
-                out.push(Object::rect(f, heading, frontage, 0.25, 0.0, top, kind));
+                let f = [corner[0] + dir[0] * along + inward[0] * 0.6, corner[1] + dir[1] * along + inward[1] * 0.6];
+                // A hedge is a metre-thick band of foliage, a wall or fence a thin line.
+                let thickness = if kind == Kind::Canopy { rng.range(0.8, 1.4) } else { 0.25 };
+                out.push(Object::rect(f, heading, frontage, thickness, 0.0, top, kind));
                 if depth > 8.0 {
                     let back = [c[0] + inward[0] * 0.25 * depth, c[1] + inward[1] * 0.25 * depth];
                     out.push(Object::rect(back, heading, frontage * 0.8, 0.5 * depth, 0.0, rng.range(config.building_height_m[0], 12.0), Kind::Building));

@@ -549,7 +549,7 @@ impl Ism {
             (s.model.clone(), s.device.clone(), s.backend.clone())
         };
         // Bad input is the caller's error on any backend, so it is checked before running.
-        let x = scans_to_tensor(&[&values], &cfg.polar, &device).map_err(js)?;
+        let x = scans_to_tensor(&[&values], &cfg, &device).map_err(js)?;
         let result = if backend == "webgpu" && self.fail_next_gpu_run.replace(false) {
             Err("the GPU device was lost (simulated)".to_string())
         } else {
@@ -562,7 +562,7 @@ impl Ism {
                 let cpu = Device::flex();
                 let model = Network::from_bytes(&self.config, &self.weights, &cpu).map_err(js)?;
                 *self.state.borrow_mut() = IsmState { model: model.clone(), device: cpu.clone(), backend: "cpu".into(), fallback_reason: Some(format!("WebGPU failed while streaming ({why}); running on the CPU since")) };
-                let x = scans_to_tensor(&[&values], &cfg.polar, &cpu).map_err(js)?;
+                let x = scans_to_tensor(&[&values], &cfg, &cpu).map_err(js)?;
                 run_model(&model, x, &cfg).await.map_err(|e| JsError::new(&e))
             }
             Err(why) => Err(JsError::new(&why)),

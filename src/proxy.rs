@@ -1,0 +1,180 @@
+//! Label-free checks of a model on real scans (issue 15). Real scans without lidar have no
+//! labels, so these proxies ask what any radar engineer would of an occupancy map, with
+//! "occupied" meaning `p > 0.65` (ROS map_server's `occupied_thresh`):
+//!
+//! - **detections held**: of the cells a strict detector finds (CA-CFAR at pfa 1e-6 along
+//!   range on the native bins, azimuths lifted by saturation left out), the fraction the model
+//!   calls occupied;
+//! - **line of sight free**: of the cells between the sensor (from 2 m) and the first strict
+//!   detection on each azimuth, the fraction the model does *not* call occupied;
+//! - **silence not occupied**: of the cells with no return above the noise floor (the
+//!   network's input below one noise spread in the cell and its 3 x 3 polar neighbours, no
+//!   strict detection within 1 m), the fraction the model calls occupied.
+//!
+//! Each is counted over the cells of all scans and per scan, so one scan cannot hide behind
+//! the others. They are proxies, not IoU: a model could meet them and still misplace things
+//! a lidar would show, which the paper's protocol on labelled data ([`crate::eval`]) measures.
+
+use crate::cfar::CaCfar;
+use crate::error::Result;
+use crate::geometry::{PolarGrid, PolarToCartesian};
+use crate::navtech::NavtechScan;
+use crate::realism::{COUNTS_PER_DB, saturated_rows};
+
+/// `p` above which a cell counts as occupied (ROS map_server's default `occupied_thresh`).
+pub const OCCUPIED_P: f32 = 0.65;
+
+/// The strict detector of the proxies: CA-CFAR along range on native bins at pfa 1e-6.
+pub fn strict_cfar(bin_m: f64) -> CaCfar {
+    CaCfar { guard: ((0.5 / bin_m).round() as usize).max(1), train: ((2.0 / bin_m).round() as usize).max(2), pfa: 1e-6 }
+}
+
+/// The three cell sets of one scan on the model's Cartesian grid.
+#[derive(Debug, Clone)]
+pub struct ProxyMasks {
+    /// Cells of a strict detection (on the model's polar grid, mapped to Cartesian).
+    pub detected: Vec<bool>,
+    /// Cells between the sensor and the first strict detection of their azimuth.
+    pub line_of_sight: Vec<bool>,
+    /// Cells with no return above the noise floor.
+    pub silent: Vec<bool>,
+}
+
+impl ProxyMasks {
+    /// The masks of `scan` for a model reading `polar` and writing through `sampler`.
+    pub fn of(scan: &NavtechScan, sampler: &PolarToCartesian) -> Result<Self> {
+        let polar = sampler.polar;
+        let bin = scan.range_resolution_m;
+        let native = PolarGrid::new(scan.rows(), scan.bins, bin)?;
+        let unit: Vec<f32> = scan.power.iter().map(|&v| v as f32 / 255.0).collect();
+        let hits = strict_cfar(bin).detect_polar(&unit, &native, 255.0 / COUNTS_PER_DB)?;
+        let saturated = saturated_rows(scan);
+        // Native rows to model rows by azimuth, native bins pooled into the model's bins (any
+        // detection among them counts).
+        let (mut detected, mut excluded) = (vec![false; polar.len()], vec![false; polar.len()]);
+        for i in 0..scan.rows() {
+            let a = scan.azimuth_rad(i) - polar.azimuth0_rad;
+            let row = ((a / polar.azimuth_step_rad()).round() as i64).rem_euclid(polar.azimuths as i64) as usize;
+            for b in 0..scan.bins {
+                let r = (b as f64 + 0.5) * bin;
+                let j = (r / polar.bin_size_m) as usize;
+                if j >= polar.range_bins {
+                    break;
+                }
+                if saturated[i] {
+                    excluded[row * polar.range_bins + j] = true;
+                } else if hits[i * scan.bins + b] {
+                    detected[row * polar.range_bins + j] = true;
+                }
+            }
+        }
+        let start = (2.0 / polar.bin_size_m).ceil() as usize;
+        let near = (1.0 / polar.bin_size_m).ceil() as usize;
+        let x = crate::model::input::normalise(&scan.to_polar_grid(&polar)?, polar.azimuths, polar.range_bins);
+        let quiet_threshold = 1.0 / crate::model::input::SCALE;
+        let (mut sight, mut silent) = (vec![false; polar.len()], vec![false; polar.len()]);
+        let rb = polar.range_bins;
+        for i in 0..polar.azimuths {
+            let row = i * rb;
+            if excluded[row..row + rb].iter().any(|&e| e) {
+                for d in &mut detected[row..row + rb] {
+                    *d = false;
+                }
+                continue;
+            }
+            let first = (start..rb).find(|&j| detected[row + j]);
+            if let Some(f) = first {
+                for s in &mut sight[row + start..row + f.saturating_sub(1).max(start)] {
+                    *s = true;
+                }
+            }
+            for j in start..rb {
+                let quiet = (-1i64..=1).all(|di| {
+                    let ii = (i as i64 + di).rem_euclid(polar.azimuths as i64) as usize;
+                    (j.saturating_sub(1)..=(j + 1).min(rb - 1)).all(|jj| x[ii * rb + jj] < quiet_threshold)
+                });
+                let clear = (j.saturating_sub(near)..=(j + near).min(rb - 1)).all(|jj| !detected[row + jj]);
+                silent[row + j] = quiet && clear;
+            }
+        }
+        Ok(Self { detected: sampler.sample_nearest(&detected, false)?, line_of_sight: sampler.sample_nearest(&sight, false)?, silent: sampler.sample_nearest(&silent, false)? })
+    }
+}
+
+/// Cell counts of the three proxies for one or more scans.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct ProxyCounts {
+    /// Strict-detection cells, and those called occupied.
+    pub detected: (u64, u64),
+    /// Line-of-sight cells, and those not called occupied.
+    pub line_of_sight: (u64, u64),
+    /// Silent cells, and those called occupied.
+    pub silent: (u64, u64),
+}
+
+impl ProxyCounts {
+    /// Counts `p` (the model's Cartesian map) against `masks`.
+    pub fn of(p: &[f32], masks: &ProxyMasks) -> Self {
+        let count = |mask: &[bool], hit: &dyn Fn(f32) -> bool| mask.iter().zip(p).filter(|(m, _)| **m).fold((0u64, 0u64), |(n, k), (_, &v)| (n + 1, k + hit(v) as u64));
+        Self {
+            detected: count(&masks.detected, &|v| v > OCCUPIED_P),
+            line_of_sight: count(&masks.line_of_sight, &|v| v <= OCCUPIED_P),
+            silent: count(&masks.silent, &|v| v > OCCUPIED_P),
+        }
+    }
+
+    /// Adds another scan's counts.
+    pub fn merge(&mut self, o: &Self) {
+        for (a, b) in [(&mut self.detected, o.detected), (&mut self.line_of_sight, o.line_of_sight), (&mut self.silent, o.silent)] {
+            a.0 += b.0;
+            a.1 += b.1;
+        }
+    }
+
+    /// `(detections held, line of sight free, silence occupied)` as fractions.
+    pub fn fractions(&self) -> (f64, f64, f64) {
+        let f = |(n, k): (u64, u64)| if n == 0 { f64::NAN } else { k as f64 / n as f64 };
+        (f(self.detected), f(self.line_of_sight), f(self.silent))
+    }
+}
+
+/// The issue's targets: detections held >= 0.70, line of sight free >= 0.80, silence
+/// occupied < 0.10.
+pub fn meets_targets(f: (f64, f64, f64)) -> bool {
+    f.0 >= 0.70 && f.1 >= 0.80 && f.2 < 0.10
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::CartesianGrid;
+
+    /// A scan of noise with a wall at 20 m on every azimuth.
+    fn walled(rows: usize, bins: usize, bin: f64) -> NavtechScan {
+        let mut rng = crate::sim::rng::SimRng::new(5);
+        let grid = PolarGrid::new(rows, bins, bin).unwrap();
+        let wall = (20.0 / bin) as usize;
+        let power = (0..rows * bins).map(|c| if (c % bins).abs_diff(wall) <= 2 { 130 } else { (6.0 * rng.exp1()).min(40.0) as u8 }).collect::<Vec<u8>>();
+        NavtechScan::from_grid(&grid, &power, 0, 250_000).unwrap()
+    }
+
+    #[test]
+    fn masks_put_the_wall_detected_the_street_in_sight_and_behind_it_silent_or_not() {
+        let polar = PolarGrid::new(64, 100, 0.4).unwrap();
+        let sampler = PolarToCartesian::new(polar, CartesianGrid::new(200, 200, 0.4).unwrap());
+        let m = ProxyMasks::of(&walled(64, 1000, 0.04), &sampler).unwrap();
+        let g = sampler.cartesian;
+        let at = |x: f64, y: f64| g.cell_of(x, y).map(|(r, c)| r * g.width + c).unwrap();
+        assert!(m.detected[at(20.0, 0.0)]);
+        assert!(m.line_of_sight[at(10.0, 0.0)] && !m.line_of_sight[at(30.0, 0.0)]);
+        assert!(!m.silent[at(20.0, 0.0)]);
+        // A map that marks the wall and nothing else meets every target.
+        let p: Vec<f32> = m.detected.iter().map(|&d| if d { 0.9 } else { 0.3 }).collect();
+        assert!(meets_targets(ProxyCounts::of(&p, &m).fractions()));
+        // The first shipped model's answer on real scans, 0.5 everywhere, holds no detection.
+        let half = vec![0.5f32; g.len()];
+        let f = ProxyCounts::of(&half, &m).fractions();
+        assert_eq!(f.0, 0.0);
+        assert!(!meets_targets(f));
+    }
+}

@@ -1,0 +1,275 @@
+//! How much a scan looks like real radar: statistics computed the same way on real Navtech
+//! scans and on simulated ones at the same native resolution, so the simulator can be
+//! calibrated against real data (issue 15) and the gap stays measured.
+//!
+//! Per scan ([`ScanStats::of`]), on the native bins:
+//! - per range band: quantiles of the 8-bit value, the fraction at 0 (noise below the
+//!   quantiser), the noise floor (median) and its spread (1.4826 MAD), and the fraction of
+//!   cells a 1D CA-CFAR detects;
+//! - the speckle's correlation along range (metres until the intensity's autocorrelation falls
+//!   below 0.5) and between neighbouring azimuths (correlation at one row), far from the sensor;
+//! - saturation streaks: the fraction of azimuths whose whole profile is lifted, and the mean
+//!   run of consecutive such azimuths;
+//! - continuous bright returns (walls): the mean run, in metres across azimuth, of detections
+//!   at one range;
+//!
+//! and, on the model's polar grid after resampling, the quantiles of the network's input
+//! ([`crate::model::input::normalise`]), the statistic the model actually sees.
+//!
+//! [`compare`] sets the mean and spread of each statistic over real scans against those over
+//! simulated ones and says, per statistic, whether the simulator's mean lies within the real
+//! scans' spread.
+
+use crate::cfar::CaCfar;
+use crate::error::{Error, Result};
+use crate::geometry::PolarGrid;
+use crate::navtech::NavtechScan;
+
+/// Range bands (m) the per-band statistics cover.
+pub const BANDS_M: [(f64, f64); 4] = [(2.0, 10.0), (10.0, 30.0), (30.0, 60.0), (60.0, 88.0)];
+
+/// Named statistics of one scan (name, value), in a fixed order.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ScanStats {
+    /// `(name, value)` pairs.
+    pub values: Vec<(String, f64)>,
+}
+
+/// The detector whose detections count as "returns" in the statistics: CA-CFAR along range on
+/// the native bins, windows of about 0.5 m guard and 2 m training, pfa 1e-3.
+fn native_cfar(bin_m: f64) -> CaCfar {
+    CaCfar { guard: ((0.5 / bin_m).round() as usize).max(1), train: ((2.0 / bin_m).round() as usize).max(2), pfa: 1e-3 }
+}
+
+/// Counts per dB assumed to turn bytes into power for CFAR: the CTS350-X's 2 (any other value
+/// only rescales CFAR's threshold, which the statistics compare relatively).
+pub const COUNTS_PER_DB: f64 = 2.0;
+
+/// Azimuth rows whose profile is lifted as a whole (receiver saturation): their median over
+/// 5-60 m stands more than 3 spreads above the median of all rows' medians.
+pub fn saturated_rows(scan: &NavtechScan) -> Vec<bool> {
+    let bin = scan.range_resolution_m;
+    let (a, b) = ((5.0 / bin) as usize, ((60.0 / bin) as usize).min(scan.bins));
+    if b <= a + 1 {
+        return vec![false; scan.rows()];
+    }
+    let medians: Vec<f64> = (0..scan.rows())
+        .map(|i| {
+            let mut v: Vec<u8> = scan.power[i * scan.bins + a..i * scan.bins + b].to_vec();
+            v.sort_unstable();
+            v[v.len() / 2] as f64
+        })
+        .collect();
+    let mut sorted = medians.clone();
+    sorted.sort_by(f64::total_cmp);
+    let centre = sorted[sorted.len() / 2];
+    let mut dev: Vec<f64> = medians.iter().map(|m| (m - centre).abs()).collect();
+    dev.sort_by(f64::total_cmp);
+    let spread = (1.4826 * dev[dev.len() / 2]).max(1.0);
+    medians.iter().map(|&m| m > centre + 3.0 * spread.max(3.0)).collect()
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+fn mean_run(flags: impl Iterator<Item = bool>) -> f64 {
+    let (mut runs, mut total, mut current) = (0usize, 0usize, 0usize);
+    for f in flags {
+        if f {
+            current += 1;
+        } else if current > 0 {
+            runs += 1;
+            total += current;
+            current = 0;
+        }
+    }
+    if current > 0 {
+        runs += 1;
+        total += current;
+    }
+    if runs == 0 { 0.0 } else { total as f64 / runs as f64 }
+}
+
+impl ScanStats {
+    /// The statistics of `scan` (native bins), with the network's input on `model_grid`.
+    pub fn of(scan: &NavtechScan, model_grid: &PolarGrid) -> Result<Self> {
+        let bin = scan.range_resolution_m;
+        let (rows, bins) = (scan.rows(), scan.bins);
+        if rows < 8 || bins < 16 {
+            return Err(Error::data(format!("a scan of {rows} rows x {bins} bins is too small for statistics (at least 8 x 16)")));
+        }
+        let mut values = Vec::new();
+        let mut push = |name: String, v: f64| values.push((name, v));
+        let native_grid = PolarGrid::new(rows, bins, bin)?;
+        let unit: Vec<f32> = scan.power.iter().map(|&v| v as f32 / 255.0).collect();
+        let detections = native_cfar(bin).detect_polar(&unit, &native_grid, 255.0 / COUNTS_PER_DB)?;
+        let saturated = saturated_rows(scan);
+        for (lo, hi) in BANDS_M {
+            let (a, b) = (((lo / bin) as usize).min(bins), ((hi / bin) as usize).min(bins));
+            let mut band: Vec<f64> = Vec::new();
+            let mut detected = 0usize;
+            for i in (0..rows).filter(|&i| !saturated[i]) {
+                band.extend(scan.power[i * bins + a..i * bins + b].iter().map(|&v| v as f64));
+                detected += detections[i * bins + a..i * bins + b].iter().filter(|&&d| d).count();
+            }
+            let n = band.len().max(1) as f64;
+            band.sort_by(f64::total_cmp);
+            let name = |what: &str| format!("{what} {lo:.0}-{hi:.0} m");
+            let floor = quantile(&band, 0.5);
+            let mut dev: Vec<f64> = band.iter().map(|v| (v - floor).abs()).collect();
+            dev.sort_by(f64::total_cmp);
+            push(name("zero fraction"), band.iter().filter(|&&v| v == 0.0).count() as f64 / n);
+            push(name("floor (median)"), floor);
+            push(name("floor spread (1.4826 MAD)"), 1.4826 * quantile(&dev, 0.5));
+            push(name("q90"), quantile(&band, 0.9));
+            push(name("q99"), quantile(&band, 0.99));
+            push(name("CFAR fraction"), detected as f64 / n);
+        }
+        // Speckle correlation far from the sensor (60-88 m or what the scan covers of it).
+        let (a, b) = (((60.0 / bin) as usize).min(bins - 8), ((88.0 / bin) as usize).min(bins));
+        let width = b - a;
+        let centred: Vec<Vec<f64>> = (0..rows)
+            .filter(|&i| !saturated[i])
+            .map(|i| {
+                let row: Vec<f64> = scan.power[i * bins + a..i * bins + b].iter().map(|&v| v as f64).collect();
+                let m = row.iter().sum::<f64>() / width as f64;
+                row.into_iter().map(|v| v - m).collect()
+            })
+            .collect();
+        let var: f64 = centred.iter().flatten().map(|v| v * v).sum::<f64>().max(1e-12);
+        let acf = |lag: usize| centred.iter().map(|r| r.iter().zip(&r[lag..]).map(|(x, y)| x * y).sum::<f64>()).sum::<f64>() / var;
+        let half = (1..width / 2).find(|&k| acf(k) < 0.5).unwrap_or(width / 2);
+        push("speckle correlation length in range (m)".into(), half as f64 * bin);
+        let az: f64 = centred.windows(2).map(|w| w[0].iter().zip(&w[1]).map(|(x, y)| x * y).sum::<f64>()).sum::<f64>() / var;
+        push("speckle correlation between azimuths".into(), az);
+        push("saturated azimuth fraction".into(), saturated.iter().filter(|&&s| s).count() as f64 / rows as f64);
+        push("saturation streak length (azimuths)".into(), mean_run(saturated.iter().copied()));
+        // Walls: runs across azimuth of detections at one 0.3 m range cell, in metres.
+        let cell = (0.3 / bin).round().max(1.0) as usize;
+        let cells = bins / cell;
+        let pooled: Vec<bool> = (0..rows).flat_map(|i| (0..cells).map(move |c| (i, c))).map(|(i, c)| !saturated[i] && detections[i * bins + c * cell..i * bins + (c + 1) * cell].iter().any(|&d| d)).collect();
+        let (mut metres, mut runs) = (0.0, 0usize);
+        for c in ((2.0 / 0.3) as usize..cells).step_by(1) {
+            let r = (c as f64 + 0.5) * cell as f64 * bin;
+            let run = mean_run((0..rows).map(|i| pooled[i * cells + c]));
+            if run > 0.0 {
+                metres += run * r * std::f64::consts::TAU / rows as f64;
+                runs += 1;
+            }
+        }
+        push("bright return length across azimuth (m)".into(), if runs == 0 { 0.0 } else { metres / runs as f64 });
+        // What the network sees.
+        let input = crate::model::input::normalise(&scan.to_polar_grid(model_grid)?, model_grid.azimuths, model_grid.range_bins);
+        let mut x: Vec<f64> = input.iter().map(|&v| (v * crate::model::input::SCALE) as f64).collect();
+        x.sort_by(f64::total_cmp);
+        for q in [0.9, 0.99, 0.999] {
+            push(format!("network input q{} (noise spreads)", q * 100.0), quantile(&x, q));
+        }
+        push("network input above 5 spreads (fraction)".into(), x.iter().filter(|&&v| v > 5.0).count() as f64 / x.len() as f64);
+        Ok(Self { values })
+    }
+}
+
+/// One statistic over two sets of scans.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Comparison {
+    /// The statistic.
+    pub name: String,
+    /// Mean and standard deviation over the real scans.
+    pub real: (f64, f64),
+    /// Mean and standard deviation over the simulated scans.
+    pub sim: (f64, f64),
+    /// `(sim mean - real mean) / sqrt(real sd^2 + sim sd^2)`: how many spreads apart.
+    pub distance: f64,
+    /// Whether the simulated mean lies within the real scans' range widened by one real
+    /// standard deviation on each side.
+    pub within: bool,
+}
+
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len().max(1) as f64;
+    let m = v.iter().sum::<f64>() / n;
+    (m, (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt())
+}
+
+/// Compares statistic by statistic (both sets non-empty, same statistics).
+pub fn compare(real: &[ScanStats], sim: &[ScanStats]) -> Result<Vec<Comparison>> {
+    if real.is_empty() || sim.is_empty() {
+        return Err(Error::data("the comparison needs at least one real and one simulated scan"));
+    }
+    let names: Vec<String> = real[0].values.iter().map(|(n, _)| n.clone()).collect();
+    names
+        .iter()
+        .enumerate()
+        .map(|(k, name)| {
+            let r: Vec<f64> = real.iter().map(|s| s.values[k].1).filter(|v| v.is_finite()).collect();
+            let s: Vec<f64> = sim.iter().map(|s| s.values[k].1).filter(|v| v.is_finite()).collect();
+            let (rm, rs) = mean_sd(&r);
+            let (sm, ss) = mean_sd(&s);
+            let lo = r.iter().copied().fold(f64::INFINITY, f64::min) - rs;
+            let hi = r.iter().copied().fold(f64::NEG_INFINITY, f64::max) + rs;
+            let spread = (rs * rs + ss * ss).sqrt().max(1e-9);
+            Ok(Comparison { name: name.clone(), real: (rm, rs), sim: (sm, ss), distance: (sm - rm) / spread, within: sm >= lo && sm <= hi })
+        })
+        .collect()
+}
+
+/// The comparison as a Markdown table.
+pub fn markdown(rows: &[Comparison]) -> String {
+    let mut s = String::from("| statistic | real (mean ± sd) | simulated (mean ± sd) | distance (spreads) | within the real spread |\n|---|---|---|---|---|\n");
+    for c in rows {
+        s.push_str(&format!("| {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:+.2} | {} |\n", c.name, c.real.0, c.real.1, c.sim.0, c.sim.1, c.distance, if c.within { "yes" } else { "**no**" }));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scan(rows: usize, bins: usize, bin: f64, seed: u64, wall: bool) -> NavtechScan {
+        let mut rng = crate::sim::rng::SimRng::new(seed);
+        let grid = PolarGrid::new(rows, bins, bin).unwrap();
+        let power: Vec<u8> = (0..rows * bins)
+            .map(|c| {
+                let b = c % bins;
+                let v = 10.0 * rng.exp1() + if wall && b * 3 / bins == 1 && (c / bins) % 4 == 0 { 120.0 } else { 0.0 };
+                v.min(255.0) as u8
+            })
+            .collect();
+        NavtechScan::from_grid(&grid, &power, 0, 250_000).unwrap()
+    }
+
+    #[test]
+    fn statistics_tell_a_scan_with_walls_from_plain_noise() {
+        let g = PolarGrid::new(64, 100, 0.9).unwrap();
+        let quiet = ScanStats::of(&scan(64, 1000, 0.09, 1, false), &g).unwrap();
+        let walls = ScanStats::of(&scan(64, 1000, 0.09, 2, true), &g).unwrap();
+        let get = |s: &ScanStats, name: &str| s.values.iter().find(|(n, _)| n == name).unwrap().1;
+        assert!(get(&walls, "q99 30-60 m") > get(&quiet, "q99 30-60 m") + 50.0);
+        assert!(get(&walls, "network input q99.9 (noise spreads)") > get(&quiet, "network input q99.9 (noise spreads)") + 3.0);
+        let rows = compare(&[quiet.clone(), quiet.clone()], &[walls]).unwrap();
+        assert!(rows.iter().any(|c| !c.within));
+        assert!(compare(&[quiet.clone()], &[quiet]).unwrap().iter().all(|c| c.within && c.distance.abs() < 1e-9));
+    }
+
+    #[test]
+    fn a_lifted_azimuth_is_found_as_saturated() {
+        let mut s = scan(64, 1000, 0.09, 3, false);
+        for b in 0..1000 {
+            s.power[5 * 1000 + b] = 200;
+        }
+        let sat = saturated_rows(&s);
+        assert!(sat[5]);
+        assert_eq!(sat.iter().filter(|&&x| x).count(), 1);
+    }
+
+    #[test]
+    fn tiny_scans_are_refused() {
+        assert!(ScanStats::of(&scan(4, 10, 1.0, 1, false), &PolarGrid::new(4, 10, 1.0).unwrap()).is_err());
+    }
+}
