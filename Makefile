@@ -38,7 +38,7 @@ pkg-node: setup
 # A self-contained static site in dist/ (symlinks resolved), publishable on any static host.
 site: pkg
 	rm -rf dist && mkdir -p dist
-	cp -rL www/index.html www/app.js www/worker.js www/style.css www/favicon.svg www/models www/pkg www/pkg-webgpu dist/
+	cp -rL www/index.html www/app.js www/worker.js www/style.css www/favicon.svg www/models www/samples www/pkg www/pkg-webgpu dist/
 	rm -f dist/pkg*/.gitignore dist/pkg*/package.json dist/pkg*/README.md
 	@echo "static site in dist/ ($$(du -sh dist | cut -f1)): serve it from any static host"
 

@@ -61,7 +61,9 @@ pub fn score(detectors: &[Detector], frames: &[Frame], sampler: &PolarToCartesia
     Ok(total)
 }
 
-/// Generates frames `0..count` of a data set in parallel.
+/// Generates `count` frames of a data set in parallel, one per drive (so that tuning sees as
+/// many towns, styles and sensors as frames), each at a different point of its drive.
 pub fn frames(ds: &Dataset, count: usize) -> Result<Vec<Frame>> {
-    (0..count).into_par_iter().map(|i| ds.frame(i)).collect()
+    let per = ds.config.frames_per_drive;
+    (0..count).into_par_iter().map(|i| ds.frame(i * per + (i * 7) % per)).collect()
 }

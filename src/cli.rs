@@ -289,12 +289,13 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
             let f = ds.frame(i)?;
             let stem = format!("{i:06}");
             let start_us = 1_600_000_000_000_000i64 + (f.timestamp_s * 1e6) as i64 + ds.drive_seed(i / cfg.frames_per_drive) as i64 % 1_000_000_000;
-            // The scan as its sensor wrote it (native bins, like a real data set's file).
-            let nav = match &f.native {
-                Some(native) => NavtechScan { timestamps_us: native.timestamps_us.iter().map(|t| t + start_us - (f.timestamp_s * 1e6) as i64).collect(), ..native.clone() },
-                None => NavtechScan::from_grid(&cfg.polar, &f.scan_bytes, start_us, (1e6 / cfg.frame_rate_hz) as i64)?,
-            };
+            let nav = NavtechScan::from_grid(&cfg.polar, &f.scan_bytes, start_us, (1e6 / cfg.frame_rate_hz) as i64)?;
             write_atomic(&out.join(format!("{stem}.png")), &nav.encode_png()?)?;
+            // The scan as its sensor wrote it (native bins, like a real data set's file).
+            let native = f.native.as_ref().map(|n| NavtechScan { timestamps_us: n.timestamps_us.iter().map(|t| t + start_us - (f.timestamp_s * 1e6) as i64).collect(), ..n.clone() });
+            if let Some(n) = &native {
+                write_atomic(&out.join(format!("{stem}.native.png")), &n.encode_png()?)?;
+            }
             write_npy_f32(&out.join(format!("{stem}.scan.npy")), &[cfg.polar.azimuths as u64, cfg.polar.range_bins as u64], &f.scan)?;
             let g = cfg.cartesian;
             write_atomic(&out.join(format!("{stem}.labels.png")), &radar_ism::render::png_grey(g.width, g.height, &f.labels)?)?;
@@ -320,8 +321,9 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
                 "truth": format!("{stem}.truth.png"),
                 "pose": f.pose,
                 "timestamp_s": f.timestamp_s,
-                "range_resolution_m": nav.range_resolution_m,
-                "range_bins": nav.bins,
+                "native_png": native.as_ref().map(|_| format!("{stem}.native.png")),
+                "native_range_resolution_m": native.as_ref().map(|n| n.range_resolution_m),
+                "native_range_bins": native.as_ref().map(|n| n.bins),
                 "drive_seed": ds.drive_seed(i / cfg.frames_per_drive).to_string(),
             }))
         })
@@ -333,8 +335,9 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
         "count": data.count,
         "config": cfg,
         "encoding": {
-            "scan_png": "Navtech polar layout (int64 LE timestamp, uint16 LE encoder /5600*2pi, valid byte, 8-bit power per bin) at the drive's sensor's native bins (range_resolution_m, range_bins per frame)",
-            "scan_npy": "f32 [azimuths, range_bins] in [0, 1] on the model's polar grid (the native scan resampled as a real scan is)",
+            "scan_png": "Navtech polar layout (int64 LE timestamp, uint16 LE encoder /5600*2pi, valid byte, 8-bit power per bin) on the model's polar grid",
+            "native_png": "the same layout at the drive's sensor's native bins (native_range_resolution_m, native_range_bins per frame), as the sensor wrote it; scan_png is it resampled as a real scan is",
+            "scan_npy": "f32 [azimuths, range_bins] in [0, 1] on the model's polar grid",
             "labels": "8-bit grey, 1 occupied, 0 free (meaningful where observability is 1)",
             "observability": "8-bit grey, 0 unobserved, 1 observed, 2 partially observed",
             "truth": "8-bit grey, 1 where an object spans the truth height band",

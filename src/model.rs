@@ -57,8 +57,9 @@ pub struct IsmConfig {
     pub polar: PolarGrid,
     /// The Cartesian map the model writes.
     pub cartesian: CartesianGrid,
-    /// What the network sees of a scan. Weights saved before this field existed read raw values
-    /// (the default when a config omits it); the shipped variants read the noise-floor input.
+    /// What the network sees of a scan (required in a config file: weights trained on one input
+    /// are meaningless on the other). The shipped variants read the noise-floor input; the
+    /// first model (`fast-v1`) and the test fixture read raw values.
     #[config(default = "InputMode::Raw")]
     pub input: InputMode,
 }
@@ -706,11 +707,10 @@ mod tests {
         assert_eq!(read(&cfg), input::normalise(&scan, 16, 10));
         cfg.input = InputMode::Raw;
         assert_eq!(read(&cfg), scan);
-        // Weights saved before the field existed read raw values.
+        // A config must say what its weights read: a missing field is an error, not a guess.
         let mut json: serde_json::Value = serde_json::to_value(IsmConfig::fast()).unwrap();
         json.as_object_mut().unwrap().remove("input");
-        let old: IsmConfig = serde_json::from_value(json).unwrap();
-        assert_eq!(old.input, InputMode::Raw);
+        assert!(serde_json::from_value::<IsmConfig>(json).unwrap_err().to_string().contains("input"));
     }
 
     #[test]

@@ -237,7 +237,7 @@ mod tests {
         let power: Vec<u8> = (0..rows * bins)
             .map(|c| {
                 let b = c % bins;
-                let v = 10.0 * rng.exp1() + if wall && b * 3 / bins == 1 && (c / bins) % 4 == 0 { 120.0 } else { 0.0 };
+                let v = 10.0 * rng.exp1() + if wall && (400..420).contains(&b) && (c / bins) % 4 == 0 { 120.0 } else { 0.0 };
                 v.min(255.0) as u8
             })
             .collect();

@@ -7,7 +7,9 @@
 use radar_ism::geometry::{CartesianGrid, PolarGrid, to_polar};
 use radar_ism::sim::radar::Artefacts;
 use radar_ism::sim::world::{Kind, Object, Scene, World};
-use radar_ism::sim::{Frame, Pose, SimConfig, Simulator};
+use radar_ism::navtech::Layout;
+use radar_ism::sim::world::TownStyle;
+use radar_ism::sim::{Dataset, Frame, Pose, SensorConfig, SimConfig, Simulator, Split};
 
 const EXTENT: [f64; 4] = [-200.0, -200.0, 200.0, 200.0];
 const ORIGIN: Pose = Pose { x_m: 0.0, y_m: 0.0, heading_rad: 0.0 };
@@ -19,6 +21,11 @@ fn frame_of(config: SimConfig, objects: Vec<Object>) -> Frame {
     let world = World::from_objects(objects, EXTENT);
     let scene = Scene::of(&world, vec![]);
     sim.frame_of_scene(&scene, ORIGIN, 0.0, 42)
+}
+
+/// The base radar on the model's own grid, no sensor drawn: the physics of each artefact alone.
+fn physics() -> SimConfig {
+    SimConfig { sensor: SensorConfig::model_grid(), ..SimConfig::default() }
 }
 
 fn row_of(grid: &PolarGrid, x: f64, y_right: f64) -> (usize, usize) {
@@ -38,7 +45,7 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
 
 #[test]
 fn speckle_of_a_homogeneous_patch_has_unit_contrast() {
-    let cfg = SimConfig::default();
+    let cfg = physics();
     let g = cfg.polar;
     let f = frame_of(cfg.clone(), vec![]);
     let patch: Vec<f64> = (0..g.azimuths).flat_map(|i| (250..300).map(move |j| (i, j))).map(|(i, j)| f.power[i * g.range_bins + j] as f64).collect();
@@ -68,7 +75,7 @@ fn bus_broadside(x: f64, y_world: f64) -> Object {
 #[test]
 fn a_car_behind_a_bus_is_unobserved_but_the_radar_sees_a_second_return() {
     // Isolate the effect: the close bus would also saturate the receiver.
-    let mut cfg = SimConfig::default();
+    let mut cfg = physics();
     cfg.radar.artefacts.saturation = false;
     cfg.radar.artefacts.phase_noise = false;
     let car = Object::rect([20.0, 0.0], std::f64::consts::FRAC_PI_2, 4.5, 1.8, 0.2, 1.5, Kind::Car);
@@ -102,7 +109,7 @@ fn a_car_behind_a_bus_is_unobserved_but_the_radar_sees_a_second_return() {
 
 #[test]
 fn a_close_bus_draws_a_saturation_line_on_its_azimuth_only() {
-    let cfg = SimConfig::default();
+    let cfg = physics();
     // A bus 5 m to the right (world -Y), broadside.
     let bus = Object::rect([0.0, -5.0], 0.0, 12.0, 2.5, 0.3, 3.2, Kind::Bus);
     let on = frame_of(cfg.clone(), vec![bus.clone()]);
@@ -118,7 +125,7 @@ fn a_close_bus_draws_a_saturation_line_on_its_azimuth_only() {
 
 #[test]
 fn a_ghost_appears_at_the_mirror_image_behind_a_building_face() {
-    let cfg = SimConfig::default();
+    let cfg = physics();
     // Building face at x = 30 facing the radar, a car at (20, 10 m right) in front of it.
     let building = Object::rect([40.0, 0.0], 0.0, 20.0, 80.0, 0.0, 15.0, Kind::Building);
     let car = Object::rect([20.0, -10.0], 0.0, 4.5, 1.8, 0.2, 1.5, Kind::Car);
@@ -186,7 +193,7 @@ fn labels_obey_the_papers_rules_on_generated_towns() {
 
 #[test]
 fn every_artefact_can_be_switched_off() {
-    let mut cfg = SimConfig::default();
+    let mut cfg = physics();
     cfg.radar.artefacts = Artefacts::none();
     let sim = Simulator::new(cfg, 5).unwrap();
     let f = sim.frame(3);
@@ -211,7 +218,8 @@ fn same_seed_same_frame_bit_for_bit() {
     let b = Simulator::new(SimConfig::default(), 2024).unwrap().frame(3);
     assert_eq!(a.scan_bytes, b.scan_bytes);
     assert_eq!(a.labels, b.labels);
-    let h = fnv1a(a.scan_bytes.iter().copied().chain(a.labels.iter().copied()).chain(a.observability.iter().copied()).chain(a.truth.iter().copied()));
+    let native = a.native.as_ref().map(|n| n.power.clone()).unwrap_or_default();
+    let h = fnv1a(native.iter().copied().chain(a.scan_bytes.iter().copied()).chain(a.labels.iter().copied()).chain(a.observability.iter().copied()).chain(a.truth.iter().copied()));
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/frame_hash.txt");
     if std::env::var("RADAR_ISM_BLESS").is_ok() {
         std::fs::write(path, format!("{h:016x}\n")).unwrap();
@@ -219,4 +227,118 @@ fn same_seed_same_frame_bit_for_bit() {
     let want = std::fs::read_to_string(path).unwrap();
     assert_eq!(format!("{h:016x}"), want.trim(), "the simulator's output changed");
     assert_ne!(Simulator::new(SimConfig::default(), 2025).unwrap().frame(3).scan_bytes, a.scan_bytes);
+}
+
+#[test]
+fn a_drive_renders_at_its_sensors_native_bins_and_is_resampled_like_a_real_scan() {
+    let cfg = SimConfig::default();
+    let mut seen = std::collections::HashSet::new();
+    for seed in 0..12 {
+        let sim = Simulator::new(cfg.clone(), seed).unwrap();
+        let native = *sim.native_grid();
+        let layout = cfg.sensor.layouts.iter().find(|l| (l.range_resolution_m() - native.bin_size_m).abs() < 1e-9).expect("a drawn layout");
+        seen.insert(format!("{layout:?}"));
+        // Only as far as the model reads, never more bins than the sensor has.
+        assert!(native.max_range_m() >= cfg.polar.max_range_m() && native.range_bins <= layout.bins());
+        if seed < 3 {
+            let f = sim.frame(2);
+            let nav = f.native.as_ref().expect("a native scan");
+            assert_eq!((nav.bins, nav.range_resolution_m), (native.range_bins, native.bin_size_m));
+            assert_eq!(f.scan, nav.to_polar_grid(&cfg.polar).unwrap());
+        }
+    }
+    assert!(seen.len() >= 3, "12 drives drew only {seen:?}");
+}
+
+#[test]
+fn the_model_grid_sensor_keeps_the_first_simulator() {
+    let sim = Simulator::new(physics(), 5).unwrap();
+    assert_eq!(sim.native_grid(), &physics().polar);
+    assert!(sim.frame(0).native.is_none());
+}
+
+#[test]
+fn native_speckle_is_correlated_along_range_like_oxfords() {
+    // Noise only (an empty world): neighbouring native bins of a CTS350-X are correlated ~0.95,
+    // so the simulator's must be too (the first simulator drew each bin independently).
+    let mut cfg = SimConfig::default();
+    cfg.sensor = SensorConfig { layouts: vec![Layout::Oxford], vary: false };
+    let f = frame_of(cfg, vec![]);
+    let nav = f.native.unwrap();
+    let (b0, b1) = ((60.0 / nav.range_resolution_m) as usize, (88.0 / nav.range_resolution_m) as usize);
+    let (mut xy, mut xx) = (0.0, 0.0);
+    for i in 0..nav.rows() {
+        let row: Vec<f64> = nav.power[i * nav.bins + b0..i * nav.bins + b1].iter().map(|&v| v as f64).collect();
+        let m = row.iter().sum::<f64>() / row.len() as f64;
+        xy += row.windows(2).map(|w| (w[0] - m) * (w[1] - m)).sum::<f64>();
+        xx += row.iter().map(|v| (v - m) * (v - m)).sum::<f64>();
+    }
+    let acf1 = xy / xx;
+    assert!(acf1 > 0.8, "lag-1 correlation {acf1}");
+    // Whole-level quantisation: a third or so of the noise reads 0, and no value between 0 and 6.
+    let zero = nav.power.iter().filter(|&&v| v == 0).count() as f64 / nav.power.len() as f64;
+    assert!((0.15..0.6).contains(&zero), "zero fraction {zero}");
+    assert!(!nav.power.iter().any(|&v| (1..6).contains(&v)));
+}
+
+#[test]
+fn the_ego_drives_on_the_road_in_every_town_style() {
+    for style in [TownStyle::Grid, TownStyle::Oblique, TownStyle::Curved, TownStyle::Canyon, TownStyle::Suburban, TownStyle::Organic] {
+        let mut cfg = SimConfig::default();
+        cfg.town.styles = vec![style];
+        for seed in 0..3 {
+            let sim = Simulator::new(cfg.clone(), seed).unwrap();
+            assert_eq!(sim.world().style, style);
+            for k in (0..40).step_by(3) {
+                let p = sim.pose(k);
+                let inside = sim.world().statics.iter().filter(|o| matches!(o.kind, Kind::Building | Kind::Wall)).any(|o| {
+                    let n = o.footprint.len();
+                    (0..n).all(|i| {
+                        let (a, b) = (o.footprint[i], o.footprint[(i + 1) % n]);
+                        (b[0] - a[0]) * (p.y_m - a[1]) - (b[1] - a[1]) * (p.x_m - a[0]) >= 0.0
+                    })
+                });
+                assert!(!inside, "{style:?} town {seed}: frame {k} at ({:.1}, {:.1}) is inside a building", p.x_m, p.y_m);
+            }
+        }
+    }
+}
+
+#[test]
+fn bent_towns_are_not_axis_aligned() {
+    // The share of building edges within 5 degrees of the town's axes: all of them on the grid,
+    // few once the town is sheared or curved.
+    let aligned = |style: TownStyle| {
+        let mut cfg = SimConfig::default();
+        cfg.town.styles = vec![style];
+        let w = Simulator::new(cfg, 3).unwrap().world().clone();
+        let (mut n, mut k) = (0, 0);
+        for o in w.statics.iter().filter(|o| o.kind == Kind::Building) {
+            for i in 0..o.footprint.len() {
+                let (a, b) = (o.footprint[i], o.footprint[(i + 1) % o.footprint.len()]);
+                let angle = (b[1] - a[1]).atan2(b[0] - a[0]).to_degrees().rem_euclid(90.0);
+                n += 1;
+                k += (angle < 5.0 || angle > 85.0) as usize;
+            }
+        }
+        k as f64 / n as f64
+    };
+    assert!(aligned(TownStyle::Grid) > 0.99);
+    assert!(aligned(TownStyle::Oblique) < 0.6, "oblique {}", aligned(TownStyle::Oblique));
+    assert!(aligned(TownStyle::Organic) < 0.5, "organic {}", aligned(TownStyle::Organic));
+}
+
+#[test]
+fn the_ood_split_holds_the_only_organic_towns() {
+    let cfg = SimConfig::default();
+    for split in [Split::Train, Split::Validation, Split::Test] {
+        let ds = Dataset::new(cfg.clone(), split, 0).unwrap();
+        for d in 0..8 {
+            assert_ne!(ds.drive(d).unwrap().world().style, TownStyle::Organic, "{split} drive {d}");
+        }
+    }
+    let ood = Dataset::new(cfg, Split::Ood, 0).unwrap();
+    for d in 0..4 {
+        assert_eq!(ood.drive(d).unwrap().world().style, TownStyle::Organic);
+    }
 }

@@ -46,7 +46,8 @@ fn the_simulator_gives_the_native_frame_bit_for_bit() {
     use radar_ism::sim::{SimConfig, Simulator};
     let f = Simulator::new(SimConfig::default(), 2024).unwrap().frame(3);
     let mut h = 0xcbf2_9ce4_8422_2325u64;
-    for b in f.scan_bytes.iter().chain(&f.labels).chain(&f.observability).chain(&f.truth) {
+    let native = f.native.as_ref().map(|n| n.power.clone()).unwrap_or_default();
+    for b in native.iter().chain(&f.scan_bytes).chain(&f.labels).chain(&f.observability).chain(&f.truth) {
         h = (h ^ *b as u64).wrapping_mul(0x0100_0000_01b3);
     }
     assert_eq!(format!("{h:016x}"), include_str!("fixtures/frame_hash.txt").trim());

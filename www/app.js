@@ -260,6 +260,49 @@ function pngToWorker(bytes, name) {
 }
 window.radarIsmDropPng = (bytes, name) => { setPlaying(false); pngToWorker(bytes, name); };
 
+// Real Oxford scans shipped with the demo (their own licence, shown beside the chooser).
+const REAL = 'samples/oxford-radar-robotcar/';
+async function loadRealList() {
+  const sel = $('real-scan');
+  try {
+    const res = await fetch(REAL + 'index.json');
+    if (!res.ok) throw new Error(`HTTP ${res.status}`);
+    const list = await res.json();
+    for (const name of list.scans) {
+      const o = document.createElement('option');
+      o.value = name;
+      o.textContent = `${name} (${list.scans.indexOf(name) + 1} of ${list.scans.length})`;
+      sel.append(o);
+    }
+    $('real-licence').textContent = `Real scans: ${list.name}. Licence ${list.licence}`;
+    const link = document.createElement('a');
+    link.href = REAL + list.licence_file;
+    link.textContent = ' (licence file)';
+    $('real-licence').append(link);
+  } catch (e) {
+    $('real-licence').textContent = `The real scans could not be listed (${e.message}).`;
+  }
+}
+async function showReal(name) {
+  if (!name) return;
+  setPlaying(false);
+  try {
+    const res = await fetch(REAL + encodeURIComponent(name));
+    if (!res.ok) throw new Error(`HTTP ${res.status}`);
+    pngToWorker(await res.arrayBuffer(), `Oxford ${name}`);
+    $('real-next').disabled = false;
+  } catch (e) {
+    $('real-licence').textContent = `Could not load ${name}: ${e.message}`;
+  }
+}
+$('real-scan').onchange = () => showReal($('real-scan').value);
+$('real-next').onclick = () => {
+  const sel = $('real-scan');
+  sel.selectedIndex = sel.selectedIndex % (sel.options.length - 1) + 1;
+  showReal(sel.value);
+};
+loadRealList();
+
 // Teaching panel (main thread: cheap).
 const MUS = [-1, -0.3, 0.01, 0.3, 1];
 const COLOURS = ['#d9b310', '#888', '#7b3fa0', '#2a6fd6', '#d23c3c'];

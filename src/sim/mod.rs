@@ -1,6 +1,9 @@
 //! The simulator that is this project's data set: procedurally generated towns
-//! ([`world`]), a spinning FMCW radar ([`radar`]) and two roof lidars with the paper's partial
-//! labels and the true occupancy ([`lidar`]).
+//! ([`world`]: six layout styles, one held out for the out-of-distribution split), a spinning
+//! FMCW radar ([`radar`]) imitating a real sensor drawn per drive ([`SensorConfig`]: Oxford,
+//! Boreas or RADIATE bins, gains and compression), rendered at that sensor's native range bins
+//! and resampled onto the model's grid exactly as a real scan is, and two roof lidars with the
+//! paper's partial labels and the true occupancy ([`lidar`]).
 //!
 //! A frame is a pure function of `(config, town seed, frame index)`, and a data set of
 //! `(split, seed, index)`: training generates frames on the fly, on any number of threads, and the

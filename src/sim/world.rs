@@ -1,6 +1,9 @@
 //! The 2.5D world: a procedurally generated town of convex footprints with base and top heights
 //! and radar / lidar materials, moving traffic and pedestrians, the ego vehicle's route, and a
-//! uniform-grid spatial index for fast 2D ray casting.
+//! uniform-grid spatial index for fast 2D ray casting. A town is laid out on blocks and bent
+//! by a [`Warp`] of its [`TownStyle`] (straight grid, oblique junctions, curved streets, street
+//! canyons, suburbs, or the held-out organic layout), so streets meet at any angle and
+//! buildings stand at their road's local angle.
 //!
 //! Everything is a pure function of the town seed and the time, so any frame of any drive can be
 //! generated directly (random access for on-the-fly training).

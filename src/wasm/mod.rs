@@ -207,7 +207,20 @@ impl SimFrame {
     pub fn timestamp(&self) -> f64 {
         self.frame.timestamp_s
     }
-    /// The scan in the Navtech polar PNG layout (Oxford Radar RobotCar), for download or tests.
+    /// The scan as the drive's sensor wrote it (its native range bins, `nativeRangeResolution`
+    /// metres each) in the Navtech polar PNG layout; `undefined` for a drive rendered on the
+    /// model's grid.
+    #[wasm_bindgen(js_name = nativePng)]
+    pub fn native_png(&self) -> Result<Option<Vec<u8>>, JsError> {
+        self.frame.native.as_ref().map(|n| n.encode_png()).transpose().map_err(js)
+    }
+    /// Metres per range bin of [`SimFrame::native_png`] (0 when there is none).
+    #[wasm_bindgen(getter, js_name = nativeRangeResolution)]
+    pub fn native_range_resolution(&self) -> f64 {
+        self.frame.native.as_ref().map_or(0.0, |n| n.range_resolution_m)
+    }
+    /// The scan on the model's polar grid (300 bins of 0.3 m) in the Navtech polar PNG layout,
+    /// for download or tests.
     #[wasm_bindgen(js_name = navtechPng)]
     pub fn navtech_png(&self) -> Result<Vec<u8>, JsError> {
         let g = PolarGrid::paper();
