@@ -117,8 +117,13 @@ fn detectors_and_drives_run_in_wasm() {
     assert!(wasm::Drive::new(7, bogus).is_err());
     let png = f.navtech_png().unwrap();
     let back = wasm::decode_navtech_png(&png, 0.3).unwrap();
-    // Azimuth interpolation from the encoder values may leave round-off of ~1e-16.
+    // The model-grid PNG holds the scan rounded to 8 bits (the scan itself is the native bins'
+    // average); azimuth interpolation from the encoder values may leave round-off of ~1e-16.
     assert_eq!(back.len(), f.scan().len());
-    assert!(back.iter().zip(f.scan()).all(|(a, b)| (a - b).abs() < 1e-5));
+    assert!(back.iter().zip(f.scan_bytes()).all(|(a, b)| (a - b as f32 / 255.0).abs() < 1e-5));
+    assert!(back.iter().zip(f.scan()).all(|(a, b)| (a - b).abs() <= 0.5 / 255.0 + 1e-6));
+    // The native scan, as the drive's sensor wrote it, decodes at its own bin size.
+    let native = f.native_png().unwrap().expect("a drive draws a real sensor");
+    assert_eq!(wasm::decode_navtech_png(&native, f.native_range_resolution()).unwrap(), f.scan());
     assert!(wasm::decode_navtech_png(&png[..100], 0.3).is_err());
 }
