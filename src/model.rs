@@ -702,7 +702,7 @@ mod tests {
         let mut cfg = IsmConfig::fast();
         cfg.polar = PolarGrid::new(16, 10, 1.0).unwrap();
         let scan: Vec<f32> = (0..160).map(|i| 0.1 + 0.01 * (i % 7) as f32).collect();
-        let read = |cfg: &IsmConfig| scans_to_tensor(&[&scan], cfg, &device()).unwrap().into_data().to_vec::<f32>().unwrap();
+        let read = |cfg: &IsmConfig| scans_to_tensor(&[&scan], cfg, &device()).unwrap().into_data().try_into_vec::<f32>().unwrap();
         assert_eq!(cfg.input, InputMode::NoiseFloor);
         assert_eq!(read(&cfg), input::normalise(&scan, 16, 10));
         cfg.input = InputMode::Raw;
