@@ -166,6 +166,16 @@ test('the demo streams, draws every map and teaches', async (t) => {
   assert.match(await page.textContent('#iou tbody'), /dropped-scan\.png: no labels/);
   await page.screenshot({ path: path.join(artifacts, '4-dropped-png.png'), fullPage: true });
 
+  // The real Oxford scans are a ready choice, their licence shown beside them.
+  assert.match(await page.textContent('#real-licence'), /CC BY-NC-SA 4\.0/);
+  assert.equal(await page.locator('#real-scan option').count(), 12);
+  const realFrames = await page.evaluate(() => window.radarIsm.frames);
+  await page.selectOption('#real-scan', { index: 1 });
+  await page.waitForFunction((n) => window.radarIsm.frames > n && /^Oxford \d+\.png$/.test(window.radarIsm.last.name), realFrames, { timeout: 30_000 });
+  const real = await page.evaluate(signatures);
+  for (const id of ['c-polar', 'c-cart', 'c-p', 'c-gamma', 'c-seg', 'c-cfar']) assert.ok(real[id].varied, `${id} blank on a real scan`);
+  await page.screenshot({ path: path.join(artifacts, '5-real-scan.png'), fullPage: true });
+
   fs.writeFileSync(path.join(artifacts, 'measurements.json'), JSON.stringify(measurements, null, 2));
   console.log('demo measurements:', JSON.stringify(measurements));
   assert.deepEqual(problems, [], `console errors or warnings:\n${problems.join('\n')}`);
