@@ -26,7 +26,7 @@ pub const OCCUPIED_P: f32 = 0.65;
 
 /// The strict detector of the proxies: CA-CFAR along range on native bins at pfa 1e-6.
 pub fn strict_cfar(bin_m: f64) -> CaCfar {
-    CaCfar { guard: ((0.5 / bin_m).round() as usize).max(1), train: ((2.0 / bin_m).round() as usize).max(2), pfa: 1e-6 }
+    crate::realism::native_cfar(bin_m, 1e-6)
 }
 
 /// The three cell sets of one scan on the model's Cartesian grid.

@@ -35,10 +35,10 @@ pub struct ScanStats {
     pub values: Vec<(String, f64)>,
 }
 
-/// The detector whose detections count as "returns" in the statistics: CA-CFAR along range on
-/// the native bins, windows of about 0.5 m guard and 2 m training, pfa 1e-3.
-fn native_cfar(bin_m: f64) -> CaCfar {
-    CaCfar { guard: ((0.5 / bin_m).round() as usize).max(1), train: ((2.0 / bin_m).round() as usize).max(2), pfa: 1e-3 }
+/// CA-CFAR along range on native bins of `bin_m`, windows of about 0.5 m guard and 2 m
+/// training: at pfa 1e-3 the "returns" of the statistics, at 1e-6 the proxies' strict detector.
+pub fn native_cfar(bin_m: f64, pfa: f64) -> CaCfar {
+    CaCfar { guard: ((0.5 / bin_m).round() as usize).max(1), train: ((2.0 / bin_m).round() as usize).max(2), pfa }
 }
 
 /// Counts per dB assumed to turn bytes into power for CFAR: the CTS350-X's 2 (any other value
@@ -106,7 +106,7 @@ impl ScanStats {
         let mut push = |name: String, v: f64| values.push((name, v));
         let native_grid = PolarGrid::new(rows, bins, bin)?;
         let unit: Vec<f32> = scan.power.iter().map(|&v| v as f32 / 255.0).collect();
-        let detections = native_cfar(bin).detect_polar(&unit, &native_grid, 255.0 / COUNTS_PER_DB)?;
+        let detections = native_cfar(bin, 1e-3).detect_polar(&unit, &native_grid, 255.0 / COUNTS_PER_DB)?;
         let saturated = saturated_rows(scan);
         for (lo, hi) in BANDS_M {
             let (a, b) = (((lo / bin) as usize).min(bins), ((hi / bin) as usize).min(bins));
@@ -153,7 +153,7 @@ impl ScanStats {
         let cells = bins / cell;
         let pooled: Vec<bool> = (0..rows).flat_map(|i| (0..cells).map(move |c| (i, c))).map(|(i, c)| !saturated[i] && detections[i * bins + c * cell..i * bins + (c + 1) * cell].iter().any(|&d| d)).collect();
         let (mut metres, mut runs) = (0.0, 0usize);
-        for c in ((2.0 / 0.3) as usize..cells).step_by(1) {
+        for c in (2.0 / 0.3) as usize..cells {
             let r = (c as f64 + 0.5) * cell as f64 * bin;
             let run = mean_run((0..rows).map(|i| pooled[i * cells + c]));
             if run > 0.0 {
