@@ -141,6 +141,17 @@ impl PowerTable {
     }
 }
 
+/// Cells of a CFAR window, `2 (guard + train) + 1`, or `None` where that overflows (a caller
+/// from JS can ask for `train = 2^31` on a 32-bit target).
+fn window_cells(guard: usize, train: usize) -> Option<usize> {
+    guard.checked_add(train)?.checked_mul(2)?.checked_add(1)
+}
+
+/// The window size for an error message, overflow or not.
+fn window_text(guard: usize, train: usize) -> String {
+    format!("2 ({guard} + {train}) + 1 = {}", 2 * (guard as u128 + train as u128) + 1)
+}
+
 /// Azimuths processed together by [`CaCfar::detect_polar`]: their prefix sums are independent
 /// chains of additions, so interleaving them hides the latency of each addition.
 const CFAR_LANES: usize = 4;
@@ -152,8 +163,8 @@ impl CaCfar {
         if self.train == 0 {
             return Err(Error::param("train", "at least 1 training cell", 0));
         }
-        if 2 * (self.guard + self.train) + 1 > len {
-            return Err(Error::param("guard + train", format!("a window of at most {len} cells (2 (guard + train) + 1)"), 2 * (self.guard + self.train) + 1));
+        if window_cells(self.guard, self.train).is_none_or(|w| w > len) {
+            return Err(Error::param("guard + train", format!("a window of at most {len} cells (2 (guard + train) + 1)"), window_text(self.guard, self.train)));
         }
         Ok(())
     }
@@ -238,8 +249,8 @@ impl CaCfar {
         if self.train == 0 {
             return Err(Error::param("train", "at least 1 training cell", 0));
         }
-        if 2 * (self.guard + self.train) + 1 > width.min(height) {
-            return Err(Error::param("guard + train", format!("a window of at most {} cells", width.min(height)), 2 * (self.guard + self.train) + 1));
+        if window_cells(self.guard, self.train).is_none_or(|w| w > width.min(height)) {
+            return Err(Error::param("guard + train", format!("a window of at most {} cells", width.min(height)), window_text(self.guard, self.train)));
         }
         // Summed-area tables of power and of valid cells.
         let w1 = width + 1;
@@ -297,8 +308,8 @@ impl OsCfar {
         if !(self.rank.is_finite() && self.rank > 0.0 && self.rank <= 1.0) {
             return Err(Error::param("rank", "a fraction in (0, 1]", self.rank));
         }
-        if 2 * (self.guard + self.train) + 1 > len {
-            return Err(Error::param("guard + train", format!("a window of at most {len} cells"), 2 * (self.guard + self.train) + 1));
+        if window_cells(self.guard, self.train).is_none_or(|w| w > len) {
+            return Err(Error::param("guard + train", format!("a window of at most {len} cells (2 (guard + train) + 1)"), window_text(self.guard, self.train)));
         }
         Ok(())
     }

@@ -89,8 +89,9 @@ enum Command {
         /// Models to check: deep-ism or deep-ism:NAME, comma-separated.
         #[arg(long, default_value = "deep-ism")]
         models: String,
-        /// Shipped models index.
-        #[arg(long, default_value = "www/models/index.json")]
+        /// Shipped models index [default: $RADAR_ISM_MODELS, else www/models/index.json in the
+        /// working directory, else in the source tree this binary was built from].
+        #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
         index: PathBuf,
         /// Output folder.
         #[arg(long, default_value = "results/real")]
@@ -98,6 +99,11 @@ enum Command {
         /// Metres per range bin of the real scans (default: guessed from the bin count).
         #[arg(long)]
         range_resolution: Option<f64>,
+        /// Also check this many simulated test frames of the Oxford sensor, where the truth
+        /// and the lidar labels are known and can be put through the same checks: what a model
+        /// that knew the world would score (0: none).
+        #[arg(long, default_value_t = 24)]
+        sim_count: usize,
     },
     /// The Cartesian picture of a Navtech polar PNG (Oxford SDK convention), 8-bit greyscale.
     Cart {
@@ -126,8 +132,9 @@ enum Command {
         /// Model: deep-ism or deep-ism:NAME.
         #[arg(long, default_value = "deep-ism")]
         model: String,
-        /// Shipped models index.
-        #[arg(long, default_value = "www/models/index.json")]
+        /// Shipped models index [default: $RADAR_ISM_MODELS, else www/models/index.json in the
+        /// working directory, else in the source tree this binary was built from].
+        #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
         models: PathBuf,
         /// Metres per range bin (default: guessed from the bin count).
         #[arg(long)]
@@ -206,8 +213,9 @@ struct EvalArgs {
     /// Tuned detector parameters.
     #[arg(long, default_value = "results/tuned-baselines.json")]
     baselines: PathBuf,
-    /// Shipped models index.
-    #[arg(long, default_value = "www/models/index.json")]
+    /// Shipped models index [default: $RADAR_ISM_MODELS, else www/models/index.json in the
+    /// working directory, else in the source tree this binary was built from].
+    #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
     models: PathBuf,
     /// Write the numbers as JSON here.
     #[arg(long)]
@@ -240,7 +248,7 @@ struct DataArgs {
 impl DataArgs {
     fn dataset(&self) -> Result<Dataset> {
         let config = match &self.config {
-            Some(p) => serde_json::from_slice(&std::fs::read(p)?).map_err(|e| Error::data(format!("{}: {e}", p.display())))?,
+            Some(p) => serde_json::from_slice(&radar_ism::error::read_file(p)?).map_err(|e| Error::data(format!("{}: {e}", p.display())))?,
             None if self.navtech => SimConfig::navtech(),
             None => SimConfig::default(),
         };
@@ -525,7 +533,7 @@ fn read_real_scans(dir: &Path, range_resolution: Option<f64>) -> Result<Vec<(Str
     paths
         .iter()
         .map(|p| {
-            let bytes = std::fs::read(p).map_err(|e| Error::Io(format!("{}: {e}", p.display())))?;
+            let bytes = radar_ism::error::read_file(p)?;
             let scan = NavtechScan::decode_png(&bytes, range_resolution).map_err(|e| Error::data(format!("{}: {e}", p.display())))?;
             Ok((p.file_stem().and_then(|s| s.to_str()).unwrap_or("scan").to_string(), scan))
         })
@@ -546,7 +554,7 @@ fn realism(real_dir: &Path, sim_count: usize, config: Option<&Path>, out: &Path,
         .min_by(|a, b| (a.range_resolution_m() - bin).abs().total_cmp(&(b.range_resolution_m() - bin).abs()))
         .expect("layouts");
     let mut config: SimConfig = match config {
-        Some(p) => serde_json::from_slice(&std::fs::read(p)?).map_err(|e| Error::data(format!("{}: {e}", p.display())))?,
+        Some(p) => serde_json::from_slice(&radar_ism::error::read_file(p)?).map_err(|e| Error::data(format!("{}: {e}", p.display())))?,
         None => SimConfig::default(),
     };
     config.sensor.layouts = vec![layout];
@@ -607,7 +615,7 @@ Command: `radar-ism realism --real {} --sim-count {sim_count} --out {}`, commit 
     Ok(())
 }
 
-fn real_eval(real_dir: &Path, models: &str, index: &Path, out: &Path, range_resolution: Option<f64>) -> Result<()> {
+fn real_eval(real_dir: &Path, models: &str, index: &Path, out: &Path, range_resolution: Option<f64>, sim_count: usize) -> Result<()> {
     use radar_ism::proxy::{ProxyCounts, ProxyMasks, meets_targets};
     let real = read_real_scans(real_dir, range_resolution)?;
     let zoo = radar_ism::zoo::Zoo::load(index)?;
@@ -615,7 +623,7 @@ fn real_eval(real_dir: &Path, models: &str, index: &Path, out: &Path, range_reso
     let mut md = format!(
         "# Label-free checks on {} real scans ({})
 
-Command: `radar-ism real-eval --real {} --models {models} --out {}`, {}. Occupied means p > 0.65. Targets (issue 15): strict-CFAR cells called occupied >= 0.70, line-of-sight cells not occupied >= 0.80, silent cells occupied < 0.10.
+Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {sim_count}`, {}. Occupied means p > 0.65. Targets (issue 15): strict-CFAR cells called occupied >= 0.70, line-of-sight cells not occupied >= 0.80, silent cells occupied < 0.10.
 
 | model | scan | strict-CFAR cells occupied | line of sight not occupied | silent cells occupied | mean p | targets met |
 |---|---|---|---|---|---|---|
@@ -667,10 +675,62 @@ Command: `radar-ism real-eval --real {} --models {models} --out {}`, {}. Occupie
     md.push_str("
 Pictures: `MODEL_SCAN.png` = scan (Cartesian, 0.3 m), p, gamma (0 to 2), segmentation at the median gamma (occupied / free / unknown), strict CA-CFAR detections.
 ");
+    if sim_count > 0 {
+        let (table, sim_json) = proxies_on_simulated_frames(&zoo, models, sim_count)?;
+        md.push_str(&table);
+        json.push(sim_json);
+    }
     write_atomic(&out.join("real-eval.md"), md.as_bytes())?;
     write_atomic(&out.join("real-eval.json"), serde_json::to_string_pretty(&json).expect("json").as_bytes())?;
     print!("{md}");
     Ok(())
+}
+
+/// The same proxies on simulated Oxford frames, for the models and for two maps that know the
+/// world: the true occupancy and the lidar's occupied labels (p = 1 there, 0 elsewhere). What
+/// the truth scores is what a model that is right about the world can reach on these checks.
+fn proxies_on_simulated_frames(zoo: &radar_ism::zoo::Zoo, models: &str, count: usize) -> Result<(String, serde_json::Value)> {
+    use radar_ism::proxy::{ProxyCounts, ProxyMasks};
+    let mut cfg = SimConfig::default();
+    cfg.sensor.layouts = vec![radar_ism::navtech::Layout::Oxford];
+    let data = radar_ism::sim::Dataset::new(cfg, radar_ism::sim::Split::Test, 0)?;
+    let frames: Vec<radar_ism::sim::Frame> = (0..count).map(|i| data.frame(i)).collect::<Result<_>>()?;
+    let mut rows: Vec<(String, ProxyCounts)> = vec![("truth".into(), ProxyCounts::default()), ("lidar labels".into(), ProxyCounts::default())];
+    let sampler = PolarToCartesian::paper();
+    for f in &frames {
+        let native = f.native.as_ref().ok_or_else(|| Error::data("a simulated Oxford frame without its native scan"))?;
+        let masks = ProxyMasks::of(native, &sampler)?;
+        let truth: Vec<f32> = f.truth.iter().map(|&t| t as f32).collect();
+        let labels: Vec<f32> = f.labels.iter().zip(&f.observability).map(|(&l, &o)| (o == 1 && l == 1) as u8 as f32).collect();
+        rows[0].1.merge(&ProxyCounts::of(&truth, &masks));
+        rows[1].1.merge(&ProxyCounts::of(&labels, &masks));
+    }
+    for id in models.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let m = zoo.model(id)?;
+        let mut total = ProxyCounts::default();
+        for f in &frames {
+            let maps = radar_ism::zoo::infer_scans(&m, &[f.scan.as_slice()])?;
+            total.merge(&ProxyCounts::of(&maps[0].p, &ProxyMasks::of(f.native.as_ref().expect("checked above"), &sampler)?));
+        }
+        rows.push((id.to_string(), total));
+    }
+    let mut md = format!(
+        "
+## The same checks on {count} simulated test frames (Oxford sensor), where the world is known
+
+`truth` is the true occupancy and `lidar labels` the cells the lidar labels occupied, each as a map with p = 1 there: what a map that is right about the world scores on these checks.
+
+| map | strict-CFAR cells occupied | line of sight not occupied | silent cells occupied |
+|---|---|---|---|
+"
+    );
+    let mut json = Vec::new();
+    for (id, c) in &rows {
+        let f = c.fractions();
+        md.push_str(&format!("| {id} | {:.3} | {:.3} | {:.3} |\n", f.0, f.1, f.2));
+        json.push(serde_json::json!({"map": id, "detections_held": f.0, "line_of_sight_free": f.1, "silence_occupied": f.2, "counts": c}));
+    }
+    Ok((md, serde_json::json!({"simulated_reference": {"frames": count, "split": "test", "sensor": "oxford", "rows": json}})))
 }
 
 /// Today's date (UTC) as YYYY-MM-DD, for the provenance lines of results.
@@ -703,7 +763,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::TuneBaselines { count, seed, out } => tune_baselines(count, seed, &out)?,
         Command::Eval { data } => eval(&data)?,
         Command::Cart { scan, out, resolution, width, range_resolution } => {
-            let s = NavtechScan::decode_png(&std::fs::read(&scan)?, range_resolution).map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
+            let s = NavtechScan::decode_png(&radar_ism::error::read_file(&scan)?, range_resolution).map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
             let img = s.to_cartesian(resolution, width, true)?;
             let bytes: Vec<u8> = img.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
             write_atomic(&out, &radar_ism::render::png_grey(width, width, &bytes)?)?;
@@ -712,7 +772,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Infer { scan, out, model, models, range_resolution } => {
             let zoo = radar_ism::zoo::Zoo::load(&models)?;
             let m = zoo.model(&model)?;
-            let s = NavtechScan::decode_png(&std::fs::read(&scan)?, range_resolution).map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
+            let s = NavtechScan::decode_png(&radar_ism::error::read_file(&scan)?, range_resolution).map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
             let cfg = m.model.config().clone();
             let polar = s.to_polar_grid(&cfg.polar)?;
             let maps = radar_ism::zoo::infer_scans(&m, &[polar.as_slice()])?;
@@ -727,7 +787,7 @@ fn run(cli: Cli) -> Result<()> {
             eprintln!("wrote occupancy and uncertainty of {} to {}", scan.display(), out.display());
         }
         Command::Realism { real, sim_count, config, out, range_resolution } => realism(&real, sim_count, config.as_deref(), &out, range_resolution)?,
-        Command::RealEval { real, models, index, out, range_resolution } => real_eval(&real, &models, &index, &out, range_resolution)?,
+        Command::RealEval { real, models, index, out, range_resolution, sim_count } => real_eval(&real, &models, &index, &out, range_resolution, sim_count)?,
         Command::PlotTraining { metrics, out, from_frames } => plot_training(&metrics, &out, from_frames)?,
         Command::Train { variant, out, minutes, batch, omega, alpha, samples, lr, epoch_frames, backend, seed, init } => {
             let mut cfg = radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);

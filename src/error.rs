@@ -59,6 +59,12 @@ impl From<std::io::Error> for Error {
     }
 }
 
+/// A file's bytes, with its path in the error (`std::fs::read`'s own error does not say which
+/// file).
+pub fn read_file(path: &std::path::Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
+}
+
 /// `Result` with [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
 

@@ -49,6 +49,9 @@ impl PolarGrid {
     pub fn with_offset(azimuths: usize, range_bins: usize, bin_size_m: f64, azimuth0_rad: f64) -> Result<Self> {
         check_side("azimuths", azimuths, 4)?;
         check_side("range_bins", range_bins, 1)?;
+        if azimuths * range_bins > MAX_GRID_CELLS {
+            return Err(Error::param("azimuths x range_bins", format!("at most {MAX_GRID_CELLS} cells"), azimuths * range_bins));
+        }
         if !(bin_size_m.is_finite() && bin_size_m > 1e-4 && bin_size_m <= 100.0) {
             return Err(Error::param("bin_size_m", "a size in (1e-4, 100] metres", bin_size_m));
         }

@@ -32,6 +32,12 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 mod cpu;
 pub mod input;
 
+/// The most polar cells a model may read (e.g. 1024 azimuths x 2048 range bins): with its
+/// widest encoder level this bounds an activation to a few hundred MiB.
+pub const MAX_MODEL_POLAR_CELLS: usize = 1024 * 2048;
+/// The most Cartesian cells a model may write (1024 x 1024; the paper's map is 600 x 600).
+pub const MAX_MODEL_MAP_CELLS: usize = 1024 * 1024;
+
 /// Architecture of the deep ISM.
 #[derive(Config, Debug, PartialEq)]
 pub struct IsmConfig {
@@ -98,8 +104,21 @@ impl IsmConfig {
         }
     }
 
-    /// Validates the architecture against its grids.
+    /// Validates the architecture against its grids. A config read from JSON skips the grids'
+    /// constructors, so their rules are asked for again here, with the network's own size
+    /// limits ([`MAX_MODEL_POLAR_CELLS`], [`MAX_MODEL_MAP_CELLS`]) that keep every activation
+    /// within what a browser's 4 GiB of wasm memory holds.
     pub fn validate(&self) -> Res<()> {
+        let p = self.polar;
+        PolarGrid::with_offset(p.azimuths, p.range_bins, p.bin_size_m, p.azimuth0_rad)?;
+        let c = self.cartesian;
+        CartesianGrid::new(c.height, c.width, c.cell_size_m)?;
+        if p.len() > MAX_MODEL_POLAR_CELLS {
+            return Err(Error::param("polar", format!("at most {MAX_MODEL_POLAR_CELLS} cells (azimuths x range_bins)"), format!("{} x {}", p.azimuths, p.range_bins)));
+        }
+        if c.len() > MAX_MODEL_MAP_CELLS {
+            return Err(Error::param("cartesian", format!("at most {MAX_MODEL_MAP_CELLS} cells (height x width)"), format!("{} x {}", c.height, c.width)));
+        }
         let levels = self.encoder_channels.len();
         if levels == 0 || levels > 6 {
             return Err(Error::param("encoder_channels", "1 to 6 levels", levels));
@@ -507,6 +526,14 @@ impl Ism {
 
     /// Loads weights saved by [`Ism::to_bytes`] into a model of `config`, rejecting weights of
     /// another architecture or truncated files with an error that says so.
+    /// [`Ism::from_bytes`] after checking the weights against the SHA-256 digest (hex) their
+    /// index gives: one flipped byte in a tensor would otherwise load and move p silently.
+    pub fn from_verified_bytes(config: &IsmConfig, bytes: &[u8], sha256: &str, device: &Device) -> Res<Self> {
+        check_weights_digest(bytes, sha256)?;
+        Self::from_bytes(config, bytes, device)
+    }
+
+    /// Loads weights (a burnpack record) into the architecture of `config`.
     pub fn from_bytes(config: &IsmConfig, bytes: &[u8], device: &Device) -> Res<Self> {
         if bytes.is_empty() {
             return Err(Error::data("empty weights file"));
@@ -516,6 +543,24 @@ impl Ism {
             .map_err(|e| Error::data(format!("weights are not a readable burnpack record ({} bytes): {e}", bytes.len())))?;
         model.try_load_record(record).map_err(|e| Error::Unsupported(format!("weights do not fit the {} architecture {:?}/{:?}: {e}", config.name, config.encoder_channels, config.decoder_channels)))
     }
+}
+
+/// The SHA-256 digest of a weights file, lower-case hex (what `index.json` records as `sha256`).
+pub fn weights_sha256(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Checks weights against the digest their index records.
+pub fn check_weights_digest(bytes: &[u8], sha256: &str) -> Res<()> {
+    if sha256.len() != 64 || !sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(Error::param("sha256", "64 hexadecimal digits", format!("{sha256:?}")));
+    }
+    let got = weights_sha256(bytes);
+    if got != sha256.to_ascii_lowercase() {
+        return Err(Error::data(format!("the weights ({} bytes) have sha256 {got}, expected {} (a corrupt, truncated or different file)", bytes.len(), sha256.to_ascii_lowercase())));
+    }
+    Ok(())
 }
 
 /// Turns a batch of scans (each `azimuths * range_bins`, values in `[0, 1]`) into the model's

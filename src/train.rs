@@ -171,8 +171,8 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
     let infer_device = cpu_device(&cfg.backend, false)?;
     let ck = out.join("checkpoint");
     let (mut model, mut optim, mut state) = if ck.join("state.json").exists() {
-        let state: State = serde_json::from_slice(&std::fs::read(ck.join("state.json"))?).map_err(|e| Error::data(e.to_string()))?;
-        let model = Ism::from_bytes(&cfg.model, &std::fs::read(ck.join("model.bpk"))?, &device)?;
+        let state: State = serde_json::from_slice(&crate::error::read_file(&ck.join("state.json"))?).map_err(|e| Error::data(e.to_string()))?;
+        let model = Ism::from_bytes(&cfg.model, &crate::error::read_file(&ck.join("model.bpk"))?, &device)?;
         let record = burn::optim::OptimizerRecord::load(ck.join("optim.bpk")).map_err(|e| Error::Io(e.to_string()))?;
         let optim = AdamConfig::new().init().load_record(record);
         eprintln!("resuming at step {} ({} frames, {:.1} min)", state.step, state.frames_seen, state.elapsed_s / 60.0);

@@ -24,6 +24,8 @@ pub struct Variant {
     pub config: String,
     /// The omega it was trained with.
     pub omega: f64,
+    /// SHA-256 of the weights file (hex), checked on every load.
+    pub sha256: String,
     /// Free-form training summary.
     #[serde(default)]
     pub training: serde_json::Value,
@@ -60,10 +62,25 @@ pub struct DeepModel {
     pub device: Device,
 }
 
+/// Where the shipped models' index is looked for when none is named: `$RADAR_ISM_MODELS`, else
+/// `www/models/index.json` under the working directory, else the one in the source tree this
+/// binary was built from, so that `radar-ism infer` works from any directory.
+pub fn default_index() -> PathBuf {
+    if let Some(p) = std::env::var_os("RADAR_ISM_MODELS") {
+        return PathBuf::from(p);
+    }
+    let here = PathBuf::from("www/models/index.json");
+    if here.is_file() {
+        return here;
+    }
+    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/models/index.json");
+    if built.is_file() { built } else { here }
+}
+
 impl Zoo {
     /// Reads an index file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+        let text = crate::error::read_file(path)?;
         let index: Index = serde_json::from_slice(&text).map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
         Ok(Self { dir: path.parent().unwrap_or(Path::new(".")).to_path_buf(), index })
     }
@@ -77,9 +94,11 @@ impl Zoo {
     pub fn model(&self, id: &str) -> Result<DeepModel> {
         let name = if id == "deep-ism" { self.index.default.as_str() } else { id.trim_start_matches("deep-ism:") };
         let v = self.index.variants.iter().find(|v| v.name == name).ok_or_else(|| Error::param("model", format!("one of {:?}", self.index.variants.iter().map(|v| &v.name).collect::<Vec<_>>()), name))?;
-        let config: IsmConfig = serde_json::from_slice(&std::fs::read(self.dir.join(&v.config))?).map_err(|e| Error::data(format!("{}: {e}", v.config)))?;
+        let config_path = self.dir.join(&v.config);
+        let config: IsmConfig = serde_json::from_slice(&crate::error::read_file(&config_path)?).map_err(|e| Error::data(format!("{}: {e}", config_path.display())))?;
         let device = Device::flex();
-        let model = Ism::from_bytes(&config, &std::fs::read(self.dir.join(&v.weights))?, &device)?;
+        let weights_path = self.dir.join(&v.weights);
+        let model = Ism::from_verified_bytes(&config, &crate::error::read_file(&weights_path)?, &v.sha256, &device).map_err(|e| Error::data(format!("{}: {e}", weights_path.display())))?;
         Ok(DeepModel { id: id.to_string(), model, device })
     }
 }

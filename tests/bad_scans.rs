@@ -78,7 +78,11 @@ fn fuzzer_findings_stay_fixed() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz");
     let mut seen = 0;
     for entry in std::fs::read_dir(&dir).expect("tests/fixtures/fuzz") {
-        let bytes = std::fs::read(entry.unwrap().path()).unwrap();
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            continue; // other targets' findings: tests/bad_files.rs
+        }
+        let bytes = std::fs::read(path).unwrap();
         for resolution in [None, Some(0.0438)] {
             assert!(NavtechScan::decode_png(&bytes, resolution).is_err());
         }

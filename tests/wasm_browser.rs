@@ -2,25 +2,27 @@
 #![cfg(target_arch = "wasm32")]
 
 use radar_ism::wasm;
+
+mod wasm_common;
+use wasm_common::{f32a, obj, u8a};
 use wasm_bindgen_test::*;
 
 wasm_bindgen_test_configure!(run_in_browser);
 
 #[wasm_bindgen_test]
 fn probit_head_runs_in_the_browser() {
-    let p = wasm::probit_analytic(&[0.0, 2.0], &[0.0, 1e6]).unwrap();
+    let p = wasm::probit_analytic(f32a(&[0.0, 2.0]), f32a(&[0.0, 1e6])).unwrap();
     assert_eq!(p[0], 0.5);
     assert!((p[1] - 0.5).abs() < 1e-3);
-    assert!(wasm::probit_analytic(&[0.0], &[f32::INFINITY]).is_err());
+    assert!(wasm::probit_analytic(f32a(&[0.0]), f32a(&[f32::INFINITY])).is_err());
 }
 
 #[wasm_bindgen_test]
 fn resampling_runs_in_the_browser() {
-    let cart = wasm::polar_to_cartesian(&vec![0.5f32; 32 * 24], 32, 24, 1.0, 40, 1.0).unwrap();
+    let cart = wasm::polar_to_cartesian(f32a(&vec![0.5f32; 32 * 24]), 32.0, 24.0, 1.0, 40.0, 1.0).unwrap();
     assert!((cart[20 * 40 + 20] - 0.5).abs() < 1e-6);
 }
 
-use serde::Serialize;
 
 fn f32s(bytes: &[u8]) -> Vec<f32> {
     bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
@@ -28,13 +30,13 @@ fn f32s(bytes: &[u8]) -> Vec<f32> {
 
 fn options(backend: &str) -> wasm_bindgen::JsValue {
     let cfg: serde_json::Value = serde_json::from_str(include_str!("fixtures/tiny.json")).unwrap();
-    serde_json::json!({ "backend": backend, "config": cfg }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap()
+    obj(serde_json::json!({ "backend": backend, "config": cfg }))
 }
 
 async fn probability(backend: &str) -> (String, Option<String>, Vec<f32>) {
-    let ism = wasm::Ism::create(include_bytes!("fixtures/tiny.bpk").to_vec(), options(backend)).await.unwrap();
+    let ism = wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), options(backend)).await.unwrap();
     let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
-    let map = ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32, 24).await.unwrap();
+    let map = ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32.0, 24.0).await.unwrap();
     (ism.backend(), ism.fallback_reason(), map.probability())
 }
 
@@ -65,16 +67,16 @@ async fn webgpu_agrees_with_the_cpu() {
 #[cfg(feature = "wgpu")]
 #[wasm_bindgen_test]
 async fn a_gpu_lost_mid_stream_falls_back_to_the_cpu_and_carries_on() {
-    let ism = wasm::Ism::create(include_bytes!("fixtures/tiny.bpk").to_vec(), options("auto")).await.unwrap();
+    let ism = wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), options("auto")).await.unwrap();
     assert_eq!(ism.backend(), "webgpu");
     let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
     let input = || -> wasm_bindgen::JsValue { js_sys::Float32Array::from(scan.as_slice()).into() };
-    let first = ism.infer(input(), 32, 24).await.unwrap().probability();
+    let first = ism.infer(input(), 32.0, 24.0).await.unwrap().probability();
     ism.simulate_gpu_loss();
-    let during = ism.infer(input(), 32, 24).await.expect("the frame the GPU was lost on is redone on the CPU").probability();
+    let during = ism.infer(input(), 32.0, 24.0).await.expect("the frame the GPU was lost on is redone on the CPU").probability();
     assert_eq!(ism.backend(), "cpu");
     assert!(ism.fallback_reason().unwrap().contains("WebGPU failed while streaming"));
-    let after = ism.infer(input(), 32, 24).await.unwrap().probability();
+    let after = ism.infer(input(), 32.0, 24.0).await.unwrap().probability();
     let want = f32s(include_bytes!("fixtures/tiny_p.f32"));
     for p in [&during, &after] {
         let worst = p.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
@@ -92,5 +94,5 @@ async fn auto_falls_back_to_the_cpu_and_says_why() {
     let (backend, why, _) = probability("auto").await;
     assert_eq!(backend, "cpu");
     assert!(why.unwrap().contains("wgpu"));
-    assert!(wasm::Ism::create(include_bytes!("fixtures/tiny.bpk").to_vec(), options("webgpu")).await.is_err());
+    assert!(wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), options("webgpu")).await.is_err());
 }

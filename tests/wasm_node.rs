@@ -3,29 +3,32 @@
 #![cfg(target_arch = "wasm32")]
 
 use radar_ism::wasm;
+
+mod wasm_common;
+use wasm_common::{f32a, obj, u8a};
 use wasm_bindgen_test::*;
 
 #[wasm_bindgen_test]
 fn probit_head_matches_the_quadrature() {
     let mu = [-6.0f32, -1.0, 0.0, 0.3, 1.0, 6.0];
     let gamma = [0.0f32, 2.0, 5.0, 0.5, 20.0, 1.0];
-    let p = wasm::probit_analytic(&mu, &gamma).unwrap();
+    let p = wasm::probit_analytic(f32a(&mu), f32a(&gamma)).unwrap();
     for k in 0..mu.len() {
         let q = wasm::probit_quadrature(mu[k] as f64, gamma[k] as f64).unwrap();
         assert!((p[k] as f64 - q).abs() < 0.015, "{k}: {} vs {q}", p[k]);
     }
-    let mc = wasm::probit_monte_carlo(1.0, 2.0, 200_000, 3).unwrap();
+    let mc = wasm::probit_monte_carlo(1.0, 2.0, 200_000.0, 3.0).unwrap();
     assert!((mc - wasm::probit_quadrature(1.0, 2.0).unwrap()).abs() < 5e-3);
 }
 
 #[wasm_bindgen_test]
 fn bad_inputs_are_errors_not_traps() {
-    assert!(wasm::probit_analytic(&[0.0, 1.0], &[1.0]).is_err());
-    assert!(wasm::probit_analytic(&[f32::NAN], &[1.0]).is_err());
-    assert!(wasm::probit_analytic(&[0.0], &[-1.0]).is_err());
-    assert!(wasm::probit_monte_carlo(0.0, 1.0, 0, 1).is_err());
-    assert!(wasm::polar_to_cartesian(&[0.0; 10], 400, 300, 0.3, 600, 0.3).is_err());
-    assert!(wasm::polar_to_cartesian(&[0.0; 0], 0, 300, 0.3, 600, 0.3).is_err());
+    assert!(wasm::probit_analytic(f32a(&[0.0, 1.0]), f32a(&[1.0])).is_err());
+    assert!(wasm::probit_analytic(f32a(&[f32::NAN]), f32a(&[1.0])).is_err());
+    assert!(wasm::probit_analytic(f32a(&[0.0]), f32a(&[-1.0])).is_err());
+    assert!(wasm::probit_monte_carlo(0.0, 1.0, 0.0, 1.0).is_err());
+    assert!(wasm::polar_to_cartesian(f32a(&[0.0; 10]), 400.0, 300.0, 0.3, 600.0, 0.3).is_err());
+    assert!(wasm::polar_to_cartesian(f32a(&[0.0; 0]), 0.0, 300.0, 0.3, 600.0, 0.3).is_err());
 }
 
 #[wasm_bindgen_test]
@@ -35,7 +38,7 @@ fn polar_to_cartesian_puts_a_bright_azimuth_on_the_right() {
     for j in 0..r {
         scan[100 * r + j] = 1.0;
     }
-    let cart = wasm::polar_to_cartesian(&scan, a, r, 0.3, 600, 0.3).unwrap();
+    let cart = wasm::polar_to_cartesian(f32a(&scan), a as f64, r as f64, 0.3, 600.0, 0.3).unwrap();
     assert_eq!(cart.len(), 600 * 600);
     assert!(cart[300 * 600 + 450] > 0.5);
     assert!(cart[300 * 600 + 150] < 1e-6);
@@ -59,18 +62,16 @@ fn f32s(bytes: &[u8]) -> Vec<f32> {
 
 fn tiny_options(backend: &str) -> wasm_bindgen::JsValue {
     let cfg: serde_json::Value = serde_json::from_str(include_str!("fixtures/tiny.json")).unwrap();
-    let o = serde_json::json!({ "backend": backend, "config": cfg });
-    o.serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap()
+    obj(serde_json::json!({ "backend": backend, "config": cfg }))
 }
 
-use serde::Serialize;
 
 #[wasm_bindgen_test]
 async fn cpu_inference_equals_the_native_result() {
-    let ism = wasm::Ism::create(include_bytes!("fixtures/tiny.bpk").to_vec(), tiny_options("cpu")).await.unwrap();
+    let ism = wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), tiny_options("cpu")).await.unwrap();
     assert_eq!(ism.backend(), "cpu");
     let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
-    let map = ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32, 24).await.unwrap();
+    let map = ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32.0, 24.0).await.unwrap();
     let want = f32s(include_bytes!("fixtures/tiny_p.f32"));
     let p = map.probability();
     assert_eq!((map.width(), map.height()), (40, 40));
@@ -79,44 +80,44 @@ async fn cpu_inference_equals_the_native_result() {
     assert!(map.gamma().iter().all(|g| *g > 0.0));
     let seg = map.segment(0.5).unwrap();
     assert!(seg.iter().all(|c| *c <= 2));
-    assert!(map.segment(f32::NAN).is_err());
+    assert!(map.segment(f64::NAN).is_err());
 }
 
 #[wasm_bindgen_test]
 async fn bad_model_inputs_are_errors() {
     let w = include_bytes!("fixtures/tiny.bpk").to_vec();
     // Unknown backend, unknown option, truncated weights, wrong architecture, wrong scan.
-    assert!(wasm::Ism::create(w.clone(), tiny_options("tpu")).await.is_err());
-    let bogus = serde_json::json!({ "backend": "cpu", "speed": 3 }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap();
-    assert!(wasm::Ism::create(w.clone(), bogus).await.is_err());
-    assert!(wasm::Ism::create(w[..w.len() / 2].to_vec(), tiny_options("cpu")).await.is_err());
-    let fast = serde_json::json!({ "backend": "cpu", "variant": "fast" }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap();
-    assert!(wasm::Ism::create(w.clone(), fast).await.is_err());
-    let ism = wasm::Ism::create(w, tiny_options("cpu")).await.unwrap();
-    assert!(ism.infer(js_sys::Float32Array::new_with_length(10).into(), 32, 24).await.is_err());
-    assert!(ism.infer(js_sys::Float32Array::new_with_length(32 * 24).into(), 30, 24).await.is_err());
+    assert!(wasm::Ism::create(u8a(&w), tiny_options("tpu")).await.is_err());
+    let bogus = obj(serde_json::json!({ "backend": "cpu", "speed": 3 }));
+    assert!(wasm::Ism::create(u8a(&w), bogus).await.is_err());
+    assert!(wasm::Ism::create(u8a(&w[..w.len() / 2]), tiny_options("cpu")).await.is_err());
+    let fast = obj(serde_json::json!({ "backend": "cpu", "variant": "fast" }));
+    assert!(wasm::Ism::create(u8a(&w), fast).await.is_err());
+    let ism = wasm::Ism::create(u8a(&w), tiny_options("cpu")).await.unwrap();
+    assert!(ism.infer(js_sys::Float32Array::new_with_length(10).into(), 32.0, 24.0).await.is_err());
+    assert!(ism.infer(js_sys::Float32Array::new_with_length(32 * 24).into(), 30.0, 24.0).await.is_err());
     let mut nan = vec![0.1f32; 32 * 24];
     nan[5] = f32::NAN;
-    assert!(ism.infer(js_sys::Float32Array::from(nan.as_slice()).into(), 32, 24).await.is_err());
-    assert!(ism.infer(wasm_bindgen::JsValue::from_str("scan"), 32, 24).await.is_err());
+    assert!(ism.infer(js_sys::Float32Array::from(nan.as_slice()).into(), 32.0, 24.0).await.is_err());
+    assert!(ism.infer(wasm_bindgen::JsValue::from_str("scan"), 32.0, 24.0).await.is_err());
 }
 
 #[wasm_bindgen_test]
 fn detectors_and_drives_run_in_wasm() {
-    let drive = wasm::Drive::new(7, wasm_bindgen::JsValue::UNDEFINED).unwrap();
-    let f = drive.frame(2);
+    let drive = wasm::Drive::new(7.0, wasm_bindgen::JsValue::UNDEFINED).unwrap();
+    let f = drive.frame(2.0).unwrap();
     assert_eq!(f.scan().len(), 400 * 300);
-    let opts = serde_json::json!({ "method": "cfar-1d-polar", "guard": 1, "train": 32, "pfa": 1e-3 }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap();
-    let map = wasm::detect(&f.scan(), opts).unwrap();
+    let opts = obj(serde_json::json!({ "method": "cfar-1d-polar", "guard": 1, "train": 32, "pfa": 1e-3 }));
+    let map = wasm::detect(f32a(&f.scan()), opts).unwrap();
     assert_eq!(map.len(), 600 * 600);
-    let iou = wasm::frame_iou(&map, &f.labels(), &f.observability(), &f.truth()).unwrap();
+    let iou = wasm::frame_iou(u8a(&map), u8a(&f.labels()), u8a(&f.observability()), u8a(&f.truth())).unwrap();
     assert!(iou[1] > 0.5, "free IoU {}", iou[1]);
-    let bad = serde_json::json!({ "method": "cfar-1d-polar", "guard": 1, "train": 500, "pfa": 1e-3 }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap();
-    assert!(wasm::detect(&f.scan(), bad).is_err());
-    let bogus = serde_json::json!({ "speckel": false }).serialize(&serde_wasm_bindgen::Serializer::json_compatible()).unwrap();
-    assert!(wasm::Drive::new(7, bogus).is_err());
+    let bad = obj(serde_json::json!({ "method": "cfar-1d-polar", "guard": 1, "train": 500, "pfa": 1e-3 }));
+    assert!(wasm::detect(f32a(&f.scan()), bad).is_err());
+    let bogus = obj(serde_json::json!({ "speckel": false }));
+    assert!(wasm::Drive::new(7.0, bogus).is_err());
     let png = f.navtech_png().unwrap();
-    let back = wasm::decode_navtech_png(&png, 0.3).unwrap();
+    let back = wasm::decode_navtech_png(u8a(&png), 0.3).unwrap();
     // The model-grid PNG holds the scan rounded to 8 bits (the scan itself is the native bins'
     // average); azimuth interpolation from the encoder values may leave round-off of ~1e-16.
     assert_eq!(back.len(), f.scan().len());
@@ -124,6 +125,6 @@ fn detectors_and_drives_run_in_wasm() {
     assert!(back.iter().zip(f.scan()).all(|(a, b)| (a - b).abs() <= 0.5 / 255.0 + 1e-6));
     // The native scan, as the drive's sensor wrote it, decodes at its own bin size.
     let native = f.native_png().unwrap().expect("a drive draws a real sensor");
-    assert_eq!(wasm::decode_navtech_png(&native, f.native_range_resolution()).unwrap(), f.scan());
-    assert!(wasm::decode_navtech_png(&png[..100], 0.3).is_err());
+    assert_eq!(wasm::decode_navtech_png(u8a(&native), f.native_range_resolution()).unwrap(), f.scan());
+    assert!(wasm::decode_navtech_png(u8a(&png[..100]), 0.3).is_err());
 }

@@ -4,13 +4,52 @@ import init, * as ism from './pkg/radar_ism.js';
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.hash.slice(1));
+// Share-link parameters are checked, not trusted: a value out of its range is replaced by the
+// default and said so on the page (a NaN frame once froze the stream).
+const linkProblems = [];
+function intParam(key, fallback, min, max) {
+  const raw = params.get(key);
+  if (raw === null) return fallback;
+  const v = Number(raw);
+  if (raw.trim() !== '' && Number.isInteger(v) && v >= min && v <= max) return v;
+  linkProblems.push(`${key}=${JSON.stringify(raw)} is not an integer in [${min}, ${max}]`);
+  return fallback;
+}
+function choiceParam(key, fallback, choices) {
+  const raw = params.get(key);
+  if (raw === null) return fallback;
+  const v = Number(raw);
+  if (choices.includes(v)) return v;
+  linkProblems.push(`${key}=${JSON.stringify(raw)} is not one of ${choices.join(', ')}`);
+  return fallback;
+}
+function gammaParam() {
+  const raw = params.get('gamma');
+  if (raw === null) return 1;
+  const v = Number(raw);
+  if (raw.trim() !== '' && Number.isFinite(v) && v >= 0.05 && v <= 3) return v;
+  linkProblems.push(`gamma=${JSON.stringify(raw)} is not a number in [0.05, 3]`);
+  return 1;
+}
 const state = {
-  seed: Number(params.get('seed') ?? 7), frame: Number(params.get('frame') ?? 0), playing: params.get('play') === '1',
-  speed: Number(params.get('speed') ?? 1), gamma: Number(params.get('gamma') ?? 1), model: params.get('model') || null,
+  seed: intParam('seed', 7, 0, 4294967295), frame: intParam('frame', 0, 0, 1000000), playing: params.get('play') === '1',
+  speed: choiceParam('speed', 1, [0.5, 1, 2]), gamma: gammaParam(), model: params.get('model') || null,
   artefacts: Object.fromEntries(['speckle', 'saturation', 'phaseNoise', 'ghosts', 'secondReturns'].map((k) => [k, params.get(k) !== '0'])),
-  busy: false, last: null, frames: 0, started: performance.now(),
+  busy: false, last: null, frames: 0, started: performance.now(), notices: [],
 };
 window.radarIsm = state; // for the end-to-end test and the curious
+
+// Problems the user must see (a model that did not load, a scan that did not decode, a bad
+// share link): a visible line each, always as text (never HTML: a file name is user input).
+function notice(text) {
+  state.notices.push(text);
+  const li = document.createElement('li');
+  li.textContent = text;
+  const list = $('notices');
+  list.append(li);
+  while (list.children.length > 5) list.firstElementChild.remove();
+  list.hidden = false;
+}
 
 function progress(fraction, text) {
   $('bar').style.width = `${Math.round(fraction * 100)}%`;
@@ -70,12 +109,16 @@ function showFrame(f) {
   }
   draw('c-cfar', f.cfar, 600, 600);
   if (f.p) { draw('c-p', maskOutside(f.p), 600, 600); draw('c-gamma', maskOutside(f.gamma), 600, 600); redrawSegmentation(); }
-  const rows = [];
+  const body = $('iou').tBodies[0];
+  body.replaceChildren();
+  const row = (cells, span) => {
+    const tr = body.insertRow();
+    for (const c of cells) { const td = tr.insertCell(); td.textContent = c; if (span) td.colSpan = span; }
+  };
   const fmt = (v) => (v === undefined ? '–' : v.toFixed(3));
-  if (f.iouCfar) rows.push(`<tr><td>CFAR</td><td>${fmt(f.iouCfar[0])}</td><td>${fmt(f.iouCfar[1])}</td><td>${fmt(f.iouCfar[2])}</td></tr>`);
-  if (f.iouModel) rows.push(`<tr><td>deep ISM</td><td>${fmt(f.iouModel[0])}</td><td>${fmt(f.iouModel[1])}</td><td>${fmt(f.iouModel[2])}</td></tr>`);
-  if (!f.iouCfar) rows.push(`<tr><td colspan="4">${f.name ?? 'dropped scan'}: no labels</td></tr>`);
-  $('iou').tBodies[0].innerHTML = rows.join('');
+  if (f.iouCfar) row(['CFAR', ...f.iouCfar.slice(0, 3).map(fmt)]);
+  if (f.iouModel) row(['deep ISM', ...f.iouModel.slice(0, 3).map(fmt)]);
+  if (!f.iouCfar) row([`${f.name ?? 'dropped scan'}: no labels`], 4);
   state.frames += 1;
   // Rate over the last frames only, so pauses and drops do not dilute it.
   const now = performance.now();
@@ -105,7 +148,15 @@ let shownIndex = -Infinity; // the newest frame index drawn since the last seek
 let seekId = 0; // bumped by seeks, so frames asked for before one are not drawn after it
 
 function onWorkerMessage(w, m) {
-  if (m.error) { console.warn(`worker ${w.id}:`, m.error); $('progress-text').textContent = m.error; w.busy = false; state.busy = workers.every((x) => x.busy); return; }
+  if (m.error) {
+    console.warn(`worker ${w.id}:`, m.error);
+    notice(m.error);
+    progress(1, '');
+    w.busy = false;
+    state.busy = workers.every((x) => x.busy);
+    if (pending) requestFrame();
+    return;
+  }
   // Its module is loaded: give it the drive (the model is loading meanwhile).
   if (m.status === 'ready') w.postMessage({ type: 'drive', seed: state.seed, artefacts: state.artefacts });
   if (w.id !== 0 && (m.status === 'progress' || m.status === 'model')) {
@@ -125,9 +176,12 @@ function onWorkerMessage(w, m) {
       $('backend-why').textContent = m.info.fallbackReason ? `CPU fallback: ${m.info.fallbackReason}` : '';
       $('backend-why').title = m.info.fallbackReason ?? '';
       const sel = $('model');
-      sel.innerHTML = m.info.variants.map((v) => `<option ${v === m.info.name ? 'selected' : ''}>${v}</option>`).join('');
+      sel.replaceChildren(...m.info.variants.map((v) => new Option(v, v, v === m.info.name, v === m.info.name)));
+      if (m.info.warning) notice(m.info.warning);
     } else {
-      b.textContent = 'no model'; b.className = 'badge cpu'; b.title = m.error || '';
+      // No model: the scans, CFAR and labels still stream; the page says why.
+      b.textContent = 'no model'; b.className = 'badge cpu'; b.title = m.reason || '';
+      notice(`the model did not load: ${m.reason || 'unknown error'}`);
     }
     requestFrame();
   }
@@ -342,9 +396,15 @@ function teach() {
   for (const id of ['t-mu', 't-gamma', 't-l']) $(id).oninput = teach;
   teach();
   const legend = ism.colormapLegend('inferno', 0, 2, 5);
-  let html = '';
-  for (let i = 0; i < legend.length; i += 4) html += `<i class="sw" style="background: rgb(${legend[i + 1]},${legend[i + 2]},${legend[i + 3]})"></i>${legend[i].toFixed(1)}`;
-  $('legend-gamma').innerHTML = html;
+  const legendParts = [];
+  for (let i = 0; i < legend.length; i += 4) {
+    const sw = document.createElement('i');
+    sw.className = 'sw';
+    sw.style.background = `rgb(${legend[i + 1]},${legend[i + 2]},${legend[i + 3]})`;
+    legendParts.push(sw, legend[i].toFixed(1));
+  }
+  $('legend-gamma').replaceChildren(...legendParts);
+  for (const p of linkProblems) notice(`share link: ${p}; using the default`);
   let baselines = { method: 'cfar-1d-polar', guard: 1, train: 32, pfa: 1e-3 };
   try {
     const tuned = await (await fetch('models/baselines.json')).json();

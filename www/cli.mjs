@@ -6,9 +6,12 @@
 //                    [--gamma-threshold G] [--range-resolution M] [--backend auto|cpu]
 //
 // Scans: Navtech-layout polar PNGs (Oxford Radar RobotCar / Boreas, and what `radar-ism
-// simulate` writes) and `.npy` (f32 or u8, 400 x 300). Per scan it writes, each atomically
-// (temporary file + rename): STEM.p.npy, STEM.gamma.npy, STEM.occupancy.png,
-// STEM.uncertainty.png, STEM.segmentation.png. When STEM.labels.png, STEM.observability.png and
+// simulate` writes) and `.npy` (f32 or u8, shape (400, 300)). Per scan it writes the folder
+// OUT_DIR/STEM/ with p.npy, gamma.npy, occupancy.png, uncertainty.png and segmentation.png,
+// all or nothing: they are written into a hidden temporary folder that one rename makes
+// visible, so a scan that fails (a bad label file) or a run that is killed leaves no partial
+// set, and no output lands outside OUT_DIR whatever a file is called. When STEM.labels.png,
+// STEM.observability.png and
 // STEM.truth.png sit beside a scan (simulator output), the summary adds the paper's IoU table
 // for the model and the tuned 1D CFAR. Progress goes to stderr; summary.json and summary.md to
 // OUT_DIR. Exit code: 0 all scans done, 1 some failed (each named on stderr), 2 bad usage.
@@ -68,6 +71,41 @@ function writeAtomic(file, data) {
   fs.renameSync(tmp, file);
 }
 
+const PARTIAL_PREFIX = '.radar-ism-partial-';
+
+/**
+ * The output folder of a scan stem, or an error when the stem cannot name one inside `outDir`
+ * (`''`, `.`, `..`, or anything that resolves elsewhere).
+ */
+export function outputFolder(outDir, stem) {
+  if (!stem || /^\.+$/.test(stem) || stem.startsWith(PARTIAL_PREFIX) || /[\/\\\0]/.test(stem)) {
+    throw new Error(`the file name gives the output name ${JSON.stringify(stem)}, which cannot name a folder inside --out: rename the file`);
+  }
+  const dir = path.join(outDir, stem);
+  const rel = path.relative(outDir, dir);
+  if (!rel || rel.startsWith('..') || path.isAbsolute(rel)) throw new Error(`output ${JSON.stringify(stem)} would land outside --out`);
+  return dir;
+}
+
+/** Writes a scan's outputs (name -> bytes) as the folder `dir`, all or nothing. */
+function writeSet(dir, files) {
+  const parent = path.dirname(dir);
+  const tmp = path.join(parent, `${PARTIAL_PREFIX}${path.basename(dir)}-${process.pid}-${threadId}`);
+  fs.rmSync(tmp, { recursive: true, force: true });
+  fs.mkdirSync(tmp);
+  try {
+    for (const [name, data] of Object.entries(files)) fs.writeFileSync(path.join(tmp, name), data);
+    // A previous run's set is moved aside first: a kill in between leaves no set, never half.
+    const old = `${tmp}.old`;
+    if (fs.existsSync(dir)) fs.renameSync(dir, old);
+    fs.renameSync(tmp, dir);
+    fs.rmSync(old, { recursive: true, force: true });
+  } catch (e) {
+    fs.rmSync(tmp, { recursive: true, force: true });
+    throw e;
+  }
+}
+
 // ---- .npy (format version 1.0 and 2.0/3.0 headers) --------------------------------------
 
 /** Parses an `.npy` file of little-endian f32 or u8 into { shape, data: Float32Array }. */
@@ -118,7 +156,9 @@ export function npyBytes(shape, data) {
 
 /** Scans of a folder: { stem, file } sorted by name; a PNG wins over the simulator's .scan.npy twin. */
 export function listScans(dir) {
-  const names = fs.readdirSync(dir).filter((n) => fs.statSync(path.join(dir, n)).isFile());
+  // A name that cannot be stat'ed (a dangling symlink) stays in the list and fails alone.
+  const isFile = (n) => { try { return fs.statSync(path.join(dir, n)).isFile(); } catch { return true; } };
+  const names = fs.readdirSync(dir).filter(isFile);
   const byStem = new Map();
   for (const name of names.sort()) {
     if (LABEL_SUFFIXES.some((s) => name.endsWith(s))) continue;
@@ -171,7 +211,7 @@ async function workerMain() {
         scan = ism.decodeNavtechPng(bytes, rangeResolution);
       } else {
         const npy = readNpy(bytes);
-        if (npy.data.length !== AZIMUTHS * RANGE_BINS) throw new Error(`.npy shape [${npy.shape}]: expected ${AZIMUTHS} x ${RANGE_BINS} values`);
+        if (npy.shape.length !== 2 || npy.shape[0] !== AZIMUTHS || npy.shape[1] !== RANGE_BINS) throw new Error(`.npy shape (${npy.shape.join(', ')}): expected (${AZIMUTHS}, ${RANGE_BINS}), azimuths x range bins`);
         if (!npy.data.every(Number.isFinite)) throw new Error('.npy scan holds NaN or infinite values');
         scan = npy.data;
       }
@@ -181,14 +221,10 @@ async function workerMain() {
       const [w, h] = [map.width, map.height];
       const p = map.probability;
       const gamma = map.gamma;
-      const base = path.join(outDir, job.stem);
-      writeAtomic(`${base}.p.npy`, npyBytes([h, w], p));
-      writeAtomic(`${base}.gamma.npy`, npyBytes([h, w], gamma));
-      writeAtomic(`${base}.occupancy.png`, ism.encodePngRgba(maskOutside(ism.colorize(p, 'greys', 0, 1), w, h), w, h));
-      writeAtomic(`${base}.uncertainty.png`, ism.encodePngRgba(maskOutside(ism.colorize(gamma, 'inferno', 0, 2), w, h), w, h));
-      writeAtomic(`${base}.segmentation.png`, ism.encodePngRgba(maskOutside(ism.segmentationRgba(map.segment(gammaThreshold)), w, h), w, h));
-      const result = { type: 'done', file: job.file, ok: true, ms: { decode: tDecode - t0, infer: tInfer - tDecode, total: performance.now() - t0 } };
+      const folder = outputFolder(outDir, job.stem);
+      const result = { type: 'done', file: job.file, ok: true, ms: { decode: tDecode - t0, infer: tInfer - tDecode } };
       const transfer = [];
+      // Everything that can fail (label files included) comes before anything is written.
       const labelFiles = ['labels', 'observability', 'truth'].map((k) => path.join(inDir, `${job.stem}.${k}.png`));
       if (labelFiles.every((f) => fs.existsSync(f))) {
         const [labels, observability, truth] = labelFiles.map((f) => {
@@ -198,9 +234,18 @@ async function workerMain() {
         });
         const occupied = Uint8Array.from(p, (v) => (v > 0.5 ? 1 : 0));
         const cfarMap = ism.detect(scan, cfar);
+        ism.frameIou(occupied, labels, observability, truth); // checks the label values
         result.labelled = { occupied, cfar: cfarMap, labels, observability, truth };
         transfer.push(occupied.buffer, cfarMap.buffer, labels.buffer, observability.buffer, truth.buffer);
       }
+      writeSet(folder, {
+        'p.npy': npyBytes([h, w], p),
+        'gamma.npy': npyBytes([h, w], gamma),
+        'occupancy.png': ism.encodePngRgba(maskOutside(ism.colorize(p, 'greys', 0, 1), w, h), w, h),
+        'uncertainty.png': ism.encodePngRgba(maskOutside(ism.colorize(gamma, 'inferno', 0, 2), w, h), w, h),
+        'segmentation.png': ism.encodePngRgba(maskOutside(ism.segmentationRgba(map.segment(gammaThreshold)), w, h), w, h),
+      });
+      result.ms.total = performance.now() - t0;
       map.free();
       parentPort.postMessage(result, transfer);
     } catch (e) {
@@ -242,7 +287,7 @@ function parse(argv) {
   const gammaThreshold = Number(values['gamma-threshold']);
   if (!Number.isFinite(gammaThreshold) || gammaThreshold < 0) throw new UsageError(`--gamma-threshold ${values['gamma-threshold']}: expected a number >= 0`);
   const rangeResolution = Number(values['range-resolution']);
-  if (!Number.isFinite(rangeResolution) || rangeResolution < 0) throw new UsageError(`--range-resolution ${values['range-resolution']}: expected metres per bin (0 guesses)`);
+  if (!Number.isFinite(rangeResolution) || rangeResolution < 0 || rangeResolution > 10) throw new UsageError(`--range-resolution ${values['range-resolution']}: expected metres per bin in (0, 10] (0 guesses from the bin count)`);
   if (!['auto', 'cpu'].includes(values.backend)) throw new UsageError(`--backend ${values.backend}: expected auto or cpu`);
   return { inDir: path.resolve(inDir), outDir: path.resolve(values.out), model: resolveModel(values.model), workers, gammaThreshold, rangeResolution, backend: values.backend };
 }
@@ -255,6 +300,8 @@ function markdownTable(rows) {
 async function main() {
   const opts = parse(process.argv.slice(2));
   fs.mkdirSync(opts.outDir, { recursive: true });
+  // Sets a killed run left half-written are dropped.
+  for (const n of fs.readdirSync(opts.outDir)) if (n.startsWith(PARTIAL_PREFIX)) fs.rmSync(path.join(opts.outDir, n), { recursive: true, force: true });
   const scans = listScans(opts.inDir);
   if (!scans.length) throw new UsageError(`${opts.inDir} holds no .png or .npy scans`);
   const ism = loadWasm();

@@ -50,13 +50,14 @@ let baselines = null;
 let modelInfo = null;
 let wasm = null; // the module's exports, for its memory size
 
-async function cachedFetch(url, onProgress) {
-  const cache = 'caches' in self ? await caches.open('radar-ism-models-v1') : null;
-  if (cache) {
-    const hit = await cache.match(url);
-    if (hit) return new Uint8Array(await hit.arrayBuffer());
-  }
-  const res = await fetch(url);
+// Weights are cached by content: the key carries the digest that `models/index.json` gives
+// for them, so changed weights are a new key (returning visitors fetch them anew), and bytes
+// are checked against that digest before they are cached or used. A bad entry (a truncated
+// download, an error page served with status 200, stale bytes) is dropped and fetched again.
+const MODEL_CACHE = 'radar-ism-models-v2';
+
+async function download(url, onProgress) {
+  const res = await fetch(url, { cache: 'no-cache' });
   if (!res.ok) throw new Error(`${url}: HTTP ${res.status}`);
   const total = Number(res.headers.get('content-length')) || 0;
   const reader = res.body.getReader();
@@ -72,19 +73,56 @@ async function cachedFetch(url, onProgress) {
   const bytes = new Uint8Array(got);
   let o = 0;
   for (const c of chunks) { bytes.set(c, o); o += c.length; }
-  if (cache) await cache.put(url, new Response(bytes.slice()));
   return bytes;
 }
 
+async function verifiedWeights(url, sha256, onProgress) {
+  if (!/^[0-9a-f]{64}$/.test(sha256 ?? '')) throw new Error(`models/index.json gives no valid sha256 for ${url}`);
+  const key = `${url}?sha256=${sha256}`;
+  let cache = null;
+  try { cache = 'caches' in self ? await caches.open(MODEL_CACHE) : null; } catch { cache = null; }
+  if (cache) {
+    const hit = await cache.match(key);
+    if (hit) {
+      const bytes = new Uint8Array(await hit.arrayBuffer());
+      if (ism.sha256Hex(bytes) === sha256) return bytes;
+      await cache.delete(key);
+    }
+  }
+  const bytes = await download(url, onProgress);
+  const got = ism.sha256Hex(bytes);
+  if (got !== sha256) throw new Error(`${url}: the download (${bytes.length} bytes, sha256 ${got.slice(0, 12)}…) is not the file models/index.json names (sha256 ${sha256.slice(0, 12)}…)`);
+  if (cache) {
+    try {
+      for (const k of await cache.keys()) if (k.url.split('?')[0] === new URL(url, self.location.href).href) await cache.delete(k);
+      await cache.put(key, new Response(bytes.slice()));
+    } catch { /* a full or unavailable cache only costs a download next time */ }
+  }
+  return bytes;
+}
+
+async function fetchJson(url) {
+  const res = await fetch(url, { cache: 'no-cache' });
+  if (!res.ok) throw new Error(`${url}: HTTP ${res.status}`);
+  try { return await res.json(); } catch (e) { throw new Error(`${url} is not JSON (${e.message})`); }
+}
+
+// Loads the model `name` (the index's default when none is asked for). A name the index does
+// not have is an error the page shows, with the default model loaded instead.
 async function loadModel(name) {
   model = null;
-  const index = await (await fetch('models/index.json')).json();
-  const v = index.variants.find((x) => x.name === (name || index.default));
-  if (!v) throw new Error(`no model ${name}`);
-  const config = await (await fetch(`models/${v.config}`)).json();
-  const weights = await cachedFetch(`models/${v.weights}`, (f) => postMessage({ status: 'progress', what: `weights ${v.name}`, fraction: f }));
-  model = await ism.Ism.create(weights, { backend: cpuOnlyReason ? 'cpu' : 'auto', config });
-  modelInfo = { name: v.name, backend: model.backend, fallbackReason: cpuOnlyReason ?? model.fallbackReason ?? null, variants: index.variants.map((x) => x.name), omega: v.omega };
+  const index = await fetchJson('models/index.json');
+  let v = index.variants.find((x) => x.name === (name || index.default));
+  let warning = null;
+  if (!v) {
+    warning = `there is no model "${name}" (models: ${index.variants.map((x) => x.name).join(', ')}); showing ${index.default}`;
+    v = index.variants.find((x) => x.name === index.default);
+    if (!v) throw new Error(`models/index.json names a default model "${index.default}" it does not list`);
+  }
+  const config = await fetchJson(`models/${v.config}`);
+  const weights = await verifiedWeights(`models/${v.weights}`, v.sha256, (f) => postMessage({ status: 'progress', what: `weights ${v.name}`, fraction: f }));
+  model = await ism.Ism.create(weights, { backend: cpuOnlyReason ? 'cpu' : 'auto', config, sha256: v.sha256 });
+  modelInfo = { name: v.name, backend: model.backend, fallbackReason: cpuOnlyReason ?? model.fallbackReason ?? null, variants: index.variants.map((x) => x.name), omega: v.omega, warning };
   return modelInfo;
 }
 
@@ -144,13 +182,17 @@ self.onmessage = async (e) => {
       try {
         postMessage({ status: 'model', info: await loadModel(m.model) });
       } catch (err) {
-        postMessage({ status: 'model', info: null, error: String(err) });
+        postMessage({ status: 'model', info: null, reason: String(err && err.message ? err.message : err) });
       }
     } else if (m.type === 'drive') {
       if (drive) drive.free();
       drive = new ism.Drive(m.seed >>> 0, m.artefacts);
     } else if (m.type === 'model') {
-      postMessage({ status: 'model', info: await loadModel(m.name) });
+      try {
+        postMessage({ status: 'model', info: await loadModel(m.name) });
+      } catch (err) {
+        postMessage({ status: 'model', info: null, reason: String(err && err.message ? err.message : err) });
+      }
     } else if (m.type === 'frame') {
       const t0 = performance.now();
       const f = drive.frame(m.index);

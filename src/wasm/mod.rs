@@ -1,9 +1,16 @@
 //! The JavaScript API (wasm-bindgen). Thin bindings over the library: each export checks its
-//! inputs and returns `Result<_, JsError>` whose message says what was expected and what came.
-//! Typed arrays in, fresh typed-array copies out; options as plain objects (serde-wasm-bindgen,
-//! unknown keys rejected).
+//! inputs and returns `Result<_, JsError>` whose message names the argument, what was expected
+//! and what came, so that no input traps or poisons the instance.
+//!
+//! The glue wasm-bindgen writes would coerce arguments silently (`2**32 + 400` to 400 for a
+//! `u32`, `"abc"` to 0, `{}` to an empty slice) and copy any array into the module's memory
+//! before Rust sees it, so the exports take numbers as `f64` and arrays and options as
+//! `JsValue`, and check type, range and length here first ([`MAX_ARRAY_LEN`] elements at
+//! most). Options are plain objects read through `JSON.stringify` and serde_json, so that an
+//! unknown key anywhere in them (`{varaint: "large"}`) is an error, not ignored. Typed-array
+//! copies out.
 
-use crate::cfar::{CaCfar, DEFAULT_SPAN_DB, Detector, OsCfar, StaticThreshold};
+use crate::cfar::{CaCfar, DEFAULT_SPAN_DB, Detector};
 use crate::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
 use crate::model::{Ism as Network, IsmConfig, scans_to_tensor};
 use crate::render::Colormap;
@@ -29,6 +36,137 @@ fn js(e: crate::Error) -> JsError {
     JsError::new(&e.to_string())
 }
 
+/// The most elements an array argument may have (64 Mi: 256 MiB of `f32`), checked before it
+/// is copied into the module's memory.
+pub const MAX_ARRAY_LEN: u32 = 1 << 26;
+
+/// What a JS value is, for error messages (`a number`, `an Array`, `a Float64Array`, ...).
+fn describe(v: &JsValue) -> String {
+    if v.is_undefined() {
+        return "undefined".into();
+    }
+    if v.is_null() {
+        return "null".into();
+    }
+    let kind = v.js_typeof().as_string().unwrap_or_default();
+    if kind != "object" {
+        return match v.as_string() {
+            Some(t) => format!("a string of {} characters", t.chars().count()),
+            None => format!("a {kind}"),
+        };
+    }
+    let name = js_sys::Reflect::get(v, &JsValue::from_str("constructor"))
+        .ok()
+        .and_then(|c| c.dyn_into::<js_sys::Function>().ok())
+        .and_then(|f| f.name().as_string())
+        .filter(|n| !n.is_empty())
+        .unwrap_or_else(|| "Object".into());
+    format!("a {name}")
+}
+
+fn check_len(name: &str, len: u32, expected: Option<(usize, &str)>) -> Result<(), JsError> {
+    if let Some((n, shape)) = expected {
+        if len as usize != n {
+            return Err(JsError::new(&format!("{name} has {len} values, expected {n} ({shape})")));
+        }
+    }
+    if len > MAX_ARRAY_LEN {
+        return Err(JsError::new(&format!("{name} has {len} values, expected at most {MAX_ARRAY_LEN}")));
+    }
+    Ok(())
+}
+
+/// A `Float32Array` argument, its length checked before it is copied.
+fn floats(name: &str, v: &JsValue, expected: Option<(usize, &str)>) -> Result<Vec<f32>, JsError> {
+    let a = v.dyn_ref::<js_sys::Float32Array>().ok_or_else(|| JsError::new(&format!("{name}: expected a Float32Array, got {}", describe(v))))?;
+    check_len(name, a.length(), expected)?;
+    Ok(a.to_vec())
+}
+
+/// A `Uint8Array` argument, its length checked before it is copied.
+fn bytes(name: &str, v: &JsValue, expected: Option<(usize, &str)>) -> Result<Vec<u8>, JsError> {
+    let a = v.dyn_ref::<js_sys::Uint8Array>().ok_or_else(|| JsError::new(&format!("{name}: expected a Uint8Array, got {}", describe(v))))?;
+    check_len(name, a.length(), expected)?;
+    Ok(a.to_vec())
+}
+
+/// A whole-number argument in `[min, max]` (NaN, fractions, strings and out-of-range values
+/// are errors, not coerced).
+fn whole(name: &str, v: f64, min: u64, max: u64) -> Result<usize, JsError> {
+    if v.is_finite() && v.fract() == 0.0 && v >= min as f64 && v <= max as f64 {
+        Ok(v as usize)
+    } else {
+        Err(JsError::new(&format!("{name}: expected an integer in [{min}, {max}], got {v}")))
+    }
+}
+
+/// A finite number argument.
+fn finite(name: &str, v: f64) -> Result<f64, JsError> {
+    if v.is_finite() { Ok(v) } else { Err(JsError::new(&format!("{name}: expected a finite number, got {v}"))) }
+}
+
+/// A string argument.
+fn text(name: &str, v: &JsValue) -> Result<String, JsError> {
+    v.as_string().ok_or_else(|| JsError::new(&format!("{name}: expected a string, got {}", describe(v))))
+}
+
+/// Values that must lie in `[0, 1]` (a scan as the sensor's bytes / 255).
+fn unit_interval(name: &str, values: &[f32]) -> Result<(), JsError> {
+    match values.iter().position(|v| !(v.is_finite() && (0.0..=1.0).contains(v))) {
+        None => Ok(()),
+        Some(i) => Err(JsError::new(&format!("{name}[{i}] is {}, expected a value in [0, 1] (bytes / 255)", values[i]))),
+    }
+}
+
+/// An options object (`undefined` or `null`: `None`), read as JSON so that serde's rules hold:
+/// wrong types are errors and so is any key the options do not have, at any depth (serde
+/// ignores unknown keys of types that do not deny them, such as burn's configs, so the keys
+/// are compared with what the parsed options write back).
+fn options<T: serde::de::DeserializeOwned + serde::Serialize>(what: &str, v: &JsValue) -> Result<Option<T>, JsError> {
+    if v.is_undefined() || v.is_null() {
+        return Ok(None);
+    }
+    let json = js_sys::JSON::stringify(v).ok().and_then(|s| s.as_string()).ok_or_else(|| JsError::new(&format!("{what}: expected a plain object, got {} that JSON cannot represent", describe(v))))?;
+    let given: serde_json::Value = serde_json::from_str(&json).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
+    let parsed: T = serde_json::from_value(given.clone()).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
+    let known = serde_json::to_value(&parsed).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
+    let mut unknown = Vec::new();
+    unknown_keys(&given, &known, "", &mut unknown);
+    if !unknown.is_empty() {
+        return Err(JsError::new(&format!("{what}: unknown option {}: expected only the keys of the documented options", unknown.join(", "))));
+    }
+    Ok(Some(parsed))
+}
+
+/// Keys of `given` that `known` (the same options written back by serde) lacks.
+fn unknown_keys(given: &serde_json::Value, known: &serde_json::Value, path: &str, out: &mut Vec<String>) {
+    use serde_json::Value;
+    match (given, known) {
+        (Value::Object(g), Value::Object(k)) => {
+            for (key, value) in g {
+                let here = if path.is_empty() { key.clone() } else { format!("{path}.{key}") };
+                match k.get(key) {
+                    Some(kv) => unknown_keys(value, kv, &here, out),
+                    None => out.push(format!("{here:?}")),
+                }
+            }
+        }
+        (Value::Array(g), Value::Array(k)) => {
+            for (i, (gv, kv)) in g.iter().zip(k).enumerate() {
+                unknown_keys(gv, kv, &format!("{path}[{i}]"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// The SHA-256 digest of `bytes`, lower-case hex: what `models/index.json` records for each
+/// weights file, so that a page can check a cached copy before using it.
+#[wasm_bindgen(js_name = sha256Hex)]
+pub fn sha256_hex(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] data: JsValue) -> Result<String, JsError> {
+    Ok(crate::model::weights_sha256(&bytes("bytes", &data, None)?))
+}
+
 /// Installs a panic hook that reports the unforeseen on the console (called on module start).
 #[wasm_bindgen(start)]
 pub fn start() {
@@ -38,62 +176,82 @@ pub fn start() {
 /// The analytic probit head `p = sigmoid(mu / sqrt(1 + pi gamma^2 / 8))` per cell.
 /// `mu` and `gamma` must have the same length; `gamma >= 0`, all finite.
 #[wasm_bindgen(js_name = probitAnalytic)]
-pub fn probit_analytic(mu: &[f32], gamma: &[f32]) -> Result<Vec<f32>, JsError> {
-    crate::probit::analytic_slice(mu, gamma).map_err(js)
+pub fn probit_analytic(#[wasm_bindgen(unchecked_param_type = "Float32Array")] mu: JsValue, #[wasm_bindgen(unchecked_param_type = "Float32Array")] gamma: JsValue) -> Result<Vec<f32>, JsError> {
+    let mu = floats("mu", &mu, None)?;
+    let gamma = floats("gamma", &gamma, Some((mu.len(), "one per mu")))?;
+    crate::probit::analytic_slice(&mu, &gamma).map_err(js)
 }
 
 /// Monte-Carlo estimate of the occupancy probability with `samples` seeded normal draws.
 #[wasm_bindgen(js_name = probitMonteCarlo)]
-pub fn probit_monte_carlo(mu: f64, gamma: f64, samples: u32, seed: u32) -> Result<f64, JsError> {
-    crate::probit::monte_carlo(mu, gamma, samples as usize, seed as u64).map_err(js)
+pub fn probit_monte_carlo(mu: f64, gamma: f64, samples: f64, seed: f64) -> Result<f64, JsError> {
+    let samples = whole("samples", samples, 1, 100_000_000)?;
+    let seed = whole("seed", seed, 0, u32::MAX as u64)?;
+    crate::probit::monte_carlo(finite("mu", mu)?, finite("gamma", gamma)?, samples, seed as u64).map_err(js)
 }
 
 /// Accurate quadrature of the true integral (the reference the analytic head approximates).
 #[wasm_bindgen(js_name = probitQuadrature)]
 pub fn probit_quadrature(mu: f64, gamma: f64) -> Result<f64, JsError> {
-    crate::probit::quadrature(mu, gamma).map_err(js)
+    crate::probit::quadrature(finite("mu", mu)?, finite("gamma", gamma)?).map_err(js)
 }
 
 /// Resamples a polar scan (`azimuths x rangeBins`, row-major) onto a `width x width` Cartesian
 /// grid of `cellSizeM` metres with the sensor at the centre (Oxford SDK convention: forward up).
 /// Cells beyond the radar's range are 0.
 #[wasm_bindgen(js_name = polarToCartesian)]
-pub fn polar_to_cartesian(scan: &[f32], azimuths: usize, range_bins: usize, bin_size_m: f64, width: usize, cell_size_m: f64) -> Result<Vec<f32>, JsError> {
-    let polar = PolarGrid::new(azimuths, range_bins, bin_size_m).map_err(js)?;
-    let cart = CartesianGrid::new(width, width, cell_size_m).map_err(js)?;
-    crate::error::ensure_finite("scan", scan).map_err(js)?;
-    PolarToCartesian::new(polar, cart).sample(scan, 0.0).map_err(js)
+pub fn polar_to_cartesian(#[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue, azimuths: f64, range_bins: f64, bin_size_m: f64, width: f64, cell_size_m: f64) -> Result<Vec<f32>, JsError> {
+    let side = crate::geometry::MAX_GRID_SIDE as u64;
+    let polar = PolarGrid::new(whole("azimuths", azimuths, 4, side)?, whole("rangeBins", range_bins, 1, side)?, finite("binSizeM", bin_size_m)?).map_err(js)?;
+    let width = whole("width", width, 2, 4096)?;
+    let cart = CartesianGrid::new(width, width, finite("cellSizeM", cell_size_m)?).map_err(js)?;
+    let scan = floats("scan", &scan, Some((polar.len(), "azimuths x rangeBins")))?;
+    crate::error::ensure_finite("scan", &scan).map_err(js)?;
+    PolarToCartesian::new(polar, cart).sample(&scan, 0.0).map_err(js)
 }
 
 /// Colour-maps values into RGBA bytes for a canvas `ImageData` (`map`: greys, viridis, inferno).
 #[wasm_bindgen(js_name = colorize)]
-pub fn colorize(values: &[f32], map: &str, vmin: f32, vmax: f32) -> Result<Vec<u8>, JsError> {
-    let m: Colormap = map.parse().map_err(js)?;
-    crate::render::colorize(values, m, vmin, vmax).map_err(js)
+pub fn colorize(#[wasm_bindgen(unchecked_param_type = "Float32Array")] values: JsValue, #[wasm_bindgen(unchecked_param_type = "string")] map: JsValue, vmin: f64, vmax: f64) -> Result<Vec<u8>, JsError> {
+    let m: Colormap = text("map", &map)?.parse().map_err(js)?;
+    let values = floats("values", &values, None)?;
+    crate::render::colorize(&values, m, finite("vmin", vmin)? as f32, finite("vmax", vmax)? as f32).map_err(js)
 }
 
 /// Legend of a colour map: `n` entries of `[value, r, g, b]`, flattened.
 #[wasm_bindgen(js_name = colormapLegend)]
-pub fn colormap_legend(map: &str, vmin: f32, vmax: f32, n: usize) -> Result<Vec<f32>, JsError> {
-    let m: Colormap = map.parse().map_err(js)?;
-    Ok(crate::render::legend(m, vmin, vmax, n.min(256)).into_iter().flat_map(|(v, c)| [v, c[0] as f32, c[1] as f32, c[2] as f32]).collect())
+/// `vmin < vmax`, finite; `n` from 2 to 256.
+pub fn colormap_legend(#[wasm_bindgen(unchecked_param_type = "string")] map: JsValue, vmin: f64, vmax: f64, n: f64) -> Result<Vec<f32>, JsError> {
+    let m: Colormap = text("map", &map)?.parse().map_err(js)?;
+    let (vmin, vmax) = (finite("vmin", vmin)?, finite("vmax", vmax)?);
+    if vmax <= vmin {
+        return Err(JsError::new(&format!("vmin, vmax: expected vmin < vmax, got {vmin}, {vmax}")));
+    }
+    let n = whole("n", n, 2, 256)?;
+    Ok(crate::render::legend(m, vmin as f32, vmax as f32, n).into_iter().flat_map(|(v, c)| [v, c[0] as f32, c[1] as f32, c[2] as f32]).collect())
 }
 
 /// RGBA of the paper's label map (occupied white, free black, partial dark grey, unobserved
 /// light grey).
 #[wasm_bindgen(js_name = labelsRgba)]
-pub fn labels_rgba(labels: &[u8], observability: &[u8]) -> Result<Vec<u8>, JsError> {
-    crate::render::labels_rgba(labels, observability).map_err(js)
+pub fn labels_rgba(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] labels: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] observability: JsValue) -> Result<Vec<u8>, JsError> {
+    let labels = bytes("labels", &labels, None)?;
+    let observability = bytes("observability", &observability, Some((labels.len(), "one per label")))?;
+    crate::render::labels_rgba(&labels, &observability).map_err(js)
 }
 
 /// RGBA of a segmentation (0 free black, 1 occupied white, 2 unknown grey).
 #[wasm_bindgen(js_name = segmentationRgba)]
-pub fn segmentation_rgba(classes: &[u8]) -> Vec<u8> {
-    crate::render::segmentation_rgba(classes)
+pub fn segmentation_rgba(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] classes: JsValue) -> Result<Vec<u8>, JsError> {
+    let classes = bytes("classes", &classes, None)?;
+    if let Some(i) = classes.iter().position(|&c| c > 2) {
+        return Err(JsError::new(&format!("classes[{i}] is {}, expected 0 (free), 1 (occupied) or 2 (unknown)", classes[i])));
+    }
+    Ok(crate::render::segmentation_rgba(&classes))
 }
 
 /// Options of a simulated drive.
-#[derive(serde::Deserialize, Default)]
+#[derive(serde::Deserialize, serde::Serialize, Default)]
 #[serde(deny_unknown_fields, rename_all = "camelCase")]
 struct DriveOptions {
     speckle: Option<bool>,
@@ -122,18 +280,9 @@ impl Drive {
     /// A drive of `seed`; `options` may switch artefacts off: `{ speckle, saturation,
     /// phaseNoise, ghosts, secondReturns, sideLobes }` (booleans).
     #[wasm_bindgen(constructor)]
-    pub fn new(seed: u32, #[wasm_bindgen(unchecked_param_type = "DriveOptions | undefined")] options: JsValue) -> Result<Drive, JsError> {
-        const ALLOWED: [&str; 6] = ["speckle", "saturation", "phaseNoise", "ghosts", "secondReturns", "sideLobes"];
-        if options.is_object() {
-            let object: &js_sys::Object = options.unchecked_ref::<js_sys::Object>();
-            for k in js_sys::Object::keys(object).iter() {
-                let k = k.as_string().unwrap_or_default();
-                if !ALLOWED.contains(&k.as_str()) {
-                    return Err(JsError::new(&format!("unknown drive option {k:?}: expected one of {ALLOWED:?}")));
-                }
-            }
-        }
-        let o: DriveOptions = if options.is_undefined() || options.is_null() { DriveOptions::default() } else { serde_wasm_bindgen::from_value(options).map_err(|e| JsError::new(&format!("drive options: {e}")))? };
+    pub fn new(seed: f64, #[wasm_bindgen(unchecked_param_type = "DriveOptions | undefined")] options: JsValue) -> Result<Drive, JsError> {
+        let seed = whole("seed", seed, 0, u32::MAX as u64)?;
+        let o: DriveOptions = self::options("drive options", &options)?.unwrap_or_default();
         let mut cfg = SimConfig::default();
         let a = &mut cfg.radar.artefacts;
         a.speckle = o.speckle.unwrap_or(a.speckle);
@@ -146,9 +295,10 @@ impl Drive {
         Ok(Drive { sim: Simulator::new(cfg, seed as u64).map_err(js)? })
     }
 
-    /// Frame `index` (4 Hz).
-    pub fn frame(&self, index: u32) -> SimFrame {
-        SimFrame { frame: self.sim.frame(index as usize) }
+    /// Frame `index` (4 Hz), an integer in `[0, 100000)`.
+    pub fn frame(&self, index: f64) -> Result<SimFrame, JsError> {
+        let index = whole("index", index, 0, self.sim.config().frames_per_drive as u64 - 1)?;
+        Ok(SimFrame { frame: self.sim.frame(index) })
     }
 
     /// Azimuths of the scans.
@@ -232,24 +382,15 @@ impl SimFrame {
 /// 400 x 300 grid of 0.3 m bins: a `Float32Array` in `[0, 1]`. `rangeResolutionM` of 0 guesses
 /// it from the bin count.
 #[wasm_bindgen(js_name = decodeNavtechPng)]
-pub fn decode_navtech_png(bytes: &[u8], range_resolution_m: f64) -> Result<Vec<f32>, JsError> {
-    let res = if range_resolution_m == 0.0 { None } else { Some(range_resolution_m) };
-    let scan = crate::navtech::NavtechScan::decode_png(bytes, res).map_err(js)?;
+pub fn decode_navtech_png(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] png: JsValue, range_resolution_m: f64) -> Result<Vec<f32>, JsError> {
+    let png = bytes("png", &png, None)?;
+    let res = match finite("rangeResolutionM", range_resolution_m)? {
+        0.0 => None,
+        r if r > 0.0 && r <= 10.0 => Some(r),
+        r => return Err(JsError::new(&format!("rangeResolutionM: expected 0 (guess from the bin count) or metres per bin in (0, 10], got {r}"))),
+    };
+    let scan = crate::navtech::NavtechScan::decode_png(&png, res).map_err(js)?;
     scan.to_polar_grid(&PolarGrid::paper()).map_err(js)
-}
-
-/// Options of a detector run.
-#[derive(serde::Deserialize)]
-#[serde(deny_unknown_fields, tag = "method")]
-enum DetectorOptions {
-    #[serde(rename = "cfar-1d-polar")]
-    Cfar1d { guard: usize, train: usize, pfa: f64 },
-    #[serde(rename = "cfar-2d-cartesian")]
-    Cfar2d { guard: usize, train: usize, pfa: f64 },
-    #[serde(rename = "static-threshold")]
-    Static { threshold: f64 },
-    #[serde(rename = "os-cfar-1d")]
-    Os { guard: usize, train: usize, rank: f64, pfa: f64 },
 }
 
 /// Runs a classical detector on a 400 x 300 scan and returns the 600 x 600 map (1 occupied).
@@ -257,26 +398,25 @@ enum DetectorOptions {
 /// fields), `{ method: "static-threshold", threshold }` or `{ method: "os-cfar-1d", guard, train,
 /// rank, pfa }`.
 #[wasm_bindgen(js_name = detect)]
-pub fn detect(scan: &[f32], #[wasm_bindgen(unchecked_param_type = "DetectorOptions")] options: JsValue) -> Result<Vec<u8>, JsError> {
-    let o: DetectorOptions = serde_wasm_bindgen::from_value(options).map_err(|e| JsError::new(&format!("detector options: {e}")))?;
-    let d = match o {
-        DetectorOptions::Cfar1d { guard, train, pfa } => Detector::Cfar1dPolar(CaCfar { guard, train, pfa }),
-        DetectorOptions::Cfar2d { guard, train, pfa } => Detector::Cfar2dCartesian(CaCfar { guard, train, pfa }),
-        DetectorOptions::Static { threshold } => Detector::StaticThreshold(StaticThreshold { threshold }),
-        DetectorOptions::Os { guard, train, rank, pfa } => Detector::OsCfar1d(OsCfar { guard, train, rank, pfa }),
-    };
+pub fn detect(#[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue, #[wasm_bindgen(unchecked_param_type = "DetectorOptions")] options: JsValue) -> Result<Vec<u8>, JsError> {
+    let d: Detector = self::options("detector options", &options)?.ok_or_else(|| JsError::new("detector options: expected an object such as { method: \"cfar-1d-polar\", guard, train, pfa }, got undefined"))?;
     let sampler = sampler();
-    crate::error::ensure_len("scan", scan.len(), sampler.polar.len(), "400 azimuths x 300 range bins").map_err(js)?;
-    Ok(d.detect(scan, sampler, DEFAULT_SPAN_DB).map_err(js)?.into_iter().map(|b| b as u8).collect())
+    let scan = floats("scan", &scan, Some((sampler.polar.len(), "400 azimuths x 300 range bins")))?;
+    unit_interval("scan", &scan)?;
+    Ok(d.detect(&scan, sampler, DEFAULT_SPAN_DB).map_err(js)?.into_iter().map(|b| b as u8).collect())
 }
 
 /// 1D CA-CFAR along range on a polar scan of any size (e.g. a full-resolution Navtech scan of
 /// 400 x 3768): polar detections, 1 where occupied. Values in `[0, 1]` (the sensor's bytes /
 /// 255), compressed over the simulator's dynamic range.
 #[wasm_bindgen(js_name = cfarPolar)]
-pub fn cfar_polar(scan: &[f32], azimuths: usize, range_bins: usize, guard: usize, train: usize, pfa: f64) -> Result<Vec<u8>, JsError> {
-    let grid = PolarGrid::new(azimuths, range_bins, 1.0).map_err(js)?;
-    let hits = CaCfar { guard, train, pfa }.detect_polar(scan, &grid, DEFAULT_SPAN_DB).map_err(js)?;
+pub fn cfar_polar(#[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue, azimuths: f64, range_bins: f64, guard: f64, train: f64, pfa: f64) -> Result<Vec<u8>, JsError> {
+    let side = crate::geometry::MAX_GRID_SIDE as u64;
+    let grid = PolarGrid::new(whole("azimuths", azimuths, 4, side)?, whole("rangeBins", range_bins, 1, side)?, 1.0).map_err(js)?;
+    let cfar = CaCfar { guard: whole("guard", guard, 0, side)?, train: whole("train", train, 1, side)?, pfa: finite("pfa", pfa)? };
+    let scan = floats("scan", &scan, Some((grid.len(), "azimuths x rangeBins")))?;
+    unit_interval("scan", &scan)?;
+    let hits = cfar.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).map_err(js)?;
     Ok(hits.into_iter().map(|b| b as u8).collect())
 }
 
@@ -288,39 +428,54 @@ fn sampler() -> &'static PolarToCartesian {
 /// IoU of a binary map (1 occupied) against the labels over observed cells, the paper's
 /// protocol for one frame: `[occupied, free, mean]`.
 #[wasm_bindgen(js_name = frameIou)]
-pub fn frame_iou(predicted: &[u8], labels: &[u8], observability: &[u8], truth: &[u8]) -> Result<Vec<f64>, JsError> {
-    let n = predicted.len();
-    for (name, len) in [("labels", labels.len()), ("observability", observability.len()), ("truth", truth.len())] {
-        crate::error::ensure_len(name, len, n, "one per map cell").map_err(js)?;
-    }
+pub fn frame_iou(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] predicted: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] labels: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] observability: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] truth: JsValue) -> Result<Vec<f64>, JsError> {
     let g = CartesianGrid::paper();
-    crate::error::ensure_len("map", n, g.len(), "600 x 600 cells").map_err(js)?;
+    let [p, labels, observability, truth] = map_set(&g, [("map", &predicted), ("labels", &labels), ("observability", &observability), ("truth", &truth)])?;
     let masks = crate::eval::Masks::new(&g, PolarGrid::paper().max_range_m());
-    let p: Vec<bool> = predicted.iter().map(|&v| v > 0).collect();
-    let s = crate::eval::score_frame(&p, labels, observability, truth, &masks).observed;
+    let p: Vec<bool> = p.iter().map(|&v| v > 0).collect();
+    let s = crate::eval::score_frame(&p, &labels, &observability, &truth, &masks).observed;
     Ok(vec![s.iou_occupied(), s.iou_free(), s.iou_mean()])
+}
+
+/// A predicted map with its labels, observability (0, 1 or 2) and truth, all on `grid`.
+fn map_set<const N: usize>(grid: &CartesianGrid, arrays: [(&str, &JsValue); N]) -> Result<[Vec<u8>; N], JsError> {
+    let shape = format!("{} x {} cells", grid.height, grid.width);
+    let mut out: [Vec<u8>; N] = std::array::from_fn(|_| Vec::new());
+    for (slot, (name, v)) in out.iter_mut().zip(arrays) {
+        *slot = bytes(name, v, Some((grid.len(), &shape)))?;
+        if name == "observability" {
+            if let Some(i) = slot.iter().position(|&o| o > 2) {
+                return Err(JsError::new(&format!("observability[{i}] is {}, expected 0 (unobserved), 1 (observed) or 2 (partially observed)", slot[i])));
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// Encodes RGBA bytes (from `colorize`, `labelsRgba`, ...) of a `width x height` image as a
 /// PNG file.
 #[wasm_bindgen(js_name = encodePngRgba)]
-pub fn encode_png_rgba(rgba: &[u8], width: usize, height: usize) -> Result<Vec<u8>, JsError> {
-    check_image_size(width, height)?;
-    crate::render::png_rgba(width, height, rgba).map_err(js)
+pub fn encode_png_rgba(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] rgba: JsValue, width: f64, height: f64) -> Result<Vec<u8>, JsError> {
+    let (width, height) = image_size(width, height)?;
+    let rgba = bytes("rgba", &rgba, Some((4 * width * height, "4 bytes per pixel")))?;
+    crate::render::png_rgba(width, height, &rgba).map_err(js)
 }
 
 /// Encodes 8-bit grey bytes of a `width x height` image as a PNG file.
 #[wasm_bindgen(js_name = encodePngGrey)]
-pub fn encode_png_grey(grey: &[u8], width: usize, height: usize) -> Result<Vec<u8>, JsError> {
-    check_image_size(width, height)?;
-    crate::render::png_grey(width, height, grey).map_err(js)
+pub fn encode_png_grey(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] grey: JsValue, width: f64, height: f64) -> Result<Vec<u8>, JsError> {
+    let (width, height) = image_size(width, height)?;
+    let grey = bytes("grey", &grey, Some((width * height, "1 byte per pixel")))?;
+    crate::render::png_grey(width, height, &grey).map_err(js)
 }
 
-fn check_image_size(width: usize, height: usize) -> Result<(), JsError> {
-    if width == 0 || height == 0 || width > 16384 || height > 16384 {
-        return Err(JsError::new(&format!("image size {width} x {height}: expected 1 to 16384 pixels a side")));
+/// An image's size: 1 to 16384 pixels a side, at most 2^26 pixels.
+fn image_size(width: f64, height: f64) -> Result<(usize, usize), JsError> {
+    let (width, height) = (whole("width", width, 1, 16384)?, whole("height", height, 1, 16384)?);
+    if width * height > (MAX_ARRAY_LEN / 4) as usize {
+        return Err(JsError::new(&format!("image size {width} x {height}: expected at most {} pixels", MAX_ARRAY_LEN / 4)));
     }
-    Ok(())
+    Ok((width, height))
 }
 
 /// An 8-bit greyscale image: `width` pixels per row, `height` rows, row-major `data` (a copy
@@ -340,8 +495,8 @@ pub struct GreyImage {
 
 /// Decodes an 8-bit greyscale PNG (the simulator's label, observability and truth maps).
 #[wasm_bindgen(js_name = decodeGreyPng)]
-pub fn decode_grey_png(bytes: &[u8]) -> Result<GreyImage, JsError> {
-    let (width, height, data) = crate::render::decode_grey_png(bytes).map_err(js)?;
+pub fn decode_grey_png(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] png: JsValue) -> Result<GreyImage, JsError> {
+    let (width, height, data) = crate::render::decode_grey_png(&bytes("png", &png, None)?).map_err(js)?;
     Ok(GreyImage { width, height, data })
 }
 
@@ -371,13 +526,11 @@ impl IouAccumulator {
 
     /// Adds one frame: a binary map (non-zero occupied) with its labels, observability and
     /// truth, all 600 x 600.
-    pub fn add(&mut self, predicted: &[u8], labels: &[u8], observability: &[u8], truth: &[u8]) -> Result<(), JsError> {
-        let n = self.masks.vehicle.len();
-        for (name, len) in [("map", predicted.len()), ("labels", labels.len()), ("observability", observability.len()), ("truth", truth.len())] {
-            crate::error::ensure_len(name, len, n, "600 x 600 cells").map_err(js)?;
-        }
-        let p: Vec<bool> = predicted.iter().map(|&v| v > 0).collect();
-        self.scores.merge(&crate::eval::score_frame(&p, labels, observability, truth, &self.masks));
+    pub fn add(&mut self, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] predicted: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] labels: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] observability: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] truth: JsValue) -> Result<(), JsError> {
+        let g = CartesianGrid::paper();
+        let [p, labels, observability, truth] = map_set(&g, [("map", &predicted), ("labels", &labels), ("observability", &observability), ("truth", &truth)])?;
+        let p: Vec<bool> = p.iter().map(|&v| v > 0).collect();
+        self.scores.merge(&crate::eval::score_frame(&p, &labels, &observability, &truth, &self.masks));
         self.frames += 1;
         Ok(())
     }
@@ -409,7 +562,7 @@ fn iou3(c: &crate::eval::Confusion) -> Vec<f64> {
 }
 
 /// Options of [`Ism::create`].
-#[derive(serde::Deserialize)]
+#[derive(serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 struct IsmOptions {
     #[serde(default = "auto")]
@@ -418,6 +571,8 @@ struct IsmOptions {
     config: Option<IsmConfig>,
     #[serde(default)]
     variant: Option<String>,
+    #[serde(default)]
+    sha256: Option<String>,
 }
 
 fn auto() -> String {
@@ -492,10 +647,16 @@ impl Ism {
     /// config?: <the variant's JSON config>, variant?: "fast" | "large" }` (`"cpu-ndarray"` picks
     /// burn's ndarray backend instead of flex, for comparison). `auto` tries WebGPU
     /// and falls back to the CPU (burn's flex backend), saying why in `fallbackReason`.
-    pub async fn create(weights: Vec<u8>, #[wasm_bindgen(unchecked_param_type = "IsmOptions | undefined")] options: JsValue) -> Result<Ism, JsError> {
-        let o: IsmOptions = if options.is_undefined() || options.is_null() { IsmOptions { backend: auto(), config: None, variant: None } } else { serde_wasm_bindgen::from_value(options).map_err(|e| JsError::new(&format!("Ism options: {e}")))? };
+    pub async fn create(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] weights: JsValue, #[wasm_bindgen(unchecked_param_type = "IsmOptions | undefined")] options: JsValue) -> Result<Ism, JsError> {
+        // Both are read before the first await: the caller may reuse its buffers afterwards.
+        let weights = bytes("weights", &weights, None)?;
+        let o: IsmOptions = self::options("Ism options", &options)?.unwrap_or(IsmOptions { backend: auto(), config: None, variant: None, sha256: None });
+        if let Some(d) = &o.sha256 {
+            crate::model::check_weights_digest(&weights, d).map_err(js)?;
+        }
         let config = match (o.config, o.variant) {
-            (Some(c), _) => c,
+            (Some(_), Some(v)) => return Err(JsError::new(&format!("Ism options: give config or variant, not both (got variant {v:?} and a config)"))),
+            (Some(c), None) => c,
             (None, Some(v)) => IsmConfig::variant(&v).map_err(js)?,
             (None, None) => IsmConfig::fast(),
         };
@@ -544,17 +705,19 @@ impl Ism {
 
     /// Runs the model on one scan (`Float32Array` in `[0, 1]` or `Uint8Array` of raw bytes) of
     /// `azimuths x rangeBins`, which must match the model's grid.
-    pub async fn infer(&self, #[wasm_bindgen(unchecked_param_type = "Float32Array | Uint8Array")] scan: JsValue, azimuths: usize, range_bins: usize) -> Result<OccupancyMap, JsError> {
+    pub async fn infer(&self, #[wasm_bindgen(unchecked_param_type = "Float32Array | Uint8Array")] scan: JsValue, azimuths: f64, range_bins: f64) -> Result<OccupancyMap, JsError> {
         let cfg = self.config.clone();
+        let (azimuths, range_bins) = (whole("azimuths", azimuths, 1, u32::MAX as u64)?, whole("rangeBins", range_bins, 1, u32::MAX as u64)?);
         if azimuths != cfg.polar.azimuths || range_bins != cfg.polar.range_bins {
             return Err(JsError::new(&format!("scan shape {azimuths} x {range_bins} does not match the model's {} x {}", cfg.polar.azimuths, cfg.polar.range_bins)));
         }
-        let values: Vec<f32> = if let Some(a) = scan.dyn_ref::<js_sys::Float32Array>() {
-            a.to_vec()
-        } else if let Some(a) = scan.dyn_ref::<js_sys::Uint8Array>() {
-            a.to_vec().into_iter().map(|b| b as f32 / 255.0).collect()
+        let shape = Some((cfg.polar.len(), "azimuths x rangeBins"));
+        let values: Vec<f32> = if scan.dyn_ref::<js_sys::Float32Array>().is_some() {
+            floats("scan", &scan, shape)?
+        } else if scan.dyn_ref::<js_sys::Uint8Array>().is_some() {
+            bytes("scan", &scan, shape)?.into_iter().map(|b| b as f32 / 255.0).collect()
         } else {
-            return Err(JsError::new("scan must be a Float32Array (values in [0, 1]) or a Uint8Array (raw 8-bit)"));
+            return Err(JsError::new(&format!("scan: expected a Float32Array (values in [0, 1]) or a Uint8Array (raw 8-bit), got {}", describe(&scan))));
         };
         // Clones share the weights; no borrow is held across an await.
         let (model, device, backend) = {
@@ -616,10 +779,11 @@ impl OccupancyMap {
         self.resolution
     }
     /// Occupied (1) / free (0) / unknown (2): cells whose gamma exceeds the threshold are unknown.
-    pub fn segment(&self, gamma_threshold: f32) -> Result<Vec<u8>, JsError> {
+    pub fn segment(&self, gamma_threshold: f64) -> Result<Vec<u8>, JsError> {
         if !gamma_threshold.is_finite() || gamma_threshold < 0.0 {
-            return Err(JsError::new(&format!("gammaThreshold must be a finite number >= 0, got {gamma_threshold}")));
+            return Err(JsError::new(&format!("gammaThreshold: expected a finite number >= 0, got {gamma_threshold}")));
         }
+        let gamma_threshold = gamma_threshold as f32;
         Ok(self
             .p
             .iter()

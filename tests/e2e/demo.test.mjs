@@ -7,13 +7,12 @@
 // that many frames for the memory check (default 40, to keep the test command short).
 import test from 'node:test';
 import assert from 'node:assert/strict';
-import net from 'node:net';
-import { spawn } from 'node:child_process';
 import fs from 'node:fs';
 import path from 'node:path';
 import { createRequire } from 'node:module';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
+import { serve } from './serve.mjs';
 
 const root = path.join(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
 const www = path.join(root, 'www');
@@ -21,19 +20,6 @@ const artifacts = path.join(root, 'tests', 'e2e', 'artifacts');
 const ism = createRequire(import.meta.url)(path.join(root, 'pkg-node', 'radar_ism.js'));
 const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const STREAM_FRAMES = Number(process.env.E2E_FRAMES ?? 40);
-
-// The very server `make demo` runs (python3 -m http.server on 127.0.0.1), on a free port.
-async function serve() {
-  const port = await new Promise((resolve) => { const probe = net.createServer().listen(0, '127.0.0.1', () => { const p = probe.address().port; probe.close(() => resolve(p)); }); });
-  const child = spawn('python3', ['-m', 'http.server', String(port), '--bind', '127.0.0.1', '--directory', www], { stdio: 'ignore' });
-  const url = `http://127.0.0.1:${port}/`;
-  for (let i = 0; i < 100; i++) {
-    try { if ((await fetch(url)).ok) return { url, close: () => child.kill() }; } catch { /* not up yet */ }
-    await new Promise((r) => setTimeout(r, 100));
-  }
-  child.kill();
-  throw new Error('the demo server did not come up');
-}
 
 // A signature of every canvas: a hash of its pixels and whether it holds more than one colour.
 const signatures = () => Object.fromEntries([...document.querySelectorAll('main canvas')].map((c) => {

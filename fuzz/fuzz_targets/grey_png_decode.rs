@@ -1,0 +1,12 @@
+//! Coverage-guided fuzzing of the greyscale PNG reader (label, observability and truth maps):
+//! any input must give an image or an error, never a panic, a hang or an unbounded allocation.
+//! `cargo +nightly fuzz run grey_png_decode fuzz/corpus/grey_png_decode -- -max_total_time=600`.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    if let Ok((width, height, pixels)) = radar_ism::render::decode_grey_png(data) {
+        assert_eq!(pixels.len(), width * height);
+    }
+});

@@ -1,0 +1,86 @@
+//! The native CLI against careless use (issue 16): bad options are errors that name the option
+//! and exit non-zero (never a panic, never a silent success), errors about files name the
+//! file, and the shipped models are found from any working directory.
+
+#![cfg(not(target_arch = "wasm32"))]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn radar_ism(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_radar-ism")).args(args).current_dir(cwd).env_remove("RADAR_ISM_MODELS").output().expect("the binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn fails_with(args: &[&str], needle: &str) {
+    let tmp = std::env::temp_dir();
+    let o = radar_ism(args, &tmp);
+    let err = stderr(&o);
+    assert!(!o.status.success(), "{args:?} succeeded");
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    assert!(err.contains(needle), "{args:?}: expected {needle:?} in\n{err}");
+}
+
+#[test]
+fn training_options_out_of_range_are_errors_not_panics_or_empty_models() {
+    let out = tempdir("train");
+    let o = out.to_str().unwrap();
+    fails_with(&["train", "--out", o, "--epoch-frames", "0", "--minutes", "0.01"], "epoch_frames");
+    fails_with(&["train", "--out", o, "--minutes", "nan"], "minutes");
+    fails_with(&["train", "--out", o, "--minutes=-1"], "minutes");
+    fails_with(&["train", "--out", o, "--alpha", "1.5", "--minutes", "0.01"], "alpha");
+    fails_with(&["train", "--out", o, "--variant", "huge", "--minutes", "0.01"], "variant");
+    assert!(!out.join("model.bpk").exists(), "no model is written by a rejected run");
+}
+
+#[test]
+fn a_missing_or_corrupt_file_is_named() {
+    let dir = tempdir("files");
+    let missing = dir.join("no-such-scan.png");
+    let m = missing.to_str().unwrap();
+    let out = dir.join("out");
+    fails_with(&["infer", m, "--out", out.to_str().unwrap()], "no-such-scan.png");
+    fails_with(&["cart", m, "--out", dir.join("c.png").to_str().unwrap()], "no-such-scan.png");
+    let junk = dir.join("junk.png");
+    std::fs::write(&junk, b"\x89PNG\r\n\x1a\nnot really").unwrap();
+    fails_with(&["infer", junk.to_str().unwrap(), "--out", out.to_str().unwrap()], "junk.png");
+    fails_with(&["infer", junk.to_str().unwrap(), "--out", out.to_str().unwrap(), "--models", dir.join("none.json").to_str().unwrap()], "none.json");
+    fails_with(&["infer", junk.to_str().unwrap(), "--out", out.to_str().unwrap(), "--model", "deep-ism:nope"], "nope");
+}
+
+#[test]
+fn infer_finds_the_shipped_models_from_any_directory() {
+    let dir = tempdir("anywhere");
+    let scan = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar/1547131046353776.png");
+    let o = radar_ism(&["infer", scan.to_str().unwrap(), "--out", "maps"], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(dir.join("maps").read_dir().unwrap().count() >= 2);
+}
+
+#[test]
+fn a_weights_file_that_does_not_match_its_digest_is_refused() {
+    let dir = tempdir("digest");
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/models");
+    let index: serde_json::Value = serde_json::from_slice(&std::fs::read(models.join("index.json")).unwrap()).unwrap();
+    let default = index["default"].as_str().unwrap();
+    let v = index["variants"].as_array().unwrap().iter().find(|v| v["name"] == default).unwrap();
+    let mut weights = std::fs::read(models.join(v["weights"].as_str().unwrap())).unwrap();
+    let mid = weights.len() / 2;
+    weights[mid] ^= 1;
+    std::fs::write(dir.join("w.bpk"), &weights).unwrap();
+    std::fs::copy(models.join(v["config"].as_str().unwrap()), dir.join("c.json")).unwrap();
+    let one = serde_json::json!({"default": default, "variants": [{"name": default, "weights": "w.bpk", "config": "c.json", "omega": 1.0, "sha256": v["sha256"]}]});
+    std::fs::write(dir.join("index.json"), serde_json::to_vec(&one).unwrap()).unwrap();
+    let scan = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar/1547131046353776.png");
+    fails_with(&["infer", scan.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap(), "--models", dir.join("index.json").to_str().unwrap()], "sha256");
+}
+
+fn tempdir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("radar-ism-bad-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}

@@ -1,0 +1,155 @@
+// The JS API against hostile and careless callers (issue 16), in Node on pkg-node/: every bad
+// call throws an Error that names the argument and what was expected, none traps, and 10,000
+// rejected calls of each kind leave the instance working (a trap or a panic caught by JS once
+// leaked the shadow stack until every later call failed). Needs pkg-node/ (`make pkg-node`).
+import test from 'node:test';
+import assert from 'node:assert/strict';
+import { createRequire } from 'node:module';
+import { fileURLToPath } from 'node:url';
+import fs from 'node:fs';
+import path from 'node:path';
+
+const root = path.join(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
+const ism = createRequire(import.meta.url)(path.join(root, 'pkg-node', 'radar_ism.js'));
+const models = path.join(root, 'www', 'models');
+const index = JSON.parse(fs.readFileSync(path.join(models, 'index.json'), 'utf8'));
+const shipped = index.variants.find((v) => v.name === index.default);
+const weights = new Uint8Array(fs.readFileSync(path.join(models, shipped.weights)));
+const config = JSON.parse(fs.readFileSync(path.join(models, shipped.config), 'utf8'));
+
+const scan = new Float32Array(400 * 300).fill(0.2);
+const map = () => new Uint8Array(600 * 600);
+const cfar = { method: 'cfar-1d-polar', guard: 2, train: 16, pfa: 1e-3 };
+// Built once: a drive holds a town, and JS does not free wasm objects it drops.
+const drive = new ism.Drive(1, {});
+const accumulator = new ism.IouAccumulator();
+
+// What a working instance answers, checked after each storm of rejected calls.
+function stillWorks() {
+  const p = ism.probitAnalytic(Float32Array.of(0.5), Float32Array.of(1));
+  assert.ok(Math.abs(p[0] - 0.6044) < 1e-3, `probitAnalytic still answers (${p[0]})`);
+  assert.equal(ism.detect(scan, cfar).length, 600 * 600);
+  const f = drive.frame(1);
+  assert.equal(f.scan.length, 400 * 300);
+  f.free();
+}
+
+function isError(e, pattern) {
+  return e instanceof Error && pattern.test(e.message) && !/unreachable|memory access out of bounds|RuntimeError/.test(`${e.name} ${e.message}`);
+}
+
+// Each case: a call that must throw, and what its message must say.
+const cases = [
+  ['probitAnalytic of plain objects', () => ism.probitAnalytic({}, {}), /mu: expected a Float32Array, got a Object/],
+  ['probitAnalytic of unequal lengths', () => ism.probitAnalytic(new Float32Array(3), new Float32Array(2)), /gamma has 2 values, expected 3/],
+  ['probitAnalytic of NaN', () => ism.probitAnalytic(Float32Array.of(NaN), Float32Array.of(1)), /finite/],
+  ['probitMonteCarlo of 2.9 samples', () => ism.probitMonteCarlo(0, 1, 2.9, 1), /samples: expected an integer/],
+  ['probitMonteCarlo of 2**32 + 400 samples', () => ism.probitMonteCarlo(0, 1, 2 ** 32 + 400, 1), /samples: expected an integer in \[1, 100000000\]/],
+  ['probitMonteCarlo of "abc"', () => ism.probitMonteCarlo(0, 1, 'abc', 1), /samples: expected an integer.*NaN/],
+  ['probitQuadrature of NaN', () => ism.probitQuadrature(NaN, 1), /mu: expected a finite number/],
+  ['detect with train 2**31', () => ism.detect(scan, { ...cfar, train: 2 ** 31 }), /guard \+ train/],
+  ['detect with guard 2**31 - 1 and train 2**31', () => ism.detect(scan, { ...cfar, guard: 2 ** 31 - 1, train: 2 ** 31 }), /guard \+ train|expected/],
+  ['detect os-cfar with train 2**31', () => ism.detect(scan, { method: 'os-cfar-1d', guard: 1, train: 2 ** 31, rank: 0.75, pfa: 1e-3 }), /guard \+ train/],
+  ['detect with an unknown key', () => ism.detect(scan, { ...cfar, pfaa: 1 }), /unknown field `pfaa`/],
+  ['detect with an unknown method', () => ism.detect(scan, { method: 'magic' }), /unknown variant `magic`/],
+  ['detect without options', () => ism.detect(scan), /detector options: expected an object/],
+  ['detect on raw bytes as floats', () => ism.detect(new Float32Array(400 * 300).fill(200), cfar), /scan\[0\] is 200, expected a value in \[0, 1\]/],
+  ['detect on a short scan', () => ism.detect(new Float32Array(10), cfar), /scan has 10 values, expected 120000/],
+  ['detect on a Uint8Array', () => ism.detect(new Uint8Array(120000), cfar), /scan: expected a Float32Array, got a Uint8Array/],
+  ['cfarPolar with train 2**31', () => ism.cfarPolar(scan, 400, 300, 1, 2 ** 31, 1e-3), /train: expected an integer/],
+  ['cfarPolar with NaN pfa', () => ism.cfarPolar(scan, 400, 300, 1, 8, NaN), /pfa: expected a finite number/],
+  ['cfarPolar with NaN values', () => ism.cfarPolar(new Float32Array(400 * 300).fill(NaN), 400, 300, 1, 8, 1e-3), /expected a value in \[0, 1\]/],
+  ['cfarPolar with a wrong shape', () => ism.cfarPolar(scan, 401, 300, 1, 8, 1e-3), /scan has 120000 values, expected 120300/],
+  ['colorize with a number for the map', () => ism.colorize(scan, 5, 0, 1), /map: expected a string, got a number/],
+  ['colorize with an unknown map', () => ism.colorize(scan, 'rainbow', 0, 1), /rainbow/],
+  ['colorize with reversed bounds', () => ism.colorize(scan, 'greys', 1, 0), /vmax > vmin/],
+  ['colormapLegend with NaN', () => ism.colormapLegend('inferno', NaN, 2, 5), /vmin: expected a finite number/],
+  ['colormapLegend with reversed bounds', () => ism.colormapLegend('inferno', 2, 0, 5), /expected vmin < vmax/],
+  ['colormapLegend with n = 0', () => ism.colormapLegend('inferno', 0, 2, 0), /n: expected an integer in \[2, 256\]/],
+  ['polarToCartesian with a negative bin size', () => ism.polarToCartesian(scan, 400, 300, -0.3, 600, 0.3), /bin_size_m/],
+  ['polarToCartesian with 2**32 + 400 azimuths', () => ism.polarToCartesian(scan, 2 ** 32 + 400, 300, 0.3, 600, 0.3), /azimuths: expected an integer/],
+  ['polarToCartesian with a 65536-cell-wide map', () => ism.polarToCartesian(scan, 400, 300, 0.3, 65536, 0.3), /width: expected an integer in \[2, 4096\]/],
+  ['labelsRgba of unequal lengths', () => ism.labelsRgba(new Uint8Array(4), new Uint8Array(3)), /observability has 3 values, expected 4/],
+  ['segmentationRgba of class 7', () => ism.segmentationRgba(Uint8Array.of(0, 7)), /classes\[1\] is 7/],
+  ['frameIou of a short map', () => ism.frameIou(new Uint8Array(5), map(), map(), map()), /map has 5 values, expected 360000/],
+  ['frameIou with observability 9', () => ism.frameIou(map(), map(), map().fill(9), map()), /observability\[0\] is 9/],
+  ['encodePngGrey with a wrong length', () => ism.encodePngGrey(new Uint8Array(10), 4, 4), /grey has 10 values, expected 16/],
+  ['encodePngRgba with a 2**31-pixel side', () => ism.encodePngRgba(new Uint8Array(4), 2 ** 31, 1), /width: expected an integer in \[1, 16384\]/],
+  ['decodeGreyPng of junk', () => ism.decodeGreyPng(Uint8Array.of(1, 2, 3)), /PNG|png/],
+  ['decodeNavtechPng of junk', () => ism.decodeNavtechPng(Uint8Array.of(1, 2, 3), 0), /PNG|png/],
+  ['decodeNavtechPng with a range resolution of 20 m', () => ism.decodeNavtechPng(Uint8Array.of(1), 20), /rangeResolutionM: expected 0/],
+  ['decodeNavtechPng of a string', () => ism.decodeNavtechPng('scan.png', 0), /png: expected a Uint8Array, got a string/],
+  ['new Drive with an unknown option', () => new ism.Drive(1, { speckel: false }), /unknown field `speckel`/],
+  ['new Drive with a seed of -1', () => new ism.Drive(-1, {}), /seed: expected an integer in \[0, 4294967295\]/],
+  ['new Drive with an option that is not a boolean', () => new ism.Drive(1, { speckle: 'no' }), /invalid type: string "no", expected a boolean/],
+  ['new Drive with a throwing getter', () => new ism.Drive(1, { get speckle() { throw new Error('boom'); } }), /drive options: expected a plain object/],
+  ['Drive.frame of NaN', () => drive.frame(NaN), /index: expected an integer/],
+  ['Drive.frame past the drive', () => drive.frame(100000), /index: expected an integer in \[0, 99999\]/],
+  ['IouAccumulator.add of a short map', () => accumulator.add(new Uint8Array(1), map(), map(), map()), /map has 1 values/],
+  ['sha256Hex of a number', () => ism.sha256Hex(5), /bytes: expected a Uint8Array, got a number/],
+];
+
+for (const [name, call, pattern] of cases) {
+  test(`rejected: ${name}`, () => {
+    try {
+      call();
+    } catch (e) {
+      assert.ok(isError(e, pattern), `${name}: threw ${e && e.name}: ${e && e.message}; expected ${pattern}`);
+      return;
+    }
+    assert.fail(`${name}: did not throw`);
+  });
+}
+
+test('10,000 rejected calls of each kind leave the instance working', () => {
+  for (const [name, call, pattern] of cases) {
+    // Drives are costly to build: the kinds that reach one are repeated less, but still
+    // beyond the ~330 that once poisoned the instance.
+    const n = /new Drive/.test(name) ? 1000 : 10_000;
+    for (let i = 0; i < n; i++) {
+      try { call(); } catch (e) { if (!isError(e, pattern)) assert.fail(`${name} #${i}: ${e && e.message}`); continue; }
+      assert.fail(`${name} #${i}: did not throw`);
+    }
+  }
+  stillWorks();
+});
+
+test('a 2 GiB Float32Array is refused before it is copied', () => {
+  let big;
+  try { big = new Float32Array(2 ** 29); } catch { return; } // this Node cannot allocate it: nothing to test
+  assert.throws(() => ism.probitAnalytic(big, big), /mu has 536870912 values, expected at most 67108864/);
+  assert.throws(() => ism.colorize(big, 'greys', 0, 1), /values has 536870912 values/);
+  big = null;
+  stillWorks();
+});
+
+test('Ism.create: unknown options, a flipped byte, a foreign architecture, a huge grid', async () => {
+  const create = (w, o) => ism.Ism.create(w, o);
+  await assert.rejects(create(weights, { varaint: 'large' }), /unknown field `varaint`/);
+  await assert.rejects(create(weights, { config: { ...config, polar: { ...config.polar, bin_size_mm: 3 } } }), /unknown option "config.polar.bin_size_mm"/);
+  await assert.rejects(create(weights, { config, variant: 'fast' }), /config or variant, not both/);
+  for (const bin of [-0.3, 0, 1e9]) {
+    await assert.rejects(create(weights, { config: { ...config, polar: { ...config.polar, bin_size_m: bin } } }), /bin_size_m/);
+  }
+  await assert.rejects(create(weights, { config: { ...config, polar: { ...config.polar, azimuth0_rad: null } } }), /azimuth0_rad|invalid type/);
+  await assert.rejects(create(weights, { config: { ...config, polar: { ...config.polar, azimuths: 65536, range_bins: 65537 } } }), /azimuths|polar/);
+  await assert.rejects(create(weights, { config: { ...config, cartesian: { ...config.cartesian, height: 4096, width: 4096 } } }), /cartesian: expected at most 1048576 cells/);
+  const flipped = weights.slice();
+  flipped[flipped.length >> 1] ^= 1;
+  await assert.rejects(create(flipped, { config, sha256: shipped.sha256 }), /sha256 .*expected/);
+  await assert.rejects(create(weights, { config, sha256: 'abc' }), /sha256: expected 64 hexadecimal digits/);
+  await assert.rejects(create(weights, { variant: 'tiny' }), /do not fit|architecture/);
+  await assert.rejects(create({}, { config }), /weights: expected a Uint8Array, got a Object/);
+  const net = await create(weights, { config, sha256: shipped.sha256, backend: 'cpu' });
+  assert.equal(ism.sha256Hex(weights), shipped.sha256);
+  await assert.rejects(net.infer(scan, 2 ** 32 + 400, 300), /azimuths: expected an integer/);
+  await assert.rejects(net.infer(scan, 400.5, 300), /azimuths: expected an integer/);
+  await assert.rejects(net.infer(new Float32Array(10), 400, 300), /scan has 10 values, expected 120000/);
+  await assert.rejects(net.infer([1, 2], 400, 300), /got a Array/);
+  await assert.rejects(net.infer(new Float32Array(120000).fill(2), 400, 300), /expected a value in \[0, 1\]/);
+  for (let i = 0; i < 2000; i++) await assert.rejects(net.infer(new Float32Array(3), 400, 300));
+  const out = await net.infer(scan, 400, 300);
+  assert.equal(out.probability.length, 600 * 600);
+  assert.throws(() => out.segment(NaN), /gammaThreshold: expected a finite number/);
+  stillWorks();
+});
