@@ -5,39 +5,10 @@
 
 #![cfg(not(target_arch = "wasm32"))]
 
-use radar_ism::cfar::{DEFAULT_SPAN_DB, Detector};
-use radar_ism::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
-use radar_ism::model::{Ism, IsmConfig};
-use radar_ism::sim::SimConfig;
 use radar_ism::sim::rng::SimRng;
 use std::path::Path;
 
-fn grey_png(data: &[u8]) {
-    if let Ok((width, height, pixels)) = radar_ism::render::decode_grey_png(data) {
-        assert_eq!(pixels.len(), width * height);
-    }
-}
-
-fn weights(data: &[u8]) {
-    let config: IsmConfig = serde_json::from_str(include_str!("fixtures/tiny.json")).unwrap();
-    let _ = Ism::from_bytes(&config, data, &burn::tensor::Device::flex());
-}
-
-fn config_json(data: &[u8]) {
-    if let Ok(c) = serde_json::from_slice::<IsmConfig>(data) {
-        if c.validate().is_ok() && c.polar.len() <= 64 * 64 && c.cartesian.len() <= 64 * 64 && c.encoder_channels.iter().chain(&c.decoder_channels).all(|&ch| ch <= 16) {
-            let _ = c.init(&burn::tensor::Device::flex());
-        }
-    }
-    if let Ok(c) = serde_json::from_slice::<SimConfig>(data) {
-        let _ = c.validate();
-    }
-    if let Ok(d) = serde_json::from_slice::<Detector>(data) {
-        let grid = PolarGrid::new(8, 16, 1.0).unwrap();
-        let sampler = PolarToCartesian::new(grid, CartesianGrid::new(12, 12, 1.5).unwrap());
-        let _ = d.detect(&vec![0.25; grid.len()], &sampler, DEFAULT_SPAN_DB);
-    }
-}
+include!("../fuzz/bodies.rs");
 
 /// Files of `fuzz/corpus/TARGET` and `tests/fixtures/fuzz/TARGET` (the latter may not exist).
 fn inputs(target: &str) -> Vec<Vec<u8>> {

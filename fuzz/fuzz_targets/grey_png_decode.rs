@@ -5,8 +5,6 @@
 
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    if let Ok((width, height, pixels)) = radar_ism::render::decode_grey_png(data) {
-        assert_eq!(pixels.len(), width * height);
-    }
-});
+include!("../bodies.rs");
+
+fuzz_target!(|data: &[u8]| grey_png(data));

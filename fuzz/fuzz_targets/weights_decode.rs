@@ -5,10 +5,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use radar_ism::model::{Ism, IsmConfig};
 
-fuzz_target!(|data: &[u8]| {
-    let config: IsmConfig = serde_json::from_str(include_str!("../../tests/fixtures/tiny.json")).expect("the fixture config");
-    let device = burn::tensor::Device::flex();
-    let _ = Ism::from_bytes(&config, data, &device);
-});
+include!("../bodies.rs");
+
+fuzz_target!(|data: &[u8]| weights(data));
