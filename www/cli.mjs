@@ -113,6 +113,8 @@ export function readNpy(bytes) {
   const magic = [0x93, 0x4e, 0x55, 0x4d, 0x50, 0x59];
   if (bytes.length < 10 || !magic.every((b, i) => bytes[i] === b)) throw new Error('not an .npy file (no \\x93NUMPY magic)');
   const major = bytes[6];
+  if (![1, 2, 3].includes(major)) throw new Error(`.npy format version ${major}: expected 1, 2 or 3`);
+  if (major > 1 && bytes.length < 12) throw new Error('truncated .npy header');
   const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
   const [headerLen, start] = major === 1 ? [view.getUint16(8, true), 10] : [view.getUint32(8, true), 12];
   if (start + headerLen > bytes.length) throw new Error('truncated .npy header');
@@ -122,8 +124,11 @@ export function readNpy(bytes) {
   const shapeText = /'shape':\s*\(([^)]*)\)/.exec(header)?.[1];
   if (!descr || !fortran || shapeText === undefined) throw new Error(`unreadable .npy header: ${header.trim()}`);
   if (fortran === 'True') throw new Error('Fortran-ordered .npy arrays are not supported: save it C-ordered');
-  const shape = shapeText.split(',').map((s) => s.trim()).filter(Boolean).map(Number);
+  const dims = shapeText.split(',').map((s) => s.trim()).filter(Boolean);
+  if (!dims.every((d) => /^\d{1,9}$/.test(d))) throw new Error(`.npy shape (${shapeText}): expected non-negative integers`);
+  const shape = dims.map(Number);
   const count = shape.reduce((a, b) => a * b, 1);
+  if (!Number.isSafeInteger(count) || count > 2 ** 28) throw new Error(`.npy shape (${shapeText}): ${count} values, expected at most ${2 ** 28}`);
   const body = bytes.subarray(start + headerLen);
   let data;
   if (descr === '<f4') {
