@@ -5,7 +5,8 @@
 #   bash scripts/fuzz.sh [SECONDS_PER_TARGET (default 600)] [TARGET ...]
 #
 # Each target starts from the seeds in fuzz/corpus/TARGET (copied, so the repository's seeds stay
-# small), runs on one core, and its last libFuzzer status line goes to results/fuzz/TARGET.txt;
+# small), runs on one core without a sanitizer (panics, aborts, timeouts and out-of-memory are
+# what it looks for), and its last libFuzzer status line goes to results/fuzz/TARGET.txt;
 # a crash is copied into tests/fixtures/fuzz/TARGET/ for the regression test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,7 +22,7 @@ for t in "${targets[@]}"; do
   log=results/fuzz/$t.log
   echo "fuzzing $t for $seconds s"
   status=0
-  (cd fuzz && cargo +nightly fuzz run "$t" "$work" -- -max_total_time="$seconds" -rss_limit_mb=4096 -timeout=20) >"$log" 2>&1 || status=$?
+  (cd fuzz && cargo +nightly fuzz run -s none "$t" "$work" -- -max_total_time="$seconds" -rss_limit_mb=4096 -timeout=20) >"$log" 2>&1 || status=$?
   {
     echo "target: $t"
     echo "date: $(date -u +%F), machine: $(nproc) cores, $(uname -m)"

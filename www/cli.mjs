@@ -189,7 +189,7 @@ function resolveModel(spec) {
   const name = spec ? spec.replace(/^deep-ism:/, '') : index.default;
   const v = index.variants.find((x) => x.name === name);
   if (!v) throw new UsageError(`--model ${spec}: expected one of ${index.variants.map((x) => x.name).join(', ')} or a .bpk file`);
-  return { name: v.name, weights: path.join(models, v.weights), config: path.join(models, v.config) };
+  return { name: v.name, weights: path.join(models, v.weights), config: path.join(models, v.config), sha256: v.sha256 };
 }
 
 function baselineOptions() {
@@ -203,7 +203,8 @@ function baselineOptions() {
 async function workerMain() {
   const ism = loadWasm();
   const { model, backend, inDir, outDir, gammaThreshold, rangeResolution } = workerData;
-  const net = await ism.Ism.create(new Uint8Array(fs.readFileSync(model.weights)), { backend, config: JSON.parse(fs.readFileSync(model.config, 'utf8')) });
+  // Shipped weights are checked against the digest the index records for them.
+  const net = await ism.Ism.create(new Uint8Array(fs.readFileSync(model.weights)), { backend, config: JSON.parse(fs.readFileSync(model.config, 'utf8')), ...(model.sha256 ? { sha256: model.sha256 } : {}) });
   const cfar = baselineOptions();
   parentPort.postMessage({ type: 'ready', backend: net.backend, fallbackReason: net.fallbackReason ?? null });
   parentPort.on('message', async (job) => {
