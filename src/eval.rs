@@ -11,17 +11,6 @@
 
 use crate::geometry::CartesianGrid;
 
-/// Which cells a score counts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Region {
-    /// Observed cells against the lidar labels (the paper's protocol).
-    Observed,
-    /// Every cell within radar range against the truth.
-    Truth,
-    /// Occluded cells (`o` 0 or 2) within radar range against the truth.
-    Occluded,
-}
-
 /// A 2x2 confusion matrix with occupied as the positive class.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct Confusion {

@@ -228,8 +228,8 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
                         }
                     }
                     if let (Some(dir), true) = (png, start == 0) {
-                        for (k, (f, o)) in frames.iter().zip(&out).enumerate().take(4) {
-                            deep_pictures(dir, k, &model.id, f, o, &sampler)?;
+                        for (k, o) in out.iter().enumerate().take(4) {
+                            deep_pictures(dir, k, &model.id, o, &sampler)?;
                         }
                     }
                     maps.push(out.into_iter().map(|o| o.p.iter().map(|&p| p > 0.5).collect()).collect());
@@ -300,7 +300,7 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
 
 /// Fig. 5(d): segmentation into occupied / free / unknown at increasing gamma thresholds, beside
 /// p and gamma.
-fn deep_pictures(dir: &Path, k: usize, id: &str, f: &Frame, o: &DeepMaps, sampler: &PolarToCartesian) -> Result<()> {
+fn deep_pictures(dir: &Path, k: usize, id: &str, o: &DeepMaps, sampler: &PolarToCartesian) -> Result<()> {
     let g = sampler.cartesian;
     let mut row = vec![figures::heat_map(&g, &o.p, Colormap::Greys, 0.0, 1.0)?.mask_outside(&sampler.inside), figures::heat_map(&g, &o.gamma, Colormap::Inferno, 0.0, 2.0)?.mask_outside(&sampler.inside)];
     let mut sorted: Vec<f32> = o.gamma.clone();
@@ -310,7 +310,6 @@ fn deep_pictures(dir: &Path, k: usize, id: &str, f: &Frame, o: &DeepMaps, sample
         let seg = crate::render::segmentation_rgba(&segment(&o.p, &o.gamma, t));
         row.push(Picture { width: g.width, height: g.height, rgba: seg }.mask_outside(&sampler.inside));
     }
-    let _ = f;
     std::fs::write(dir.join(format!("frame{k}_{}_uncertainty.png", id.replace(':', "_"))), Picture::row(&row)?.png()?)?;
     Ok(())
 }
