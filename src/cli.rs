@@ -697,20 +697,22 @@ fn proxies_on_simulated_frames(zoo: &radar_ism::zoo::Zoo, models: &str, count: u
     let frames: Vec<radar_ism::sim::Frame> = (0..count).map(|i| data.frame(i)).collect::<Result<_>>()?;
     let mut rows: Vec<(String, ProxyCounts)> = vec![("truth".into(), ProxyCounts::default()), ("lidar labels".into(), ProxyCounts::default())];
     let sampler = PolarToCartesian::paper();
-    for f in &frames {
-        let native = f.native.as_ref().ok_or_else(|| Error::data("a simulated Oxford frame without its native scan"))?;
-        let masks = ProxyMasks::of(native, &sampler)?;
+    let masks: Vec<ProxyMasks> = frames
+        .iter()
+        .map(|f| ProxyMasks::of(f.native.as_ref().ok_or_else(|| Error::data("a simulated Oxford frame without its native scan"))?, &sampler))
+        .collect::<Result<_>>()?;
+    for (f, m) in frames.iter().zip(&masks) {
         let truth: Vec<f32> = f.truth.iter().map(|&t| t as f32).collect();
         let labels: Vec<f32> = f.labels.iter().zip(&f.observability).map(|(&l, &o)| (o == 1 && l == 1) as u8 as f32).collect();
-        rows[0].1.merge(&ProxyCounts::of(&truth, &masks));
-        rows[1].1.merge(&ProxyCounts::of(&labels, &masks));
+        rows[0].1.merge(&ProxyCounts::of(&truth, m));
+        rows[1].1.merge(&ProxyCounts::of(&labels, m));
     }
     for id in models.split(',').map(str::trim).filter(|s| !s.is_empty()) {
         let m = zoo.model(id)?;
         let mut total = ProxyCounts::default();
-        for f in &frames {
+        for (f, mask) in frames.iter().zip(&masks) {
             let maps = radar_ism::zoo::infer_scans(&m, &[f.scan.as_slice()])?;
-            total.merge(&ProxyCounts::of(&maps[0].p, &ProxyMasks::of(f.native.as_ref().expect("checked above"), &sampler)?));
+            total.merge(&ProxyCounts::of(&maps[0].p, mask));
         }
         rows.push((id.to_string(), total));
     }
