@@ -8,7 +8,7 @@ export WASM_BINDGEN_TEST_TIMEOUT ?= 300
 PORT ?= 8080
 WASM_BINDGEN_VERSION := 0.2.130
 
-.PHONY: setup demo test test-native test-wasm-node test-wasm-browser test-node-cli test-e2e pkg pkg-node pkg-small site
+.PHONY: setup demo test lint test-native test-wasm-node test-wasm-browser test-node-cli test-e2e pkg pkg-node pkg-small site
 
 setup:
 	@bash scripts/setup.sh $(WASM_BINDGEN_VERSION)
@@ -46,7 +46,15 @@ demo: pkg
 	@echo "radar-ism demo: http://127.0.0.1:$(PORT)/"
 	python3 -m http.server $(PORT) --bind 127.0.0.1 --directory www
 
-test: setup test-native test-wasm-node test-wasm-browser test-node-cli test-e2e
+test: setup lint test-native test-wasm-node test-wasm-browser test-node-cli test-e2e
+
+# The formatter (rustfmt.toml) and clippy with warnings as errors, natively and for wasm32 (the
+# library and its wasm tests, with and without WebGPU).
+lint:
+	cargo fmt --check
+	cargo clippy --all-targets -- -D warnings
+	cargo clippy --target wasm32-unknown-unknown --lib --tests -- -D warnings
+	cargo clippy --target wasm32-unknown-unknown --lib --tests --features wgpu -- -D warnings
 
 test-native:
 	cargo test

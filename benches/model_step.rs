@@ -22,8 +22,15 @@ fn main() {
     let cfg = IsmConfig::variant(variant).expect("variant");
     let device = radar_ism::train::cpu_device(backend, false).expect("backend");
     let model = cfg.init(&device).expect("model");
-    let x = Tensor::<4>::random([1, 1, cfg.polar.azimuths, cfg.polar.range_bins], burn::tensor::Distribution::Uniform(0.0, 1.0), &device);
-    println!("variant {variant}, backend {backend}, {:.2} GFLOP/frame", cfg.flops_per_frame().unwrap() as f64 / 1e9);
+    let x = Tensor::<4>::random(
+        [1, 1, cfg.polar.azimuths, cfg.polar.range_bins],
+        burn::tensor::Distribution::Uniform(0.0, 1.0),
+        &device,
+    );
+    println!(
+        "variant {variant}, backend {backend}, {:.2} GFLOP/frame",
+        cfg.flops_per_frame().unwrap() as f64 / 1e9
+    );
     for _ in 0..2 {
         sync(model.forward(x.clone()).probability());
     }
@@ -38,8 +45,14 @@ fn main() {
         times.sort_by(f64::total_cmp);
         times[2]
     };
-    println!("inference forward, batch 1: median {:.1} ms", median_ms(&|| sync(model.forward(x.clone()).probability())));
-    println!("inference forward as burn tensor ops (the training and WebGPU path), batch 1: median {:.1} ms", median_ms(&|| sync(model.forward_tensor(x.clone()).probability())));
+    println!(
+        "inference forward, batch 1: median {:.1} ms",
+        median_ms(&|| sync(model.forward(x.clone()).probability()))
+    );
+    println!(
+        "inference forward as burn tensor ops (the training and WebGPU path), batch 1: median {:.1} ms",
+        median_ms(&|| sync(model.forward_tensor(x.clone()).probability()))
+    );
     if std::env::args().any(|a| a == "--inference-only") {
         return;
     }
@@ -47,9 +60,17 @@ fn main() {
     let tdev: Device = radar_ism::train::cpu_device(backend, true).expect("backend");
     let model = cfg.init(&tdev).expect("model");
     let (h, w) = (cfg.cartesian.height, cfg.cartesian.width);
-    let xb = Tensor::<4>::random([batch, 1, cfg.polar.azimuths, cfg.polar.range_bins], burn::tensor::Distribution::Uniform(0.0, 1.0), &tdev);
+    let xb = Tensor::<4>::random(
+        [batch, 1, cfg.polar.azimuths, cfg.polar.range_bins],
+        burn::tensor::Distribution::Uniform(0.0, 1.0),
+        &tdev,
+    );
     let ones = Tensor::<4>::ones([batch, 1, h, w], &tdev);
-    let targets = Targets { occupied: ones.clone().mul_scalar(0.0), observed: ones.clone(), unobserved: ones.mul_scalar(0.0) };
+    let targets = Targets {
+        occupied: ones.clone().mul_scalar(0.0),
+        observed: ones.clone(),
+        unobserved: ones.mul_scalar(0.0),
+    };
     for samples in [25usize, 4] {
         let loss_cfg = LossConfig { samples, ..LossConfig::default() };
         for round in 0..2 {
@@ -64,7 +85,10 @@ fn main() {
             let _grads = parts.total.backward();
             let bwd = ms(t);
             if round == 1 {
-                println!("training step, batch {batch}, L = {samples}: forward {fwd:.0} ms, loss {loss:.0} ms, backward {bwd:.0} ms, {:.2} frames/s", batch as f64 / ((fwd + loss + bwd) / 1e3));
+                println!(
+                    "training step, batch {batch}, L = {samples}: forward {fwd:.0} ms, loss {loss:.0} ms, backward {bwd:.0} ms, {:.2} frames/s",
+                    batch as f64 / ((fwd + loss + bwd) / 1e3)
+                );
             }
         }
     }

@@ -28,7 +28,10 @@ fn main() {
         let _ = sim.frame(i);
         i += 1;
     });
-    println!("simulator, default frame (radar 400x300 + lidar + labels + truth 600x600): {frame_ms:.1} ms = {:.1} frames/s on one thread", 1e3 / frame_ms);
+    println!(
+        "simulator, default frame (radar 400x300 + lidar + labels + truth 600x600): {frame_ms:.1} ms = {:.1} frames/s on one thread",
+        1e3 / frame_ms
+    );
 
     let nav = Simulator::new(SimConfig::navtech(), 7).unwrap();
     let f = nav.frame(0);
@@ -49,7 +52,10 @@ fn main() {
         let s = NavtechScan::decode_png(&png, None).unwrap();
         let _ = s.to_polar_grid(&paper).unwrap();
     });
-    println!("Navtech PNG decode + resample to 400 x 300 (400 x 3768 source, {} KB PNG): {dec_ms:.2} ms", png.len() / 1024);
+    println!(
+        "Navtech PNG decode + resample to 400 x 300 (400 x 3768 source, {} KB PNG): {dec_ms:.2} ms",
+        png.len() / 1024
+    );
 
     let f = sim.frame(3);
     let sampler = PolarToCartesian::paper();

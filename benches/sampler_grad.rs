@@ -25,20 +25,33 @@ fn time_grad(name: &str, d: &Device, op: impl Fn(Tensor<4>) -> Tensor<4>) {
 }
 
 fn main() {
-    let backend = std::env::args().skip(1).find(|a| !a.starts_with("--")).unwrap_or_else(|| "flex".into());
+    let backend =
+        std::env::args().skip(1).find(|a| !a.starts_with("--")).unwrap_or_else(|| "flex".into());
     let d = radar_ism::train::cpu_device(&backend, true).expect("backend");
     let s = PolarToCartesian::new(PolarGrid::paper(), CartesianGrid::paper());
     let n = s.cartesian.len();
-    let idx = Tensor::<1, Int>::from_data(TensorData::new(s.index.iter().map(|&i| i as i64).collect::<Vec<_>>(), [4 * n]), &d);
+    let idx = Tensor::<1, Int>::from_data(
+        TensorData::new(s.index.iter().map(|&i| i as i64).collect::<Vec<_>>(), [4 * n]),
+        &d,
+    );
     let w3 = Tensor::<3>::from_data(TensorData::new(s.weight.clone(), [1, n, 4]), &d);
     let w2 = Tensor::<2>::from_data(TensorData::new(s.weight.clone(), [4 * n, 1]), &d);
     time_grad("rows of a channel (the model's layout)", &d, |x| {
         let flat: Tensor<2> = x.reshape([B * C, 400 * 300]);
-        flat.select(1, idx.clone()).reshape([B * C, n, 4]).mul(w3.clone()).sum_dim(2).reshape([B, C, 600, 600])
+        flat.select(1, idx.clone())
+            .reshape([B * C, n, 4])
+            .mul(w3.clone())
+            .sum_dim(2)
+            .reshape([B, C, 600, 600])
     });
     time_grad("rows of a cell", &d, |x| {
         let rows: Tensor<2> = x.reshape([B * C, 400 * 300]).transpose();
         let picked = rows.select(0, idx.clone()).mul(w2.clone());
-        picked.reshape([n, 4, B * C]).sum_dim(1).reshape([n, B * C]).transpose().reshape([B, C, 600, 600])
+        picked
+            .reshape([n, 4, B * C])
+            .sum_dim(1)
+            .reshape([n, B * C])
+            .transpose()
+            .reshape([B, C, 600, 600])
     });
 }

@@ -18,11 +18,10 @@ fn weights(data: &[u8]) {
 /// is small, so that one run stays fast), the simulator's, or a detector's (run on a small scan).
 fn config_json(data: &[u8]) {
     use radar_ism::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
-    if let Ok(c) = serde_json::from_slice::<radar_ism::model::IsmConfig>(data) {
-        if c.validate().is_ok() && c.polar.len() <= 64 * 64 && c.cartesian.len() <= 64 * 64 && c.encoder_channels.iter().chain(&c.decoder_channels).all(|&ch| ch <= 16) {
+    if let Ok(c) = serde_json::from_slice::<radar_ism::model::IsmConfig>(data)
+        && c.validate().is_ok() && c.polar.len() <= 64 * 64 && c.cartesian.len() <= 64 * 64 && c.encoder_channels.iter().chain(&c.decoder_channels).all(|&ch| ch <= 16) {
             let _ = c.init(&burn::tensor::Device::flex());
         }
-    }
     if let Ok(c) = serde_json::from_slice::<radar_ism::sim::SimConfig>(data) {
         let _ = c.validate();
     }

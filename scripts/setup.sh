@@ -8,6 +8,12 @@ bindgen_version="${1:-0.2.130}"
 if ! rustup target list --installed | grep -q '^wasm32-unknown-unknown$'; then
   rustup target add wasm32-unknown-unknown
 fi
+# The lint gate of `make test` (rustfmt, clippy): components of the toolchain.
+for component in rustfmt clippy; do
+  if ! rustup component list --installed | grep -q "^$component"; then
+    rustup component add "$component"
+  fi
+done
 if ! command -v chromium >/dev/null || ! command -v chromedriver >/dev/null; then
   apt-get update -q
   DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium chromium-driver mesa-vulkan-drivers

@@ -36,19 +36,39 @@ pub fn grid() -> Vec<(&'static str, Vec<Detector>)> {
             }
         }
     }
-    let st = (10..=40).map(|k| Detector::StaticThreshold(StaticThreshold { threshold: k as f64 * 0.02 })).collect();
-    vec![("cfar-1d-polar", ca1), ("cfar-2d-cartesian", ca2), ("static-threshold", st), ("os-cfar-1d", os)]
+    let st = (10..=40)
+        .map(|k| Detector::StaticThreshold(StaticThreshold { threshold: k as f64 * 0.02 }))
+        .collect();
+    vec![
+        ("cfar-1d-polar", ca1),
+        ("cfar-2d-cartesian", ca2),
+        ("static-threshold", st),
+        ("os-cfar-1d", os),
+    ]
 }
 
 /// Scores `detectors` on `frames`, returning one set of counts per detector.
-pub fn score(detectors: &[Detector], frames: &[Frame], sampler: &PolarToCartesian, span_db: f64) -> Result<Vec<Scores>> {
+pub fn score(
+    detectors: &[Detector],
+    frames: &[Frame],
+    sampler: &PolarToCartesian,
+    span_db: f64,
+) -> Result<Vec<Scores>> {
     let masks = Masks::new(&sampler.cartesian, sampler.polar.max_range_m());
     let per_frame: Vec<Vec<Scores>> = frames
         .par_iter()
         .map(|f| {
             detectors
                 .iter()
-                .map(|d| Ok(score_frame(&d.detect(&f.scan, sampler, span_db)?, &f.labels, &f.observability, &f.truth, &masks)))
+                .map(|d| {
+                    Ok(score_frame(
+                        &d.detect(&f.scan, sampler, span_db)?,
+                        &f.labels,
+                        &f.observability,
+                        &f.truth,
+                        &masks,
+                    ))
+                })
                 .collect::<Result<Vec<_>>>()
         })
         .collect::<Result<_>>()?;

@@ -51,7 +51,11 @@ pub struct StaticThreshold {
 }
 
 fn check_pfa(pfa: f64) -> Result<()> {
-    if pfa.is_finite() && pfa > 0.0 && pfa < 1.0 { Ok(()) } else { Err(Error::param("pfa", "a probability in (0, 1)", pfa)) }
+    if pfa.is_finite() && pfa > 0.0 && pfa < 1.0 {
+        Ok(())
+    } else {
+        Err(Error::param("pfa", "a probability in (0, 1)", pfa))
+    }
 }
 
 /// The square-law CA-CFAR threshold factor for `n` training cells:
@@ -63,7 +67,9 @@ pub fn ca_alpha(n: usize, pfa: f64) -> f64 {
 /// The OS-CFAR threshold factor: solves `pfa = prod_{i=0}^{k-1} (n - i) / (n - i + alpha)`
 /// (Rohling 1983) for `alpha` by bisection.
 pub fn os_alpha(n: usize, k: usize, pfa: f64) -> f64 {
-    let f = |a: f64| (0..k).map(|i| ((n - i) as f64 / ((n - i) as f64 + a)).ln()).sum::<f64>() - pfa.ln();
+    let f = |a: f64| {
+        (0..k).map(|i| ((n - i) as f64 / ((n - i) as f64 + a)).ln()).sum::<f64>() - pfa.ln()
+    };
     let (mut lo, mut hi) = (0.0, 1.0);
     while f(hi) > 0.0 && hi < 1e12 {
         hi *= 2.0;
@@ -100,7 +106,8 @@ impl PowerTable {
         let k = span_db / 10.0 * std::f64::consts::LN_10;
         let table = std::array::from_fn(|q| ((q as f32 / 255.0) as f64 * k).exp());
         let levels: [f32; 256] = std::array::from_fn(|q| q as f32 / 255.0);
-        let levels_by_product = levels.iter().enumerate().all(|(q, &l)| (q as f64 * (1.0 / 255.0)) as f32 == l);
+        let levels_by_product =
+            levels.iter().enumerate().all(|(q, &l)| (q as f64 * (1.0 / 255.0)) as f32 == l);
         Self { k, table, levels, levels_by_product }
     }
 
@@ -164,7 +171,11 @@ impl CaCfar {
             return Err(Error::param("train", "at least 1 training cell", 0));
         }
         if window_cells(self.guard, self.train).is_none_or(|w| w > len) {
-            return Err(Error::param("guard + train", format!("a window of at most {len} cells (2 (guard + train) + 1)"), window_text(self.guard, self.train)));
+            return Err(Error::param(
+                "guard + train",
+                format!("a window of at most {len} cells (2 (guard + train) + 1)"),
+                window_text(self.guard, self.train),
+            ));
         }
         Ok(())
     }
@@ -192,7 +203,11 @@ impl CaCfar {
             let count = CFAR_LANES.min(grid.azimuths - first);
             for lane in 0..count {
                 let i = first + lane;
-                table.convert_line(&scan[i * r..(i + 1) * r], &mut bytes, &mut lines[lane * r..(lane + 1) * r]);
+                table.convert_line(
+                    &scan[i * r..(i + 1) * r],
+                    &mut bytes,
+                    &mut lines[lane * r..(lane + 1) * r],
+                );
             }
             // Lanes past `count` (the last block) hold earlier lines: summed, never read.
             let mut acc = [0.0f64; CFAR_LANES];
@@ -214,15 +229,22 @@ impl CaCfar {
                     let left_near = &prefix[lo - gu..hi - gu];
                     let right_near = &prefix[lo + gu + 1..hi + gu + 1];
                     let right_far = &prefix[lo + gu + tu + 1..hi + gu + tu + 1];
-                    let windows = left_far.iter().zip(left_near).zip(right_near.iter().zip(right_far));
-                    for ((cell, &power), ((&lf, &ln), (&rn, &rf))) in row[lo..hi].iter_mut().zip(&line[lo..hi]).zip(windows) {
+                    let windows =
+                        left_far.iter().zip(left_near).zip(right_near.iter().zip(right_far));
+                    for ((cell, &power), ((&lf, &ln), (&rn, &rf))) in
+                        row[lo..hi].iter_mut().zip(&line[lo..hi]).zip(windows)
+                    {
                         *cell = power > scale * (ln - lf + rf - rn);
                     }
                 }
                 let sum = |a: i64, b: i64| -> (f64, usize) {
                     // Cells a..=b clipped to the line.
                     let (a, b) = (a.max(0), b.min(r as i64 - 1));
-                    if a > b { (0.0, 0) } else { (prefix[b as usize + 1] - prefix[a as usize], (b - a + 1) as usize) }
+                    if a > b {
+                        (0.0, 0)
+                    } else {
+                        (prefix[b as usize + 1] - prefix[a as usize], (b - a + 1) as usize)
+                    }
                 };
                 for j in (0..lo.min(r)).chain(hi.max(lo).min(r)..r) {
                     let j = j as i64;
@@ -243,14 +265,24 @@ impl CaCfar {
     /// 2D CA-CFAR on a Cartesian power image (`inside` marks cells within radar range; cells
     /// outside are neither tested nor used for training): a square training ring of width
     /// `train` around a guard square of half-width `guard`.
-    pub fn detect_cartesian(&self, image: &[f64], inside: &[bool], width: usize, height: usize) -> Result<Vec<bool>> {
+    pub fn detect_cartesian(
+        &self,
+        image: &[f64],
+        inside: &[bool],
+        width: usize,
+        height: usize,
+    ) -> Result<Vec<bool>> {
         crate::error::ensure_len("image", image.len(), width * height, "height x width")?;
         check_pfa(self.pfa)?;
         if self.train == 0 {
             return Err(Error::param("train", "at least 1 training cell", 0));
         }
         if window_cells(self.guard, self.train).is_none_or(|w| w > width.min(height)) {
-            return Err(Error::param("guard + train", format!("a window of at most {} cells", width.min(height)), window_text(self.guard, self.train)));
+            return Err(Error::param(
+                "guard + train",
+                format!("a window of at most {} cells", width.min(height)),
+                window_text(self.guard, self.train),
+            ));
         }
         // Summed-area tables of power and of valid cells.
         let w1 = width + 1;
@@ -271,7 +303,8 @@ impl CaCfar {
             let (r0, c0) = ((r - h).max(0) as usize, (c - h).max(0) as usize);
             let (r1, c1) = (((r + h + 1) as usize).min(height), ((c + h + 1) as usize).min(width));
             let s = sat[r1 * w1 + c1] - sat[r0 * w1 + c1] - sat[r1 * w1 + c0] + sat[r0 * w1 + c0];
-            let n = cnt[r1 * w1 + c1] as i64 - cnt[r0 * w1 + c1] as i64 - cnt[r1 * w1 + c0] as i64 + cnt[r0 * w1 + c0] as i64;
+            let n = cnt[r1 * w1 + c1] as i64 - cnt[r0 * w1 + c1] as i64 - cnt[r1 * w1 + c0] as i64
+                + cnt[r0 * w1 + c0] as i64;
             (s, n)
         };
         let (g, t) = (self.guard as i64, self.train as i64);
@@ -309,7 +342,11 @@ impl OsCfar {
             return Err(Error::param("rank", "a fraction in (0, 1]", self.rank));
         }
         if window_cells(self.guard, self.train).is_none_or(|w| w > len) {
-            return Err(Error::param("guard + train", format!("a window of at most {len} cells (2 (guard + train) + 1)"), window_text(self.guard, self.train)));
+            return Err(Error::param(
+                "guard + train",
+                format!("a window of at most {len} cells (2 (guard + train) + 1)"),
+                window_text(self.guard, self.train),
+            ));
         }
         Ok(())
     }
@@ -321,8 +358,10 @@ impl OsCfar {
         crate::error::ensure_len("scan", scan.len(), grid.len(), "azimuths x range_bins")?;
         self.validate(grid.range_bins)?;
         let r = grid.range_bins;
-        let level: Vec<u8> = scan.iter().map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
-        let lin: Vec<f64> = (0..256).map(|b| libm::pow(10.0, b as f64 / 255.0 * span_db / 10.0)).collect();
+        let level: Vec<u8> =
+            scan.iter().map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
+        let lin: Vec<f64> =
+            (0..256).map(|b| libm::pow(10.0, b as f64 / 255.0 * span_db / 10.0)).collect();
         let (g, t) = (self.guard as i64, self.train as i64);
         let mut alphas = vec![0.0; 2 * self.train + 1];
         for (n, a) in alphas.iter_mut().enumerate().skip(1) {
@@ -334,7 +373,10 @@ impl OsCfar {
             let line = &level[i * r..(i + 1) * r];
             let mut hist = [0u32; 256];
             let mut n = 0usize;
-            let in_window = |j: i64, c: i64| -> bool { let d = (c - j).abs(); d > g && d <= g + t };
+            let in_window = |j: i64, c: i64| -> bool {
+                let d = (c - j).abs();
+                d > g && d <= g + t
+            };
             // Window of cell 0.
             for c in 0..r as i64 {
                 if in_window(0, c) {
@@ -351,7 +393,13 @@ impl OsCfar {
                             let is = in_window(j, c);
                             if was != is {
                                 let b = line[c as usize] as usize;
-                                if is { hist[b] += 1; n += 1; } else { hist[b] -= 1; n -= 1; }
+                                if is {
+                                    hist[b] += 1;
+                                    n += 1;
+                                } else {
+                                    hist[b] -= 1;
+                                    n -= 1;
+                                }
                             }
                         }
                     }
@@ -427,15 +475,29 @@ impl Detector {
     }
 
     /// The occupancy map (true = occupied) of a polar scan on the sampler's Cartesian grid.
-    pub fn detect(&self, scan: &[f32], sampler: &PolarToCartesian, span_db: f64) -> Result<Vec<bool>> {
+    pub fn detect(
+        &self,
+        scan: &[f32],
+        sampler: &PolarToCartesian,
+        span_db: f64,
+    ) -> Result<Vec<bool>> {
         crate::error::ensure_finite("scan", scan)?;
         match self {
-            Detector::Cfar1dPolar(p) => polar_to_map(&p.detect_polar(scan, &sampler.polar, span_db)?, sampler),
-            Detector::OsCfar1d(p) => polar_to_map(&p.detect_polar(scan, &sampler.polar, span_db)?, sampler),
+            Detector::Cfar1dPolar(p) => {
+                polar_to_map(&p.detect_polar(scan, &sampler.polar, span_db)?, sampler)
+            }
+            Detector::OsCfar1d(p) => {
+                polar_to_map(&p.detect_polar(scan, &sampler.polar, span_db)?, sampler)
+            }
             Detector::StaticThreshold(p) => polar_to_map(&p.detect_polar(scan)?, sampler),
             Detector::Cfar2dCartesian(p) => {
                 let img = cartesian_power(scan, sampler, span_db)?;
-                p.detect_cartesian(&img, &sampler.inside, sampler.cartesian.width, sampler.cartesian.height)
+                p.detect_cartesian(
+                    &img,
+                    &sampler.inside,
+                    sampler.cartesian.width,
+                    sampler.cartesian.height,
+                )
             }
         }
     }
@@ -461,7 +523,9 @@ mod tests {
         let grid = PolarGrid::new(4, 200, 0.3).unwrap();
         let mut scan = vec![value(2.0); grid.len()];
         scan[100] = value(500.0);
-        let d = CaCfar { guard: 2, train: 8, pfa: 1e-3 }.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
+        let d = CaCfar { guard: 2, train: 8, pfa: 1e-3 }
+            .detect_polar(&scan, &grid, DEFAULT_SPAN_DB)
+            .unwrap();
         assert!(d[100]);
         assert_eq!(d.iter().filter(|v| **v).count(), 1);
     }
@@ -470,11 +534,13 @@ mod tests {
     fn guard_cells_keep_a_wide_target_from_masking_itself() {
         let grid = PolarGrid::new(4, 200, 0.3).unwrap();
         let mut scan = vec![value(2.0); grid.len()];
-        for j in 98..=102 {
-            scan[j] = value(500.0);
-        }
-        let with_guard = CaCfar { guard: 3, train: 8, pfa: 1e-3 }.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
-        let without = CaCfar { guard: 0, train: 8, pfa: 1e-3 }.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
+        scan[98..=102].fill(value(500.0));
+        let with_guard = CaCfar { guard: 3, train: 8, pfa: 1e-3 }
+            .detect_polar(&scan, &grid, DEFAULT_SPAN_DB)
+            .unwrap();
+        let without = CaCfar { guard: 0, train: 8, pfa: 1e-3 }
+            .detect_polar(&scan, &grid, DEFAULT_SPAN_DB)
+            .unwrap();
         assert!(with_guard[100], "the centre of a wide target is found with guard cells");
         assert!(!without[100], "without guard cells the target inflates its own noise estimate");
     }
@@ -489,7 +555,9 @@ mod tests {
         let grid = PolarGrid::new(200, 400, 0.3).unwrap();
         let mut r = SimRng::new(9);
         let scan: Vec<f32> = (0..grid.len()).map(|_| value(r.exp1().max(1e-3))).collect();
-        let d = CaCfar { guard: 1, train: 16, pfa: 1e-2 }.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
+        let d = CaCfar { guard: 1, train: 16, pfa: 1e-2 }
+            .detect_polar(&scan, &grid, DEFAULT_SPAN_DB)
+            .unwrap();
         let rate = d.iter().filter(|v| **v).count() as f64 / d.len() as f64;
         assert!((rate - 1e-2).abs() < 4e-3, "false alarm rate {rate}");
     }
@@ -511,7 +579,8 @@ mod tests {
                         n += 1;
                     }
                 }
-                out[i * bins + j as usize] = n > 0 && p[i * bins + j as usize] > ca_alpha(n, cfar.pfa) * sum / n as f64;
+                out[i * bins + j as usize] =
+                    n > 0 && p[i * bins + j as usize] > ca_alpha(n, cfar.pfa) * sum / n as f64;
             }
         }
         out
@@ -524,7 +593,9 @@ mod tests {
         let grid = PolarGrid::new(7, 120, 0.3).unwrap();
         let mut scan = Vec::new();
         for i in 0..7 {
-            scan.extend(noise_line(120, i).into_iter().map(|p| value(p * if i == 2 { 50.0 } else { 1.0 })));
+            scan.extend(
+                noise_line(120, i).into_iter().map(|p| value(p * if i == 2 { 50.0 } else { 1.0 })),
+            );
         }
         let bytes: Vec<f32> = scan.iter().map(|&v| (v * 255.0).round() / 255.0).collect();
         for scan in [&scan, &bytes] {
@@ -545,7 +616,18 @@ mod tests {
         assert!(table.levels_by_product, "(q / 255) as a product differs from the division");
         let exp = |v: f32| (v as f64 * table.k).exp();
         let levels: Vec<f32> = (0..=255).map(|q| q as f32 / 255.0).collect();
-        let odd = [0.5f32, -0.0, -1.0 / 255.0, 1.0 + 1.0 / 255.0, 2.0, 1e9, -1e9, f32::NAN, f32::INFINITY, 0.1];
+        let odd = [
+            0.5f32,
+            -0.0,
+            -1.0 / 255.0,
+            1.0 + 1.0 / 255.0,
+            2.0,
+            1e9,
+            -1e9,
+            f32::NAN,
+            f32::INFINITY,
+            0.1,
+        ];
         for line in [levels.clone(), odd.to_vec(), levels.iter().chain(&odd).copied().collect()] {
             let (mut bytes, mut out) = (vec![0u8; line.len()], vec![0.0f64; line.len()]);
             table.convert_line(&line, &mut bytes, &mut out);
@@ -567,12 +649,19 @@ mod tests {
         let fast = os.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
         for i in 0..4 {
             for j in 0..90i64 {
-                let mut w: Vec<u8> = (0..90i64).filter(|c| { let d = (c - j).abs(); d > 2 && d <= 8 }).map(|c| (scan[i * 90 + c as usize] * 255.0).round() as u8).collect();
+                let mut w: Vec<u8> = (0..90i64)
+                    .filter(|c| {
+                        let d = (c - j).abs();
+                        d > 2 && d <= 8
+                    })
+                    .map(|c| (scan[i * 90 + c as usize] * 255.0).round() as u8)
+                    .collect();
                 w.sort();
                 let n = w.len();
                 let k = ((0.75 * n as f64).ceil() as usize).clamp(1, n);
                 let lin = |b: u8| 10f64.powf(b as f64 / 255.0 * DEFAULT_SPAN_DB / 10.0);
-                let naive = lin((scan[i * 90 + j as usize] * 255.0).round() as u8) > os_alpha(n, k, 1e-2) * lin(w[k - 1]);
+                let naive = lin((scan[i * 90 + j as usize] * 255.0).round() as u8)
+                    > os_alpha(n, k, 1e-2) * lin(w[k - 1]);
                 assert_eq!(fast[i * 90 + j as usize], naive, "{i},{j}");
             }
         }
@@ -582,7 +671,8 @@ mod tests {
     fn cartesian_cfar_matches_a_naive_implementation() {
         let (w, h) = (30, 24);
         let mut r = SimRng::new(4);
-        let img: Vec<f64> = (0..w * h).map(|i| r.exp1() * if i == 300 { 80.0 } else { 1.0 }).collect();
+        let img: Vec<f64> =
+            (0..w * h).map(|i| r.exp1() * if i == 300 { 80.0 } else { 1.0 }).collect();
         let inside: Vec<bool> = (0..w * h).map(|i| i % 17 != 0).collect();
         let cfar = CaCfar { guard: 1, train: 2, pfa: 1e-2 };
         let fast = cfar.detect_cartesian(&img, &inside, w, h).unwrap();
@@ -597,7 +687,13 @@ mod tests {
                 for dr in -3i64..=3 {
                     for dc in -3i64..=3 {
                         let (y, x) = (rr + dr, cc + dc);
-                        if dr.abs().max(dc.abs()) <= 1 || y < 0 || x < 0 || y >= h as i64 || x >= w as i64 || !inside[y as usize * w + x as usize] {
+                        if dr.abs().max(dc.abs()) <= 1
+                            || y < 0
+                            || x < 0
+                            || y >= h as i64
+                            || x >= w as i64
+                            || !inside[y as usize * w + x as usize]
+                        {
                             continue;
                         }
                         s += img[y as usize * w + x as usize];
@@ -613,11 +709,23 @@ mod tests {
     fn bad_parameters_are_errors() {
         let grid = PolarGrid::new(4, 20, 0.3).unwrap();
         let scan = vec![0.1f32; grid.len()];
-        assert!(CaCfar { guard: 5, train: 6, pfa: 1e-3 }.detect_polar(&scan, &grid, 72.0).unwrap_err().to_string().contains("window"));
+        assert!(
+            CaCfar { guard: 5, train: 6, pfa: 1e-3 }
+                .detect_polar(&scan, &grid, 72.0)
+                .unwrap_err()
+                .to_string()
+                .contains("window")
+        );
         assert!(CaCfar { guard: 1, train: 2, pfa: 1.5 }.detect_polar(&scan, &grid, 72.0).is_err());
         assert!(CaCfar { guard: 1, train: 0, pfa: 0.1 }.detect_polar(&scan, &grid, 72.0).is_err());
-        assert!(OsCfar { guard: 1, train: 2, rank: 0.0, pfa: 0.1 }.detect_polar(&scan, &grid, 72.0).is_err());
+        assert!(
+            OsCfar { guard: 1, train: 2, rank: 0.0, pfa: 0.1 }
+                .detect_polar(&scan, &grid, 72.0)
+                .is_err()
+        );
         assert!(StaticThreshold { threshold: f64::NAN }.detect_polar(&scan).is_err());
-        assert!(CaCfar { guard: 1, train: 2, pfa: 0.1 }.detect_polar(&scan[1..], &grid, 72.0).is_err());
+        assert!(
+            CaCfar { guard: 1, train: 2, pfa: 0.1 }.detect_polar(&scan[1..], &grid, 72.0).is_err()
+        );
     }
 }

@@ -105,6 +105,24 @@ enum Command {
         #[arg(long, default_value_t = 24)]
         sim_count: usize,
     },
+    /// The plan of a simulated drive's town from above (objects, kerbs and islands, the route) as a PNG.
+    Town {
+        /// train, validation, test or ood.
+        #[arg(long, default_value = "test")]
+        split: Split,
+        /// Data-set seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Drive index within the split.
+        #[arg(long, default_value_t = 0)]
+        drive: usize,
+        /// Metres per pixel.
+        #[arg(long, default_value_t = 0.5)]
+        cell: f64,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// The Cartesian picture of a Navtech polar PNG (Oxford SDK convention), 8-bit greyscale.
     Cart {
         /// The scan (Navtech polar PNG).
@@ -248,7 +266,8 @@ struct DataArgs {
 impl DataArgs {
     fn dataset(&self) -> Result<Dataset> {
         let config = match &self.config {
-            Some(p) => serde_json::from_slice(&radar_ism::error::read_file(p)?).map_err(|e| Error::data(format!("{}: {e}", p.display())))?,
+            Some(p) => serde_json::from_slice(&radar_ism::error::read_file(p)?)
+                .map_err(|e| Error::data(format!("{}: {e}", p.display())))?,
             None if self.navtech => SimConfig::navtech(),
             None => SimConfig::default(),
         };
@@ -261,14 +280,19 @@ impl DataArgs {
 
 fn progress(len: usize, what: &str) -> ProgressBar {
     let bar = ProgressBar::new(len as u64);
-    bar.set_style(ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} {per_sec} eta {eta}").expect("template").progress_chars("=> "));
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} {per_sec} eta {eta}")
+            .expect("template")
+            .progress_chars("=> "),
+    );
     bar.set_message(what.to_string());
     bar
 }
 
 /// Writes `data` to `path` atomically (temporary file + rename).
 fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
+    let tmp = path
+        .with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
     std::fs::write(&tmp, data)?;
     std::fs::rename(&tmp, path)?;
     Ok(())
@@ -278,7 +302,12 @@ fn write_npy_f32(path: &Path, shape: &[u64], data: &[f32]) -> Result<()> {
     let mut bytes = Vec::new();
     {
         use npyz::WriterBuilder;
-        let mut w = npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut bytes).begin_nd().map_err(|e| Error::Io(e.to_string()))?;
+        let mut w = npyz::WriteOptions::new()
+            .default_dtype()
+            .shape(shape)
+            .writer(&mut bytes)
+            .begin_nd()
+            .map_err(|e| Error::Io(e.to_string()))?;
         w.extend(data.iter().copied()).map_err(|e| Error::Io(e.to_string()))?;
         w.finish().map_err(|e| Error::Io(e.to_string()))?;
     }
@@ -296,23 +325,51 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
         .map(|i| -> Result<serde_json::Value> {
             let f = ds.frame(i)?;
             let stem = format!("{i:06}");
-            let start_us = 1_600_000_000_000_000i64 + (f.timestamp_s * 1e6) as i64 + ds.drive_seed(i / cfg.frames_per_drive) as i64 % 1_000_000_000;
-            let nav = NavtechScan::from_grid(&cfg.polar, &f.scan_bytes, start_us, (1e6 / cfg.frame_rate_hz) as i64)?;
+            let start_us = 1_600_000_000_000_000i64
+                + (f.timestamp_s * 1e6) as i64
+                + ds.drive_seed(i / cfg.frames_per_drive) as i64 % 1_000_000_000;
+            let nav = NavtechScan::from_grid(
+                &cfg.polar,
+                &f.scan_bytes,
+                start_us,
+                (1e6 / cfg.frame_rate_hz) as i64,
+            )?;
             write_atomic(&out.join(format!("{stem}.png")), &nav.encode_png()?)?;
             // The scan as its sensor wrote it (native bins, like a real data set's file).
-            let native = f.native.as_ref().map(|n| NavtechScan { timestamps_us: n.timestamps_us.iter().map(|t| t + start_us - (f.timestamp_s * 1e6) as i64).collect(), ..n.clone() });
+            let native = f.native.as_ref().map(|n| NavtechScan {
+                timestamps_us: n
+                    .timestamps_us
+                    .iter()
+                    .map(|t| t + start_us - (f.timestamp_s * 1e6) as i64)
+                    .collect(),
+                ..n.clone()
+            });
             if let Some(n) = &native {
                 write_atomic(&out.join(format!("{stem}.native.png")), &n.encode_png()?)?;
             }
-            write_npy_f32(&out.join(format!("{stem}.scan.npy")), &[cfg.polar.azimuths as u64, cfg.polar.range_bins as u64], &f.scan)?;
+            write_npy_f32(
+                &out.join(format!("{stem}.scan.npy")),
+                &[cfg.polar.azimuths as u64, cfg.polar.range_bins as u64],
+                &f.scan,
+            )?;
             let g = cfg.cartesian;
-            write_atomic(&out.join(format!("{stem}.labels.png")), &radar_ism::render::png_grey(g.width, g.height, &f.labels)?)?;
-            write_atomic(&out.join(format!("{stem}.observability.png")), &radar_ism::render::png_grey(g.width, g.height, &f.observability)?)?;
-            write_atomic(&out.join(format!("{stem}.truth.png")), &radar_ism::render::png_grey(g.width, g.height, &f.truth)?)?;
+            write_atomic(
+                &out.join(format!("{stem}.labels.png")),
+                &radar_ism::render::png_grey(g.width, g.height, &f.labels)?,
+            )?;
+            write_atomic(
+                &out.join(format!("{stem}.observability.png")),
+                &radar_ism::render::png_grey(g.width, g.height, &f.observability)?,
+            )?;
+            write_atomic(
+                &out.join(format!("{stem}.truth.png")),
+                &radar_ism::render::png_grey(g.width, g.height, &f.truth)?,
+            )?;
             if png {
                 let fig = figures::Picture::row(&[
                     figures::radar_with_lidar(&sampler, &f.scan, &f.lidar_points)?,
-                    figures::label_map(&g, &f.labels, &f.observability)?.mask_outside(&sampler.inside),
+                    figures::label_map(&g, &f.labels, &f.observability)?
+                        .mask_outside(&sampler.inside),
                     figures::binary_map(&g, &f.truth)?.mask_outside(&sampler.inside),
                 ])?;
                 write_atomic(&out.join(format!("{stem}.fig2.png")), &fig.png()?)?;
@@ -352,7 +409,10 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
         },
         "frames": entries,
     });
-    write_atomic(&out.join("manifest.json"), serde_json::to_string_pretty(&manifest).expect("json").as_bytes())?;
+    write_atomic(
+        &out.join("manifest.json"),
+        serde_json::to_string_pretty(&manifest).expect("json").as_bytes(),
+    )?;
     eprintln!("wrote {} frames to {}", data.count, out.display());
     Ok(())
 }
@@ -371,7 +431,8 @@ fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
     for (id, candidates) in &grid {
         let mut best: Option<(f64, radar_ism::cfar::Detector, radar_ism::eval::Confusion)> = None;
         for d in candidates {
-            let s = radar_ism::baselines::score(std::slice::from_ref(d), &frames, &sampler, span)?[0];
+            let s =
+                radar_ism::baselines::score(std::slice::from_ref(d), &frames, &sampler, span)?[0];
             let m = s.observed.iou_mean();
             if best.as_ref().is_none_or(|b| m > b.0) {
                 best = Some((m, *d, s.observed));
@@ -379,8 +440,14 @@ fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
             bar.inc(1);
         }
         let (m, d, c) = best.expect("candidates");
-        let log = |line: String| if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) };
-        log(format!("{id}: best mean IoU {m:.3} (occupied {:.3}, free {:.3}) with {}", c.iou_occupied(), c.iou_free(), serde_json::to_string(&d).expect("json")));
+        let log =
+            |line: String| if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) };
+        log(format!(
+            "{id}: best mean IoU {m:.3} (occupied {:.3}, free {:.3}) with {}",
+            c.iou_occupied(),
+            c.iou_free(),
+            serde_json::to_string(&d).expect("json")
+        ));
         chosen.push(d);
         report.push(serde_json::json!({"method": id, "train_mean_iou": m, "train_occupied_iou": c.iou_occupied(), "train_free_iou": c.iou_free(), "candidates": candidates.len()}));
     }
@@ -399,9 +466,13 @@ fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
 }
 
 fn load_detectors(path: &Path) -> Result<Vec<radar_ism::cfar::Detector>> {
-    let text = std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e} (run `radar-ism tune-baselines` first)", path.display())))?;
-    let v: serde_json::Value = serde_json::from_slice(&text).map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
-    serde_json::from_value(v["detectors"].clone()).map_err(|e| Error::data(format!("{}: detectors: {e}", path.display())))
+    let text = std::fs::read(path).map_err(|e| {
+        Error::Io(format!("{}: {e} (run `radar-ism tune-baselines` first)", path.display()))
+    })?;
+    let v: serde_json::Value = serde_json::from_slice(&text)
+        .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
+    serde_json::from_value(v["detectors"].clone())
+        .map_err(|e| Error::data(format!("{}: detectors: {e}", path.display())))
 }
 
 fn eval(args: &EvalArgs) -> Result<()> {
@@ -422,10 +493,19 @@ fn eval(args: &EvalArgs) -> Result<()> {
         if let Some(d) = detectors.iter().find(|d| d.id() == id) {
             methods.push(radar_ism::zoo::Method::Detector(*d));
         } else if id == "deep-ism" || id.starts_with("deep-ism:") {
-            let z = models.as_ref().ok_or_else(|| Error::data(format!("method {id} needs shipped models: {} is missing or unreadable", args.models.display())))?;
-            methods.push(radar_ism::zoo::Method::Deep(z.model(id)?));
+            let z = models.as_ref().ok_or_else(|| {
+                Error::data(format!(
+                    "method {id} needs shipped models: {} is missing or unreadable",
+                    args.models.display()
+                ))
+            })?;
+            methods.push(radar_ism::zoo::Method::Deep(Box::new(z.model(id)?)));
         } else {
-            return Err(Error::param("methods", "ids among cfar-1d-polar, cfar-2d-cartesian, static-threshold, os-cfar-1d, deep-ism, deep-ism:NAME", id));
+            return Err(Error::param(
+                "methods",
+                "ids among cfar-1d-polar, cfar-2d-cartesian, static-threshold, os-cfar-1d, deep-ism, deep-ism:NAME",
+                id,
+            ));
         }
     }
     if args.count == 0 || args.count > 1_000_000 {
@@ -433,24 +513,52 @@ fn eval(args: &EvalArgs) -> Result<()> {
     }
     let ds = Dataset::new(SimConfig::default(), args.split, args.seed)?;
     let bar = progress(args.count, "evaluating");
-    let result = radar_ism::zoo::evaluate(&methods, &ds, args.count, args.png.as_deref(), &|| bar.inc(1))?;
+    let result =
+        radar_ism::zoo::evaluate(&methods, &ds, args.count, args.png.as_deref(), &|| bar.inc(1))?;
     bar.finish();
     let table = |rows: &[radar_ism::eval::Row]| radar_ism::eval::markdown(rows);
-    println!("Split {} (seed {}), {} frames. IoU counts are accumulated over the whole split, not averaged per frame.\n", args.split, args.seed, args.count);
-    println!("Against the lidar labels, observed cells (the paper's Table I):\n\n{}", table(&result.observed));
-    println!("Against the true occupancy, every cell within radar range:\n\n{}", table(&result.truth));
-    println!("Against the true occupancy, occluded cells only (o = 0 or 2):\n\n{}", table(&result.occluded));
+    println!(
+        "Split {} (seed {}), {} frames. IoU counts are accumulated over the whole split, not averaged per frame.\n",
+        args.split, args.seed, args.count
+    );
+    println!(
+        "Against the lidar labels, observed cells (the paper's Table I):\n\n{}",
+        table(&result.observed)
+    );
+    println!(
+        "Against the true occupancy, every cell within radar range:\n\n{}",
+        table(&result.truth)
+    );
+    println!(
+        "Against the true occupancy, occluded cells only (o = 0 or 2):\n\n{}",
+        table(&result.occluded)
+    );
     for r in result.observed.iter().filter(|r| r.auroc_occlusion.is_some()) {
-        println!("{}: AUROC of gamma for occluded vs observed cells {:.3}, ECE of p on observed cells {:.3}", r.method, r.auroc_occlusion.unwrap_or(0.0), r.ece.unwrap_or(0.0));
+        println!(
+            "{}: AUROC of gamma for occluded vs observed cells {:.3}, ECE of p on observed cells {:.3}",
+            r.method,
+            r.auroc_occlusion.unwrap_or(0.0),
+            r.ece.unwrap_or(0.0)
+        );
     }
     for r in &result.occluded_calibration {
         println!(
             "\n{}: p against the truth in occluded cells ({} cells, {:.3} truly occupied), by deciles of gamma; ECE against the truth {:.3}; mean |p - 0.5| {:.3} in the more uncertain half of them, {:.3} on observed cells:\n",
-            r.method, r.cells, r.truth_occupied, r.ece_truth, r.uncertain_half_mean_gap, r.observed_mean_gap
+            r.method,
+            r.cells,
+            r.truth_occupied,
+            r.ece_truth,
+            r.uncertain_half_mean_gap,
+            r.observed_mean_gap
         );
-        println!("| gamma | cells | mean p | truly occupied | mean abs(p - 0.5) |\n|---|---|---|---|---|");
+        println!(
+            "| gamma | cells | mean p | truly occupied | mean abs(p - 0.5) |\n|---|---|---|---|---|"
+        );
         for b in &r.bins {
-            println!("| {:.3} - {:.3} | {} | {:.3} | {:.3} | {:.3} |", b.gamma_lo, b.gamma_hi, b.cells, b.mean_p, b.truth_occupied, b.mean_gap);
+            println!(
+                "| {:.3} - {:.3} | {} | {:.3} | {:.3} | {:.3} |",
+                b.gamma_lo, b.gamma_hi, b.cells, b.mean_p, b.truth_occupied, b.mean_gap
+            );
         }
     }
     if let Some(path) = &args.json {
@@ -471,19 +579,38 @@ fn eval(args: &EvalArgs) -> Result<()> {
 /// Columns `names` of a metrics CSV written by `train` (which writes `NaN` where a row has no
 /// validation); a missing column or field is an error naming the file and row.
 fn read_metrics(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
     let idx: Vec<usize> = names
         .iter()
-        .map(|n| header.iter().position(|h| h == n).ok_or_else(|| Error::data(format!("{}: no column {n} (header: {})", path.display(), header.join(",")))))
+        .map(|n| {
+            header.iter().position(|h| h == n).ok_or_else(|| {
+                Error::data(format!(
+                    "{}: no column {n} (header: {})",
+                    path.display(),
+                    header.join(",")
+                ))
+            })
+        })
         .collect::<Result<_>>()?;
     let mut cols = vec![Vec::new(); names.len()];
     for (row, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let fields: Vec<&str> = line.split(',').collect();
         for (k, &i) in idx.iter().enumerate() {
-            let v = fields.get(i).ok_or_else(|| Error::data(format!("{}: row {} has {} fields, expected at least {}", path.display(), row + 2, fields.len(), i + 1)))?;
-            cols[k].push(v.trim().parse::<f64>().map_err(|e| Error::data(format!("{}: row {}: {v:?}: {e}", path.display(), row + 2)))?);
+            let v = fields.get(i).ok_or_else(|| {
+                Error::data(format!(
+                    "{}: row {} has {} fields, expected at least {}",
+                    path.display(),
+                    row + 2,
+                    fields.len(),
+                    i + 1
+                ))
+            })?;
+            cols[k].push(v.trim().parse::<f64>().map_err(|e| {
+                Error::data(format!("{}: row {}: {v:?}: {e}", path.display(), row + 2))
+            })?);
         }
     }
     Ok(cols)
@@ -495,32 +622,61 @@ fn plot_training(metrics: &[PathBuf], out: &Path, from_frames: f64) -> Result<()
     for path in metrics {
         let c = read_metrics(path, &["frames_seen", "loss", "val_occupied_iou"])?;
         // runs/NAME/metrics.csv is named NAME, www/models/NAME.metrics.csv too.
-        let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("run").trim_end_matches(".metrics");
-        let name = match (stem, path.parent().and_then(|d| d.file_name()).and_then(|d| d.to_str())) {
+        let stem =
+            path.file_stem().and_then(|s| s.to_str()).unwrap_or("run").trim_end_matches(".metrics");
+        let name = match (stem, path.parent().and_then(|d| d.file_name()).and_then(|d| d.to_str()))
+        {
             ("metrics", Some(dir)) => dir.to_string(),
             _ => stem.to_string(),
         };
         // Batches of 4 make the logged loss noisy: an exponential moving average over ~10 logs.
         let mut ema = f64::NAN;
-        let smoothed: Vec<(f64, f64)> = c[0].iter().zip(&c[1]).map(|(&x, &y)| {
-            ema = if ema.is_nan() { y } else { 0.9 * ema + 0.1 * y };
-            (x, ema)
-        }).collect();
-        loss.push((name.clone(), smoothed.into_iter().filter(|&(x, _)| x >= from_frames).collect()));
-        val.push((name, c[0].iter().zip(&c[2]).filter(|&(&x, y)| y.is_finite() && x >= from_frames).map(|(&x, &y)| (x, y)).collect::<Vec<_>>()));
+        let smoothed: Vec<(f64, f64)> = c[0]
+            .iter()
+            .zip(&c[1])
+            .map(|(&x, &y)| {
+                ema = if ema.is_nan() { y } else { 0.9 * ema + 0.1 * y };
+                (x, ema)
+            })
+            .collect();
+        loss.push((
+            name.clone(),
+            smoothed.into_iter().filter(|&(x, _)| x >= from_frames).collect(),
+        ));
+        val.push((
+            name,
+            c[0].iter()
+                .zip(&c[2])
+                .filter(|&(&x, y)| y.is_finite() && x >= from_frames)
+                .map(|(&x, &y)| (x, y))
+                .collect::<Vec<_>>(),
+        ));
     }
     fn as_curves(v: &[(String, Vec<(f64, f64)>)]) -> Vec<radar_ism::plots::Curve<'_>> {
         v.iter().map(|(n, p)| (n.as_str(), p.clone())).collect()
     }
-    let left = radar_ism::plots::training_curves(&as_curves(&loss), "training loss, eq. (final_loss) (moving average)", "frames seen", "loss")?;
-    let right = radar_ism::plots::training_curves(&as_curves(&val), "validation occupied IoU", "frames seen", "IoU")?;
+    let left = radar_ism::plots::training_curves(
+        &as_curves(&loss),
+        "training loss, eq. (final_loss) (moving average)",
+        "frames seen",
+        "loss",
+    )?;
+    let right = radar_ism::plots::training_curves(
+        &as_curves(&val),
+        "validation occupied IoU",
+        "frames seen",
+        "IoU",
+    )?;
     write_atomic(out, &figures::Picture::row(&[left, right])?.png()?)?;
     eprintln!("wrote {}", out.display());
     Ok(())
 }
 
 /// The Navtech PNGs of a folder, sorted by name, decoded.
-fn read_real_scans(dir: &Path, range_resolution: Option<f64>) -> Result<Vec<(String, NavtechScan)>> {
+fn read_real_scans(
+    dir: &Path,
+    range_resolution: Option<f64>,
+) -> Result<Vec<(String, NavtechScan)>> {
     let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -534,13 +690,20 @@ fn read_real_scans(dir: &Path, range_resolution: Option<f64>) -> Result<Vec<(Str
         .iter()
         .map(|p| {
             let bytes = radar_ism::error::read_file(p)?;
-            let scan = NavtechScan::decode_png(&bytes, range_resolution).map_err(|e| Error::data(format!("{}: {e}", p.display())))?;
+            let scan = NavtechScan::decode_png(&bytes, range_resolution)
+                .map_err(|e| Error::data(format!("{}: {e}", p.display())))?;
             Ok((p.file_stem().and_then(|s| s.to_str()).unwrap_or("scan").to_string(), scan))
         })
         .collect()
 }
 
-fn realism(real_dir: &Path, sim_count: usize, config: Option<&Path>, out: &Path, range_resolution: Option<f64>) -> Result<()> {
+fn realism(
+    real_dir: &Path,
+    sim_count: usize,
+    config: Option<&Path>,
+    out: &Path,
+    range_resolution: Option<f64>,
+) -> Result<()> {
     use radar_ism::navtech::Layout;
     use radar_ism::realism::{ScanStats, compare, markdown};
     if !(1..=10_000).contains(&sim_count) {
@@ -551,10 +714,13 @@ fn realism(real_dir: &Path, sim_count: usize, config: Option<&Path>, out: &Path,
     let bin = real[0].1.range_resolution_m;
     let layout = [Layout::Oxford, Layout::BoreasEarly, Layout::BoreasLate, Layout::Radiate]
         .into_iter()
-        .min_by(|a, b| (a.range_resolution_m() - bin).abs().total_cmp(&(b.range_resolution_m() - bin).abs()))
+        .min_by(|a, b| {
+            (a.range_resolution_m() - bin).abs().total_cmp(&(b.range_resolution_m() - bin).abs())
+        })
         .expect("layouts");
     let mut config: SimConfig = match config {
-        Some(p) => serde_json::from_slice(&radar_ism::error::read_file(p)?).map_err(|e| Error::data(format!("{}: {e}", p.display())))?,
+        Some(p) => serde_json::from_slice(&radar_ism::error::read_file(p)?)
+            .map_err(|e| Error::data(format!("{}: {e}", p.display())))?,
         None => SimConfig::default(),
     };
     config.sensor.layouts = vec![layout];
@@ -569,8 +735,10 @@ fn realism(real_dir: &Path, sim_count: usize, config: Option<&Path>, out: &Path,
         })
         .collect::<Result<_>>()?;
     bar.finish();
-    let real_stats: Vec<ScanStats> = real.iter().map(|(_, s)| ScanStats::of(s, &model_grid)).collect::<Result<_>>()?;
-    let sim_stats: Vec<ScanStats> = sims.par_iter().map(|s| ScanStats::of(s, &model_grid)).collect::<Result<_>>()?;
+    let real_stats: Vec<ScanStats> =
+        real.iter().map(|(_, s)| ScanStats::of(s, &model_grid)).collect::<Result<_>>()?;
+    let sim_stats: Vec<ScanStats> =
+        sims.par_iter().map(|s| ScanStats::of(s, &model_grid)).collect::<Result<_>>()?;
     let rows = compare(&real_stats, &sim_stats)?;
     std::fs::create_dir_all(out)?;
     let within = rows.iter().filter(|r| r.within).count();
@@ -599,23 +767,38 @@ Command: `radar-ism realism --real {} --sim-count {sim_count} --out {}`, commit 
     write_atomic(&out.join("realism.json"), serde_json::to_string_pretty(&serde_json::json!({"real": real_dir, "layout": layout, "sim_count": sim_count, "statistics": rows})).expect("json").as_bytes())?;
     // Side by side: what the sensor wrote (top) and what the network reads (bottom).
     let sampler = PolarToCartesian::new(model_grid, radar_ism::geometry::CartesianGrid::paper());
-    let picks: Vec<&NavtechScan> = [&real[0].1, &real[real.len() / 2].1].into_iter().chain(sims.iter().take(3)).collect();
+    let picks: Vec<&NavtechScan> =
+        [&real[0].1, &real[real.len() / 2].1].into_iter().chain(sims.iter().take(3)).collect();
     let mut top = Vec::new();
     let mut bottom = Vec::new();
     for s in &picks {
         let polar = s.to_polar_grid(&model_grid)?;
         top.push(figures::cartesian_radar(&sampler, &polar)?);
-        let x: Vec<f32> = radar_ism::model::input::normalise(&polar, model_grid.azimuths, model_grid.range_bins).iter().map(|v| (v * 0.5 + 0.1).clamp(0.0, 1.0)).collect();
+        let x: Vec<f32> =
+            radar_ism::model::input::normalise(&polar, model_grid.azimuths, model_grid.range_bins)
+                .iter()
+                .map(|v| (v * 0.5 + 0.1).clamp(0.0, 1.0))
+                .collect();
         bottom.push(figures::cartesian_radar(&sampler, &x)?);
     }
     write_atomic(&out.join("real_vs_sim.png"), &figures::Picture::row(&top)?.png()?)?;
     write_atomic(&out.join("real_vs_sim_input.png"), &figures::Picture::row(&bottom)?.png()?)?;
     print!("{md}");
-    eprintln!("wrote {}/realism.md, realism.json, real_vs_sim.png (2 real, 3 simulated; the 8-bit scans) and real_vs_sim_input.png (what the network reads)", out.display());
+    eprintln!(
+        "wrote {}/realism.md, realism.json, real_vs_sim.png (2 real, 3 simulated; the 8-bit scans) and real_vs_sim_input.png (what the network reads)",
+        out.display()
+    );
     Ok(())
 }
 
-fn real_eval(real_dir: &Path, models: &str, index: &Path, out: &Path, range_resolution: Option<f64>, sim_count: usize) -> Result<()> {
+fn real_eval(
+    real_dir: &Path,
+    models: &str,
+    index: &Path,
+    out: &Path,
+    range_resolution: Option<f64>,
+    sim_count: usize,
+) -> Result<()> {
     use radar_ism::proxy::{ProxyCounts, ProxyMasks, meets_targets};
     let real = read_real_scans(real_dir, range_resolution)?;
     let zoo = radar_ism::zoo::Zoo::load(index)?;
@@ -648,28 +831,60 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
             let counts = ProxyCounts::of(&maps[0].p, &masks);
             total.merge(&counts);
             let f = counts.fractions();
-            let inside: Vec<f32> = maps[0].p.iter().zip(&sampler.inside).filter(|(_, i)| **i).map(|(p, _)| *p).collect();
+            let inside: Vec<f32> = maps[0]
+                .p
+                .iter()
+                .zip(&sampler.inside)
+                .filter(|(_, i)| **i)
+                .map(|(p, _)| *p)
+                .collect();
             let mean_p = inside.iter().sum::<f32>() as f64 / inside.len().max(1) as f64;
-            md.push_str(&format!("| {id} | {stem} | {:.3} | {:.3} | {:.3} | {mean_p:.3} | {} |
-", f.0, f.1, f.2, if meets_targets(f) { "yes" } else { "no" }));
+            md.push_str(&format!(
+                "| {id} | {stem} | {:.3} | {:.3} | {:.3} | {mean_p:.3} | {} |
+",
+                f.0,
+                f.1,
+                f.2,
+                if meets_targets(f) { "yes" } else { "no" }
+            ));
             per_scan.push(serde_json::json!({"scan": stem, "detections_held": f.0, "line_of_sight_free": f.1, "silence_occupied": f.2, "mean_p": mean_p, "counts": counts}));
             let g = cfg.cartesian;
             let mut sorted = maps[0].gamma.clone();
             sorted.sort_by(f32::total_cmp);
-            let seg = radar_ism::render::segmentation_rgba(&radar_ism::zoo::segment(&maps[0].p, &maps[0].gamma, sorted[sorted.len() / 2]));
+            let seg = radar_ism::render::segmentation_rgba(&radar_ism::zoo::segment(
+                &maps[0].p,
+                &maps[0].gamma,
+                sorted[sorted.len() / 2],
+            ));
             let cfar: Vec<u8> = masks.detected.iter().map(|&d| d as u8).collect();
             let row = figures::Picture::row(&[
                 figures::cartesian_radar(&sampler, &polar)?,
-                figures::heat_map(&g, &maps[0].p, radar_ism::render::Colormap::Greys, 0.0, 1.0)?.mask_outside(&sampler.inside),
-                figures::heat_map(&g, &maps[0].gamma, radar_ism::render::Colormap::Inferno, 0.0, 2.0)?.mask_outside(&sampler.inside),
-                figures::Picture { width: g.width, height: g.height, rgba: seg }.mask_outside(&sampler.inside),
+                figures::heat_map(&g, &maps[0].p, radar_ism::render::Colormap::Greys, 0.0, 1.0)?
+                    .mask_outside(&sampler.inside),
+                figures::heat_map(
+                    &g,
+                    &maps[0].gamma,
+                    radar_ism::render::Colormap::Inferno,
+                    0.0,
+                    2.0,
+                )?
+                .mask_outside(&sampler.inside),
+                figures::Picture { width: g.width, height: g.height, rgba: seg }
+                    .mask_outside(&sampler.inside),
                 figures::binary_map(&g, &cfar)?.mask_outside(&sampler.inside),
             ])?;
             write_atomic(&out.join(format!("{}_{stem}.png", id.replace(':', "_"))), &row.png()?)?;
         }
         let f = total.fractions();
-        md.push_str(&format!("| **{id}** | **all {} scans** | **{:.3}** | **{:.3}** | **{:.3}** | | **{}** |
-", real.len(), f.0, f.1, f.2, if meets_targets(f) { "yes" } else { "no" }));
+        md.push_str(&format!(
+            "| **{id}** | **all {} scans** | **{:.3}** | **{:.3}** | **{:.3}** | | **{}** |
+",
+            real.len(),
+            f.0,
+            f.1,
+            f.2,
+            if meets_targets(f) { "yes" } else { "no" }
+        ));
         json.push(serde_json::json!({"model": id, "detections_held": f.0, "line_of_sight_free": f.1, "silence_occupied": f.2, "meets_targets": meets_targets(f), "counts": total, "scans": per_scan}));
     }
     md.push_str("
@@ -681,7 +896,10 @@ Pictures: `MODEL_SCAN.png` = scan (Cartesian, 0.3 m), p, gamma (0 to 2), segment
         json.push(sim_json);
     }
     write_atomic(&out.join("real-eval.md"), md.as_bytes())?;
-    write_atomic(&out.join("real-eval.json"), serde_json::to_string_pretty(&json).expect("json").as_bytes())?;
+    write_atomic(
+        &out.join("real-eval.json"),
+        serde_json::to_string_pretty(&json).expect("json").as_bytes(),
+    )?;
     print!("{md}");
     Ok(())
 }
@@ -689,21 +907,41 @@ Pictures: `MODEL_SCAN.png` = scan (Cartesian, 0.3 m), p, gamma (0 to 2), segment
 /// The same proxies on simulated Oxford frames, for the models and for two maps that know the
 /// world: the true occupancy and the lidar's occupied labels (p = 1 there, 0 elsewhere). What
 /// the truth scores is what a model that is right about the world can reach on these checks.
-fn proxies_on_simulated_frames(zoo: &radar_ism::zoo::Zoo, models: &str, count: usize) -> Result<(String, serde_json::Value)> {
+fn proxies_on_simulated_frames(
+    zoo: &radar_ism::zoo::Zoo,
+    models: &str,
+    count: usize,
+) -> Result<(String, serde_json::Value)> {
     use radar_ism::proxy::{ProxyCounts, ProxyMasks};
     let mut cfg = SimConfig::default();
     cfg.sensor.layouts = vec![radar_ism::navtech::Layout::Oxford];
     let data = radar_ism::sim::Dataset::new(cfg, radar_ism::sim::Split::Test, 0)?;
-    let frames: Vec<radar_ism::sim::Frame> = (0..count).map(|i| data.frame(i)).collect::<Result<_>>()?;
-    let mut rows: Vec<(String, ProxyCounts)> = vec![("truth".into(), ProxyCounts::default()), ("lidar labels".into(), ProxyCounts::default())];
+    let frames: Vec<radar_ism::sim::Frame> =
+        (0..count).map(|i| data.frame(i)).collect::<Result<_>>()?;
+    let mut rows: Vec<(String, ProxyCounts)> = vec![
+        ("truth".into(), ProxyCounts::default()),
+        ("lidar labels".into(), ProxyCounts::default()),
+    ];
     let sampler = PolarToCartesian::paper();
     let masks: Vec<ProxyMasks> = frames
         .iter()
-        .map(|f| ProxyMasks::of(f.native.as_ref().ok_or_else(|| Error::data("a simulated Oxford frame without its native scan"))?, &sampler))
+        .map(|f| {
+            ProxyMasks::of(
+                f.native.as_ref().ok_or_else(|| {
+                    Error::data("a simulated Oxford frame without its native scan")
+                })?,
+                &sampler,
+            )
+        })
         .collect::<Result<_>>()?;
     for (f, m) in frames.iter().zip(&masks) {
         let truth: Vec<f32> = f.truth.iter().map(|&t| t as f32).collect();
-        let labels: Vec<f32> = f.labels.iter().zip(&f.observability).map(|(&l, &o)| (o == 1 && l == 1) as u8 as f32).collect();
+        let labels: Vec<f32> = f
+            .labels
+            .iter()
+            .zip(&f.observability)
+            .map(|(&l, &o)| (o == 1 && l == 1) as u8 as f32)
+            .collect();
         rows[0].1.merge(&ProxyCounts::of(&truth, m));
         rows[1].1.merge(&ProxyCounts::of(&labels, m));
     }
@@ -732,12 +970,18 @@ fn proxies_on_simulated_frames(zoo: &radar_ism::zoo::Zoo, models: &str, count: u
         md.push_str(&format!("| {id} | {:.3} | {:.3} | {:.3} |\n", f.0, f.1, f.2));
         json.push(serde_json::json!({"map": id, "detections_held": f.0, "line_of_sight_free": f.1, "silence_occupied": f.2, "counts": c}));
     }
-    Ok((md, serde_json::json!({"simulated_reference": {"frames": count, "split": "test", "sensor": "oxford", "rows": json}})))
+    Ok((
+        md,
+        serde_json::json!({"simulated_reference": {"frames": count, "split": "test", "sensor": "oxford", "rows": json}}),
+    ))
 }
 
 /// Today's date (UTC) as YYYY-MM-DD, for the provenance lines of results.
 fn today() -> String {
-    let days = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs() / 86_400).unwrap_or(0) as i64;
+    let days = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() / 86_400)
+        .unwrap_or(0) as i64;
     // Civil-from-days (Howard Hinnant's algorithm).
     let z = days + 719_468;
     let era = z.div_euclid(146_097);
@@ -757,42 +1001,114 @@ fn run(cli: Cli) -> Result<()> {
             let a = probit::analytic(mu, gamma);
             let mc = probit::monte_carlo(mu, gamma, samples, seed)?;
             println!("mu = {mu}, gamma = {gamma}");
-            println!("analytic   sigmoid(mu / sqrt(1 + pi gamma^2 / 8)) = {a:.6}  (error {:+.2e})", a - q);
-            println!("monte-carlo ({samples} samples, seed {seed})       = {mc:.6}  (error {:+.2e})", mc - q);
+            println!(
+                "analytic   sigmoid(mu / sqrt(1 + pi gamma^2 / 8)) = {a:.6}  (error {:+.2e})",
+                a - q
+            );
+            println!(
+                "monte-carlo ({samples} samples, seed {seed})       = {mc:.6}  (error {:+.2e})",
+                mc - q
+            );
             println!("quadrature (true integral)                        = {q:.6}");
         }
         Command::Simulate { data, out, png } => simulate(&data, &out, png)?,
         Command::TuneBaselines { count, seed, out } => tune_baselines(count, seed, &out)?,
         Command::Eval { data } => eval(&data)?,
+        Command::Town { split, seed, drive, cell, out } => {
+            if !(cell.is_finite() && (0.1..=10.0).contains(&cell)) {
+                return Err(Error::param("cell", "metres per pixel in [0.1, 10]", cell));
+            }
+            let sim = Dataset::new(SimConfig::default(), split, seed)?.drive(drive)?;
+            let route: Vec<[f64; 2]> =
+                (0..sim.len()).map(|k| sim.pose(k)).map(|p| [p.x_m, p.y_m]).collect();
+            let w = sim.world();
+            write_atomic(&out, &figures::town_plan(w, &sim.config().lidar, &route, cell)?.png()?)?;
+            eprintln!(
+                "wrote {}: {:?} town, {} built-over street segments (T junctions), {} roundabouts, {} frames of route",
+                out.display(),
+                w.style,
+                w.closures().len(),
+                w.roundabouts().len(),
+                route.len()
+            );
+        }
         Command::Cart { scan, out, resolution, width, range_resolution } => {
-            let s = NavtechScan::decode_png(&radar_ism::error::read_file(&scan)?, range_resolution).map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
+            let s = NavtechScan::decode_png(&radar_ism::error::read_file(&scan)?, range_resolution)
+                .map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
             let img = s.to_cartesian(resolution, width, true)?;
-            let bytes: Vec<u8> = img.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
+            let bytes: Vec<u8> =
+                img.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
             write_atomic(&out, &radar_ism::render::png_grey(width, width, &bytes)?)?;
             eprintln!("wrote {} ({width} x {width} px of {resolution} m)", out.display());
         }
         Command::Infer { scan, out, model, models, range_resolution } => {
             let zoo = radar_ism::zoo::Zoo::load(&models)?;
             let m = zoo.model(&model)?;
-            let s = NavtechScan::decode_png(&radar_ism::error::read_file(&scan)?, range_resolution).map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
+            let s = NavtechScan::decode_png(&radar_ism::error::read_file(&scan)?, range_resolution)
+                .map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
             let cfg = m.model.config().clone();
             let polar = s.to_polar_grid(&cfg.polar)?;
             let maps = radar_ism::zoo::infer_scans(&m, &[polar.as_slice()])?;
             std::fs::create_dir_all(&out)?;
             let g = cfg.cartesian;
             let stem = scan.file_stem().and_then(|s| s.to_str()).unwrap_or("scan");
-            let inside = radar_ism::geometry::PolarToCartesian::new(cfg.polar, cfg.cartesian).inside;
-            write_atomic(&out.join(format!("{stem}.p.png")), &figures::heat_map(&g, &maps[0].p, radar_ism::render::Colormap::Greys, 0.0, 1.0)?.mask_outside(&inside).png()?)?;
-            write_atomic(&out.join(format!("{stem}.gamma.png")), &figures::heat_map(&g, &maps[0].gamma, radar_ism::render::Colormap::Inferno, 0.0, 2.0)?.mask_outside(&inside).png()?)?;
-            write_npy_f32(&out.join(format!("{stem}.p.npy")), &[g.height as u64, g.width as u64], &maps[0].p)?;
-            write_npy_f32(&out.join(format!("{stem}.gamma.npy")), &[g.height as u64, g.width as u64], &maps[0].gamma)?;
+            let inside =
+                radar_ism::geometry::PolarToCartesian::new(cfg.polar, cfg.cartesian).inside;
+            write_atomic(
+                &out.join(format!("{stem}.p.png")),
+                &figures::heat_map(&g, &maps[0].p, radar_ism::render::Colormap::Greys, 0.0, 1.0)?
+                    .mask_outside(&inside)
+                    .png()?,
+            )?;
+            write_atomic(
+                &out.join(format!("{stem}.gamma.png")),
+                &figures::heat_map(
+                    &g,
+                    &maps[0].gamma,
+                    radar_ism::render::Colormap::Inferno,
+                    0.0,
+                    2.0,
+                )?
+                .mask_outside(&inside)
+                .png()?,
+            )?;
+            write_npy_f32(
+                &out.join(format!("{stem}.p.npy")),
+                &[g.height as u64, g.width as u64],
+                &maps[0].p,
+            )?;
+            write_npy_f32(
+                &out.join(format!("{stem}.gamma.npy")),
+                &[g.height as u64, g.width as u64],
+                &maps[0].gamma,
+            )?;
             eprintln!("wrote occupancy and uncertainty of {} to {}", scan.display(), out.display());
         }
-        Command::Realism { real, sim_count, config, out, range_resolution } => realism(&real, sim_count, config.as_deref(), &out, range_resolution)?,
-        Command::RealEval { real, models, index, out, range_resolution, sim_count } => real_eval(&real, &models, &index, &out, range_resolution, sim_count)?,
-        Command::PlotTraining { metrics, out, from_frames } => plot_training(&metrics, &out, from_frames)?,
-        Command::Train { variant, out, minutes, batch, omega, alpha, samples, lr, epoch_frames, backend, seed, init } => {
-            let mut cfg = radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);
+        Command::Realism { real, sim_count, config, out, range_resolution } => {
+            realism(&real, sim_count, config.as_deref(), &out, range_resolution)?
+        }
+        Command::RealEval { real, models, index, out, range_resolution, sim_count } => {
+            real_eval(&real, &models, &index, &out, range_resolution, sim_count)?
+        }
+        Command::PlotTraining { metrics, out, from_frames } => {
+            plot_training(&metrics, &out, from_frames)?
+        }
+        Command::Train {
+            variant,
+            out,
+            minutes,
+            batch,
+            omega,
+            alpha,
+            samples,
+            lr,
+            epoch_frames,
+            backend,
+            seed,
+            init,
+        } => {
+            let mut cfg =
+                radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);
             cfg.minutes = minutes;
             cfg.batch = batch;
             cfg.loss = radar_ism::loss::LossConfig { samples, alpha, omega };

@@ -27,8 +27,16 @@ pub enum Error {
 
 impl Error {
     /// Shorthand for [`Error::InvalidParameter`].
-    pub fn param(name: impl Into<String>, expected: impl Into<String>, got: impl fmt::Display) -> Self {
-        Error::InvalidParameter { name: name.into(), expected: expected.into(), got: got.to_string() }
+    pub fn param(
+        name: impl Into<String>,
+        expected: impl Into<String>,
+        got: impl fmt::Display,
+    ) -> Self {
+        Error::InvalidParameter {
+            name: name.into(),
+            expected: expected.into(),
+            got: got.to_string(),
+        }
     }
 
     /// Shorthand for [`Error::InvalidData`].
@@ -72,7 +80,9 @@ pub type Result<T> = std::result::Result<T, Error>;
 pub fn ensure_finite(name: &str, values: &[f32]) -> Result<()> {
     match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
-        Some(i) => Err(Error::data(format!("{name}[{i}] is {}, expected a finite number", values[i]))),
+        Some(i) => {
+            Err(Error::data(format!("{name}[{i}] is {}, expected a finite number", values[i])))
+        }
     }
 }
 

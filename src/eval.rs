@@ -114,7 +114,13 @@ impl Scores {
 }
 
 /// Scores one predicted binary map (`predicted[c]` true = occupied) of one frame.
-pub fn score_frame(predicted: &[bool], labels: &[u8], observability: &[u8], truth: &[u8], masks: &Masks) -> Scores {
+pub fn score_frame(
+    predicted: &[bool],
+    labels: &[u8],
+    observability: &[u8],
+    truth: &[u8],
+    masks: &Masks,
+) -> Scores {
     let mut s = Scores::default();
     for c in 0..predicted.len() {
         if masks.vehicle[c] || !masks.in_range[c] {
@@ -259,7 +265,15 @@ pub struct GammaBin {
 impl OccludedCalibration {
     /// An empty record; `gamma` is histogrammed in `bins` bins over `[lo, hi]` (clamped).
     pub fn new(lo: f64, hi: f64, bins: usize) -> Self {
-        Self { lo, hi, count: vec![0; bins], sum_p: vec![0.0; bins], sum_gap: vec![0.0; bins], occupied: vec![0; bins], against_truth: Calibration::new(10) }
+        Self {
+            lo,
+            hi,
+            count: vec![0; bins],
+            sum_p: vec![0.0; bins],
+            sum_gap: vec![0.0; bins],
+            occupied: vec![0; bins],
+            against_truth: Calibration::new(10),
+        }
     }
 
     /// Adds one occluded cell.
@@ -283,7 +297,17 @@ impl OccludedCalibration {
         let total = self.cells();
         let width = (self.hi - self.lo) / self.count.len() as f64;
         let mut out = Vec::new();
-        let (mut start, mut acc) = (0usize, GammaBin { gamma_lo: 0.0, gamma_hi: 0.0, cells: 0, mean_p: 0.0, truth_occupied: 0.0, mean_gap: 0.0 });
+        let (mut start, mut acc) = (
+            0usize,
+            GammaBin {
+                gamma_lo: 0.0,
+                gamma_hi: 0.0,
+                cells: 0,
+                mean_p: 0.0,
+                truth_occupied: 0.0,
+                mean_gap: 0.0,
+            },
+        );
         let mut seen = 0u64;
         for b in 0..self.count.len() {
             if acc.cells == 0 {
@@ -305,7 +329,14 @@ impl OccludedCalibration {
                     truth_occupied: acc.truth_occupied / n,
                     mean_gap: acc.mean_gap / n,
                 });
-                acc = GammaBin { gamma_lo: 0.0, gamma_hi: 0.0, cells: 0, mean_p: 0.0, truth_occupied: 0.0, mean_gap: 0.0 };
+                acc = GammaBin {
+                    gamma_lo: 0.0,
+                    gamma_hi: 0.0,
+                    cells: 0,
+                    mean_p: 0.0,
+                    truth_occupied: 0.0,
+                    mean_gap: 0.0,
+                };
             }
         }
         out
@@ -420,7 +451,14 @@ pub struct Row {
 impl Row {
     /// A row from counts.
     pub fn new(method: &str, c: &Confusion) -> Self {
-        Self { method: method.to_string(), occupied: c.iou_occupied(), free: c.iou_free(), mean: c.iou_mean(), auroc_occlusion: None, ece: None }
+        Self {
+            method: method.to_string(),
+            occupied: c.iou_occupied(),
+            free: c.iou_free(),
+            mean: c.iou_mean(),
+            auroc_occlusion: None,
+            ece: None,
+        }
     }
 }
 
@@ -428,7 +466,10 @@ impl Row {
 pub fn markdown(rows: &[Row]) -> String {
     let mut s = String::from("| Method | Occupied | Free | Mean |\n|---|---|---|---|\n");
     for r in rows {
-        s.push_str(&format!("| {} | {:.3} | {:.3} | {:.3} |\n", r.method, r.occupied, r.free, r.mean));
+        s.push_str(&format!(
+            "| {} | {:.3} | {:.3} | {:.3} |\n",
+            r.method, r.occupied, r.free, r.mean
+        ));
     }
     s
 }

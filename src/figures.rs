@@ -1,10 +1,13 @@
 //! Figures like the paper's: Fig. 2 (Cartesian radar with the lidar points over it, and the
 //! label map), Fig. 3 (raw radar), Fig. 5 (detectors side by side, segmentation by gamma).
 //! Each returns RGBA bytes with their size, so the CLI writes PNGs and the browser draws them.
+//! Also the plan of a simulated town with its drive's route.
 
 use crate::error::Result;
 use crate::geometry::{CartesianGrid, PolarToCartesian};
 use crate::render::{self, Colormap};
+use crate::sim::lidar::LidarConfig;
+use crate::sim::world::{Object, Vec2, World};
 
 /// Colour of cells beyond the radar's reach (the demo's panel colour).
 pub const OUTSIDE_RGBA: [u8; 4] = [27, 30, 35, 255];
@@ -41,7 +44,8 @@ impl Picture {
 
     /// Side by side with a 6-pixel gap.
     pub fn row(pictures: &[Picture]) -> Result<Picture> {
-        let parts: Vec<(usize, usize, &[u8])> = pictures.iter().map(|p| (p.width, p.height, p.rgba.as_slice())).collect();
+        let parts: Vec<(usize, usize, &[u8])> =
+            pictures.iter().map(|p| (p.width, p.height, p.rgba.as_slice())).collect();
         let (width, height, rgba) = render::hstack(&parts, 6, [40, 40, 40, 255])?;
         Ok(Picture { width, height, rgba })
     }
@@ -51,17 +55,30 @@ impl Picture {
 pub fn cartesian_radar(sampler: &PolarToCartesian, scan: &[f32]) -> Result<Picture> {
     let cart = sampler.sample(scan, 0.0)?;
     let g = sampler.cartesian;
-    Ok(Picture { width: g.width, height: g.height, rgba: render::colorize(&cart, Colormap::Greys, 0.0, 1.0)? }.mask_outside(&sampler.inside))
+    Ok(Picture {
+        width: g.width,
+        height: g.height,
+        rgba: render::colorize(&cart, Colormap::Greys, 0.0, 1.0)?,
+    }
+    .mask_outside(&sampler.inside))
 }
 
 /// The polar scan as an image (azimuth down, range right).
 pub fn polar_radar(scan: &[f32], azimuths: usize, range_bins: usize) -> Result<Picture> {
     crate::error::ensure_len("scan", scan.len(), azimuths * range_bins, "azimuths x range_bins")?;
-    Ok(Picture { width: range_bins, height: azimuths, rgba: render::colorize(scan, Colormap::Greys, 0.0, 1.0)? })
+    Ok(Picture {
+        width: range_bins,
+        height: azimuths,
+        rgba: render::colorize(scan, Colormap::Greys, 0.0, 1.0)?,
+    })
 }
 
 /// Fig. 2, left: the Cartesian radar with the lidar points (red) over it.
-pub fn radar_with_lidar(sampler: &PolarToCartesian, scan: &[f32], points: &[[f32; 2]]) -> Result<Picture> {
+pub fn radar_with_lidar(
+    sampler: &PolarToCartesian,
+    scan: &[f32],
+    points: &[[f32; 2]],
+) -> Result<Picture> {
     let mut p = cartesian_radar(sampler, scan)?;
     let g: CartesianGrid = sampler.cartesian;
     // Lidar points beyond the radar's reach are drawn too: the lidar sees farther.
@@ -77,20 +94,91 @@ pub fn radar_with_lidar(sampler: &PolarToCartesian, scan: &[f32], points: &[[f32
 /// Fig. 2, right: the partial labels (occupied white, free black, partial dark grey,
 /// unobserved light grey).
 pub fn label_map(grid: &CartesianGrid, labels: &[u8], observability: &[u8]) -> Result<Picture> {
-    Ok(Picture { width: grid.width, height: grid.height, rgba: render::labels_rgba(labels, observability)? })
+    Ok(Picture {
+        width: grid.width,
+        height: grid.height,
+        rgba: render::labels_rgba(labels, observability)?,
+    })
 }
 
 /// A binary map: occupied white, free black.
 pub fn binary_map(grid: &CartesianGrid, occupied: &[u8]) -> Result<Picture> {
     crate::error::ensure_len("map", occupied.len(), grid.len(), "height x width")?;
-    let rgba = occupied.iter().flat_map(|&o| if o > 0 { [255, 255, 255, 255] } else { [0, 0, 0, 255] }).collect();
+    let rgba = occupied
+        .iter()
+        .flat_map(|&o| if o > 0 { [255, 255, 255, 255] } else { [0, 0, 0, 255] })
+        .collect();
     Ok(Picture { width: grid.width, height: grid.height, rgba })
 }
 
 /// A continuous map through a colour map.
-pub fn heat_map(grid: &CartesianGrid, values: &[f32], map: Colormap, vmin: f32, vmax: f32) -> Result<Picture> {
+pub fn heat_map(
+    grid: &CartesianGrid,
+    values: &[f32],
+    map: Colormap,
+    vmin: f32,
+    vmax: f32,
+) -> Result<Picture> {
     crate::error::ensure_len("map", values.len(), grid.len(), "height x width")?;
-    Ok(Picture { width: grid.width, height: grid.height, rgba: render::colorize(values, map, vmin, vmax)? })
+    Ok(Picture {
+        width: grid.width,
+        height: grid.height,
+        rgba: render::colorize(values, map, vmin, vmax)?,
+    })
+}
+
+/// A town from above, north up, `cell_m` metres per pixel: what stands in the truth band in
+/// white, what is lower (kerbs, roundabout islands' kerbs) in grey, and the drive's `route`
+/// (poses in the town frame) in red, its start marked green.
+pub fn town_plan(
+    world: &World,
+    lidar: &LidarConfig,
+    route: &[Vec2],
+    cell_m: f64,
+) -> Result<Picture> {
+    let [x0, y0, x1, y1] = world.extent;
+    let (width, height) =
+        (((x1 - x0) / cell_m).ceil() as usize, ((y1 - y0) / cell_m).ceil() as usize);
+    let grid = CartesianGrid::new(height, width, cell_m)?;
+    let centre = [0.5 * (x0 + x1), 0.5 * (y0 + y1)];
+    let objects: Vec<&Object> = world.statics.iter().collect();
+    // Heading north puts north up and east right (the frame's forward and right).
+    let north = std::f64::consts::FRAC_PI_2;
+    let tall = crate::sim::lidar::truth(lidar, &objects, centre, north, &grid);
+    let low_band = LidarConfig { truth_band_m: [0.0, lidar.truth_band_m[0]], ..lidar.clone() };
+    let low = crate::sim::lidar::truth(&low_band, &objects, centre, north, &grid);
+    let mut rgba: Vec<u8> = tall
+        .iter()
+        .zip(&low)
+        .flat_map(|(&t, &l)| {
+            if t > 0 {
+                [235, 235, 235, 255]
+            } else if l > 0 {
+                [120, 120, 120, 255]
+            } else {
+                [20, 22, 26, 255]
+            }
+        })
+        .collect();
+    let mut dot = |p: Vec2, colour: [u8; 4], radius: i64| {
+        let (c, r) = ((p[0] - x0) / cell_m, (y1 - p[1]) / cell_m);
+        for dr in -radius..=radius {
+            for dc in -radius..=radius {
+                let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                if rr >= 0 && cc >= 0 && (rr as usize) < height && (cc as usize) < width {
+                    let k = 4 * (rr as usize * width + cc as usize);
+                    rgba[k..k + 4].copy_from_slice(&colour);
+                }
+            }
+        }
+    };
+    for &p in route {
+        dot(p, [230, 60, 50, 255], 1);
+    }
+    if let Some(&start) = route.first() {
+        dot(start, [60, 200, 90, 255], 4);
+    }
+    Ok(Picture { width, height, rgba })
 }
 
 #[cfg(test)]
@@ -99,8 +187,13 @@ mod tests {
 
     #[test]
     fn cells_beyond_the_radars_reach_are_painted_as_outside() {
-        let sampler = PolarToCartesian::new(crate::geometry::PolarGrid::new(16, 10, 1.0).unwrap(), CartesianGrid::new(30, 30, 1.0).unwrap());
-        let p = heat_map(&sampler.cartesian, &[1.0; 900], Colormap::Greys, 0.0, 1.0).unwrap().mask_outside(&sampler.inside);
+        let sampler = PolarToCartesian::new(
+            crate::geometry::PolarGrid::new(16, 10, 1.0).unwrap(),
+            CartesianGrid::new(30, 30, 1.0).unwrap(),
+        );
+        let p = heat_map(&sampler.cartesian, &[1.0; 900], Colormap::Greys, 0.0, 1.0)
+            .unwrap()
+            .mask_outside(&sampler.inside);
         assert_eq!(&p.rgba[0..4], &OUTSIDE_RGBA, "a corner");
         let centre = (15 * 30 + 15) * 4;
         assert_ne!(&p.rgba[centre..centre + 4], &OUTSIDE_RGBA, "the centre");

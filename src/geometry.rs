@@ -46,11 +46,20 @@ impl PolarGrid {
     }
 
     /// A validated polar grid whose row 0 lies at `azimuth0_rad`.
-    pub fn with_offset(azimuths: usize, range_bins: usize, bin_size_m: f64, azimuth0_rad: f64) -> Result<Self> {
+    pub fn with_offset(
+        azimuths: usize,
+        range_bins: usize,
+        bin_size_m: f64,
+        azimuth0_rad: f64,
+    ) -> Result<Self> {
         check_side("azimuths", azimuths, 4)?;
         check_side("range_bins", range_bins, 1)?;
         if azimuths * range_bins > MAX_GRID_CELLS {
-            return Err(Error::param("azimuths x range_bins", format!("at most {MAX_GRID_CELLS} cells"), azimuths * range_bins));
+            return Err(Error::param(
+                "azimuths x range_bins",
+                format!("at most {MAX_GRID_CELLS} cells"),
+                azimuths * range_bins,
+            ));
         }
         if !(bin_size_m.is_finite() && bin_size_m > 1e-4 && bin_size_m <= 100.0) {
             return Err(Error::param("bin_size_m", "a size in (1e-4, 100] metres", bin_size_m));
@@ -105,7 +114,14 @@ impl PolarGrid {
     /// see it: bins `factor` times longer, row 0 at the mean azimuth of the rows it pools.
     pub fn pooled(&self, factor: usize) -> Result<Self> {
         if factor == 0 || self.azimuths / factor < 4 || self.range_bins / factor < 1 {
-            return Err(Error::param("pool factor", format!("a factor leaving >= 4 azimuths and >= 1 bin of {}x{}", self.azimuths, self.range_bins), factor));
+            return Err(Error::param(
+                "pool factor",
+                format!(
+                    "a factor leaving >= 4 azimuths and >= 1 bin of {}x{}",
+                    self.azimuths, self.range_bins
+                ),
+                factor,
+            ));
         }
         Ok(Self {
             azimuths: self.azimuths / factor,
@@ -118,7 +134,8 @@ impl PolarGrid {
     /// Fractional (row, bin) coordinates of a point at `range_m`, `azimuth_rad`: row in
     /// `[0, azimuths)` (wrapped), bin as in the SDK (`range / bin - 0.5`).
     pub fn fractional_index(&self, range_m: f64, azimuth_rad: f64) -> (f64, f64) {
-        let row = ((azimuth_rad - self.azimuth0_rad) / self.azimuth_step_rad()).rem_euclid(self.azimuths as f64);
+        let row = ((azimuth_rad - self.azimuth0_rad) / self.azimuth_step_rad())
+            .rem_euclid(self.azimuths as f64);
         (row, range_m / self.bin_size_m - 0.5)
     }
 }
@@ -140,7 +157,11 @@ impl CartesianGrid {
         check_side("height", height, 2)?;
         check_side("width", width, 2)?;
         if height * width > MAX_GRID_CELLS {
-            return Err(Error::param("height x width", format!("at most {MAX_GRID_CELLS} cells"), height * width));
+            return Err(Error::param(
+                "height x width",
+                format!("at most {MAX_GRID_CELLS} cells"),
+                height * width,
+            ));
         }
         if !(cell_size_m.is_finite() && cell_size_m > 1e-3 && cell_size_m <= 100.0) {
             return Err(Error::param("cell_size_m", "a size in (1e-3, 100] metres", cell_size_m));
@@ -165,8 +186,13 @@ impl CartesianGrid {
 
     /// The grid downsampled by `factor` (cells `factor` times larger), as the decoder's levels.
     pub fn downsampled(&self, factor: usize) -> Result<Self> {
-        if factor == 0 || self.height % factor != 0 || self.width % factor != 0 {
-            return Err(Error::param("downsample factor", format!("a divisor of {}x{}", self.height, self.width), factor));
+        if factor == 0 || !self.height.is_multiple_of(factor) || !self.width.is_multiple_of(factor)
+        {
+            return Err(Error::param(
+                "downsample factor",
+                format!("a divisor of {}x{}", self.height, self.width),
+                factor,
+            ));
         }
         Self::new(self.height / factor, self.width / factor, self.cell_size_m * factor as f64)
     }
@@ -289,7 +315,12 @@ impl PolarToCartesian {
     /// Resamples one polar channel (`azimuths * range_bins`, row-major) onto the Cartesian grid;
     /// cells outside the range get `outside`.
     pub fn sample(&self, polar: &[f32], outside: f32) -> Result<Vec<f32>> {
-        crate::error::ensure_len("polar scan", polar.len(), self.polar.len(), &format!("{} azimuths x {} range bins", self.polar.azimuths, self.polar.range_bins))?;
+        crate::error::ensure_len(
+            "polar scan",
+            polar.len(),
+            self.polar.len(),
+            &format!("{} azimuths x {} range bins", self.polar.azimuths, self.polar.range_bins),
+        )?;
         let mut out = vec![outside; self.cartesian.len()];
         self.sample_into(polar, &mut out);
         Ok(out)
@@ -317,14 +348,21 @@ impl PolarToCartesian {
     /// Nearest-neighbour version for labels and booleans: each cell takes the polar cell of its
     /// largest weight (cells outside get `outside`).
     pub fn sample_nearest<T: Copy>(&self, polar: &[T], outside: T) -> Result<Vec<T>> {
-        crate::error::ensure_len("polar map", polar.len(), self.polar.len(), "azimuths x range bins")?;
+        crate::error::ensure_len(
+            "polar map",
+            polar.len(),
+            self.polar.len(),
+            "azimuths x range bins",
+        )?;
         Ok((0..self.cartesian.len())
             .map(|c| {
                 if !self.inside[c] {
                     return outside;
                 }
                 let k = 4 * c;
-                let best = (0..4).max_by(|&a, &b| self.weight[k + a].total_cmp(&self.weight[k + b])).unwrap_or(0);
+                let best = (0..4)
+                    .max_by(|&a, &b| self.weight[k + a].total_cmp(&self.weight[k + b]))
+                    .unwrap_or(0);
                 polar[self.index[k + best] as usize]
             })
             .collect())
@@ -414,7 +452,8 @@ mod tests {
     fn bilinear_sampling_is_exact_on_a_linear_range_ramp() {
         let polar = PolarGrid::paper();
         let s = PolarToCartesian::new(polar, CartesianGrid::paper());
-        let scan: Vec<f32> = (0..polar.len()).map(|i| polar.range_m(i % polar.range_bins) as f32).collect();
+        let scan: Vec<f32> =
+            (0..polar.len()).map(|i| polar.range_m(i % polar.range_bins) as f32).collect();
         let cart = s.sample(&scan, 0.0).unwrap();
         let g = s.cartesian;
         for &(row, col) in &[(100, 250), (300, 420), (450, 120)] {
@@ -427,14 +466,18 @@ mod tests {
     #[test]
     fn pyramid_halves_each_level() {
         let p = PolarToCartesian::pyramid(PolarGrid::paper(), CartesianGrid::paper(), 4).unwrap();
-        let sides: Vec<_> = p.iter().map(|s| (s.polar.azimuths, s.polar.range_bins, s.cartesian.height)).collect();
+        let sides: Vec<_> =
+            p.iter().map(|s| (s.polar.azimuths, s.polar.range_bins, s.cartesian.height)).collect();
         assert_eq!(sides, vec![(400, 300, 600), (200, 150, 300), (100, 75, 150), (50, 37, 75)]);
         assert!(PolarToCartesian::pyramid(PolarGrid::paper(), CartesianGrid::paper(), 5).is_err());
     }
 
     #[test]
     fn wrong_length_is_an_error() {
-        let s = PolarToCartesian::new(PolarGrid::new(8, 4, 1.0).unwrap(), CartesianGrid::new(8, 8, 1.0).unwrap());
+        let s = PolarToCartesian::new(
+            PolarGrid::new(8, 4, 1.0).unwrap(),
+            CartesianGrid::new(8, 8, 1.0).unwrap(),
+        );
         let e = s.sample(&[0.0; 31], 0.0).unwrap_err().to_string();
         assert!(e.contains("31") && e.contains("32"), "{e}");
     }
@@ -444,7 +487,12 @@ mod tests {
 /// above, as azimuth turns), nearest neighbour; cells whose source lies off the grid get `fill`.
 /// Shifting a polar scan by `k` rows rotates its Cartesian picture by `k * 2 pi / azimuths`: this
 /// rotates the label maps to match (the paper's rotation augmentation).
-pub fn rotate_map_nearest<T: Copy>(map: &[T], grid: &CartesianGrid, angle_rad: f64, fill: T) -> Vec<T> {
+pub fn rotate_map_nearest<T: Copy>(
+    map: &[T],
+    grid: &CartesianGrid,
+    angle_rad: f64,
+    fill: T,
+) -> Vec<T> {
     assert_eq!(map.len(), grid.len());
     let (s, c) = (angle_rad.sin(), angle_rad.cos());
     let mut out = Vec::with_capacity(map.len());
@@ -490,8 +538,19 @@ mod rotation_tests {
         }
         let k = 57;
         let a = s.sample(&shift_azimuth(&scan, &polar, k), 0.0).unwrap();
-        let b = rotate_map_nearest(&s.sample(&scan, 0.0).unwrap(), &cart, k as f64 * polar.azimuth_step_rad(), 0.0);
-        let bright = |m: &[f32]| m.iter().enumerate().filter(|(_, v)| **v > 0.5).map(|(i, _)| i).collect::<std::collections::HashSet<_>>();
+        let b = rotate_map_nearest(
+            &s.sample(&scan, 0.0).unwrap(),
+            &cart,
+            k as f64 * polar.azimuth_step_rad(),
+            0.0,
+        );
+        let bright = |m: &[f32]| {
+            m.iter()
+                .enumerate()
+                .filter(|(_, v)| **v > 0.5)
+                .map(|(i, _)| i)
+                .collect::<std::collections::HashSet<_>>()
+        };
         let (ba, bb) = (bright(&a), bright(&b));
         let common = ba.intersection(&bb).count() as f64;
         assert!(common / ba.len().max(1) as f64 > 0.8, "{} {} {}", ba.len(), bb.len(), common);

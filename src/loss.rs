@@ -133,7 +133,10 @@ mod tests {
     #[test]
     fn kl_matches_hand_computed_values() {
         let d = Device::flex();
-        let kl = kl_to_standard_normal(t4(vec![0.0, 1.0, 0.0], &d), t4(vec![1.0, 1.0, 2.0], &d)).into_data().try_into_vec::<f32>().unwrap();
+        let kl = kl_to_standard_normal(t4(vec![0.0, 1.0, 0.0], &d), t4(vec![1.0, 1.0, 2.0], &d))
+            .into_data()
+            .try_into_vec::<f32>()
+            .unwrap();
         assert!(kl[0].abs() < 1e-6);
         assert!((kl[1] - 0.5).abs() < 1e-6);
         assert!((kl[2] as f64 - (1.5 - 2f64.ln())).abs() < 1e-6);
@@ -142,7 +145,14 @@ mod tests {
     #[test]
     fn weighted_bce_weights_each_class() {
         let d = Device::flex();
-        let h = weighted_bce_logits(t4(vec![0.0, 0.0, 2.0, -30.0], &d), t4(vec![1.0, 0.0, 1.0, 1.0], &d), 0.8).into_data().try_into_vec::<f32>().unwrap();
+        let h = weighted_bce_logits(
+            t4(vec![0.0, 0.0, 2.0, -30.0], &d),
+            t4(vec![1.0, 0.0, 1.0, 1.0], &d),
+            0.8,
+        )
+        .into_data()
+        .try_into_vec::<f32>()
+        .unwrap();
         let ln2 = 2f64.ln();
         assert!((h[0] as f64 - 0.8 * ln2).abs() < 1e-6);
         assert!((h[1] as f64 - 0.2 * ln2).abs() < 1e-6);
@@ -156,8 +166,15 @@ mod tests {
         let d = Device::flex();
         // Four cells: observed occupied, observed free, unobserved, partial. gamma tiny so the
         // samples equal mu and the likelihood is deterministic.
-        let out = IsmOutput { mu: t4(vec![0.0, 0.0, 1.0, 5.0], &d), gamma: t4(vec![1e-6, 1e-6, 1.0, 3.0], &d) };
-        let targets = Targets { occupied: t4(vec![1.0, 0.0, 0.0, 1.0], &d), observed: t4(vec![1.0, 1.0, 0.0, 0.0], &d), unobserved: t4(vec![0.0, 0.0, 1.0, 0.0], &d) };
+        let out = IsmOutput {
+            mu: t4(vec![0.0, 0.0, 1.0, 5.0], &d),
+            gamma: t4(vec![1e-6, 1e-6, 1.0, 3.0], &d),
+        };
+        let targets = Targets {
+            occupied: t4(vec![1.0, 0.0, 0.0, 1.0], &d),
+            observed: t4(vec![1.0, 1.0, 0.0, 0.0], &d),
+            unobserved: t4(vec![0.0, 0.0, 1.0, 0.0], &d),
+        };
         let cfg = LossConfig { samples: 4, alpha: 0.5, omega: 2.0 };
         let parts = variational_loss(&out, &targets, &cfg);
         let ln2 = 2f64.ln();
@@ -177,7 +194,11 @@ mod tests {
         let mu = t4(vec![0.3, -0.2, 0.5, 0.1], &d).require_grad();
         let gamma = t4(vec![0.5, 0.7, 0.9, 1.1], &d).require_grad();
         let out = IsmOutput { mu: mu.clone(), gamma: gamma.clone() };
-        let targets = Targets { occupied: t4(vec![1.0, 0.0, 0.0, 0.0], &d), observed: t4(vec![1.0, 1.0, 0.0, 0.0], &d), unobserved: t4(vec![0.0, 0.0, 1.0, 1.0], &d) };
+        let targets = Targets {
+            occupied: t4(vec![1.0, 0.0, 0.0, 0.0], &d),
+            observed: t4(vec![1.0, 1.0, 0.0, 0.0], &d),
+            unobserved: t4(vec![0.0, 0.0, 1.0, 1.0], &d),
+        };
         let parts = variational_loss(&out, &targets, &LossConfig::default());
         let grads = parts.total.backward();
         let gm = mu.grad(&grads).unwrap().into_data().try_into_vec::<f32>().unwrap();

@@ -22,8 +22,8 @@ type Res<T> = std::result::Result<T, Error>;
 use crate::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
 use burn::config::Config;
 use burn::module::Module;
-use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::PaddingConfig2d;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::tensor::activation::{relu, softplus};
 use burn::tensor::module::{interpolate, max_pool2d};
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions};
@@ -86,12 +86,29 @@ impl IsmConfig {
     /// reasoning in the polar encoder (occlusion runs along rays) and the coarse Cartesian
     /// levels, 1x1 mixing at the two finest.
     pub fn fast() -> Self {
-        Self::new(vec![8, 16, 24, 32], vec![8, 8, 12, 16], vec![1, 1, 1, 1], vec![1, 1, 3, 3], PolarGrid::paper(), CartesianGrid::paper()).with_input(InputMode::NoiseFloor)
+        Self::new(
+            vec![8, 16, 24, 32],
+            vec![8, 8, 12, 16],
+            vec![1, 1, 1, 1],
+            vec![1, 1, 3, 3],
+            PolarGrid::paper(),
+            CartesianGrid::paper(),
+        )
+        .with_input(InputMode::NoiseFloor)
     }
 
     /// A larger variant (for a GPU or patient CPUs).
     pub fn large() -> Self {
-        Self::new(vec![16, 32, 64, 128], vec![16, 24, 48, 64], vec![2, 2, 2, 2], vec![3, 3, 3, 3], PolarGrid::paper(), CartesianGrid::paper()).with_name("large".into()).with_input(InputMode::NoiseFloor)
+        Self::new(
+            vec![16, 32, 64, 128],
+            vec![16, 24, 48, 64],
+            vec![2, 2, 2, 2],
+            vec![3, 3, 3, 3],
+            PolarGrid::paper(),
+            CartesianGrid::paper(),
+        )
+        .with_name("large".into())
+        .with_input(InputMode::NoiseFloor)
     }
 
     /// A named variant.
@@ -99,7 +116,15 @@ impl IsmConfig {
         match name {
             "fast" => Ok(Self::fast()),
             "large" => Ok(Self::large()),
-            "tiny" => Ok(Self::new(vec![4, 8], vec![4, 8], vec![1, 1], vec![1, 3], PolarGrid::new(32, 24, 1.0)?, CartesianGrid::new(40, 40, 1.2)?).with_name("tiny".into())),
+            "tiny" => Ok(Self::new(
+                vec![4, 8],
+                vec![4, 8],
+                vec![1, 1],
+                vec![1, 3],
+                PolarGrid::new(32, 24, 1.0)?,
+                CartesianGrid::new(40, 40, 1.2)?,
+            )
+            .with_name("tiny".into())),
             _ => Err(Error::param("variant", "fast, large or tiny", name)),
         }
     }
@@ -114,28 +139,54 @@ impl IsmConfig {
         let c = self.cartesian;
         CartesianGrid::new(c.height, c.width, c.cell_size_m)?;
         if p.len() > MAX_MODEL_POLAR_CELLS {
-            return Err(Error::param("polar", format!("at most {MAX_MODEL_POLAR_CELLS} cells (azimuths x range_bins)"), format!("{} x {}", p.azimuths, p.range_bins)));
+            return Err(Error::param(
+                "polar",
+                format!("at most {MAX_MODEL_POLAR_CELLS} cells (azimuths x range_bins)"),
+                format!("{} x {}", p.azimuths, p.range_bins),
+            ));
         }
         if c.len() > MAX_MODEL_MAP_CELLS {
-            return Err(Error::param("cartesian", format!("at most {MAX_MODEL_MAP_CELLS} cells (height x width)"), format!("{} x {}", c.height, c.width)));
+            return Err(Error::param(
+                "cartesian",
+                format!("at most {MAX_MODEL_MAP_CELLS} cells (height x width)"),
+                format!("{} x {}", c.height, c.width),
+            ));
         }
         let levels = self.encoder_channels.len();
         if levels == 0 || levels > 6 {
             return Err(Error::param("encoder_channels", "1 to 6 levels", levels));
         }
-        if self.decoder_kernels.len() != levels || self.decoder_kernels.iter().any(|k| k % 2 == 0 || *k > 7) {
-            return Err(Error::param("decoder_kernels", format!("{levels} odd sizes up to 7"), format!("{:?}", self.decoder_kernels)));
+        if self.decoder_kernels.len() != levels
+            || self.decoder_kernels.iter().any(|k| k % 2 == 0 || *k > 7)
+        {
+            return Err(Error::param(
+                "decoder_kernels",
+                format!("{levels} odd sizes up to 7"),
+                format!("{:?}", self.decoder_kernels),
+            ));
         }
         if self.decoder_channels.len() != levels || self.decoder_convs.len() != levels {
-            return Err(Error::param("decoder_channels / decoder_convs", format!("{levels} entries, one per encoder level"), format!("{} / {}", self.decoder_channels.len(), self.decoder_convs.len())));
+            return Err(Error::param(
+                "decoder_channels / decoder_convs",
+                format!("{levels} entries, one per encoder level"),
+                format!("{} / {}", self.decoder_channels.len(), self.decoder_convs.len()),
+            ));
         }
         if self.encoder_channels.iter().chain(&self.decoder_channels).any(|&c| c == 0 || c > 1024) {
-            return Err(Error::param("channels", "1 to 1024 per level", format!("{:?} / {:?}", self.encoder_channels, self.decoder_channels)));
+            return Err(Error::param(
+                "channels",
+                "1 to 1024 per level",
+                format!("{:?} / {:?}", self.encoder_channels, self.decoder_channels),
+            ));
         }
         if self.decoder_convs.iter().any(|&c| c == 0 || c > 4) {
-            return Err(Error::param("decoder_convs", "1 to 4 per level", format!("{:?}", self.decoder_convs)));
+            return Err(Error::param(
+                "decoder_convs",
+                "1 to 4 per level",
+                format!("{:?}", self.decoder_convs),
+            ));
         }
-        if self.kernel % 2 == 0 || self.kernel > 7 {
+        if self.kernel.is_multiple_of(2) || self.kernel > 7 {
             return Err(Error::param("kernel", "an odd size up to 7", self.kernel));
         }
         if !(self.gamma_floor.is_finite() && self.gamma_floor > 0.0) {
@@ -152,9 +203,15 @@ impl IsmConfig {
         let pad = k / 2;
         let polar_conv = |i: usize, o: usize| {
             // Azimuth is padded circularly by hand; range zero-padded by the convolution.
-            Conv2dConfig::new([i, o], [k, k]).with_padding(PaddingConfig2d::Explicit(0, pad, 0, pad)).init(device)
+            Conv2dConfig::new([i, o], [k, k])
+                .with_padding(PaddingConfig2d::Explicit(0, pad, 0, pad))
+                .init(device)
         };
-        let cart_conv = |i: usize, o: usize, k: usize| Conv2dConfig::new([i, o], [k, k]).with_padding(PaddingConfig2d::Explicit(k / 2, k / 2, k / 2, k / 2)).init(device);
+        let cart_conv = |i: usize, o: usize, k: usize| {
+            Conv2dConfig::new([i, o], [k, k])
+                .with_padding(PaddingConfig2d::Explicit(k / 2, k / 2, k / 2, k / 2))
+                .init(device)
+        };
         let levels = self.encoder_channels.len();
         let mut encoder = Vec::new();
         let mut cin = 1;
@@ -179,8 +236,14 @@ impl IsmConfig {
         // occupied fraction of observed cells (~5 %), gamma at 0.5. Adam moves a bias by about
         // the learning rate per step, so without this the first thousands of steps only learn
         // these two numbers.
-        head.bias = Some(burn::module::Param::from_tensor(Tensor::<1>::from_floats([-3.0f32, -0.433], device)));
-        let samplers = PolarToCartesian::pyramid(self.polar, self.cartesian, levels)?.iter().map(|s| Sampler::new(s, device)).collect();
+        head.bias = Some(burn::module::Param::from_tensor(Tensor::<1>::from_floats(
+            [-3.0f32, -0.433],
+            device,
+        )));
+        let samplers = PolarToCartesian::pyramid(self.polar, self.cartesian, levels)?
+            .iter()
+            .map(|s| Sampler::new(s, device))
+            .collect();
         Ok(Ism { encoder, decoder, head, samplers, config: self.clone() })
     }
 
@@ -230,9 +293,18 @@ impl Sampler {
     /// Uploads a precomputed sampler to `device`.
     pub fn new(s: &PolarToCartesian, device: &Device) -> Self {
         let n = s.cartesian.len();
-        let index = Tensor::<1, Int>::from_data(TensorData::new(s.index.iter().map(|&i| i as i64).collect::<Vec<_>>(), [4 * n]), device);
+        let index = Tensor::<1, Int>::from_data(
+            TensorData::new(s.index.iter().map(|&i| i as i64).collect::<Vec<_>>(), [4 * n]),
+            device,
+        );
         let weight = Tensor::<3>::from_data(TensorData::new(s.weight.clone(), [1, n, 4]), device);
-        Self { index, weight, host: std::sync::Arc::new(s.clone()), polar: s.polar, cartesian: s.cartesian }
+        Self {
+            index,
+            weight,
+            host: std::sync::Arc::new(s.clone()),
+            polar: s.polar,
+            cartesian: s.cartesian,
+        }
     }
 
     /// Resamples polar features onto the Cartesian grid, differentiably.
@@ -247,10 +319,11 @@ impl Sampler {
     /// - returns `[batch, channels, height, width]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let device = x.device();
-        if !device.is_autodiff() && is_cpu(&device) {
-            if let Some(y) = self.forward_host(&x) {
-                return y;
-            }
+        if !device.is_autodiff()
+            && is_cpu(&device)
+            && let Some(y) = self.forward_host(&x)
+        {
+            return y;
         }
         self.forward_tensor(x)
     }
@@ -278,8 +351,12 @@ impl Sampler {
         let mut out = vec![0f32; b * c * n];
         let (index, weight) = (&self.host.index, &self.host.weight);
         let plane = |(src, out): (&[f32], &mut [f32])| {
-            for ((o, i), w) in out.iter_mut().zip(index.chunks_exact(4)).zip(weight.chunks_exact(4)) {
-                *o = src[i[0] as usize] * w[0] + src[i[1] as usize] * w[1] + src[i[2] as usize] * w[2] + src[i[3] as usize] * w[3];
+            for ((o, i), w) in out.iter_mut().zip(index.chunks_exact(4)).zip(weight.chunks_exact(4))
+            {
+                *o = src[i[0] as usize] * w[0]
+                    + src[i[1] as usize] * w[1]
+                    + src[i[2] as usize] * w[2]
+                    + src[i[3] as usize] * w[3];
             }
         };
         #[cfg(not(target_arch = "wasm32"))]
@@ -289,7 +366,10 @@ impl Sampler {
         }
         #[cfg(target_arch = "wasm32")]
         src.chunks_exact(a * r).zip(out.chunks_exact_mut(n)).for_each(plane);
-        Some(Tensor::from_data(TensorData::new(out, [b, c, self.cartesian.height, self.cartesian.width]), &x.device()))
+        Some(Tensor::from_data(
+            TensorData::new(out, [b, c, self.cartesian.height, self.cartesian.width]),
+            &x.device(),
+        ))
     }
 }
 
@@ -344,7 +424,11 @@ pub fn conv(layer: &Conv2d, x: Tensor<4>, pad_h: usize, pad_w: usize) -> Tensor<
     if kh * kw > 1 && !weight.is_require_grad() {
         return layer.forward(x);
     }
-    let x = if pad_h + pad_w > 0 { x.pad((pad_w, pad_w, pad_h, pad_h), burn::tensor::ops::PadMode::Constant(0.0)) } else { x };
+    let x = if pad_h + pad_w > 0 {
+        x.pad((pad_w, pad_w, pad_h, pad_h), burn::tensor::ops::PadMode::Constant(0.0))
+    } else {
+        x
+    };
     let [b, _, h, w] = x.dims();
     let (oh, ow) = (h + 1 - kh, w + 1 - kw);
     let cols: Tensor<3> = if kh * kw == 1 {
@@ -382,12 +466,22 @@ pub fn circular_pad_azimuth(x: Tensor<4>, p: usize) -> Tensor<4> {
 
 fn pool2(x: Tensor<4>) -> Tensor<4> {
     let device = x.device();
-    if !device.is_autodiff() && is_cpu(&device) {
-        if let Some(y) = pool2_host(&x) {
-            return y;
-        }
+    if !device.is_autodiff()
+        && is_cpu(&device)
+        && let Some(y) = pool2_host(&x)
+    {
+        return y;
     }
-    max_pool2d(x, MaxPoolOptions { kernel_size: [2, 2], stride: [2, 2], padding: [(0, 0), (0, 0)], dilation: [1, 1], ceil_mode: false })
+    max_pool2d(
+        x,
+        MaxPoolOptions {
+            kernel_size: [2, 2],
+            stride: [2, 2],
+            padding: [(0, 0), (0, 0)],
+            dilation: [1, 1],
+            ceil_mode: false,
+        },
+    )
 }
 
 /// [`pool2`] as a loop on the host (CPU devices; burn-flex's pooling also computes indices and
@@ -401,7 +495,8 @@ fn pool2_host(x: &Tensor<4>) -> Option<Tensor<4>> {
     let mut out = vec![0f32; b * c * oh * ow];
     for (plane, dst) in src.chunks_exact(h * w).zip(out.chunks_exact_mut(oh * ow)) {
         for (i, row) in dst.chunks_exact_mut(ow).enumerate() {
-            let (top, bottom) = (&plane[2 * i * w..(2 * i + 1) * w], &plane[(2 * i + 1) * w..(2 * i + 2) * w]);
+            let (top, bottom) =
+                (&plane[2 * i * w..(2 * i + 1) * w], &plane[(2 * i + 1) * w..(2 * i + 2) * w]);
             for (j, o) in row.iter_mut().enumerate() {
                 *o = top[2 * j].max(top[2 * j + 1]).max(bottom[2 * j].max(bottom[2 * j + 1]));
             }
@@ -440,10 +535,12 @@ impl Ism {
     /// otherwise as burn tensor ops ([`Ism::forward_tensor`]), which autodiff and WebGPU need.
     pub fn forward(&self, scan: Tensor<4>) -> IsmOutput {
         let device = scan.device();
-        if !device.is_autodiff() && is_cpu(&device) && cpu::has_vector_kernel() {
-            if let Some(out) = self.forward_cpu(&scan) {
-                return out;
-            }
+        if !device.is_autodiff()
+            && is_cpu(&device)
+            && cpu::has_vector_kernel()
+            && let Some(out) = self.forward_cpu(&scan)
+        {
+            return out;
         }
         self.forward_tensor(scan)
     }
@@ -463,11 +560,20 @@ impl Ism {
         }
         let [b, _, a, r] = scan.dims();
         let net = cpu::CpuIsm {
-            encoder: self.encoder.iter().map(|l| cpu::Layer::new(l, portable)).collect::<Option<_>>()?,
-            decoder: self.decoder.iter().map(|l| cpu::Layer::new(l, portable)).collect::<Option<_>>()?,
+            encoder: self
+                .encoder
+                .iter()
+                .map(|l| cpu::Layer::new(l, portable))
+                .collect::<Option<_>>()?,
+            decoder: self
+                .decoder
+                .iter()
+                .map(|l| cpu::Layer::new(l, portable))
+                .collect::<Option<_>>()?,
             head: cpu::Layer::new(&self.head, portable)?,
         };
-        let samplers: Vec<&PolarToCartesian> = self.samplers.iter().map(|s| s.host.as_ref()).collect();
+        let samplers: Vec<&PolarToCartesian> =
+            self.samplers.iter().map(|s| s.host.as_ref()).collect();
         let data = scan.clone().into_data();
         let scans = data.as_slice::<f32>().ok()?;
         let (h, w) = (cfg.cartesian.height, cfg.cartesian.width);
@@ -478,7 +584,10 @@ impl Ism {
             gamma.extend_from_slice(&maps.gamma);
         }
         let device = scan.device();
-        Some(IsmOutput { mu: Tensor::from_data(TensorData::new(mu, [b, 1, h, w]), &device), gamma: Tensor::from_data(TensorData::new(gamma, [b, 1, h, w]), &device) })
+        Some(IsmOutput {
+            mu: Tensor::from_data(TensorData::new(mu, [b, 1, h, w]), &device),
+            gamma: Tensor::from_data(TensorData::new(gamma, [b, 1, h, w]), &device),
+        })
     }
 
     /// [`Ism::forward`] as burn tensor ops, on any device.
@@ -528,7 +637,12 @@ impl Ism {
     /// another architecture or truncated files with an error that says so.
     /// [`Ism::from_bytes`] after checking the weights against the SHA-256 digest (hex) their
     /// index gives: one flipped byte in a tensor would otherwise load and move p silently.
-    pub fn from_verified_bytes(config: &IsmConfig, bytes: &[u8], sha256: &str, device: &Device) -> Res<Self> {
+    pub fn from_verified_bytes(
+        config: &IsmConfig,
+        bytes: &[u8],
+        sha256: &str,
+        device: &Device,
+    ) -> Res<Self> {
         check_weights_digest(bytes, sha256)?;
         Self::from_bytes(config, bytes, device)
     }
@@ -539,9 +653,21 @@ impl Ism {
             return Err(Error::data("empty weights file"));
         }
         let model = config.init(device)?;
-        let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes.to_vec()))
-            .map_err(|e| Error::data(format!("weights are not a readable burnpack record ({} bytes): {e}", bytes.len())))?;
-        model.try_load_record(record).map_err(|e| Error::Unsupported(format!("weights do not fit the {} architecture {:?}/{:?}: {e}", config.name, config.encoder_channels, config.decoder_channels)))
+        let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(
+            bytes.to_vec(),
+        ))
+        .map_err(|e| {
+            Error::data(format!(
+                "weights are not a readable burnpack record ({} bytes): {e}",
+                bytes.len()
+            ))
+        })?;
+        model.try_load_record(record).map_err(|e| {
+            Error::Unsupported(format!(
+                "weights do not fit the {} architecture {:?}/{:?}: {e}",
+                config.name, config.encoder_channels, config.decoder_channels
+            ))
+        })
     }
 }
 
@@ -558,7 +684,11 @@ pub fn check_weights_digest(bytes: &[u8], sha256: &str) -> Res<()> {
     }
     let got = weights_sha256(bytes);
     if got != sha256.to_ascii_lowercase() {
-        return Err(Error::data(format!("the weights ({} bytes) have sha256 {got}, expected {} (a corrupt, truncated or different file)", bytes.len(), sha256.to_ascii_lowercase())));
+        return Err(Error::data(format!(
+            "the weights ({} bytes) have sha256 {got}, expected {} (a corrupt, truncated or different file)",
+            bytes.len(),
+            sha256.to_ascii_lowercase()
+        )));
     }
     Ok(())
 }
@@ -576,16 +706,29 @@ pub fn scans_to_tensor(scans: &[&[f32]], config: &IsmConfig, device: &Device) ->
     let n = polar.len();
     let mut data = Vec::with_capacity(scans.len() * n);
     for (i, s) in scans.iter().enumerate() {
-        crate::error::ensure_len(&format!("scan {i}"), s.len(), n, &format!("{} azimuths x {} range bins", polar.azimuths, polar.range_bins))?;
+        crate::error::ensure_len(
+            &format!("scan {i}"),
+            s.len(),
+            n,
+            &format!("{} azimuths x {} range bins", polar.azimuths, polar.range_bins),
+        )?;
         if let Some(k) = s.iter().position(|v| !(v.is_finite() && (0.0..=1.0).contains(v))) {
-            return Err(Error::data(format!("scan {i}[{k}] is {}, expected a value in [0, 1]", s[k])));
+            return Err(Error::data(format!(
+                "scan {i}[{k}] is {}, expected a value in [0, 1]",
+                s[k]
+            )));
         }
         match config.input {
             InputMode::Raw => data.extend_from_slice(s),
-            InputMode::NoiseFloor => data.extend(input::normalise(s, polar.azimuths, polar.range_bins)),
+            InputMode::NoiseFloor => {
+                data.extend(input::normalise(s, polar.azimuths, polar.range_bins))
+            }
         }
     }
-    Ok(Tensor::from_data(TensorData::new(data, [scans.len(), 1, polar.azimuths, polar.range_bins]), device))
+    Ok(Tensor::from_data(
+        TensorData::new(data, [scans.len(), 1, polar.azimuths, polar.range_bins]),
+        device,
+    ))
 }
 
 #[cfg(test)]
@@ -613,17 +756,30 @@ mod tests {
         let m = cfg.init(&device()).unwrap();
         let (a, r) = (cfg.polar.azimuths, cfg.polar.range_bins);
         // A scan with structure in both axes, including the azimuth seam.
-        let scan: Vec<f32> = (0..batch * a * r).map(|i| (((i * 7919) % 1000) as f32 / 1000.0 * ((i % r) as f32 / r as f32)).clamp(0.0, 1.0)).collect();
+        let scan: Vec<f32> = (0..batch * a * r)
+            .map(|i| {
+                (((i * 7919) % 1000) as f32 / 1000.0 * ((i % r) as f32 / r as f32)).clamp(0.0, 1.0)
+            })
+            .collect();
         let x = Tensor::<4>::from_data(TensorData::new(scan, [batch, 1, a, r]), &device());
         let reference = m.forward_tensor(x.clone());
         for portable in [false, true] {
             let host = m.cpu_pass(&x, portable).expect("cpu path applies");
-            for (name, got, want) in [("mu", host.mu, reference.mu.clone()), ("gamma", host.gamma, reference.gamma.clone())] {
-            assert_eq!(got.dims(), want.dims(), "{name}");
-            let (got, want) = (got.into_data().try_to_vec::<f32>().unwrap(), want.into_data().try_to_vec::<f32>().unwrap());
-            let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
-            let worst = got.iter().zip(&want).map(|(g, w)| (g - w).abs()).fold(0f32, f32::max);
-            assert!(worst <= 1e-5 * scale.max(1.0), "{name}, portable kernel {portable}: worst difference {worst} (scale {scale})");
+            for (name, got, want) in [
+                ("mu", host.mu, reference.mu.clone()),
+                ("gamma", host.gamma, reference.gamma.clone()),
+            ] {
+                assert_eq!(got.dims(), want.dims(), "{name}");
+                let (got, want) = (
+                    got.into_data().try_to_vec::<f32>().unwrap(),
+                    want.into_data().try_to_vec::<f32>().unwrap(),
+                );
+                let scale = want.iter().fold(0f32, |m, v| m.max(v.abs()));
+                let worst = got.iter().zip(&want).map(|(g, w)| (g - w).abs()).fold(0f32, f32::max);
+                assert!(
+                    worst <= 1e-5 * scale.max(1.0),
+                    "{name}, portable kernel {portable}: worst difference {worst} (scale {scale})"
+                );
             }
         }
     }
@@ -645,7 +801,9 @@ mod tests {
     fn training_kernels_match_burns_convolution() {
         let train = Device::flex().autodiff();
         for (k, pad_h, pad_w) in [(3usize, 0usize, 1usize), (3, 1, 1), (5, 2, 2), (1, 0, 0)] {
-            let layer = Conv2dConfig::new([3, 4], [k, k]).with_padding(PaddingConfig2d::Explicit(pad_h, pad_w, pad_h, pad_w)).init(&train);
+            let layer = Conv2dConfig::new([3, 4], [k, k])
+                .with_padding(PaddingConfig2d::Explicit(pad_h, pad_w, pad_h, pad_w))
+                .init(&train);
             let x = Tensor::<4>::random([2, 3, 9, 7], burn::tensor::Distribution::Default, &train);
             let ours = conv(&layer, x.clone(), pad_h, pad_w);
             assert_eq!(ours.dims(), layer.forward(x.clone()).dims());
@@ -653,14 +811,21 @@ mod tests {
             assert!(diff < 1e-5, "k {k}: im2col differs from burn by {diff}");
             // Inference takes burn's own kernel for k > 1 and the product for 1x1.
             let plain = layer.valid();
-            let diff: f32 = (conv(&plain, x.clone().inner(), pad_h, pad_w) - plain.forward(x.inner())).abs().max().into_scalar();
+            let diff: f32 = (conv(&plain, x.clone().inner(), pad_h, pad_w)
+                - plain.forward(x.inner()))
+            .abs()
+            .max()
+            .into_scalar();
             assert!(diff < 1e-5, "k {k}: inference path differs by {diff}");
         }
     }
 
     #[test]
     fn circular_padding_wraps_azimuth() {
-        let x = Tensor::<4>::from_data(TensorData::new((0..8).map(|v| v as f32).collect::<Vec<_>>(), [1, 1, 4, 2]), &device());
+        let x = Tensor::<4>::from_data(
+            TensorData::new((0..8).map(|v| v as f32).collect::<Vec<_>>(), [1, 1, 4, 2]),
+            &device(),
+        );
         let y = circular_pad_azimuth(x, 1).into_data().try_into_vec::<f32>().unwrap();
         assert_eq!(y, vec![6.0, 7.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 0.0, 1.0]);
     }
@@ -674,7 +839,8 @@ mod tests {
         let want = s.sample(&scan, 0.0).unwrap();
         let op = Sampler::new(&s, &device());
         let x = Tensor::<4>::from_data(TensorData::new(scan, [1, 1, 16, 10]), &device());
-        let host = op.forward_host(&x).expect("f32 on the CPU").into_data().try_into_vec::<f32>().unwrap();
+        let host =
+            op.forward_host(&x).expect("f32 on the CPU").into_data().try_into_vec::<f32>().unwrap();
         let tensor = op.forward_tensor(x).into_data().try_into_vec::<f32>().unwrap();
         for got in [host, tensor] {
             for (a, b) in got.iter().zip(&want) {
@@ -685,7 +851,10 @@ mod tests {
 
     #[test]
     fn host_and_tensor_samplers_agree_on_batches_of_channels() {
-        let s = PolarToCartesian::new(PolarGrid::new(24, 16, 1.0).unwrap(), CartesianGrid::new(30, 30, 1.0).unwrap());
+        let s = PolarToCartesian::new(
+            PolarGrid::new(24, 16, 1.0).unwrap(),
+            CartesianGrid::new(30, 30, 1.0).unwrap(),
+        );
         let op = Sampler::new(&s, &device());
         let x = Tensor::<4>::random([2, 3, 24, 16], burn::tensor::Distribution::Default, &device());
         let host = op.forward_host(&x).unwrap().into_data().try_into_vec::<f32>().unwrap();
@@ -699,15 +868,30 @@ mod tests {
     #[test]
     fn host_pooling_equals_burns_max_pool() {
         let x = Tensor::<4>::random([2, 3, 9, 7], burn::tensor::Distribution::Default, &device());
-        let want = max_pool2d(x.clone(), MaxPoolOptions { kernel_size: [2, 2], stride: [2, 2], padding: [(0, 0), (0, 0)], dilation: [1, 1], ceil_mode: false });
+        let want = max_pool2d(
+            x.clone(),
+            MaxPoolOptions {
+                kernel_size: [2, 2],
+                stride: [2, 2],
+                padding: [(0, 0), (0, 0)],
+                dilation: [1, 1],
+                ceil_mode: false,
+            },
+        );
         let got = pool2_host(&x).unwrap();
         assert_eq!(got.dims(), [2, 3, 4, 3]);
-        assert_eq!(got.into_data().try_into_vec::<f32>().unwrap(), want.into_data().try_into_vec::<f32>().unwrap());
+        assert_eq!(
+            got.into_data().try_into_vec::<f32>().unwrap(),
+            want.into_data().try_into_vec::<f32>().unwrap()
+        );
     }
 
     #[test]
     fn upsample_repeats_cells() {
-        let x = Tensor::<4>::from_data(TensorData::new(vec![1.0f32, 2.0, 3.0, 4.0], [1, 1, 2, 2]), &device());
+        let x = Tensor::<4>::from_data(
+            TensorData::new(vec![1.0f32, 2.0, 3.0, 4.0], [1, 1, 2, 2]),
+            &device(),
+        );
         let y = upsample2(x).into_data().try_into_vec::<f32>().unwrap();
         assert_eq!(&y[0..4], &[1.0, 1.0, 2.0, 2.0]);
         assert_eq!(&y[8..12], &[3.0, 3.0, 4.0, 4.0]);
@@ -735,7 +919,9 @@ mod tests {
         let mut cfg = IsmConfig::fast();
         cfg.polar = PolarGrid::new(16, 10, 1.0).unwrap();
         let short = vec![0.0f32; 159];
-        assert!(scans_to_tensor(&[&short], &cfg, &device()).unwrap_err().to_string().contains("159"));
+        assert!(
+            scans_to_tensor(&[&short], &cfg, &device()).unwrap_err().to_string().contains("159")
+        );
         let mut nan = vec![0.0f32; 160];
         nan[3] = f32::NAN;
         assert!(scans_to_tensor(&[&nan], &cfg, &device()).is_err());
@@ -747,7 +933,13 @@ mod tests {
         let mut cfg = IsmConfig::fast();
         cfg.polar = PolarGrid::new(16, 10, 1.0).unwrap();
         let scan: Vec<f32> = (0..160).map(|i| 0.1 + 0.01 * (i % 7) as f32).collect();
-        let read = |cfg: &IsmConfig| scans_to_tensor(&[&scan], cfg, &device()).unwrap().into_data().try_into_vec::<f32>().unwrap();
+        let read = |cfg: &IsmConfig| {
+            scans_to_tensor(&[&scan], cfg, &device())
+                .unwrap()
+                .into_data()
+                .try_into_vec::<f32>()
+                .unwrap()
+        };
         assert_eq!(cfg.input, InputMode::NoiseFloor);
         assert_eq!(read(&cfg), input::normalise(&scan, 16, 10));
         cfg.input = InputMode::Raw;
@@ -755,7 +947,9 @@ mod tests {
         // A config must say what its weights read: a missing field is an error, not a guess.
         let mut json: serde_json::Value = serde_json::to_value(IsmConfig::fast()).unwrap();
         json.as_object_mut().unwrap().remove("input");
-        assert!(serde_json::from_value::<IsmConfig>(json).unwrap_err().to_string().contains("input"));
+        assert!(
+            serde_json::from_value::<IsmConfig>(json).unwrap_err().to_string().contains("input")
+        );
     }
 
     #[test]

@@ -117,12 +117,28 @@ impl NavtechScan {
     }
 
     /// A scan on a uniform grid from 8-bit powers, e.g. the simulator's output.
-    pub fn from_grid(grid: &PolarGrid, power: &[u8], start_us: i64, rotation_us: i64) -> Result<Self> {
+    pub fn from_grid(
+        grid: &PolarGrid,
+        power: &[u8],
+        start_us: i64,
+        rotation_us: i64,
+    ) -> Result<Self> {
         crate::error::ensure_len("power", power.len(), grid.len(), "azimuths x range_bins")?;
         let rows = grid.azimuths;
         Ok(Self {
-            timestamps_us: (0..rows).map(|i| start_us + rotation_us * i as i64 / rows as i64).collect(),
-            encoders: (0..rows).map(|i| (libm::round(grid.azimuth_rad(i).rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU * ENCODER_SIZE) as u16) % ENCODER_SIZE as u16).collect(),
+            timestamps_us: (0..rows)
+                .map(|i| start_us + rotation_us * i as i64 / rows as i64)
+                .collect(),
+            encoders: (0..rows)
+                .map(|i| {
+                    (libm::round(
+                        grid.azimuth_rad(i).rem_euclid(std::f64::consts::TAU)
+                            / std::f64::consts::TAU
+                            * ENCODER_SIZE,
+                    ) as u16)
+                        % ENCODER_SIZE as u16
+                })
+                .collect(),
             valid: vec![true; rows],
             power: power.to_vec(),
             bins: grid.range_bins,
@@ -160,15 +176,22 @@ impl NavtechScan {
     /// Decodes a PNG in the Navtech layout. `range_resolution_m` of `None` guesses it from the
     /// bin count (Oxford 3768, Boreas 3360, the simulator 300) and otherwise errors.
     pub fn decode_png(bytes: &[u8], range_resolution_m: Option<f64>) -> Result<Self> {
-        let (width, height, pixels) = crate::render::decode_grey_png(bytes).map_err(|e| match e {
-            Error::Unsupported(m) => Error::Unsupported(format!("Navtech scans are 8-bit greyscale PNGs: {m}")),
-            other => other,
-        })?;
+        let (width, height, pixels) =
+            crate::render::decode_grey_png(bytes).map_err(|e| match e {
+                Error::Unsupported(m) => {
+                    Error::Unsupported(format!("Navtech scans are 8-bit greyscale PNGs: {m}"))
+                }
+                other => other,
+            })?;
         if height == 0 || height > MAX_ROWS {
-            return Err(Error::data(format!("expected 1 to {MAX_ROWS} azimuth rows, got {height}")));
+            return Err(Error::data(format!(
+                "expected 1 to {MAX_ROWS} azimuth rows, got {height}"
+            )));
         }
         if width <= META_COLUMNS || width > META_COLUMNS + MAX_BINS {
-            return Err(Error::data(format!("expected {META_COLUMNS} metadata columns plus 1 to {MAX_BINS} range bins per row, got a width of {width}")));
+            return Err(Error::data(format!(
+                "expected {META_COLUMNS} metadata columns plus 1 to {MAX_BINS} range bins per row, got a width of {width}"
+            )));
         }
         let bins = width - META_COLUMNS;
         let resolution = match range_resolution_m {
@@ -239,23 +262,33 @@ impl NavtechScan {
                     dst[j] = s as f32 / (255.0 * (b - a) as f32);
                 } else {
                     // Target bins finer than the source: nearest source bin.
-                    let c = (((j as f64 + 0.5) * grid.bin_size_m / self.range_resolution_m - 0.5).round().max(0.0) as usize).min(self.bins - 1);
+                    let c = (((j as f64 + 0.5) * grid.bin_size_m / self.range_resolution_m - 0.5)
+                        .round()
+                        .max(0.0) as usize)
+                        .min(self.bins - 1);
                     dst[j] = src[c] as f32 / 255.0;
                 }
             }
         }
         // Azimuth interpolation over the rows sorted by angle.
-        let mut order: Vec<(f64, usize)> = rows.iter().enumerate().map(|(k, &i)| (self.azimuth_rad(i), k)).collect();
+        let mut order: Vec<(f64, usize)> =
+            rows.iter().enumerate().map(|(k, &i)| (self.azimuth_rad(i), k)).collect();
         order.sort_by(|a, b| a.0.total_cmp(&b.0));
         let tau = std::f64::consts::TAU;
         let mut out = vec![0f32; grid.len()];
         for i in 0..grid.azimuths {
             let a = grid.azimuth_rad(i).rem_euclid(tau);
             let p = order.partition_point(|o| o.0 <= a);
-            let (lo, hi) = (if p == 0 { order[order.len() - 1] } else { order[p - 1] }, if p == order.len() { order[0] } else { order[p] });
+            let (lo, hi) = (
+                if p == 0 { order[order.len() - 1] } else { order[p - 1] },
+                if p == order.len() { order[0] } else { order[p] },
+            );
             let span = (hi.0 - lo.0).rem_euclid(tau);
             let f = if span > 1e-12 { ((a - lo.0).rem_euclid(tau) / span) as f32 } else { 0.0 };
-            let (l, h) = (&pooled[lo.1 * grid.range_bins..(lo.1 + 1) * grid.range_bins], &pooled[hi.1 * grid.range_bins..(hi.1 + 1) * grid.range_bins]);
+            let (l, h) = (
+                &pooled[lo.1 * grid.range_bins..(lo.1 + 1) * grid.range_bins],
+                &pooled[hi.1 * grid.range_bins..(hi.1 + 1) * grid.range_bins],
+            );
             for j in 0..grid.range_bins {
                 out[i * grid.range_bins + j] = l[j] * (1.0 - f) + h[j] * f;
             }
@@ -267,7 +300,12 @@ impl NavtechScan {
     /// cells, x forward (up), y right, bilinear in (range, azimuth) with the SDK's
     /// `sample_u = (range - res / 2) / res`, `sample_v = (angle - azimuth[0]) / step`, zero
     /// outside, and with `interpolate_crossover` the seam between the last and first row blended.
-    pub fn to_cartesian(&self, resolution_m: f64, width: usize, interpolate_crossover: bool) -> Result<Vec<f32>> {
+    pub fn to_cartesian(
+        &self,
+        resolution_m: f64,
+        width: usize,
+        interpolate_crossover: bool,
+    ) -> Result<Vec<f32>> {
         if !(resolution_m.is_finite() && resolution_m > 0.0) {
             return Err(Error::param("resolution_m", "a positive cell size", resolution_m));
         }
@@ -278,7 +316,11 @@ impl NavtechScan {
         if rows < 2 {
             return Err(Error::data(format!("expected at least 2 azimuth rows, got {rows}")));
         }
-        let min_range = if width % 2 == 0 { (width as f64 / 2.0 - 0.5) * resolution_m } else { (width / 2) as f64 * resolution_m };
+        let min_range = if width.is_multiple_of(2) {
+            (width as f64 / 2.0 - 0.5) * resolution_m
+        } else {
+            (width / 2) as f64 * resolution_m
+        };
         let step = self.azimuth_rad(1) - self.azimuth_rad(0);
         if step.abs() < 1e-12 {
             return Err(Error::data("the first two azimuths are equal: cannot infer the step"));
@@ -313,7 +355,10 @@ impl NavtechScan {
                 let (u0, v0) = (u.floor(), v.floor());
                 let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
                 let (u0, v0) = (u0 as i64, v0 as i64);
-                out[r * width + c] = px(v0, u0) * (1.0 - fu) * (1.0 - fv) + px(v0, u0 + 1) * fu * (1.0 - fv) + px(v0 + 1, u0) * (1.0 - fu) * fv + px(v0 + 1, u0 + 1) * fu * fv;
+                out[r * width + c] = px(v0, u0) * (1.0 - fu) * (1.0 - fv)
+                    + px(v0, u0 + 1) * fu * (1.0 - fv)
+                    + px(v0 + 1, u0) * (1.0 - fu) * fv
+                    + px(v0 + 1, u0 + 1) * fu * fv;
             }
         }
         Ok(out)
@@ -340,9 +385,11 @@ mod tests {
         assert!((d.azimuth_rad(100) - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
         // The simulator's own scans (300 bins of 0.3 m) are recognised too; others need the
         // resolution spelt out.
-        let sim = NavtechScan::decode_png(&uniform_scan(4, 300, 0.3).encode_png().unwrap(), None).unwrap();
+        let sim = NavtechScan::decode_png(&uniform_scan(4, 300, 0.3).encode_png().unwrap(), None)
+            .unwrap();
         assert_eq!(sim.range_resolution_m, 0.3);
-        let odd = NavtechScan::decode_png(&uniform_scan(4, 301, 0.3).encode_png().unwrap(), None).unwrap_err();
+        let odd = NavtechScan::decode_png(&uniform_scan(4, 301, 0.3).encode_png().unwrap(), None)
+            .unwrap_err();
         assert!(odd.to_string().contains("301 bins"), "{odd}");
     }
 
@@ -387,7 +434,12 @@ mod tests {
             e.set_color(png::ColorType::Grayscale);
             e.write_header().unwrap().write_image_data(&[0u8; 22]).unwrap();
         }
-        assert!(NavtechScan::decode_png(&out, Some(0.3)).unwrap_err().to_string().contains("width of 11"));
+        assert!(
+            NavtechScan::decode_png(&out, Some(0.3))
+                .unwrap_err()
+                .to_string()
+                .contains("width of 11")
+        );
     }
 
     #[test]
@@ -402,7 +454,8 @@ mod tests {
         assert_eq!(d.range_resolution_m, 0.04381);
         let mut untimed = uniform_scan(4, 3360, 0.04381);
         untimed.timestamps_us = vec![0; 4];
-        let e = NavtechScan::decode_png(&untimed.encode_png().unwrap(), None).unwrap_err().to_string();
+        let e =
+            NavtechScan::decode_png(&untimed.encode_png().unwrap(), None).unwrap_err().to_string();
         assert!(e.contains("timestamp"), "{e}");
         assert!(NavtechScan::decode_png(&untimed.encode_png().unwrap(), Some(0.0596)).is_ok());
     }

@@ -30,11 +30,16 @@ fn chart_error(e: impl std::fmt::Debug) -> Error {
 }
 
 /// Draws with `draw` on a white `width x height` canvas and returns the picture.
-fn canvas(width: usize, height: usize, draw: impl FnOnce(&DrawingArea<BitMapBackend, plotters::coord::Shift>) -> Result<()>) -> Result<Picture> {
+fn canvas(
+    width: usize,
+    height: usize,
+    draw: impl FnOnce(&DrawingArea<BitMapBackend, plotters::coord::Shift>) -> Result<()>,
+) -> Result<Picture> {
     register_font();
     let mut rgb = vec![255u8; width * height * 3];
     {
-        let root = BitMapBackend::with_buffer(&mut rgb, (width as u32, height as u32)).into_drawing_area();
+        let root =
+            BitMapBackend::with_buffer(&mut rgb, (width as u32, height as u32)).into_drawing_area();
         root.fill(&WHITE).map_err(chart_error)?;
         draw(&root)?;
         root.present().map_err(chart_error)?;
@@ -59,7 +64,13 @@ pub fn reliability_diagram(c: &Calibration, title: &str) -> Result<Picture> {
             .y_label_area_size(52)
             .build_cartesian_2d(0f64..1f64, 0f64..1f64)
             .map_err(chart_error)?;
-        chart.configure_mesh().x_desc("predicted p").y_desc("fraction labelled occupied").label_style((FONT, 13)).draw().map_err(chart_error)?;
+        chart
+            .configure_mesh()
+            .x_desc("predicted p")
+            .y_desc("fraction labelled occupied")
+            .label_style((FONT, 13))
+            .draw()
+            .map_err(chart_error)?;
         let filled: Vec<usize> = (0..n).filter(|&b| c.count[b] > 0).collect();
         chart
             .draw_series(filled.iter().map(|&b| {
@@ -69,7 +80,9 @@ pub fn reliability_diagram(c: &Calibration, title: &str) -> Result<Picture> {
             }))
             .map_err(chart_error)?
             .label("fraction occupied per bin")
-            .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], BLUE_P.mix(0.45).filled()));
+            .legend(|(x, y)| {
+                Rectangle::new([(x, y - 5), (x + 14, y + 5)], BLUE_P.mix(0.45).filled())
+            });
         chart
             .draw_series(filled.iter().map(|&b| {
                 let mean_p = c.sum_p[b] / c.count[b] as f64;
@@ -82,8 +95,17 @@ pub fn reliability_diagram(c: &Calibration, title: &str) -> Result<Picture> {
             .draw_series(LineSeries::new([(0.0, 0.0), (1.0, 1.0)], RED_REFERENCE.stroke_width(2)))
             .map_err(chart_error)?
             .label("perfect calibration")
-            .legend(|(x, y)| PathElement::new([(x, y), (x + 14, y)], RED_REFERENCE.stroke_width(2)));
-        chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font((FONT, 13)).draw().map_err(chart_error)?;
+            .legend(|(x, y)| {
+                PathElement::new([(x, y), (x + 14, y)], RED_REFERENCE.stroke_width(2))
+            });
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 13))
+            .draw()
+            .map_err(chart_error)?;
         Ok(())
     })
 }
@@ -103,7 +125,9 @@ pub fn occluded_calibration(bins: &[GammaBin], title: &str) -> Result<Picture> {
         let label = |x: &f64| {
             let i = x.round() as usize;
             match bins.get(i.wrapping_sub(1)) {
-                Some(b) if (x - i as f64).abs() < 1e-6 => format!("{:.3}", 0.5 * (b.gamma_lo + b.gamma_hi)),
+                Some(b) if (x - i as f64).abs() < 1e-6 => {
+                    format!("{:.3}", 0.5 * (b.gamma_lo + b.gamma_hi))
+                }
                 _ => String::new(),
             }
         };
@@ -117,22 +141,41 @@ pub fn occluded_calibration(bins: &[GammaBin], title: &str) -> Result<Picture> {
             .draw()
             .map_err(chart_error)?;
         chart
-            .draw_series(LineSeries::new([(0.5, 0.5), (n + 0.5, 0.5)], RED_REFERENCE.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                [(0.5, 0.5), (n + 0.5, 0.5)],
+                RED_REFERENCE.stroke_width(2),
+            ))
             .map_err(chart_error)?
             .label("p = 0.5 (unknown)")
-            .legend(|(x, y)| PathElement::new([(x, y), (x + 14, y)], RED_REFERENCE.stroke_width(2)));
-        let points = |f: fn(&GammaBin) -> f64| -> Vec<(f64, f64)> { bins.iter().enumerate().map(|(i, b)| ((i + 1) as f64, f(b))).collect() };
+            .legend(|(x, y)| {
+                PathElement::new([(x, y), (x + 14, y)], RED_REFERENCE.stroke_width(2))
+            });
+        let points = |f: fn(&GammaBin) -> f64| -> Vec<(f64, f64)> {
+            bins.iter().enumerate().map(|(i, b)| ((i + 1) as f64, f(b))).collect()
+        };
         chart
-            .draw_series(LineSeries::new(points(|b| b.mean_p), BLUE_P.stroke_width(2)).point_size(4))
+            .draw_series(
+                LineSeries::new(points(|b| b.mean_p), BLUE_P.stroke_width(2)).point_size(4),
+            )
             .map_err(chart_error)?
             .label("mean p")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 14, y)], BLUE_P.stroke_width(2)));
         chart
-            .draw_series(LineSeries::new(points(|b| b.truth_occupied), GREY_TRUTH.stroke_width(2)).point_size(4))
+            .draw_series(
+                LineSeries::new(points(|b| b.truth_occupied), GREY_TRUTH.stroke_width(2))
+                    .point_size(4),
+            )
             .map_err(chart_error)?
             .label("fraction truly occupied")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 14, y)], GREY_TRUTH.stroke_width(2)));
-        chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font((FONT, 13)).draw().map_err(chart_error)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 13))
+            .draw()
+            .map_err(chart_error)?;
         Ok(())
     })
 }
@@ -141,9 +184,18 @@ pub fn occluded_calibration(bins: &[GammaBin], title: &str) -> Result<Picture> {
 pub type Curve<'a> = (&'a str, Vec<(f64, f64)>);
 
 /// Curves against a shared x axis (e.g. frames seen), with the y range fitted to the data.
-pub fn training_curves(curves: &[Curve<'_>], title: &str, x_desc: &str, y_desc: &str) -> Result<Picture> {
-    let all = curves.iter().flat_map(|(_, pts)| pts.iter()).filter(|(x, y)| x.is_finite() && y.is_finite());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+pub fn training_curves(
+    curves: &[Curve<'_>],
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<Picture> {
+    let all = curves
+        .iter()
+        .flat_map(|(_, pts)| pts.iter())
+        .filter(|(x, y)| x.is_finite() && y.is_finite());
+    let (mut x0, mut x1, mut y0, mut y1) =
+        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for &(x, y) in all {
         (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
     }
@@ -157,18 +209,44 @@ pub fn training_curves(curves: &[Curve<'_>], title: &str, x_desc: &str, y_desc: 
     let (y0, y1) = (y0 - pad, y1 + pad);
     let palette = [BLUE_P, RGBColor(230, 120, 30), RGBColor(40, 160, 90), GREY_TRUTH];
     canvas(640, 420, |root| {
-        let mut chart = ChartBuilder::on(root).caption(title, (FONT, 18)).margin(12).x_label_area_size(40).y_label_area_size(56).build_cartesian_2d(x0..x1, y0..y1).map_err(chart_error)?;
-        let x_label = |x: &f64| if (x1 - x0) >= 10.0 { format!("{x:.0}") } else { format!("{x:.2}") };
-        chart.configure_mesh().x_desc(x_desc).y_desc(y_desc).x_label_formatter(&x_label).label_style((FONT, 13)).draw().map_err(chart_error)?;
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FONT, 18))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(56)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(chart_error)?;
+        let x_label =
+            |x: &f64| if (x1 - x0) >= 10.0 { format!("{x:.0}") } else { format!("{x:.2}") };
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc(y_desc)
+            .x_label_formatter(&x_label)
+            .label_style((FONT, 13))
+            .draw()
+            .map_err(chart_error)?;
         for (k, (name, pts)) in curves.iter().enumerate() {
             let colour = palette[k % palette.len()];
             chart
-                .draw_series(LineSeries::new(pts.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite()), colour.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    pts.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite()),
+                    colour.stroke_width(2),
+                ))
                 .map_err(chart_error)?
                 .label(*name)
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 14, y)], colour.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 14, y)], colour.stroke_width(2))
+                });
         }
-        chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font((FONT, 13)).draw().map_err(chart_error)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 13))
+            .draw()
+            .map_err(chart_error)?;
         Ok(())
     })
 }
@@ -183,7 +261,14 @@ mod tests {
 
     #[test]
     fn the_embedded_font_parses() {
-        assert!(plotters::style::register_font("radar-ism-test", FontStyle::Normal, dejavu::sans::regular()).is_ok());
+        assert!(
+            plotters::style::register_font(
+                "radar-ism-test",
+                FontStyle::Normal,
+                dejavu::sans::regular()
+            )
+            .is_ok()
+        );
     }
 
     #[test]
@@ -201,7 +286,16 @@ mod tests {
 
     #[test]
     fn occluded_calibration_and_training_curves_draw() {
-        let bins: Vec<GammaBin> = (0..10).map(|i| GammaBin { gamma_lo: i as f64 * 0.1, gamma_hi: (i + 1) as f64 * 0.1, cells: 10, mean_p: 0.5, truth_occupied: 0.3, mean_gap: 0.0 }).collect();
+        let bins: Vec<GammaBin> = (0..10)
+            .map(|i| GammaBin {
+                gamma_lo: i as f64 * 0.1,
+                gamma_hi: (i + 1) as f64 * 0.1,
+                cells: 10,
+                mean_p: 0.5,
+                truth_occupied: 0.3,
+                mean_gap: 0.0,
+            })
+            .collect();
         let p = occluded_calibration(&bins, "test").unwrap();
         assert!(ink(&p) > 1_000);
         let curves = [("loss", vec![(0.0, 2.0), (1.0, 1.0), (2.0, 0.8)])];

@@ -37,7 +37,10 @@ fn check_inputs(mu: &[f32], gamma: &[f32]) -> Result<()> {
     crate::error::ensure_len("gamma", gamma.len(), mu.len(), "one gamma per mu")?;
     crate::error::ensure_finite("mu", mu)?;
     if let Some(i) = gamma.iter().position(|g| !(g.is_finite() && *g >= 0.0)) {
-        return Err(Error::data(format!("gamma[{i}] is {}, expected a finite standard deviation >= 0", gamma[i])));
+        return Err(Error::data(format!(
+            "gamma[{i}] is {}, expected a finite standard deviation >= 0",
+            gamma[i]
+        )));
     }
     Ok(())
 }
@@ -86,12 +89,24 @@ fn check_scalar(mu: f64, gamma: f64) -> Result<()> {
 
 /// 16-point Gauss-Legendre nodes and weights on [-1, 1] (positive half; symmetric).
 const GL16_X: [f64; 8] = [
-    0.0950125098376374, 0.2816035507792589, 0.4580167776572274, 0.6178762444026438,
-    0.7554044083550030, 0.8656312023878318, 0.9445750230732326, 0.9894009349916499,
+    0.0950125098376374,
+    0.2816035507792589,
+    0.4580167776572274,
+    0.6178762444026438,
+    0.755_404_408_355_003,
+    0.8656312023878318,
+    0.9445750230732326,
+    0.9894009349916499,
 ];
 const GL16_W: [f64; 8] = [
-    0.1894506104550685, 0.1826034150449236, 0.1691565193950025, 0.1495959888165767,
-    0.1246289712555339, 0.0951585116824928, 0.0622535239386479, 0.0271524594117541,
+    0.1894506104550685,
+    0.1826034150449236,
+    0.1691565193950025,
+    0.1495959888165767,
+    0.1246289712555339,
+    0.0951585116824928,
+    0.0622535239386479,
+    0.0271524594117541,
 ];
 
 /// The true integral `∫ sigmoid(mu + gamma eps) phi(eps) d eps` to about 1e-12.
@@ -178,7 +193,10 @@ mod tests {
             let q = quadrature(mu, g).unwrap();
             assert!((mc - q).abs() < 3e-3, "mu {mu} gamma {g}: mc {mc} quadrature {q}");
         }
-        assert_eq!(monte_carlo(1.0, 2.0, 1000, 3).unwrap(), monte_carlo(1.0, 2.0, 1000, 3).unwrap());
+        assert_eq!(
+            monte_carlo(1.0, 2.0, 1000, 3).unwrap(),
+            monte_carlo(1.0, 2.0, 1000, 3).unwrap()
+        );
     }
 
     #[test]
@@ -212,7 +230,9 @@ mod tests {
         assert!(analytic_slice(&[0.0], &[-1.0]).unwrap_err().to_string().contains("gamma[0]"));
         assert!(analytic_slice(&[0.0], &[f32::NAN]).is_err());
         assert!(analytic_slice(&[f32::INFINITY], &[1.0]).is_err());
-        assert!(analytic_slice(&[0.0, 1.0], &[1.0]).unwrap_err().to_string().contains("expected 2"));
+        assert!(
+            analytic_slice(&[0.0, 1.0], &[1.0]).unwrap_err().to_string().contains("expected 2")
+        );
         assert!(quadrature(0.0, -1.0).is_err());
         assert!(monte_carlo(0.0, 1.0, 0, 1).is_err());
     }
@@ -222,7 +242,10 @@ mod tests {
         let device = burn::tensor::Device::flex();
         let mu = [-3.0f32, -0.5, 0.0, 0.7, 4.0];
         let gamma = [0.0f32, 0.3, 2.0, 5.0, 20.0];
-        let t = analytic_tensor(Tensor::<1>::from_floats(mu, &device), Tensor::<1>::from_floats(gamma, &device));
+        let t = analytic_tensor(
+            Tensor::<1>::from_floats(mu, &device),
+            Tensor::<1>::from_floats(gamma, &device),
+        );
         let got = t.into_data().try_into_vec::<f32>().unwrap();
         let want = analytic_slice(&mu, &gamma).unwrap();
         for (a, b) in got.iter().zip(&want) {

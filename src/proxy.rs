@@ -54,7 +54,8 @@ impl ProxyMasks {
         let (mut detected, mut excluded) = (vec![false; polar.len()], vec![false; polar.len()]);
         for i in 0..scan.rows() {
             let a = scan.azimuth_rad(i) - polar.azimuth0_rad;
-            let row = ((a / polar.azimuth_step_rad()).round() as i64).rem_euclid(polar.azimuths as i64) as usize;
+            let row = ((a / polar.azimuth_step_rad()).round() as i64)
+                .rem_euclid(polar.azimuths as i64) as usize;
             for b in 0..scan.bins {
                 let r = (b as f64 + 0.5) * bin;
                 let j = (r / polar.bin_size_m) as usize;
@@ -70,7 +71,11 @@ impl ProxyMasks {
         }
         let start = (2.0 / polar.bin_size_m).ceil() as usize;
         let near = (1.0 / polar.bin_size_m).ceil() as usize;
-        let x = crate::model::input::normalise(&scan.to_polar_grid(&polar)?, polar.azimuths, polar.range_bins);
+        let x = crate::model::input::normalise(
+            &scan.to_polar_grid(&polar)?,
+            polar.azimuths,
+            polar.range_bins,
+        );
         let quiet_threshold = 1.0 / crate::model::input::SCALE;
         let (mut sight, mut silent) = (vec![false; polar.len()], vec![false; polar.len()]);
         let rb = polar.range_bins;
@@ -91,13 +96,19 @@ impl ProxyMasks {
             for j in start..rb {
                 let quiet = (-1i64..=1).all(|di| {
                     let ii = (i as i64 + di).rem_euclid(polar.azimuths as i64) as usize;
-                    (j.saturating_sub(1)..=(j + 1).min(rb - 1)).all(|jj| x[ii * rb + jj] < quiet_threshold)
+                    (j.saturating_sub(1)..=(j + 1).min(rb - 1))
+                        .all(|jj| x[ii * rb + jj] < quiet_threshold)
                 });
-                let clear = (j.saturating_sub(near)..=(j + near).min(rb - 1)).all(|jj| !detected[row + jj]);
+                let clear =
+                    (j.saturating_sub(near)..=(j + near).min(rb - 1)).all(|jj| !detected[row + jj]);
                 silent[row + j] = quiet && clear;
             }
         }
-        Ok(Self { detected: sampler.sample_nearest(&detected, false)?, line_of_sight: sampler.sample_nearest(&sight, false)?, silent: sampler.sample_nearest(&silent, false)? })
+        Ok(Self {
+            detected: sampler.sample_nearest(&detected, false)?,
+            line_of_sight: sampler.sample_nearest(&sight, false)?,
+            silent: sampler.sample_nearest(&silent, false)?,
+        })
     }
 }
 
@@ -115,7 +126,12 @@ pub struct ProxyCounts {
 impl ProxyCounts {
     /// Counts `p` (the model's Cartesian map) against `masks`.
     pub fn of(p: &[f32], masks: &ProxyMasks) -> Self {
-        let count = |mask: &[bool], hit: &dyn Fn(f32) -> bool| mask.iter().zip(p).filter(|(m, _)| **m).fold((0u64, 0u64), |(n, k), (_, &v)| (n + 1, k + hit(v) as u64));
+        let count = |mask: &[bool], hit: &dyn Fn(f32) -> bool| {
+            mask.iter()
+                .zip(p)
+                .filter(|(m, _)| **m)
+                .fold((0u64, 0u64), |(n, k), (_, &v)| (n + 1, k + hit(v) as u64))
+        };
         Self {
             detected: count(&masks.detected, &|v| v > OCCUPIED_P),
             line_of_sight: count(&masks.line_of_sight, &|v| v <= OCCUPIED_P),
@@ -125,7 +141,11 @@ impl ProxyCounts {
 
     /// Adds another scan's counts.
     pub fn merge(&mut self, o: &Self) {
-        for (a, b) in [(&mut self.detected, o.detected), (&mut self.line_of_sight, o.line_of_sight), (&mut self.silent, o.silent)] {
+        for (a, b) in [
+            (&mut self.detected, o.detected),
+            (&mut self.line_of_sight, o.line_of_sight),
+            (&mut self.silent, o.silent),
+        ] {
             a.0 += b.0;
             a.1 += b.1;
         }
@@ -154,7 +174,15 @@ mod tests {
         let mut rng = crate::sim::rng::SimRng::new(5);
         let grid = PolarGrid::new(rows, bins, bin).unwrap();
         let wall = (20.0 / bin) as usize;
-        let power = (0..rows * bins).map(|c| if (c % bins).abs_diff(wall) <= 2 { 130 } else { (6.0 * rng.exp1()).min(40.0) as u8 }).collect::<Vec<u8>>();
+        let power = (0..rows * bins)
+            .map(|c| {
+                if (c % bins).abs_diff(wall) <= 2 {
+                    130
+                } else {
+                    (6.0 * rng.exp1()).min(40.0) as u8
+                }
+            })
+            .collect::<Vec<u8>>();
         NavtechScan::from_grid(&grid, &power, 0, 250_000).unwrap()
     }
 

@@ -38,7 +38,11 @@ pub struct ScanStats {
 /// CA-CFAR along range on native bins of `bin_m`, windows of about 0.5 m guard and 2 m
 /// training: at pfa 1e-3 the "returns" of the statistics, at 1e-6 the proxies' strict detector.
 pub fn native_cfar(bin_m: f64, pfa: f64) -> CaCfar {
-    CaCfar { guard: ((0.5 / bin_m).round() as usize).max(1), train: ((2.0 / bin_m).round() as usize).max(2), pfa }
+    CaCfar {
+        guard: ((0.5 / bin_m).round() as usize).max(1),
+        train: ((2.0 / bin_m).round() as usize).max(2),
+        pfa,
+    }
 }
 
 /// Counts per dB assumed to turn bytes into power for CFAR: the CTS350-X's 2 (any other value
@@ -100,13 +104,16 @@ impl ScanStats {
         let bin = scan.range_resolution_m;
         let (rows, bins) = (scan.rows(), scan.bins);
         if rows < 8 || bins < 16 {
-            return Err(Error::data(format!("a scan of {rows} rows x {bins} bins is too small for statistics (at least 8 x 16)")));
+            return Err(Error::data(format!(
+                "a scan of {rows} rows x {bins} bins is too small for statistics (at least 8 x 16)"
+            )));
         }
         let mut values = Vec::new();
         let mut push = |name: String, v: f64| values.push((name, v));
         let native_grid = PolarGrid::new(rows, bins, bin)?;
         let unit: Vec<f32> = scan.power.iter().map(|&v| v as f32 / 255.0).collect();
-        let detections = native_cfar(bin, 1e-3).detect_polar(&unit, &native_grid, 255.0 / COUNTS_PER_DB)?;
+        let detections =
+            native_cfar(bin, 1e-3).detect_polar(&unit, &native_grid, 255.0 / COUNTS_PER_DB)?;
         let saturated = saturated_rows(scan);
         for (lo, hi) in BANDS_M {
             let (a, b) = (((lo / bin) as usize).min(bins), ((hi / bin) as usize).min(bins));
@@ -135,23 +142,43 @@ impl ScanStats {
         let centred: Vec<Vec<f64>> = (0..rows)
             .filter(|&i| !saturated[i])
             .map(|i| {
-                let row: Vec<f64> = scan.power[i * bins + a..i * bins + b].iter().map(|&v| v as f64).collect();
+                let row: Vec<f64> =
+                    scan.power[i * bins + a..i * bins + b].iter().map(|&v| v as f64).collect();
                 let m = row.iter().sum::<f64>() / width as f64;
                 row.into_iter().map(|v| v - m).collect()
             })
             .collect();
         let var: f64 = centred.iter().flatten().map(|v| v * v).sum::<f64>().max(1e-12);
-        let acf = |lag: usize| centred.iter().map(|r| r.iter().zip(&r[lag..]).map(|(x, y)| x * y).sum::<f64>()).sum::<f64>() / var;
+        let acf = |lag: usize| {
+            centred
+                .iter()
+                .map(|r| r.iter().zip(&r[lag..]).map(|(x, y)| x * y).sum::<f64>())
+                .sum::<f64>()
+                / var
+        };
         let half = (1..width / 2).find(|&k| acf(k) < 0.5).unwrap_or(width / 2);
         push("speckle correlation length in range (m)".into(), half as f64 * bin);
-        let az: f64 = centred.windows(2).map(|w| w[0].iter().zip(&w[1]).map(|(x, y)| x * y).sum::<f64>()).sum::<f64>() / var;
+        let az: f64 = centred
+            .windows(2)
+            .map(|w| w[0].iter().zip(&w[1]).map(|(x, y)| x * y).sum::<f64>())
+            .sum::<f64>()
+            / var;
         push("speckle correlation between azimuths".into(), az);
-        push("saturated azimuth fraction".into(), saturated.iter().filter(|&&s| s).count() as f64 / rows as f64);
+        push(
+            "saturated azimuth fraction".into(),
+            saturated.iter().filter(|&&s| s).count() as f64 / rows as f64,
+        );
         push("saturation streak length (azimuths)".into(), mean_run(saturated.iter().copied()));
         // Walls: runs across azimuth of detections at one 0.3 m range cell, in metres.
         let cell = (0.3 / bin).round().max(1.0) as usize;
         let cells = bins / cell;
-        let pooled: Vec<bool> = (0..rows).flat_map(|i| (0..cells).map(move |c| (i, c))).map(|(i, c)| !saturated[i] && detections[i * bins + c * cell..i * bins + (c + 1) * cell].iter().any(|&d| d)).collect();
+        let pooled: Vec<bool> = (0..rows)
+            .flat_map(|i| (0..cells).map(move |c| (i, c)))
+            .map(|(i, c)| {
+                !saturated[i]
+                    && detections[i * bins + c * cell..i * bins + (c + 1) * cell].iter().any(|&d| d)
+            })
+            .collect();
         let (mut metres, mut runs) = (0.0, 0usize);
         for c in (2.0 / 0.3) as usize..cells {
             let r = (c as f64 + 0.5) * cell as f64 * bin;
@@ -161,15 +188,26 @@ impl ScanStats {
                 runs += 1;
             }
         }
-        push("bright return length across azimuth (m)".into(), if runs == 0 { 0.0 } else { metres / runs as f64 });
+        push(
+            "bright return length across azimuth (m)".into(),
+            if runs == 0 { 0.0 } else { metres / runs as f64 },
+        );
         // What the network sees.
-        let input = crate::model::input::normalise(&scan.to_polar_grid(model_grid)?, model_grid.azimuths, model_grid.range_bins);
-        let mut x: Vec<f64> = input.iter().map(|&v| (v * crate::model::input::SCALE) as f64).collect();
+        let input = crate::model::input::normalise(
+            &scan.to_polar_grid(model_grid)?,
+            model_grid.azimuths,
+            model_grid.range_bins,
+        );
+        let mut x: Vec<f64> =
+            input.iter().map(|&v| (v * crate::model::input::SCALE) as f64).collect();
         x.sort_by(f64::total_cmp);
         for q in [0.9, 0.99, 0.999] {
             push(format!("network input q{} (noise spreads)", q * 100.0), quantile(&x, q));
         }
-        push("network input above 5 spreads (fraction)".into(), x.iter().filter(|&&v| v > 5.0).count() as f64 / x.len() as f64);
+        push(
+            "network input above 5 spreads (fraction)".into(),
+            x.iter().filter(|&&v| v > 5.0).count() as f64 / x.len() as f64,
+        );
         Ok(Self { values })
     }
 }
@@ -206,23 +244,41 @@ pub fn compare(real: &[ScanStats], sim: &[ScanStats]) -> Result<Vec<Comparison>>
         .iter()
         .enumerate()
         .map(|(k, name)| {
-            let r: Vec<f64> = real.iter().map(|s| s.values[k].1).filter(|v| v.is_finite()).collect();
+            let r: Vec<f64> =
+                real.iter().map(|s| s.values[k].1).filter(|v| v.is_finite()).collect();
             let s: Vec<f64> = sim.iter().map(|s| s.values[k].1).filter(|v| v.is_finite()).collect();
             let (rm, rs) = mean_sd(&r);
             let (sm, ss) = mean_sd(&s);
             let lo = r.iter().copied().fold(f64::INFINITY, f64::min) - rs;
             let hi = r.iter().copied().fold(f64::NEG_INFINITY, f64::max) + rs;
             let spread = (rs * rs + ss * ss).sqrt().max(1e-9);
-            Ok(Comparison { name: name.clone(), real: (rm, rs), sim: (sm, ss), distance: (sm - rm) / spread, within: sm >= lo && sm <= hi })
+            Ok(Comparison {
+                name: name.clone(),
+                real: (rm, rs),
+                sim: (sm, ss),
+                distance: (sm - rm) / spread,
+                within: sm >= lo && sm <= hi,
+            })
         })
         .collect()
 }
 
 /// The comparison as a Markdown table.
 pub fn markdown(rows: &[Comparison]) -> String {
-    let mut s = String::from("| statistic | real (mean ± sd) | simulated (mean ± sd) | distance (spreads) | within the real spread |\n|---|---|---|---|---|\n");
+    let mut s = String::from(
+        "| statistic | real (mean ± sd) | simulated (mean ± sd) | distance (spreads) | within the real spread |\n|---|---|---|---|---|\n",
+    );
     for c in rows {
-        s.push_str(&format!("| {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:+.2} | {} |\n", c.name, c.real.0, c.real.1, c.sim.0, c.sim.1, c.distance, if c.within { "yes" } else { "**no**" }));
+        s.push_str(&format!(
+            "| {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:+.2} | {} |\n",
+            c.name,
+            c.real.0,
+            c.real.1,
+            c.sim.0,
+            c.sim.1,
+            c.distance,
+            if c.within { "yes" } else { "**no**" }
+        ));
     }
     s
 }
@@ -237,7 +293,12 @@ mod tests {
         let power: Vec<u8> = (0..rows * bins)
             .map(|c| {
                 let b = c % bins;
-                let v = 10.0 * rng.exp1() + if wall && (400..420).contains(&b) && (c / bins) % 4 == 0 { 120.0 } else { 0.0 };
+                let v = 10.0 * rng.exp1()
+                    + if wall && (400..420).contains(&b) && (c / bins).is_multiple_of(4) {
+                        120.0
+                    } else {
+                        0.0
+                    };
                 v.min(255.0) as u8
             })
             .collect();
@@ -251,10 +312,18 @@ mod tests {
         let walls = ScanStats::of(&scan(64, 1000, 0.09, 2, true), &g).unwrap();
         let get = |s: &ScanStats, name: &str| s.values.iter().find(|(n, _)| n == name).unwrap().1;
         assert!(get(&walls, "q99 30-60 m") > get(&quiet, "q99 30-60 m") + 50.0);
-        assert!(get(&walls, "network input q99.9 (noise spreads)") > get(&quiet, "network input q99.9 (noise spreads)") + 3.0);
+        assert!(
+            get(&walls, "network input q99.9 (noise spreads)")
+                > get(&quiet, "network input q99.9 (noise spreads)") + 3.0
+        );
         let rows = compare(&[quiet.clone(), quiet.clone()], &[walls]).unwrap();
         assert!(rows.iter().any(|c| !c.within));
-        assert!(compare(&[quiet.clone()], &[quiet]).unwrap().iter().all(|c| c.within && c.distance.abs() < 1e-9));
+        assert!(
+            compare(std::slice::from_ref(&quiet), std::slice::from_ref(&quiet))
+                .unwrap()
+                .iter()
+                .all(|c| c.within && c.distance.abs() < 1e-9)
+        );
     }
 
     #[test]
@@ -270,6 +339,9 @@ mod tests {
 
     #[test]
     fn tiny_scans_are_refused() {
-        assert!(ScanStats::of(&scan(4, 10, 1.0, 1, false), &PolarGrid::new(4, 10, 1.0).unwrap()).is_err());
+        assert!(
+            ScanStats::of(&scan(4, 10, 1.0, 1, false), &PolarGrid::new(4, 10, 1.0).unwrap())
+                .is_err()
+        );
     }
 }

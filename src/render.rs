@@ -16,12 +16,26 @@ pub enum Colormap {
 }
 
 const VIRIDIS: [[f32; 3]; 9] = [
-    [68.0, 1.0, 84.0], [71.0, 44.0, 122.0], [59.0, 81.0, 139.0], [44.0, 113.0, 142.0], [33.0, 144.0, 141.0],
-    [39.0, 173.0, 129.0], [92.0, 200.0, 99.0], [170.0, 220.0, 50.0], [253.0, 231.0, 37.0],
+    [68.0, 1.0, 84.0],
+    [71.0, 44.0, 122.0],
+    [59.0, 81.0, 139.0],
+    [44.0, 113.0, 142.0],
+    [33.0, 144.0, 141.0],
+    [39.0, 173.0, 129.0],
+    [92.0, 200.0, 99.0],
+    [170.0, 220.0, 50.0],
+    [253.0, 231.0, 37.0],
 ];
 const INFERNO: [[f32; 3]; 9] = [
-    [0.0, 0.0, 4.0], [31.0, 12.0, 72.0], [85.0, 15.0, 109.0], [136.0, 34.0, 106.0], [186.0, 54.0, 85.0],
-    [227.0, 89.0, 51.0], [249.0, 140.0, 10.0], [249.0, 201.0, 50.0], [252.0, 255.0, 164.0],
+    [0.0, 0.0, 4.0],
+    [31.0, 12.0, 72.0],
+    [85.0, 15.0, 109.0],
+    [136.0, 34.0, 106.0],
+    [186.0, 54.0, 85.0],
+    [227.0, 89.0, 51.0],
+    [249.0, 140.0, 10.0],
+    [249.0, 201.0, 50.0],
+    [252.0, 255.0, 164.0],
 ];
 
 impl Colormap {
@@ -62,7 +76,11 @@ impl std::str::FromStr for Colormap {
 /// Maps `values` linearly from `[vmin, vmax]` to RGBA bytes (NaN drawn transparent).
 pub fn colorize(values: &[f32], map: Colormap, vmin: f32, vmax: f32) -> Result<Vec<u8>> {
     if !(vmin.is_finite() && vmax.is_finite() && vmax > vmin) {
-        return Err(Error::param("vmin, vmax", "finite bounds with vmax > vmin", format!("{vmin}, {vmax}")));
+        return Err(Error::param(
+            "vmin, vmax",
+            "finite bounds with vmax > vmin",
+            format!("{vmin}, {vmax}"),
+        ));
     }
     let scale = 1.0 / (vmax - vmin);
     let mut out = Vec::with_capacity(values.len() * 4);
@@ -153,19 +171,27 @@ pub fn decode_grey_png(bytes: &[u8]) -> Result<(usize, usize, Vec<u8>)> {
     }
     let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     decoder.set_limits(png::Limits { bytes: 64 << 20 });
-    let mut reader = decoder.read_info().map_err(|e| Error::data(format!("not a readable PNG: {e}")))?;
+    let mut reader =
+        decoder.read_info().map_err(|e| Error::data(format!("not a readable PNG: {e}")))?;
     let info = reader.info();
     let (width, height) = (info.width as usize, info.height as usize);
     if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Eight {
-        return Err(Error::Unsupported(format!("expected an 8-bit greyscale PNG, got {:?} at {:?} bits", info.color_type, info.bit_depth)));
+        return Err(Error::Unsupported(format!(
+            "expected an 8-bit greyscale PNG, got {:?} at {:?} bits",
+            info.color_type, info.bit_depth
+        )));
     }
     // The header's size is the file's claim, not a fact: bound it before allocating (a fuzzed
     // header asked for 15 TB; tests/fixtures/fuzz/).
     if width as u64 * height as u64 > MAX_PNG_PIXELS {
-        return Err(Error::Limit(format!("a {width} x {height} PNG: at most {MAX_PNG_PIXELS} pixels are read")));
+        return Err(Error::Limit(format!(
+            "a {width} x {height} PNG: at most {MAX_PNG_PIXELS} pixels are read"
+        )));
     }
-    let mut buf = vec![0u8; reader.output_buffer_size().ok_or_else(|| Error::Limit("PNG too large".into()))?];
-    let frame = reader.next_frame(&mut buf).map_err(|e| Error::data(format!("corrupt PNG data: {e}")))?;
+    let mut buf =
+        vec![0u8; reader.output_buffer_size().ok_or_else(|| Error::Limit("PNG too large".into()))?];
+    let frame =
+        reader.next_frame(&mut buf).map_err(|e| Error::data(format!("corrupt PNG data: {e}")))?;
     let line = frame.line_size;
     let mut out = Vec::with_capacity(width * height);
     for row in buf.chunks(line).take(height) {
@@ -174,8 +200,19 @@ pub fn decode_grey_png(bytes: &[u8]) -> Result<(usize, usize, Vec<u8>)> {
     Ok((width, height, out))
 }
 
-fn encode(width: usize, height: usize, data: &[u8], color: png::ColorType, channels: usize) -> Result<Vec<u8>> {
-    crate::error::ensure_len("image", data.len(), width * height * channels, &format!("{width} x {height} x {channels}"))?;
+fn encode(
+    width: usize,
+    height: usize,
+    data: &[u8],
+    color: png::ColorType,
+    channels: usize,
+) -> Result<Vec<u8>> {
+    crate::error::ensure_len(
+        "image",
+        data.len(),
+        width * height * channels,
+        &format!("{width} x {height} x {channels}"),
+    )?;
     let mut out = Vec::new();
     {
         let mut e = png::Encoder::new(&mut out, width as u32, height as u32);
@@ -189,7 +226,11 @@ fn encode(width: usize, height: usize, data: &[u8], color: png::ColorType, chann
 }
 
 /// Places images of equal height side by side with a `gap` of `background` pixels (RGBA).
-pub fn hstack(images: &[(usize, usize, &[u8])], gap: usize, background: [u8; 4]) -> Result<(usize, usize, Vec<u8>)> {
+pub fn hstack(
+    images: &[(usize, usize, &[u8])],
+    gap: usize,
+    background: [u8; 4],
+) -> Result<(usize, usize, Vec<u8>)> {
     let height = images.iter().map(|i| i.1).max().unwrap_or(0);
     let width = images.iter().map(|i| i.0).sum::<usize>() + gap * images.len().saturating_sub(1);
     let mut out: Vec<u8> = std::iter::repeat_n(background, width * height).flatten().collect();
@@ -197,7 +238,8 @@ pub fn hstack(images: &[(usize, usize, &[u8])], gap: usize, background: [u8; 4])
     for &(w, h, data) in images {
         crate::error::ensure_len("image", data.len(), w * h * 4, "width x height x 4")?;
         for r in 0..h {
-            out[(r * width + x0) * 4..(r * width + x0 + w) * 4].copy_from_slice(&data[r * w * 4..(r + 1) * w * 4]);
+            out[(r * width + x0) * 4..(r * width + x0 + w) * 4]
+                .copy_from_slice(&data[r * w * 4..(r + 1) * w * 4]);
         }
         x0 += w + gap;
     }

@@ -50,8 +50,22 @@ pub struct TrainConfig {
 impl TrainConfig {
     /// Defaults for a variant.
     pub fn new(model: IsmConfig) -> Self {
-        let sim = SimConfig { polar: model.polar, cartesian: model.cartesian, ..SimConfig::default() };
-        Self { model, loss: LossConfig::default(), sim, batch: 4, learning_rate: 1e-3, minutes: 60.0, epoch_frames: 400, validation_frames: 24, seed: 1, checkpoint_minutes: 5.0, backend: "flex".into(), init: None }
+        let sim =
+            SimConfig { polar: model.polar, cartesian: model.cartesian, ..SimConfig::default() };
+        Self {
+            model,
+            loss: LossConfig::default(),
+            sim,
+            batch: 4,
+            learning_rate: 1e-3,
+            minutes: 60.0,
+            epoch_frames: 400,
+            validation_frames: 24,
+            seed: 1,
+            checkpoint_minutes: 5.0,
+            backend: "flex".into(),
+            init: None,
+        }
     }
 
     fn validate(&self) -> Result<()> {
@@ -59,7 +73,11 @@ impl TrainConfig {
         self.loss.validate()?;
         self.sim.validate()?;
         if self.sim.polar != self.model.polar || self.sim.cartesian != self.model.cartesian {
-            return Err(Error::param("sim grids", "the model's polar and Cartesian grids", "other grids"));
+            return Err(Error::param(
+                "sim grids",
+                "the model's polar and Cartesian grids",
+                "other grids",
+            ));
         }
         if self.epoch_frames == 0 {
             return Err(Error::param("epoch_frames", "at least 1 frame per epoch", 0));
@@ -86,11 +104,19 @@ pub fn cpu_device(backend: &str, train: bool) -> Result<Device> {
         "ndarray" => Device::ndarray(),
         // A GPU (or Mesa's llvmpipe Vulkan on a machine without one), natively.
         #[cfg(feature = "wgpu")]
-        "wgpu" => Device::wgpu_options().init().map_err(|e| Error::Unsupported(format!("wgpu device: {e:?}")))?,
+        "wgpu" => Device::wgpu_options()
+            .init()
+            .map_err(|e| Error::Unsupported(format!("wgpu device: {e:?}")))?,
         #[cfg(feature = "wgpu")]
         _ => return Err(Error::param("backend", "flex, ndarray or wgpu", backend)),
         #[cfg(not(feature = "wgpu"))]
-        _ => return Err(Error::param("backend", "flex or ndarray (wgpu needs the wgpu feature)", backend)),
+        _ => {
+            return Err(Error::param(
+                "backend",
+                "flex or ndarray (wgpu needs the wgpu feature)",
+                backend,
+            ));
+        }
     };
     Ok(if train { d.autodiff() } else { d })
 }
@@ -153,11 +179,19 @@ pub fn validate(model: &Ism, frames: &[Frame], device: &Device) -> Result<Confus
     for chunk in frames.chunks(4) {
         let scans: Vec<&[f32]> = chunk.iter().map(|f| f.scan.as_slice()).collect();
         let x = scans_to_tensor(&scans, &cfg, device)?;
-        let p = model.forward(x).probability().into_data().try_into_vec::<f32>().map_err(|e| Error::data(format!("{e:?}")))?;
+        let p = model
+            .forward(x)
+            .probability()
+            .into_data()
+            .try_into_vec::<f32>()
+            .map_err(|e| Error::data(format!("{e:?}")))?;
         let n = cfg.cartesian.len();
         for (k, f) in chunk.iter().enumerate() {
             let pred: Vec<bool> = p[k * n..(k + 1) * n].iter().map(|&v| v > 0.5).collect();
-            total.merge(&crate::eval::score_frame(&pred, &f.labels, &f.observability, &f.truth, &masks).observed);
+            total.merge(
+                &crate::eval::score_frame(&pred, &f.labels, &f.observability, &f.truth, &masks)
+                    .observed,
+            );
         }
     }
     Ok(total)
@@ -171,14 +205,24 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
     let infer_device = cpu_device(&cfg.backend, false)?;
     let ck = out.join("checkpoint");
     let (mut model, mut optim, mut state) = if ck.join("state.json").exists() {
-        let state: State = serde_json::from_slice(&crate::error::read_file(&ck.join("state.json"))?).map_err(|e| Error::data(e.to_string()))?;
-        let model = Ism::from_bytes(&cfg.model, &crate::error::read_file(&ck.join("model.bpk"))?, &device)?;
-        let record = burn::optim::OptimizerRecord::load(ck.join("optim.bpk")).map_err(|e| Error::Io(e.to_string()))?;
+        let state: State =
+            serde_json::from_slice(&crate::error::read_file(&ck.join("state.json"))?)
+                .map_err(|e| Error::data(e.to_string()))?;
+        let model =
+            Ism::from_bytes(&cfg.model, &crate::error::read_file(&ck.join("model.bpk"))?, &device)?;
+        let record = burn::optim::OptimizerRecord::load(ck.join("optim.bpk"))
+            .map_err(|e| Error::Io(e.to_string()))?;
         let optim = AdamConfig::new().init().load_record(record);
-        eprintln!("resuming at step {} ({} frames, {:.1} min)", state.step, state.frames_seen, state.elapsed_s / 60.0);
+        eprintln!(
+            "resuming at step {} ({} frames, {:.1} min)",
+            state.step,
+            state.frames_seen,
+            state.elapsed_s / 60.0
+        );
         (model, optim, state)
     } else if let Some(init) = &cfg.init {
-        let bytes = std::fs::read(init).map_err(|e| Error::Io(format!("{}: {e}", init.display())))?;
+        let bytes =
+            std::fs::read(init).map_err(|e| Error::Io(format!("{}: {e}", init.display())))?;
         eprintln!("starting from {}", init.display());
         (Ism::from_bytes(&cfg.model, &bytes, &device)?, AdamConfig::new().init(), State::default())
     } else {
@@ -187,16 +231,26 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
     std::fs::write(out.join("train.json"), serde_json::to_string_pretty(cfg).expect("json"))?;
     let train_set = Dataset::new(cfg.sim.clone(), Split::Train, cfg.seed)?;
     let val_set = Dataset::new(cfg.sim.clone(), Split::Validation, cfg.seed)?;
-    let val_frames: Vec<Frame> = (0..cfg.validation_frames).into_par_iter().map(|i| val_set.frame(i * 7)).collect::<Result<_>>()?;
+    let val_frames: Vec<Frame> = (0..cfg.validation_frames)
+        .into_par_iter()
+        .map(|i| val_set.frame(i * 7))
+        .collect::<Result<_>>()?;
     let metrics_path = out.join("metrics.csv");
     let new_file = !metrics_path.exists();
     let mut metrics = std::fs::OpenOptions::new().create(true).append(true).open(&metrics_path)?;
     if new_file {
-        writeln!(metrics, "step,epoch,frames_seen,elapsed_s,loss,likelihood,kl,frames_per_s,val_occupied_iou,val_free_iou,val_mean_iou")?;
+        writeln!(
+            metrics,
+            "step,epoch,frames_seen,elapsed_s,loss,likelihood,kl,frames_per_s,val_occupied_iou,val_free_iou,val_mean_iou"
+        )?;
     }
     let budget_s = cfg.minutes * 60.0;
     let bar = indicatif::ProgressBar::new(budget_s as u64);
-    bar.set_style(indicatif::ProgressStyle::with_template("train [{bar:30}] {pos}/{len}s {msg}").expect("template").progress_chars("=> "));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("train [{bar:30}] {pos}/{len}s {msg}")
+            .expect("template")
+            .progress_chars("=> "),
+    );
     let session = Instant::now();
     let start_elapsed = state.elapsed_s;
     let mut last_ck = Instant::now();
@@ -222,7 +276,8 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
         let outp = model.forward(x);
         let parts = variational_loss(&outp, &t, &cfg.loss);
         let grads = parts.total.backward();
-        let values = [parts.total.clone(), parts.likelihood.clone(), parts.kl.clone()].map(|v| v.into_data().try_into_vec::<f32>().map(|v| v[0] as f64).unwrap_or(f64::NAN));
+        let values = [parts.total.clone(), parts.likelihood.clone(), parts.kl.clone()]
+            .map(|v| v.into_data().try_into_vec::<f32>().map(|v| v[0] as f64).unwrap_or(f64::NAN));
         if !values[0].is_finite() {
             return Err(Error::data(format!("loss became {} at step {}", values[0], state.step)));
         }
@@ -237,7 +292,10 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
         run_n += 1;
         let fps = cfg.batch as f64 / t0.elapsed().as_secs_f64();
         bar.set_position(state.elapsed_s.min(budget_s) as u64);
-        let msg = format!("step {} loss {:.4} (lik {:.4} kl {:.4}) {:.2} frames/s", state.step, values[0], values[1], values[2], fps);
+        let msg = format!(
+            "step {} loss {:.4} (lik {:.4} kl {:.4}) {:.2} frames/s",
+            state.step, values[0], values[1], values[2], fps
+        );
         // Without a terminal the bar draws nothing: log plain lines instead.
         if bar.is_hidden() && state.step % 10 == 0 {
             eprintln!("[{:.1} min] {msg}", state.elapsed_s / 60.0);
@@ -250,7 +308,10 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
             state.epoch = state.frames_seen / cfg.epoch_frames as u64;
             let c = validate(&model.valid(), &val_frames, &infer_device)?;
             (vo, vf, vm) = (c.iou_occupied(), c.iou_free(), c.iou_mean());
-            let line = format!("epoch {} ({} frames): validation IoU occupied {vo:.3} free {vf:.3} mean {vm:.3}", state.epoch, state.frames_seen);
+            let line = format!(
+                "epoch {} ({} frames): validation IoU occupied {vo:.3} free {vf:.3} mean {vm:.3}",
+                state.epoch, state.frames_seen
+            );
             if bar.is_hidden() {
                 eprintln!("{line}");
             } else {
@@ -259,7 +320,18 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
             state.best_val_mean_iou = state.best_val_mean_iou.max(vm);
         }
         if run_n >= 10 || epoch_done || finished {
-            writeln!(metrics, "{},{},{},{:.1},{:.5},{:.5},{:.5},{:.3},{vo:.4},{vf:.4},{vm:.4}", state.step, state.epoch, state.frames_seen, state.elapsed_s, run_loss / run_n as f64, run_lik / run_n as f64, run_kl / run_n as f64, fps)?;
+            writeln!(
+                metrics,
+                "{},{},{},{:.1},{:.5},{:.5},{:.5},{:.3},{vo:.4},{vf:.4},{vm:.4}",
+                state.step,
+                state.epoch,
+                state.frames_seen,
+                state.elapsed_s,
+                run_loss / run_n as f64,
+                run_lik / run_n as f64,
+                run_kl / run_n as f64,
+                fps
+            )?;
             metrics.flush()?;
             (run_loss, run_lik, run_kl, run_n) = (0.0, 0.0, 0.0, 0);
         }
@@ -271,12 +343,20 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
     bar.finish();
     let weights = out.join("model.bpk");
     std::fs::write(&weights, model.valid().to_bytes()?)?;
-    std::fs::write(out.join("model.json"), serde_json::to_string_pretty(&cfg.model).expect("json"))?;
+    std::fs::write(
+        out.join("model.json"),
+        serde_json::to_string_pretty(&cfg.model).expect("json"),
+    )?;
     std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&serde_json::json!({"steps": state.step, "frames_seen": state.frames_seen, "elapsed_s": state.elapsed_s, "best_val_mean_iou": state.best_val_mean_iou, "batch": cfg.batch, "backend": cfg.backend})).expect("json"))?;
     Ok(weights)
 }
 
-fn save_checkpoint(dir: &Path, model: &Ism, optim: &burn::optim::ModuleOptimizer, state: &State) -> Result<()> {
+fn save_checkpoint(
+    dir: &Path,
+    model: &Ism,
+    optim: &burn::optim::ModuleOptimizer,
+    state: &State,
+) -> Result<()> {
     let tmp = dir.join("model.bpk.tmp");
     std::fs::write(&tmp, model.clone().to_bytes()?)?;
     std::fs::rename(&tmp, dir.join("model.bpk"))?;

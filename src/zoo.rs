@@ -3,7 +3,9 @@
 
 use crate::cfar::{DEFAULT_SPAN_DB, Detector};
 use crate::error::{Error, Result};
-use crate::eval::{Calibration, GammaBin, Masks, OccludedCalibration, RocHistogram, Row, Scores, score_frame};
+use crate::eval::{
+    Calibration, GammaBin, Masks, OccludedCalibration, RocHistogram, Row, Scores, score_frame,
+};
 use crate::figures::{self, Picture};
 use crate::geometry::PolarToCartesian;
 use crate::model::{Ism, IsmConfig, scans_to_tensor};
@@ -81,24 +83,55 @@ impl Zoo {
     /// Reads an index file.
     pub fn load(path: &Path) -> Result<Self> {
         let text = crate::error::read_file(path)?;
-        let index: Index = serde_json::from_slice(&text).map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
+        let index: Index = serde_json::from_slice(&text)
+            .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
         Ok(Self { dir: path.parent().unwrap_or(Path::new(".")).to_path_buf(), index })
     }
 
     /// Method ids of the shipped variants: the default as `deep-ism`, others as `deep-ism:NAME`.
     pub fn method_ids(&self) -> Vec<String> {
-        self.index.variants.iter().map(|v| if v.name == self.index.default { "deep-ism".to_string() } else { format!("deep-ism:{}", v.name) }).collect()
+        self.index
+            .variants
+            .iter()
+            .map(|v| {
+                if v.name == self.index.default {
+                    "deep-ism".to_string()
+                } else {
+                    format!("deep-ism:{}", v.name)
+                }
+            })
+            .collect()
     }
 
     /// Loads the model behind a method id on the flex CPU device.
     pub fn model(&self, id: &str) -> Result<DeepModel> {
-        let name = if id == "deep-ism" { self.index.default.as_str() } else { id.trim_start_matches("deep-ism:") };
-        let v = self.index.variants.iter().find(|v| v.name == name).ok_or_else(|| Error::param("model", format!("one of {:?}", self.index.variants.iter().map(|v| &v.name).collect::<Vec<_>>()), name))?;
+        let name = if id == "deep-ism" {
+            self.index.default.as_str()
+        } else {
+            id.trim_start_matches("deep-ism:")
+        };
+        let v = self.index.variants.iter().find(|v| v.name == name).ok_or_else(|| {
+            Error::param(
+                "model",
+                format!(
+                    "one of {:?}",
+                    self.index.variants.iter().map(|v| &v.name).collect::<Vec<_>>()
+                ),
+                name,
+            )
+        })?;
         let config_path = self.dir.join(&v.config);
-        let config: IsmConfig = serde_json::from_slice(&crate::error::read_file(&config_path)?).map_err(|e| Error::data(format!("{}: {e}", config_path.display())))?;
+        let config: IsmConfig = serde_json::from_slice(&crate::error::read_file(&config_path)?)
+            .map_err(|e| Error::data(format!("{}: {e}", config_path.display())))?;
         let device = Device::flex();
         let weights_path = self.dir.join(&v.weights);
-        let model = Ism::from_verified_bytes(&config, &crate::error::read_file(&weights_path)?, &v.sha256, &device).map_err(|e| Error::data(format!("{}: {e}", weights_path.display())))?;
+        let model = Ism::from_verified_bytes(
+            &config,
+            &crate::error::read_file(&weights_path)?,
+            &v.sha256,
+            &device,
+        )
+        .map_err(|e| Error::data(format!("{}: {e}", weights_path.display())))?;
         Ok(DeepModel { id: id.to_string(), model, device })
     }
 }
@@ -108,8 +141,8 @@ impl Zoo {
 pub enum Method {
     /// A classical detector.
     Detector(Detector),
-    /// A deep model.
-    Deep(DeepModel),
+    /// A deep model (boxed: it is much larger than a detector).
+    Deep(Box<DeepModel>),
 }
 
 impl Method {
@@ -178,10 +211,18 @@ pub fn infer_scans(m: &DeepModel, all: &[&[f32]]) -> Result<Vec<DeepMaps>> {
     for chunk in all.chunks(4) {
         let scans: Vec<&[f32]> = chunk.to_vec();
         let o = m.model.forward(scans_to_tensor(&scans, cfg, &m.device)?);
-        let p = o.probability().into_data().try_into_vec::<f32>().map_err(|e| Error::data(format!("{e:?}")))?;
-        let g = o.gamma.into_data().try_into_vec::<f32>().map_err(|e| Error::data(format!("{e:?}")))?;
+        let p = o
+            .probability()
+            .into_data()
+            .try_into_vec::<f32>()
+            .map_err(|e| Error::data(format!("{e:?}")))?;
+        let g =
+            o.gamma.into_data().try_into_vec::<f32>().map_err(|e| Error::data(format!("{e:?}")))?;
         for k in 0..chunk.len() {
-            out.push(DeepMaps { p: p[k * n..(k + 1) * n].to_vec(), gamma: g[k * n..(k + 1) * n].to_vec() });
+            out.push(DeepMaps {
+                p: p[k * n..(k + 1) * n].to_vec(),
+                gamma: g[k * n..(k + 1) * n].to_vec(),
+            });
         }
     }
     Ok(out)
@@ -189,25 +230,39 @@ pub fn infer_scans(m: &DeepModel, all: &[&[f32]]) -> Result<Vec<DeepMaps>> {
 
 /// Scores `methods` on frames `0..count` of `ds`; `tick` is called once per frame. With `png`,
 /// writes Fig. 5-like pictures of the first frames there.
-pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Path>, tick: &(dyn Fn() + Sync)) -> Result<Evaluation> {
+pub fn evaluate(
+    methods: &[Method],
+    ds: &Dataset,
+    count: usize,
+    png: Option<&Path>,
+    tick: &(dyn Fn() + Sync),
+) -> Result<Evaluation> {
     let sampler = PolarToCartesian::new(ds.config.polar, ds.config.cartesian);
     let masks = Masks::new(&sampler.cartesian, sampler.polar.max_range_m());
     let mut scores = vec![Scores::default(); methods.len()];
-    let mut rocs: Vec<RocHistogram> = methods.iter().map(|_| RocHistogram::new(0.0, 8.0, 4000)).collect();
+    let mut rocs: Vec<RocHistogram> =
+        methods.iter().map(|_| RocHistogram::new(0.0, 8.0, 4000)).collect();
     let mut cals: Vec<Calibration> = methods.iter().map(|_| Calibration::new(10)).collect();
-    let mut occluded_cals: Vec<OccludedCalibration> = methods.iter().map(|_| OccludedCalibration::new(0.0, 8.0, 4000)).collect();
+    let mut occluded_cals: Vec<OccludedCalibration> =
+        methods.iter().map(|_| OccludedCalibration::new(0.0, 8.0, 4000)).collect();
     let mut observed_gap: Vec<(f64, u64)> = vec![(0.0, 0); methods.len()];
     if let Some(dir) = png {
         std::fs::create_dir_all(dir)?;
     }
     let chunk = 32;
     for start in (0..count).step_by(chunk) {
-        let frames: Vec<Frame> = (start..(start + chunk).min(count)).into_par_iter().map(|i| ds.frame(i)).collect::<Result<_>>()?;
+        let frames: Vec<Frame> = (start..(start + chunk).min(count))
+            .into_par_iter()
+            .map(|i| ds.frame(i))
+            .collect::<Result<_>>()?;
         let mut maps: Vec<Vec<Vec<bool>>> = Vec::new(); // [method][frame]
         for (mi, m) in methods.iter().enumerate() {
             match m {
                 Method::Detector(d) => {
-                    let det: Vec<Vec<bool>> = frames.par_iter().map(|f| d.detect(&f.scan, &sampler, DEFAULT_SPAN_DB)).collect::<Result<_>>()?;
+                    let det: Vec<Vec<bool>> = frames
+                        .par_iter()
+                        .map(|f| d.detect(&f.scan, &sampler, DEFAULT_SPAN_DB))
+                        .collect::<Result<_>>()?;
                     maps.push(det);
                 }
                 Method::Deep(model) => {
@@ -223,7 +278,11 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
                                 observed_gap[mi].0 += (o.p[c] as f64 - 0.5).abs();
                                 observed_gap[mi].1 += 1;
                             } else {
-                                occluded_cals[mi].add(o.gamma[c] as f64, o.p[c] as f64, f.truth[c] == 1);
+                                occluded_cals[mi].add(
+                                    o.gamma[c] as f64,
+                                    o.p[c] as f64,
+                                    f.truth[c] == 1,
+                                );
                             }
                         }
                     }
@@ -232,7 +291,9 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
                             deep_pictures(dir, k, &model.id, o, &sampler)?;
                         }
                     }
-                    maps.push(out.into_iter().map(|o| o.p.iter().map(|&p| p > 0.5).collect()).collect());
+                    maps.push(
+                        out.into_iter().map(|o| o.p.iter().map(|&p| p > 0.5).collect()).collect(),
+                    );
                 }
             }
         }
@@ -243,27 +304,45 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
         }
         if let (Some(dir), true) = (png, start == 0) {
             for (k, f) in frames.iter().enumerate().take(4) {
-                let mut row = vec![figures::cartesian_radar(&sampler, &f.scan)?, figures::label_map(&sampler.cartesian, &f.labels, &f.observability)?.mask_outside(&sampler.inside)];
+                let mut row = vec![
+                    figures::cartesian_radar(&sampler, &f.scan)?,
+                    figures::label_map(&sampler.cartesian, &f.labels, &f.observability)?
+                        .mask_outside(&sampler.inside),
+                ];
                 for per_frame in &maps {
                     let occ: Vec<u8> = per_frame[k].iter().map(|&b| b as u8).collect();
-                    row.push(figures::binary_map(&sampler.cartesian, &occ)?.mask_outside(&sampler.inside));
+                    row.push(
+                        figures::binary_map(&sampler.cartesian, &occ)?
+                            .mask_outside(&sampler.inside),
+                    );
                 }
-                std::fs::write(dir.join(format!("frame{k}_methods.png")), Picture::row(&row)?.png()?)?;
+                std::fs::write(
+                    dir.join(format!("frame{k}_methods.png")),
+                    Picture::row(&row)?.png()?,
+                )?;
             }
             let names: Vec<String> = methods.iter().map(Method::id).collect();
-            std::fs::write(dir.join("README.txt"), format!(
+            std::fs::write(
+                dir.join("README.txt"),
+                format!(
                     "frameK_methods.png: scan (Cartesian), lidar labels, then each method's map (white occupied, black free), in this order: {}\n\
                      frameK_MODEL_uncertainty.png: p, gamma (0 to 2), then occupied / free / unknown at the 25th, 50th and 75th percentile of gamma (Fig. 5(d))\n\
                      MODEL_reliability.png: observed cells, per bin of p the fraction labelled occupied (bars) and the bin's mean p (dots), against the diagonal\n\
                      MODEL_occluded_calibration.png: occluded cells, per decile of gamma (most certain left) the mean p and the fraction truly occupied; p = 0.5 is unknown\n",
                     names.join(", ")
-                ))?;
+                ),
+            )?;
         }
         for _ in 0..frames.len() {
             tick();
         }
     }
-    let mut ev = Evaluation { observed: Vec::new(), truth: Vec::new(), occluded: Vec::new(), occluded_calibration: Vec::new() };
+    let mut ev = Evaluation {
+        observed: Vec::new(),
+        truth: Vec::new(),
+        occluded: Vec::new(),
+        occluded_calibration: Vec::new(),
+    };
     for (mi, m) in methods.iter().enumerate() {
         let id = m.id();
         let mut row = Row::new(&id, &scores[mi].observed);
@@ -271,7 +350,11 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
             row.auroc_occlusion = Some(rocs[mi].auroc());
             row.ece = Some(cals[mi].ece());
             if let Some(dir) = png {
-                std::fs::write(dir.join(format!("{}_reliability.png", id.replace(':', "_"))), crate::plots::reliability_diagram(&cals[mi], &format!("{id}, observed cells"))?.png()?)?;
+                std::fs::write(
+                    dir.join(format!("{}_reliability.png", id.replace(':', "_"))),
+                    crate::plots::reliability_diagram(&cals[mi], &format!("{id}, observed cells"))?
+                        .png()?,
+                )?;
             }
             let oc = &occluded_cals[mi];
             let bins = oc.quantile_bins(10);
@@ -282,12 +365,23 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
                 cells: oc.cells(),
                 truth_occupied: oc.truth_occupied(),
                 ece_truth: oc.against_truth.ece(),
-                uncertain_half_mean_gap: upper.iter().map(|b| b.mean_gap * b.cells as f64).sum::<f64>() / upper_cells.max(1) as f64,
+                uncertain_half_mean_gap: upper
+                    .iter()
+                    .map(|b| b.mean_gap * b.cells as f64)
+                    .sum::<f64>()
+                    / upper_cells.max(1) as f64,
                 observed_mean_gap: observed_gap[mi].0 / observed_gap[mi].1.max(1) as f64,
                 bins,
             };
             if let Some(dir) = png {
-                std::fs::write(dir.join(format!("{}_occluded_calibration.png", id.replace(':', "_"))), crate::plots::occluded_calibration(&report.bins, &format!("{id}: p against the truth in occluded cells"))?.png()?)?;
+                std::fs::write(
+                    dir.join(format!("{}_occluded_calibration.png", id.replace(':', "_"))),
+                    crate::plots::occluded_calibration(
+                        &report.bins,
+                        &format!("{id}: p against the truth in occluded cells"),
+                    )?
+                    .png()?,
+                )?;
             }
             ev.occluded_calibration.push(report);
         }
@@ -300,17 +394,31 @@ pub fn evaluate(methods: &[Method], ds: &Dataset, count: usize, png: Option<&Pat
 
 /// Fig. 5(d): segmentation into occupied / free / unknown at increasing gamma thresholds, beside
 /// p and gamma.
-fn deep_pictures(dir: &Path, k: usize, id: &str, o: &DeepMaps, sampler: &PolarToCartesian) -> Result<()> {
+fn deep_pictures(
+    dir: &Path,
+    k: usize,
+    id: &str,
+    o: &DeepMaps,
+    sampler: &PolarToCartesian,
+) -> Result<()> {
     let g = sampler.cartesian;
-    let mut row = vec![figures::heat_map(&g, &o.p, Colormap::Greys, 0.0, 1.0)?.mask_outside(&sampler.inside), figures::heat_map(&g, &o.gamma, Colormap::Inferno, 0.0, 2.0)?.mask_outside(&sampler.inside)];
+    let mut row = vec![
+        figures::heat_map(&g, &o.p, Colormap::Greys, 0.0, 1.0)?.mask_outside(&sampler.inside),
+        figures::heat_map(&g, &o.gamma, Colormap::Inferno, 0.0, 2.0)?.mask_outside(&sampler.inside),
+    ];
     let mut sorted: Vec<f32> = o.gamma.clone();
     sorted.sort_by(f32::total_cmp);
     for q in [0.25, 0.5, 0.75] {
         let t = sorted[((sorted.len() - 1) as f64 * q) as usize];
         let seg = crate::render::segmentation_rgba(&segment(&o.p, &o.gamma, t));
-        row.push(Picture { width: g.width, height: g.height, rgba: seg }.mask_outside(&sampler.inside));
+        row.push(
+            Picture { width: g.width, height: g.height, rgba: seg }.mask_outside(&sampler.inside),
+        );
     }
-    std::fs::write(dir.join(format!("frame{k}_{}_uncertainty.png", id.replace(':', "_"))), Picture::row(&row)?.png()?)?;
+    std::fs::write(
+        dir.join(format!("frame{k}_{}_uncertainty.png", id.replace(':', "_"))),
+        Picture::row(&row)?.png()?,
+    )?;
     Ok(())
 }
 
@@ -318,7 +426,14 @@ fn deep_pictures(dir: &Path, k: usize, id: &str, o: &DeepMaps, sampler: &PolarTo
 pub fn segment(p: &[f32], gamma: &[f32], gamma_threshold: f32) -> Vec<u8> {
     p.iter()
         .zip(gamma)
-        .map(|(&p, &g)| if g > gamma_threshold { crate::render::segment::UNKNOWN } else if p > 0.5 { crate::render::segment::OCCUPIED } else { crate::render::segment::FREE })
+        .map(|(&p, &g)| {
+            if g > gamma_threshold {
+                crate::render::segment::UNKNOWN
+            } else if p > 0.5 {
+                crate::render::segment::OCCUPIED
+            } else {
+                crate::render::segment::FREE
+            }
+        })
         .collect()
 }
-

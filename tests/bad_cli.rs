@@ -8,7 +8,12 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn radar_ism(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_radar-ism")).args(args).current_dir(cwd).env_remove("RADAR_ISM_MODELS").output().expect("the binary runs")
+    Command::new(env!("CARGO_BIN_EXE_radar-ism"))
+        .args(args)
+        .current_dir(cwd)
+        .env_remove("RADAR_ISM_MODELS")
+        .output()
+        .expect("the binary runs")
 }
 
 fn stderr(o: &Output) -> String {
@@ -47,14 +52,35 @@ fn a_missing_or_corrupt_file_is_named() {
     let junk = dir.join("junk.png");
     std::fs::write(&junk, b"\x89PNG\r\n\x1a\nnot really").unwrap();
     fails_with(&["infer", junk.to_str().unwrap(), "--out", out.to_str().unwrap()], "junk.png");
-    fails_with(&["infer", junk.to_str().unwrap(), "--out", out.to_str().unwrap(), "--models", dir.join("none.json").to_str().unwrap()], "none.json");
-    fails_with(&["infer", junk.to_str().unwrap(), "--out", out.to_str().unwrap(), "--model", "deep-ism:nope"], "nope");
+    fails_with(
+        &[
+            "infer",
+            junk.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--models",
+            dir.join("none.json").to_str().unwrap(),
+        ],
+        "none.json",
+    );
+    fails_with(
+        &[
+            "infer",
+            junk.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--model",
+            "deep-ism:nope",
+        ],
+        "nope",
+    );
 }
 
 #[test]
 fn infer_finds_the_shipped_models_from_any_directory() {
     let dir = tempdir("anywhere");
-    let scan = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar/1547131046353776.png");
+    let scan = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("www/samples/oxford-radar-robotcar/1547131046353776.png");
     let o = radar_ism(&["infer", scan.to_str().unwrap(), "--out", "maps"], &dir);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(dir.join("maps").read_dir().unwrap().count() >= 2);
@@ -64,7 +90,8 @@ fn infer_finds_the_shipped_models_from_any_directory() {
 fn a_weights_file_that_does_not_match_its_digest_is_refused() {
     let dir = tempdir("digest");
     let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/models");
-    let index: serde_json::Value = serde_json::from_slice(&std::fs::read(models.join("index.json")).unwrap()).unwrap();
+    let index: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(models.join("index.json")).unwrap()).unwrap();
     let default = index["default"].as_str().unwrap();
     let v = index["variants"].as_array().unwrap().iter().find(|v| v["name"] == default).unwrap();
     let mut weights = std::fs::read(models.join(v["weights"].as_str().unwrap())).unwrap();
@@ -74,8 +101,19 @@ fn a_weights_file_that_does_not_match_its_digest_is_refused() {
     std::fs::copy(models.join(v["config"].as_str().unwrap()), dir.join("c.json")).unwrap();
     let one = serde_json::json!({"default": default, "variants": [{"name": default, "weights": "w.bpk", "config": "c.json", "omega": 1.0, "sha256": v["sha256"]}]});
     std::fs::write(dir.join("index.json"), serde_json::to_vec(&one).unwrap()).unwrap();
-    let scan = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar/1547131046353776.png");
-    fails_with(&["infer", scan.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap(), "--models", dir.join("index.json").to_str().unwrap()], "sha256");
+    let scan = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("www/samples/oxford-radar-robotcar/1547131046353776.png");
+    fails_with(
+        &[
+            "infer",
+            scan.to_str().unwrap(),
+            "--out",
+            dir.join("o").to_str().unwrap(),
+            "--models",
+            dir.join("index.json").to_str().unwrap(),
+        ],
+        "sha256",
+    );
 }
 
 fn tempdir(name: &str) -> std::path::PathBuf {

@@ -14,7 +14,9 @@ include!("../fuzz/bodies.rs");
 fn inputs(target: &str) -> Vec<Vec<u8>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut out = Vec::new();
-    for dir in [root.join("fuzz/corpus").join(target), root.join("tests/fixtures/fuzz").join(target)] {
+    for dir in
+        [root.join("fuzz/corpus").join(target), root.join("tests/fixtures/fuzz").join(target)]
+    {
         let Ok(entries) = std::fs::read_dir(&dir) else { continue };
         for e in entries {
             out.push(std::fs::read(e.unwrap().path()).unwrap());

@@ -11,7 +11,10 @@ use radar_ism::sim::rng::SimRng;
 fn valid_png() -> Vec<u8> {
     let grid = PolarGrid::new(16, 40, 0.3).unwrap();
     let power: Vec<u8> = (0..grid.len()).map(|i| (i * 13 % 251) as u8).collect();
-    NavtechScan::from_grid(&grid, &power, 1_600_000_000_000_000, 250_000).unwrap().encode_png().unwrap()
+    NavtechScan::from_grid(&grid, &power, 1_600_000_000_000_000, 250_000)
+        .unwrap()
+        .encode_png()
+        .unwrap()
 }
 
 #[test]
@@ -60,7 +63,12 @@ fn hand_made_bad_inputs_say_what_is_wrong() {
         let e = NavtechScan::decode_png(bytes, Some(0.3)).unwrap_err().to_string();
         assert!(e.contains(want), "{e}");
     }
-    assert!(NavtechScan::decode_png(&png, Some(-1.0)).unwrap_err().to_string().contains("range_resolution"));
+    assert!(
+        NavtechScan::decode_png(&png, Some(-1.0))
+            .unwrap_err()
+            .to_string()
+            .contains("range_resolution")
+    );
     // An RGB image is not a Navtech scan.
     let mut out = Vec::new();
     {
@@ -68,7 +76,9 @@ fn hand_made_bad_inputs_say_what_is_wrong() {
         e.set_color(png::ColorType::Rgb);
         e.write_header().unwrap().write_image_data(&[0u8; 120]).unwrap();
     }
-    assert!(NavtechScan::decode_png(&out, Some(0.3)).unwrap_err().to_string().contains("greyscale"));
+    assert!(
+        NavtechScan::decode_png(&out, Some(0.3)).unwrap_err().to_string().contains("greyscale")
+    );
 }
 
 /// Inputs `cargo +nightly fuzz run navtech_decode` found (kept in tests/fixtures/fuzz/): each

@@ -22,15 +22,25 @@ fn native_output_of_the_tiny_fixture_model_is_stable() {
     if std::env::var("RADAR_ISM_BLESS").is_ok() {
         let model = cfg.init(&device).unwrap();
         std::fs::write(fixture("tiny.bpk"), model.to_bytes().unwrap()).unwrap();
-        let scan: Vec<f32> = (0..cfg.polar.len()).map(|i| ((i * 7919) % 1000) as f32 / 1000.0).collect();
-        std::fs::write(fixture("tiny_scan.f32"), scan.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()).unwrap();
+        let scan: Vec<f32> =
+            (0..cfg.polar.len()).map(|i| ((i * 7919) % 1000) as f32 / 1000.0).collect();
+        std::fs::write(
+            fixture("tiny_scan.f32"),
+            scan.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>(),
+        )
+        .unwrap();
     }
-    let model = Ism::from_bytes(&cfg, &std::fs::read(fixture("tiny.bpk")).unwrap(), &device).unwrap();
+    let model =
+        Ism::from_bytes(&cfg, &std::fs::read(fixture("tiny.bpk")).unwrap(), &device).unwrap();
     let scan = f32s(&std::fs::read(fixture("tiny_scan.f32")).unwrap());
     let out = model.forward(scans_to_tensor(&[&scan], &cfg, &device).unwrap());
     let p = out.probability().into_data().try_into_vec::<f32>().unwrap();
     if std::env::var("RADAR_ISM_BLESS").is_ok() {
-        std::fs::write(fixture("tiny_p.f32"), p.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>()).unwrap();
+        std::fs::write(
+            fixture("tiny_p.f32"),
+            p.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>(),
+        )
+        .unwrap();
         std::fs::write(fixture("tiny.json"), serde_json::to_string_pretty(&cfg).unwrap()).unwrap();
     }
     let want = f32s(&std::fs::read(fixture("tiny_p.f32")).unwrap());

@@ -5,10 +5,10 @@
 #![cfg(not(target_arch = "wasm32"))]
 
 use radar_ism::geometry::{CartesianGrid, PolarGrid, to_polar};
-use radar_ism::sim::radar::Artefacts;
-use radar_ism::sim::world::{Kind, Object, Scene, World};
 use radar_ism::navtech::Layout;
+use radar_ism::sim::radar::Artefacts;
 use radar_ism::sim::world::TownStyle;
+use radar_ism::sim::world::{Kind, Object, Scene, World};
 use radar_ism::sim::{Dataset, Frame, Pose, SensorConfig, SimConfig, Simulator, Split};
 
 const EXTENT: [f64; 4] = [-200.0, -200.0, 200.0, 200.0];
@@ -48,13 +48,19 @@ fn speckle_of_a_homogeneous_patch_has_unit_contrast() {
     let cfg = physics();
     let g = cfg.polar;
     let f = frame_of(cfg.clone(), vec![]);
-    let patch: Vec<f64> = (0..g.azimuths).flat_map(|i| (250..300).map(move |j| (i, j))).map(|(i, j)| f.power[i * g.range_bins + j] as f64).collect();
+    let patch: Vec<f64> = (0..g.azimuths)
+        .flat_map(|i| (250..300).map(move |j| (i, j)))
+        .map(|(i, j)| f.power[i * g.range_bins + j] as f64)
+        .collect();
     let m = mean(patch.iter().copied());
     let sd = mean(patch.iter().map(|p| (p - m) * (p - m))).sqrt();
     assert!((sd / m - 1.0).abs() < 0.1, "speckle std/mean {}", sd / m);
     // The same from the 8-bit output, decoded back to power.
     let sim = Simulator::new(cfg.clone(), 1).unwrap();
-    let dec: Vec<f64> = (0..g.azimuths).flat_map(|i| (250..300).map(move |j| (i, j))).map(|(i, j)| sim.radar().byte_to_power(f.scan_bytes[i * g.range_bins + j])).collect();
+    let dec: Vec<f64> = (0..g.azimuths)
+        .flat_map(|i| (250..300).map(move |j| (i, j)))
+        .map(|(i, j)| sim.radar().byte_to_power(f.scan_bytes[i * g.range_bins + j]))
+        .collect();
     let m = mean(dec.iter().copied());
     let sd = mean(dec.iter().map(|p| (p - m) * (p - m))).sqrt();
     assert!((sd / m - 1.0).abs() < 0.15, "decoded speckle std/mean {}", sd / m);
@@ -62,7 +68,10 @@ fn speckle_of_a_homogeneous_patch_has_unit_contrast() {
     let mut quiet = cfg;
     quiet.radar.artefacts.speckle = false;
     let f = frame_of(quiet, vec![]);
-    let patch: Vec<f64> = (0..g.azimuths).flat_map(|i| (250..300).map(move |j| (i, j))).map(|(i, j)| f.power[i * g.range_bins + j] as f64).collect();
+    let patch: Vec<f64> = (0..g.azimuths)
+        .flat_map(|i| (250..300).map(move |j| (i, j)))
+        .map(|(i, j)| f.power[i * g.range_bins + j] as f64)
+        .collect();
     let m = mean(patch.iter().copied());
     let sd = mean(patch.iter().map(|p| (p - m) * (p - m))).sqrt();
     assert!(sd / m < 0.1);
@@ -93,7 +102,15 @@ fn a_car_behind_a_bus_is_unobserved_but_the_radar_sees_a_second_return() {
     let g = cfg.polar;
     let (i, j) = row_of(&g, 19.1, 0.0);
     let a = g.azimuths;
-    let around = |f: &Frame, j: usize| mean([a - 1, 0, 1].into_iter().map(|d| (i + d) % a).flat_map(|ii| (j - 2..=j + 2).map(move |jj| (ii, jj))).map(|(ii, jj)| f.power[ii * g.range_bins + jj] as f64));
+    let around = |f: &Frame, j: usize| {
+        mean(
+            [a - 1, 0, 1]
+                .into_iter()
+                .map(|d| (i + d) % a)
+                .flat_map(|ii| (j - 2..=j + 2).map(move |jj| (ii, jj)))
+                .map(|(ii, jj)| f.power[ii * g.range_bins + jj] as f64),
+        )
+    };
     let second = around(&with_car, j);
     let empty = around(&without, j);
     let (_, jb) = row_of(&g, 8.75, 0.0);
@@ -103,7 +120,13 @@ fn a_car_behind_a_bus_is_unobserved_but_the_radar_sees_a_second_return() {
     // Switching second returns off removes it.
     let mut first_only = cfg;
     first_only.radar.artefacts.second_returns = false;
-    let f = frame_of(first_only, vec![bus_broadside(10.0, 0.0), Object::rect([20.0, 0.0], std::f64::consts::FRAC_PI_2, 4.5, 1.8, 0.2, 1.5, Kind::Car)]);
+    let f = frame_of(
+        first_only,
+        vec![
+            bus_broadside(10.0, 0.0),
+            Object::rect([20.0, 0.0], std::f64::consts::FRAC_PI_2, 4.5, 1.8, 0.2, 1.5, Kind::Car),
+        ],
+    );
     assert!(around(&f, j) < 2.0 * empty);
 }
 
@@ -119,7 +142,12 @@ fn a_close_bus_draws_a_saturation_line_on_its_azimuth_only() {
     let g = cfg.polar;
     let far = |f: &Frame, i: usize| mean((200..300).map(|j| f.power[i * g.range_bins + j] as f64));
     let right = 100; // azimuth 90 deg
-    assert!(far(&on, right) > 10.0 * far(&off, right), "line {} vs {}", far(&on, right), far(&off, right));
+    assert!(
+        far(&on, right) > 10.0 * far(&off, right),
+        "line {} vs {}",
+        far(&on, right),
+        far(&off, right)
+    );
     assert!(far(&on, 300) < 1.5 * far(&off, 300), "no line on the far side");
 }
 
@@ -136,11 +164,20 @@ fn a_ghost_appears_at_the_mirror_image_behind_a_building_face() {
     let g = cfg.polar;
     // The mirror image of the car's near face lies at (39, 10 right): behind the wall.
     let (i, j) = row_of(&g, 39.0, 10.0);
-    let patch = |f: &Frame| (i - 1..=i + 1).flat_map(|ii| (j - 6..=j + 6).map(move |jj| (ii, jj))).map(|(ii, jj)| f.power[ii * g.range_bins + jj] as f64).fold(0.0, f64::max);
+    let patch = |f: &Frame| {
+        (i - 1..=i + 1)
+            .flat_map(|ii| (j - 6..=j + 6).map(move |jj| (ii, jj)))
+            .map(|(ii, jj)| f.power[ii * g.range_bins + jj] as f64)
+            .fold(0.0, f64::max)
+    };
     assert!(patch(&on) > 10.0 * patch(&off), "ghost {} vs {}", patch(&on), patch(&off));
     let grid = cfg.cartesian;
     let (r, c) = grid.cell_of(39.0, 10.0).unwrap();
-    assert_eq!(on.truth[r * grid.width + c], 1, "behind the face is the building itself, not a car");
+    assert_eq!(
+        on.truth[r * grid.width + c],
+        1,
+        "behind the face is the building itself, not a car"
+    );
 }
 
 fn check_label_rules(f: &Frame, grid: &CartesianGrid, bins: usize) {
@@ -165,12 +202,20 @@ fn check_label_rules(f: &Frame, grid: &CartesianGrid, bins: usize) {
         match (f.observability[c], f.labels[c]) {
             (1, 0) => {
                 free += 1;
-                assert!(r <= last[b] + slack, "free cell at {r:.1} m behind the last return {:.1} m", last[b]);
+                assert!(
+                    r <= last[b] + slack,
+                    "free cell at {r:.1} m behind the last return {:.1} m",
+                    last[b]
+                );
             }
             (2, _) => {
                 partial += 1;
                 if first[b].is_finite() {
-                    assert!(r >= first[b] - slack, "partially observed cell at {r:.1} m before the first return {:.1} m", first[b]);
+                    assert!(
+                        r >= first[b] - slack,
+                        "partially observed cell at {r:.1} m before the first return {:.1} m",
+                        first[b]
+                    );
                 }
             }
             (0, 1) => panic!("an unobserved cell carries an occupied label"),
@@ -219,14 +264,25 @@ fn same_seed_same_frame_bit_for_bit() {
     assert_eq!(a.scan_bytes, b.scan_bytes);
     assert_eq!(a.labels, b.labels);
     let native = a.native.as_ref().map(|n| n.power.clone()).unwrap_or_default();
-    let h = fnv1a(native.iter().copied().chain(a.scan_bytes.iter().copied()).chain(a.labels.iter().copied()).chain(a.observability.iter().copied()).chain(a.truth.iter().copied()));
+    let h = fnv1a(
+        native
+            .iter()
+            .copied()
+            .chain(a.scan_bytes.iter().copied())
+            .chain(a.labels.iter().copied())
+            .chain(a.observability.iter().copied())
+            .chain(a.truth.iter().copied()),
+    );
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/frame_hash.txt");
     if std::env::var("RADAR_ISM_BLESS").is_ok() {
         std::fs::write(path, format!("{h:016x}\n")).unwrap();
     }
     let want = std::fs::read_to_string(path).unwrap();
     assert_eq!(format!("{h:016x}"), want.trim(), "the simulator's output changed");
-    assert_ne!(Simulator::new(SimConfig::default(), 2025).unwrap().frame(3).scan_bytes, a.scan_bytes);
+    assert_ne!(
+        Simulator::new(SimConfig::default(), 2025).unwrap().frame(3).scan_bytes,
+        a.scan_bytes
+    );
 }
 
 #[test]
@@ -236,10 +292,17 @@ fn a_drive_renders_at_its_sensors_native_bins_and_is_resampled_like_a_real_scan(
     for seed in 0..12 {
         let sim = Simulator::new(cfg.clone(), seed).unwrap();
         let native = *sim.native_grid();
-        let layout = cfg.sensor.layouts.iter().find(|l| (l.range_resolution_m() - native.bin_size_m).abs() < 1e-9).expect("a drawn layout");
+        let layout = cfg
+            .sensor
+            .layouts
+            .iter()
+            .find(|l| (l.range_resolution_m() - native.bin_size_m).abs() < 1e-9)
+            .expect("a drawn layout");
         seen.insert(format!("{layout:?}"));
         // Only as far as the model reads, never more bins than the sensor has.
-        assert!(native.max_range_m() >= cfg.polar.max_range_m() && native.range_bins <= layout.bins());
+        assert!(
+            native.max_range_m() >= cfg.polar.max_range_m() && native.range_bins <= layout.bins()
+        );
         if seed < 3 {
             let f = sim.frame(2);
             let nav = f.native.as_ref().expect("a native scan");
@@ -261,14 +324,18 @@ fn the_model_grid_sensor_keeps_the_first_simulator() {
 fn native_speckle_is_correlated_along_range_like_oxfords() {
     // Noise only (an empty world): neighbouring native bins of a CTS350-X are correlated ~0.95,
     // so the simulator's must be too (the first simulator drew each bin independently).
-    let mut cfg = SimConfig::default();
-    cfg.sensor = SensorConfig { layouts: vec![Layout::Oxford], vary: false };
+    let cfg = SimConfig {
+        sensor: SensorConfig { layouts: vec![Layout::Oxford], vary: false },
+        ..SimConfig::default()
+    };
     let f = frame_of(cfg, vec![]);
     let nav = f.native.unwrap();
-    let (b0, b1) = ((60.0 / nav.range_resolution_m) as usize, (88.0 / nav.range_resolution_m) as usize);
+    let (b0, b1) =
+        ((60.0 / nav.range_resolution_m) as usize, (88.0 / nav.range_resolution_m) as usize);
     let (mut xy, mut xx) = (0.0, 0.0);
     for i in 0..nav.rows() {
-        let row: Vec<f64> = nav.power[i * nav.bins + b0..i * nav.bins + b1].iter().map(|&v| v as f64).collect();
+        let row: Vec<f64> =
+            nav.power[i * nav.bins + b0..i * nav.bins + b1].iter().map(|&v| v as f64).collect();
         let m = row.iter().sum::<f64>() / row.len() as f64;
         xy += row.windows(2).map(|w| (w[0] - m) * (w[1] - m)).sum::<f64>();
         xx += row.iter().map(|v| (v - m) * (v - m)).sum::<f64>();
@@ -283,7 +350,14 @@ fn native_speckle_is_correlated_along_range_like_oxfords() {
 
 #[test]
 fn the_ego_drives_on_the_road_in_every_town_style() {
-    for style in [TownStyle::Grid, TownStyle::Oblique, TownStyle::Curved, TownStyle::Canyon, TownStyle::Suburban, TownStyle::Organic] {
+    for style in [
+        TownStyle::Grid,
+        TownStyle::Oblique,
+        TownStyle::Curved,
+        TownStyle::Canyon,
+        TownStyle::Suburban,
+        TownStyle::Organic,
+    ] {
         let mut cfg = SimConfig::default();
         cfg.town.styles = vec![style];
         for seed in 0..3 {
@@ -291,14 +365,23 @@ fn the_ego_drives_on_the_road_in_every_town_style() {
             assert_eq!(sim.world().style, style);
             for k in (0..40).step_by(3) {
                 let p = sim.pose(k);
-                let inside = sim.world().statics.iter().filter(|o| matches!(o.kind, Kind::Building | Kind::Wall)).any(|o| {
-                    let n = o.footprint.len();
-                    (0..n).all(|i| {
-                        let (a, b) = (o.footprint[i], o.footprint[(i + 1) % n]);
-                        (b[0] - a[0]) * (p.y_m - a[1]) - (b[1] - a[1]) * (p.x_m - a[0]) >= 0.0
-                    })
-                });
-                assert!(!inside, "{style:?} town {seed}: frame {k} at ({:.1}, {:.1}) is inside a building", p.x_m, p.y_m);
+                let inside = sim
+                    .world()
+                    .statics
+                    .iter()
+                    .filter(|o| matches!(o.kind, Kind::Building | Kind::Wall))
+                    .any(|o| {
+                        let n = o.footprint.len();
+                        (0..n).all(|i| {
+                            let (a, b) = (o.footprint[i], o.footprint[(i + 1) % n]);
+                            (b[0] - a[0]) * (p.y_m - a[1]) - (b[1] - a[1]) * (p.x_m - a[0]) >= 0.0
+                        })
+                    });
+                assert!(
+                    !inside,
+                    "{style:?} town {seed}: frame {k} at ({:.1}, {:.1}) is inside a building",
+                    p.x_m, p.y_m
+                );
             }
         }
     }
@@ -318,7 +401,7 @@ fn bent_towns_are_not_axis_aligned() {
                 let (a, b) = (o.footprint[i], o.footprint[(i + 1) % o.footprint.len()]);
                 let angle = (b[1] - a[1]).atan2(b[0] - a[0]).to_degrees().rem_euclid(90.0);
                 n += 1;
-                k += (angle < 5.0 || angle > 85.0) as usize;
+                k += !(5.0..=85.0).contains(&angle) as usize;
             }
         }
         k as f64 / n as f64

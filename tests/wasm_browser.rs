@@ -4,8 +4,8 @@
 use radar_ism::wasm;
 
 mod wasm_common;
-use wasm_common::{f32a, obj, u8a};
 use wasm_bindgen_test::*;
+use wasm_common::{f32a, obj, u8a};
 
 wasm_bindgen_test_configure!(run_in_browser);
 
@@ -19,10 +19,10 @@ fn probit_head_runs_in_the_browser() {
 
 #[wasm_bindgen_test]
 fn resampling_runs_in_the_browser() {
-    let cart = wasm::polar_to_cartesian(f32a(&vec![0.5f32; 32 * 24]), 32.0, 24.0, 1.0, 40.0, 1.0).unwrap();
+    let cart =
+        wasm::polar_to_cartesian(f32a(&vec![0.5f32; 32 * 24]), 32.0, 24.0, 1.0, 40.0, 1.0).unwrap();
     assert!((cart[20 * 40 + 20] - 0.5).abs() < 1e-6);
 }
-
 
 fn f32s(bytes: &[u8]) -> Vec<f32> {
     bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
@@ -34,9 +34,12 @@ fn options(backend: &str) -> wasm_bindgen::JsValue {
 }
 
 async fn probability(backend: &str) -> (String, Option<String>, Vec<f32>) {
-    let ism = wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), options(backend)).await.unwrap();
+    let ism = wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), options(backend))
+        .await
+        .unwrap();
     let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
-    let map = ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32.0, 24.0).await.unwrap();
+    let map =
+        ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32.0, 24.0).await.unwrap();
     (ism.backend(), ism.fallback_reason(), map.probability())
 }
 
@@ -67,13 +70,18 @@ async fn webgpu_agrees_with_the_cpu() {
 #[cfg(feature = "wgpu")]
 #[wasm_bindgen_test]
 async fn a_gpu_lost_mid_stream_falls_back_to_the_cpu_and_carries_on() {
-    let ism = wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), options("auto")).await.unwrap();
+    let ism =
+        wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), options("auto")).await.unwrap();
     assert_eq!(ism.backend(), "webgpu");
     let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
     let input = || -> wasm_bindgen::JsValue { js_sys::Float32Array::from(scan.as_slice()).into() };
     let first = ism.infer(input(), 32.0, 24.0).await.unwrap().probability();
     ism.simulate_gpu_loss();
-    let during = ism.infer(input(), 32.0, 24.0).await.expect("the frame the GPU was lost on is redone on the CPU").probability();
+    let during = ism
+        .infer(input(), 32.0, 24.0)
+        .await
+        .expect("the frame the GPU was lost on is redone on the CPU")
+        .probability();
     assert_eq!(ism.backend(), "cpu");
     assert!(ism.fallback_reason().unwrap().contains("WebGPU failed while streaming"));
     let after = ism.infer(input(), 32.0, 24.0).await.unwrap().probability();
@@ -94,5 +102,9 @@ async fn auto_falls_back_to_the_cpu_and_says_why() {
     let (backend, why, _) = probability("auto").await;
     assert_eq!(backend, "cpu");
     assert!(why.unwrap().contains("wgpu"));
-    assert!(wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), options("webgpu")).await.is_err());
+    assert!(
+        wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), options("webgpu"))
+            .await
+            .is_err()
+    );
 }

@@ -5,8 +5,8 @@
 use radar_ism::wasm;
 
 mod wasm_common;
-use wasm_common::{f32a, obj, u8a};
 use wasm_bindgen_test::*;
+use wasm_common::{f32a, obj, u8a};
 
 #[wasm_bindgen_test]
 fn probit_head_matches_the_quadrature() {
@@ -50,7 +50,9 @@ fn the_simulator_gives_the_native_frame_bit_for_bit() {
     let f = Simulator::new(SimConfig::default(), 2024).unwrap().frame(3);
     let mut h = 0xcbf2_9ce4_8422_2325u64;
     let native = f.native.as_ref().map(|n| n.power.clone()).unwrap_or_default();
-    for b in native.iter().chain(&f.scan_bytes).chain(&f.labels).chain(&f.observability).chain(&f.truth) {
+    for b in
+        native.iter().chain(&f.scan_bytes).chain(&f.labels).chain(&f.observability).chain(&f.truth)
+    {
         h = (h ^ *b as u64).wrapping_mul(0x0100_0000_01b3);
     }
     assert_eq!(format!("{h:016x}"), include_str!("fixtures/frame_hash.txt").trim());
@@ -65,13 +67,15 @@ fn tiny_options(backend: &str) -> wasm_bindgen::JsValue {
     obj(serde_json::json!({ "backend": backend, "config": cfg }))
 }
 
-
 #[wasm_bindgen_test]
 async fn cpu_inference_equals_the_native_result() {
-    let ism = wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), tiny_options("cpu")).await.unwrap();
+    let ism = wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), tiny_options("cpu"))
+        .await
+        .unwrap();
     assert_eq!(ism.backend(), "cpu");
     let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
-    let map = ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32.0, 24.0).await.unwrap();
+    let map =
+        ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32.0, 24.0).await.unwrap();
     let want = f32s(include_bytes!("fixtures/tiny_p.f32"));
     let p = map.probability();
     assert_eq!((map.width(), map.height()), (40, 40));
@@ -95,10 +99,14 @@ async fn bad_model_inputs_are_errors() {
     assert!(wasm::Ism::create(u8a(&w), fast).await.is_err());
     let ism = wasm::Ism::create(u8a(&w), tiny_options("cpu")).await.unwrap();
     assert!(ism.infer(js_sys::Float32Array::new_with_length(10).into(), 32.0, 24.0).await.is_err());
-    assert!(ism.infer(js_sys::Float32Array::new_with_length(32 * 24).into(), 30.0, 24.0).await.is_err());
+    assert!(
+        ism.infer(js_sys::Float32Array::new_with_length(32 * 24).into(), 30.0, 24.0).await.is_err()
+    );
     let mut nan = vec![0.1f32; 32 * 24];
     nan[5] = f32::NAN;
-    assert!(ism.infer(js_sys::Float32Array::from(nan.as_slice()).into(), 32.0, 24.0).await.is_err());
+    assert!(
+        ism.infer(js_sys::Float32Array::from(nan.as_slice()).into(), 32.0, 24.0).await.is_err()
+    );
     assert!(ism.infer(wasm_bindgen::JsValue::from_str("scan"), 32.0, 24.0).await.is_err());
 }
 
@@ -107,12 +115,17 @@ fn detectors_and_drives_run_in_wasm() {
     let drive = wasm::Drive::new(7.0, wasm_bindgen::JsValue::UNDEFINED).unwrap();
     let f = drive.frame(2.0).unwrap();
     assert_eq!(f.scan().len(), 400 * 300);
-    let opts = obj(serde_json::json!({ "method": "cfar-1d-polar", "guard": 1, "train": 32, "pfa": 1e-3 }));
+    let opts =
+        obj(serde_json::json!({ "method": "cfar-1d-polar", "guard": 1, "train": 32, "pfa": 1e-3 }));
     let map = wasm::detect(f32a(&f.scan()), opts).unwrap();
     assert_eq!(map.len(), 600 * 600);
-    let iou = wasm::frame_iou(u8a(&map), u8a(&f.labels()), u8a(&f.observability()), u8a(&f.truth())).unwrap();
+    let iou =
+        wasm::frame_iou(u8a(&map), u8a(&f.labels()), u8a(&f.observability()), u8a(&f.truth()))
+            .unwrap();
     assert!(iou[1] > 0.5, "free IoU {}", iou[1]);
-    let bad = obj(serde_json::json!({ "method": "cfar-1d-polar", "guard": 1, "train": 500, "pfa": 1e-3 }));
+    let bad = obj(
+        serde_json::json!({ "method": "cfar-1d-polar", "guard": 1, "train": 500, "pfa": 1e-3 }),
+    );
     assert!(wasm::detect(f32a(&f.scan()), bad).is_err());
     let bogus = obj(serde_json::json!({ "speckel": false }));
     assert!(wasm::Drive::new(7.0, bogus).is_err());
@@ -125,6 +138,9 @@ fn detectors_and_drives_run_in_wasm() {
     assert!(back.iter().zip(f.scan()).all(|(a, b)| (a - b).abs() <= 0.5 / 255.0 + 1e-6));
     // The native scan, as the drive's sensor wrote it, decodes at its own bin size.
     let native = f.native_png().unwrap().expect("a drive draws a real sensor");
-    assert_eq!(wasm::decode_navtech_png(u8a(&native), f.native_range_resolution()).unwrap(), f.scan());
+    assert_eq!(
+        wasm::decode_navtech_png(u8a(&native), f.native_range_resolution()).unwrap(),
+        f.scan()
+    );
     assert!(wasm::decode_navtech_png(u8a(&png[..100]), 0.3).is_err());
 }

@@ -41,7 +41,12 @@ thread_local! {
 /// whatever was there (callers overwrite every element).
 fn take(len: usize) -> Vec<f32> {
     let reused = SCRATCH.with_borrow_mut(|pool| {
-        let best = pool.iter().enumerate().filter(|(_, v)| v.capacity() >= len).min_by_key(|(_, v)| v.capacity()).map(|(i, _)| i);
+        let best = pool
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.capacity() >= len)
+            .min_by_key(|(_, v)| v.capacity())
+            .map(|(i, _)| i);
         best.map(|i| pool.swap_remove(i))
     });
     let mut v = reused.unwrap_or_default();
@@ -95,7 +100,15 @@ impl Padded {
     /// Copies `src` (`channels x h x w`) into channels `c0..`, offset by `pad` rows and columns,
     /// zeros around it; with `circular_rows` the `pad` rows above and below wrap around instead
     /// (the azimuth axis).
-    fn fill(&mut self, c0: usize, src: &[f32], h: usize, w: usize, pad: usize, circular_rows: bool) {
+    fn fill(
+        &mut self,
+        c0: usize,
+        src: &[f32],
+        h: usize,
+        w: usize,
+        pad: usize,
+        circular_rows: bool,
+    ) {
         let (plane, stride, rows) = (self.plane_len(), self.stride, self.rows);
         for (c, s) in src.chunks_exact(h * w).enumerate() {
             let dst = &mut self.data[(c0 + c) * plane..(c0 + c + 1) * plane];
@@ -135,7 +148,9 @@ impl Padded {
                 }
                 let sy = (y - pad) / 2;
                 row[..pad].fill(0.0);
-                for (pair, &v) in row[pad..pad + 2 * w].chunks_exact_mut(2).zip(&s[sy * w..(sy + 1) * w]) {
+                for (pair, &v) in
+                    row[pad..pad + 2 * w].chunks_exact_mut(2).zip(&s[sy * w..(sy + 1) * w])
+                {
                     pair[0] = v;
                     pair[1] = v;
                 }
@@ -172,7 +187,8 @@ impl Layer {
             let (b, lane) = (o / OB, o % OB);
             for c in 0..c_in {
                 for t in 0..k * k {
-                    weights[((b * c_in + c) * k * k + t) * OB + lane] = src[(o * c_in + c) * k * k + t];
+                    weights[((b * c_in + c) * k * k + t) * OB + lane] =
+                        src[(o * c_in + c) * k * k + t];
                 }
             }
         }
@@ -199,7 +215,8 @@ impl Layer {
         let band = band_rows(h, self.c_out.div_ceil(OB));
         let mut tasks: Vec<(usize, usize, Vec<&mut [f32]>)> = Vec::new();
         for (b, block) in out.chunks_mut(OB * h * w).enumerate() {
-            let mut planes: Vec<_> = block.chunks_mut(h * w).map(|p| p.chunks_mut(band * w)).collect();
+            let mut planes: Vec<_> =
+                block.chunks_mut(h * w).map(|p| p.chunks_mut(band * w)).collect();
             for y0 in (0..h).step_by(band) {
                 tasks.push((b, y0, planes.iter_mut().map(|p| p.next().expect("band")).collect()));
             }
@@ -209,10 +226,30 @@ impl Layer {
     }
 
     /// Rows `y0..` of output block `b`, written into `planes` (one slice per output channel).
-    fn block_rows(&self, src: &Padded, b: usize, y0: usize, w: usize, relu: bool, planes: &mut [&mut [f32]]) {
-        let wb = &self.weights[b * self.c_in * self.k * self.k * OB..][..self.c_in * self.k * self.k * OB];
-        let bias: [f32; OB] = std::array::from_fn(|o| self.bias.get(b * OB + o).copied().unwrap_or(0.0));
-        let job = Job { src: &src.data, plane: src.plane_len(), stride: src.stride, c_in: self.c_in, weights: wb, bias, y0, w, relu };
+    fn block_rows(
+        &self,
+        src: &Padded,
+        b: usize,
+        y0: usize,
+        w: usize,
+        relu: bool,
+        planes: &mut [&mut [f32]],
+    ) {
+        let wb = &self.weights[b * self.c_in * self.k * self.k * OB..]
+            [..self.c_in * self.k * self.k * OB];
+        let bias: [f32; OB] =
+            std::array::from_fn(|o| self.bias.get(b * OB + o).copied().unwrap_or(0.0));
+        let job = Job {
+            src: &src.data,
+            plane: src.plane_len(),
+            stride: src.stride,
+            c_in: self.c_in,
+            weights: wb,
+            bias,
+            y0,
+            w,
+            relu,
+        };
         run_kernel(&job, self.k, planes, self.portable);
     }
 }
@@ -387,7 +424,13 @@ fn kernel_portable(job: &Job, k: usize, planes: &mut [&mut [f32]]) {
 
 /// Writes a strip's sums (row `r` of the task, columns `x0..`) with bias and activation.
 #[inline(always)]
-fn write_strip<const XS: usize>(job: &Job, planes: &mut [&mut [f32]], r: usize, x0: usize, sums: &[[f32; XS]; OB]) {
+fn write_strip<const XS: usize>(
+    job: &Job,
+    planes: &mut [&mut [f32]],
+    r: usize,
+    x0: usize,
+    sums: &[[f32; XS]; OB],
+) {
     let w = job.w;
     let n = XS.min(w - x0);
     for ((plane, sums), bias) in planes.iter_mut().zip(sums).zip(job.bias) {
@@ -414,7 +457,10 @@ fn pool2(src: &[f32], h: usize, w: usize) -> Vec<f32> {
         for (i, row) in dst.chunks_exact_mut(ow).enumerate() {
             let (top, bottom) = (&plane[2 * i * w..][..w], &plane[(2 * i + 1) * w..][..w]);
             for (j, o) in row.iter_mut().enumerate() {
-                *o = larger(larger(top[2 * j], top[2 * j + 1]), larger(bottom[2 * j], bottom[2 * j + 1]));
+                *o = larger(
+                    larger(top[2 * j], top[2 * j + 1]),
+                    larger(bottom[2 * j], bottom[2 * j + 1]),
+                );
             }
         }
     });
@@ -438,11 +484,14 @@ fn resample(s: &PolarToCartesian, src: &[f32]) -> Vec<f32> {
     let mut out = take(channels * n);
     let band = n.div_ceil(16);
     let mut planes: Vec<_> = out.chunks_mut(n).map(|p| p.chunks_mut(band)).collect();
-    let tasks: Vec<(usize, Vec<&mut [f32]>)> = (0..n.div_ceil(band)).map(|t| (t * band, planes.iter_mut().map(|p| p.next().expect("band")).collect())).collect();
+    let tasks: Vec<(usize, Vec<&mut [f32]>)> = (0..n.div_ceil(band))
+        .map(|t| (t * band, planes.iter_mut().map(|p| p.next().expect("band")).collect()))
+        .collect();
     let interleaved_ref = &interleaved;
     for_each(tasks, |(first, mut dst)| {
         let cells = dst[0].len();
-        let (index, weight) = (&s.index[4 * first..4 * (first + cells)], &s.weight[4 * first..4 * (first + cells)]);
+        let (index, weight) =
+            (&s.index[4 * first..4 * (first + cells)], &s.weight[4 * first..4 * (first + cells)]);
         for (cell, (i, wt)) in index.chunks_exact(4).zip(weight.chunks_exact(4)).enumerate() {
             let at = |k: usize| &interleaved_ref[i[k] as usize * channels..][..channels];
             let (a, b, c, d) = (at(0), at(1), at(2), at(3));
@@ -471,7 +520,12 @@ pub(super) struct Maps {
 impl CpuIsm {
     /// The forward pass of one scan (`azimuths x range_bins`), the steps of
     /// [`Ism::forward_tensor`](super::Ism::forward_tensor) in the same order.
-    pub(super) fn forward(&self, cfg: &super::IsmConfig, samplers: &[&PolarToCartesian], scan: &[f32]) -> Maps {
+    pub(super) fn forward(
+        &self,
+        cfg: &super::IsmConfig,
+        samplers: &[&PolarToCartesian],
+        scan: &[f32],
+    ) -> Maps {
         let levels = cfg.encoder_channels.len();
         let (mut h, mut w) = (cfg.polar.azimuths, cfg.polar.range_bins);
         let mut x = take(scan.len());
@@ -479,7 +533,7 @@ impl CpuIsm {
             *o = (v - 0.25) * 4.0;
         }
         let mut skips = Vec::with_capacity(levels);
-        for l in 0..levels {
+        for (l, sampler) in samplers.iter().enumerate().take(levels) {
             if l > 0 {
                 let pooled = pool2(&x, h, w);
                 give(std::mem::replace(&mut x, pooled));
@@ -490,13 +544,13 @@ impl CpuIsm {
                 input.fill(0, &x, h, w, layer.k / 2, true);
                 give(std::mem::replace(&mut x, layer.forward(&input, h, w, true)));
             }
-            skips.push(resample(samplers[l], &x));
+            skips.push(resample(sampler, &x));
         }
         give(x);
         let mut layers = self.decoder.iter();
         let mut below: Option<(Vec<f32>, usize, usize)> = None;
-        for l in (0..levels).rev() {
-            let grid = samplers[l].cartesian;
+        for (l, sampler) in samplers.iter().enumerate().take(levels).rev() {
+            let grid = sampler.cartesian;
             let (h, w) = (grid.height, grid.width);
             let mut z = std::mem::take(&mut skips[l]);
             for n in 0..cfg.decoder_convs[l] {

@@ -41,13 +41,17 @@ pub fn noise_floor(scan: &[f32], azimuths: usize, range_bins: usize) -> (Vec<f32
     let mut window = Vec::with_capacity(azimuths * (2 * FLOOR_HALF_WINDOW + 1));
     for (b, f) in floor.iter_mut().enumerate() {
         window.clear();
-        let (lo, hi) = (b.saturating_sub(FLOOR_HALF_WINDOW), (b + FLOOR_HALF_WINDOW).min(range_bins - 1));
+        let (lo, hi) =
+            (b.saturating_sub(FLOOR_HALF_WINDOW), (b + FLOOR_HALF_WINDOW).min(range_bins - 1));
         for row in scan.chunks_exact(range_bins) {
             window.extend_from_slice(&row[lo..=hi]);
         }
         *f = median(&mut window);
     }
-    let mut deviations: Vec<f32> = scan.chunks_exact(range_bins).flat_map(|row| row.iter().zip(&floor).map(|(v, f)| (v - f).abs())).collect();
+    let mut deviations: Vec<f32> = scan
+        .chunks_exact(range_bins)
+        .flat_map(|row| row.iter().zip(&floor).map(|(v, f)| (v - f).abs()))
+        .collect();
     let spread = (1.4826 * median(&mut deviations)).max(MIN_SPREAD);
     (floor, spread)
 }
@@ -57,7 +61,11 @@ pub fn normalise(scan: &[f32], azimuths: usize, range_bins: usize) -> Vec<f32> {
     let (floor, spread) = noise_floor(scan, azimuths, range_bins);
     let mut out = Vec::with_capacity(scan.len());
     for row in scan.chunks_exact(range_bins) {
-        out.extend(row.iter().zip(&floor).map(|(v, f)| ((v - f) / spread).clamp(-CLIP_LOW, CLIP_HIGH) / SCALE));
+        out.extend(
+            row.iter()
+                .zip(&floor)
+                .map(|(v, f)| ((v - f) / spread).clamp(-CLIP_LOW, CLIP_HIGH) / SCALE),
+        );
     }
     out
 }

@@ -72,14 +72,32 @@ impl Default for LidarConfig {
 impl LidarConfig {
     /// Validates every field, naming the one at fault.
     pub fn validate(&self) -> Result<()> {
-        if self.elevations_deg.is_empty() || self.elevations_deg.len() > 256 || self.elevations_deg.iter().any(|e| !(e.is_finite() && e.abs() < 89.0)) {
-            return Err(Error::param("lidar.elevations_deg", "1 to 256 finite angles within +-89 deg", format!("{} beams", self.elevations_deg.len())));
+        if self.elevations_deg.is_empty()
+            || self.elevations_deg.len() > 256
+            || self.elevations_deg.iter().any(|e| !(e.is_finite() && e.abs() < 89.0))
+        {
+            return Err(Error::param(
+                "lidar.elevations_deg",
+                "1 to 256 finite angles within +-89 deg",
+                format!("{} beams", self.elevations_deg.len()),
+            ));
         }
-        if self.offsets_m.is_empty() || self.offsets_m.len() > 8 || self.offsets_m.iter().any(|o| !(o.is_finite() && o.abs() < 5.0)) {
-            return Err(Error::param("lidar.offsets_m", "1 to 8 offsets within +-5 m", format!("{:?}", self.offsets_m)));
+        if self.offsets_m.is_empty()
+            || self.offsets_m.len() > 8
+            || self.offsets_m.iter().any(|o| !(o.is_finite() && o.abs() < 5.0))
+        {
+            return Err(Error::param(
+                "lidar.offsets_m",
+                "1 to 8 offsets within +-5 m",
+                format!("{:?}", self.offsets_m),
+            ));
         }
         let check = |name: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(Error::param(format!("lidar.{name}"), format!("a value in [{lo}, {hi}]"), v)) }
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(Error::param(format!("lidar.{name}"), format!("a value in [{lo}, {hi}]"), v))
+            }
         };
         check("roof_m", self.roof_m, 0.2, 10.0)?;
         check("azimuth_step_deg", self.azimuth_step_deg, 0.05, 10.0)?;
@@ -89,7 +107,11 @@ impl LidarConfig {
         check("truth_band_m[0]", self.truth_band_m[0], 0.0, 10.0)?;
         check("truth_band_m[1]", self.truth_band_m[1], self.truth_band_m[0], 20.0)?;
         if !(8..=16_384).contains(&self.label_azimuths) {
-            return Err(Error::param("lidar.label_azimuths", "an integer in [8, 16384]", self.label_azimuths));
+            return Err(Error::param(
+                "lidar.label_azimuths",
+                "an integer in [8, 16384]",
+                self.label_azimuths,
+            ));
         }
         Ok(())
     }
@@ -123,7 +145,10 @@ impl CellPolar {
                 let (x, y) = grid.cell_centre_m(row, col);
                 let (r, a) = crate::geometry::to_polar(x, y);
                 range_m.push(r as f32);
-                bin.push(((a / std::f64::consts::TAU * label_azimuths as f64) as usize % label_azimuths) as u16);
+                bin.push(
+                    ((a / std::f64::consts::TAU * label_azimuths as f64) as usize % label_azimuths)
+                        as u16,
+                );
             }
         }
         Self { range_m, bin }
@@ -143,7 +168,10 @@ pub fn label(
     seed: u64,
 ) -> Labels {
     let mut rng = SimRng::new(seed);
-    let (fwd, right) = ([libm::cos(heading_rad), libm::sin(heading_rad)], [libm::sin(heading_rad), -libm::cos(heading_rad)]);
+    let (fwd, right) = (
+        [libm::cos(heading_rad), libm::sin(heading_rad)],
+        [libm::sin(heading_rad), -libm::cos(heading_rad)],
+    );
     let band = (cfg.roof_m - cfg.band_below_roof_m, cfg.roof_m + cfg.band_above_roof_m);
     let slopes: Vec<f64> = cfg.elevations_deg.iter().map(|e| libm::tan(e.to_radians())).collect();
     let steps = (360.0 / cfg.azimuth_step_deg).round() as usize;
@@ -153,18 +181,21 @@ pub fn label(
     for &offset in &cfg.offsets_m {
         let o = [origin[0] + right[0] * offset, origin[1] + right[1] * offset];
         for s in 0..steps {
-            let az = (s as f64 + 0.5 * (offset > 0.0) as u8 as f64) * cfg.azimuth_step_deg.to_radians();
+            let az =
+                (s as f64 + 0.5 * (offset > 0.0) as u8 as f64) * cfg.azimuth_step_deg.to_radians();
             let (c, sn) = (libm::cos(az), libm::sin(az));
             let dir = [c * fwd[0] + sn * right[0], c * fwd[1] + sn * right[1]];
             scene.cast(o, dir, cfg.max_range_m, &mut stamp, &mut crossings);
             for &k in &slopes {
-                if let Some((d, z)) = first_hit(&crossings, cfg.roof_m, k, cfg.max_range_m, &mut rng) {
-                    if z >= band.0 && z <= band.1 {
-                        // Sensor-frame point (vehicle centre).
-                        let x = d * c;
-                        let y = offset + d * sn;
-                        points.push([x as f32, y as f32]);
-                    }
+                if let Some((d, z)) =
+                    first_hit(&crossings, cfg.roof_m, k, cfg.max_range_m, &mut rng)
+                    && z >= band.0
+                    && z <= band.1
+                {
+                    // Sensor-frame point (vehicle centre).
+                    let x = d * c;
+                    let y = offset + d * sn;
+                    points.push([x as f32, y as f32]);
                 }
             }
         }
@@ -215,7 +246,13 @@ pub fn label(
 }
 
 /// Where a beam of slope `k` from height `h` first stops: `(distance, height)`.
-fn first_hit(crossings: &[Crossing<'_>], h: f64, k: f64, max_m: f64, rng: &mut SimRng) -> Option<(f64, f64)> {
+fn first_hit(
+    crossings: &[Crossing<'_>],
+    h: f64,
+    k: f64,
+    max_m: f64,
+    rng: &mut SimRng,
+) -> Option<(f64, f64)> {
     let ground = if k < 0.0 { h / -k } else { f64::INFINITY };
     for c in crossings {
         if c.hit.inside {
@@ -248,13 +285,22 @@ fn first_hit(crossings: &[Crossing<'_>], h: f64, k: f64, max_m: f64, rng: &mut S
             return Some((d, h + k * d));
         }
     }
-    (ground <= max_m).then(|| (ground, 0.0))
+    (ground <= max_m).then_some((ground, 0.0))
 }
 
 /// The true occupancy: every cell a footprint overlaps, for objects within the truth band.
-pub fn truth(cfg: &LidarConfig, objects: &[&Object], origin: Vec2, heading_rad: f64, grid: &CartesianGrid) -> Vec<u8> {
+pub fn truth(
+    cfg: &LidarConfig,
+    objects: &[&Object],
+    origin: Vec2,
+    heading_rad: f64,
+    grid: &CartesianGrid,
+) -> Vec<u8> {
     let mut out = vec![0u8; grid.len()];
-    let (fwd, right) = ([libm::cos(heading_rad), libm::sin(heading_rad)], [libm::sin(heading_rad), -libm::cos(heading_rad)]);
+    let (fwd, right) = (
+        [libm::cos(heading_rad), libm::sin(heading_rad)],
+        [libm::sin(heading_rad), -libm::cos(heading_rad)],
+    );
     let cs = grid.cell_size_m;
     for o in objects.iter().filter(|o| o.spans(cfg.truth_band_m[0], cfg.truth_band_m[1])) {
         // Footprint in continuous grid coordinates (column, row).

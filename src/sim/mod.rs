@@ -67,8 +67,17 @@ impl Default for SimConfig {
 impl SimConfig {
     /// Validates every field, naming the one at fault.
     pub fn validate(&self) -> Result<()> {
-        PolarGrid::with_offset(self.polar.azimuths, self.polar.range_bins, self.polar.bin_size_m, self.polar.azimuth0_rad)?;
-        CartesianGrid::new(self.cartesian.height, self.cartesian.width, self.cartesian.cell_size_m)?;
+        PolarGrid::with_offset(
+            self.polar.azimuths,
+            self.polar.range_bins,
+            self.polar.bin_size_m,
+            self.polar.azimuth0_rad,
+        )?;
+        CartesianGrid::new(
+            self.cartesian.height,
+            self.cartesian.width,
+            self.cartesian.cell_size_m,
+        )?;
         if self.polar.len() > 4096 * 4096 {
             return Err(Error::param("polar", "at most 4096 x 4096 cells", self.polar.len()));
         }
@@ -78,13 +87,28 @@ impl SimConfig {
         self.lidar.validate()?;
         let s = self.ego_speed_mps;
         if !(s[0].is_finite() && s[1].is_finite() && s[0] >= 0.0 && s[1] >= s[0] && s[1] <= 40.0) {
-            return Err(Error::param("ego_speed_mps", "[min, max] within [0, 40] m/s", format!("{s:?}")));
+            return Err(Error::param(
+                "ego_speed_mps",
+                "[min, max] within [0, 40] m/s",
+                format!("{s:?}"),
+            ));
         }
-        if !(self.frame_rate_hz.is_finite() && self.frame_rate_hz > 0.1 && self.frame_rate_hz <= 100.0) {
-            return Err(Error::param("frame_rate_hz", "a rate in (0.1, 100] Hz", self.frame_rate_hz));
+        if !(self.frame_rate_hz.is_finite()
+            && self.frame_rate_hz > 0.1
+            && self.frame_rate_hz <= 100.0)
+        {
+            return Err(Error::param(
+                "frame_rate_hz",
+                "a rate in (0.1, 100] Hz",
+                self.frame_rate_hz,
+            ));
         }
         if !(1..=100_000).contains(&self.frames_per_drive) {
-            return Err(Error::param("frames_per_drive", "an integer in [1, 100000]", self.frames_per_drive));
+            return Err(Error::param(
+                "frames_per_drive",
+                "an integer in [1, 100000]",
+                self.frames_per_drive,
+            ));
         }
         Ok(())
     }
@@ -111,7 +135,10 @@ pub struct SensorConfig {
 
 impl Default for SensorConfig {
     fn default() -> Self {
-        Self { layouts: vec![Layout::Oxford, Layout::BoreasEarly, Layout::BoreasLate, Layout::Radiate], vary: true }
+        Self {
+            layouts: vec![Layout::Oxford, Layout::BoreasEarly, Layout::BoreasLate, Layout::Radiate],
+            vary: true,
+        }
     }
 }
 
@@ -135,7 +162,12 @@ impl SensorConfig {
     /// quantises whole power levels at 2 counts per dB with a third of its noise at 0, and its
     /// bins are correlated over ~0.2 m; gains and clutter differ by several dB between units,
     /// mounts and streets.
-    pub fn draw(&self, base: &RadarConfig, polar: &PolarGrid, rng: &mut SimRng) -> Result<(PolarGrid, RadarConfig)> {
+    pub fn draw(
+        &self,
+        base: &RadarConfig,
+        polar: &PolarGrid,
+        rng: &mut SimRng,
+    ) -> Result<(PolarGrid, RadarConfig)> {
         let layout = self.layouts[rng.below(self.layouts.len() as u64) as usize];
         let mut radar = base.clone();
         if layout == Layout::Simulated {
@@ -164,6 +196,10 @@ impl SensorConfig {
         // Neighbouring azimuths of a real scan are correlated 0.5 and walls spread over ~2 m
         // across azimuth: the effective beam is wider than the 1.8 degrees of the data sheet.
         radar.beam_width_deg = 2.6;
+        // A fan beam a few degrees tall: what is low and close (parked cars, kerbs within
+        // ~10 m) is below it (real scans: dark at 2-10 m, `radar-ism realism`).
+        radar.elevation_beam_deg = 5.0;
+        radar.elevation_side_lobe_db = -35.0;
         // A real antenna's side lobes sit lower than the first simulator's: its floor between
         // walls is thermal noise, not smeared wall power.
         radar.beam_side_lobe_db = -34.0;
@@ -181,6 +217,8 @@ impl SensorConfig {
             radar.beam_width_deg *= rng.range(0.85, 1.15);
             radar.near_rolloff_m *= rng.range(0.7, 1.3);
             radar.beam_side_lobe_db += rng.range(-4.0, 4.0);
+            radar.elevation_beam_deg *= rng.range(0.6, 1.6);
+            radar.elevation_side_lobe_db += rng.range(-5.0, 5.0);
             radar.range_side_lobe_db += rng.range(-4.0, 4.0);
         }
         radar.validate()?;
@@ -237,43 +275,88 @@ impl Route {
     fn new(world: &World, rng: &mut SimRng, speed_mps: f64, length_m: f64) -> Self {
         let (xs, ys) = world.junctions();
         let (nx, ny) = (xs.len() as i64, ys.len() as i64);
-        let (mut i, mut j) = (1 + rng.below(nx as u64 - 2) as i64, 1 + rng.below(ny as u64 - 2) as i64);
+        let (mut i, mut j) =
+            (1 + rng.below(nx as u64 - 2) as i64, 1 + rng.below(ny as u64 - 2) as i64);
         let dirs = [(1i64, 0i64), (0, 1), (-1, 0), (0, -1)];
         let mut d = rng.below(4) as usize;
         let mut nodes = vec![(i, j, d)];
         let mut travelled = 0.0;
         while travelled < length_m + 200.0 && nodes.len() < 10_000 {
             let roll = rng.uniform();
-            let mut nd = if roll < 0.5 { d } else if roll < 0.75 { (d + 1) % 4 } else { (d + 3) % 4 };
-            for _ in 0..4 {
+            let mut nd = if roll < 0.5 {
+                d
+            } else if roll < 0.75 {
+                (d + 1) % 4
+            } else {
+                (d + 3) % 4
+            };
+            let drivable = |i: i64, j: i64, nd: usize| {
                 let (ti, tj) = (i + dirs[nd].0, j + dirs[nd].1);
-                if ti >= 0 && tj >= 0 && ti < nx && tj < ny && nd != (d + 2) % 4 {
+                ti >= 0
+                    && tj >= 0
+                    && ti < nx
+                    && tj < ny
+                    && world.is_open((i as usize, j as usize), (ti as usize, tj as usize))
+            };
+            for _ in 0..4 {
+                if drivable(i, j, nd) && nd != (d + 2) % 4 {
                     break;
                 }
                 nd = (nd + 1) % 4;
             }
-            let (ti, tj) = (i + dirs[nd].0, j + dirs[nd].1);
-            if !(ti >= 0 && tj >= 0 && ti < nx && tj < ny) {
+            if !drivable(i, j, nd) {
                 nd = (d + 2) % 4;
             }
             let (ni, nj) = (i + dirs[nd].0, j + dirs[nd].1);
-            travelled += (xs[ni as usize] - xs[i as usize]).abs() + (ys[nj as usize] - ys[j as usize]).abs();
+            travelled +=
+                (xs[ni as usize] - xs[i as usize]).abs() + (ys[nj as usize] - ys[j as usize]).abs();
             i = ni;
             j = nj;
             d = nd;
             nodes.push((i, j, d));
         }
-        // Lane offsets: keep left (UK traffic), a quarter of the road from the centre line.
-        let mut points = Vec::with_capacity(nodes.len() * 2);
-        for w in nodes.windows(2) {
-            let ((i0, j0, _), (i1, j1, dd)) = (w[0], w[1]);
-            let (a, b) = ([xs[i0 as usize], ys[j0 as usize]], [xs[i1 as usize], ys[j1 as usize]]);
-            let horizontal = dirs[dd].1 == 0;
-            let sign = if horizontal { dirs[dd].0 as f64 } else { dirs[dd].1 as f64 };
-            let off = sign * 0.5 * world.half_road_m(horizontal, if horizontal { a[1] } else { a[0] });
-            let shift = if horizontal { [0.0, off] } else { [off, 0.0] };
-            points.push([a[0] + shift[0], a[1] + shift[1]]);
-            points.push([b[0] + shift[0], b[1] + shift[1]]);
+        // Lane offsets: keep left (UK traffic), a quarter of the road from the centre line, or
+        // closer to it where parked cars (their inner side up to 2 m from the kerb) leave less.
+        let segments: Vec<(Vec2, Vec2, Vec2)> = nodes
+            .windows(2)
+            .map(|w| {
+                let ((i0, j0, _), (i1, j1, dd)) = (w[0], w[1]);
+                let (a, b) =
+                    ([xs[i0 as usize], ys[j0 as usize]], [xs[i1 as usize], ys[j1 as usize]]);
+                let horizontal = dirs[dd].1 == 0;
+                let sign = if horizontal { dirs[dd].0 as f64 } else { dirs[dd].1 as f64 };
+                let half = world.half_road_m(horizontal, if horizontal { a[1] } else { a[0] });
+                let off = sign * (0.5 * half).min(half - 3.3).max(0.0);
+                let shift = if horizontal { [0.0, off] } else { [off, 0.0] };
+                let heading = [dirs[dd].0 as f64, dirs[dd].1 as f64];
+                ([a[0] + shift[0], a[1] + shift[1]], [b[0] + shift[0], b[1] + shift[1]], heading)
+            })
+            .collect();
+        let roundabout = |k: usize| world.roundabout_at((nodes[k].0 as usize, nodes[k].1 as usize));
+        let mut points = Vec::with_capacity(segments.len() * 2);
+        for (s, &(a, b, u)) in segments.iter().enumerate() {
+            // Segment s runs from node s to node s + 1; at a roundabout it stops on the circle.
+            let (mut a, mut b) = (a, b);
+            if let Some(r) = roundabout(s) {
+                let d = r.drive_radius_m();
+                a = [a[0] + u[0] * d, a[1] + u[1] * d];
+            }
+            points.push(a);
+            if let Some(r) = roundabout(s + 1) {
+                let d = r.drive_radius_m();
+                b = [b[0] - u[0] * d, b[1] - u[1] * d];
+                points.push(b);
+                if let Some(&(na, _, nu)) = segments.get(s + 1) {
+                    circle_clockwise(
+                        r.centre,
+                        b,
+                        [na[0] + nu[0] * d, na[1] + nu[1] * d],
+                        &mut points,
+                    );
+                }
+            } else {
+                points.push(b);
+            }
         }
         // Bend the route with the town: corners densified to 2 m steps first, so it follows
         // the curve of its street.
@@ -287,7 +370,10 @@ impl Route {
                 let n = ((d / 2.0).ceil() as usize).max(1);
                 for k in 0..n {
                     let t = k as f64 / n as f64;
-                    dense.push(warp.apply([w[0][0] + (w[1][0] - w[0][0]) * t, w[0][1] + (w[1][1] - w[0][1]) * t]));
+                    dense.push(warp.apply([
+                        w[0][0] + (w[1][0] - w[0][0]) * t,
+                        w[0][1] + (w[1][1] - w[0][1]) * t,
+                    ]));
                 }
             }
             dense.push(warp.apply(*points.last().expect("a route has points")));
@@ -310,11 +396,37 @@ impl Route {
         let f = if seg > 1e-9 { (s - self.cumulative_m[k - 1]) / seg } else { 0.0 };
         // Segments of zero length (lane changes at corners) take the next segment's heading.
         let mut kk = k;
-        while kk + 1 < self.points.len() && (self.cumulative_m[kk] - self.cumulative_m[kk - 1]) < 1e-9 {
+        while kk + 1 < self.points.len()
+            && (self.cumulative_m[kk] - self.cumulative_m[kk - 1]) < 1e-9
+        {
             kk += 1;
         }
         let (ha, hb) = (self.points[kk - 1], self.points[kk]);
-        Pose { x_m: a[0] + f * (b[0] - a[0]), y_m: a[1] + f * (b[1] - a[1]), heading_rad: libm::atan2(hb[1] - ha[1], hb[0] - ha[0]) }
+        Pose {
+            x_m: a[0] + f * (b[0] - a[0]),
+            y_m: a[1] + f * (b[1] - a[1]),
+            heading_rad: libm::atan2(hb[1] - ha[1], hb[0] - ha[0]),
+        }
+    }
+}
+
+/// Points every ~2 m along the clockwise arc about `centre` from `entry` to `exit` (both left
+/// out), the radius blended between theirs: how a car keeping left goes round a roundabout,
+/// a U-turn included (nearly the whole circle).
+fn circle_clockwise(centre: Vec2, entry: Vec2, exit: Vec2, out: &mut Vec<Vec2>) {
+    let polar = |p: Vec2| {
+        (
+            (p[0] - centre[0]).hypot(p[1] - centre[1]),
+            libm::atan2(p[1] - centre[1], p[0] - centre[0]),
+        )
+    };
+    let ((r0, a0), (r1, a1)) = (polar(entry), polar(exit));
+    let sweep = (a0 - a1).rem_euclid(std::f64::consts::TAU);
+    let steps = ((sweep * 0.5 * (r0 + r1) / 2.0).ceil() as usize).max(1);
+    for k in 1..steps {
+        let t = k as f64 / steps as f64;
+        let (r, a) = (r0 + (r1 - r0) * t, a0 - sweep * t);
+        out.push([centre[0] + r * libm::cos(a), centre[1] + r * libm::sin(a)]);
     }
 }
 
@@ -340,7 +452,8 @@ impl Simulator {
         let length = speed * config.frames_per_drive as f64 / config.frame_rate_hz;
         let route = Route::new(&world, &mut rng, speed, length);
         let mut sensor_rng = SimRng::stream(seed, 2);
-        let (native, radar_config) = config.sensor.draw(&config.radar, &config.polar, &mut sensor_rng)?;
+        let (native, radar_config) =
+            config.sensor.draw(&config.radar, &config.polar, &mut sensor_rng)?;
         let radar = Radar::new(radar_config, native)?;
         let cells = CellPolar::new(&config.cartesian, config.lidar.label_azimuths);
         Ok(Self { config, seed, world, route, radar, native, cells })
@@ -383,12 +496,33 @@ impl Simulator {
     }
 
     /// A frame of an explicit scene (tests and hand-made set-ups use this).
-    pub fn frame_of_scene(&self, scene: &world::Scene<'_>, pose: Pose, timestamp_s: f64, frame_seed: u64) -> Frame {
+    pub fn frame_of_scene(
+        &self,
+        scene: &world::Scene<'_>,
+        pose: Pose,
+        timestamp_s: f64,
+        frame_seed: u64,
+    ) -> Frame {
         let origin = [pose.x_m, pose.y_m];
         let radar = self.radar.scan(scene, origin, pose.heading_rad, mix(frame_seed ^ 1));
-        let labels = lidar::label(&self.config.lidar, scene, origin, pose.heading_rad, &self.config.cartesian, &self.cells, self.config.polar.max_range_m(), mix(frame_seed ^ 2));
+        let labels = lidar::label(
+            &self.config.lidar,
+            scene,
+            origin,
+            pose.heading_rad,
+            &self.config.cartesian,
+            &self.cells,
+            self.config.polar.max_range_m(),
+            mix(frame_seed ^ 2),
+        );
         let objects: Vec<&world::Object> = scene.objects().collect();
-        let mut truth = lidar::truth(&self.config.lidar, &objects, origin, pose.heading_rad, &self.config.cartesian);
+        let mut truth = lidar::truth(
+            &self.config.lidar,
+            &objects,
+            origin,
+            pose.heading_rad,
+            &self.config.cartesian,
+        );
         let reach = self.config.polar.max_range_m() as f32;
         for (t, r) in truth.iter_mut().zip(&self.cells_range()) {
             if *r > reach {
@@ -399,8 +533,15 @@ impl Simulator {
             (radar.bytes.iter().map(|&b| b as f32 / 255.0).collect(), radar.power, None)
         } else {
             let rotation_us = (1e6 / self.config.frame_rate_hz) as i64;
-            let nav = NavtechScan::from_grid(&self.native, &radar.bytes, (timestamp_s * 1e6) as i64, rotation_us).expect("the native grid matches the radar's output");
-            let scan = nav.to_polar_grid(&self.config.polar).expect("a simulated scan has valid rows");
+            let nav = NavtechScan::from_grid(
+                &self.native,
+                &radar.bytes,
+                (timestamp_s * 1e6) as i64,
+                rotation_us,
+            )
+            .expect("the native grid matches the radar's output");
+            let scan =
+                nav.to_polar_grid(&self.config.polar).expect("a simulated scan has valid rows");
             (scan, pool_power(&radar.power, &self.native, &self.config.polar), Some(nav))
         };
         let scan_bytes = scan.iter().map(|&v| libm::roundf(v * 255.0) as u8).collect();
@@ -446,9 +587,17 @@ fn pool_power(power: &[f32], native: &PolarGrid, polar: &PolarGrid) -> Vec<f32> 
     for i in 0..polar.azimuths {
         let src = &power[i * native.range_bins..(i + 1) * native.range_bins];
         for j in 0..polar.range_bins {
-            let a = ((j as f64 * polar.bin_size_m / native.bin_size_m - 0.5).ceil().max(0.0) as usize).min(native.range_bins);
-            let b = (((j + 1) as f64 * polar.bin_size_m / native.bin_size_m - 0.5).ceil().max(0.0) as usize).min(native.range_bins);
-            out[i * polar.range_bins + j] = if b > a { src[a..b].iter().sum::<f32>() / (b - a) as f32 } else { src[a.min(native.range_bins - 1)] };
+            let a = ((j as f64 * polar.bin_size_m / native.bin_size_m - 0.5).ceil().max(0.0)
+                as usize)
+                .min(native.range_bins);
+            let b = (((j + 1) as f64 * polar.bin_size_m / native.bin_size_m - 0.5).ceil().max(0.0)
+                as usize)
+                .min(native.range_bins);
+            out[i * polar.range_bins + j] = if b > a {
+                src[a..b].iter().sum::<f32>() / (b - a) as f32
+            } else {
+                src[a.min(native.range_bins - 1)]
+            };
         }
     }
     out
@@ -532,7 +681,11 @@ impl Dataset {
             // The held-out style never reaches training, validation or the in-distribution test.
             config.town.styles.retain(|s| *s != world::TownStyle::Organic);
             if config.town.styles.is_empty() {
-                return Err(Error::param("town.styles", "at least one style other than organic (kept for the ood split)", "only organic"));
+                return Err(Error::param(
+                    "town.styles",
+                    "at least one style other than organic (kept for the ood split)",
+                    "only organic",
+                ));
             }
         }
         Simulator::new(config, self.drive_seed(drive))
@@ -560,8 +713,7 @@ mod tests {
         let mut c = SimConfig::default();
         c.polar.range_bins = 0;
         assert!(Simulator::new(c, 1).unwrap_err().to_string().contains("range_bins"));
-        let mut c = SimConfig::default();
-        c.frame_rate_hz = f64::NAN;
+        let c = SimConfig { frame_rate_hz: f64::NAN, ..SimConfig::default() };
         assert!(Simulator::new(c, 1).unwrap_err().to_string().contains("frame_rate_hz"));
         let c: std::result::Result<SimConfig, _> = serde_json::from_str(r#"{"bogus": 1}"#);
         assert!(c.is_err());
@@ -574,6 +726,70 @@ mod tests {
         let b = sim.pose(8);
         let d = ((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)).sqrt();
         assert!(d > 5.0 && d < 30.0, "moved {d} m in 2 s");
+    }
+
+    /// Whether `p` lies inside the convex, counter-clockwise footprint of `o`.
+    fn inside(o: &world::Object, p: Vec2) -> bool {
+        let f = &o.footprint;
+        (0..f.len()).all(|k| {
+            let (a, b) = (f[k], f[(k + 1) % f.len()]);
+            (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) >= 0.0
+        })
+    }
+
+    #[test]
+    fn the_ego_never_drives_into_an_island_a_building_or_a_closed_street() {
+        let mut roundabouts_driven = 0;
+        let mut closures_seen = 0;
+        for seed in 0..40 {
+            let mut c = SimConfig::default();
+            // Un-bent towns, so that the block layout's closed segments can be checked directly.
+            if seed % 2 == 0 {
+                c.town.styles = vec![world::TownStyle::Grid];
+            }
+            c.frames_per_drive = 120;
+            let sim = Simulator::new(c, seed).unwrap();
+            let w = sim.world();
+            let (xs, ys) = w.junctions();
+            closures_seen += w.closures().len();
+            let mut near_roundabout = false;
+            for k in 0..sim.len() * 2 {
+                let p = sim.route.pose(k as f64 * 0.125);
+                let p = [p.x_m, p.y_m];
+                for o in w.statics.iter().filter(|o| o.top_m > 0.1) {
+                    assert!(
+                        !inside(o, p),
+                        "seed {seed}: the ego at {p:?} (step {k}) is inside a {:?} ({:?}; roundabouts {:?}, closures {:?})",
+                        o.kind,
+                        w.style,
+                        w.roundabouts(),
+                        w.closures()
+                    );
+                }
+                if w.warp.is_identity() {
+                    for cl in w.closures() {
+                        let (along, across, cross, centre) = if cl.horizontal {
+                            (p[0], p[1], xs, ys[cl.street])
+                        } else {
+                            (p[1], p[0], ys, xs[cl.street])
+                        };
+                        let inside_segment = along > cross[cl.from] + 10.0
+                            && along < cross[cl.from + 1] - 10.0
+                            && (across - centre).abs() < 4.0;
+                        assert!(
+                            !inside_segment,
+                            "seed {seed}: the ego at {p:?} drives a built-over street"
+                        );
+                    }
+                    near_roundabout |= w.roundabouts().iter().any(|r| {
+                        (p[0] - r.centre[0]).hypot(p[1] - r.centre[1]) < r.drive_radius_m() + 1.0
+                    });
+                }
+            }
+            roundabouts_driven += near_roundabout as usize;
+        }
+        assert!(closures_seen > 20, "{closures_seen} closures in 40 towns");
+        assert!(roundabouts_driven >= 2, "{roundabouts_driven} drives went round a roundabout");
     }
 
     #[test]

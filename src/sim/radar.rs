@@ -51,14 +51,28 @@ pub struct Artefacts {
 
 impl Default for Artefacts {
     fn default() -> Self {
-        Self { speckle: true, saturation: true, phase_noise: true, ghosts: true, second_returns: true, side_lobes: true }
+        Self {
+            speckle: true,
+            saturation: true,
+            phase_noise: true,
+            ghosts: true,
+            second_returns: true,
+            side_lobes: true,
+        }
     }
 }
 
 impl Artefacts {
     /// Every artefact off: the clean, ideal radar.
     pub fn none() -> Self {
-        Self { speckle: false, saturation: false, phase_noise: false, ghosts: false, second_returns: false, side_lobes: false }
+        Self {
+            speckle: false,
+            saturation: false,
+            phase_noise: false,
+            ghosts: false,
+            second_returns: false,
+            side_lobes: false,
+        }
     }
 }
 
@@ -96,6 +110,13 @@ pub struct RadarConfig {
     /// returns within a few metres lose `1 - exp(-(r / near_rolloff_m)^2)` of their power
     /// (real scans are darker at 2-10 m than at 10-30 m). 0 turns it off.
     pub near_rolloff_m: f64,
+    /// Two-way 3 dB width (deg) of the fan beam in elevation, centred on the horizon: an object
+    /// whose height band does not reach the antenna's height is seen at the angle of its
+    /// nearest edge, so low objects close by (parked cars, kerbs at a few metres) fall outside
+    /// the beam, as in real scans, which are dark at 2-10 m. 0 turns it off.
+    pub elevation_beam_deg: f64,
+    /// The elevation pattern's floor outside the main lobe (dB).
+    pub elevation_side_lobe_db: f64,
     /// Depth (m) of the scattering tail behind a solid face (rough brick, car bodies, the beam's
     /// elevation footprint), which makes returns a few bins thick as in real scans.
     pub surface_depth_m: f64,
@@ -147,6 +168,8 @@ impl Default for RadarConfig {
             range_gain_exponent: 2.0,
             range_gain_ref_m: 10.0,
             near_rolloff_m: 0.0,
+            elevation_beam_deg: 0.0,
+            elevation_side_lobe_db: -20.0,
             surface_depth_m: 0.6,
             overpass: 0.3,
             saturation_db: 50.0,
@@ -168,7 +191,11 @@ impl RadarConfig {
     /// Validates every field, naming the one at fault.
     pub fn validate(&self) -> Result<()> {
         let check = |name: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(Error::param(format!("radar.{name}"), format!("a value in [{lo}, {hi}]"), v)) }
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(Error::param(format!("radar.{name}"), format!("a value in [{lo}, {hi}]"), v))
+            }
         };
         check("height_m", self.height_m, 0.1, 10.0)?;
         check("beam_width_deg", self.beam_width_deg, 0.1, 20.0)?;
@@ -182,6 +209,8 @@ impl RadarConfig {
         check("clutter_exponent", self.clutter_exponent, 0.0, 6.0)?;
         check("range_gain_ref_m", self.range_gain_ref_m, 0.1, 1000.0)?;
         check("near_rolloff_m", self.near_rolloff_m, 0.0, 50.0)?;
+        check("elevation_beam_deg", self.elevation_beam_deg, 0.0, 90.0)?;
+        check("elevation_side_lobe_db", self.elevation_side_lobe_db, -80.0, 0.0)?;
         check("surface_depth_m", self.surface_depth_m, 0.0, 10.0)?;
         check("overpass", self.overpass, 0.0, 1.0)?;
         check("saturation_db", self.saturation_db, 0.0, 200.0)?;
@@ -194,7 +223,11 @@ impl RadarConfig {
         check("span_db", self.span_db, 1.0, 200.0)?;
         check("speckle_range_m", self.speckle_range_m, 0.0, 5.0)?;
         if !(1..=16).contains(&self.rays_per_azimuth) {
-            return Err(Error::param("radar.rays_per_azimuth", "an integer in [1, 16]", self.rays_per_azimuth));
+            return Err(Error::param(
+                "radar.rays_per_azimuth",
+                "an integer in [1, 16]",
+                self.rays_per_azimuth,
+            ));
         }
         Ok(())
     }
@@ -226,7 +259,8 @@ fn range_kernel(config: &RadarConfig, grid: &PolarGrid, half: usize) -> Vec<f64>
         let taps: Vec<f64> = (-h..=h)
             .map(|k| {
                 let d = k as f64 - offset;
-                libm::exp(-0.5 * d * d / (sigma * sigma).max(0.04)) + side * libm::exp(-d.abs() / side_len)
+                libm::exp(-0.5 * d * d / (sigma * sigma).max(0.04))
+                    + side * libm::exp(-d.abs() / side_len)
             })
             .collect();
         let total: f64 = taps.iter().sum();
@@ -275,7 +309,11 @@ impl Radar {
         config.validate()?;
         let rays = grid.azimuths * config.rays_per_azimuth;
         if rays > 65_536 {
-            return Err(Error::param("radar.rays_per_azimuth", "azimuths x rays_per_azimuth <= 65536", rays));
+            return Err(Error::param(
+                "radar.rays_per_azimuth",
+                "azimuths x rays_per_azimuth <= 65536",
+                rays,
+            ));
         }
         let ray_step = std::f64::consts::TAU / rays as f64;
         let theta = config.beam_width_deg.to_radians();
@@ -288,20 +326,37 @@ impl Radar {
             .collect();
         let norm: f64 = beam.iter().sum::<f64>() / config.rays_per_azimuth as f64;
         let beam = beam.into_iter().map(|g| g / norm).collect();
-        let reach_m = 3.0 * config.range_resolution_m + if config.artefacts.side_lobes { 4.0 * config.range_side_lobe_m } else { 0.0 };
+        let reach_m = 3.0 * config.range_resolution_m
+            + if config.artefacts.side_lobes { 4.0 * config.range_side_lobe_m } else { 0.0 };
         let range_kernel_half = ((reach_m / grid.bin_size_m).ceil() as usize).clamp(1, 64);
         // Per-bin factors that every ray or azimuth would otherwise recompute with `pow`/`exp`.
         let range_kernel = range_kernel(&config, &grid, range_kernel_half);
-        let clutter_falloff = (0..grid.range_bins).map(|b| libm::pow(10.0 / grid.range_m(b).max(2.0), config.clutter_exponent)).collect();
-        let saturation_fade = (0..grid.range_bins).map(|b| libm::exp(-grid.range_m(b) / 40.0)).collect();
+        let clutter_falloff = (0..grid.range_bins)
+            .map(|b| libm::pow(10.0 / grid.range_m(b).max(2.0), config.clutter_exponent))
+            .collect();
+        let saturation_fade =
+            (0..grid.range_bins).map(|b| libm::exp(-grid.range_m(b) / 40.0)).collect();
         let range_gain = (0..grid.range_bins)
             .map(|b| {
                 let r = grid.range_m(b);
-                let near = if config.near_rolloff_m > 0.0 { 1.0 - libm::exp(-(r / config.near_rolloff_m).powi(2)) } else { 1.0 };
+                let near = if config.near_rolloff_m > 0.0 {
+                    1.0 - libm::exp(-(r / config.near_rolloff_m).powi(2))
+                } else {
+                    1.0
+                };
                 libm::pow(r / config.range_gain_ref_m, config.range_gain_exponent) * near
             })
             .collect();
-        Ok(Self { config, grid, beam, range_kernel_half, range_kernel, clutter_falloff, saturation_fade, range_gain })
+        Ok(Self {
+            config,
+            grid,
+            beam,
+            range_kernel_half,
+            range_kernel,
+            clutter_falloff,
+            saturation_fade,
+            range_gain,
+        })
     }
 
     /// The configuration.
@@ -310,16 +365,41 @@ impl Radar {
     }
 
     /// Deposits power `p` at range `r_m` into one profile with the range impulse response.
+    /// Two-way gain of the elevation beam for an object spanning heights `base_m..top_m` at
+    /// horizontal range `r_m`: 1 where the band crosses the antenna's height, else the
+    /// Gaussian main lobe at its nearest edge's angle, never below the side-lobe floor.
+    fn elevation_gain(&self, base_m: f64, top_m: f64, r_m: f64) -> f64 {
+        let cfg = &self.config;
+        if cfg.elevation_beam_deg <= 0.0 {
+            return 1.0;
+        }
+        let h = cfg.height_m;
+        let edge = if top_m < h {
+            top_m - h
+        } else if base_m > h {
+            base_m - h
+        } else {
+            return 1.0;
+        };
+        let theta = libm::atan2(edge, r_m.max(0.1)).to_degrees() / cfg.elevation_beam_deg;
+        libm::exp(-4.0 * std::f64::consts::LN_2 * theta * theta).max(db(cfg.elevation_side_lobe_db))
+    }
+
     fn deposit(&self, profile: &mut [f64], r_m: f64, p: f64) {
         let u = r_m / self.grid.bin_size_m - 0.5;
         let centre = u.round();
-        let phase = (((u - centre) + 0.5) * RANGE_PHASES as f64).round().clamp(0.0, RANGE_PHASES as f64) as usize;
+        let phase = (((u - centre) + 0.5) * RANGE_PHASES as f64)
+            .round()
+            .clamp(0.0, RANGE_PHASES as f64) as usize;
         let h = self.range_kernel_half as i64;
         let taps = 2 * self.range_kernel_half + 1;
         let weights = &self.range_kernel[phase * taps..(phase + 1) * taps];
         let first = centre as i64 - h;
         let bins = self.grid.range_bins as i64;
-        let (lo, hi) = ((-first).clamp(0, taps as i64) as usize, (bins - first).clamp(0, taps as i64) as usize);
+        let (lo, hi) = (
+            (-first).clamp(0, taps as i64) as usize,
+            (bins - first).clamp(0, taps as i64) as usize,
+        );
         for (k, &w) in weights.iter().enumerate().take(hi).skip(lo) {
             profile[(first + k as i64) as usize] += p * w;
         }
@@ -336,12 +416,16 @@ impl Radar {
         let ray_step = std::f64::consts::TAU / rays as f64;
         let max_m = self.grid.max_range_m();
         let k_sys = db(cfg.system_db);
-        let (fwd, right) = ([libm::cos(heading_rad), libm::sin(heading_rad)], [libm::sin(heading_rad), -libm::cos(heading_rad)]);
+        let (fwd, right) = (
+            [libm::cos(heading_rad), libm::sin(heading_rad)],
+            [libm::sin(heading_rad), -libm::cos(heading_rad)],
+        );
         let to_world = |az: f64| {
             let (c, s) = (libm::cos(az), libm::sin(az));
             [c * fwd[0] + s * right[0], c * fwd[1] + s * right[1]]
         };
-        let ray_angle = |j: usize| self.grid.azimuth0_rad + (j as f64 - (rpa as f64 - 1.0) * 0.5) * ray_step;
+        let ray_angle =
+            |j: usize| self.grid.azimuth0_rad + (j as f64 - (rpa as f64 - 1.0) * 0.5) * ray_step;
 
         // Per-ray profiles of diffuse and specular power.
         let mut diffuse = vec![0.0f64; rays * b_n];
@@ -351,7 +435,8 @@ impl Radar {
         for j in 0..rays {
             let dir = to_world(ray_angle(j));
             scene.cast(origin, dir, max_m, &mut stamp, &mut crossings);
-            let (dp, sp) = (&mut diffuse[j * b_n..(j + 1) * b_n], &mut specular[j * b_n..(j + 1) * b_n]);
+            let (dp, sp) =
+                (&mut diffuse[j * b_n..(j + 1) * b_n], &mut specular[j * b_n..(j + 1) * b_n]);
             let mut transmission = 1.0f64;
             for c in crossings.iter().filter(|c| !is_point_scatterer(c.object.kind)) {
                 if c.hit.inside || c.hit.enter_m < 0.5 {
@@ -363,7 +448,9 @@ impl Radar {
                 let cos_i = -(c.hit.normal[0] * dir[0] + c.hit.normal[1] * dir[1]);
                 let cos_i = cos_i.clamp(0.0, 1.0);
                 let width = r * ray_step;
-                let t2 = transmission * transmission;
+                let t2 = transmission
+                    * transmission
+                    * self.elevation_gain(c.object.base_m, c.object.top_m, r);
                 let r4 = r * r * r * r;
                 if m.volume {
                     // Foliage scatters through its depth.
@@ -371,12 +458,21 @@ impl Radar {
                     let steps = ((depth / self.grid.bin_size_m).ceil() as usize).clamp(1, 40);
                     for s in 0..steps {
                         let rr = r + (s as f64 + 0.5) * depth / steps as f64;
-                        let p = k_sys * m.reflectivity * width * (depth / steps as f64) * t2 / (rr * rr * rr * rr);
+                        let p = k_sys * m.reflectivity * width * (depth / steps as f64) * t2
+                            / (rr * rr * rr * rr);
                         self.deposit(dp, rr, p);
                     }
                 } else {
-                    let pd = k_sys * m.reflectivity * (1.0 - m.specularity) * cos_i * width * t2 / r4;
-                    let ps = k_sys * m.reflectivity * m.specularity * 6.0 * libm::pow(cos_i, 20.0) * width * t2 / r4;
+                    let pd =
+                        k_sys * m.reflectivity * (1.0 - m.specularity) * cos_i * width * t2 / r4;
+                    let ps = k_sys
+                        * m.reflectivity
+                        * m.specularity
+                        * 6.0
+                        * libm::pow(cos_i, 20.0)
+                        * width
+                        * t2
+                        / r4;
                     self.deposit(dp, r, pd);
                     self.deposit(sp, r, ps);
                     if cfg.surface_depth_m > 0.0 {
@@ -389,20 +485,31 @@ impl Radar {
                     break;
                 }
                 let low = c.object.top_m < cfg.height_m - 0.2;
-                let t = if low { m.radar_transmission + (1.0 - m.radar_transmission) * cfg.overpass } else { m.radar_transmission };
+                let t = if low {
+                    m.radar_transmission + (1.0 - m.radar_transmission) * cfg.overpass
+                } else {
+                    m.radar_transmission
+                };
                 transmission *= t;
                 if transmission < 1e-4 {
                     break;
                 }
             }
             // Ground clutter: falls with R^4 (grazing angle and spreading), stops where blocked.
-            let first_block = crossings.iter().find(|c| !is_point_scatterer(c.object.kind) && c.object.kind.material().radar_transmission < 0.5).map(|c| c.hit.enter_m).unwrap_or(f64::INFINITY);
+            let first_block = crossings
+                .iter()
+                .find(|c| {
+                    !is_point_scatterer(c.object.kind)
+                        && c.object.kind.material().radar_transmission < 0.5
+                })
+                .map(|c| c.hit.enter_m)
+                .unwrap_or(f64::INFINITY);
             let clutter10 = db(cfg.clutter_db_at_10m) / rpa as f64;
-            for b in 0..b_n {
+            for (b, d) in dp.iter_mut().enumerate() {
                 if self.grid.range_m(b).max(2.0) > first_block {
                     break;
                 }
-                dp[b] += clutter10 * self.clutter_falloff[b] * self.grid.bin_size_m / 0.3;
+                *d += clutter10 * self.clutter_falloff[b] * self.grid.bin_size_m / 0.3;
             }
         }
 
@@ -410,7 +517,7 @@ impl Radar {
         let side = if art.side_lobes { db(cfg.beam_side_lobe_db) } else { 0.0 };
         let mut points: Vec<(f64, f64, f64)> = Vec::new(); // (azimuth, range, power before beam gain)
         for o in scene.objects().filter(|o| is_point_scatterer(o.kind)) {
-            let c = centroid(o);
+            let c = o.centroid();
             let d = [c[0] - origin[0], c[1] - origin[1]];
             let r = (d[0] * d[0] + d[1] * d[1]).sqrt();
             if !(1.0..max_m).contains(&r) {
@@ -423,18 +530,32 @@ impl Radar {
             scene.cast(origin, dir, r - 0.3, &mut stamp, &mut crossings);
             let mut t = 1.0;
             if art.second_returns {
-                for c in crossings.iter().filter(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside) {
+                for c in
+                    crossings.iter().filter(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside)
+                {
                     let m = c.object.kind.material();
                     let low = c.object.top_m < cfg.height_m - 0.2;
-                    t *= if low { m.radar_transmission + (1.0 - m.radar_transmission) * cfg.overpass } else { m.radar_transmission };
+                    t *= if low {
+                        m.radar_transmission + (1.0 - m.radar_transmission) * cfg.overpass
+                    } else {
+                        m.radar_transmission
+                    };
                 }
-            } else if crossings.iter().any(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside) {
+            } else if crossings.iter().any(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside)
+            {
                 t = 0.0;
             }
             let m = o.kind.material();
             let b = o.bbox();
             let size = (b[2] - b[0]).max(b[3] - b[1]);
-            let p = k_sys * m.reflectivity * size * 0.5 * t * t / (r * r * r * r);
+            let p = k_sys
+                * m.reflectivity
+                * size
+                * 0.5
+                * t
+                * t
+                * self.elevation_gain(o.base_m, o.top_m, r)
+                / (r * r * r * r);
             if p > 1e-3 {
                 points.push((az, r, p));
             }
@@ -448,8 +569,10 @@ impl Radar {
             let centre = (i * rpa + rpa / 2) as i64;
             for (t, &g) in (-k..=k).zip(&self.beam) {
                 let j = (centre + t).rem_euclid(rays as i64) as usize;
-                let (src_d, src_s) = (&diffuse[j * b_n..(j + 1) * b_n], &specular[j * b_n..(j + 1) * b_n]);
-                let (dst_d, dst_s) = (&mut dif[i * b_n..(i + 1) * b_n], &mut spe[i * b_n..(i + 1) * b_n]);
+                let (src_d, src_s) =
+                    (&diffuse[j * b_n..(j + 1) * b_n], &specular[j * b_n..(j + 1) * b_n]);
+                let (dst_d, dst_s) =
+                    (&mut dif[i * b_n..(i + 1) * b_n], &mut spe[i * b_n..(i + 1) * b_n]);
                 for b in 0..b_n {
                     dst_d[b] += g * src_d[b];
                     dst_s[b] += g * src_s[b];
@@ -462,14 +585,14 @@ impl Radar {
             let mut prefix = vec![0.0f64; (rays + 1) * b_n];
             for j in 0..rays {
                 for b in 0..b_n {
-                    prefix[(j + 1) * b_n + b] = prefix[j * b_n + b] + diffuse[j * b_n + b] + specular[j * b_n + b];
+                    prefix[(j + 1) * b_n + b] =
+                        prefix[j * b_n + b] + diffuse[j * b_n + b] + specular[j * b_n + b];
                 }
             }
             let window = |lo: i64, hi: i64, b: usize| -> f64 {
                 // Sum of rays lo..hi (inclusive), wrapping.
                 let mut s = 0.0;
                 let mut lo = lo;
-                let hi = hi;
                 while lo <= hi {
                     let start = lo.rem_euclid(rays as i64) as usize;
                     let len = ((hi - lo + 1) as usize).min(rays - start);
@@ -525,10 +648,17 @@ impl Radar {
                 scene.cast(origin, dir, max_m, &mut stamp, &mut crossings);
                 let mut t = 1.0;
                 let mut mirror: Option<(f64, Vec2, f64, *const Object)> = None;
-                for c in crossings.iter().filter(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside) {
+                for c in
+                    crossings.iter().filter(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside)
+                {
                     let m = c.object.kind.material();
                     if m.mirror > 0.0 && c.object.top_m >= cfg.height_m {
-                        mirror = Some((c.hit.enter_m, c.hit.normal, m.mirror * t * t, c.object as *const Object));
+                        mirror = Some((
+                            c.hit.enter_m,
+                            c.hit.normal,
+                            m.mirror * t * t,
+                            c.object as *const Object,
+                        ));
                         break;
                     }
                     t *= m.radar_transmission;
@@ -539,19 +669,27 @@ impl Radar {
                 let Some((dw, n, strength, source)) = mirror else { continue };
                 let dot = dir[0] * n[0] + dir[1] * n[1];
                 let refl = [dir[0] - 2.0 * dot * n[0], dir[1] - 2.0 * dot * n[1]];
-                let hit = [origin[0] + dir[0] * dw + refl[0] * 1e-3, origin[1] + dir[1] * dw + refl[1] * 1e-3];
+                let hit = [
+                    origin[0] + dir[0] * dw + refl[0] * 1e-3,
+                    origin[1] + dir[1] * dw + refl[1] * 1e-3,
+                ];
                 let rest = max_m - dw;
                 if rest <= 0.5 {
                     continue;
                 }
                 let mut second: Vec<Crossing<'_>> = Vec::new();
                 scene.cast(hit, refl, rest, &mut stamp, &mut second);
-                if let Some(c) = second.iter().find(|c| !c.hit.inside && !std::ptr::eq(c.object, source) && c.hit.enter_m > 0.3) {
+                if let Some(c) = second.iter().find(|c| {
+                    !c.hit.inside && !std::ptr::eq(c.object, source) && c.hit.enter_m > 0.3
+                }) {
                     let m = c.object.kind.material();
                     let total = dw + c.hit.enter_m;
-                    let cos_i = (-(c.hit.normal[0] * refl[0] + c.hit.normal[1] * refl[1])).clamp(0.0, 1.0);
+                    let cos_i =
+                        (-(c.hit.normal[0] * refl[0] + c.hit.normal[1] * refl[1])).clamp(0.0, 1.0);
                     let size = if is_point_scatterer(c.object.kind) { 0.3 } else { total * step };
-                    let p = ghost_gain * k_sys * m.reflectivity * (0.3 + cos_i) * size * strength / (total * total * total * total) * libm::pow(total / cfg.range_gain_ref_m, cfg.range_gain_exponent);
+                    let p = ghost_gain * k_sys * m.reflectivity * (0.3 + cos_i) * size * strength
+                        / (total * total * total * total)
+                        * libm::pow(total / cfg.range_gain_ref_m, cfg.range_gain_exponent);
                     for (t, g) in [(-1i64, 0.5), (0, 1.0), (1, 0.5)] {
                         let ii = (i as i64 + t).rem_euclid(a_n as i64) as usize;
                         self.deposit(&mut dif[ii * b_n..(ii + 1) * b_n], total, p * g);
@@ -572,7 +710,14 @@ impl Radar {
                 .collect();
             let (ka, kb) = (5i64, ((1.5 / self.grid.bin_size_m).ceil() as i64).clamp(2, 40));
             let skirt: Vec<f64> = (-ka..=ka)
-                .flat_map(|da| (-kb..=kb).map(move |dbin| level * libm::exp(-(da.abs() as f64) / 1.5 - (dbin.abs() as f64) / (kb as f64 * 0.4))))
+                .flat_map(|da| {
+                    (-kb..=kb).map(move |dbin| {
+                        level
+                            * libm::exp(
+                                -(da.abs() as f64) / 1.5 - (dbin.abs() as f64) / (kb as f64 * 0.4),
+                            )
+                    })
+                })
                 .collect();
             let skirt_row = (2 * kb + 1) as usize;
             for (i, b, p) in strong {
@@ -598,7 +743,8 @@ impl Radar {
             let thr = db(cfg.saturation_db);
             let near_bins = ((cfg.saturation_range_m / self.grid.bin_size_m) as usize).min(b_n);
             for i in 0..a_n {
-                let peak = (0..near_bins).map(|b| dif[i * b_n + b] + spe[i * b_n + b]).fold(0.0, f64::max);
+                let peak =
+                    (0..near_bins).map(|b| dif[i * b_n + b] + spe[i * b_n + b]).fold(0.0, f64::max);
                 if peak > thr {
                     let lift = db(cfg.saturation_line_db) * libm::sqrt(peak / thr);
                     for b in 0..b_n {
@@ -632,7 +778,10 @@ impl Radar {
                 for k in 0..b_n {
                     let cell = i * b_n + k;
                     let z = |j: usize, part: usize| field_s[j * b_n + k][part];
-                    let (zr, zi) = ((z(i, 0) + c * (z(prev, 0) + z(next, 0))) * norm, (z(i, 1) + c * (z(prev, 1) + z(next, 1))) * norm);
+                    let (zr, zi) = (
+                        (z(i, 0) + c * (z(prev, 0) + z(next, 0))) * norm,
+                        (z(i, 1) + c * (z(prev, 1) + z(next, 1))) * norm,
+                    );
                     let a = libm::sqrt(dif[cell]);
                     let (re, im) = (a * zr + field_n[k][0], a * zi + field_n[k][1]);
                     power[cell] = (re * re + im * im + spe[cell] * 0.25 * rng.erlang(4)) as f32;
@@ -682,7 +831,8 @@ fn speckle_taps(sigma_m: f64, bin_m: f64) -> Vec<f64> {
         return Vec::new();
     }
     let half = (3.0 * s).ceil() as i64;
-    let taps: Vec<f64> = (-half..=half).map(|k| libm::exp(-0.5 * (k * k) as f64 / (s * s))).collect();
+    let taps: Vec<f64> =
+        (-half..=half).map(|k| libm::exp(-0.5 * (k * k) as f64 / (s * s))).collect();
     let energy = taps.iter().map(|t| t * t).sum::<f64>().sqrt();
     taps.into_iter().map(|t| t / energy).collect()
 }
@@ -692,7 +842,14 @@ fn speckle_taps(sigma_m: f64, bin_m: f64) -> Vec<f64> {
 fn correlated_field(rng: &mut SimRng, taps: &[f64], out: &mut [[f64; 2]]) {
     let half = taps.len() / 2;
     let n = out.len();
-    let white: Vec<[f64; 2]> = (0..n + 2 * half).map(|_| [rng.normal() * std::f64::consts::FRAC_1_SQRT_2, rng.normal() * std::f64::consts::FRAC_1_SQRT_2]).collect();
+    let white: Vec<[f64; 2]> = (0..n + 2 * half)
+        .map(|_| {
+            [
+                rng.normal() * std::f64::consts::FRAC_1_SQRT_2,
+                rng.normal() * std::f64::consts::FRAC_1_SQRT_2,
+            ]
+        })
+        .collect();
     for (k, o) in out.iter_mut().enumerate() {
         let mut acc = [0.0, 0.0];
         for (t, w) in taps.iter().zip(&white[k..k + taps.len()]) {
@@ -701,10 +858,4 @@ fn correlated_field(rng: &mut SimRng, taps: &[f64], out: &mut [[f64; 2]]) {
         }
         *o = acc;
     }
-}
-
-fn centroid(o: &Object) -> Vec2 {
-    let n = o.footprint.len() as f64;
-    let s = o.footprint.iter().fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
-    [s[0] / n, s[1] / n]
 }

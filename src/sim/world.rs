@@ -68,13 +68,8 @@ impl Kind {
     /// little through windows and under the body (second returns behind them); poles are
     /// thinner than the beam, so most of it passes.
     pub fn material(self) -> Material {
-        let m = |reflectivity, specularity, radar_transmission, lidar_pass, volume, mirror| Material {
-            reflectivity,
-            specularity,
-            radar_transmission,
-            lidar_pass,
-            volume,
-            mirror,
+        let m = |reflectivity, specularity, radar_transmission, lidar_pass, volume, mirror| {
+            Material { reflectivity, specularity, radar_transmission, lidar_pass, volume, mirror }
         };
         match self {
             Kind::Building => m(1.0, 0.3, 0.0, 0.0, false, 0.25),
@@ -116,23 +111,53 @@ pub struct Object {
 
 impl Object {
     /// A rectangle of `length x width` centred at `centre`, its length along `heading_rad`.
-    pub fn rect(centre: Vec2, heading_rad: f64, length: f64, width: f64, base_m: f64, top_m: f64, kind: Kind) -> Self {
+    pub fn rect(
+        centre: Vec2,
+        heading_rad: f64,
+        length: f64,
+        width: f64,
+        base_m: f64,
+        top_m: f64,
+        kind: Kind,
+    ) -> Self {
         let (s, c) = (libm::sin(heading_rad), libm::cos(heading_rad));
         let (hl, hw) = (0.5 * length, 0.5 * width);
         let corners = [[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]];
-        let footprint = corners.iter().map(|&[a, b]| [centre[0] + a * c - b * s, centre[1] + a * s + b * c]).collect();
+        let footprint = corners
+            .iter()
+            .map(|&[a, b]| [centre[0] + a * c - b * s, centre[1] + a * s + b * c])
+            .collect();
         Self { footprint, base_m, top_m, kind }
     }
 
     /// A regular octagon approximating a disc.
     pub fn disc(centre: Vec2, radius: f64, base_m: f64, top_m: f64, kind: Kind) -> Self {
-        let footprint = (0..8)
+        Self::regular(centre, radius, 8, base_m, top_m, kind)
+    }
+
+    /// A regular polygon of `sides` vertices on the circle of `radius` about `centre`.
+    pub fn regular(
+        centre: Vec2,
+        radius: f64,
+        sides: usize,
+        base_m: f64,
+        top_m: f64,
+        kind: Kind,
+    ) -> Self {
+        let footprint = (0..sides)
             .map(|k| {
-                let a = k as f64 * std::f64::consts::TAU / 8.0;
+                let a = k as f64 * std::f64::consts::TAU / sides as f64;
                 [centre[0] + radius * libm::cos(a), centre[1] + radius * libm::sin(a)]
             })
             .collect();
         Self { footprint, base_m, top_m, kind }
+    }
+
+    /// The footprint's mean vertex.
+    pub fn centroid(&self) -> Vec2 {
+        let n = self.footprint.len().max(1) as f64;
+        let s = self.footprint.iter().fold([0.0, 0.0], |a, v| [a[0] + v[0], a[1] + v[1]]);
+        [s[0] / n, s[1] / n]
     }
 
     /// Axis-aligned bounding box `[min_x, min_y, max_x, max_y]`.
@@ -259,7 +284,15 @@ impl Mover {
             Object::disc(c, 0.5 * self.width_m, 0.0, self.height_m, self.kind)
         } else {
             let heading = libm::atan2(self.dir[1], self.dir[0]);
-            Object::rect(c, heading, self.length_m, self.width_m, if self.kind == Kind::Bus { 0.3 } else { 0.2 }, self.height_m, self.kind)
+            Object::rect(
+                c,
+                heading,
+                self.length_m,
+                self.width_m,
+                if self.kind == Kind::Bus { 0.3 } else { 0.2 },
+                self.height_m,
+                self.kind,
+            )
         }
     }
 }
@@ -287,7 +320,13 @@ pub enum TownStyle {
 
 impl TownStyle {
     /// The styles drawn for the training, validation and test splits.
-    pub const IN_DISTRIBUTION: [TownStyle; 5] = [TownStyle::Grid, TownStyle::Oblique, TownStyle::Curved, TownStyle::Canyon, TownStyle::Suburban];
+    pub const IN_DISTRIBUTION: [TownStyle; 5] = [
+        TownStyle::Grid,
+        TownStyle::Oblique,
+        TownStyle::Curved,
+        TownStyle::Canyon,
+        TownStyle::Suburban,
+    ];
 
     /// The town generator's parameters for this style, from `base`.
     pub fn adapt(self, base: &TownConfig) -> TownConfig {
@@ -334,12 +373,33 @@ impl TownStyle {
         let (shear, amplitude, wavelength) = match self {
             TownStyle::Grid => (0.0, [0.0, 0.0], [200.0, 200.0]),
             TownStyle::Oblique => (sign * rng.range(0.3, 0.9), [0.0, 0.0], [200.0, 200.0]),
-            TownStyle::Curved => (sign * rng.range(0.0, 0.3), [rng.range(5.0, 14.0), rng.range(5.0, 14.0)], [rng.range(200.0, 350.0), rng.range(200.0, 350.0)]),
-            TownStyle::Canyon => (sign * rng.range(0.0, 0.4), [rng.range(2.0, 8.0), rng.range(2.0, 8.0)], [rng.range(150.0, 300.0), rng.range(150.0, 300.0)]),
-            TownStyle::Suburban => (sign * rng.range(0.0, 0.5), [rng.range(6.0, 15.0), rng.range(6.0, 15.0)], [rng.range(220.0, 400.0), rng.range(220.0, 400.0)]),
-            TownStyle::Organic => (sign * rng.range(0.5, 1.0), [rng.range(15.0, 24.0), rng.range(15.0, 24.0)], [rng.range(130.0, 190.0), rng.range(130.0, 190.0)]),
+            TownStyle::Curved => (
+                sign * rng.range(0.0, 0.3),
+                [rng.range(5.0, 14.0), rng.range(5.0, 14.0)],
+                [rng.range(200.0, 350.0), rng.range(200.0, 350.0)],
+            ),
+            TownStyle::Canyon => (
+                sign * rng.range(0.0, 0.4),
+                [rng.range(2.0, 8.0), rng.range(2.0, 8.0)],
+                [rng.range(150.0, 300.0), rng.range(150.0, 300.0)],
+            ),
+            TownStyle::Suburban => (
+                sign * rng.range(0.0, 0.5),
+                [rng.range(6.0, 15.0), rng.range(6.0, 15.0)],
+                [rng.range(220.0, 400.0), rng.range(220.0, 400.0)],
+            ),
+            TownStyle::Organic => (
+                sign * rng.range(0.5, 1.0),
+                [rng.range(15.0, 24.0), rng.range(15.0, 24.0)],
+                [rng.range(130.0, 190.0), rng.range(130.0, 190.0)],
+            ),
         };
-        Warp { shear, amplitude, wavelength, phase: [rng.range(0.0, std::f64::consts::TAU), rng.range(0.0, std::f64::consts::TAU)] }
+        Warp {
+            shear,
+            amplitude,
+            wavelength,
+            phase: [rng.range(0.0, std::f64::consts::TAU), rng.range(0.0, std::f64::consts::TAU)],
+        }
     }
 }
 
@@ -376,8 +436,10 @@ impl Warp {
     /// Where the point `p` of the block layout lands.
     pub fn apply(&self, p: Vec2) -> Vec2 {
         let tau = std::f64::consts::TAU;
-        let x = p[0] + self.amplitude[0] * libm::sin(tau * p[1] / self.wavelength[0] + self.phase[0]);
-        let y = p[1] + self.amplitude[1] * libm::sin(tau * p[0] / self.wavelength[1] + self.phase[1]);
+        let x =
+            p[0] + self.amplitude[0] * libm::sin(tau * p[1] / self.wavelength[0] + self.phase[0]);
+        let y =
+            p[1] + self.amplitude[1] * libm::sin(tau * p[0] / self.wavelength[1] + self.phase[1]);
         [x + self.shear * y, y]
     }
 
@@ -392,14 +454,22 @@ impl Warp {
         if f.len() == 4 {
             let len = |a: Vec2, b: Vec2| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
             // Rotate the corners so that edge 0-1 (and 3-2) is the long side.
-            let (c0, c1, c2, c3) = if len(f[0], f[1]) >= len(f[1], f[2]) { (f[0], f[1], f[2], f[3]) } else { (f[1], f[2], f[3], f[0]) };
+            let (c0, c1, c2, c3) = if len(f[0], f[1]) >= len(f[1], f[2]) {
+                (f[0], f[1], f[2], f[3])
+            } else {
+                (f[1], f[2], f[3], f[0])
+            };
             let pieces = ((len(c0, c1) / Self::MAX_PIECE_M).ceil() as usize).max(1);
-            let lerp = |a: Vec2, b: Vec2, t: f64| [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t];
+            let lerp =
+                |a: Vec2, b: Vec2, t: f64| [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t];
             for k in 0..pieces {
                 let (t0, t1) = (k as f64 / pieces as f64, (k + 1) as f64 / pieces as f64);
                 // c0 -> c1 runs along one long side, c3 -> c2 along the other (counter-clockwise order kept).
                 let quad = [lerp(c0, c1, t0), lerp(c0, c1, t1), lerp(c3, c2, t1), lerp(c3, c2, t0)];
-                out.push(Object { footprint: quad.iter().map(|&p| self.apply(p)).collect(), ..o.clone() });
+                out.push(Object {
+                    footprint: quad.iter().map(|&p| self.apply(p)).collect(),
+                    ..o.clone()
+                });
             }
         } else {
             out.push(Object { footprint: f.iter().map(|&p| self.apply(p)).collect(), ..o.clone() });
@@ -429,6 +499,14 @@ pub struct TownConfig {
     pub parked_fraction: f64,
     /// Layout styles, one drawn per town (uniformly).
     pub styles: Vec<TownStyle>,
+    /// Most street segments built over per town (drawn uniformly from 0 to this): each turns
+    /// its two junctions into T junctions (Y junctions where the town's warp shears them).
+    pub max_closures: usize,
+    /// Most roundabouts per town (drawn uniformly from 0 to this), at four-way junctions.
+    pub max_roundabouts: usize,
+    /// Range of a roundabout's central island radius, metres (mini-roundabouts to small
+    /// roundabouts; the corners of the junction are cleared to make room for the larger ones).
+    pub island_m: [f64; 2],
 }
 
 impl Default for TownConfig {
@@ -443,6 +521,9 @@ impl Default for TownConfig {
             pedestrians_per_100m: 1.5,
             parked_fraction: 0.45,
             styles: TownStyle::IN_DISTRIBUTION.to_vec(),
+            max_closures: 4,
+            max_roundabouts: 3,
+            island_m: [1.5, 8.0],
         }
     }
 }
@@ -463,8 +544,27 @@ impl TownConfig {
         range("town.block_pitch_m", self.block_pitch_m, 30.0, 400.0)?;
         range("town.road_width_m", self.road_width_m, 5.0, 30.0)?;
         range("town.building_height_m", self.building_height_m, 2.0, 200.0)?;
+        range("town.island_m", self.island_m, 0.5, 12.0)?;
+        if self.max_closures > 64 {
+            return Err(Error::param(
+                "town.max_closures",
+                "an integer in [0, 64]",
+                self.max_closures,
+            ));
+        }
+        if self.max_roundabouts > 64 {
+            return Err(Error::param(
+                "town.max_roundabouts",
+                "an integer in [0, 64]",
+                self.max_roundabouts,
+            ));
+        }
         let scalar = |name: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(Error::param(name, format!("a value in [{lo}, {hi}]"), v)) }
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(Error::param(name, format!("a value in [{lo}, {hi}]"), v))
+            }
         };
         scalar("town.pavement_m", self.pavement_m, 0.5, 10.0)?;
         scalar("town.traffic_per_100m", self.traffic_per_100m, 0.0, 10.0)?;
@@ -473,8 +573,20 @@ impl TownConfig {
         if self.styles.is_empty() {
             return Err(Error::param("town.styles", "at least one style", "none"));
         }
+        if self.max_roundabouts > 0 && self.block_pitch_m[0] < 2.0 * (self.island_m[1] + 7.0) + 2.0
+        {
+            return Err(Error::param(
+                "town.island_m",
+                "islands small enough for two roundabouts on one block side (block_pitch_m[0] >= 2 x (island + 7 m) + 2 m)",
+                format!("{:?}", self.island_m),
+            ));
+        }
         if self.block_pitch_m[0] < self.road_width_m[1] + 2.0 * self.pavement_m + 10.0 {
-            return Err(Error::param("town.block_pitch_m", "a minimum pitch leaving >= 10 m of block beside the widest road", format!("{:?}", self.block_pitch_m)));
+            return Err(Error::param(
+                "town.block_pitch_m",
+                "a minimum pitch leaving >= 10 m of block beside the widest road",
+                format!("{:?}", self.block_pitch_m),
+            ));
         }
         Ok(())
     }
@@ -486,6 +598,53 @@ struct Street {
     horizontal: bool,
     centre: f64,
     road_m: f64,
+}
+
+/// A street segment between two neighbouring junctions that is built over: the blocks on
+/// either side become one, so both of its junctions keep three arms (T junctions).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Closure {
+    /// Whether the closed street runs along X (at `ys[street]`), else along Y (at `xs[street]`).
+    pub horizontal: bool,
+    /// Index of the street's junction coordinate (`ys` if horizontal, else `xs`).
+    pub street: usize,
+    /// The segment runs from cross street `from` to `from + 1`.
+    pub from: usize,
+}
+
+impl Closure {
+    /// The two junctions `(i, j)` (indices into `xs`, `ys`) it joins.
+    pub fn ends(&self) -> [(usize, usize); 2] {
+        if self.horizontal {
+            [(self.from, self.street), (self.from + 1, self.street)]
+        } else {
+            [(self.street, self.from), (self.street, self.from + 1)]
+        }
+    }
+}
+
+/// A roundabout: a kerbed central island at a four-way junction, driven round clockwise
+/// (traffic keeps left, as in the UK towns the real scans come from).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Roundabout {
+    /// The junction `(i, j)` (indices into `xs`, `ys`).
+    pub junction: (usize, usize),
+    /// Centre in the block layout (before the warp).
+    pub centre: Vec2,
+    /// Island radius (m).
+    pub island_m: f64,
+}
+
+impl Roundabout {
+    /// Distance (m) from the centre at which the route enters and leaves the circle.
+    pub fn drive_radius_m(&self) -> f64 {
+        self.island_m + 3.5
+    }
+
+    /// Radius (m) about the centre cleared of other objects.
+    fn clear_radius_m(&self) -> f64 {
+        self.island_m + 7.0
+    }
 }
 
 /// The generated town: static objects, movers, streets, and the spatial index.
@@ -501,6 +660,8 @@ pub struct World {
     /// Junction coordinates along X (vertical streets) and Y (horizontal streets).
     xs: Vec<f64>,
     ys: Vec<f64>,
+    closures: Vec<Closure>,
+    roundabouts: Vec<Roundabout>,
     index: GridIndex,
     /// The layout style of this town.
     pub style: TownStyle,
@@ -529,21 +690,55 @@ impl World {
         }
         let mut streets = Vec::new();
         for &x in &xs {
-            streets.push(Street { horizontal: false, centre: x, road_m: rng.range(config.road_width_m[0], config.road_width_m[1]) });
+            streets.push(Street {
+                horizontal: false,
+                centre: x,
+                road_m: rng.range(config.road_width_m[0], config.road_width_m[1]),
+            });
         }
         for &y in &ys {
-            streets.push(Street { horizontal: true, centre: y, road_m: rng.range(config.road_width_m[0], config.road_width_m[1]) });
+            streets.push(Street {
+                horizontal: true,
+                centre: y,
+                road_m: rng.range(config.road_width_m[0], config.road_width_m[1]),
+            });
         }
-        let half_road = |horizontal: bool, c: f64| streets.iter().find(|s| s.horizontal == horizontal && s.centre == c).map(|s| 0.5 * s.road_m).unwrap_or(5.0);
+        let half_road = |horizontal: bool, c: f64| {
+            streets
+                .iter()
+                .find(|s| s.horizontal == horizontal && s.centre == c)
+                .map(|s| 0.5 * s.road_m)
+                .unwrap_or(5.0)
+        };
+        // Junction types beyond the four-way cross, from their own stream so that the rest of
+        // the town does not depend on them.
+        let mut junction_rng = SimRng::stream(seed, 0x4a55_4e43);
+        let closures = draw_closures(&mut junction_rng, config, xs.len());
+        let roundabouts = draw_roundabouts(&mut junction_rng, config, &xs, &ys, &closures);
         let mut statics = Vec::new();
         let pave = config.pavement_m;
-        // Blocks between consecutive streets.
+        // Blocks between consecutive streets; a closed segment joins the blocks on its sides.
         for bx in 0..config.blocks {
             for by in 0..config.blocks {
+                let joined = |c: &&Closure| {
+                    if c.horizontal {
+                        c.from == bx && (c.street == by || c.street == by + 1)
+                    } else {
+                        c.from == by && (c.street == bx || c.street == bx + 1)
+                    }
+                };
+                let (mut bx1, mut by1) = (bx + 1, by + 1);
+                if let Some(c) = closures.iter().find(joined) {
+                    // Generated once, from its lower-left block.
+                    if (c.horizontal && c.street == by) || (!c.horizontal && c.street == bx) {
+                        continue;
+                    }
+                    if c.horizontal { by1 += 1 } else { bx1 += 1 }
+                }
                 let x0 = xs[bx] + half_road(false, xs[bx]) + pave;
-                let x1 = xs[bx + 1] - half_road(false, xs[bx + 1]) - pave;
+                let x1 = xs[bx1] - half_road(false, xs[bx1]) - pave;
                 let y0 = ys[by] + half_road(true, ys[by]) + pave;
-                let y1 = ys[by + 1] - half_road(true, ys[by + 1]) - pave;
+                let y1 = ys[by1] - half_road(true, ys[by1]) - pave;
                 generate_block(&mut rng, config, style, [x0, y0, x1, y1], &mut statics);
             }
         }
@@ -554,39 +749,80 @@ impl World {
         for s in &streets {
             let (lo, hi) = if s.horizontal { (lo_x, hi_x) } else { (lo_y, hi_y) };
             let cross: &[f64] = if s.horizontal { &xs } else { &ys };
+            let street = if s.horizontal {
+                ys.iter().position(|&y| y == s.centre)
+            } else {
+                xs.iter().position(|&x| x == s.centre)
+            };
+            let closed: Vec<[f64; 2]> = closures
+                .iter()
+                .filter(|c| c.horizontal == s.horizontal && Some(c.street) == street)
+                .map(|c| [cross[c.from], cross[c.from + 1]])
+                .collect();
+            let built_over = |along: f64| closed.iter().any(|&[a, b]| along > a && along < b);
             for side in [-1.0, 1.0] {
                 let kerb = s.centre + side * 0.5 * s.road_m;
-                let place = |along: f64, across: f64| if s.horizontal { [along, across] } else { [across, along] };
+                let place = |along: f64, across: f64| {
+                    if s.horizontal { [along, across] } else { [across, along] }
+                };
                 let heading = if s.horizontal { 0.0 } else { std::f64::consts::FRAC_PI_2 };
                 // Kerb stones, one per block side, 0.15 m high.
                 for w in cross.windows(2) {
                     let (a, b) = (w[0] + 8.0, w[1] - 8.0);
-                    if b > a {
-                        statics.push(Object::rect(place(0.5 * (a + b), kerb + side * 0.15), heading, b - a, 0.3, 0.0, 0.15, Kind::Kerb));
+                    if b > a && !built_over(0.5 * (a + b)) {
+                        statics.push(Object::rect(
+                            place(0.5 * (a + b), kerb + side * 0.15),
+                            heading,
+                            b - a,
+                            0.3,
+                            0.0,
+                            0.15,
+                            Kind::Kerb,
+                        ));
                     }
                 }
                 let mut along = lo + rng.range(2.0, 8.0);
                 while along < hi {
                     let near_junction = cross.iter().any(|&c| (along - c).abs() < 10.0);
-                    if !near_junction && rng.chance(config.parked_fraction) {
-                        statics.push(Object::rect(place(along, kerb - side * 1.1), heading, rng.range(4.0, 4.8), rng.range(1.7, 1.9), 0.2, rng.range(1.4, 1.6), Kind::ParkedCar));
+                    if !near_junction && rng.chance(config.parked_fraction) && !built_over(along) {
+                        statics.push(Object::rect(
+                            place(along, kerb - side * 1.1),
+                            heading,
+                            rng.range(4.0, 4.8),
+                            rng.range(1.7, 1.9),
+                            0.2,
+                            rng.range(1.4, 1.6),
+                            Kind::ParkedCar,
+                        ));
                     }
                     along += rng.range(5.5, 7.5);
                 }
                 let mut along = lo + rng.range(5.0, 20.0);
                 while along < hi {
-                    if !cross.iter().any(|&c| (along - c).abs() < 6.0) {
+                    if !cross.iter().any(|&c| (along - c).abs() < 6.0) && !built_over(along) {
                         let p = place(along, kerb + side * 0.6);
                         match rng.below(10) {
                             0..=3 => statics.push(Object::disc(p, 0.12, 0.0, 7.0, Kind::Pole)),
                             4..=6 => {
                                 statics.push(Object::disc(p, 0.2, 0.0, 3.0, Kind::Trunk));
                                 let r = rng.range(1.5, 3.0);
-                                statics.push(Object::disc(place(along, kerb + side * (0.6 + 0.5 * r)), r, 2.5, 2.5 + 2.0 * r + rng.range(0.0, 4.0), Kind::Canopy));
+                                statics.push(Object::disc(
+                                    place(along, kerb + side * (0.6 + 0.5 * r)),
+                                    r,
+                                    2.5,
+                                    2.5 + 2.0 * r + rng.range(0.0, 4.0),
+                                    Kind::Canopy,
+                                ));
                             }
                             7 => {
                                 for k in 0..3 {
-                                    statics.push(Object::disc(place(along + 1.5 * k as f64, kerb + side * 0.4), 0.1, 0.0, 1.0, Kind::Bollard));
+                                    statics.push(Object::disc(
+                                        place(along + 1.5 * k as f64, kerb + side * 0.4),
+                                        0.1,
+                                        0.0,
+                                        1.0,
+                                        Kind::Bollard,
+                                    ));
                                 }
                             }
                             _ => {}
@@ -600,7 +836,8 @@ impl World {
                 let start = if dir_sign > 0.0 { place(lo, lane) } else { place(hi, lane) };
                 let dir = if s.horizontal { [dir_sign, 0.0] } else { [0.0, dir_sign] };
                 let lane_m = hi - lo;
-                let count = (lane_m / 100.0 * config.traffic_per_100m * 0.5 * rng.range(0.5, 1.5)).round() as usize;
+                let count = (lane_m / 100.0 * config.traffic_per_100m * 0.5 * rng.range(0.5, 1.5))
+                    .round() as usize;
                 for k in 0..count {
                     let (kind, length, width, height) = match rng.below(10) {
                         0 | 1 => (Kind::Bus, 12.0, 2.5, 3.2),
@@ -620,12 +857,17 @@ impl World {
                     });
                 }
                 let walk = s.centre + side * (0.5 * s.road_m + 0.5 * pave + 0.3);
-                let count = (lane_m / 100.0 * config.pedestrians_per_100m * rng.range(0.5, 1.5)).round() as usize;
+                let count = (lane_m / 100.0 * config.pedestrians_per_100m * rng.range(0.5, 1.5))
+                    .round() as usize;
                 for _ in 0..count {
                     let forward = rng.chance(0.5);
                     movers.push(Mover {
                         start: if forward { place(lo, walk) } else { place(hi, walk) },
-                        dir: if s.horizontal { [if forward { 1.0 } else { -1.0 }, 0.0] } else { [0.0, if forward { 1.0 } else { -1.0 }] },
+                        dir: if s.horizontal {
+                            [if forward { 1.0 } else { -1.0 }, 0.0]
+                        } else {
+                            [0.0, if forward { 1.0 } else { -1.0 }]
+                        },
                         lane_m,
                         offset_m: rng.range(0.0, lane_m),
                         speed_mps: rng.range(0.8, 1.6),
@@ -637,13 +879,26 @@ impl World {
                 }
             }
         }
+        for r in &roundabouts {
+            let clear = r.clear_radius_m();
+            statics.retain(|o| {
+                o.footprint.iter().all(|v| (v[0] - r.centre[0]).hypot(v[1] - r.centre[1]) >= clear)
+            });
+            roundabout_island(&mut junction_rng, r, &mut statics);
+        }
         let mut bent = Vec::with_capacity(statics.len() * 2);
         for o in &statics {
             warp.object(o, &mut bent);
         }
         let statics = bent;
-        let corners = [[lo_x - 20.0, lo_y - 20.0], [hi_x + 20.0, lo_y - 20.0], [hi_x + 20.0, hi_y + 20.0], [lo_x - 20.0, hi_y + 20.0]];
-        let margin = warp.amplitude[0].abs().max(warp.amplitude[1].abs()) * (1.0 + warp.shear.abs());
+        let corners = [
+            [lo_x - 20.0, lo_y - 20.0],
+            [hi_x + 20.0, lo_y - 20.0],
+            [hi_x + 20.0, hi_y + 20.0],
+            [lo_x - 20.0, hi_y + 20.0],
+        ];
+        let margin =
+            warp.amplitude[0].abs().max(warp.amplitude[1].abs()) * (1.0 + warp.shear.abs());
         let moved: Vec<Vec2> = corners.iter().map(|&c| warp.apply(c)).collect();
         let extent = [
             moved.iter().map(|c| c[0]).fold(f64::INFINITY, f64::min) - margin,
@@ -652,13 +907,37 @@ impl World {
             moved.iter().map(|c| c[1]).fold(f64::NEG_INFINITY, f64::max) + margin,
         ];
         let index = GridIndex::new(&statics, extent);
-        Ok(Self { statics, movers, extent, streets, xs, ys, index, style, warp })
+        Ok(Self {
+            statics,
+            movers,
+            extent,
+            streets,
+            xs,
+            ys,
+            closures,
+            roundabouts,
+            index,
+            style,
+            warp,
+        })
     }
 
     /// A world of the given static objects and no town (for hand-made scenes and tests).
     pub fn from_objects(statics: Vec<Object>, extent: [f64; 4]) -> Self {
         let index = GridIndex::new(&statics, extent);
-        Self { statics, movers: Vec::new(), extent, streets: Vec::new(), xs: vec![extent[0], extent[2]], ys: vec![extent[1], extent[3]], index, style: TownStyle::Grid, warp: Warp::none() }
+        Self {
+            statics,
+            movers: Vec::new(),
+            extent,
+            streets: Vec::new(),
+            xs: vec![extent[0], extent[2]],
+            ys: vec![extent[1], extent[3]],
+            closures: Vec::new(),
+            roundabouts: Vec::new(),
+            index,
+            style: TownStyle::Grid,
+            warp: Warp::none(),
+        }
     }
 
     /// The junction coordinates `(xs, ys)`: vertical streets at `x in xs`, horizontal at `y in ys`.
@@ -666,9 +945,57 @@ impl World {
         (&self.xs, &self.ys)
     }
 
+    /// Whether the street between the neighbouring junctions `a` and `b` (indices into the
+    /// junction coordinates) is open to traffic (not built over).
+    pub fn is_open(&self, a: (usize, usize), b: (usize, usize)) -> bool {
+        !self.closures.iter().any(|c| {
+            let [p, q] = c.ends();
+            (p == a && q == b) || (p == b && q == a)
+        })
+    }
+
+    /// The street segments built over (T junctions at their ends).
+    pub fn closures(&self) -> &[Closure] {
+        &self.closures
+    }
+
+    /// The roundabouts.
+    pub fn roundabouts(&self) -> &[Roundabout] {
+        &self.roundabouts
+    }
+
+    /// The roundabout at junction `(i, j)`, if there is one.
+    pub fn roundabout_at(&self, junction: (usize, usize)) -> Option<&Roundabout> {
+        self.roundabouts.iter().find(|r| r.junction == junction)
+    }
+
+    /// Whether a mover at `p` (block layout) would be inside a built-over segment or an island,
+    /// where its straight lane cannot take it: it is not drawn there.
+    fn mover_hidden(&self, p: Vec2) -> bool {
+        let in_closure = self.closures.iter().any(|c| {
+            let (along, across, cross, centre) = if c.horizontal {
+                (p[0], p[1], &self.xs, self.ys[c.street])
+            } else {
+                (p[1], p[0], &self.ys, self.xs[c.street])
+            };
+            along > cross[c.from] + 8.0
+                && along < cross[c.from + 1] - 8.0
+                && (across - centre).abs() < 12.0
+        });
+        in_closure
+            || self
+                .roundabouts
+                .iter()
+                .any(|r| (p[0] - r.centre[0]).hypot(p[1] - r.centre[1]) < r.island_m + 2.5)
+    }
+
     /// Half the road width of the street through `centre`.
     pub fn half_road_m(&self, horizontal: bool, centre: f64) -> f64 {
-        self.streets.iter().find(|s| s.horizontal == horizontal && s.centre == centre).map(|s| 0.5 * s.road_m).unwrap_or(5.0)
+        self.streets
+            .iter()
+            .find(|s| s.horizontal == horizontal && s.centre == centre)
+            .map(|s| 0.5 * s.road_m)
+            .unwrap_or(5.0)
     }
 
     /// The scene at time `t_s` around `centre` within `radius_m`: the statics index plus the
@@ -676,7 +1003,10 @@ impl World {
     pub fn scene(&self, t_s: f64, centre: Vec2, radius_m: f64, clear_m: f64) -> Scene<'_> {
         let mut bent = Vec::new();
         for m in &self.movers {
-            self.warp.object(&m.at(t_s), &mut bent);
+            let o = m.at(t_s);
+            if !self.mover_hidden(o.centroid()) {
+                self.warp.object(&o, &mut bent);
+            }
         }
         let dynamics = bent
             .into_iter()
@@ -692,8 +1022,115 @@ impl World {
     }
 }
 
+/// Street segments to build over, up to `config.max_closures`: interior segments only, at
+/// most one per junction and per block, so that every junction keeps three arms or more and
+/// the route (which never drives a closed segment) is never trapped.
+fn draw_closures(rng: &mut SimRng, config: &TownConfig, junctions: usize) -> Vec<Closure> {
+    let wanted = rng.below(config.max_closures as u64 + 1) as usize;
+    let mut out: Vec<Closure> = Vec::new();
+    if junctions < 4 {
+        return out;
+    }
+    // The two blocks (bx, by) a closure joins.
+    let blocks = |c: &Closure| {
+        if c.horizontal {
+            [(c.from, c.street - 1), (c.from, c.street)]
+        } else {
+            [(c.street - 1, c.from), (c.street, c.from)]
+        }
+    };
+    for _ in 0..wanted * 8 {
+        if out.len() == wanted {
+            break;
+        }
+        let c = Closure {
+            horizontal: rng.chance(0.5),
+            street: 1 + rng.below(junctions as u64 - 2) as usize,
+            from: 1 + rng.below(junctions as u64 - 3) as usize,
+        };
+        let clash = out.iter().any(|o| {
+            o.ends().iter().any(|e| c.ends().contains(e))
+                || blocks(o).iter().any(|b| blocks(&c).contains(b))
+        });
+        if !clash {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// Roundabouts at interior four-way junctions (none at a closure's ends), up to
+/// `config.max_roundabouts`.
+fn draw_roundabouts(
+    rng: &mut SimRng,
+    config: &TownConfig,
+    xs: &[f64],
+    ys: &[f64],
+    closures: &[Closure],
+) -> Vec<Roundabout> {
+    let wanted = rng.below(config.max_roundabouts as u64 + 1) as usize;
+    let mut out: Vec<Roundabout> = Vec::new();
+    if xs.len() < 3 || ys.len() < 3 {
+        return out;
+    }
+    for _ in 0..wanted * 8 {
+        if out.len() == wanted {
+            break;
+        }
+        let junction = (
+            1 + rng.below(xs.len() as u64 - 2) as usize,
+            1 + rng.below(ys.len() as u64 - 2) as usize,
+        );
+        let island_m = rng.range(config.island_m[0], config.island_m[1]);
+        let taken = out.iter().any(|r| r.junction == junction)
+            || closures.iter().any(|c| c.ends().contains(&junction));
+        if !taken {
+            out.push(Roundabout { junction, centre: [xs[junction.0], ys[junction.1]], island_m });
+        }
+    }
+    out
+}
+
+/// A roundabout's island: a kerb ring, then grass, a hedge, or a hedge round a tree, and
+/// usually a sign post facing the traffic.
+fn roundabout_island(rng: &mut SimRng, r: &Roundabout, out: &mut Vec<Object>) {
+    let (c, island) = (r.centre, r.island_m);
+    out.push(Object::regular(c, island, 16, 0.0, 0.15, Kind::Kerb));
+    let planting = rng.below(3);
+    if planting >= 1 && island > 2.5 {
+        out.push(Object::regular(c, island - 0.8, 16, 0.0, rng.range(0.8, 1.8), Kind::Canopy));
+    }
+    if planting == 2 && island > 4.0 {
+        out.push(Object::disc(c, 0.3, 0.0, 3.0, Kind::Trunk));
+        out.push(Object::regular(
+            c,
+            rng.range(2.0, (island - 1.0).min(4.0)),
+            12,
+            2.5,
+            rng.range(6.0, 10.0),
+            Kind::Canopy,
+        ));
+    }
+    if rng.chance(0.7) {
+        let a = rng.range(0.0, std::f64::consts::TAU);
+        out.push(Object::disc(
+            [c[0] + (island - 0.5) * libm::cos(a), c[1] + (island - 0.5) * libm::sin(a)],
+            0.08,
+            0.0,
+            2.5,
+            Kind::Pole,
+        ));
+    }
+}
+
 /// Adds buildings, walls, fences and glass fronts to one block `[x0, y0, x1, y1]`.
-fn generate_block(rng: &mut SimRng, config: &TownConfig, town: TownStyle, b: [f64; 4], out: &mut Vec<Object>) {
+fn generate_block(
+    rng: &mut SimRng,
+    config: &TownConfig,
+    town: TownStyle,
+    b: [f64; 4],
+    out: &mut Vec<Object>,
+) {
     let [x0, y0, x1, y1] = b;
     let (w, h) = (x1 - x0, y1 - y0);
     if w < 8.0 || h < 8.0 {
@@ -709,7 +1146,15 @@ fn generate_block(rng: &mut SimRng, config: &TownConfig, town: TownStyle, b: [f6
             let mut x = x0 + 2.0;
             while x + 2.5 < x1 - 2.0 {
                 if rng.chance(0.7) {
-                    out.push(Object::rect([x + 1.2, y + rng.range(-0.2, 0.2)], std::f64::consts::FRAC_PI_2, rng.range(4.0, 4.8), rng.range(1.7, 1.9), 0.2, rng.range(1.4, 1.9), Kind::ParkedCar));
+                    out.push(Object::rect(
+                        [x + 1.2, y + rng.range(-0.2, 0.2)],
+                        std::f64::consts::FRAC_PI_2,
+                        rng.range(4.0, 4.8),
+                        rng.range(1.7, 1.9),
+                        0.2,
+                        rng.range(1.4, 1.9),
+                        Kind::ParkedCar,
+                    ));
                 }
                 x += 2.6;
             }
@@ -725,8 +1170,24 @@ fn generate_block(rng: &mut SimRng, config: &TownConfig, town: TownStyle, b: [f6
         let t = 0.25;
         out.push(Object::rect([0.5 * (x0 + x1), y0 + t], 0.0, w, 2.0 * t, 0.0, top, kind));
         out.push(Object::rect([0.5 * (x0 + x1), y1 - t], 0.0, w, 2.0 * t, 0.0, top, kind));
-        out.push(Object::rect([x0 + t, 0.5 * (y0 + y1)], 0.0, 2.0 * t, h - 4.0 * t, 0.0, top, kind));
-        out.push(Object::rect([x1 - t, 0.5 * (y0 + y1)], 0.0, 2.0 * t, h - 4.0 * t, 0.0, top, kind));
+        out.push(Object::rect(
+            [x0 + t, 0.5 * (y0 + y1)],
+            0.0,
+            2.0 * t,
+            h - 4.0 * t,
+            0.0,
+            top,
+            kind,
+        ));
+        out.push(Object::rect(
+            [x1 - t, 0.5 * (y0 + y1)],
+            0.0,
+            2.0 * t,
+            h - 4.0 * t,
+            0.0,
+            top,
+            kind,
+        ));
         let trees = (w * h / 250.0) as usize;
         for _ in 0..trees {
             let p = [rng.range(x0 + 4.0, x1 - 4.0), rng.range(y0 + 4.0, y1 - 4.0)];
@@ -765,23 +1226,52 @@ fn generate_block(rng: &mut SimRng, config: &TownConfig, town: TownStyle, b: [f6
             let roll = if rng.uniform() < built { roll % 7 } else { 7 + roll % 3 };
             if roll < 7 {
                 let height = rng.range(config.building_height_m[0], config.building_height_m[1]);
-                out.push(Object::rect(c, heading, frontage - rng.range(0.0, 2.0), depth, 0.0, height, Kind::Building));
+                out.push(Object::rect(
+                    c,
+                    heading,
+                    frontage - rng.range(0.0, 2.0),
+                    depth,
+                    0.0,
+                    height,
+                    Kind::Building,
+                ));
                 if roll == 0 {
                     // A glass shop front on the street side.
-                    let g = [corner[0] + dir[0] * along + inward[0] * (setback - 0.3), corner[1] + dir[1] * along + inward[1] * (setback - 0.3)];
+                    let g = [
+                        corner[0] + dir[0] * along + inward[0] * (setback - 0.3),
+                        corner[1] + dir[1] * along + inward[1] * (setback - 0.3),
+                    ];
                     out.push(Object::rect(g, heading, 0.7 * frontage, 0.2, 0.0, 3.0, Kind::Glass));
                 }
             } else {
                 // A front yard with a wall or fence on the lot line (walls may be below the lidar band).
-                let kind = if roll == 7 { Kind::Wall } else if town == TownStyle::Suburban && roll == 9 { Kind::Canopy } else { Kind::Fence };
-                let top = if kind == Kind::Wall { rng.range(0.5, 2.0) } else { rng.range(1.0, 2.0) };
-                let f = [corner[0] + dir[0] * along + inward[0] * 0.6, corner[1] + dir[1] * along + inward[1] * 0.6];
+                let kind = if roll == 7 {
+                    Kind::Wall
+                } else if town == TownStyle::Suburban && roll == 9 {
+                    Kind::Canopy
+                } else {
+                    Kind::Fence
+                };
+                let top =
+                    if kind == Kind::Wall { rng.range(0.5, 2.0) } else { rng.range(1.0, 2.0) };
+                let f = [
+                    corner[0] + dir[0] * along + inward[0] * 0.6,
+                    corner[1] + dir[1] * along + inward[1] * 0.6,
+                ];
                 // A hedge is a metre-thick band of foliage, a wall or fence a thin line.
                 let thickness = if kind == Kind::Canopy { rng.range(0.8, 1.4) } else { 0.25 };
                 out.push(Object::rect(f, heading, frontage, thickness, 0.0, top, kind));
                 if depth > 8.0 {
                     let back = [c[0] + inward[0] * 0.25 * depth, c[1] + inward[1] * 0.25 * depth];
-                    out.push(Object::rect(back, heading, frontage * 0.8, 0.5 * depth, 0.0, rng.range(config.building_height_m[0], 12.0), Kind::Building));
+                    out.push(Object::rect(
+                        back,
+                        heading,
+                        frontage * 0.8,
+                        0.5 * depth,
+                        0.0,
+                        rng.range(config.building_height_m[0], 12.0),
+                        Kind::Building,
+                    ));
                 }
             }
             s += frontage + rng.range(0.0, 3.0);
@@ -877,25 +1367,32 @@ impl<'a> Scene<'a> {
 
     /// Every object the ray meets within `max_m`, sorted by entry distance. `stamp` is scratch
     /// space for de-duplication (reused across rays).
-    pub fn cast<'s>(&'s self, origin: Vec2, dir: Vec2, max_m: f64, stamp: &mut Stamp, out: &mut Vec<Crossing<'s>>) {
+    pub fn cast<'s>(
+        &'s self,
+        origin: Vec2,
+        dir: Vec2,
+        max_m: f64,
+        stamp: &mut Stamp,
+        out: &mut Vec<Crossing<'s>>,
+    ) {
         out.clear();
         stamp.next(self.world.statics.len());
         let world = self.world;
         world.index.traverse(origin, dir, max_m, |i| {
             if stamp.mark(i as usize) {
                 let o = &world.statics[i as usize];
-                if let Some(hit) = o.intersect(origin, dir) {
-                    if hit.enter_m <= max_m {
-                        out.push(Crossing { object: o, hit });
-                    }
+                if let Some(hit) = o.intersect(origin, dir)
+                    && hit.enter_m <= max_m
+                {
+                    out.push(Crossing { object: o, hit });
                 }
             }
         });
         for o in &self.dynamics {
-            if let Some(hit) = o.intersect(origin, dir) {
-                if hit.enter_m <= max_m {
-                    out.push(Crossing { object: o, hit });
-                }
+            if let Some(hit) = o.intersect(origin, dir)
+                && hit.enter_m <= max_m
+            {
+                out.push(Crossing { object: o, hit });
             }
         }
         out.sort_by(|a, b| a.hit.enter_m.total_cmp(&b.hit.enter_m));
@@ -984,7 +1481,13 @@ mod tests {
             let dir = [libm::cos(a), libm::sin(a)];
             let origin = [150.0 + k as f64, 120.0];
             scene.cast(origin, dir, 90.0, &mut stamp, &mut got);
-            let mut want: Vec<f64> = w.statics.iter().filter_map(|o| o.intersect(origin, dir)).filter(|h| h.enter_m <= 90.0).map(|h| h.enter_m).collect();
+            let mut want: Vec<f64> = w
+                .statics
+                .iter()
+                .filter_map(|o| o.intersect(origin, dir))
+                .filter(|h| h.enter_m <= 90.0)
+                .map(|h| h.enter_m)
+                .collect();
             want.sort_by(f64::total_cmp);
             let got_d: Vec<f64> = got.iter().map(|c| c.hit.enter_m).collect();
             assert_eq!(got_d, want);
@@ -993,11 +1496,9 @@ mod tests {
 
     #[test]
     fn bad_town_configs_name_the_field() {
-        let mut c = TownConfig::default();
-        c.blocks = 0;
+        let c = TownConfig { blocks: 0, ..TownConfig::default() };
         assert!(World::generate(&c, 1).unwrap_err().to_string().contains("town.blocks"));
-        let mut c = TownConfig::default();
-        c.road_width_m = [f64::NAN, 3.0];
+        let c = TownConfig { road_width_m: [f64::NAN, 3.0], ..TownConfig::default() };
         assert!(c.validate().unwrap_err().to_string().contains("road_width"));
     }
 }

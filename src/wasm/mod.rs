@@ -65,27 +65,33 @@ fn describe(v: &JsValue) -> String {
 }
 
 fn check_len(name: &str, len: u32, expected: Option<(usize, &str)>) -> Result<(), JsError> {
-    if let Some((n, shape)) = expected {
-        if len as usize != n {
-            return Err(JsError::new(&format!("{name} has {len} values, expected {n} ({shape})")));
-        }
+    if let Some((n, shape)) = expected
+        && len as usize != n
+    {
+        return Err(JsError::new(&format!("{name} has {len} values, expected {n} ({shape})")));
     }
     if len > MAX_ARRAY_LEN {
-        return Err(JsError::new(&format!("{name} has {len} values, expected at most {MAX_ARRAY_LEN}")));
+        return Err(JsError::new(&format!(
+            "{name} has {len} values, expected at most {MAX_ARRAY_LEN}"
+        )));
     }
     Ok(())
 }
 
 /// A `Float32Array` argument, its length checked before it is copied.
 fn floats(name: &str, v: &JsValue, expected: Option<(usize, &str)>) -> Result<Vec<f32>, JsError> {
-    let a = v.dyn_ref::<js_sys::Float32Array>().ok_or_else(|| JsError::new(&format!("{name}: expected a Float32Array, got {}", describe(v))))?;
+    let a = v.dyn_ref::<js_sys::Float32Array>().ok_or_else(|| {
+        JsError::new(&format!("{name}: expected a Float32Array, got {}", describe(v)))
+    })?;
     check_len(name, a.length(), expected)?;
     Ok(a.to_vec())
 }
 
 /// A `Uint8Array` argument, its length checked before it is copied.
 fn bytes(name: &str, v: &JsValue, expected: Option<(usize, &str)>) -> Result<Vec<u8>, JsError> {
-    let a = v.dyn_ref::<js_sys::Uint8Array>().ok_or_else(|| JsError::new(&format!("{name}: expected a Uint8Array, got {}", describe(v))))?;
+    let a = v.dyn_ref::<js_sys::Uint8Array>().ok_or_else(|| {
+        JsError::new(&format!("{name}: expected a Uint8Array, got {}", describe(v)))
+    })?;
     check_len(name, a.length(), expected)?;
     Ok(a.to_vec())
 }
@@ -102,19 +108,27 @@ fn whole(name: &str, v: f64, min: u64, max: u64) -> Result<usize, JsError> {
 
 /// A finite number argument.
 fn finite(name: &str, v: f64) -> Result<f64, JsError> {
-    if v.is_finite() { Ok(v) } else { Err(JsError::new(&format!("{name}: expected a finite number, got {v}"))) }
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(JsError::new(&format!("{name}: expected a finite number, got {v}")))
+    }
 }
 
 /// A string argument.
 fn text(name: &str, v: &JsValue) -> Result<String, JsError> {
-    v.as_string().ok_or_else(|| JsError::new(&format!("{name}: expected a string, got {}", describe(v))))
+    v.as_string()
+        .ok_or_else(|| JsError::new(&format!("{name}: expected a string, got {}", describe(v))))
 }
 
 /// Values that must lie in `[0, 1]` (a scan as the sensor's bytes / 255).
 fn unit_interval(name: &str, values: &[f32]) -> Result<(), JsError> {
     match values.iter().position(|v| !(v.is_finite() && (0.0..=1.0).contains(v))) {
         None => Ok(()),
-        Some(i) => Err(JsError::new(&format!("{name}[{i}] is {}, expected a value in [0, 1] (bytes / 255)", values[i]))),
+        Some(i) => Err(JsError::new(&format!(
+            "{name}[{i}] is {}, expected a value in [0, 1] (bytes / 255)",
+            values[i]
+        ))),
     }
 }
 
@@ -122,24 +136,42 @@ fn unit_interval(name: &str, values: &[f32]) -> Result<(), JsError> {
 /// wrong types are errors and so is any key the options do not have, at any depth (serde
 /// ignores unknown keys of types that do not deny them, such as burn's configs, so the keys
 /// are compared with what the parsed options write back).
-fn options<T: serde::de::DeserializeOwned + serde::Serialize>(what: &str, v: &JsValue) -> Result<Option<T>, JsError> {
+fn options<T: serde::de::DeserializeOwned + serde::Serialize>(
+    what: &str,
+    v: &JsValue,
+) -> Result<Option<T>, JsError> {
     if v.is_undefined() || v.is_null() {
         return Ok(None);
     }
-    let json = js_sys::JSON::stringify(v).ok().and_then(|s| s.as_string()).ok_or_else(|| JsError::new(&format!("{what}: expected a plain object, got {} that JSON cannot represent", describe(v))))?;
-    let given: serde_json::Value = serde_json::from_str(&json).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
-    let parsed: T = serde_json::from_value(given.clone()).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
+    let json = js_sys::JSON::stringify(v).ok().and_then(|s| s.as_string()).ok_or_else(|| {
+        JsError::new(&format!(
+            "{what}: expected a plain object, got {} that JSON cannot represent",
+            describe(v)
+        ))
+    })?;
+    let given: serde_json::Value =
+        serde_json::from_str(&json).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
+    let parsed: T =
+        serde_json::from_value(given.clone()).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
     let known = serde_json::to_value(&parsed).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
     let mut unknown = Vec::new();
     unknown_keys(&given, &known, "", &mut unknown);
     if !unknown.is_empty() {
-        return Err(JsError::new(&format!("{what}: unknown option {}: expected only the keys of the documented options", unknown.join(", "))));
+        return Err(JsError::new(&format!(
+            "{what}: unknown option {}: expected only the keys of the documented options",
+            unknown.join(", ")
+        )));
     }
     Ok(Some(parsed))
 }
 
 /// Keys of `given` that `known` (the same options written back by serde) lacks.
-fn unknown_keys(given: &serde_json::Value, known: &serde_json::Value, path: &str, out: &mut Vec<String>) {
+fn unknown_keys(
+    given: &serde_json::Value,
+    known: &serde_json::Value,
+    path: &str,
+    out: &mut Vec<String>,
+) {
     use serde_json::Value;
     match (given, known) {
         (Value::Object(g), Value::Object(k)) => {
@@ -163,7 +195,9 @@ fn unknown_keys(given: &serde_json::Value, known: &serde_json::Value, path: &str
 /// The SHA-256 digest of `bytes`, lower-case hex: what `models/index.json` records for each
 /// weights file, so that a page can check a cached copy before using it.
 #[wasm_bindgen(js_name = sha256Hex)]
-pub fn sha256_hex(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] data: JsValue) -> Result<String, JsError> {
+pub fn sha256_hex(
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] data: JsValue,
+) -> Result<String, JsError> {
     Ok(crate::model::weights_sha256(&bytes("bytes", &data, None)?))
 }
 
@@ -176,7 +210,10 @@ pub fn start() {
 /// The analytic probit head `p = sigmoid(mu / sqrt(1 + pi gamma^2 / 8))` per cell.
 /// `mu` and `gamma` must have the same length; `gamma >= 0`, all finite.
 #[wasm_bindgen(js_name = probitAnalytic)]
-pub fn probit_analytic(#[wasm_bindgen(unchecked_param_type = "Float32Array")] mu: JsValue, #[wasm_bindgen(unchecked_param_type = "Float32Array")] gamma: JsValue) -> Result<Vec<f32>, JsError> {
+pub fn probit_analytic(
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] mu: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] gamma: JsValue,
+) -> Result<Vec<f32>, JsError> {
     let mu = floats("mu", &mu, None)?;
     let gamma = floats("gamma", &gamma, Some((mu.len(), "one per mu")))?;
     crate::probit::analytic_slice(&mu, &gamma).map_err(js)
@@ -187,7 +224,8 @@ pub fn probit_analytic(#[wasm_bindgen(unchecked_param_type = "Float32Array")] mu
 pub fn probit_monte_carlo(mu: f64, gamma: f64, samples: f64, seed: f64) -> Result<f64, JsError> {
     let samples = whole("samples", samples, 1, 100_000_000)?;
     let seed = whole("seed", seed, 0, u32::MAX as u64)?;
-    crate::probit::monte_carlo(finite("mu", mu)?, finite("gamma", gamma)?, samples, seed as u64).map_err(js)
+    crate::probit::monte_carlo(finite("mu", mu)?, finite("gamma", gamma)?, samples, seed as u64)
+        .map_err(js)
 }
 
 /// Accurate quadrature of the true integral (the reference the analytic head approximates).
@@ -200,9 +238,21 @@ pub fn probit_quadrature(mu: f64, gamma: f64) -> Result<f64, JsError> {
 /// grid of `cellSizeM` metres with the sensor at the centre (Oxford SDK convention: forward up).
 /// Cells beyond the radar's range are 0.
 #[wasm_bindgen(js_name = polarToCartesian)]
-pub fn polar_to_cartesian(#[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue, azimuths: f64, range_bins: f64, bin_size_m: f64, width: f64, cell_size_m: f64) -> Result<Vec<f32>, JsError> {
+pub fn polar_to_cartesian(
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue,
+    azimuths: f64,
+    range_bins: f64,
+    bin_size_m: f64,
+    width: f64,
+    cell_size_m: f64,
+) -> Result<Vec<f32>, JsError> {
     let side = crate::geometry::MAX_GRID_SIDE as u64;
-    let polar = PolarGrid::new(whole("azimuths", azimuths, 4, side)?, whole("rangeBins", range_bins, 1, side)?, finite("binSizeM", bin_size_m)?).map_err(js)?;
+    let polar = PolarGrid::new(
+        whole("azimuths", azimuths, 4, side)?,
+        whole("rangeBins", range_bins, 1, side)?,
+        finite("binSizeM", bin_size_m)?,
+    )
+    .map_err(js)?;
     let width = whole("width", width, 2, 4096)?;
     let cart = CartesianGrid::new(width, width, finite("cellSizeM", cell_size_m)?).map_err(js)?;
     let scan = floats("scan", &scan, Some((polar.len(), "azimuths x rangeBins")))?;
@@ -212,40 +262,63 @@ pub fn polar_to_cartesian(#[wasm_bindgen(unchecked_param_type = "Float32Array")]
 
 /// Colour-maps values into RGBA bytes for a canvas `ImageData` (`map`: greys, viridis, inferno).
 #[wasm_bindgen(js_name = colorize)]
-pub fn colorize(#[wasm_bindgen(unchecked_param_type = "Float32Array")] values: JsValue, #[wasm_bindgen(unchecked_param_type = "string")] map: JsValue, vmin: f64, vmax: f64) -> Result<Vec<u8>, JsError> {
+pub fn colorize(
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] values: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "string")] map: JsValue,
+    vmin: f64,
+    vmax: f64,
+) -> Result<Vec<u8>, JsError> {
     let m: Colormap = text("map", &map)?.parse().map_err(js)?;
     let values = floats("values", &values, None)?;
-    crate::render::colorize(&values, m, finite("vmin", vmin)? as f32, finite("vmax", vmax)? as f32).map_err(js)
+    crate::render::colorize(&values, m, finite("vmin", vmin)? as f32, finite("vmax", vmax)? as f32)
+        .map_err(js)
 }
 
 /// Legend of a colour map: `n` entries of `[value, r, g, b]`, flattened.
 #[wasm_bindgen(js_name = colormapLegend)]
 /// `vmin < vmax`, finite; `n` from 2 to 256.
-pub fn colormap_legend(#[wasm_bindgen(unchecked_param_type = "string")] map: JsValue, vmin: f64, vmax: f64, n: f64) -> Result<Vec<f32>, JsError> {
+pub fn colormap_legend(
+    #[wasm_bindgen(unchecked_param_type = "string")] map: JsValue,
+    vmin: f64,
+    vmax: f64,
+    n: f64,
+) -> Result<Vec<f32>, JsError> {
     let m: Colormap = text("map", &map)?.parse().map_err(js)?;
     let (vmin, vmax) = (finite("vmin", vmin)?, finite("vmax", vmax)?);
     if vmax <= vmin {
         return Err(JsError::new(&format!("vmin, vmax: expected vmin < vmax, got {vmin}, {vmax}")));
     }
     let n = whole("n", n, 2, 256)?;
-    Ok(crate::render::legend(m, vmin as f32, vmax as f32, n).into_iter().flat_map(|(v, c)| [v, c[0] as f32, c[1] as f32, c[2] as f32]).collect())
+    Ok(crate::render::legend(m, vmin as f32, vmax as f32, n)
+        .into_iter()
+        .flat_map(|(v, c)| [v, c[0] as f32, c[1] as f32, c[2] as f32])
+        .collect())
 }
 
 /// RGBA of the paper's label map (occupied white, free black, partial dark grey, unobserved
 /// light grey).
 #[wasm_bindgen(js_name = labelsRgba)]
-pub fn labels_rgba(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] labels: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] observability: JsValue) -> Result<Vec<u8>, JsError> {
+pub fn labels_rgba(
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] labels: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] observability: JsValue,
+) -> Result<Vec<u8>, JsError> {
     let labels = bytes("labels", &labels, None)?;
-    let observability = bytes("observability", &observability, Some((labels.len(), "one per label")))?;
+    let observability =
+        bytes("observability", &observability, Some((labels.len(), "one per label")))?;
     crate::render::labels_rgba(&labels, &observability).map_err(js)
 }
 
 /// RGBA of a segmentation (0 free black, 1 occupied white, 2 unknown grey).
 #[wasm_bindgen(js_name = segmentationRgba)]
-pub fn segmentation_rgba(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] classes: JsValue) -> Result<Vec<u8>, JsError> {
+pub fn segmentation_rgba(
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] classes: JsValue,
+) -> Result<Vec<u8>, JsError> {
     let classes = bytes("classes", &classes, None)?;
     if let Some(i) = classes.iter().position(|&c| c > 2) {
-        return Err(JsError::new(&format!("classes[{i}] is {}, expected 0 (free), 1 (occupied) or 2 (unknown)", classes[i])));
+        return Err(JsError::new(&format!(
+            "classes[{i}] is {}, expected 0 (free), 1 (occupied) or 2 (unknown)",
+            classes[i]
+        )));
     }
     Ok(crate::render::segmentation_rgba(&classes))
 }
@@ -280,7 +353,10 @@ impl Drive {
     /// A drive of `seed`; `options` may switch artefacts off: `{ speckle, saturation,
     /// phaseNoise, ghosts, secondReturns, sideLobes }` (booleans).
     #[wasm_bindgen(constructor)]
-    pub fn new(seed: f64, #[wasm_bindgen(unchecked_param_type = "DriveOptions | undefined")] options: JsValue) -> Result<Drive, JsError> {
+    pub fn new(
+        seed: f64,
+        #[wasm_bindgen(unchecked_param_type = "DriveOptions | undefined")] options: JsValue,
+    ) -> Result<Drive, JsError> {
         let seed = whole("seed", seed, 0, u32::MAX as u64)?;
         let o: DriveOptions = self::options("drive options", &options)?.unwrap_or_default();
         let mut cfg = SimConfig::default();
@@ -374,7 +450,14 @@ impl SimFrame {
     #[wasm_bindgen(js_name = navtechPng)]
     pub fn navtech_png(&self) -> Result<Vec<u8>, JsError> {
         let g = PolarGrid::paper();
-        crate::navtech::NavtechScan::from_grid(&g, &self.frame.scan_bytes, (self.frame.timestamp_s * 1e6) as i64, 250_000).and_then(|s| s.encode_png()).map_err(js)
+        crate::navtech::NavtechScan::from_grid(
+            &g,
+            &self.frame.scan_bytes,
+            (self.frame.timestamp_s * 1e6) as i64,
+            250_000,
+        )
+        .and_then(|s| s.encode_png())
+        .map_err(js)
     }
 }
 
@@ -382,12 +465,19 @@ impl SimFrame {
 /// 400 x 300 grid of 0.3 m bins: a `Float32Array` in `[0, 1]`. `rangeResolutionM` of 0 guesses
 /// it from the bin count.
 #[wasm_bindgen(js_name = decodeNavtechPng)]
-pub fn decode_navtech_png(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] png: JsValue, range_resolution_m: f64) -> Result<Vec<f32>, JsError> {
+pub fn decode_navtech_png(
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] png: JsValue,
+    range_resolution_m: f64,
+) -> Result<Vec<f32>, JsError> {
     let png = bytes("png", &png, None)?;
     let res = match finite("rangeResolutionM", range_resolution_m)? {
         0.0 => None,
         r if r > 0.0 && r <= 10.0 => Some(r),
-        r => return Err(JsError::new(&format!("rangeResolutionM: expected 0 (guess from the bin count) or metres per bin in (0, 10], got {r}"))),
+        r => {
+            return Err(JsError::new(&format!(
+                "rangeResolutionM: expected 0 (guess from the bin count) or metres per bin in (0, 10], got {r}"
+            )));
+        }
     };
     let scan = crate::navtech::NavtechScan::decode_png(&png, res).map_err(js)?;
     scan.to_polar_grid(&PolarGrid::paper()).map_err(js)
@@ -398,22 +488,45 @@ pub fn decode_navtech_png(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] p
 /// fields), `{ method: "static-threshold", threshold }` or `{ method: "os-cfar-1d", guard, train,
 /// rank, pfa }`.
 #[wasm_bindgen(js_name = detect)]
-pub fn detect(#[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue, #[wasm_bindgen(unchecked_param_type = "DetectorOptions")] options: JsValue) -> Result<Vec<u8>, JsError> {
+pub fn detect(
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "DetectorOptions")] options: JsValue,
+) -> Result<Vec<u8>, JsError> {
     let d: Detector = self::options("detector options", &options)?.ok_or_else(|| JsError::new("detector options: expected an object such as { method: \"cfar-1d-polar\", guard, train, pfa }, got undefined"))?;
     let sampler = sampler();
     let scan = floats("scan", &scan, Some((sampler.polar.len(), "400 azimuths x 300 range bins")))?;
     unit_interval("scan", &scan)?;
-    Ok(d.detect(&scan, sampler, DEFAULT_SPAN_DB).map_err(js)?.into_iter().map(|b| b as u8).collect())
+    Ok(d.detect(&scan, sampler, DEFAULT_SPAN_DB)
+        .map_err(js)?
+        .into_iter()
+        .map(|b| b as u8)
+        .collect())
 }
 
 /// 1D CA-CFAR along range on a polar scan of any size (e.g. a full-resolution Navtech scan of
 /// 400 x 3768): polar detections, 1 where occupied. Values in `[0, 1]` (the sensor's bytes /
 /// 255), compressed over the simulator's dynamic range.
 #[wasm_bindgen(js_name = cfarPolar)]
-pub fn cfar_polar(#[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue, azimuths: f64, range_bins: f64, guard: f64, train: f64, pfa: f64) -> Result<Vec<u8>, JsError> {
+pub fn cfar_polar(
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue,
+    azimuths: f64,
+    range_bins: f64,
+    guard: f64,
+    train: f64,
+    pfa: f64,
+) -> Result<Vec<u8>, JsError> {
     let side = crate::geometry::MAX_GRID_SIDE as u64;
-    let grid = PolarGrid::new(whole("azimuths", azimuths, 4, side)?, whole("rangeBins", range_bins, 1, side)?, 1.0).map_err(js)?;
-    let cfar = CaCfar { guard: whole("guard", guard, 0, side)?, train: whole("train", train, 1, side)?, pfa: finite("pfa", pfa)? };
+    let grid = PolarGrid::new(
+        whole("azimuths", azimuths, 4, side)?,
+        whole("rangeBins", range_bins, 1, side)?,
+        1.0,
+    )
+    .map_err(js)?;
+    let cfar = CaCfar {
+        guard: whole("guard", guard, 0, side)?,
+        train: whole("train", train, 1, side)?,
+        pfa: finite("pfa", pfa)?,
+    };
     let scan = floats("scan", &scan, Some((grid.len(), "azimuths x rangeBins")))?;
     unit_interval("scan", &scan)?;
     let hits = cfar.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).map_err(js)?;
@@ -428,9 +541,22 @@ fn sampler() -> &'static PolarToCartesian {
 /// IoU of a binary map (1 occupied) against the labels over observed cells, the paper's
 /// protocol for one frame: `[occupied, free, mean]`.
 #[wasm_bindgen(js_name = frameIou)]
-pub fn frame_iou(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] predicted: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] labels: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] observability: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] truth: JsValue) -> Result<Vec<f64>, JsError> {
+pub fn frame_iou(
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] predicted: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] labels: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] observability: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] truth: JsValue,
+) -> Result<Vec<f64>, JsError> {
     let g = CartesianGrid::paper();
-    let [p, labels, observability, truth] = map_set(&g, [("map", &predicted), ("labels", &labels), ("observability", &observability), ("truth", &truth)])?;
+    let [p, labels, observability, truth] = map_set(
+        &g,
+        [
+            ("map", &predicted),
+            ("labels", &labels),
+            ("observability", &observability),
+            ("truth", &truth),
+        ],
+    )?;
     let masks = crate::eval::Masks::new(&g, PolarGrid::paper().max_range_m());
     let p: Vec<bool> = p.iter().map(|&v| v > 0).collect();
     let s = crate::eval::score_frame(&p, &labels, &observability, &truth, &masks).observed;
@@ -438,15 +564,21 @@ pub fn frame_iou(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] predicted:
 }
 
 /// A predicted map with its labels, observability (0, 1 or 2) and truth, all on `grid`.
-fn map_set<const N: usize>(grid: &CartesianGrid, arrays: [(&str, &JsValue); N]) -> Result<[Vec<u8>; N], JsError> {
+fn map_set<const N: usize>(
+    grid: &CartesianGrid,
+    arrays: [(&str, &JsValue); N],
+) -> Result<[Vec<u8>; N], JsError> {
     let shape = format!("{} x {} cells", grid.height, grid.width);
     let mut out: [Vec<u8>; N] = std::array::from_fn(|_| Vec::new());
     for (slot, (name, v)) in out.iter_mut().zip(arrays) {
         *slot = bytes(name, v, Some((grid.len(), &shape)))?;
-        if name == "observability" {
-            if let Some(i) = slot.iter().position(|&o| o > 2) {
-                return Err(JsError::new(&format!("observability[{i}] is {}, expected 0 (unobserved), 1 (observed) or 2 (partially observed)", slot[i])));
-            }
+        if name == "observability"
+            && let Some(i) = slot.iter().position(|&o| o > 2)
+        {
+            return Err(JsError::new(&format!(
+                "observability[{i}] is {}, expected 0 (unobserved), 1 (observed) or 2 (partially observed)",
+                slot[i]
+            )));
         }
     }
     Ok(out)
@@ -455,7 +587,11 @@ fn map_set<const N: usize>(grid: &CartesianGrid, arrays: [(&str, &JsValue); N]) 
 /// Encodes RGBA bytes (from `colorize`, `labelsRgba`, ...) of a `width x height` image as a
 /// PNG file.
 #[wasm_bindgen(js_name = encodePngRgba)]
-pub fn encode_png_rgba(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] rgba: JsValue, width: f64, height: f64) -> Result<Vec<u8>, JsError> {
+pub fn encode_png_rgba(
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] rgba: JsValue,
+    width: f64,
+    height: f64,
+) -> Result<Vec<u8>, JsError> {
     let (width, height) = image_size(width, height)?;
     let rgba = bytes("rgba", &rgba, Some((4 * width * height, "4 bytes per pixel")))?;
     crate::render::png_rgba(width, height, &rgba).map_err(js)
@@ -463,7 +599,11 @@ pub fn encode_png_rgba(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] rgba
 
 /// Encodes 8-bit grey bytes of a `width x height` image as a PNG file.
 #[wasm_bindgen(js_name = encodePngGrey)]
-pub fn encode_png_grey(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] grey: JsValue, width: f64, height: f64) -> Result<Vec<u8>, JsError> {
+pub fn encode_png_grey(
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] grey: JsValue,
+    width: f64,
+    height: f64,
+) -> Result<Vec<u8>, JsError> {
     let (width, height) = image_size(width, height)?;
     let grey = bytes("grey", &grey, Some((width * height, "1 byte per pixel")))?;
     crate::render::png_grey(width, height, &grey).map_err(js)
@@ -473,7 +613,10 @@ pub fn encode_png_grey(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] grey
 fn image_size(width: f64, height: f64) -> Result<(usize, usize), JsError> {
     let (width, height) = (whole("width", width, 1, 16384)?, whole("height", height, 1, 16384)?);
     if width * height > (MAX_ARRAY_LEN / 4) as usize {
-        return Err(JsError::new(&format!("image size {width} x {height}: expected at most {} pixels", MAX_ARRAY_LEN / 4)));
+        return Err(JsError::new(&format!(
+            "image size {width} x {height}: expected at most {} pixels",
+            MAX_ARRAY_LEN / 4
+        )));
     }
     Ok((width, height))
 }
@@ -495,8 +638,11 @@ pub struct GreyImage {
 
 /// Decodes an 8-bit greyscale PNG (the simulator's label, observability and truth maps).
 #[wasm_bindgen(js_name = decodeGreyPng)]
-pub fn decode_grey_png(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] png: JsValue) -> Result<GreyImage, JsError> {
-    let (width, height, data) = crate::render::decode_grey_png(&bytes("png", &png, None)?).map_err(js)?;
+pub fn decode_grey_png(
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] png: JsValue,
+) -> Result<GreyImage, JsError> {
+    let (width, height, data) =
+        crate::render::decode_grey_png(&bytes("png", &png, None)?).map_err(js)?;
     Ok(GreyImage { width, height, data })
 }
 
@@ -521,16 +667,40 @@ impl IouAccumulator {
     #[wasm_bindgen(constructor)]
     pub fn new() -> IouAccumulator {
         let g = CartesianGrid::paper();
-        IouAccumulator { scores: Default::default(), frames: 0, masks: crate::eval::Masks::new(&g, PolarGrid::paper().max_range_m()) }
+        IouAccumulator {
+            scores: Default::default(),
+            frames: 0,
+            masks: crate::eval::Masks::new(&g, PolarGrid::paper().max_range_m()),
+        }
     }
 
     /// Adds one frame: a binary map (non-zero occupied) with its labels, observability and
     /// truth, all 600 x 600.
-    pub fn add(&mut self, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] predicted: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] labels: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] observability: JsValue, #[wasm_bindgen(unchecked_param_type = "Uint8Array")] truth: JsValue) -> Result<(), JsError> {
+    pub fn add(
+        &mut self,
+        #[wasm_bindgen(unchecked_param_type = "Uint8Array")] predicted: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "Uint8Array")] labels: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "Uint8Array")] observability: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "Uint8Array")] truth: JsValue,
+    ) -> Result<(), JsError> {
         let g = CartesianGrid::paper();
-        let [p, labels, observability, truth] = map_set(&g, [("map", &predicted), ("labels", &labels), ("observability", &observability), ("truth", &truth)])?;
+        let [p, labels, observability, truth] = map_set(
+            &g,
+            [
+                ("map", &predicted),
+                ("labels", &labels),
+                ("observability", &observability),
+                ("truth", &truth),
+            ],
+        )?;
         let p: Vec<bool> = p.iter().map(|&v| v > 0).collect();
-        self.scores.merge(&crate::eval::score_frame(&p, &labels, &observability, &truth, &self.masks));
+        self.scores.merge(&crate::eval::score_frame(
+            &p,
+            &labels,
+            &observability,
+            &truth,
+            &self.masks,
+        ));
         self.frames += 1;
         Ok(())
     }
@@ -599,14 +769,31 @@ struct IsmState {
 }
 
 /// One forward pass and the asynchronous readback (WebGPU never blocks).
-async fn run_model(model: &Network, x: burn::tensor::Tensor<4>, config: &IsmConfig) -> Result<OccupancyMap, String> {
+async fn run_model(
+    model: &Network,
+    x: burn::tensor::Tensor<4>,
+    config: &IsmConfig,
+) -> Result<OccupancyMap, String> {
     let out = model.forward(x);
     let p = out.probability();
-    let read = |t: burn::tensor::Tensor<4>| async move { t.into_data_async().await.map_err(|e| format!("reading the result: {e:?}"))?.try_into_vec::<f32>().map_err(|e| format!("{e:?}")) };
+    let read = |t: burn::tensor::Tensor<4>| async move {
+        t.into_data_async()
+            .await
+            .map_err(|e| format!("reading the result: {e:?}"))?
+            .try_into_vec::<f32>()
+            .map_err(|e| format!("{e:?}"))
+    };
     let p = read(p).await?;
     let mu = read(out.mu).await?;
     let gamma = read(out.gamma).await?;
-    Ok(OccupancyMap { p, mu, gamma, width: config.cartesian.width, height: config.cartesian.height, resolution: config.cartesian.cell_size_m })
+    Ok(OccupancyMap {
+        p,
+        mu,
+        gamma,
+        width: config.cartesian.width,
+        height: config.cartesian.height,
+        resolution: config.cartesian.cell_size_m,
+    })
 }
 
 /// Occupancy with uncertainty on the Cartesian grid.
@@ -636,7 +823,10 @@ async fn webgpu_device() -> Result<Device, String> {
     if gpu.is_none() {
         return Err("navigator.gpu is missing (no WebGPU in this browser or runtime)".into());
     }
-    let d = Device::wgpu_options().init_async().await.map_err(|e| format!("WebGPU initialisation failed: {e:?}"))?;
+    let d = Device::wgpu_options()
+        .init_async()
+        .await
+        .map_err(|e| format!("WebGPU initialisation failed: {e:?}"))?;
     DEVICE.with(|slot| *slot.borrow_mut() = Some(d.clone()));
     Ok(d)
 }
@@ -647,15 +837,27 @@ impl Ism {
     /// config?: <the variant's JSON config>, variant?: "fast" | "large" }` (`"cpu-ndarray"` picks
     /// burn's ndarray backend instead of flex, for comparison). `auto` tries WebGPU
     /// and falls back to the CPU (burn's flex backend), saying why in `fallbackReason`.
-    pub async fn create(#[wasm_bindgen(unchecked_param_type = "Uint8Array")] weights: JsValue, #[wasm_bindgen(unchecked_param_type = "IsmOptions | undefined")] options: JsValue) -> Result<Ism, JsError> {
+    pub async fn create(
+        #[wasm_bindgen(unchecked_param_type = "Uint8Array")] weights: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "IsmOptions | undefined")] options: JsValue,
+    ) -> Result<Ism, JsError> {
         // Both are read before the first await: the caller may reuse its buffers afterwards.
         let weights = bytes("weights", &weights, None)?;
-        let o: IsmOptions = self::options("Ism options", &options)?.unwrap_or(IsmOptions { backend: auto(), config: None, variant: None, sha256: None });
+        let o: IsmOptions = self::options("Ism options", &options)?.unwrap_or(IsmOptions {
+            backend: auto(),
+            config: None,
+            variant: None,
+            sha256: None,
+        });
         if let Some(d) = &o.sha256 {
             crate::model::check_weights_digest(&weights, d).map_err(js)?;
         }
         let config = match (o.config, o.variant) {
-            (Some(_), Some(v)) => return Err(JsError::new(&format!("Ism options: give config or variant, not both (got variant {v:?} and a config)"))),
+            (Some(_), Some(v)) => {
+                return Err(JsError::new(&format!(
+                    "Ism options: give config or variant, not both (got variant {v:?} and a config)"
+                )));
+            }
             (Some(c), None) => c,
             (None, Some(v)) => IsmConfig::variant(&v).map_err(js)?,
             (None, None) => IsmConfig::fast(),
@@ -670,17 +872,31 @@ impl Ism {
                 #[cfg(feature = "wgpu")]
                 let r = webgpu_device().await;
                 #[cfg(not(feature = "wgpu"))]
-                let r: Result<Device, String> = Err("this build has no WebGPU support (built without the wgpu feature)".into());
+                let r: Result<Device, String> =
+                    Err("this build has no WebGPU support (built without the wgpu feature)".into());
                 match r {
                     Ok(d) => (d, "webgpu".to_string(), None),
-                    Err(why) if o.backend == "auto" => (Device::flex(), "cpu".to_string(), Some(why)),
-                    Err(why) => return Err(JsError::new(&format!("backend webgpu unavailable: {why}"))),
+                    Err(why) if o.backend == "auto" => {
+                        (Device::flex(), "cpu".to_string(), Some(why))
+                    }
+                    Err(why) => {
+                        return Err(JsError::new(&format!("backend webgpu unavailable: {why}")));
+                    }
                 }
             }
-            other => return Err(JsError::new(&format!("unknown backend {other:?}: expected \"auto\", \"webgpu\", \"cpu\" or \"cpu-ndarray\""))),
+            other => {
+                return Err(JsError::new(&format!(
+                    "unknown backend {other:?}: expected \"auto\", \"webgpu\", \"cpu\" or \"cpu-ndarray\""
+                )));
+            }
         };
         let model = Network::from_bytes(&config, &weights, &device).map_err(js)?;
-        Ok(Ism { state: std::cell::RefCell::new(IsmState { model, device, backend, fallback_reason }), weights, config, fail_next_gpu_run: std::cell::Cell::new(false) })
+        Ok(Ism {
+            state: std::cell::RefCell::new(IsmState { model, device, backend, fallback_reason }),
+            weights,
+            config,
+            fail_next_gpu_run: std::cell::Cell::new(false),
+        })
     }
 
     /// `"webgpu"` or `"cpu"` (`"cpu"` also after WebGPU failed mid-stream).
@@ -705,11 +921,22 @@ impl Ism {
 
     /// Runs the model on one scan (`Float32Array` in `[0, 1]` or `Uint8Array` of raw bytes) of
     /// `azimuths x rangeBins`, which must match the model's grid.
-    pub async fn infer(&self, #[wasm_bindgen(unchecked_param_type = "Float32Array | Uint8Array")] scan: JsValue, azimuths: f64, range_bins: f64) -> Result<OccupancyMap, JsError> {
+    pub async fn infer(
+        &self,
+        #[wasm_bindgen(unchecked_param_type = "Float32Array | Uint8Array")] scan: JsValue,
+        azimuths: f64,
+        range_bins: f64,
+    ) -> Result<OccupancyMap, JsError> {
         let cfg = self.config.clone();
-        let (azimuths, range_bins) = (whole("azimuths", azimuths, 1, u32::MAX as u64)?, whole("rangeBins", range_bins, 1, u32::MAX as u64)?);
+        let (azimuths, range_bins) = (
+            whole("azimuths", azimuths, 1, u32::MAX as u64)?,
+            whole("rangeBins", range_bins, 1, u32::MAX as u64)?,
+        );
         if azimuths != cfg.polar.azimuths || range_bins != cfg.polar.range_bins {
-            return Err(JsError::new(&format!("scan shape {azimuths} x {range_bins} does not match the model's {} x {}", cfg.polar.azimuths, cfg.polar.range_bins)));
+            return Err(JsError::new(&format!(
+                "scan shape {azimuths} x {range_bins} does not match the model's {} x {}",
+                cfg.polar.azimuths, cfg.polar.range_bins
+            )));
         }
         let shape = Some((cfg.polar.len(), "azimuths x rangeBins"));
         let values: Vec<f32> = if scan.dyn_ref::<js_sys::Float32Array>().is_some() {
@@ -717,7 +944,10 @@ impl Ism {
         } else if scan.dyn_ref::<js_sys::Uint8Array>().is_some() {
             bytes("scan", &scan, shape)?.into_iter().map(|b| b as f32 / 255.0).collect()
         } else {
-            return Err(JsError::new(&format!("scan: expected a Float32Array (values in [0, 1]) or a Uint8Array (raw 8-bit), got {}", describe(&scan))));
+            return Err(JsError::new(&format!(
+                "scan: expected a Float32Array (values in [0, 1]) or a Uint8Array (raw 8-bit), got {}",
+                describe(&scan)
+            )));
         };
         // Clones share the weights; no borrow is held across an await.
         let (model, device, backend) = {
@@ -737,7 +967,14 @@ impl Ism {
             Err(why) if backend == "webgpu" => {
                 let cpu = Device::flex();
                 let model = Network::from_bytes(&self.config, &self.weights, &cpu).map_err(js)?;
-                *self.state.borrow_mut() = IsmState { model: model.clone(), device: cpu.clone(), backend: "cpu".into(), fallback_reason: Some(format!("WebGPU failed while streaming ({why}); running on the CPU since")) };
+                *self.state.borrow_mut() = IsmState {
+                    model: model.clone(),
+                    device: cpu.clone(),
+                    backend: "cpu".into(),
+                    fallback_reason: Some(format!(
+                        "WebGPU failed while streaming ({why}); running on the CPU since"
+                    )),
+                };
                 let x = scans_to_tensor(&[&values], &cfg, &cpu).map_err(js)?;
                 run_model(&model, x, &cfg).await.map_err(|e| JsError::new(&e))
             }
@@ -781,14 +1018,24 @@ impl OccupancyMap {
     /// Occupied (1) / free (0) / unknown (2): cells whose gamma exceeds the threshold are unknown.
     pub fn segment(&self, gamma_threshold: f64) -> Result<Vec<u8>, JsError> {
         if !gamma_threshold.is_finite() || gamma_threshold < 0.0 {
-            return Err(JsError::new(&format!("gammaThreshold: expected a finite number >= 0, got {gamma_threshold}")));
+            return Err(JsError::new(&format!(
+                "gammaThreshold: expected a finite number >= 0, got {gamma_threshold}"
+            )));
         }
         let gamma_threshold = gamma_threshold as f32;
         Ok(self
             .p
             .iter()
             .zip(&self.gamma)
-            .map(|(&p, &g)| if g > gamma_threshold { crate::render::segment::UNKNOWN } else if p > 0.5 { crate::render::segment::OCCUPIED } else { crate::render::segment::FREE })
+            .map(|(&p, &g)| {
+                if g > gamma_threshold {
+                    crate::render::segment::UNKNOWN
+                } else if p > 0.5 {
+                    crate::render::segment::OCCUPIED
+                } else {
+                    crate::render::segment::FREE
+                }
+            })
             .collect())
     }
 }
