@@ -307,9 +307,9 @@ fn write_npy_f32(path: &Path, shape: &[u64], data: &[f32]) -> Result<()> {
             .shape(shape)
             .writer(&mut bytes)
             .begin_nd()
-            .map_err(|e| Error::Io(e.to_string()))?;
-        w.extend(data.iter().copied()).map_err(|e| Error::Io(e.to_string()))?;
-        w.finish().map_err(|e| Error::Io(e.to_string()))?;
+            .map_err(|e| Error::io(path.display(), e))?;
+        w.extend(data.iter().copied()).map_err(|e| Error::io(path.display(), e))?;
+        w.finish().map_err(|e| Error::io(path.display(), e))?;
     }
     write_atomic(path, &bytes)
 }
@@ -467,7 +467,7 @@ fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
 
 fn load_detectors(path: &Path) -> Result<Vec<radar_ism::cfar::Detector>> {
     let text = std::fs::read(path).map_err(|e| {
-        Error::Io(format!("{}: {e} (run `radar-ism tune-baselines` first)", path.display()))
+        Error::io(format!("{} (run `radar-ism tune-baselines` first)", path.display()), e)
     })?;
     let v: serde_json::Value = serde_json::from_slice(&text)
         .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
@@ -579,8 +579,7 @@ fn eval(args: &EvalArgs) -> Result<()> {
 /// Columns `names` of a metrics CSV written by `train` (which writes `NaN` where a row has no
 /// validation); a missing column or field is an error naming the file and row.
 fn read_metrics(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
-    let text =
-        std::fs::read_to_string(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path.display(), e))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
     let idx: Vec<usize> = names
@@ -678,7 +677,7 @@ fn read_real_scans(
     range_resolution: Option<f64>,
 ) -> Result<Vec<(String, NavtechScan)>> {
     let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| Error::Io(format!("{}: {e}", dir.display())))?
+        .map_err(|e| Error::io(dir.display(), e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("png")) && p.is_file())
         .collect();
@@ -1129,7 +1128,13 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
-            ExitCode::FAILURE
+            // sysexits(3): a bad argument is a usage error (as clap's own), bad input is
+            // EX_DATAERR, a failed file or stream EX_IOERR.
+            ExitCode::from(match e.fault() {
+                radar_ism::error::Fault::Caller => 2,
+                radar_ism::error::Fault::Data => 65,
+                radar_ism::error::Fault::Environment => 74,
+            })
         }
     }
 }

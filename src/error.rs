@@ -1,12 +1,15 @@
-//! The crate's one error type, split by who is at fault (after image-rs): a caller's bad
-//! parameter, bad input data, something unsupported, a resource limit, or I/O.
+//! The crate's one error type, split by who is at fault (after image-rs): the caller (a bad
+//! parameter), the data (malformed, unsupported or too large input), or the environment (a
+//! file or stream that failed, its operating-system error kept as the source).
 
 use std::fmt;
+use std::sync::Arc;
 
 /// Everything that can go wrong in radar-ism. Each variant says what was expected and what came.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum Error {
-    /// A parameter (config field, argument) is out of its valid range.
+    /// The caller's fault: a parameter (config field, argument) is out of its valid range.
+    #[error("invalid {name}: expected {expected}, got {got}")]
     InvalidParameter {
         /// Name of the parameter, as the caller spells it (`azimuths`, `cfar.pfa`, ...).
         name: String,
@@ -15,14 +18,41 @@ pub enum Error {
         /// What came.
         got: String,
     },
-    /// Input data is malformed: wrong length, NaN, a corrupt file.
+    /// The data's fault: input is malformed (wrong length, NaN, a corrupt file).
+    #[error("invalid data: {0}")]
     InvalidData(String),
-    /// The input is well formed but not supported (a 16-bit PNG, another architecture).
+    /// The data's fault: well formed but not supported (a 16-bit PNG, another architecture).
+    #[error("unsupported: {0}")]
     Unsupported(String),
-    /// A size or count exceeds what we allow, so that no input allocates without bound.
+    /// The data's fault: a size or count exceeds what we allow, so that no input allocates
+    /// without bound.
+    #[error("limit exceeded: {0}")]
     Limit(String),
-    /// File system or stream error.
-    Io(String),
+    /// The environment's fault: the compute device is missing or failed (no WebGPU adapter, a
+    /// failed readback).
+    #[error("device error: {0}")]
+    Device(String),
+    /// The environment's fault: reading or writing `context` (a path, a record) failed.
+    #[error("i/o error: {context}: {source}")]
+    Io {
+        /// What was being read or written.
+        context: String,
+        /// The operating system's (or the record writer's) error.
+        #[source]
+        source: Arc<std::io::Error>,
+    },
+}
+
+/// Who is at fault for an [`Error`]: what a program does about it differs (fix the call, fix
+/// or skip the file, retry or fix the machine).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// The caller passed a bad parameter.
+    Caller,
+    /// The input data is malformed, unsupported or too large.
+    Data,
+    /// A file or stream failed.
+    Environment,
 }
 
 impl Error {
@@ -43,34 +73,38 @@ impl Error {
     pub fn data(message: impl Into<String>) -> Self {
         Error::InvalidData(message.into())
     }
-}
 
-impl fmt::Display for Error {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+    /// An [`Error::Io`] about `context`, keeping `source`.
+    pub fn io(context: impl fmt::Display, source: std::io::Error) -> Self {
+        Error::Io { context: context.to_string(), source: Arc::new(source) }
+    }
+
+    /// An [`Error::Io`] from a library error that is not an `io::Error` (burn's recorder,
+    /// npyz), its message kept as the source.
+    pub fn io_other(context: impl fmt::Display, source: impl fmt::Display) -> Self {
+        Self::io(context, std::io::Error::other(source.to_string()))
+    }
+
+    /// Who is at fault.
+    pub fn fault(&self) -> Fault {
         match self {
-            Error::InvalidParameter { name, expected, got } => {
-                write!(f, "invalid {name}: expected {expected}, got {got}")
-            }
-            Error::InvalidData(m) => write!(f, "invalid data: {m}"),
-            Error::Unsupported(m) => write!(f, "unsupported: {m}"),
-            Error::Limit(m) => write!(f, "limit exceeded: {m}"),
-            Error::Io(m) => write!(f, "i/o error: {m}"),
+            Error::InvalidParameter { .. } => Fault::Caller,
+            Error::InvalidData(_) | Error::Unsupported(_) | Error::Limit(_) => Fault::Data,
+            Error::Device(_) | Error::Io { .. } => Fault::Environment,
         }
     }
 }
 
-impl std::error::Error for Error {}
-
 impl From<std::io::Error> for Error {
     fn from(e: std::io::Error) -> Self {
-        Error::Io(e.to_string())
+        Error::io("a file or stream", e)
     }
 }
 
 /// A file's bytes, with its path in the error (`std::fs::read`'s own error does not say which
 /// file).
 pub fn read_file(path: &std::path::Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))
+    std::fs::read(path).map_err(|e| Error::io(path.display(), e))
 }
 
 /// `Result` with [`Error`].
@@ -92,5 +126,26 @@ pub fn ensure_len(name: &str, len: usize, expected: usize, shape: &str) -> Resul
         Ok(())
     } else {
         Err(Error::data(format!("{name} has {len} values, expected {expected} ({shape})")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_say_who_is_at_fault_and_keep_their_source() {
+        assert_eq!(Error::param("pfa", "a value in (0, 1)", 2.0).fault(), Fault::Caller);
+        assert_eq!(Error::data("scan[3] is NaN").fault(), Fault::Data);
+        let missing =
+            read_file(std::path::Path::new("/nonexistent/radar-ism/scan.png")).unwrap_err();
+        assert_eq!(missing.fault(), Fault::Environment);
+        let text = missing.to_string();
+        assert!(text.contains("/nonexistent/radar-ism/scan.png"), "{text}");
+        let source = std::error::Error::source(&missing).expect("the OS error is kept");
+        assert_eq!(
+            source.downcast_ref::<Arc<std::io::Error>>().map(|e| e.kind()),
+            Some(std::io::ErrorKind::NotFound)
+        );
     }
 }

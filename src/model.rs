@@ -17,8 +17,8 @@
 //! One code path for training (autodiff device), native inference, Node and the browser: the
 //! module never names a backend, the caller's `Device` picks it.
 
+// `crate::Result` spelt out: burn's `Config` derive expands to code that means std's `Result`.
 use crate::error::Error;
-type Res<T> = std::result::Result<T, Error>;
 use crate::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
 use burn::config::Config;
 use burn::module::Module;
@@ -112,7 +112,7 @@ impl IsmConfig {
     }
 
     /// A named variant.
-    pub fn variant(name: &str) -> Res<Self> {
+    pub fn variant(name: &str) -> crate::Result<Self> {
         match name {
             "fast" => Ok(Self::fast()),
             "large" => Ok(Self::large()),
@@ -133,7 +133,7 @@ impl IsmConfig {
     /// constructors, so their rules are asked for again here, with the network's own size
     /// limits ([`MAX_MODEL_POLAR_CELLS`], [`MAX_MODEL_MAP_CELLS`]) that keep every activation
     /// within what a browser's 4 GiB of wasm memory holds.
-    pub fn validate(&self) -> Res<()> {
+    pub fn validate(&self) -> crate::Result<()> {
         let p = self.polar;
         PolarGrid::with_offset(p.azimuths, p.range_bins, p.bin_size_m, p.azimuth0_rad)?;
         let c = self.cartesian;
@@ -197,7 +197,7 @@ impl IsmConfig {
     }
 
     /// Builds the model with freshly initialised weights.
-    pub fn init(&self, device: &Device) -> Res<Ism> {
+    pub fn init(&self, device: &Device) -> crate::Result<Ism> {
         self.validate()?;
         let k = self.kernel;
         let pad = k / 2;
@@ -248,7 +248,7 @@ impl IsmConfig {
     }
 
     /// Multiply-accumulate FLOPs (2 per MAC) of one frame, counting convolutions and samplers.
-    pub fn flops_per_frame(&self) -> Res<u64> {
+    pub fn flops_per_frame(&self) -> crate::Result<u64> {
         self.validate()?;
         let k2 = (self.kernel * self.kernel) as u64;
         let levels = self.encoder_channels.len();
@@ -628,8 +628,11 @@ impl Ism {
     }
 
     /// Serialises the weights (burnpack bytes).
-    pub fn to_bytes(self) -> Res<Vec<u8>> {
-        let bytes = self.into_record().into_bytes().map_err(|e| Error::Io(e.to_string()))?;
+    pub fn to_bytes(self) -> crate::Result<Vec<u8>> {
+        let bytes = self
+            .into_record()
+            .into_bytes()
+            .map_err(|e| Error::io_other("the weights record", e))?;
         Ok(bytes.to_vec())
     }
 
@@ -642,13 +645,13 @@ impl Ism {
         bytes: &[u8],
         sha256: &str,
         device: &Device,
-    ) -> Res<Self> {
+    ) -> crate::Result<Self> {
         check_weights_digest(bytes, sha256)?;
         Self::from_bytes(config, bytes, device)
     }
 
     /// Loads weights (a burnpack record) into the architecture of `config`.
-    pub fn from_bytes(config: &IsmConfig, bytes: &[u8], device: &Device) -> Res<Self> {
+    pub fn from_bytes(config: &IsmConfig, bytes: &[u8], device: &Device) -> crate::Result<Self> {
         if bytes.is_empty() {
             return Err(Error::data("empty weights file"));
         }
@@ -678,7 +681,7 @@ pub fn weights_sha256(bytes: &[u8]) -> String {
 }
 
 /// Checks weights against the digest their index records.
-pub fn check_weights_digest(bytes: &[u8], sha256: &str) -> Res<()> {
+pub fn check_weights_digest(bytes: &[u8], sha256: &str) -> crate::Result<()> {
     if sha256.len() != 64 || !sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
         return Err(Error::param("sha256", "64 hexadecimal digits", format!("{sha256:?}")));
     }
@@ -698,7 +701,11 @@ pub fn check_weights_digest(bytes: &[u8], sha256: &str) -> Res<()> {
 /// [`InputMode::NoiseFloor`] each scan is normalised against its own noise floor
 /// ([`input::normalise`]), so the network never sees a sensor's gain or compression; every
 /// caller (training, native, Node, the browser) comes here.
-pub fn scans_to_tensor(scans: &[&[f32]], config: &IsmConfig, device: &Device) -> Res<Tensor<4>> {
+pub fn scans_to_tensor(
+    scans: &[&[f32]],
+    config: &IsmConfig,
+    device: &Device,
+) -> crate::Result<Tensor<4>> {
     let polar = &config.polar;
     if scans.is_empty() {
         return Err(Error::data("empty batch: expected at least one scan"));

@@ -167,8 +167,8 @@ impl NavtechScan {
             enc.set_color(png::ColorType::Grayscale);
             enc.set_depth(png::BitDepth::Eight);
             enc.set_compression(png::Compression::Fast);
-            let mut w = enc.write_header().map_err(|e| Error::Io(e.to_string()))?;
-            w.write_image_data(&raw).map_err(|e| Error::Io(e.to_string()))?;
+            let mut w = enc.write_header().map_err(|e| Error::io_other("PNG encoder", e))?;
+            w.write_image_data(&raw).map_err(|e| Error::io_other("PNG encoder", e))?;
         }
         Ok(out)
     }

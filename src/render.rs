@@ -219,8 +219,8 @@ fn encode(
         e.set_color(color);
         e.set_depth(png::BitDepth::Eight);
         e.set_compression(png::Compression::Fast);
-        let mut w = e.write_header().map_err(|e| Error::Io(e.to_string()))?;
-        w.write_image_data(data).map_err(|e| Error::Io(e.to_string()))?;
+        let mut w = e.write_header().map_err(|e| Error::io_other("PNG encoder", e))?;
+        w.write_image_data(data).map_err(|e| Error::io_other("PNG encoder", e))?;
     }
     Ok(out)
 }

@@ -211,7 +211,7 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
         let model =
             Ism::from_bytes(&cfg.model, &crate::error::read_file(&ck.join("model.bpk"))?, &device)?;
         let record = burn::optim::OptimizerRecord::load(ck.join("optim.bpk"))
-            .map_err(|e| Error::Io(e.to_string()))?;
+            .map_err(|e| Error::io_other(ck.join("optim.bpk").display(), e))?;
         let optim = AdamConfig::new().init().load_record(record);
         eprintln!(
             "resuming at step {} ({} frames, {:.1} min)",
@@ -221,8 +221,7 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
         );
         (model, optim, state)
     } else if let Some(init) = &cfg.init {
-        let bytes =
-            std::fs::read(init).map_err(|e| Error::Io(format!("{}: {e}", init.display())))?;
+        let bytes = crate::error::read_file(init)?;
         eprintln!("starting from {}", init.display());
         (Ism::from_bytes(&cfg.model, &bytes, &device)?, AdamConfig::new().init(), State::default())
     } else {
@@ -360,7 +359,10 @@ fn save_checkpoint(
     let tmp = dir.join("model.bpk.tmp");
     std::fs::write(&tmp, model.clone().to_bytes()?)?;
     std::fs::rename(&tmp, dir.join("model.bpk"))?;
-    optim.to_record().save(dir.join("optim.bpk.tmp")).map_err(|e| Error::Io(e.to_string()))?;
+    optim
+        .to_record()
+        .save(dir.join("optim.bpk.tmp"))
+        .map_err(|e| Error::io_other(dir.join("optim.bpk.tmp").display(), e))?;
     std::fs::rename(dir.join("optim.bpk.tmp"), dir.join("optim.bpk"))?;
     std::fs::write(dir.join("state.json.tmp"), serde_json::to_string(state).expect("json"))?;
     std::fs::rename(dir.join("state.json.tmp"), dir.join("state.json"))?;

@@ -42,6 +42,23 @@ fn training_options_out_of_range_are_errors_not_panics_or_empty_models() {
 }
 
 #[test]
+fn the_exit_status_says_who_is_at_fault() {
+    let dir = tempdir("status");
+    let (out, c) = (dir.join("out"), dir.join("c.png"));
+    let status = |args: &[&str]| radar_ism(args, &dir).status.code();
+    // sysexits(3): a bad argument is a usage error, bad input EX_DATAERR, a failed file EX_IOERR.
+    assert_eq!(status(&["train", "--out", out.to_str().unwrap(), "--alpha", "1.5"]), Some(2));
+    let junk = dir.join("junk.png");
+    std::fs::write(&junk, b"\x89PNG\r\n\x1a\nnot really").unwrap();
+    assert_eq!(status(&["cart", junk.to_str().unwrap(), "--out", c.to_str().unwrap()]), Some(65));
+    let missing = dir.join("no-such-scan.png");
+    assert_eq!(
+        status(&["cart", missing.to_str().unwrap(), "--out", c.to_str().unwrap()]),
+        Some(74)
+    );
+}
+
+#[test]
 fn a_missing_or_corrupt_file_is_named() {
     let dir = tempdir("files");
     let missing = dir.join("no-such-scan.png");

@@ -32,10 +32,6 @@ export type DetectorOptions =
 export interface IsmOptions { backend?: "auto" | "webgpu" | "cpu" | "cpu-ndarray"; config?: object; variant?: "fast" | "large"; }
 "#;
 
-fn js(e: crate::Error) -> JsError {
-    JsError::new(&e.to_string())
-}
-
 /// The most elements an array argument may have (64 Mi: 256 MiB of `f32`), checked before it
 /// is copied into the module's memory.
 pub const MAX_ARRAY_LEN: u32 = 1 << 26;
@@ -216,7 +212,7 @@ pub fn probit_analytic(
 ) -> Result<Vec<f32>, JsError> {
     let mu = floats("mu", &mu, None)?;
     let gamma = floats("gamma", &gamma, Some((mu.len(), "one per mu")))?;
-    crate::probit::analytic_slice(&mu, &gamma).map_err(js)
+    crate::probit::analytic_slice(&mu, &gamma).map_err(JsError::from)
 }
 
 /// Monte-Carlo estimate of the occupancy probability with `samples` seeded normal draws.
@@ -225,13 +221,13 @@ pub fn probit_monte_carlo(mu: f64, gamma: f64, samples: f64, seed: f64) -> Resul
     let samples = whole("samples", samples, 1, 100_000_000)?;
     let seed = whole("seed", seed, 0, u32::MAX as u64)?;
     crate::probit::monte_carlo(finite("mu", mu)?, finite("gamma", gamma)?, samples, seed as u64)
-        .map_err(js)
+        .map_err(JsError::from)
 }
 
 /// Accurate quadrature of the true integral (the reference the analytic head approximates).
 #[wasm_bindgen(js_name = probitQuadrature)]
 pub fn probit_quadrature(mu: f64, gamma: f64) -> Result<f64, JsError> {
-    crate::probit::quadrature(finite("mu", mu)?, finite("gamma", gamma)?).map_err(js)
+    crate::probit::quadrature(finite("mu", mu)?, finite("gamma", gamma)?).map_err(JsError::from)
 }
 
 /// Resamples a polar scan (`azimuths x rangeBins`, row-major) onto a `width x width` Cartesian
@@ -251,13 +247,12 @@ pub fn polar_to_cartesian(
         whole("azimuths", azimuths, 4, side)?,
         whole("rangeBins", range_bins, 1, side)?,
         finite("binSizeM", bin_size_m)?,
-    )
-    .map_err(js)?;
+    )?;
     let width = whole("width", width, 2, 4096)?;
-    let cart = CartesianGrid::new(width, width, finite("cellSizeM", cell_size_m)?).map_err(js)?;
+    let cart = CartesianGrid::new(width, width, finite("cellSizeM", cell_size_m)?)?;
     let scan = floats("scan", &scan, Some((polar.len(), "azimuths x rangeBins")))?;
-    crate::error::ensure_finite("scan", &scan).map_err(js)?;
-    PolarToCartesian::new(polar, cart).sample(&scan, 0.0).map_err(js)
+    crate::error::ensure_finite("scan", &scan)?;
+    PolarToCartesian::new(polar, cart).sample(&scan, 0.0).map_err(JsError::from)
 }
 
 /// Colour-maps values into RGBA bytes for a canvas `ImageData` (`map`: greys, viridis, inferno).
@@ -268,10 +263,10 @@ pub fn colorize(
     vmin: f64,
     vmax: f64,
 ) -> Result<Vec<u8>, JsError> {
-    let m: Colormap = text("map", &map)?.parse().map_err(js)?;
+    let m: Colormap = text("map", &map)?.parse()?;
     let values = floats("values", &values, None)?;
     crate::render::colorize(&values, m, finite("vmin", vmin)? as f32, finite("vmax", vmax)? as f32)
-        .map_err(js)
+        .map_err(JsError::from)
 }
 
 /// Legend of a colour map: `n` entries of `[value, r, g, b]`, flattened.
@@ -283,7 +278,7 @@ pub fn colormap_legend(
     vmax: f64,
     n: f64,
 ) -> Result<Vec<f32>, JsError> {
-    let m: Colormap = text("map", &map)?.parse().map_err(js)?;
+    let m: Colormap = text("map", &map)?.parse()?;
     let (vmin, vmax) = (finite("vmin", vmin)?, finite("vmax", vmax)?);
     if vmax <= vmin {
         return Err(JsError::new(&format!("vmin, vmax: expected vmin < vmax, got {vmin}, {vmax}")));
@@ -305,7 +300,7 @@ pub fn labels_rgba(
     let labels = bytes("labels", &labels, None)?;
     let observability =
         bytes("observability", &observability, Some((labels.len(), "one per label")))?;
-    crate::render::labels_rgba(&labels, &observability).map_err(js)
+    crate::render::labels_rgba(&labels, &observability).map_err(JsError::from)
 }
 
 /// RGBA of a segmentation (0 free black, 1 occupied white, 2 unknown grey).
@@ -368,7 +363,7 @@ impl Drive {
         a.second_returns = o.second_returns.unwrap_or(a.second_returns);
         a.side_lobes = o.side_lobes.unwrap_or(a.side_lobes);
         cfg.frames_per_drive = 100_000;
-        Ok(Drive { sim: Simulator::new(cfg, seed as u64).map_err(js)? })
+        Ok(Drive { sim: Simulator::new(cfg, seed as u64)? })
     }
 
     /// Frame `index` (4 Hz), an integer in `[0, 100000)`.
@@ -438,7 +433,7 @@ impl SimFrame {
     /// model's grid.
     #[wasm_bindgen(js_name = nativePng)]
     pub fn native_png(&self) -> Result<Option<Vec<u8>>, JsError> {
-        self.frame.native.as_ref().map(|n| n.encode_png()).transpose().map_err(js)
+        self.frame.native.as_ref().map(|n| n.encode_png()).transpose().map_err(JsError::from)
     }
     /// Metres per range bin of [`SimFrame::native_png`] (0 when there is none).
     #[wasm_bindgen(getter, js_name = nativeRangeResolution)]
@@ -457,7 +452,7 @@ impl SimFrame {
             250_000,
         )
         .and_then(|s| s.encode_png())
-        .map_err(js)
+        .map_err(JsError::from)
     }
 }
 
@@ -479,8 +474,8 @@ pub fn decode_navtech_png(
             )));
         }
     };
-    let scan = crate::navtech::NavtechScan::decode_png(&png, res).map_err(js)?;
-    scan.to_polar_grid(&PolarGrid::paper()).map_err(js)
+    let scan = crate::navtech::NavtechScan::decode_png(&png, res)?;
+    scan.to_polar_grid(&PolarGrid::paper()).map_err(JsError::from)
 }
 
 /// Runs a classical detector on a 400 x 300 scan and returns the 600 x 600 map (1 occupied).
@@ -496,11 +491,7 @@ pub fn detect(
     let sampler = sampler();
     let scan = floats("scan", &scan, Some((sampler.polar.len(), "400 azimuths x 300 range bins")))?;
     unit_interval("scan", &scan)?;
-    Ok(d.detect(&scan, sampler, DEFAULT_SPAN_DB)
-        .map_err(js)?
-        .into_iter()
-        .map(|b| b as u8)
-        .collect())
+    Ok(d.detect(&scan, sampler, DEFAULT_SPAN_DB)?.into_iter().map(|b| b as u8).collect())
 }
 
 /// 1D CA-CFAR along range on a polar scan of any size (e.g. a full-resolution Navtech scan of
@@ -520,8 +511,7 @@ pub fn cfar_polar(
         whole("azimuths", azimuths, 4, side)?,
         whole("rangeBins", range_bins, 1, side)?,
         1.0,
-    )
-    .map_err(js)?;
+    )?;
     let cfar = CaCfar {
         guard: whole("guard", guard, 0, side)?,
         train: whole("train", train, 1, side)?,
@@ -529,7 +519,7 @@ pub fn cfar_polar(
     };
     let scan = floats("scan", &scan, Some((grid.len(), "azimuths x rangeBins")))?;
     unit_interval("scan", &scan)?;
-    let hits = cfar.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).map_err(js)?;
+    let hits = cfar.detect_polar(&scan, &grid, DEFAULT_SPAN_DB)?;
     Ok(hits.into_iter().map(|b| b as u8).collect())
 }
 
@@ -594,7 +584,7 @@ pub fn encode_png_rgba(
 ) -> Result<Vec<u8>, JsError> {
     let (width, height) = image_size(width, height)?;
     let rgba = bytes("rgba", &rgba, Some((4 * width * height, "4 bytes per pixel")))?;
-    crate::render::png_rgba(width, height, &rgba).map_err(js)
+    crate::render::png_rgba(width, height, &rgba).map_err(JsError::from)
 }
 
 /// Encodes 8-bit grey bytes of a `width x height` image as a PNG file.
@@ -606,7 +596,7 @@ pub fn encode_png_grey(
 ) -> Result<Vec<u8>, JsError> {
     let (width, height) = image_size(width, height)?;
     let grey = bytes("grey", &grey, Some((width * height, "1 byte per pixel")))?;
-    crate::render::png_grey(width, height, &grey).map_err(js)
+    crate::render::png_grey(width, height, &grey).map_err(JsError::from)
 }
 
 /// An image's size: 1 to 16384 pixels a side, at most 2^26 pixels.
@@ -641,8 +631,7 @@ pub struct GreyImage {
 pub fn decode_grey_png(
     #[wasm_bindgen(unchecked_param_type = "Uint8Array")] png: JsValue,
 ) -> Result<GreyImage, JsError> {
-    let (width, height, data) =
-        crate::render::decode_grey_png(&bytes("png", &png, None)?).map_err(js)?;
+    let (width, height, data) = crate::render::decode_grey_png(&bytes("png", &png, None)?)?;
     Ok(GreyImage { width, height, data })
 }
 
@@ -773,15 +762,15 @@ async fn run_model(
     model: &Network,
     x: burn::tensor::Tensor<4>,
     config: &IsmConfig,
-) -> Result<OccupancyMap, String> {
+) -> crate::Result<OccupancyMap> {
     let out = model.forward(x);
     let p = out.probability();
     let read = |t: burn::tensor::Tensor<4>| async move {
         t.into_data_async()
             .await
-            .map_err(|e| format!("reading the result: {e:?}"))?
+            .map_err(|e| crate::Error::Device(format!("reading the result back: {e:?}")))?
             .try_into_vec::<f32>()
-            .map_err(|e| format!("{e:?}"))
+            .map_err(|e| crate::Error::Device(format!("reading the result back: {e:?}")))
     };
     let p = read(p).await?;
     let mu = read(out.mu).await?;
@@ -808,7 +797,7 @@ pub struct OccupancyMap {
 }
 
 #[cfg(feature = "wgpu")]
-async fn webgpu_device() -> Result<Device, String> {
+async fn webgpu_device() -> crate::Result<Device> {
     thread_local! {
         static DEVICE: std::cell::RefCell<Option<Device>> = const { std::cell::RefCell::new(None) };
     }
@@ -821,12 +810,14 @@ async fn webgpu_device() -> Result<Device, String> {
         .and_then(|n| js_sys::Reflect::get(&n, &JsValue::from_str("gpu")).ok())
         .filter(|g| !g.is_undefined() && !g.is_null());
     if gpu.is_none() {
-        return Err("navigator.gpu is missing (no WebGPU in this browser or runtime)".into());
+        return Err(crate::Error::Device(
+            "navigator.gpu is missing (no WebGPU in this browser or runtime)".into(),
+        ));
     }
     let d = Device::wgpu_options()
         .init_async()
         .await
-        .map_err(|e| format!("WebGPU initialisation failed: {e:?}"))?;
+        .map_err(|e| crate::Error::Device(format!("WebGPU initialisation failed: {e:?}")))?;
     DEVICE.with(|slot| *slot.borrow_mut() = Some(d.clone()));
     Ok(d)
 }
@@ -850,7 +841,7 @@ impl Ism {
             sha256: None,
         });
         if let Some(d) = &o.sha256 {
-            crate::model::check_weights_digest(&weights, d).map_err(js)?;
+            crate::model::check_weights_digest(&weights, d)?;
         }
         let config = match (o.config, o.variant) {
             (Some(_), Some(v)) => {
@@ -859,7 +850,7 @@ impl Ism {
                 )));
             }
             (Some(c), None) => c,
-            (None, Some(v)) => IsmConfig::variant(&v).map_err(js)?,
+            (None, Some(v)) => IsmConfig::variant(&v)?,
             (None, None) => IsmConfig::fast(),
         };
         let (device, backend, fallback_reason) = match o.backend.as_str() {
@@ -872,12 +863,13 @@ impl Ism {
                 #[cfg(feature = "wgpu")]
                 let r = webgpu_device().await;
                 #[cfg(not(feature = "wgpu"))]
-                let r: Result<Device, String> =
-                    Err("this build has no WebGPU support (built without the wgpu feature)".into());
+                let r: crate::Result<Device> = Err(crate::Error::Device(
+                    "this build has no WebGPU support (built without the wgpu feature)".into(),
+                ));
                 match r {
                     Ok(d) => (d, "webgpu".to_string(), None),
                     Err(why) if o.backend == "auto" => {
-                        (Device::flex(), "cpu".to_string(), Some(why))
+                        (Device::flex(), "cpu".to_string(), Some(why.to_string()))
                     }
                     Err(why) => {
                         return Err(JsError::new(&format!("backend webgpu unavailable: {why}")));
@@ -890,7 +882,7 @@ impl Ism {
                 )));
             }
         };
-        let model = Network::from_bytes(&config, &weights, &device).map_err(js)?;
+        let model = Network::from_bytes(&config, &weights, &device)?;
         Ok(Ism {
             state: std::cell::RefCell::new(IsmState { model, device, backend, fallback_reason }),
             weights,
@@ -955,9 +947,9 @@ impl Ism {
             (s.model.clone(), s.device.clone(), s.backend.clone())
         };
         // Bad input is the caller's error on any backend, so it is checked before running.
-        let x = scans_to_tensor(&[&values], &cfg, &device).map_err(js)?;
+        let x = scans_to_tensor(&[&values], &cfg, &device)?;
         let result = if backend == "webgpu" && self.fail_next_gpu_run.replace(false) {
-            Err("the GPU device was lost (simulated)".to_string())
+            Err(crate::Error::Device("the GPU device was lost (simulated)".into()))
         } else {
             run_model(&model, x, &cfg).await
         };
@@ -966,7 +958,7 @@ impl Ism {
             // A lost or failing GPU mid-stream: rebuild on the CPU and carry on.
             Err(why) if backend == "webgpu" => {
                 let cpu = Device::flex();
-                let model = Network::from_bytes(&self.config, &self.weights, &cpu).map_err(js)?;
+                let model = Network::from_bytes(&self.config, &self.weights, &cpu)?;
                 *self.state.borrow_mut() = IsmState {
                     model: model.clone(),
                     device: cpu.clone(),
@@ -975,10 +967,10 @@ impl Ism {
                         "WebGPU failed while streaming ({why}); running on the CPU since"
                     )),
                 };
-                let x = scans_to_tensor(&[&values], &cfg, &cpu).map_err(js)?;
-                run_model(&model, x, &cfg).await.map_err(|e| JsError::new(&e))
+                let x = scans_to_tensor(&[&values], &cfg, &cpu)?;
+                run_model(&model, x, &cfg).await.map_err(JsError::from)
             }
-            Err(why) => Err(JsError::new(&why)),
+            Err(why) => Err(why.into()),
         }
     }
 }
