@@ -42,7 +42,7 @@ fn bench(name: &str, d: &Device, c: usize, o: usize, k: usize, pad_h: usize, h: 
 fn main() {
     let backend =
         std::env::args().skip(1).find(|a| !a.starts_with("--")).unwrap_or_else(|| "flex".into());
-    let d = radar_ism::train::cpu_device(&backend, true).expect("backend");
+    let d = radar_ism::device::named(&backend, true).expect("backend");
     bench("encoder 1->8 3x3 at 402x300", &d, 1, 8, 3, 0, 402, 300);
     bench("encoder 8->8 3x3 at 402x300", &d, 8, 8, 3, 0, 402, 300);
     bench("encoder 16->16 3x3 at 202x150", &d, 16, 16, 3, 0, 202, 150);

@@ -20,7 +20,7 @@ fn main() {
     let backend = args.get(1).map(String::as_str).unwrap_or("flex");
     let batch: usize = args.get(2).and_then(|b| b.parse().ok()).unwrap_or(2);
     let cfg = IsmConfig::variant(variant).expect("variant");
-    let device = radar_ism::train::cpu_device(backend, false).expect("backend");
+    let device = radar_ism::device::named(backend, false).expect("backend");
     let model = cfg.init(&device).expect("model");
     let x = Tensor::<4>::random(
         [1, 1, cfg.polar.azimuths, cfg.polar.range_bins],
@@ -57,7 +57,7 @@ fn main() {
         return;
     }
 
-    let tdev: Device = radar_ism::train::cpu_device(backend, true).expect("backend");
+    let tdev: Device = radar_ism::device::named(backend, true).expect("backend");
     let model = cfg.init(&tdev).expect("model");
     let (h, w) = (cfg.cartesian.height, cfg.cartesian.width);
     let xb = Tensor::<4>::random(

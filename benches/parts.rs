@@ -16,7 +16,7 @@ fn time(name: &str, f: impl Fn() -> Tensor<4>) {
 fn main() {
     let backend =
         std::env::args().skip(1).find(|a| !a.starts_with("--")).unwrap_or_else(|| "flex".into());
-    let d = radar_ism::train::cpu_device(&backend, false).unwrap();
+    let d = radar_ism::device::named(&backend, false).unwrap();
     let s = Sampler::new(&PolarToCartesian::new(PolarGrid::paper(), CartesianGrid::paper()), &d);
     let x8 = Tensor::<4>::random([1, 8, 400, 300], Distribution::Default, &d);
     time("sampler 8ch 400x300 -> 600x600 (host loop, inference on CPU)", || s.forward(x8.clone()));

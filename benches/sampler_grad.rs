@@ -27,7 +27,7 @@ fn time_grad(name: &str, d: &Device, op: impl Fn(Tensor<4>) -> Tensor<4>) {
 fn main() {
     let backend =
         std::env::args().skip(1).find(|a| !a.starts_with("--")).unwrap_or_else(|| "flex".into());
-    let d = radar_ism::train::cpu_device(&backend, true).expect("backend");
+    let d = radar_ism::device::named(&backend, true).expect("backend");
     let s = PolarToCartesian::new(PolarGrid::paper(), CartesianGrid::paper());
     let n = s.cartesian.len();
     let idx = Tensor::<1, Int>::from_data(

@@ -11,6 +11,7 @@
 #[cfg(not(target_arch = "wasm32"))]
 pub mod baselines;
 pub mod cfar;
+pub mod device;
 pub mod error;
 pub mod eval;
 pub mod figures;

@@ -132,7 +132,7 @@ mod tests {
 
     #[test]
     fn kl_matches_hand_computed_values() {
-        let d = Device::flex();
+        let d = crate::device::cpu();
         let kl = kl_to_standard_normal(t4(vec![0.0, 1.0, 0.0], &d), t4(vec![1.0, 1.0, 2.0], &d))
             .into_data()
             .try_into_vec::<f32>()
@@ -144,7 +144,7 @@ mod tests {
 
     #[test]
     fn weighted_bce_weights_each_class() {
-        let d = Device::flex();
+        let d = crate::device::cpu();
         let h = weighted_bce_logits(
             t4(vec![0.0, 0.0, 2.0, -30.0], &d),
             t4(vec![1.0, 0.0, 1.0, 1.0], &d),
@@ -163,7 +163,7 @@ mod tests {
 
     #[test]
     fn masks_omega_bar_and_partial_cells() {
-        let d = Device::flex();
+        let d = crate::device::cpu();
         // Four cells: observed occupied, observed free, unobserved, partial. gamma tiny so the
         // samples equal mu and the likelihood is deterministic.
         let out = IsmOutput {
@@ -190,7 +190,7 @@ mod tests {
     #[test]
     #[cfg(not(target_arch = "wasm32"))]
     fn gradients_reach_both_heads() {
-        let d = Device::flex().autodiff();
+        let d = crate::device::cpu().autodiff();
         let mu = t4(vec![0.3, -0.2, 0.5, 0.1], &d).require_grad();
         let gamma = t4(vec![0.5, 0.7, 0.9, 1.1], &d).require_grad();
         let out = IsmOutput { mu: mu.clone(), gamma: gamma.clone() };

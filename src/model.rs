@@ -320,7 +320,7 @@ impl Sampler {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let device = x.device();
         if !device.is_autodiff()
-            && is_cpu(&device)
+            && crate::device::host_readable(&device)
             && let Some(y) = self.forward_host(&x)
         {
             return y;
@@ -371,12 +371,6 @@ impl Sampler {
             &x.device(),
         ))
     }
-}
-
-/// Whether `device` is one of burn's CPU backends, whose tensors can be read synchronously.
-#[allow(deprecated)] // `Device::ndarray`: still a supported CPU fallback here
-fn is_cpu(device: &Device) -> bool {
-    *device == Device::flex() || *device == Device::ndarray()
 }
 
 /// The deep ISM.
@@ -467,7 +461,7 @@ pub fn circular_pad_azimuth(x: Tensor<4>, p: usize) -> Tensor<4> {
 fn pool2(x: Tensor<4>) -> Tensor<4> {
     let device = x.device();
     if !device.is_autodiff()
-        && is_cpu(&device)
+        && crate::device::host_readable(&device)
         && let Some(y) = pool2_host(&x)
     {
         return y;
@@ -536,7 +530,7 @@ impl Ism {
     pub fn forward(&self, scan: Tensor<4>) -> IsmOutput {
         let device = scan.device();
         if !device.is_autodiff()
-            && is_cpu(&device)
+            && crate::device::host_readable(&device)
             && cpu::has_vector_kernel()
             && let Some(out) = self.forward_cpu(&scan)
         {
@@ -743,7 +737,7 @@ mod tests {
     use super::*;
 
     fn device() -> Device {
-        Device::flex()
+        crate::device::cpu()
     }
 
     #[test]
@@ -806,7 +800,7 @@ mod tests {
     #[cfg(not(target_arch = "wasm32"))]
     #[test]
     fn training_kernels_match_burns_convolution() {
-        let train = Device::flex().autodiff();
+        let train = crate::device::cpu().autodiff();
         for (k, pad_h, pad_w) in [(3usize, 0usize, 1usize), (3, 1, 1), (5, 2, 2), (1, 0, 0)] {
             let layer = Conv2dConfig::new([3, 4], [k, k])
                 .with_padding(PaddingConfig2d::Explicit(pad_h, pad_w, pad_h, pad_w))

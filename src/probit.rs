@@ -239,7 +239,7 @@ mod tests {
 
     #[test]
     fn tensor_head_matches_the_slice_head() {
-        let device = burn::tensor::Device::flex();
+        let device = crate::device::cpu();
         let mu = [-3.0f32, -0.5, 0.0, 0.7, 4.0];
         let gamma = [0.0f32, 0.3, 2.0, 5.0, 20.0];
         let t = analytic_tensor(

@@ -95,32 +95,6 @@ impl TrainConfig {
     }
 }
 
-/// The device named `backend`: `flex` or `ndarray` (CPU), or `wgpu` with the `wgpu` feature;
-/// with autodiff when `train`.
-pub fn cpu_device(backend: &str, train: bool) -> Result<Device> {
-    #[allow(deprecated)]
-    let d = match backend {
-        "flex" => Device::flex(),
-        "ndarray" => Device::ndarray(),
-        // A GPU (or Mesa's llvmpipe Vulkan on a machine without one), natively.
-        #[cfg(feature = "wgpu")]
-        "wgpu" => Device::wgpu_options()
-            .init()
-            .map_err(|e| Error::Unsupported(format!("wgpu device: {e:?}")))?,
-        #[cfg(feature = "wgpu")]
-        _ => return Err(Error::param("backend", "flex, ndarray or wgpu", backend)),
-        #[cfg(not(feature = "wgpu"))]
-        _ => {
-            return Err(Error::param(
-                "backend",
-                "flex or ndarray (wgpu needs the wgpu feature)",
-                backend,
-            ));
-        }
-    };
-    Ok(if train { d.autodiff() } else { d })
-}
-
 /// A training example: scan and targets after augmentation.
 pub struct Example {
     /// Scan `[azimuths * range_bins]`.
@@ -201,8 +175,8 @@ pub fn validate(model: &Ism, frames: &[Frame], device: &Device) -> Result<Confus
 pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
     cfg.validate()?;
     std::fs::create_dir_all(out.join("checkpoint"))?;
-    let device = cpu_device(&cfg.backend, true)?;
-    let infer_device = cpu_device(&cfg.backend, false)?;
+    let device = crate::device::named(&cfg.backend, true)?;
+    let infer_device = crate::device::named(&cfg.backend, false)?;
     let ck = out.join("checkpoint");
     let (mut model, mut optim, mut state) = if ck.join("state.json").exists() {
         let state: State =

@@ -123,7 +123,7 @@ impl Zoo {
         let config_path = self.dir.join(&v.config);
         let config: IsmConfig = serde_json::from_slice(&crate::error::read_file(&config_path)?)
             .map_err(|e| Error::data(format!("{}: {e}", config_path.display())))?;
-        let device = Device::flex();
+        let device = crate::device::cpu();
         let weights_path = self.dir.join(&v.weights);
         let model = Ism::from_verified_bytes(
             &config,

@@ -796,32 +796,6 @@ pub struct OccupancyMap {
     resolution: f64,
 }
 
-#[cfg(feature = "wgpu")]
-async fn webgpu_device() -> crate::Result<Device> {
-    thread_local! {
-        static DEVICE: std::cell::RefCell<Option<Device>> = const { std::cell::RefCell::new(None) };
-    }
-    if let Some(d) = DEVICE.with(|d| d.borrow().clone()) {
-        return Ok(d);
-    }
-    let gpu = js_sys::Reflect::get(&js_sys::global(), &JsValue::from_str("navigator"))
-        .ok()
-        .filter(|n| !n.is_undefined())
-        .and_then(|n| js_sys::Reflect::get(&n, &JsValue::from_str("gpu")).ok())
-        .filter(|g| !g.is_undefined() && !g.is_null());
-    if gpu.is_none() {
-        return Err(crate::Error::Device(
-            "navigator.gpu is missing (no WebGPU in this browser or runtime)".into(),
-        ));
-    }
-    let d = Device::wgpu_options()
-        .init_async()
-        .await
-        .map_err(|e| crate::Error::Device(format!("WebGPU initialisation failed: {e:?}")))?;
-    DEVICE.with(|slot| *slot.borrow_mut() = Some(d.clone()));
-    Ok(d)
-}
-
 #[wasm_bindgen]
 impl Ism {
     /// Loads weights (burnpack bytes) with `options`: `{ backend: "auto" | "webgpu" | "cpu",
@@ -854,14 +828,15 @@ impl Ism {
             (None, None) => IsmConfig::fast(),
         };
         let (device, backend, fallback_reason) = match o.backend.as_str() {
-            "cpu" => (Device::flex(), "cpu".to_string(), None),
+            "cpu" => (crate::device::cpu(), "cpu".to_string(), None),
             // burn's other CPU backend, kept selectable so that the choice of flex stays
             // measurable (`benches/wasm_cpu_backends.mjs`).
-            #[allow(deprecated)]
-            "cpu-ndarray" => (Device::ndarray(), "cpu-ndarray".to_string(), None),
+            "cpu-ndarray" => {
+                (crate::device::named("ndarray", false)?, "cpu-ndarray".to_string(), None)
+            }
             "webgpu" | "auto" => {
                 #[cfg(feature = "wgpu")]
-                let r = webgpu_device().await;
+                let r = crate::device::webgpu().await;
                 #[cfg(not(feature = "wgpu"))]
                 let r: crate::Result<Device> = Err(crate::Error::Device(
                     "this build has no WebGPU support (built without the wgpu feature)".into(),
@@ -869,7 +844,7 @@ impl Ism {
                 match r {
                     Ok(d) => (d, "webgpu".to_string(), None),
                     Err(why) if o.backend == "auto" => {
-                        (Device::flex(), "cpu".to_string(), Some(why.to_string()))
+                        (crate::device::cpu(), "cpu".to_string(), Some(why.to_string()))
                     }
                     Err(why) => {
                         return Err(JsError::new(&format!("backend webgpu unavailable: {why}")));
@@ -957,7 +932,7 @@ impl Ism {
             Ok(map) => Ok(map),
             // A lost or failing GPU mid-stream: rebuild on the CPU and carry on.
             Err(why) if backend == "webgpu" => {
-                let cpu = Device::flex();
+                let cpu = crate::device::cpu();
                 let model = Network::from_bytes(&self.config, &self.weights, &cpu)?;
                 *self.state.borrow_mut() = IsmState {
                     model: model.clone(),
