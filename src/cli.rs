@@ -741,12 +741,13 @@ fn realism(
     let rows = compare(&real_stats, &sim_stats)?;
     std::fs::create_dir_all(out)?;
     let within = rows.iter().filter(|r| r.within).count();
+    let covered = rows.iter().filter(|r| r.covered).count();
     let head = format!(
         "# Realism: {} real scans ({}) against {} simulated scans imitating {:?} ({} bins of {} m)
 
 Command: `radar-ism realism --real {} --sim-count {sim_count} --out {}`, commit {}, {}.
 
-{within} of {} statistics of the simulator lie within the real scans' spread (their range widened by one standard deviation).
+{within} of {} statistics of the simulator lie within the real scans' spread (their range widened by one standard deviation); for {covered} the real scans lie within two standard deviations of the simulated ones (the simulator draws a sensor and a town per drive: a model trained on it needs real scans inside what it draws).
 
 ",
         real.len(),
@@ -850,7 +851,7 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
             let g = cfg.cartesian;
             let mut sorted = maps[0].gamma.clone();
             sorted.sort_by(f32::total_cmp);
-            let seg = radar_ism::render::segmentation_rgba(&radar_ism::zoo::segment(
+            let seg = radar_ism::render::segmentation_rgba(&radar_ism::render::segment::classify(
                 &maps[0].p,
                 &maps[0].gamma,
                 sorted[sorted.len() / 2],

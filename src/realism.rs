@@ -226,6 +226,10 @@ pub struct Comparison {
     /// Whether the simulated mean lies within the real scans' range widened by one real
     /// standard deviation on each side.
     pub within: bool,
+    /// Whether the real mean lies within two standard deviations of the simulated scans: the
+    /// simulator draws a sensor and a town per drive, so what matters for a model trained on
+    /// it is that real scans fall inside what it draws, not that its mean sits on one drive's.
+    pub covered: bool,
 }
 
 fn mean_sd(v: &[f64]) -> (f64, f64) {
@@ -258,6 +262,7 @@ pub fn compare(real: &[ScanStats], sim: &[ScanStats]) -> Result<Vec<Comparison>>
                 sim: (sm, ss),
                 distance: (sm - rm) / spread,
                 within: sm >= lo && sm <= hi,
+                covered: (rm - sm).abs() <= 2.0 * ss,
             })
         })
         .collect()
@@ -266,18 +271,19 @@ pub fn compare(real: &[ScanStats], sim: &[ScanStats]) -> Result<Vec<Comparison>>
 /// The comparison as a Markdown table.
 pub fn markdown(rows: &[Comparison]) -> String {
     let mut s = String::from(
-        "| statistic | real (mean ± sd) | simulated (mean ± sd) | distance (spreads) | within the real spread |\n|---|---|---|---|---|\n",
+        "| statistic | real (mean ± sd) | simulated (mean ± sd) | distance (spreads) | within the real spread | real within 2 sd of the simulated |\n|---|---|---|---|---|---|\n",
     );
     for c in rows {
         s.push_str(&format!(
-            "| {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:+.2} | {} |\n",
+            "| {} | {:.3} ± {:.3} | {:.3} ± {:.3} | {:+.2} | {} | {} |\n",
             c.name,
             c.real.0,
             c.real.1,
             c.sim.0,
             c.sim.1,
             c.distance,
-            if c.within { "yes" } else { "**no**" }
+            if c.within { "yes" } else { "**no**" },
+            if c.covered { "yes" } else { "**no**" }
         ));
     }
     s

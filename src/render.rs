@@ -134,6 +134,23 @@ pub mod segment {
     pub const OCCUPIED: u8 = 1;
     /// Too uncertain to say.
     pub const UNKNOWN: u8 = 2;
+
+    /// The paper's Fig. 5(d) rule: a cell whose `gamma` exceeds `gamma_threshold` is unknown,
+    /// else occupied where `p > 0.5`, else free. The one place the rule is written.
+    pub fn classify(p: &[f32], gamma: &[f32], gamma_threshold: f32) -> Vec<u8> {
+        p.iter()
+            .zip(gamma)
+            .map(|(&p, &g)| {
+                if g > gamma_threshold {
+                    UNKNOWN
+                } else if p > 0.5 {
+                    OCCUPIED
+                } else {
+                    FREE
+                }
+            })
+            .collect()
+    }
 }
 
 /// RGBA of a segmentation (occupied white, free black, unknown grey), as the paper's Fig. 5(d).

@@ -410,7 +410,8 @@ fn deep_pictures(
     sorted.sort_by(f32::total_cmp);
     for q in [0.25, 0.5, 0.75] {
         let t = sorted[((sorted.len() - 1) as f64 * q) as usize];
-        let seg = crate::render::segmentation_rgba(&segment(&o.p, &o.gamma, t));
+        let seg =
+            crate::render::segmentation_rgba(&crate::render::segment::classify(&o.p, &o.gamma, t));
         row.push(
             Picture { width: g.width, height: g.height, rgba: seg }.mask_outside(&sampler.inside),
         );
@@ -420,20 +421,4 @@ fn deep_pictures(
         Picture::row(&row)?.png()?,
     )?;
     Ok(())
-}
-
-/// Occupied / free / unknown: cells with `gamma` above the threshold are unknown (Fig. 5(d)).
-pub fn segment(p: &[f32], gamma: &[f32], gamma_threshold: f32) -> Vec<u8> {
-    p.iter()
-        .zip(gamma)
-        .map(|(&p, &g)| {
-            if g > gamma_threshold {
-                crate::render::segment::UNKNOWN
-            } else if p > 0.5 {
-                crate::render::segment::OCCUPIED
-            } else {
-                crate::render::segment::FREE
-            }
-        })
-        .collect()
 }

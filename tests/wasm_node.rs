@@ -144,3 +144,31 @@ fn detectors_and_drives_run_in_wasm() {
     );
     assert!(wasm::decode_navtech_png(u8a(&png[..100]), 0.3).is_err());
 }
+
+#[wasm_bindgen_test]
+fn the_page_asks_the_library_for_grids_and_pictures() {
+    let g = wasm::model_grids();
+    assert_eq!((g.azimuths(), g.range_bins(), g.height(), g.width()), (400, 300, 600, 600));
+    assert!((g.cell_size_m() - 0.3).abs() < 1e-12 && (g.max_range_m() - 90.0).abs() < 1e-9);
+    let n = g.height() * g.width();
+    // A map of 0.75 everywhere: grey inside the radar's reach, the panel colour in a corner.
+    let img = wasm::map_image(f32a(&vec![0.75; n]), "greys".into(), 0.0, 1.0).unwrap();
+    assert_eq!(img.len(), 4 * n);
+    let centre = 4 * (300 * 600 + 300);
+    assert!(img[centre] > 150 && img[centre] < 220, "centre {:?}", &img[centre..centre + 4]);
+    assert_eq!(&img[0..4], &radar_ism::figures::OUTSIDE_RGBA);
+    // The segmentation rule: unknown above the threshold, else occupied where p > 0.5.
+    let (mut p, mut gamma) = (vec![0.9f32; n], vec![0.1f32; n]);
+    p[centre / 4 + 1] = 0.2;
+    gamma[centre / 4 + 2] = 3.0;
+    let seg = wasm::segmentation_image(f32a(&p), f32a(&gamma), 1.0).unwrap();
+    let rgb = |c: usize| seg[4 * c];
+    assert_eq!((rgb(centre / 4), rgb(centre / 4 + 1)), (255, 0));
+    assert!(rgb(centre / 4 + 2) > 0 && rgb(centre / 4 + 2) < 255, "unknown is grey");
+    assert_eq!(&seg[0..4], &radar_ism::figures::OUTSIDE_RGBA);
+    // Wrong sizes, NaN thresholds and unknown colour maps are errors.
+    assert!(wasm::map_image(f32a(&[0.5; 10]), "greys".into(), 0.0, 1.0).is_err());
+    assert!(wasm::map_image(f32a(&vec![0.5; n]), "rainbow".into(), 0.0, 1.0).is_err());
+    assert!(wasm::segmentation_image(f32a(&p), f32a(&gamma[1..]), 1.0).is_err());
+    assert!(wasm::segmentation_image(f32a(&p), f32a(&gamma), f64::NAN).is_err());
+}

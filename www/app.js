@@ -64,51 +64,37 @@ function draw(id, rgba, w, h) {
   c.getContext('2d').putImageData(new ImageData(rgba, w, h), 0, 0);
 }
 
-// Cells beyond the radar's 90 m reach (the map's corners) carry no measurement: drawn in the
-// panel's colour rather than as a prediction.
-const OUTSIDE = [27, 30, 35];
-const inRange = (() => {
-  const m = new Uint8Array(600 * 600);
-  for (let r = 0; r < 600; r++) for (let c = 0; c < 600; c++) m[r * 600 + c] = (r - 299.5) ** 2 + (c - 299.5) ** 2 <= 300 ** 2 ? 1 : 0;
-  return m;
-})();
+// The colour of cells with nothing to show (the panel's), for the "no labels" panel.
+const PANEL = 'rgb(27,30,35)';
 
-function segment(p, gamma, t) {
-  const rgba = new Uint8ClampedArray(p.length * 4);
-  for (let i = 0; i < p.length; i++) {
-    const v = gamma[i] > t ? 128 : p[i] > 0.5 ? 255 : 0;
-    if (inRange[i]) { rgba[4 * i] = rgba[4 * i + 1] = rgba[4 * i + 2] = v; } else { [rgba[4 * i], rgba[4 * i + 1], rgba[4 * i + 2]] = OUTSIDE; }
-    rgba[4 * i + 3] = 255;
-  }
-  return rgba;
-}
-
-function maskOutside(rgba) {
-  for (let i = 0; i < inRange.length; i++) if (!inRange[i]) { rgba[4 * i] = OUTSIDE[0]; rgba[4 * i + 1] = OUTSIDE[1]; rgba[4 * i + 2] = OUTSIDE[2]; }
-  return rgba;
-}
-
+// The segmentation rule and the radar's reach are the library's (segmentationImage): the page
+// only says which threshold.
 function redrawSegmentation() {
   const f = state.last;
-  if (f && f.pValues) draw('c-seg', segment(f.pValues, f.gammaValues, state.gamma), 600, 600);
+  if (f && f.pValues) {
+    const [w, h] = f.size.map;
+    draw('c-seg', new Uint8ClampedArray(ism.segmentationImage(f.pValues, f.gammaValues, state.gamma).buffer), w, h);
+  }
 }
 
 function showFrame(f) {
   state.last = f;
   // The box and share links name the frame on screen, not the one a worker is computing.
   if (f.index >= 0) $('frame').value = f.index;
-  draw('c-polar', f.polar, 300, 400);
-  draw('c-cart', f.cart, 600, 600);
-  if (f.labels) draw('c-labels', f.labels, 600, 600);
+  const [pw, ph] = f.size.polar;
+  const [w, h] = f.size.map;
+  draw('c-polar', f.polar, pw, ph);
+  draw('c-cart', f.cart, w, h);
+  if (f.labels) draw('c-labels', f.labels, w, h);
   else {
     // A dropped real scan has no lidar: say so instead of leaving the last frame's labels.
     const g = $('c-labels').getContext('2d');
-    g.fillStyle = `rgb(${OUTSIDE.join(',')})`; g.fillRect(0, 0, 600, 600);
+    g.fillStyle = PANEL; g.fillRect(0, 0, w, h);
     g.fillStyle = '#8a8f98'; g.font = '28px system-ui, sans-serif'; g.textAlign = 'center';
-    g.fillText('no lidar labels for this scan', 300, 300);
+    g.fillText('no lidar labels for this scan', w / 2, h / 2);
   }
-  draw('c-cfar', f.cfar, 600, 600);
-  if (f.p) { draw('c-p', maskOutside(f.p), 600, 600); draw('c-gamma', maskOutside(f.gamma), 600, 600); redrawSegmentation(); }
+  draw('c-cfar', f.cfar, w, h);
+  if (f.p) { draw('c-p', f.p, w, h); draw('c-gamma', f.gamma, w, h); redrawSegmentation(); }
   const body = $('iou').tBodies[0];
   body.replaceChildren();
   const row = (cells, span) => {
@@ -284,12 +270,14 @@ for (const id of ['c-cart', 'c-labels', 'c-p', 'c-gamma', 'c-seg', 'c-cfar']) {
     const f = state.last;
     if (!f) return;
     const r = e.target.getBoundingClientRect();
-    const col = Math.floor(((e.clientX - r.left) / r.width) * 600);
-    const row = Math.floor(((e.clientY - r.top) / r.height) * 600);
-    const x = (299.5 - row) * 0.3, y = (col - 299.5) * 0.3;
+    const [w, h] = f.size.map;
+    const col = Math.floor(((e.clientX - r.left) / r.width) * w);
+    const row = Math.floor(((e.clientY - r.top) / r.height) * h);
+    // Forward is up, right is right (the map's convention, `geometry::CartesianGrid`).
+    const x = ((h - 1) / 2 - row) * f.size.cellSizeM, y = (col - (w - 1) / 2) * f.size.cellSizeM;
     const range = Math.hypot(x, y);
     const az = ((Math.atan2(y, x) * 180) / Math.PI + 360) % 360;
-    const i = row * 600 + col;
+    const i = row * w + col;
     const lab = f.obsValues ? ['unobserved', f.labelValues[i] ? 'occupied' : 'free', 'partially observed'][f.obsValues[i]] : 'no label';
     const model = f.pValues ? ` · p ${f.pValues[i].toFixed(3)} · μ ${f.muValues[i].toFixed(2)} · γ ${f.gammaValues[i].toFixed(2)}` : '';
     $('hover').textContent = `range ${range.toFixed(1)} m · azimuth ${az.toFixed(1)}°${model} · label ${lab}`;

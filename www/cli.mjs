@@ -28,8 +28,6 @@ const here = path.dirname(fileURLToPath(import.meta.url));
 const LABEL_SUFFIXES = ['.labels.png', '.observability.png', '.truth.png', '.fig2.png', '.fig3.png',
   '.occupancy.png', '.uncertainty.png', '.segmentation.png', '.p.npy', '.gamma.npy'];
 const WORKER_ROLE = 'radar-ism-cli-worker';
-const AZIMUTHS = 400;
-const RANGE_BINS = 300;
 
 const USAGE = `usage: node www/cli.mjs infer IN_DIR --out OUT_DIR [options]
 
@@ -44,18 +42,6 @@ options:
 
 class UsageError extends Error {}
 
-
-// Cells beyond the radar's reach (the map's corners, outside the inscribed circle) carry no
-// measurement: painted in the demo's panel colour rather than as a prediction.
-function maskOutside(rgba, w, h) {
-  const [cy, cx, r2] = [(h - 1) / 2, (w - 1) / 2, (Math.min(w, h) / 2) ** 2];
-  for (let r = 0; r < h; r++) {
-    for (let c = 0; c < w; c++) {
-      if ((r - cy) ** 2 + (c - cx) ** 2 > r2) rgba.set([27, 30, 35, 255], 4 * (r * w + c));
-    }
-  }
-  return rgba;
-}
 
 function loadWasm() {
   const require = createRequire(import.meta.url);
@@ -202,6 +188,11 @@ function baselineOptions() {
 
 async function workerMain() {
   const ism = loadWasm();
+  // The scan's grid is the library's to say, as are the pictures' rules (colour maps, the
+  // radar's reach masked in panel colour, the segmentation).
+  const grids = ism.modelGrids();
+  const [AZIMUTHS, RANGE_BINS] = [grids.azimuths, grids.rangeBins];
+  grids.free();
   const { model, backend, inDir, outDir, gammaThreshold, rangeResolution } = workerData;
   // Shipped weights are checked against the digest the index records for them.
   const net = await ism.Ism.create(new Uint8Array(fs.readFileSync(model.weights)), { backend, config: JSON.parse(fs.readFileSync(model.config, 'utf8')), ...(model.sha256 ? { sha256: model.sha256 } : {}) });
@@ -247,9 +238,9 @@ async function workerMain() {
       writeSet(folder, {
         'p.npy': npyBytes([h, w], p),
         'gamma.npy': npyBytes([h, w], gamma),
-        'occupancy.png': ism.encodePngRgba(maskOutside(ism.colorize(p, 'greys', 0, 1), w, h), w, h),
-        'uncertainty.png': ism.encodePngRgba(maskOutside(ism.colorize(gamma, 'inferno', 0, 2), w, h), w, h),
-        'segmentation.png': ism.encodePngRgba(maskOutside(ism.segmentationRgba(map.segment(gammaThreshold)), w, h), w, h),
+        'occupancy.png': ism.encodePngRgba(ism.mapImage(p, 'greys', 0, 1), w, h),
+        'uncertainty.png': ism.encodePngRgba(ism.mapImage(gamma, 'inferno', 0, 2), w, h),
+        'segmentation.png': ism.encodePngRgba(ism.segmentationImage(p, gamma, gammaThreshold), w, h),
       });
       result.ms.total = performance.now() - t0;
       map.free();

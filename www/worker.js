@@ -6,6 +6,7 @@
 // The worker downloads the WebGPU build only where a WebGPU adapter exists, so most visitors
 // without one pay for the small build.
 let ism = null; // the loaded build's exports
+let grids = null; // the model's grids, asked of the library once
 let cpuOnlyReason = null; // why the CPU build was chosen, if it was
 
 // A module whose one function uses a SIMD128 instruction (i8x16.splat, then
@@ -129,20 +130,28 @@ async function loadModel(name) {
 function rgba(bytes) { return new Uint8ClampedArray(bytes.buffer, bytes.byteOffset, bytes.length); }
 
 async function run(scan, labels, observability, truth, t0) {
-  const out = { timings: {} };
+  // The grids come from the library (the one place that knows them); so does every rule the
+  // pictures follow (colour maps, the radar's reach masked in the map images).
+  if (!grids) {
+    const m = ism.modelGrids();
+    grids = { azimuths: m.azimuths, rangeBins: m.rangeBins, rangeBinM: m.rangeBinM, width: m.width, height: m.height, cellSizeM: m.cellSizeM };
+    m.free();
+  }
+  const g = grids;
+  const out = { timings: {}, size: { polar: [g.rangeBins, g.azimuths], map: [g.width, g.height], cellSizeM: g.cellSizeM } };
   const transfer = [];
   const put = (k, v) => { out[k] = v; transfer.push(v.buffer); };
   put('polar', rgba(ism.colorize(scan, 'greys', 0, 1)));
-  put('cart', rgba(ism.colorize(ism.polarToCartesian(scan, 400, 300, 0.3, 600, 0.3), 'greys', 0, 1)));
+  put('cart', rgba(ism.mapImage(ism.polarToCartesian(scan, g.azimuths, g.rangeBins, g.rangeBinM, g.width, g.cellSizeM), 'greys', 0, 1)));
   if (labels) put('labels', rgba(ism.labelsRgba(labels, observability)));
   const c0 = performance.now();
   const cfar = ism.detect(scan, baselines);
   out.timings.cfar = performance.now() - c0;
-  put('cfar', rgba(ism.colorize(Float32Array.from(cfar), 'greys', 0, 1)));
+  put('cfar', rgba(ism.mapImage(Float32Array.from(cfar), 'greys', 0, 1)));
   if (labels) out.iouCfar = Array.from(ism.frameIou(cfar, labels, observability, truth));
   if (model) {
     const m0 = performance.now();
-    const map = await model.infer(scan, 400, 300);
+    const map = await model.infer(scan, g.azimuths, g.rangeBins);
     if (model.backend !== modelInfo.backend) {
       // The library moved the model to the CPU itself (WebGPU failed on this frame, which it
       // redid on the CPU): show it on the badge.
@@ -153,8 +162,8 @@ async function run(scan, labels, observability, truth, t0) {
     const p = map.probability;
     const gamma = map.gamma;
     const mu = map.mu;
-    put('p', rgba(ism.colorize(p, 'greys', 0, 1)));
-    put('gamma', rgba(ism.colorize(gamma, 'inferno', 0, 2)));
+    put('p', rgba(ism.mapImage(p, 'greys', 0, 1)));
+    put('gamma', rgba(ism.mapImage(gamma, 'inferno', 0, 2)));
     put('pValues', p);
     put('gammaValues', gamma);
     put('muValues', mu);

@@ -303,6 +303,112 @@ pub fn labels_rgba(
     crate::render::labels_rgba(&labels, &observability).map_err(JsError::from)
 }
 
+/// The grids the shipped models and the simulator's default frames use: the polar scan the
+/// model reads and the Cartesian map it writes. The page and the Node CLI ask for them instead
+/// of writing the sizes down again.
+#[wasm_bindgen]
+pub struct Grids {
+    polar: PolarGrid,
+    cartesian: CartesianGrid,
+}
+
+#[wasm_bindgen]
+impl Grids {
+    /// Azimuths (rows) of the polar scan.
+    #[wasm_bindgen(getter)]
+    pub fn azimuths(&self) -> usize {
+        self.polar.azimuths
+    }
+    /// Range bins (columns) of the polar scan.
+    #[wasm_bindgen(getter, js_name = rangeBins)]
+    pub fn range_bins(&self) -> usize {
+        self.polar.range_bins
+    }
+    /// Metres per range bin.
+    #[wasm_bindgen(getter, js_name = rangeBinM)]
+    pub fn range_bin_m(&self) -> f64 {
+        self.polar.bin_size_m
+    }
+    /// The radar's reach on the polar grid (m).
+    #[wasm_bindgen(getter, js_name = maxRangeM)]
+    pub fn max_range_m(&self) -> f64 {
+        self.polar.max_range_m()
+    }
+    /// Rows of the Cartesian map.
+    #[wasm_bindgen(getter)]
+    pub fn height(&self) -> usize {
+        self.cartesian.height
+    }
+    /// Columns of the Cartesian map.
+    #[wasm_bindgen(getter)]
+    pub fn width(&self) -> usize {
+        self.cartesian.width
+    }
+    /// Metres per map cell.
+    #[wasm_bindgen(getter, js_name = cellSizeM)]
+    pub fn cell_size_m(&self) -> f64 {
+        self.cartesian.cell_size_m
+    }
+}
+
+/// The grids of the shipped models (the paper's: 400 x 300 polar bins of 0.3 m to a 600 x 600
+/// map of 0.3 m cells).
+#[wasm_bindgen(js_name = modelGrids)]
+pub fn model_grids() -> Grids {
+    Grids { polar: PolarGrid::paper(), cartesian: CartesianGrid::paper() }
+}
+
+thread_local! {
+    /// Which cells of the shipped models' map the radar reaches (computed once per instance).
+    static MODEL_MAP_INSIDE: Vec<bool> =
+        PolarToCartesian::new(PolarGrid::paper(), CartesianGrid::paper()).inside;
+}
+
+/// A map on [`model_grids`]'s Cartesian grid coloured with `map` over `[vmin, vmax]`, the cells
+/// beyond the radar's reach in the panel colour (they carry no measurement).
+#[wasm_bindgen(js_name = mapImage)]
+pub fn map_image(
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] values: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "string")] map: JsValue,
+    vmin: f64,
+    vmax: f64,
+) -> Result<Vec<u8>, JsError> {
+    let grid = CartesianGrid::paper();
+    let shape = format!("{} x {} map cells", grid.height, grid.width);
+    let values = floats("values", &values, Some((grid.len(), &shape)))?;
+    let m: Colormap = text("map", &map)?.parse()?;
+    let picture = crate::figures::heat_map(
+        &grid,
+        &values,
+        m,
+        finite("vmin", vmin)? as f32,
+        finite("vmax", vmax)? as f32,
+    )?;
+    Ok(MODEL_MAP_INSIDE.with(|inside| picture.mask_outside(inside)).rgba)
+}
+
+/// The Fig. 5(d) segmentation of a map on [`model_grids`]'s grid as RGBA (occupied white, free
+/// black, unknown grey where `gamma > gammaThreshold`), beyond the radar's reach masked.
+#[wasm_bindgen(js_name = segmentationImage)]
+pub fn segmentation_image(
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] p: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] gamma: JsValue,
+    gamma_threshold: f64,
+) -> Result<Vec<u8>, JsError> {
+    let grid = CartesianGrid::paper();
+    let shape = format!("{} x {} map cells", grid.height, grid.width);
+    let p = floats("p", &p, Some((grid.len(), &shape)))?;
+    let gamma = floats("gamma", &gamma, Some((grid.len(), &shape)))?;
+    let t = finite("gammaThreshold", gamma_threshold)?;
+    let classes = crate::render::segment::classify(&p, &gamma, t as f32);
+    let picture = crate::figures::Picture {
+        width: grid.width,
+        height: grid.height,
+        rgba: crate::render::segmentation_rgba(&classes),
+    };
+    Ok(MODEL_MAP_INSIDE.with(|inside| picture.mask_outside(inside)).rgba)
+}
+
 /// RGBA of a segmentation (0 free black, 1 occupied white, 2 unknown grey).
 #[wasm_bindgen(js_name = segmentationRgba)]
 pub fn segmentation_rgba(
@@ -989,20 +1095,6 @@ impl OccupancyMap {
                 "gammaThreshold: expected a finite number >= 0, got {gamma_threshold}"
             )));
         }
-        let gamma_threshold = gamma_threshold as f32;
-        Ok(self
-            .p
-            .iter()
-            .zip(&self.gamma)
-            .map(|(&p, &g)| {
-                if g > gamma_threshold {
-                    crate::render::segment::UNKNOWN
-                } else if p > 0.5 {
-                    crate::render::segment::OCCUPIED
-                } else {
-                    crate::render::segment::FREE
-                }
-            })
-            .collect())
+        Ok(crate::render::segment::classify(&self.p, &self.gamma, gamma_threshold as f32))
     }
 }
