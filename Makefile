@@ -8,7 +8,7 @@ export WASM_BINDGEN_TEST_TIMEOUT ?= 300
 PORT ?= 8080
 WASM_BINDGEN_VERSION := 0.2.130
 
-.PHONY: setup demo test lint test-native test-wasm-node test-wasm-browser test-node-cli test-e2e pkg pkg-node pkg-small site
+.PHONY: setup demo test lint npm test-native test-wasm-node test-wasm-browser test-node-cli test-e2e pkg pkg-node pkg-small site
 
 setup:
 	@bash scripts/setup.sh $(WASM_BINDGEN_VERSION)
@@ -65,9 +65,13 @@ test-wasm-node:
 test-wasm-browser:
 	wasm-pack test --headless --chrome --release --features wgpu
 
-# The Node batch-inference CLI (www/cli.mjs) under node's own test runner.
-test-node-cli: pkg-node
+# The Node batch-inference CLI (www/cli.mjs) and the npm package under node's own test runner.
+test-node-cli: npm
 	node --test tests/node/
+
+# The npm package (npm/radar-ism/: the web, WebGPU and Node builds behind one `exports`).
+npm: pkg
+	bash scripts/npm-package.sh
 
 # The demo in headless Chromium (playwright-core from package-lock.json, Debian's browser);
 # screenshots and measurements land in tests/e2e/artifacts/.
