@@ -273,6 +273,41 @@ fn is_point_scatterer(kind: Kind) -> bool {
     matches!(kind, Kind::Pole | Kind::Bollard | Kind::Trunk | Kind::Pedestrian)
 }
 
+/// One sweep's geometry: where the sensor stands, which way is forward, how its rays fan out.
+struct Sweep {
+    origin: Vec2,
+    fwd: Vec2,
+    right: Vec2,
+    a_n: usize,
+    b_n: usize,
+    rpa: usize,
+    rays: usize,
+    ray_step: f64,
+    max_m: f64,
+    k_sys: f64,
+    azimuth0_rad: f64,
+}
+
+impl Sweep {
+    /// The world direction of sensor azimuth `az` (clockwise from forward).
+    fn to_world(&self, az: f64) -> Vec2 {
+        let (c, s) = (libm::cos(az), libm::sin(az));
+        [c * self.fwd[0] + s * self.right[0], c * self.fwd[1] + s * self.right[1]]
+    }
+
+    /// The azimuth of ray `j` (rays spread evenly across each azimuth's sector).
+    fn ray_angle(&self, j: usize) -> f64 {
+        self.azimuth0_rad + (j as f64 - (self.rpa as f64 - 1.0) * 0.5) * self.ray_step
+    }
+}
+
+/// A sweep's signal before detection, azimuth-major: diffuse power (which speckles) and
+/// specular power (which fluctuates less).
+struct Returns {
+    dif: Vec<f64>,
+    spe: Vec<f64>,
+}
+
 /// One scan in every form the pipeline needs.
 #[derive(Debug, Clone)]
 pub struct RadarScan {
@@ -407,33 +442,69 @@ impl Radar {
 
     /// Simulates one scan of `scene` from the sensor at `origin` facing `heading_rad` (world
     /// angle of forward, counter-clockwise from X). Azimuths turn clockwise from forward.
+    ///
+    /// The stages, in the order the signal meets them, each a method and each but the returns
+    /// and the detection switched by [`Artefacts`]: returns along every ray of the fan and from
+    /// point scatterers, the beam's main lobe and side lobes across azimuth, the receiver's
+    /// range gain, multipath ghosts, phase noise, saturation, then speckle, thermal noise and
+    /// the 8-bit compression.
     pub fn scan(&self, scene: &Scene<'_>, origin: Vec2, heading_rad: f64, seed: u64) -> RadarScan {
+        let art = self.config.artefacts;
+        let s = self.sweep(origin, heading_rad);
+        let (diffuse, specular) = self.ray_returns(scene, &s);
+        let points = self.point_returns(scene, &s);
+        let mut r = self.beam_pattern(&s, &diffuse, &specular);
+        let side = if art.side_lobes { db(self.config.beam_side_lobe_db) } else { 0.0 };
+        if side > 0.0 {
+            self.beam_side_lobes(&s, &diffuse, &specular, side, &mut r);
+        }
+        self.add_points(&s, &points, side, &mut r);
+        self.apply_range_gain(&mut r);
+        if art.ghosts {
+            self.add_ghosts(scene, &s, &mut r);
+        }
+        if art.phase_noise {
+            self.add_phase_noise(&mut r);
+        }
+        if art.saturation {
+            self.add_saturation(&mut r);
+        }
+        self.detect(&r, seed)
+    }
+
+    /// The fan of rays of one sweep from `origin`, forward at `heading_rad`.
+    fn sweep(&self, origin: Vec2, heading_rad: f64) -> Sweep {
+        let rpa = self.config.rays_per_azimuth;
+        let rays = self.grid.azimuths * rpa;
+        Sweep {
+            origin,
+            fwd: [libm::cos(heading_rad), libm::sin(heading_rad)],
+            right: [libm::sin(heading_rad), -libm::cos(heading_rad)],
+            a_n: self.grid.azimuths,
+            b_n: self.grid.range_bins,
+            rpa,
+            rays,
+            ray_step: std::f64::consts::TAU / rays as f64,
+            max_m: self.grid.max_range_m(),
+            k_sys: db(self.config.system_db),
+            azimuth0_rad: self.grid.azimuth0_rad,
+        }
+    }
+
+    /// Per-ray profiles of diffuse and specular power from extended objects (their faces, or
+    /// foliage through its depth, each passing some power on to the next), and ground clutter
+    /// up to the first blocking object.
+    fn ray_returns(&self, scene: &Scene<'_>, s: &Sweep) -> (Vec<f64>, Vec<f64>) {
         let cfg = &self.config;
         let art = cfg.artefacts;
-        let (a_n, b_n) = (self.grid.azimuths, self.grid.range_bins);
-        let rpa = cfg.rays_per_azimuth;
-        let rays = a_n * rpa;
-        let ray_step = std::f64::consts::TAU / rays as f64;
-        let max_m = self.grid.max_range_m();
-        let k_sys = db(cfg.system_db);
-        let (fwd, right) = (
-            [libm::cos(heading_rad), libm::sin(heading_rad)],
-            [libm::sin(heading_rad), -libm::cos(heading_rad)],
-        );
-        let to_world = |az: f64| {
-            let (c, s) = (libm::cos(az), libm::sin(az));
-            [c * fwd[0] + s * right[0], c * fwd[1] + s * right[1]]
-        };
-        let ray_angle =
-            |j: usize| self.grid.azimuth0_rad + (j as f64 - (rpa as f64 - 1.0) * 0.5) * ray_step;
-
-        // Per-ray profiles of diffuse and specular power.
+        let (b_n, rpa, rays, ray_step, max_m, k_sys, origin) =
+            (s.b_n, s.rpa, s.rays, s.ray_step, s.max_m, s.k_sys, s.origin);
         let mut diffuse = vec![0.0f64; rays * b_n];
         let mut specular = vec![0.0f64; rays * b_n];
         let mut stamp = Stamp::default();
         let mut crossings: Vec<Crossing<'_>> = Vec::new();
         for j in 0..rays {
-            let dir = to_world(ray_angle(j));
+            let dir = s.to_world(s.ray_angle(j));
             scene.cast(origin, dir, max_m, &mut stamp, &mut crossings);
             let (dp, sp) =
                 (&mut diffuse[j * b_n..(j + 1) * b_n], &mut specular[j * b_n..(j + 1) * b_n]);
@@ -513,8 +584,17 @@ impl Radar {
             }
         }
 
-        // Point scatterers (thin objects) with their own attenuation along the line of sight.
-        let side = if art.side_lobes { db(cfg.beam_side_lobe_db) } else { 0.0 };
+        (diffuse, specular)
+    }
+
+    /// Point scatterers (thin objects: poles, trunks, bollards, people) as (azimuth, range,
+    /// power before the beam's gain), each attenuated by what lies in its line of sight.
+    fn point_returns(&self, scene: &Scene<'_>, s: &Sweep) -> Vec<(f64, f64, f64)> {
+        let cfg = &self.config;
+        let art = cfg.artefacts;
+        let (fwd, right, max_m, k_sys, origin) = (s.fwd, s.right, s.max_m, s.k_sys, s.origin);
+        let mut stamp = Stamp::default();
+        let mut crossings: Vec<Crossing<'_>> = Vec::new();
         let mut points: Vec<(f64, f64, f64)> = Vec::new(); // (azimuth, range, power before beam gain)
         for o in scene.objects().filter(|o| is_point_scatterer(o.kind)) {
             let c = o.centroid();
@@ -561,7 +641,12 @@ impl Radar {
             }
         }
 
-        // Beam pattern: per azimuth, the gain-weighted sum of the rays around it.
+        points
+    }
+
+    /// The beam's main lobe: per azimuth, the gain-weighted sum of the rays around it.
+    fn beam_pattern(&self, s: &Sweep, diffuse: &[f64], specular: &[f64]) -> Returns {
+        let (a_n, b_n, rpa, rays) = (s.a_n, s.b_n, s.rpa, s.rays);
         let k = (self.beam.len() / 2) as i64;
         let mut dif = vec![0.0f64; a_n * b_n];
         let mut spe = vec![0.0f64; a_n * b_n];
@@ -579,39 +664,60 @@ impl Radar {
                 }
             }
         }
-        if side > 0.0 {
-            // Flat side-lobe floor within +-10 deg: a windowed sum over rays via prefix sums.
-            let w = ((10f64.to_radians() / ray_step) as usize).min(rays / 2);
-            let mut prefix = vec![0.0f64; (rays + 1) * b_n];
-            for j in 0..rays {
-                for b in 0..b_n {
-                    prefix[(j + 1) * b_n + b] =
-                        prefix[j * b_n + b] + diffuse[j * b_n + b] + specular[j * b_n + b];
-                }
-            }
-            let window = |lo: i64, hi: i64, b: usize| -> f64 {
-                // Sum of rays lo..hi (inclusive), wrapping.
-                let mut s = 0.0;
-                let mut lo = lo;
-                while lo <= hi {
-                    let start = lo.rem_euclid(rays as i64) as usize;
-                    let len = ((hi - lo + 1) as usize).min(rays - start);
-                    s += prefix[(start + len) * b_n + b] - prefix[start * b_n + b];
-                    lo += len as i64;
-                }
-                s
-            };
-            for i in 0..a_n {
-                let c = (i * rpa + rpa / 2) as i64;
-                for b in 0..b_n {
-                    let total = window(c - w as i64, c + w as i64, b) - window(c - k, c + k, b);
-                    dif[i * b_n + b] += side * total;
-                }
+        Returns { dif, spe }
+    }
+
+    /// The beam's flat side-lobe floor within +-10 degrees, `side` below the main lobe: a
+    /// windowed sum over rays by prefix sums.
+    fn beam_side_lobes(
+        &self,
+        s: &Sweep,
+        diffuse: &[f64],
+        specular: &[f64],
+        side: f64,
+        r: &mut Returns,
+    ) {
+        let (a_n, b_n, rpa, rays, ray_step) = (s.a_n, s.b_n, s.rpa, s.rays, s.ray_step);
+        let k = (self.beam.len() / 2) as i64;
+        let dif = &mut r.dif;
+        // Flat side-lobe floor within +-10 deg: a windowed sum over rays via prefix sums.
+        let w = ((10f64.to_radians() / ray_step) as usize).min(rays / 2);
+        let mut prefix = vec![0.0f64; (rays + 1) * b_n];
+        for j in 0..rays {
+            for b in 0..b_n {
+                prefix[(j + 1) * b_n + b] =
+                    prefix[j * b_n + b] + diffuse[j * b_n + b] + specular[j * b_n + b];
             }
         }
+        let window = |lo: i64, hi: i64, b: usize| -> f64 {
+            // Sum of rays lo..hi (inclusive), wrapping.
+            let mut s = 0.0;
+            let mut lo = lo;
+            while lo <= hi {
+                let start = lo.rem_euclid(rays as i64) as usize;
+                let len = ((hi - lo + 1) as usize).min(rays - start);
+                s += prefix[(start + len) * b_n + b] - prefix[start * b_n + b];
+                lo += len as i64;
+            }
+            s
+        };
+        for i in 0..a_n {
+            let c = (i * rpa + rpa / 2) as i64;
+            for b in 0..b_n {
+                let total = window(c - w as i64, c + w as i64, b) - window(c - k, c + k, b);
+                dif[i * b_n + b] += side * total;
+            }
+        }
+    }
+
+    /// Point scatterers through the beam (its Gaussian main lobe, `side` beyond 1.5 widths).
+    fn add_points(&self, s: &Sweep, points: &[(f64, f64, f64)], side: f64, r: &mut Returns) {
+        let cfg = &self.config;
+        let (a_n, b_n) = (s.a_n, s.b_n);
+        let spe = &mut r.spe;
         let step = self.grid.azimuth_step_rad();
         let theta = cfg.beam_width_deg.to_radians();
-        for &(az, r, p) in &points {
+        for &(az, r, p) in points {
             let row = (az - self.grid.azimuth0_rad) / step;
             let reach = ((10f64.to_radians()) / step).ceil() as i64;
             let c = row.round() as i64;
@@ -628,8 +734,13 @@ impl Radar {
                 }
             }
         }
+    }
 
-        // Range gain of the receiver's high-pass filter (signal only; noise is added later).
+    /// The receiver's high-pass filter: the range gain (signal only; noise is added later).
+    fn apply_range_gain(&self, r: &mut Returns) {
+        let cfg = &self.config;
+        let (a_n, b_n) = (self.grid.azimuths, self.grid.range_bins);
+        let (dif, spe) = (&mut r.dif, &mut r.spe);
         if cfg.range_gain_exponent > 0.0 || cfg.near_rolloff_m > 0.0 {
             let gain = &self.range_gain;
             for i in 0..a_n {
@@ -639,122 +750,142 @@ impl Radar {
                 }
             }
         }
+    }
 
-        // Multipath ghosts along each azimuth's centre ray.
-        if art.ghosts {
-            let ghost_gain = db(cfg.ghost_db);
-            for i in 0..a_n {
-                let dir = to_world(self.grid.azimuth_rad(i));
-                scene.cast(origin, dir, max_m, &mut stamp, &mut crossings);
-                let mut t = 1.0;
-                let mut mirror: Option<(f64, Vec2, f64, *const Object)> = None;
-                for c in
-                    crossings.iter().filter(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside)
-                {
-                    let m = c.object.kind.material();
-                    if m.mirror > 0.0 && c.object.top_m >= cfg.height_m {
-                        mirror = Some((
-                            c.hit.enter_m,
-                            c.hit.normal,
-                            m.mirror * t * t,
-                            c.object as *const Object,
-                        ));
-                        break;
-                    }
-                    t *= m.radar_transmission;
-                    if t < 1e-3 {
-                        break;
-                    }
+    /// Multipath ghosts along each azimuth's centre ray: a mirror-like face sends the beam on,
+    /// and what it meets there returns at the whole path's length.
+    fn add_ghosts(&self, scene: &Scene<'_>, s: &Sweep, r: &mut Returns) {
+        let cfg = &self.config;
+        let (a_n, b_n, max_m, k_sys, origin) = (s.a_n, s.b_n, s.max_m, s.k_sys, s.origin);
+        let step = self.grid.azimuth_step_rad();
+        let dif = &mut r.dif;
+        let mut stamp = Stamp::default();
+        let mut crossings: Vec<Crossing<'_>> = Vec::new();
+        let ghost_gain = db(cfg.ghost_db);
+        for i in 0..a_n {
+            let dir = s.to_world(self.grid.azimuth_rad(i));
+            scene.cast(origin, dir, max_m, &mut stamp, &mut crossings);
+            let mut t = 1.0;
+            let mut mirror: Option<(f64, Vec2, f64, *const Object)> = None;
+            for c in
+                crossings.iter().filter(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside)
+            {
+                let m = c.object.kind.material();
+                if m.mirror > 0.0 && c.object.top_m >= cfg.height_m {
+                    mirror = Some((
+                        c.hit.enter_m,
+                        c.hit.normal,
+                        m.mirror * t * t,
+                        c.object as *const Object,
+                    ));
+                    break;
                 }
-                let Some((dw, n, strength, source)) = mirror else { continue };
-                let dot = dir[0] * n[0] + dir[1] * n[1];
-                let refl = [dir[0] - 2.0 * dot * n[0], dir[1] - 2.0 * dot * n[1]];
-                let hit = [
-                    origin[0] + dir[0] * dw + refl[0] * 1e-3,
-                    origin[1] + dir[1] * dw + refl[1] * 1e-3,
-                ];
-                let rest = max_m - dw;
-                if rest <= 0.5 {
-                    continue;
+                t *= m.radar_transmission;
+                if t < 1e-3 {
+                    break;
                 }
-                let mut second: Vec<Crossing<'_>> = Vec::new();
-                scene.cast(hit, refl, rest, &mut stamp, &mut second);
-                if let Some(c) = second.iter().find(|c| {
-                    !c.hit.inside && !std::ptr::eq(c.object, source) && c.hit.enter_m > 0.3
-                }) {
-                    let m = c.object.kind.material();
-                    let total = dw + c.hit.enter_m;
-                    let cos_i =
-                        (-(c.hit.normal[0] * refl[0] + c.hit.normal[1] * refl[1])).clamp(0.0, 1.0);
-                    let size = if is_point_scatterer(c.object.kind) { 0.3 } else { total * step };
-                    let p = ghost_gain * k_sys * m.reflectivity * (0.3 + cos_i) * size * strength
-                        / (total * total * total * total)
-                        * libm::pow(total / cfg.range_gain_ref_m, cfg.range_gain_exponent);
-                    for (t, g) in [(-1i64, 0.5), (0, 1.0), (1, 0.5)] {
-                        let ii = (i as i64 + t).rem_euclid(a_n as i64) as usize;
-                        self.deposit(&mut dif[ii * b_n..(ii + 1) * b_n], total, p * g);
-                    }
+            }
+            let Some((dw, n, strength, source)) = mirror else { continue };
+            let dot = dir[0] * n[0] + dir[1] * n[1];
+            let refl = [dir[0] - 2.0 * dot * n[0], dir[1] - 2.0 * dot * n[1]];
+            let hit = [
+                origin[0] + dir[0] * dw + refl[0] * 1e-3,
+                origin[1] + dir[1] * dw + refl[1] * 1e-3,
+            ];
+            let rest = max_m - dw;
+            if rest <= 0.5 {
+                continue;
+            }
+            let mut second: Vec<Crossing<'_>> = Vec::new();
+            scene.cast(hit, refl, rest, &mut stamp, &mut second);
+            if let Some(c) = second
+                .iter()
+                .find(|c| !c.hit.inside && !std::ptr::eq(c.object, source) && c.hit.enter_m > 0.3)
+            {
+                let m = c.object.kind.material();
+                let total = dw + c.hit.enter_m;
+                let cos_i =
+                    (-(c.hit.normal[0] * refl[0] + c.hit.normal[1] * refl[1])).clamp(0.0, 1.0);
+                let size = if is_point_scatterer(c.object.kind) { 0.3 } else { total * step };
+                let p = ghost_gain * k_sys * m.reflectivity * (0.3 + cos_i) * size * strength
+                    / (total * total * total * total)
+                    * libm::pow(total / cfg.range_gain_ref_m, cfg.range_gain_exponent);
+                for (t, g) in [(-1i64, 0.5), (0, 1.0), (1, 0.5)] {
+                    let ii = (i as i64 + t).rem_euclid(a_n as i64) as usize;
+                    self.deposit(&mut dif[ii * b_n..(ii + 1) * b_n], total, p * g);
                 }
             }
         }
+    }
 
-        // Phase noise: strong returns leak a skirt across azimuth and range.
-        if art.phase_noise {
-            let thr = db(cfg.phase_noise_db);
-            let level = db(cfg.phase_noise_level_db);
-            let strong: Vec<(usize, usize, f64)> = (0..a_n * b_n)
-                .filter_map(|c| {
-                    let p = dif[c] + spe[c];
-                    (p > thr).then(|| (c / b_n, c % b_n, p))
+    /// Phase noise: strong returns leak a skirt across azimuth and range.
+    fn add_phase_noise(&self, r: &mut Returns) {
+        let cfg = &self.config;
+        let (a_n, b_n) = (self.grid.azimuths, self.grid.range_bins);
+        let (dif, spe) = (&mut r.dif, &r.spe);
+        let thr = db(cfg.phase_noise_db);
+        let level = db(cfg.phase_noise_level_db);
+        let strong: Vec<(usize, usize, f64)> = (0..a_n * b_n)
+            .filter_map(|c| {
+                let p = dif[c] + spe[c];
+                (p > thr).then(|| (c / b_n, c % b_n, p))
+            })
+            .collect();
+        let (ka, kb) = (5i64, ((1.5 / self.grid.bin_size_m).ceil() as i64).clamp(2, 40));
+        let skirt: Vec<f64> = (-ka..=ka)
+            .flat_map(|da| {
+                (-kb..=kb).map(move |dbin| {
+                    level
+                        * libm::exp(
+                            -(da.abs() as f64) / 1.5 - (dbin.abs() as f64) / (kb as f64 * 0.4),
+                        )
                 })
-                .collect();
-            let (ka, kb) = (5i64, ((1.5 / self.grid.bin_size_m).ceil() as i64).clamp(2, 40));
-            let skirt: Vec<f64> = (-ka..=ka)
-                .flat_map(|da| {
-                    (-kb..=kb).map(move |dbin| {
-                        level
-                            * libm::exp(
-                                -(da.abs() as f64) / 1.5 - (dbin.abs() as f64) / (kb as f64 * 0.4),
-                            )
-                    })
-                })
-                .collect();
-            let skirt_row = (2 * kb + 1) as usize;
-            for (i, b, p) in strong {
-                for da in -ka..=ka {
-                    let ii = (i as i64 + da).rem_euclid(a_n as i64) as usize;
-                    for dbin in -kb..=kb {
-                        if da == 0 && dbin == 0 {
-                            continue;
-                        }
-                        let bb = b as i64 + dbin;
-                        if bb < 0 || bb >= b_n as i64 {
-                            continue;
-                        }
-                        let w = skirt[(da + ka) as usize * skirt_row + (dbin + kb) as usize];
-                        dif[ii * b_n + bb as usize] += p * w;
+            })
+            .collect();
+        let skirt_row = (2 * kb + 1) as usize;
+        for (i, b, p) in strong {
+            for da in -ka..=ka {
+                let ii = (i as i64 + da).rem_euclid(a_n as i64) as usize;
+                for dbin in -kb..=kb {
+                    if da == 0 && dbin == 0 {
+                        continue;
                     }
+                    let bb = b as i64 + dbin;
+                    if bb < 0 || bb >= b_n as i64 {
+                        continue;
+                    }
+                    let w = skirt[(da + ka) as usize * skirt_row + (dbin + kb) as usize];
+                    dif[ii * b_n + bb as usize] += p * w;
                 }
             }
         }
+    }
 
-        // Saturation: a strong close return lifts the whole azimuth.
-        if art.saturation {
-            let thr = db(cfg.saturation_db);
-            let near_bins = ((cfg.saturation_range_m / self.grid.bin_size_m) as usize).min(b_n);
-            for i in 0..a_n {
-                let peak =
-                    (0..near_bins).map(|b| dif[i * b_n + b] + spe[i * b_n + b]).fold(0.0, f64::max);
-                if peak > thr {
-                    let lift = db(cfg.saturation_line_db) * libm::sqrt(peak / thr);
-                    for b in 0..b_n {
-                        dif[i * b_n + b] += lift * (0.35 + self.saturation_fade[b]);
-                    }
+    /// Saturation: a strong close return lifts the whole azimuth.
+    fn add_saturation(&self, r: &mut Returns) {
+        let cfg = &self.config;
+        let (a_n, b_n) = (self.grid.azimuths, self.grid.range_bins);
+        let (dif, spe) = (&mut r.dif, &r.spe);
+        let thr = db(cfg.saturation_db);
+        let near_bins = ((cfg.saturation_range_m / self.grid.bin_size_m) as usize).min(b_n);
+        for i in 0..a_n {
+            let peak =
+                (0..near_bins).map(|b| dif[i * b_n + b] + spe[i * b_n + b]).fold(0.0, f64::max);
+            if peak > thr {
+                let lift = db(cfg.saturation_line_db) * libm::sqrt(peak / thr);
+                for b in 0..b_n {
+                    dif[i * b_n + b] += lift * (0.35 + self.saturation_fade[b]);
                 }
             }
         }
+    }
 
-        // Speckle, thermal noise, log compression, 8-bit quantisation.
+    /// Speckle, thermal noise, log compression and 8-bit quantisation of the signal `r`.
+    fn detect(&self, r: &Returns, seed: u64) -> RadarScan {
+        let cfg = &self.config;
+        let art = cfg.artefacts;
+        let (a_n, b_n) = (self.grid.azimuths, self.grid.range_bins);
+        let (dif, spe) = (&r.dif, &r.spe);
         let mut rng = SimRng::new(seed);
         let mut power = vec![0.0f32; a_n * b_n];
         let mut bytes = vec![0u8; a_n * b_n];
@@ -857,5 +988,55 @@ fn correlated_field(rng: &mut SimRng, taps: &[f64], out: &mut [[f64; 2]]) {
             acc[1] += t * w[1];
         }
         *o = acc;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn radar() -> Radar {
+        Radar::new(RadarConfig::default(), PolarGrid::new(16, 64, 0.3).unwrap()).unwrap()
+    }
+
+    /// A signal of 1 everywhere but one strong cell at azimuth 3, bin 5 (1.5 m).
+    fn strong_near_return(r: &Radar) -> Returns {
+        let (a, b) = (r.grid.azimuths, r.grid.range_bins);
+        let mut dif = vec![1.0; a * b];
+        dif[3 * b + 5] = db(r.config.saturation_db + 10.0);
+        Returns { dif, spe: vec![0.0; a * b] }
+    }
+
+    #[test]
+    fn saturation_lifts_the_whole_azimuth_of_a_strong_near_return_and_no_other() {
+        let r = radar();
+        let b = r.grid.range_bins;
+        let mut s = strong_near_return(&r);
+        r.add_saturation(&mut s);
+        assert!((0..b).filter(|&k| k != 5).all(|k| s.dif[3 * b + k] > 2.0), "azimuth 3 lifted");
+        assert!(s.dif[5 * b..6 * b].iter().all(|&v| v == 1.0), "azimuth 5 untouched");
+    }
+
+    #[test]
+    fn phase_noise_leaks_a_skirt_around_a_strong_return_only() {
+        let r = radar();
+        let b = r.grid.range_bins;
+        let mut s = strong_near_return(&r);
+        r.add_phase_noise(&mut s);
+        assert!(s.dif[4 * b + 5] > 1.0 && s.dif[3 * b + 7] > 1.0, "neighbours get the skirt");
+        assert!(s.dif[12 * b + 40] == 1.0, "far cells keep their power");
+    }
+
+    #[test]
+    fn the_elevation_beam_darkens_low_objects_close_by_only() {
+        let mut c = RadarConfig { elevation_beam_deg: 5.0, ..RadarConfig::default() };
+        c.elevation_side_lobe_db = -35.0;
+        let r = Radar::new(c, PolarGrid::new(16, 64, 0.3).unwrap()).unwrap();
+        // A building spans the antenna's height: always in the beam.
+        assert_eq!(r.elevation_gain(0.0, 20.0, 3.0), 1.0);
+        // A parked car's roof 0.5 m below the antenna: out of the beam at 3 m, in it at 60 m.
+        assert!(r.elevation_gain(0.2, 1.5, 3.0) < 1e-3);
+        assert!(r.elevation_gain(0.2, 1.5, 60.0) > 0.9);
+        assert!(r.elevation_gain(0.0, 0.15, 5.0) >= db(-35.0) * 0.999, "the side-lobe floor");
     }
 }
