@@ -488,10 +488,10 @@ fn eval(args: &EvalArgs) -> Result<()> {
             v
         }
     };
-    let mut methods: Vec<radar_ism::zoo::Method> = Vec::new();
+    let mut methods: Vec<radar_ism::scoring::Method> = Vec::new();
     for id in &wanted {
         if let Some(d) = detectors.iter().find(|d| d.id() == id) {
-            methods.push(radar_ism::zoo::Method::Detector(*d));
+            methods.push(radar_ism::scoring::Method::Detector(*d));
         } else if id == "deep-ism" || id.starts_with("deep-ism:") {
             let z = models.as_ref().ok_or_else(|| {
                 Error::data(format!(
@@ -499,7 +499,7 @@ fn eval(args: &EvalArgs) -> Result<()> {
                     args.models.display()
                 ))
             })?;
-            methods.push(radar_ism::zoo::Method::Deep(Box::new(z.model(id)?)));
+            methods.push(radar_ism::scoring::Method::Deep(Box::new(z.model(id)?)));
         } else {
             return Err(Error::param(
                 "methods",
@@ -514,7 +514,9 @@ fn eval(args: &EvalArgs) -> Result<()> {
     let ds = Dataset::new(SimConfig::default(), args.split, args.seed)?;
     let bar = progress(args.count, "evaluating");
     let result =
-        radar_ism::zoo::evaluate(&methods, &ds, args.count, args.png.as_deref(), &|| bar.inc(1))?;
+        radar_ism::scoring::evaluate(&methods, &ds, args.count, args.png.as_deref(), &|| {
+            bar.inc(1)
+        })?;
     bar.finish();
     let table = |rows: &[radar_ism::eval::Row]| radar_ism::eval::markdown(rows);
     println!(

@@ -32,6 +32,8 @@ pub mod render;
 pub mod wasm;
 
 pub use error::{Error, Result};
+#[cfg(not(target_arch = "wasm32"))]
+pub mod scoring;
 pub mod sim;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod train;

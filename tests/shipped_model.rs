@@ -65,8 +65,8 @@ fn where_the_shipped_model_is_unsure_in_occluded_space_p_sits_near_one_half() {
     let zoo = Zoo::load(&dir.join("index.json")).unwrap();
     let model = zoo.model("deep-ism").unwrap();
     let ds = Dataset::new(SimConfig::default(), Split::Validation, 1).unwrap();
-    let ev = radar_ism::zoo::evaluate(
-        &[radar_ism::zoo::Method::Deep(Box::new(model))],
+    let ev = radar_ism::scoring::evaluate(
+        &[radar_ism::scoring::Method::Deep(Box::new(model))],
         &ds,
         3,
         None,
