@@ -3,7 +3,7 @@
 //! training split, as the paper did.
 
 use crate::cfar::{CaCfar, Detector, OsCfar, StaticThreshold};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::eval::{Masks, Scores, score_frame};
 use crate::geometry::PolarToCartesian;
 use crate::sim::{Dataset, Frame};
@@ -79,6 +79,45 @@ pub fn score(
         }
     }
     Ok(total)
+}
+
+/// The grid search's pick for one detector family.
+#[derive(Debug, Clone)]
+pub struct Tuned {
+    /// The family (`cfar-1d-polar`, ...).
+    pub id: &'static str,
+    /// The candidate with the highest mean IoU on the tuning frames (the first of equals).
+    pub detector: Detector,
+    /// Its confusion against the labels on observed cells.
+    pub observed: crate::eval::Confusion,
+    /// How many candidates were tried.
+    pub candidates: usize,
+}
+
+/// Grid search over [`grid`]: for each family, the candidate of highest mean IoU on `frames`
+/// (the paper's choice), calling `tried` after each candidate (for a progress bar).
+pub fn tune(
+    frames: &[Frame],
+    sampler: &PolarToCartesian,
+    span_db: f64,
+    tried: &dyn Fn(),
+) -> Result<Vec<Tuned>> {
+    let mut out = Vec::new();
+    for (id, candidates) in grid() {
+        let mut best: Option<(f64, Detector, crate::eval::Confusion)> = None;
+        for d in &candidates {
+            let s = score(std::slice::from_ref(d), frames, sampler, span_db)?[0];
+            let m = s.observed.iou_mean();
+            if best.as_ref().is_none_or(|b| m > b.0) {
+                best = Some((m, *d, s.observed));
+            }
+            tried();
+        }
+        let (_, detector, observed) =
+            best.ok_or_else(|| Error::data(format!("no candidates for {id}")))?;
+        out.push(Tuned { id, detector, observed, candidates: candidates.len() });
+    }
+    Ok(out)
 }
 
 /// Generates `count` frames of a data set in parallel, one per drive (so that tuning sees as

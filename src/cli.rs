@@ -422,34 +422,28 @@ fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
     let sampler = PolarToCartesian::new(ds.config.polar, ds.config.cartesian);
     eprintln!("generating {count} training frames");
     let frames = radar_ism::baselines::frames(&ds, count)?;
-    let grid = radar_ism::baselines::grid();
-    let total: usize = grid.iter().map(|g| g.1.len()).sum();
+    let total: usize = radar_ism::baselines::grid().iter().map(|g| g.1.len()).sum();
     let bar = progress(total, "tuning");
     let span = radar_ism::cfar::DEFAULT_SPAN_DB;
-    let mut chosen = Vec::new();
-    let mut report = Vec::new();
-    for (id, candidates) in &grid {
-        let mut best: Option<(f64, radar_ism::cfar::Detector, radar_ism::eval::Confusion)> = None;
-        for d in candidates {
-            let s =
-                radar_ism::baselines::score(std::slice::from_ref(d), &frames, &sampler, span)?[0];
-            let m = s.observed.iou_mean();
-            if best.as_ref().is_none_or(|b| m > b.0) {
-                best = Some((m, *d, s.observed));
-            }
-            bar.inc(1);
-        }
-        let (m, d, c) = best.expect("candidates");
-        let log =
-            |line: String| if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) };
-        log(format!(
-            "{id}: best mean IoU {m:.3} (occupied {:.3}, free {:.3}) with {}",
+    let tuned = radar_ism::baselines::tune(&frames, &sampler, span, &|| bar.inc(1))?;
+    let (mut chosen, mut report) = (Vec::new(), Vec::new());
+    for t in &tuned {
+        let c = &t.observed;
+        let line = format!(
+            "{}: best mean IoU {:.3} (occupied {:.3}, free {:.3}) with {}",
+            t.id,
+            c.iou_mean(),
             c.iou_occupied(),
             c.iou_free(),
-            serde_json::to_string(&d).expect("json")
-        ));
-        chosen.push(d);
-        report.push(serde_json::json!({"method": id, "train_mean_iou": m, "train_occupied_iou": c.iou_occupied(), "train_free_iou": c.iou_free(), "candidates": candidates.len()}));
+            serde_json::to_string(&t.detector).expect("json")
+        );
+        if bar.is_hidden() {
+            eprintln!("{line}")
+        } else {
+            bar.println(line)
+        }
+        chosen.push(t.detector);
+        report.push(serde_json::json!({"method": t.id, "train_mean_iou": c.iou_mean(), "train_occupied_iou": c.iou_occupied(), "train_free_iou": c.iou_free(), "candidates": t.candidates}));
     }
     bar.finish();
     if let Some(dir) = out.parent() {
