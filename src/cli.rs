@@ -936,7 +936,9 @@ fn proxies_on_simulated_frames(
             .labels
             .iter()
             .zip(&f.observability)
-            .map(|(&l, &o)| (o == 1 && l == 1) as u8 as f32)
+            .map(|(&l, &o)| {
+                (o == radar_ism::sim::lidar::observability::OBSERVED && l == 1) as u8 as f32
+            })
             .collect();
         rows[0].1.merge(&ProxyCounts::of(&truth, m));
         rows[1].1.merge(&ProxyCounts::of(&labels, m));

@@ -127,7 +127,7 @@ pub fn score_frame(
             continue;
         }
         let p = predicted[c];
-        if observability[c] == 1 {
+        if observability[c] == crate::sim::lidar::observability::OBSERVED {
             s.observed.add(p, labels[c] == 1);
         }
         s.truth.add(p, truth[c] == 1);

@@ -112,7 +112,7 @@ pub fn evaluate(
                                 continue;
                             }
                             rocs[mi].add(o.gamma[c] as f64, f.observability[c] != 1);
-                            if f.observability[c] == 1 {
+                            if f.observability[c] == crate::sim::lidar::observability::OBSERVED {
                                 cals[mi].add(o.p[c] as f64, f.labels[c] == 1);
                                 observed_gap[mi].0 += (o.p[c] as f64 - 0.5).abs();
                                 observed_gap[mi].1 += 1;

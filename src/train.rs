@@ -128,8 +128,8 @@ pub fn targets(examples: &[Example], cfg: &IsmConfig, device: &Device) -> Target
             // The vehicle's own square carries no label.
             let o = if masks.vehicle[c] { 2 } else { e.observability[c] };
             y.push(e.labels[c] as f32);
-            obs.push((o == 1) as u8 as f32);
-            un.push((o == 0) as u8 as f32);
+            obs.push((o == crate::sim::lidar::observability::OBSERVED) as u8 as f32);
+            un.push((o == crate::sim::lidar::observability::UNOBSERVED) as u8 as f32);
         }
     }
     let t = |v: Vec<f32>| Tensor::<4>::from_data(TensorData::new(v, [b, 1, h, w]), device);

@@ -669,7 +669,8 @@ fn map_set<const N: usize>(
     for (slot, (name, v)) in out.iter_mut().zip(arrays) {
         *slot = bytes(name, v, Some((grid.len(), &shape)))?;
         if name == "observability"
-            && let Some(i) = slot.iter().position(|&o| o > 2)
+            && let Some(i) =
+                slot.iter().position(|&o| o > crate::sim::lidar::observability::PARTIAL)
         {
             return Err(JsError::new(&format!(
                 "observability[{i}] is {}, expected 0 (unobserved), 1 (observed) or 2 (partially observed)",
