@@ -625,15 +625,8 @@ fn plot_training(metrics: &[PathBuf], out: &Path, from_frames: f64) -> Result<()
             _ => stem.to_string(),
         };
         // Batches of 4 make the logged loss noisy: an exponential moving average over ~10 logs.
-        let mut ema = f64::NAN;
-        let smoothed: Vec<(f64, f64)> = c[0]
-            .iter()
-            .zip(&c[1])
-            .map(|(&x, &y)| {
-                ema = if ema.is_nan() { y } else { 0.9 * ema + 0.1 * y };
-                (x, ema)
-            })
-            .collect();
+        let points: Vec<(f64, f64)> = c[0].iter().copied().zip(c[1].iter().copied()).collect();
+        let smoothed = radar_ism::plots::moving_average(&points, 0.1);
         loss.push((
             name.clone(),
             smoothed.into_iter().filter(|&(x, _)| x >= from_frames).collect(),

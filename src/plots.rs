@@ -183,6 +183,19 @@ pub fn occluded_calibration(bins: &[GammaBin], title: &str) -> Result<Picture> {
 /// One curve of [`training_curves`]: a name and its `(x, y)` points.
 pub type Curve<'a> = (&'a str, Vec<(f64, f64)>);
 
+/// The exponential moving average of the `y` of `points` (`x` kept), each new value weighted
+/// `weight` (0.1: about the last ten points), starting from the first value.
+pub fn moving_average(points: &[(f64, f64)], weight: f64) -> Vec<(f64, f64)> {
+    let mut ema = f64::NAN;
+    points
+        .iter()
+        .map(|&(x, y)| {
+            ema = if ema.is_nan() { y } else { (1.0 - weight) * ema + weight * y };
+            (x, ema)
+        })
+        .collect()
+}
+
 /// Curves against a shared x axis (e.g. frames seen), with the y range fitted to the data.
 pub fn training_curves(
     curves: &[Curve<'_>],
@@ -253,6 +266,16 @@ pub fn training_curves(
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_moving_average_starts_at_the_first_value_and_follows_a_step() {
+        let pts: Vec<(f64, f64)> =
+            (0..40).map(|k| (k as f64, if k < 20 { 1.0 } else { 0.0 })).collect();
+        let m = super::moving_average(&pts, 0.1);
+        assert_eq!(m[0], (0.0, 1.0));
+        assert!((m[19].1 - 1.0).abs() < 1e-12 && m[20].1 < 1.0 && m[39].1 < 0.2);
+        assert!(m.windows(2).skip(20).all(|w| w[1].1 < w[0].1), "falls after the step");
+    }
+
     use super::*;
 
     fn ink(p: &Picture) -> usize {
