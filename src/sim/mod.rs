@@ -204,6 +204,13 @@ impl SensorConfig {
         // walls is thermal noise, not smeared wall power.
         radar.beam_side_lobe_db = -34.0;
         radar.range_side_lobe_db = -30.0;
+        // Real facades are chains of bright points (corners, frames, fittings) that the beam
+        // spreads into arcs, and a real scan's noise is correlated across azimuth as its signal
+        // is (`radar-ism realism`: both raise the correlation between azimuths, the saturated
+        // azimuths and the input's upper quantiles towards the real scans').
+        radar.glint_spacing_m = 3.0;
+        radar.glint_db = 6.0;
+        radar.noise_azimuth_tap = 0.3;
         if self.vary {
             radar.system_db += rng.range(-6.0, 6.0);
             radar.clutter_db_at_10m += rng.range(-4.0, 4.0);
@@ -220,6 +227,9 @@ impl SensorConfig {
             radar.elevation_beam_deg *= rng.range(0.6, 1.6);
             radar.elevation_side_lobe_db += rng.range(-5.0, 5.0);
             radar.range_side_lobe_db += rng.range(-4.0, 4.0);
+            radar.glint_spacing_m *= rng.range(0.6, 1.6);
+            radar.glint_db += rng.range(-4.0, 4.0);
+            radar.noise_azimuth_tap = rng.range(0.0, 0.5);
         }
         radar.validate()?;
         Ok((native, radar))

@@ -117,6 +117,17 @@ pub struct RadarConfig {
     pub elevation_beam_deg: f64,
     /// The elevation pattern's floor outside the main lobe (dB).
     pub elevation_side_lobe_db: f64,
+    /// Mean spacing (m) of dominant scatterers along the faces of buildings, walls, fences and
+    /// vehicles: window frames, drainpipes, sills, a car's corners and wheel arches are
+    /// dihedrals and trihedrals that return strongly over a wide range of aspects, so a real
+    /// facade reads as a chain of bright points, each spread by the beam into an arc at one
+    /// range (real walls run ~2 m across azimuth, `radar-ism realism`). 0 turns them off.
+    pub glint_spacing_m: f64,
+    /// Mean radar cross-section of one dominant scatterer (dB, in units of a unit-reflectivity
+    /// surface of 1 m).
+    pub glint_db: f64,
+    /// Log-normal spread of the dominant scatterers' cross-sections (dB, one standard deviation).
+    pub glint_spread_db: f64,
     /// Depth (m) of the scattering tail behind a solid face (rough brick, car bodies, the beam's
     /// elevation footprint), which makes returns a few bins thick as in real scans.
     pub surface_depth_m: f64,
@@ -148,6 +159,10 @@ pub struct RadarConfig {
     /// correlated 0.95 at one bin and 0.5 at six), so neighbouring bins do not fluctuate
     /// independently. 0 draws each bin independently.
     pub speckle_range_m: f64,
+    /// Amplitude weight of each neighbouring azimuth in the thermal noise (0: every azimuth's
+    /// noise its own). A real scan's azimuths overlap in time, so its noise floor is
+    /// correlated across azimuth as its signal is (`radar-ism realism`).
+    pub noise_azimuth_tap: f64,
     /// Which artefacts are simulated.
     pub artefacts: Artefacts,
 }
@@ -170,6 +185,9 @@ impl Default for RadarConfig {
             near_rolloff_m: 0.0,
             elevation_beam_deg: 0.0,
             elevation_side_lobe_db: -20.0,
+            glint_spacing_m: 0.0,
+            glint_db: 0.0,
+            glint_spread_db: 6.0,
             surface_depth_m: 0.6,
             overpass: 0.3,
             saturation_db: 50.0,
@@ -182,6 +200,7 @@ impl Default for RadarConfig {
             span_db: 72.0,
             integer_levels: false,
             speckle_range_m: 0.0,
+            noise_azimuth_tap: 0.0,
             artefacts: Artefacts::default(),
         }
     }
@@ -212,6 +231,16 @@ impl RadarConfig {
         check("elevation_beam_deg", self.elevation_beam_deg, 0.0, 90.0)?;
         check("elevation_side_lobe_db", self.elevation_side_lobe_db, -80.0, 0.0)?;
         check("surface_depth_m", self.surface_depth_m, 0.0, 10.0)?;
+        check("glint_spacing_m", self.glint_spacing_m, 0.0, 100.0)?;
+        if self.glint_spacing_m > 0.0 && self.glint_spacing_m < 0.2 {
+            return Err(Error::param(
+                "radar.glint_spacing_m",
+                "0 (off) or at least 0.2",
+                self.glint_spacing_m,
+            ));
+        }
+        check("glint_db", self.glint_db, -60.0, 60.0)?;
+        check("glint_spread_db", self.glint_spread_db, 0.0, 30.0)?;
         check("overpass", self.overpass, 0.0, 1.0)?;
         check("saturation_db", self.saturation_db, 0.0, 200.0)?;
         check("saturation_range_m", self.saturation_range_m, 0.0, 100.0)?;
@@ -222,6 +251,7 @@ impl RadarConfig {
         check("floor_db", self.floor_db, -60.0, 60.0)?;
         check("span_db", self.span_db, 1.0, 200.0)?;
         check("speckle_range_m", self.speckle_range_m, 0.0, 5.0)?;
+        check("noise_azimuth_tap", self.noise_azimuth_tap, 0.0, 1.0)?;
         if !(1..=16).contains(&self.rays_per_azimuth) {
             return Err(Error::param(
                 "radar.rays_per_azimuth",
@@ -271,6 +301,70 @@ fn range_kernel(config: &RadarConfig, grid: &PolarGrid, half: usize) -> Vec<f64>
 
 fn is_point_scatterer(kind: Kind) -> bool {
     matches!(kind, Kind::Pole | Kind::Bollard | Kind::Trunk | Kind::Pedestrian)
+}
+
+/// Solid, man-made faces, which carry dominant scatterers (corners, frames, fittings).
+fn has_glints(kind: Kind) -> bool {
+    matches!(
+        kind,
+        Kind::Building
+            | Kind::Wall
+            | Kind::Fence
+            | Kind::ParkedCar
+            | Kind::Car
+            | Kind::Van
+            | Kind::Bus
+    )
+}
+
+/// A dominant scatterer on an object's face: where it is and the face's outward normal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Glint {
+    point: Vec2,
+    normal: Vec2,
+}
+
+/// The dominant scatterers of `object` with their relative cross-sections (log-normal, mean 1):
+/// along each edge of the footprint, spaced `spacing_m` apart on average. They are a property
+/// of the object, not of the scan: drawn from a seed made of its footprint, so the same facade
+/// shows the same bright points from frame to frame as a real one does.
+fn glints(object: &Object, spacing_m: f64, spread_db: f64) -> Vec<(Glint, f64)> {
+    let n = object.footprint.len();
+    let mut out = Vec::new();
+    if n < 2 {
+        return out;
+    }
+    let seed = object.footprint.iter().fold(object.kind as u64, |h, v| {
+        super::rng::mix(h ^ v[0].to_bits()).wrapping_add(v[1].to_bits())
+    });
+    let mut rng = SimRng::new(super::rng::mix(seed));
+    // ln(10)/10 converts dB to nepers; the mean of a log-normal is exp(mu + s^2/2).
+    let s = spread_db * std::f64::consts::LN_10 / 10.0;
+    for k in 0..n {
+        let (a, b) = (object.footprint[k], object.footprint[(k + 1) % n]);
+        let e = [b[0] - a[0], b[1] - a[1]];
+        let len = (e[0] * e[0] + e[1] * e[1]).sqrt();
+        if len < 1e-6 {
+            continue;
+        }
+        let normal = [e[1] / len, -e[0] / len];
+        let mut u = rng.range(0.0, spacing_m);
+        while u < len {
+            let f = u / len;
+            let point = [a[0] + f * e[0] + 0.05 * normal[0], a[1] + f * e[1] + 0.05 * normal[1]];
+            let rcs = libm::exp(s * rng.normal() - 0.5 * s * s);
+            out.push((Glint { point, normal }, rcs));
+            u += spacing_m * rng.range(0.5, 1.5);
+        }
+    }
+    out
+}
+
+/// Scratch for casting lines of sight.
+#[derive(Default)]
+struct LineOfSight<'s> {
+    stamp: Stamp,
+    crossings: Vec<Crossing<'s>>,
 }
 
 /// One sweep's geometry: where the sensor stands, which way is forward, how its rays fan out.
@@ -587,44 +681,17 @@ impl Radar {
         (diffuse, specular)
     }
 
-    /// Point scatterers (thin objects: poles, trunks, bollards, people) as (azimuth, range,
-    /// power before the beam's gain), each attenuated by what lies in its line of sight.
+    /// Point scatterers as (azimuth, range, power before the beam's gain), each attenuated by
+    /// what lies in its line of sight: thin objects (poles, trunks, bollards, people) and the
+    /// dominant scatterers on solid faces ([`RadarConfig::glint_spacing_m`]).
     fn point_returns(&self, scene: &Scene<'_>, s: &Sweep) -> Vec<(f64, f64, f64)> {
         let cfg = &self.config;
-        let art = cfg.artefacts;
-        let (fwd, right, max_m, k_sys, origin) = (s.fwd, s.right, s.max_m, s.k_sys, s.origin);
-        let mut stamp = Stamp::default();
-        let mut crossings: Vec<Crossing<'_>> = Vec::new();
-        let mut points: Vec<(f64, f64, f64)> = Vec::new(); // (azimuth, range, power before beam gain)
+        let (max_m, k_sys, origin) = (s.max_m, s.k_sys, s.origin);
+        let mut sight = LineOfSight::default();
+        let mut points: Vec<(f64, f64, f64)> = Vec::new();
         for o in scene.objects().filter(|o| is_point_scatterer(o.kind)) {
             let c = o.centroid();
-            let d = [c[0] - origin[0], c[1] - origin[1]];
-            let r = (d[0] * d[0] + d[1] * d[1]).sqrt();
-            if !(1.0..max_m).contains(&r) {
-                continue;
-            }
-            let dir = [d[0] / r, d[1] / r];
-            let x = dir[0] * fwd[0] + dir[1] * fwd[1];
-            let y = dir[0] * right[0] + dir[1] * right[1];
-            let az = libm::atan2(y, x).rem_euclid(std::f64::consts::TAU);
-            scene.cast(origin, dir, r - 0.3, &mut stamp, &mut crossings);
-            let mut t = 1.0;
-            if art.second_returns {
-                for c in
-                    crossings.iter().filter(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside)
-                {
-                    let m = c.object.kind.material();
-                    let low = c.object.top_m < cfg.height_m - 0.2;
-                    t *= if low {
-                        m.radar_transmission + (1.0 - m.radar_transmission) * cfg.overpass
-                    } else {
-                        m.radar_transmission
-                    };
-                }
-            } else if crossings.iter().any(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside)
-            {
-                t = 0.0;
-            }
+            let Some((az, r, t2)) = self.seen(scene, s, c, &mut sight) else { continue };
             let m = o.kind.material();
             let b = o.bbox();
             let size = (b[2] - b[0]).max(b[3] - b[1]);
@@ -632,16 +699,77 @@ impl Radar {
                 * m.reflectivity
                 * size
                 * 0.5
-                * t
-                * t
+                * t2
                 * self.elevation_gain(o.base_m, o.top_m, r)
                 / (r * r * r * r);
             if p > 1e-3 {
                 points.push((az, r, p));
             }
         }
-
+        if cfg.glint_spacing_m > 0.0 {
+            let mean = db(cfg.glint_db);
+            for o in scene.objects().filter(|o| has_glints(o.kind)) {
+                for (g, rcs) in glints(o, cfg.glint_spacing_m, cfg.glint_spread_db) {
+                    let d = [g.point[0] - origin[0], g.point[1] - origin[1]];
+                    // Only faces turned towards the sensor, within reach.
+                    if d[0] * g.normal[0] + d[1] * g.normal[1] >= 0.0 {
+                        continue;
+                    }
+                    if d[0].abs() > max_m || d[1].abs() > max_m {
+                        continue;
+                    }
+                    let Some((az, r, t2)) = self.seen(scene, s, g.point, &mut sight) else {
+                        continue;
+                    };
+                    let p = k_sys * mean * rcs * t2 * self.elevation_gain(o.base_m, o.top_m, r)
+                        / (r * r * r * r);
+                    if p > 1e-3 {
+                        points.push((az, r, p));
+                    }
+                }
+            }
+        }
         points
+    }
+
+    /// Where a point lies for the sensor (azimuth, range) and the two-way transmission of
+    /// everything between, or `None` out of reach.
+    fn seen<'s>(
+        &self,
+        scene: &'s Scene<'_>,
+        s: &Sweep,
+        point: Vec2,
+        sight: &mut LineOfSight<'s>,
+    ) -> Option<(f64, f64, f64)> {
+        let cfg = &self.config;
+        let d = [point[0] - s.origin[0], point[1] - s.origin[1]];
+        let r = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        if !(1.0..s.max_m).contains(&r) {
+            return None;
+        }
+        let dir = [d[0] / r, d[1] / r];
+        let x = dir[0] * s.fwd[0] + dir[1] * s.fwd[1];
+        let y = dir[0] * s.right[0] + dir[1] * s.right[1];
+        let az = libm::atan2(y, x).rem_euclid(std::f64::consts::TAU);
+        scene.cast(s.origin, dir, r - 0.3, &mut sight.stamp, &mut sight.crossings);
+        let mut blockers =
+            sight.crossings.iter().filter(|c| !is_point_scatterer(c.object.kind) && !c.hit.inside);
+        let t = if cfg.artefacts.second_returns {
+            blockers.fold(1.0, |t, c| {
+                let m = c.object.kind.material();
+                let low = c.object.top_m < cfg.height_m - 0.2;
+                t * if low {
+                    m.radar_transmission + (1.0 - m.radar_transmission) * cfg.overpass
+                } else {
+                    m.radar_transmission
+                }
+            })
+        } else if blockers.next().is_some() {
+            0.0
+        } else {
+            1.0
+        };
+        Some((az, r, t * t))
     }
 
     /// The beam's main lobe: per azimuth, the gain-weighted sum of the rays around it.
@@ -902,9 +1030,13 @@ impl Radar {
             }
             let c = AZIMUTH_SPECKLE_TAP;
             let norm = 1.0 / libm::sqrt(1.0 + 2.0 * c * c);
-            let mut field_n = vec![[0.0f64; 2]; b_n];
+            let mut field_n = vec![[0.0f64; 2]; a_n * b_n];
+            for row in field_n.chunks_exact_mut(b_n) {
+                correlated_field(&mut rng, &taps, row);
+            }
+            let cn = cfg.noise_azimuth_tap;
+            let norm_n = 1.0 / libm::sqrt(1.0 + 2.0 * cn * cn);
             for i in 0..a_n {
-                correlated_field(&mut rng, &taps, &mut field_n);
                 let (prev, next) = ((i + a_n - 1) % a_n, (i + 1) % a_n);
                 for k in 0..b_n {
                     let cell = i * b_n + k;
@@ -913,8 +1045,17 @@ impl Radar {
                         (z(i, 0) + c * (z(prev, 0) + z(next, 0))) * norm,
                         (z(i, 1) + c * (z(prev, 1) + z(next, 1))) * norm,
                     );
+                    let n = |j: usize, part: usize| field_n[j * b_n + k][part];
+                    let (nr, ni) = if cn > 0.0 {
+                        (
+                            (n(i, 0) + cn * (n(prev, 0) + n(next, 0))) * norm_n,
+                            (n(i, 1) + cn * (n(prev, 1) + n(next, 1))) * norm_n,
+                        )
+                    } else {
+                        (n(i, 0), n(i, 1))
+                    };
                     let a = libm::sqrt(dif[cell]);
-                    let (re, im) = (a * zr + field_n[k][0], a * zi + field_n[k][1]);
+                    let (re, im) = (a * zr + nr, a * zi + ni);
                     power[cell] = (re * re + im * im + spe[cell] * 0.25 * rng.erlang(4)) as f32;
                 }
             }
@@ -994,6 +1135,7 @@ fn correlated_field(rng: &mut SimRng, taps: &[f64], out: &mut [[f64; 2]]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::world::World;
 
     fn radar() -> Radar {
         Radar::new(RadarConfig::default(), PolarGrid::new(16, 64, 0.3).unwrap()).unwrap()
@@ -1038,5 +1180,59 @@ mod tests {
         assert!(r.elevation_gain(0.2, 1.5, 3.0) < 1e-3);
         assert!(r.elevation_gain(0.2, 1.5, 60.0) > 0.9);
         assert!(r.elevation_gain(0.0, 0.15, 5.0) >= db(-35.0) * 0.999, "the side-lobe floor");
+    }
+
+    #[test]
+    fn glints_are_fixed_to_their_object_and_spaced_along_its_faces() {
+        let wall = Object::rect([10.0, 0.0], 0.0, 40.0, 1.0, 0.0, 8.0, Kind::Building);
+        let a = glints(&wall, 3.0, 6.0);
+        assert_eq!(a, glints(&wall, 3.0, 6.0), "the same facade, the same bright points");
+        // About one per 3 m over the 82 m of perimeter.
+        assert!((18..=42).contains(&a.len()), "{} glints", a.len());
+        for (g, rcs) in &a {
+            assert!(*rcs > 0.0 && rcs.is_finite());
+            // On the footprint's outline, 5 cm outside, the normal pointing away from it.
+            let out = [g.point[0] - 10.0, g.point[1]];
+            assert!(out[0] * g.normal[0] + out[1] * g.normal[1] > 0.0);
+            assert!(g.point[0].abs() <= 30.1 && g.point[1].abs() <= 0.56);
+        }
+        let moved = Object::rect([10.5, 0.0], 0.0, 40.0, 1.0, 0.0, 8.0, Kind::Building);
+        assert_ne!(glints(&moved, 3.0, 6.0), a, "another object draws its own");
+    }
+
+    #[test]
+    fn glints_make_a_facade_a_chain_of_bright_arcs_across_azimuth() {
+        // A facade 15 m ahead, square to the sensor: each azimuth's peak at the wall's range,
+        // with and without dominant scatterers.
+        let wall = Object::rect([15.0, 0.0], 0.0, 1.0, 30.0, 0.0, 8.0, Kind::Building);
+        let world = World::from_objects(vec![wall], [-50.0, -50.0, 50.0, 50.0]);
+        let scene = Scene::of(&world, vec![]);
+        let peaks = |glint_spacing_m: f64| {
+            let c = RadarConfig {
+                glint_spacing_m,
+                glint_db: 10.0,
+                artefacts: Artefacts::none(),
+                ..RadarConfig::default()
+            };
+            let grid = PolarGrid::new(400, 200, 0.2).unwrap();
+            let scan = Radar::new(c, grid).unwrap().scan(&scene, [0.0, 0.0], 0.0, 1);
+            let peak = |row: &[f32]| row[60..90].iter().fold(0.0f32, |m, &v| m.max(v));
+            scan.power.chunks_exact(200).map(peak).collect::<Vec<f32>>()
+        };
+        let (plain, glinting) = (peaks(0.0), peaks(3.0));
+        let brightest = plain.iter().fold(0.0f32, |m, &v| m.max(v));
+        // Runs of azimuths brighter than anything the plain facade returns.
+        let mut runs = Vec::new();
+        let mut run = 0;
+        for &p in &glinting {
+            if p > 2.0 * brightest {
+                run += 1;
+            } else if run > 0 {
+                runs.push(run);
+                run = 0;
+            }
+        }
+        assert!(runs.len() >= 3, "bright points along the facade: {runs:?}");
+        assert!(runs.iter().all(|&r| r >= 2), "each spread by the beam over azimuths: {runs:?}");
     }
 }
