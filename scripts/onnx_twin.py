@@ -1,13 +1,16 @@
 #!/usr/bin/env python3
-"""The ONNX twin of a radar-ism model config (same layers, shapes and FLOPs; random weights), timed
-in onnxruntime on the CPU, so that our burn kernels can be compared with the best-known runtime on
+"""The ONNX twin of a radar-ism model (same layers, shapes and FLOPs; random weights), timed in
+onnxruntime on the CPU, so that our burn kernels can be compared with the best-known runtime on
 exactly our network in one run (`scripts/bench.sh` runs it beside `cargo bench --bench model_step`).
 
     pip install numpy onnx onnxruntime
-    python3 scripts/onnx_twin.py www/models/fast.json [--threads 1,2] [--runs 7]
+    radar-ism plan www/models/fast.json > plan.json
+    python3 scripts/onnx_twin.py plan.json [--threads 1,2] [--runs 7]
 
-The polar transformer units become GridSample nodes (bilinear, the sampler's cost), circular
-azimuth padding a Concat of wrapped rows, and the decoder's nearest upsampling a Resize.
+It reads the network's plan (`radar-ism plan`: the structure as the Rust code walks it, written
+once in `src/model/plan.rs`) instead of re-deriving it from the config. The polar transformer
+units become GridSample nodes (bilinear, the sampler's cost), circular azimuth padding a Concat
+of wrapped rows, and the decoder's nearest upsampling a Resize.
 """
 import argparse
 import json
@@ -19,16 +22,13 @@ import onnxruntime as ort
 from onnx import TensorProto, helper, numpy_helper
 
 ap = argparse.ArgumentParser()
-ap.add_argument("config")
+ap.add_argument("plan", help="JSON written by `radar-ism plan CONFIG`")
 ap.add_argument("--threads", default="1,2")
 ap.add_argument("--runs", type=int, default=7)
 args = ap.parse_args()
-cfg = json.load(open(args.config))
-enc_ch, dec_ch = cfg["encoder_channels"], cfg["decoder_channels"]
-dec_convs, dec_k, k = cfg["decoder_convs"], cfg["decoder_kernels"], cfg["kernel"]
-A, R = cfg["polar"]["azimuths"], cfg["polar"]["range_bins"]
-H = cfg["cartesian"]["height"]
-levels = len(enc_ch)
+plan = json.load(open(args.plan))
+A, R = plan["encoder"][0]["polar"]["azimuths"], plan["encoder"][0]["polar"]["range_bins"]
+H, W = plan["head"]["out"]
 rng = np.random.default_rng(0)
 nodes, inits = [], []
 flops = 0
@@ -47,14 +47,20 @@ def const(array, prefix="k"):
     return name
 
 
-def conv(x, cin, cout, size, hw, pads, relu=True):
+def conv(x, c):
+    """One convolution of the plan: wrapped rows first, then the zero padding."""
     global flops
+    cin, cout, size = c["c_in"], c["c_out"], c["kernel"]
+    rows, cols = c["out"]
+    if c["circular_rows"]:
+        x = circular_pad(x, rows, c["circular_rows"])
     w = const((rng.standard_normal((cout, cin, size, size)) * np.sqrt(2 / (cin * size * size))).astype(np.float32), "w")
     b = const(np.zeros(cout, np.float32), "b")
     y = fresh("conv")
+    pads = [c["zero_rows"], c["zero_cols"], c["zero_rows"], c["zero_cols"]]
     nodes.append(helper.make_node("Conv", [x, w, b], [y], pads=pads, kernel_shape=[size, size]))
-    flops += 2 * cin * cout * size * size * hw[0] * hw[1]
-    if not relu:
+    flops += 2 * cin * cout * size * size * rows * cols
+    if not c["relu"]:
         return y
     r = fresh("relu")
     nodes.append(helper.make_node("Relu", [y], [r]))
@@ -79,44 +85,39 @@ def sampler_grid(size):
     return const(grid, "grid")
 
 
-x, hw, cin, skips = "scan", (A, R), 1, []
-p = k // 2
-for level, c in enumerate(enc_ch):
-    if level > 0:
+x, skips = "scan", []
+for level in plan["encoder"]:
+    if level["pooled"]:
         pooled = fresh("pool")
         nodes.append(helper.make_node("MaxPool", [x], [pooled], kernel_shape=[2, 2], strides=[2, 2]))
-        x, hw = pooled, (hw[0] // 2, hw[1] // 2)
-    x = conv(circular_pad(x, hw[0], p), cin, c, k, hw, [0, p, 0, p])
-    x = conv(circular_pad(x, hw[0], p), c, c, k, hw, [0, p, 0, p])
-    cin = c
-    size = H // 2**level
+        x = pooled
+    for c in level["convs"]:
+        x = conv(x, c)
+    size = level["skip"]["height"]
     skip = fresh("ptu")
     nodes.append(helper.make_node("GridSample", [x, sampler_grid(size)], [skip], mode="bilinear", padding_mode="zeros", align_corners=0))
-    flops += 8 * c * size * size
-    skips.append((skip, c, size))
+    flops += 8 * level["skip_channels"] * level["skip"]["height"] * level["skip"]["width"]
+    skips.append(skip)
 
-y, ych = None, 0
-for level in reversed(range(levels)):
-    skip, c, size = skips[level]
-    if y is None:
-        z, zc = skip, c
-    else:
+y = None
+for level in plan["decoder"]:
+    z = skips[level["level"]]
+    if level["upsampled_channels"]:
         up, cat = fresh("up"), fresh("cat")
         nodes.append(helper.make_node("Resize", [y, "", const(np.array([1, 1, 2, 2], np.float32))], [up], mode="nearest"))
-        nodes.append(helper.make_node("Concat", [up, skip], [cat], axis=1))
-        z, zc = cat, ych + c
-    kd = dec_k[level]
-    for _ in range(dec_convs[level]):
-        z = conv(z, zc, dec_ch[level], kd, (size, size), [kd // 2] * 4)
-        zc = dec_ch[level]
-    y, ych = z, zc
-out = conv(y, ych, 2, 1, (H, H), [0, 0, 0, 0], relu=False)
+        nodes.append(helper.make_node("Concat", [up, z], [cat], axis=1))
+        z = cat
+    for c in level["convs"]:
+        z = conv(z, c)
+    y = z
+out = conv(y, plan["head"])
 nodes.append(helper.make_node("Identity", [out], ["mu_gamma"]))
-graph = helper.make_graph(nodes, "radar_ism_twin", [helper.make_tensor_value_info("scan", TensorProto.FLOAT, [1, 1, A, R])], [helper.make_tensor_value_info("mu_gamma", TensorProto.FLOAT, [1, 2, H, H])], inits)
+graph = helper.make_graph(nodes, "radar_ism_twin", [helper.make_tensor_value_info("scan", TensorProto.FLOAT, [1, 1, A, R])], [helper.make_tensor_value_info("mu_gamma", TensorProto.FLOAT, [1, 2, H, W])], inits)
 model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 16)])
 model.ir_version = 8
 onnx.checker.check_model(model)
-print(f"ONNX twin of {cfg['name']}: {flops / 1e9:.2f} GFLOP per frame")
+assert flops == plan["flops"], f"the twin counts {flops} FLOPs, the plan {plan['flops']}"
+print(f"ONNX twin of {plan['name']}: {flops / 1e9:.2f} GFLOP per frame (the plan's count)")
 scan = rng.random((1, 1, A, R), dtype=np.float32)
 for threads in [int(t) for t in args.threads.split(",")]:
     so = ort.SessionOptions()

@@ -158,6 +158,13 @@ enum Command {
         #[arg(long)]
         range_resolution: Option<f64>,
     },
+    /// Print a model's structure as JSON (levels, channels, kernels, paddings, skips, FLOPs):
+    /// what `scripts/onnx_twin.py` builds its twin from.
+    Plan {
+        /// A variant (fast, large, tiny) or a model config JSON (e.g. www/models/fast.json).
+        #[arg(default_value = "fast")]
+        config: String,
+    },
     /// Plot training runs (metrics.csv files written by `train`): loss and validation occupied
     /// IoU against frames seen, one curve per file.
     PlotTraining {
@@ -1080,6 +1087,13 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::RealEval { real, models, index, out, range_resolution, sim_count } => {
             real_eval(&real, &models, &index, &out, range_resolution, sim_count)?
+        }
+        Command::Plan { config } => {
+            let plan = radar_ism::model::IsmConfig::load(&config)?.plan()?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&plan).map_err(|e| Error::data(e.to_string()))?
+            );
         }
         Command::PlotTraining { metrics, out, from_frames } => {
             plot_training(&metrics, &out, from_frames)?

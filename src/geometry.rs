@@ -332,17 +332,23 @@ impl PolarToCartesian {
         assert_eq!(polar.len(), self.polar.len());
         assert_eq!(out.len(), self.cartesian.len());
         for (c, o) in out.iter_mut().enumerate() {
-            if !self.inside[c] {
-                continue;
+            if self.inside[c] {
+                *o = self.gather(polar, c);
             }
-            let k = 4 * c;
-            let i = &self.index[k..k + 4];
-            let w = &self.weight[k..k + 4];
-            *o = polar[i[0] as usize] * w[0]
-                + polar[i[1] as usize] * w[1]
-                + polar[i[2] as usize] * w[2]
-                + polar[i[3] as usize] * w[3];
         }
+    }
+
+    /// The bilinear value of Cartesian cell `c` from one polar channel: 0 outside the range,
+    /// whose weights are 0. The one place the four taps are summed, for every single-channel
+    /// resampling (maps, figures, the model's host path); the CPU network's interleaved
+    /// multi-channel version reads the same table.
+    #[inline]
+    pub fn gather(&self, polar: &[f32], c: usize) -> f32 {
+        let (i, w) = (&self.index[4 * c..4 * c + 4], &self.weight[4 * c..4 * c + 4]);
+        polar[i[0] as usize] * w[0]
+            + polar[i[1] as usize] * w[1]
+            + polar[i[2] as usize] * w[2]
+            + polar[i[3] as usize] * w[3]
     }
 
     /// Nearest-neighbour version for labels and booleans: each cell takes the polar cell of its

@@ -31,6 +31,7 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 
 mod cpu;
 pub mod input;
+pub mod plan;
 
 /// The most polar cells a model may read (e.g. 1024 azimuths x 2048 range bins): with its
 /// widest encoder level this bounds an activation to a few hundred MiB.
@@ -196,42 +197,42 @@ impl IsmConfig {
         Ok(())
     }
 
+    /// A variant by name (`fast`, `large`, `tiny`) or a config file (JSON, as `www/models/`
+    /// holds them).
+    pub fn load(name_or_path: &str) -> crate::Result<Self> {
+        if let Ok(cfg) = Self::variant(name_or_path) {
+            return Ok(cfg);
+        }
+        let path = std::path::Path::new(name_or_path);
+        let cfg: Self = serde_json::from_slice(&crate::error::read_file(path)?)
+            .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The network's structure ([`plan::Plan`]), validated.
+    pub fn plan(&self) -> crate::Result<plan::Plan> {
+        plan::Plan::of(self)
+    }
+
     /// Builds the model with freshly initialised weights.
     pub fn init(&self, device: &Device) -> crate::Result<Ism> {
-        self.validate()?;
-        let k = self.kernel;
-        let pad = k / 2;
-        let polar_conv = |i: usize, o: usize| {
-            // Azimuth is padded circularly by hand; range zero-padded by the convolution.
-            Conv2dConfig::new([i, o], [k, k])
-                .with_padding(PaddingConfig2d::Explicit(0, pad, 0, pad))
+        let plan = self.plan()?;
+        // Azimuth is padded circularly by hand ([`circular_pad_azimuth`]); the zeros are the
+        // layer's own padding.
+        let layer = |c: &plan::Conv| {
+            Conv2dConfig::new([c.c_in, c.c_out], [c.kernel, c.kernel])
+                .with_padding(PaddingConfig2d::Explicit(
+                    c.zero_rows,
+                    c.zero_cols,
+                    c.zero_rows,
+                    c.zero_cols,
+                ))
                 .init(device)
         };
-        let cart_conv = |i: usize, o: usize, k: usize| {
-            Conv2dConfig::new([i, o], [k, k])
-                .with_padding(PaddingConfig2d::Explicit(k / 2, k / 2, k / 2, k / 2))
-                .init(device)
-        };
-        let levels = self.encoder_channels.len();
-        let mut encoder = Vec::new();
-        let mut cin = 1;
-        for &c in &self.encoder_channels {
-            encoder.push(polar_conv(cin, c));
-            encoder.push(polar_conv(c, c));
-            cin = c;
-        }
-        // Decoder: from the coarsest level up. Level l takes the upsampled level l+1 (if any)
-        // concatenated with the skip of encoder level l.
-        let mut decoder = Vec::new();
-        for l in (0..levels).rev() {
-            let below = if l + 1 < levels { self.decoder_channels[l + 1] } else { 0 };
-            let mut i = below + self.encoder_channels[l];
-            for _ in 0..self.decoder_convs[l] {
-                decoder.push(cart_conv(i, self.decoder_channels[l], self.decoder_kernels[l]));
-                i = self.decoder_channels[l];
-            }
-        }
-        let mut head = Conv2dConfig::new([self.decoder_channels[0], 2], [1, 1]).init(device);
+        let encoder = plan.encoder_convs().map(layer).collect();
+        let decoder = plan.decoder_convs().map(layer).collect();
+        let mut head = layer(&plan.head);
         // Start from the prior of a typical map rather than from noise: mu at the logit of the
         // occupied fraction of observed cells (~5 %), gamma at 0.5. Adam moves a bias by about
         // the learning rate per step, so without this the first thousands of steps only learn
@@ -240,39 +241,16 @@ impl IsmConfig {
             [-3.0f32, -0.433],
             device,
         )));
-        let samplers = PolarToCartesian::pyramid(self.polar, self.cartesian, levels)?
+        let samplers = PolarToCartesian::pyramid(self.polar, self.cartesian, plan.encoder.len())?
             .iter()
             .map(|s| Sampler::new(s, device))
             .collect();
-        Ok(Ism { encoder, decoder, head, samplers, config: self.clone() })
+        Ok(Ism { encoder, decoder, head, samplers, config: self.clone(), plan })
     }
 
     /// Multiply-accumulate FLOPs (2 per MAC) of one frame, counting convolutions and samplers.
     pub fn flops_per_frame(&self) -> crate::Result<u64> {
-        self.validate()?;
-        let k2 = (self.kernel * self.kernel) as u64;
-        let levels = self.encoder_channels.len();
-        let pyr = PolarToCartesian::pyramid(self.polar, self.cartesian, levels)?;
-        let mut flops = 0u64;
-        let mut cin = 1u64;
-        for (l, &c) in self.encoder_channels.iter().enumerate() {
-            let px = pyr[l].polar.len() as u64;
-            flops += 2 * px * k2 * (cin * c as u64 + (c * c) as u64);
-            cin = c as u64;
-        }
-        for l in (0..levels).rev() {
-            let px = pyr[l].cartesian.len() as u64;
-            flops += 8 * px * self.encoder_channels[l] as u64;
-            let below = if l + 1 < levels { self.decoder_channels[l + 1] } else { 0 };
-            let mut i = (below + self.encoder_channels[l]) as u64;
-            let kd = (self.decoder_kernels[l] * self.decoder_kernels[l]) as u64;
-            for _ in 0..self.decoder_convs[l] {
-                flops += 2 * px * kd * i * self.decoder_channels[l] as u64;
-                i = self.decoder_channels[l] as u64;
-            }
-        }
-        flops += 2 * self.cartesian.len() as u64 * 2 * self.decoder_channels[0] as u64;
-        Ok(flops)
+        Ok(self.plan()?.flops)
     }
 }
 
@@ -349,14 +327,10 @@ impl Sampler {
         let src = data.as_slice::<f32>().ok()?;
         let n = self.cartesian.len();
         let mut out = vec![0f32; b * c * n];
-        let (index, weight) = (&self.host.index, &self.host.weight);
+        let host = &self.host;
         let plane = |(src, out): (&[f32], &mut [f32])| {
-            for ((o, i), w) in out.iter_mut().zip(index.chunks_exact(4)).zip(weight.chunks_exact(4))
-            {
-                *o = src[i[0] as usize] * w[0]
-                    + src[i[1] as usize] * w[1]
-                    + src[i[2] as usize] * w[2]
-                    + src[i[3] as usize] * w[3];
+            for (c, o) in out.iter_mut().enumerate() {
+                *o = host.gather(src, c);
             }
         };
         #[cfg(not(target_arch = "wasm32"))]
@@ -383,6 +357,8 @@ pub struct Ism {
     samplers: Vec<Sampler>,
     #[module(skip)]
     config: IsmConfig,
+    #[module(skip)]
+    plan: plan::Plan,
 }
 
 /// The model's outputs.
@@ -483,20 +459,9 @@ fn pool2(x: Tensor<4>) -> Tensor<4> {
 /// `None` when the tensor does not hold f32.
 fn pool2_host(x: &Tensor<4>) -> Option<Tensor<4>> {
     let [b, c, h, w] = x.dims();
-    let (oh, ow) = (h / 2, w / 2);
     let data = x.clone().into_data();
-    let src = data.as_slice::<f32>().ok()?;
-    let mut out = vec![0f32; b * c * oh * ow];
-    for (plane, dst) in src.chunks_exact(h * w).zip(out.chunks_exact_mut(oh * ow)) {
-        for (i, row) in dst.chunks_exact_mut(ow).enumerate() {
-            let (top, bottom) =
-                (&plane[2 * i * w..(2 * i + 1) * w], &plane[(2 * i + 1) * w..(2 * i + 2) * w]);
-            for (j, o) in row.iter_mut().enumerate() {
-                *o = top[2 * j].max(top[2 * j + 1]).max(bottom[2 * j].max(bottom[2 * j + 1]));
-            }
-        }
-    }
-    Some(Tensor::from_data(TensorData::new(out, [b, c, oh, ow]), &x.device()))
+    let out = cpu::pool2(data.as_slice::<f32>().ok()?, h, w);
+    Some(Tensor::from_data(TensorData::new(out, [b, c, h / 2, w / 2]), &x.device()))
 }
 
 /// Nearest-neighbour upsampling by 2 in both spatial axes.
@@ -539,8 +504,8 @@ impl Ism {
         self.forward_tensor(scan)
     }
 
-    /// [`Ism::forward`] on the host (CPU devices only). `None` when it does not apply (tensors
-    /// not of f32, a decoder level without convolutions).
+    /// [`Ism::forward`] on the host (CPU devices only). `None` when the tensors do not hold
+    /// f32.
     pub fn forward_cpu(&self, scan: &Tensor<4>) -> Option<IsmOutput> {
         self.cpu_pass(scan, false)
     }
@@ -548,32 +513,23 @@ impl Ism {
     /// [`Ism::forward_cpu`], with the plain-loop convolution kernel when `portable` (the
     /// vector kernels are picked by the build and the CPU; this tests the fallback too).
     fn cpu_pass(&self, scan: &Tensor<4>, portable: bool) -> Option<IsmOutput> {
-        let cfg = &self.config;
-        if cfg.decoder_convs.contains(&0) {
-            return None;
-        }
         let [b, _, a, r] = scan.dims();
+        let layers = |convs: &[Conv2d]| {
+            convs.iter().map(|l| cpu::Layer::new(l, portable)).collect::<Option<Vec<_>>>()
+        };
         let net = cpu::CpuIsm {
-            encoder: self
-                .encoder
-                .iter()
-                .map(|l| cpu::Layer::new(l, portable))
-                .collect::<Option<_>>()?,
-            decoder: self
-                .decoder
-                .iter()
-                .map(|l| cpu::Layer::new(l, portable))
-                .collect::<Option<_>>()?,
+            encoder: layers(&self.encoder)?,
+            decoder: layers(&self.decoder)?,
             head: cpu::Layer::new(&self.head, portable)?,
         };
         let samplers: Vec<&PolarToCartesian> =
             self.samplers.iter().map(|s| s.host.as_ref()).collect();
         let data = scan.clone().into_data();
         let scans = data.as_slice::<f32>().ok()?;
-        let (h, w) = (cfg.cartesian.height, cfg.cartesian.width);
+        let (h, w) = (self.config.cartesian.height, self.config.cartesian.width);
         let (mut mu, mut gamma) = (Vec::with_capacity(b * h * w), Vec::with_capacity(b * h * w));
         for s in scans.chunks_exact(a * r) {
-            let maps = net.forward(cfg, &samplers, s);
+            let maps = net.forward(&self.plan, &samplers, s);
             mu.extend_from_slice(&maps.mu);
             gamma.extend_from_slice(&maps.gamma);
         }
@@ -584,40 +540,42 @@ impl Ism {
         })
     }
 
-    /// [`Ism::forward`] as burn tensor ops, on any device.
+    /// [`Ism::forward`] as burn tensor ops, on any device: the plan's steps in order.
     pub fn forward_tensor(&self, scan: Tensor<4>) -> IsmOutput {
-        let cfg = &self.config;
-        let pad = cfg.kernel / 2;
-        let levels = cfg.encoder_channels.len();
-        // Centre the input roughly (scans sit mostly in [0.1, 0.5]).
-        let mut x = scan.sub_scalar(0.25).mul_scalar(4.0);
-        let mut skips = Vec::with_capacity(levels);
-        for l in 0..levels {
-            if l > 0 {
+        let plan = &self.plan;
+        let apply = |layer: &Conv2d, c: &plan::Conv, x: Tensor<4>| {
+            let y = conv(layer, circular_pad_azimuth(x, c.circular_rows), c.zero_rows, c.zero_cols);
+            if c.relu { relu(y) } else { y }
+        };
+        let mut x = scan.sub_scalar(plan.input_offset).mul_scalar(plan.input_scale);
+        let mut layers = self.encoder.iter();
+        let mut skips = Vec::with_capacity(plan.encoder.len());
+        for (level, sampler) in plan.encoder.iter().zip(&self.samplers) {
+            if level.pooled {
                 x = pool2(x);
             }
-            x = relu(conv(&self.encoder[2 * l], circular_pad_azimuth(x, pad), 0, pad));
-            x = relu(conv(&self.encoder[2 * l + 1], circular_pad_azimuth(x, pad), 0, pad));
-            skips.push(self.samplers[l].forward(x.clone())); // [b, c_l, H / 2^l, W / 2^l]
+            for c in &level.convs {
+                x = apply(layers.next().expect("encoder layer"), c, x);
+            }
+            skips.push(Some(sampler.forward(x.clone()))); // [b, c_l, H / 2^l, W / 2^l]
         }
         let mut layers = self.decoder.iter();
         let mut y: Option<Tensor<4>> = None;
-        for l in (0..levels).rev() {
-            let skip = skips[l].clone();
+        for level in &plan.decoder {
+            let skip = skips[level.level].take().expect("each skip read once");
             let mut z = match y.take() {
                 Some(below) => Tensor::cat(vec![upsample2(below), skip], 1),
                 None => skip,
             };
-            let p = cfg.decoder_kernels[l] / 2;
-            for _ in 0..cfg.decoder_convs[l] {
-                z = relu(conv(layers.next().expect("decoder layer"), z, p, p));
+            for c in &level.convs {
+                z = apply(layers.next().expect("decoder layer"), c, z);
             }
             y = Some(z);
         }
-        let out = conv(&self.head, y.expect("decoder output"), 0, 0); // [b, 2, H, W]
+        let out = apply(&self.head, &plan.head, y.expect("decoder output")); // [b, 2, H, W]
         let [b, _, h, w] = out.dims();
         let mu = out.clone().narrow(1, 0, 1).reshape([b, 1, h, w]);
-        let gamma = softplus(out.narrow(1, 1, 1), 1.0).add_scalar(cfg.gamma_floor);
+        let gamma = softplus(out.narrow(1, 1, 1), 1.0).add_scalar(plan.gamma_floor);
         IsmOutput { mu, gamma }
     }
 

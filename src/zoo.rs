@@ -114,8 +114,7 @@ impl Zoo {
             )
         })?;
         let config_path = self.dir.join(&v.config);
-        let config: IsmConfig = serde_json::from_slice(&crate::error::read_file(&config_path)?)
-            .map_err(|e| Error::data(format!("{}: {e}", config_path.display())))?;
+        let config = IsmConfig::load(&config_path.to_string_lossy())?;
         let device = crate::device::cpu();
         let weights_path = self.dir.join(&v.weights);
         let model = Ism::from_verified_bytes(

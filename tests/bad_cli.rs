@@ -139,3 +139,15 @@ fn tempdir(name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+#[test]
+fn the_plan_command_prints_the_structure_the_model_walks() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let o = radar_ism(&["plan", "www/models/fast.json"], root);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plan: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let want = radar_ism::model::IsmConfig::fast().flops_per_frame().unwrap();
+    assert_eq!(plan["flops"].as_u64(), Some(want));
+    assert_eq!(plan["encoder"].as_array().map(Vec::len), Some(4));
+    fails_with(&["plan", "no-such-model.json"], "no-such-model.json");
+}

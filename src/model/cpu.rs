@@ -450,7 +450,7 @@ fn larger(a: f32, b: f32) -> f32 {
 }
 
 /// 2x2 max pooling of `src` (`channels x h x w`), dropping an odd last row or column.
-fn pool2(src: &[f32], h: usize, w: usize) -> Vec<f32> {
+pub(super) fn pool2(src: &[f32], h: usize, w: usize) -> Vec<f32> {
     let (oh, ow) = (h / 2, w / 2);
     let mut out = take(src.len() / (h * w) * oh * ow);
     for_each(src.chunks_exact(h * w).zip(out.chunks_exact_mut(oh * ow)), |(plane, dst)| {
@@ -518,54 +518,54 @@ pub(super) struct Maps {
 }
 
 impl CpuIsm {
-    /// The forward pass of one scan (`azimuths x range_bins`), the steps of
-    /// [`Ism::forward_tensor`](super::Ism::forward_tensor) in the same order.
+    /// The forward pass of one scan (`azimuths x range_bins`): the plan's steps in the order
+    /// [`Ism::forward_tensor`](super::Ism::forward_tensor) takes them.
     pub(super) fn forward(
         &self,
-        cfg: &super::IsmConfig,
+        plan: &super::plan::Plan,
         samplers: &[&PolarToCartesian],
         scan: &[f32],
     ) -> Maps {
-        let levels = cfg.encoder_channels.len();
-        let (mut h, mut w) = (cfg.polar.azimuths, cfg.polar.range_bins);
         let mut x = take(scan.len());
         for (o, &v) in x.iter_mut().zip(scan) {
-            *o = (v - 0.25) * 4.0;
+            *o = (v - plan.input_offset) * plan.input_scale;
         }
-        let mut skips = Vec::with_capacity(levels);
-        for (l, sampler) in samplers.iter().enumerate().take(levels) {
-            if l > 0 {
+        let mut layers = self.encoder.iter();
+        let mut skips = Vec::with_capacity(plan.encoder.len());
+        let (mut h, mut w) = (0, 0);
+        for (level, sampler) in plan.encoder.iter().zip(samplers) {
+            if level.pooled {
                 let pooled = pool2(&x, h, w);
                 give(std::mem::replace(&mut x, pooled));
-                (h, w) = (h / 2, w / 2);
             }
-            for layer in &self.encoder[2 * l..2 * l + 2] {
+            (h, w) = (level.polar.azimuths, level.polar.range_bins);
+            for c in &level.convs {
+                let layer = layers.next().expect("encoder layer");
                 let mut input = layer.padded_input(h, w);
-                input.fill(0, &x, h, w, layer.k / 2, true);
-                give(std::mem::replace(&mut x, layer.forward(&input, h, w, true)));
+                input.fill(0, &x, h, w, c.kernel / 2, c.circular_rows > 0);
+                give(std::mem::replace(&mut x, layer.forward(&input, h, w, c.relu)));
             }
             skips.push(resample(sampler, &x));
         }
         give(x);
         let mut layers = self.decoder.iter();
         let mut below: Option<(Vec<f32>, usize, usize)> = None;
-        for (l, sampler) in samplers.iter().enumerate().take(levels).rev() {
-            let grid = sampler.cartesian;
-            let (h, w) = (grid.height, grid.width);
-            let mut z = std::mem::take(&mut skips[l]);
-            for n in 0..cfg.decoder_convs[l] {
+        for level in &plan.decoder {
+            let (h, w) = (level.grid.height, level.grid.width);
+            let mut z = std::mem::take(&mut skips[level.level]);
+            for (n, c) in level.convs.iter().enumerate() {
                 let layer = layers.next().expect("decoder layer");
-                let pad = layer.k / 2;
+                let pad = c.kernel / 2;
                 let mut input = layer.padded_input(h, w);
                 match below.take().filter(|_| n == 0) {
                     Some((coarse, ch, cw)) => {
                         input.fill_upsampled(0, &coarse, ch, cw, pad);
-                        input.fill(coarse.len() / (ch * cw), &z, h, w, pad, false);
+                        input.fill(level.upsampled_channels, &z, h, w, pad, false);
                         give(coarse);
                     }
                     None => input.fill(0, &z, h, w, pad, false),
                 }
-                give(std::mem::replace(&mut z, layer.forward(&input, h, w, true)));
+                give(std::mem::replace(&mut z, layer.forward(&input, h, w, c.relu)));
             }
             below = Some((z, h, w));
         }
@@ -573,9 +573,9 @@ impl CpuIsm {
         let mut input = self.head.padded_input(h, w);
         input.fill(0, &y, h, w, 0, false);
         give(y);
-        let out = self.head.forward(&input, h, w, false);
+        let out = self.head.forward(&input, h, w, plan.head.relu);
         let (mu, raw_gamma) = out.split_at(h * w);
-        let floor = cfg.gamma_floor as f32;
+        let floor = plan.gamma_floor as f32;
         let mut gamma = vec![0f32; h * w];
         // softplus as burn computes it (log1p(exp(x))), with the linear tail where exp would
         // overflow.
