@@ -26,6 +26,12 @@ pub fn sigmoid_f64(x: f64) -> f64 {
     }
 }
 
+/// The log-odds `ln(p / (1 - p))` of a probability, the inverse of the sigmoid: what the binary
+/// Bayes filter of [`crate::mapping`] adds up.
+pub fn logit(p: f32) -> f32 {
+    (p / (1.0 - p)).ln()
+}
+
 /// The analytic probit head for one cell. `gamma = 0` gives `sigmoid(mu)`; finite inputs of any
 /// magnitude stay finite (computed in f64).
 pub fn analytic(mu: f64, gamma: f64) -> f64 {

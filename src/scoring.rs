@@ -9,9 +9,10 @@ use crate::eval::{
 };
 use crate::figures::{self, Picture};
 use crate::geometry::PolarToCartesian;
+use crate::model::IsmMap;
 use crate::render::Colormap;
 use crate::sim::{Dataset, Frame};
-use crate::zoo::{DeepMaps, DeepModel, infer};
+use crate::zoo::{DeepModel, infer};
 use rayon::prelude::*;
 use std::path::Path;
 
@@ -111,15 +112,15 @@ pub fn evaluate(
                             if masks.vehicle[c] || !masks.in_range[c] {
                                 continue;
                             }
-                            rocs[mi].add(o.gamma[c] as f64, f.observability[c] != 1);
+                            rocs[mi].add(o.gamma()[c] as f64, f.observability[c] != 1);
                             if f.observability[c] == crate::sim::lidar::observability::OBSERVED {
-                                cals[mi].add(o.p[c] as f64, f.labels[c] == 1);
-                                observed_gap[mi].0 += (o.p[c] as f64 - 0.5).abs();
+                                cals[mi].add(o.p()[c] as f64, f.labels[c] == 1);
+                                observed_gap[mi].0 += (o.p()[c] as f64 - 0.5).abs();
                                 observed_gap[mi].1 += 1;
                             } else {
                                 occluded_cals[mi].add(
-                                    o.gamma[c] as f64,
-                                    o.p[c] as f64,
+                                    o.gamma()[c] as f64,
+                                    o.p()[c] as f64,
                                     f.truth[c] == 1,
                                 );
                             }
@@ -131,7 +132,7 @@ pub fn evaluate(
                         }
                     }
                     maps.push(
-                        out.into_iter().map(|o| o.p.iter().map(|&p| p > 0.5).collect()).collect(),
+                        out.into_iter().map(|o| o.p().iter().map(|&p| p > 0.5).collect()).collect(),
                     );
                 }
             }
@@ -237,20 +238,24 @@ fn deep_pictures(
     dir: &Path,
     k: usize,
     id: &str,
-    o: &DeepMaps,
+    o: &IsmMap,
     sampler: &PolarToCartesian,
 ) -> Result<()> {
     let g = sampler.cartesian;
     let mut row = vec![
-        figures::heat_map(&g, &o.p, Colormap::Greys, 0.0, 1.0)?.mask_outside(&sampler.inside),
-        figures::heat_map(&g, &o.gamma, Colormap::Inferno, 0.0, 2.0)?.mask_outside(&sampler.inside),
+        figures::heat_map(&g, &o.p(), Colormap::Greys, 0.0, 1.0)?.mask_outside(&sampler.inside),
+        figures::heat_map(&g, &o.gamma(), Colormap::Inferno, 0.0, 2.0)?
+            .mask_outside(&sampler.inside),
     ];
-    let mut sorted: Vec<f32> = o.gamma.clone();
+    let mut sorted: Vec<f32> = o.gamma().to_vec();
     sorted.sort_by(f32::total_cmp);
     for q in [0.25, 0.5, 0.75] {
         let t = sorted[((sorted.len() - 1) as f64 * q) as usize];
-        let seg =
-            crate::render::segmentation_rgba(&crate::render::segment::classify(&o.p, &o.gamma, t));
+        let seg = crate::render::segmentation_rgba(&crate::render::segment::classify(
+            &o.p(),
+            &o.gamma(),
+            t,
+        ));
         row.push(
             Picture { width: g.width, height: g.height, rgba: seg }.mask_outside(&sampler.inside),
         );

@@ -3,7 +3,7 @@
 //! only). Scoring them over a split is [`crate::scoring`]'s.
 
 use crate::error::{Error, Result};
-use crate::model::{Ism, IsmConfig, scans_to_tensor};
+use crate::model::{Ism, IsmConfig, IsmMap, scans_to_tensor};
 use crate::sim::Frame;
 use burn::tensor::Device;
 use std::path::{Path, PathBuf};
@@ -128,42 +128,20 @@ impl Zoo {
     }
 }
 
-/// The deep model's maps of one frame.
-pub struct DeepMaps {
-    /// Probability.
-    pub p: Vec<f32>,
-    /// Standard deviation of the logit.
-    pub gamma: Vec<f32>,
-}
-
 /// Runs a deep model on frames (batches of 4).
-pub fn infer(m: &DeepModel, frames: &[Frame]) -> Result<Vec<DeepMaps>> {
+pub fn infer(m: &DeepModel, frames: &[Frame]) -> Result<Vec<IsmMap>> {
     let scans: Vec<&[f32]> = frames.iter().map(|f| f.scan.as_slice()).collect();
     infer_scans(m, &scans)
 }
 
 /// Runs a deep model on scans on its polar grid (values in `[0, 1]`), in batches of 4: real
 /// scans after [`crate::navtech::NavtechScan::to_polar_grid`], or simulated ones.
-pub fn infer_scans(m: &DeepModel, all: &[&[f32]]) -> Result<Vec<DeepMaps>> {
+pub fn infer_scans(m: &DeepModel, all: &[&[f32]]) -> Result<Vec<IsmMap>> {
     let cfg = m.model.config();
-    let n = cfg.cartesian.len();
     let mut out = Vec::with_capacity(all.len());
     for chunk in all.chunks(4) {
-        let scans: Vec<&[f32]> = chunk.to_vec();
-        let o = m.model.forward(scans_to_tensor(&scans, cfg, &m.device)?);
-        let p = o
-            .probability()
-            .into_data()
-            .try_into_vec::<f32>()
-            .map_err(|e| Error::data(format!("{e:?}")))?;
-        let g =
-            o.gamma.into_data().try_into_vec::<f32>().map_err(|e| Error::data(format!("{e:?}")))?;
-        for k in 0..chunk.len() {
-            out.push(DeepMaps {
-                p: p[k * n..(k + 1) * n].to_vec(),
-                gamma: g[k * n..(k + 1) * n].to_vec(),
-            });
-        }
+        let o = m.model.forward(scans_to_tensor(chunk, cfg, &m.device)?);
+        out.extend(o.to_maps(cfg.cartesian)?);
     }
     Ok(out)
 }

@@ -28,8 +28,8 @@ fn shipped_weights_decode_and_give_the_recorded_validation_iou() {
         let masks = Masks::new(&cfg.cartesian, cfg.polar.max_range_m());
         let mut c = Confusion::default();
         for (f, o) in frames.iter().zip(&maps) {
-            assert!(o.gamma.iter().all(|g| g.is_finite() && *g > 0.0));
-            let pred: Vec<bool> = o.p.iter().map(|&p| p > 0.5).collect();
+            assert!(o.gamma().iter().all(|g| g.is_finite() && *g > 0.0));
+            let pred: Vec<bool> = o.p().iter().map(|&p| p > 0.5).collect();
             c.merge(&score_frame(&pred, &f.labels, &f.observability, &f.truth, &masks).observed);
         }
         let got = [c.iou_occupied(), c.iou_free()];
