@@ -824,7 +824,7 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
             let polar = scan.to_polar_grid(&cfg.polar)?;
             let maps = radar_ism::zoo::infer_scans(&m, &[polar.as_slice()])?;
             let masks = ProxyMasks::of(scan, &sampler)?;
-            let counts = ProxyCounts::of(&maps[0].p(), &masks);
+            let counts = ProxyCounts::of(maps[0].p(), &masks);
             total.merge(&counts);
             let f = counts.fractions();
             let inside: Vec<f32> = maps[0]
@@ -848,18 +848,18 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
             let mut sorted = maps[0].gamma().to_vec();
             sorted.sort_by(f32::total_cmp);
             let seg = radar_ism::render::segmentation_rgba(&radar_ism::render::segment::classify(
-                &maps[0].p(),
-                &maps[0].gamma(),
+                maps[0].p(),
+                maps[0].gamma(),
                 sorted[sorted.len() / 2],
             ));
             let cfar: Vec<u8> = masks.detected.iter().map(|&d| d as u8).collect();
             let row = figures::Picture::row(&[
                 figures::cartesian_radar(&sampler, &polar)?,
-                figures::heat_map(&g, &maps[0].p(), radar_ism::render::Colormap::Greys, 0.0, 1.0)?
+                figures::heat_map(&g, maps[0].p(), radar_ism::render::Colormap::Greys, 0.0, 1.0)?
                     .mask_outside(&sampler.inside),
                 figures::heat_map(
                     &g,
-                    &maps[0].gamma(),
+                    maps[0].gamma(),
                     radar_ism::render::Colormap::Inferno,
                     0.0,
                     2.0,
@@ -948,7 +948,7 @@ fn proxies_on_simulated_frames(
         let mut total = ProxyCounts::default();
         for (f, mask) in frames.iter().zip(&masks) {
             let maps = radar_ism::zoo::infer_scans(&m, &[f.scan.as_slice()])?;
-            total.merge(&ProxyCounts::of(&maps[0].p(), mask));
+            total.merge(&ProxyCounts::of(maps[0].p(), mask));
         }
         rows.push((id.to_string(), total));
     }
@@ -1054,7 +1054,7 @@ fn run(cli: Cli) -> Result<()> {
                 radar_ism::geometry::PolarToCartesian::new(cfg.polar, cfg.cartesian).inside;
             write_atomic(
                 &out.join(format!("{stem}.p.png")),
-                &figures::heat_map(&g, &maps[0].p(), radar_ism::render::Colormap::Greys, 0.0, 1.0)?
+                &figures::heat_map(&g, maps[0].p(), radar_ism::render::Colormap::Greys, 0.0, 1.0)?
                     .mask_outside(&inside)
                     .png()?,
             )?;
@@ -1062,7 +1062,7 @@ fn run(cli: Cli) -> Result<()> {
                 &out.join(format!("{stem}.gamma.png")),
                 &figures::heat_map(
                     &g,
-                    &maps[0].gamma(),
+                    maps[0].gamma(),
                     radar_ism::render::Colormap::Inferno,
                     0.0,
                     2.0,
@@ -1073,12 +1073,12 @@ fn run(cli: Cli) -> Result<()> {
             write_npy_f32(
                 &out.join(format!("{stem}.p.npy")),
                 &[g.height as u64, g.width as u64],
-                &maps[0].p(),
+                maps[0].p(),
             )?;
             write_npy_f32(
                 &out.join(format!("{stem}.gamma.npy")),
                 &[g.height as u64, g.width as u64],
-                &maps[0].gamma(),
+                maps[0].gamma(),
             )?;
             eprintln!("wrote occupancy and uncertainty of {} to {}", scan.display(), out.display());
         }

@@ -243,8 +243,8 @@ fn deep_pictures(
 ) -> Result<()> {
     let g = sampler.cartesian;
     let mut row = vec![
-        figures::heat_map(&g, &o.p(), Colormap::Greys, 0.0, 1.0)?.mask_outside(&sampler.inside),
-        figures::heat_map(&g, &o.gamma(), Colormap::Inferno, 0.0, 2.0)?
+        figures::heat_map(&g, o.p(), Colormap::Greys, 0.0, 1.0)?.mask_outside(&sampler.inside),
+        figures::heat_map(&g, o.gamma(), Colormap::Inferno, 0.0, 2.0)?
             .mask_outside(&sampler.inside),
     ];
     let mut sorted: Vec<f32> = o.gamma().to_vec();
@@ -252,8 +252,8 @@ fn deep_pictures(
     for q in [0.25, 0.5, 0.75] {
         let t = sorted[((sorted.len() - 1) as f64 * q) as usize];
         let seg = crate::render::segmentation_rgba(&crate::render::segment::classify(
-            &o.p(),
-            &o.gamma(),
+            o.p(),
+            o.gamma(),
             t,
         ));
         row.push(

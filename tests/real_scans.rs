@@ -40,7 +40,7 @@ fn proxies(zoo: &Zoo, id: &str, scans: &[NavtechScan]) -> ((f64, f64, f64), f64)
     for s in scans {
         let polar = s.to_polar_grid(&cfg.polar).unwrap();
         let maps = infer_scans(&m, &[polar.as_slice()]).unwrap();
-        total.merge(&ProxyCounts::of(&maps[0].p(), &ProxyMasks::of(s, &sampler).unwrap()));
+        total.merge(&ProxyCounts::of(maps[0].p(), &ProxyMasks::of(s, &sampler).unwrap()));
         let inside: Vec<f32> =
             maps[0].p().iter().zip(&sampler.inside).filter(|(_, i)| **i).map(|(p, _)| *p).collect();
         spread += inside.iter().map(|p| (p - 0.5).abs() as f64).sum::<f64>() / inside.len() as f64;
