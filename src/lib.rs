@@ -5,7 +5,8 @@
 //! (ICRA 2019). One crate, compiled natively and to WebAssembly.
 //!
 //! The data path reads in one direction: world -> scan and labels ([`sim`], [`navtech`]) ->
-//! CFAR ([`cfar`]) or the model ([`model`]) -> map -> metric ([`eval`]) or picture.
+//! CFAR ([`cfar`]) or the model ([`model`]) -> map -> metric ([`eval`]) or picture, and maps
+//! fused over a drive ([`mapping`]).
 #![warn(missing_docs)]
 
 #[cfg(not(target_arch = "wasm32"))]
@@ -17,6 +18,7 @@ pub mod eval;
 pub mod figures;
 pub mod geometry;
 pub mod loss;
+pub mod mapping;
 pub mod model;
 pub mod navtech;
 #[cfg(not(target_arch = "wasm32"))]

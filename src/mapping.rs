@@ -1,0 +1,656 @@
+//! Occupancy grid mapping over a drive: inverse-sensor-model maps fused with the sensor's poses
+//! by the binary Bayes filter (Thrun, Burgard & Fox, *Probabilistic Robotics*, table 9.1), the
+//! classical inverse sensor model of CFAR detections along a beam, and the exports robotics
+//! users load (ROS `map_server`'s PGM + YAML pair, a `nav_msgs/OccupancyGrid`-shaped JSON).
+//!
+//! The paper's point (section I) is that an ISM which says "unknown" (p = 0.5) where it cannot
+//! see leaves the map alone there: in log-odds the update `logit(p) - logit(prior)` is 0. A
+//! classical detector's ISM calls everything short of the first detection free, occluded or
+//! not.
+//!
+//! The map is a fixed grid in the world frame (X east, Y north), stored like a picture of it:
+//! row 0 is the northern edge, column 0 the western (a [`CartesianGrid`] looking north, so the
+//! truth rasteriser and the figures read it as they read a frame). ROS's layout (row 0 at the
+//! origin, the south-west corner) is produced on export.
+
+use crate::error::{Error, Result};
+use crate::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
+use crate::model::IsmMap;
+use crate::probit::logit;
+use crate::sim::Pose;
+
+/// `map_server`'s default thresholds: occupied above 0.65, free below 0.196.
+pub const ROS_OCCUPIED_THRESH: f32 = 0.65;
+/// See [`ROS_OCCUPIED_THRESH`].
+pub const ROS_FREE_THRESH: f32 = 0.196;
+
+/// How the map is laid out and how it forgets.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapperConfig {
+    /// Side of a map cell (m).
+    pub cell_size_m: f64,
+    /// Cells along X (east).
+    pub width: usize,
+    /// Cells along Y (north).
+    pub height: usize,
+    /// World position of the map's south-west corner (m), as ROS's `origin`.
+    pub origin_m: [f64; 2],
+    /// Prior occupancy of every cell.
+    pub prior: f32,
+    /// Clamping of the log-odds (OctoMap's defaults, -2.0 and 3.5: a cell can always change
+    /// back within a few frames).
+    pub l_min: f32,
+    /// See `l_min`.
+    pub l_max: f32,
+    /// Reach of the sensor (m): map cells farther from the sensor are not updated.
+    pub max_range_m: f64,
+    /// Cells whose `gamma` exceeds this are not updated (the paper's Fig. 5(d) segmentation:
+    /// "unknown"). `None` trusts `p` as is.
+    pub gamma_max: Option<f32>,
+    /// Per frame, every cell's log-odds moves this fraction of the way back to the prior
+    /// (0: never), so that what moved away fades.
+    pub decay: f32,
+}
+
+impl Default for MapperConfig {
+    fn default() -> Self {
+        Self {
+            cell_size_m: 0.3,
+            width: 1000,
+            height: 1000,
+            origin_m: [-150.0, -150.0],
+            prior: 0.5,
+            l_min: -2.0,
+            l_max: 3.5,
+            max_range_m: 90.0,
+            gamma_max: None,
+            decay: 0.0,
+        }
+    }
+}
+
+impl MapperConfig {
+    /// Validates every field, naming the one at fault.
+    pub fn validate(&self) -> Result<()> {
+        CartesianGrid::new(self.height, self.width, self.cell_size_m)?;
+        if !self.origin_m.iter().all(|v| v.is_finite() && v.abs() < 1e7) {
+            return Err(Error::param("origin_m", "finite metres", format!("{:?}", self.origin_m)));
+        }
+        if !(self.prior > 0.0 && self.prior < 1.0) {
+            return Err(Error::param("prior", "a probability in (0, 1)", self.prior));
+        }
+        let l0 = logit(self.prior);
+        if !(self.l_min.is_finite() && self.l_max.is_finite() && self.l_min < l0 && l0 < self.l_max)
+        {
+            return Err(Error::param(
+                "l_min / l_max",
+                format!("finite log-odds with l_min < logit(prior) = {l0} < l_max"),
+                format!("{} / {}", self.l_min, self.l_max),
+            ));
+        }
+        if !(self.max_range_m.is_finite() && self.max_range_m > 0.0) {
+            return Err(Error::param("max_range_m", "a positive range", self.max_range_m));
+        }
+        if let Some(g) = self.gamma_max
+            && !(g.is_finite() && g > 0.0)
+        {
+            return Err(Error::param("gamma_max", "a positive gamma", g));
+        }
+        if !(0.0..1.0).contains(&self.decay) {
+            return Err(Error::param("decay", "a fraction in [0, 1)", self.decay));
+        }
+        Ok(())
+    }
+
+    /// A map with cells of `cell_size_m` covering every point within `reach_m` of the poses.
+    pub fn covering(poses: &[Pose], reach_m: f64, cell_size_m: f64) -> Result<Self> {
+        if poses.is_empty() {
+            return Err(Error::data("no poses: a map needs at least one"));
+        }
+        check_poses(poses)?;
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in poses {
+            lo = [lo[0].min(p.x_m), lo[1].min(p.y_m)];
+            hi = [hi[0].max(p.x_m), hi[1].max(p.y_m)];
+        }
+        let side = |k: usize| ((hi[k] - lo[k] + 2.0 * reach_m) / cell_size_m).ceil() as usize + 1;
+        let config = Self {
+            cell_size_m,
+            width: side(0),
+            height: side(1),
+            origin_m: [lo[0] - reach_m, lo[1] - reach_m],
+            max_range_m: reach_m,
+            ..Self::default()
+        };
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The map's cells as a grid looking north (row 0 the northern edge).
+    pub fn grid(&self) -> CartesianGrid {
+        CartesianGrid { height: self.height, width: self.width, cell_size_m: self.cell_size_m }
+    }
+
+    /// World position of the map's centre.
+    pub fn centre_m(&self) -> [f64; 2] {
+        [
+            self.origin_m[0] + 0.5 * self.width as f64 * self.cell_size_m,
+            self.origin_m[1] + 0.5 * self.height as f64 * self.cell_size_m,
+        ]
+    }
+}
+
+fn check_poses(poses: &[Pose]) -> Result<()> {
+    for (i, p) in poses.iter().enumerate() {
+        if !(p.x_m.is_finite() && p.y_m.is_finite() && p.heading_rad.is_finite()) {
+            return Err(Error::data(format!(
+                "pose {i} is ({}, {}, {}), expected finite x, y (m) and yaw (rad)",
+                p.x_m, p.y_m, p.heading_rad
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// A global occupancy grid in log-odds, updated frame by frame.
+#[derive(Debug, Clone)]
+pub struct Mapper {
+    config: MapperConfig,
+    log_odds: Vec<f32>,
+    prior_log_odds: f32,
+    frames: usize,
+}
+
+impl Mapper {
+    /// An empty map (every cell at the prior).
+    pub fn new(config: MapperConfig) -> Result<Self> {
+        config.validate()?;
+        let l0 = logit(config.prior);
+        Ok(Self {
+            log_odds: vec![l0; config.width * config.height],
+            prior_log_odds: l0,
+            config,
+            frames: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &MapperConfig {
+        &self.config
+    }
+
+    /// Frames fused so far.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// Back to the prior everywhere.
+    pub fn reset(&mut self) {
+        self.log_odds.fill(self.prior_log_odds);
+        self.frames = 0;
+    }
+
+    /// The log-odds of every cell (row 0 the northern edge).
+    pub fn log_odds(&self) -> &[f32] {
+        &self.log_odds
+    }
+
+    /// The occupancy probability of every cell.
+    pub fn probability(&self) -> Vec<f32> {
+        self.log_odds.iter().map(|&l| 1.0 / (1.0 + (-l).exp())).collect()
+    }
+
+    /// Whether each cell has moved from the prior (never updated, or only by p = 0.5: unknown).
+    pub fn known(&self) -> Vec<bool> {
+        self.log_odds.iter().map(|&l| (l - self.prior_log_odds).abs() > 1e-6).collect()
+    }
+
+    /// Fuses one ISM map seen from `pose` (the sensor's position and heading in the world
+    /// frame): per map cell within reach, `l += logit(p) - logit(prior)`, clamped to
+    /// `[l_min, l_max]`.
+    ///
+    /// The map is walked cell by cell and each cell reads the ISM map at its own centre, so
+    /// whatever the heading, every cell is updated once per frame: no holes where a rotated
+    /// ISM grid would leave gaps, no cell counted twice. The read is bilinear in the ISM's
+    /// log-odds increments (computed once per ISM cell): nearest sampling would take some ISM
+    /// cells twice and skip others at oblique headings, bilinear uses each in proportion.
+    /// Cells whose four ISM neighbours are not all within the ISM grid are left alone.
+    pub fn update(&mut self, ism: &IsmMap, pose: Pose) -> Result<()> {
+        check_poses(&[pose])?;
+        let cfg = &self.config;
+        let g = *ism.grid();
+        let l0 = self.prior_log_odds;
+        // The increment per ISM cell; NaN marks cells the options drop.
+        let increment: Vec<f32> = ism
+            .p()
+            .iter()
+            .zip(ism.gamma())
+            .map(|(&p, &gamma)| {
+                if cfg.gamma_max.is_some_and(|t| gamma > t) {
+                    f32::NAN
+                } else {
+                    logit(p.clamp(1e-4, 1.0 - 1e-4)) - l0
+                }
+            })
+            .collect();
+        if cfg.decay > 0.0 {
+            let keep = 1.0 - cfg.decay;
+            for l in &mut self.log_odds {
+                *l = l0 + (*l - l0) * keep;
+            }
+        }
+        let (fwd, right) = (
+            [libm::cos(pose.heading_rad), libm::sin(pose.heading_rad)],
+            [libm::sin(pose.heading_rad), -libm::cos(pose.heading_rad)],
+        );
+        let cs = cfg.cell_size_m;
+        let reach = cfg.max_range_m.min(0.5 * (g.height.min(g.width) as f64 - 2.0) * g.cell_size_m);
+        // The map cells whose centres can lie within reach.
+        let col_of = |x: f64| (x - cfg.origin_m[0]) / cs - 0.5;
+        let row_of = |y: f64| cfg.height as f64 - 0.5 - (y - cfg.origin_m[1]) / cs;
+        let clamp_to = |v: f64, n: usize| v.clamp(0.0, n as f64 - 1.0) as usize;
+        let (c0, c1) = (
+            clamp_to(col_of(pose.x_m - reach).floor(), cfg.width),
+            clamp_to(col_of(pose.x_m + reach).ceil(), cfg.width),
+        );
+        let (r0, r1) = (
+            clamp_to(row_of(pose.y_m + reach).floor(), cfg.height),
+            clamp_to(row_of(pose.y_m - reach).ceil(), cfg.height),
+        );
+        let (l_min, l_max) = (cfg.l_min, cfg.l_max);
+        let (ih, iw, ics) = (g.height as f64, g.width as f64, g.cell_size_m);
+        let reach2 = reach * reach;
+        for row in r0..=r1 {
+            let wy = cfg.origin_m[1] + (cfg.height as f64 - 0.5 - row as f64) * cs - pose.y_m;
+            let cells = &mut self.log_odds[row * cfg.width..(row + 1) * cfg.width];
+            for (col, l) in cells.iter_mut().enumerate().take(c1 + 1).skip(c0) {
+                let wx = cfg.origin_m[0] + (col as f64 + 0.5) * cs - pose.x_m;
+                if wx * wx + wy * wy > reach2 {
+                    continue;
+                }
+                // Sensor frame (x forward, y right), then the ISM grid's fractional cell.
+                let x = wx * fwd[0] + wy * fwd[1];
+                let y = wx * right[0] + wy * right[1];
+                let (fr, fc) = (0.5 * ih - 0.5 - x / ics, y / ics + 0.5 * iw - 0.5);
+                let (r, c) = (fr.floor(), fc.floor());
+                if r < 0.0 || c < 0.0 || r + 1.0 >= ih || c + 1.0 >= iw {
+                    continue;
+                }
+                let (r, c, dr, dc) = (r as usize, c as usize, (fr - r) as f32, (fc - c) as f32);
+                let k = r * g.width + c;
+                let v = (1.0 - dr) * ((1.0 - dc) * increment[k] + dc * increment[k + 1])
+                    + dr * ((1.0 - dc) * increment[k + g.width] + dc * increment[k + g.width + 1]);
+                if v.is_nan() {
+                    continue;
+                }
+                *l = (*l + v).clamp(l_min, l_max);
+            }
+        }
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// The map as ROS's `nav_msgs/OccupancyGrid` (row 0 at the origin, the south-west corner;
+    /// `-1` unknown, else the occupancy in percent).
+    pub fn to_occupancy_grid(&self, frame_id: &str) -> OccupancyGrid {
+        let cfg = &self.config;
+        let known = self.known();
+        let p = self.probability();
+        let mut data = Vec::with_capacity(p.len());
+        for row in (0..cfg.height).rev() {
+            for col in 0..cfg.width {
+                let k = row * cfg.width + col;
+                data.push(if known[k] { (p[k] * 100.0).round() as i8 } else { -1 });
+            }
+        }
+        OccupancyGrid {
+            header: Header { frame_id: frame_id.to_string() },
+            info: MapMetaData {
+                resolution: cfg.cell_size_m,
+                width: cfg.width,
+                height: cfg.height,
+                origin: RosPose {
+                    position: [cfg.origin_m[0], cfg.origin_m[1], 0.0],
+                    orientation: [0.0, 0.0, 0.0, 1.0],
+                },
+            },
+            data,
+        }
+    }
+
+    /// The map as `map_saver` writes it (trinary PGM: occupied 0, free 254, unknown 205) and
+    /// the YAML `map_server` reads beside it, naming `image`.
+    pub fn to_map_server(
+        &self,
+        image: &str,
+        occupied_thresh: f32,
+        free_thresh: f32,
+    ) -> (Vec<u8>, String) {
+        let cfg = &self.config;
+        let known = self.known();
+        let pixels: Vec<u8> = self
+            .probability()
+            .iter()
+            .zip(&known)
+            .map(|(&p, &k)| match () {
+                _ if !k => 205,
+                _ if p > occupied_thresh => 0,
+                _ if p < free_thresh => 254,
+                _ => 205,
+            })
+            .collect();
+        let mut pgm =
+            format!("P5\n# radar-ism map\n{} {}\n255\n", cfg.width, cfg.height).into_bytes();
+        pgm.extend_from_slice(&pixels);
+        let yaml = format!(
+            "image: {image}\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: {occupied_thresh}\nfree_thresh: {free_thresh}\n",
+            cfg.cell_size_m, cfg.origin_m[0], cfg.origin_m[1]
+        );
+        (pgm, yaml)
+    }
+}
+
+/// `nav_msgs/OccupancyGrid`, as JSON (`rosbridge`'s field names).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct OccupancyGrid {
+    /// `std_msgs/Header` (the frame only).
+    pub header: Header,
+    /// `nav_msgs/MapMetaData`.
+    pub info: MapMetaData,
+    /// Row-major from the origin: -1 unknown, 0..100 occupancy in percent.
+    pub data: Vec<i8>,
+}
+
+/// `std_msgs/Header`'s frame.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Header {
+    /// The frame the map is in (e.g. `map`).
+    pub frame_id: String,
+}
+
+/// `nav_msgs/MapMetaData`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct MapMetaData {
+    /// Metres per cell.
+    pub resolution: f64,
+    /// Cells along X.
+    pub width: usize,
+    /// Cells along Y.
+    pub height: usize,
+    /// The pose of cell (0, 0)'s corner.
+    pub origin: RosPose,
+}
+
+/// `geometry_msgs/Pose` as position `[x, y, z]` and quaternion `[x, y, z, w]`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RosPose {
+    /// Position (m).
+    pub position: [f64; 3],
+    /// Orientation (identity: the map is axis-aligned with the world).
+    pub orientation: [f64; 4],
+}
+
+/// The textbook inverse sensor model of detections along a beam (Thrun et al., table 9.2,
+/// for a range sensor): per azimuth, cells short of the first detection free, detection cells
+/// occupied, the rest unknown.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeamModel {
+    /// Occupancy given to a detection cell.
+    pub p_occ: f32,
+    /// Occupancy given to a cell the beam crossed before its first detection.
+    pub p_free: f32,
+    /// Whether detections past the first count as occupied too (a radar sees past first
+    /// returns; cells between them stay unknown either way).
+    pub later_detections: bool,
+}
+
+impl BeamModel {
+    /// Validates the probabilities.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.p_occ > 0.5 && self.p_occ < 1.0) {
+            return Err(Error::param("p_occ", "a probability in (0.5, 1)", self.p_occ));
+        }
+        if !(self.p_free > 0.0 && self.p_free < 0.5) {
+            return Err(Error::param("p_free", "a probability in (0, 0.5)", self.p_free));
+        }
+        Ok(())
+    }
+
+    /// The polar occupancy of polar detections (`azimuths x range_bins`).
+    pub fn polar(&self, detections: &[bool], grid: &PolarGrid) -> Result<Vec<f32>> {
+        self.validate()?;
+        crate::error::ensure_len(
+            "detections",
+            detections.len(),
+            grid.len(),
+            &format!("{} azimuths x {} range bins", grid.azimuths, grid.range_bins),
+        )?;
+        let mut p = vec![0.5f32; detections.len()];
+        for (beam, out) in
+            detections.chunks_exact(grid.range_bins).zip(p.chunks_exact_mut(grid.range_bins))
+        {
+            let first = beam.iter().position(|&d| d).unwrap_or(beam.len());
+            out[..first].fill(self.p_free);
+            for (o, &d) in out.iter_mut().zip(beam).skip(first) {
+                if d {
+                    *o = self.p_occ;
+                    if !self.later_detections {
+                        break;
+                    }
+                }
+            }
+        }
+        Ok(p)
+    }
+
+    /// [`BeamModel::polar`] on the sampler's Cartesian grid, as an ISM map (unknown outside
+    /// the range).
+    pub fn map(&self, detections: &[bool], sampler: &PolarToCartesian) -> Result<IsmMap> {
+        let polar = self.polar(detections, &sampler.polar)?;
+        IsmMap::from_probability(sampler.cartesian, sampler.sample(&polar, 0.5)?)
+    }
+}
+
+/// The lidar's labels as an ISM map (the upper reference): observed occupied `p_occ`, observed
+/// free `p_free`, the rest (unobserved, partially observed) unknown.
+pub fn lidar_map(
+    grid: CartesianGrid,
+    labels: &[u8],
+    observability: &[u8],
+    model: &BeamModel,
+) -> Result<IsmMap> {
+    use crate::sim::lidar::observability::OBSERVED;
+    model.validate()?;
+    crate::error::ensure_len("labels", labels.len(), grid.len(), "height x width")?;
+    crate::error::ensure_len("observability", observability.len(), grid.len(), "height x width")?;
+    let p = labels
+        .iter()
+        .zip(observability)
+        .map(|(&y, &o)| match (o == OBSERVED, y == 1) {
+            (true, true) => model.p_occ,
+            (true, false) => model.p_free,
+            _ => 0.5,
+        })
+        .collect();
+    IsmMap::from_probability(grid, p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pose(x_m: f64, y_m: f64, heading_rad: f64) -> Pose {
+        Pose { x_m, y_m, heading_rad }
+    }
+
+    /// A small ISM grid with one value everywhere.
+    fn uniform(p: f32) -> IsmMap {
+        IsmMap::from_probability(CartesianGrid::new(40, 40, 0.5).unwrap(), vec![p; 1600]).unwrap()
+    }
+
+    fn small() -> MapperConfig {
+        MapperConfig {
+            cell_size_m: 0.5,
+            width: 80,
+            height: 60,
+            origin_m: [-20.0, -15.0],
+            max_range_m: 8.0,
+            ..MapperConfig::default()
+        }
+    }
+
+    #[test]
+    fn unknown_is_a_no_op_and_updates_commute() {
+        let mut m = Mapper::new(small()).unwrap();
+        m.update(&uniform(0.5), pose(0.0, 0.0, 0.3)).unwrap();
+        assert!(m.known().iter().all(|k| !k), "p = 0.5 leaves every cell at the prior");
+        let (a, b) = (uniform(0.7), uniform(0.3));
+        let (pa, pb) = (pose(1.0, 0.5, 0.2), pose(-2.0, 1.0, 2.0));
+        let mut ab = Mapper::new(MapperConfig { l_max: 50.0, l_min: -50.0, ..small() }).unwrap();
+        ab.update(&a, pa).unwrap();
+        ab.update(&b, pb).unwrap();
+        let mut ba = Mapper::new(MapperConfig { l_max: 50.0, l_min: -50.0, ..small() }).unwrap();
+        ba.update(&b, pb).unwrap();
+        ba.update(&a, pa).unwrap();
+        let worst =
+            ab.log_odds().iter().zip(ba.log_odds()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        assert!(worst < 1e-5, "order matters by {worst}");
+    }
+
+    #[test]
+    fn clamping_bounds_the_log_odds_so_a_cell_can_change_back() {
+        let mut m = Mapper::new(small()).unwrap();
+        for _ in 0..50 {
+            m.update(&uniform(0.95), pose(0.0, 0.0, 0.0)).unwrap();
+        }
+        assert!(m.log_odds().iter().all(|&l| l <= 3.5));
+        assert!(m.log_odds().contains(&3.5));
+        // Three frames of free space bring the sensor's own cell back below 0.5.
+        for _ in 0..3 {
+            m.update(&uniform(0.1), pose(0.0, 0.0, 0.0)).unwrap();
+        }
+        let centre = m.config().grid().cell_of(0.0, 0.0).map(|(r, c)| r * 80 + c).unwrap();
+        assert!(m.probability()[centre] < 0.5);
+    }
+
+    #[test]
+    fn every_cell_within_reach_is_updated_once_whatever_the_heading() {
+        for heading in [0.0, 0.3, std::f64::consts::FRAC_PI_4, 2.0, -1.1] {
+            let mut m = Mapper::new(MapperConfig { l_max: 50.0, l_min: -50.0, ..small() }).unwrap();
+            m.update(&uniform(0.75), pose(0.25, -0.25, heading)).unwrap();
+            let step = logit(0.75);
+            let cfg = m.config().clone();
+            for (k, &l) in m.log_odds().iter().enumerate() {
+                let (row, col) = (k / cfg.width, k % cfg.width);
+                let x = cfg.origin_m[0] + (col as f64 + 0.5) * 0.5 - 0.25;
+                let y = cfg.origin_m[1] + (cfg.height as f64 - 0.5 - row as f64) * 0.5 + 0.25;
+                let r = (x * x + y * y).sqrt();
+                if r < 7.5 {
+                    assert!((l - step).abs() < 1e-4, "heading {heading}: cell at {r} m has {l}");
+                } else if r > 8.0 {
+                    assert_eq!(l, 0.0, "heading {heading}: cell at {r} m beyond reach");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_wall_ahead_lands_where_the_pose_puts_it() {
+        // The ISM sees one occupied cell 5 m ahead; the sensor stands at (3, 2) facing north,
+        // so the map's occupied cell is at (3, 7).
+        let g = CartesianGrid::new(40, 40, 0.5).unwrap();
+        let mut p = vec![0.5f32; g.len()];
+        let (r, c) = g.cell_of(5.0, 0.0).unwrap();
+        for dr in 0..2 {
+            for dc in 0..2 {
+                p[(r - 1 + dr) * g.width + c - 1 + dc] = 0.9;
+            }
+        }
+        let mut m = Mapper::new(small()).unwrap();
+        m.update(
+            &IsmMap::from_probability(g, p).unwrap(),
+            pose(3.0, 2.0, std::f64::consts::FRAC_PI_2),
+        )
+        .unwrap();
+        let prob = m.probability();
+        let best = (0..prob.len()).max_by(|&a, &b| prob[a].total_cmp(&prob[b])).unwrap();
+        let cfg = m.config();
+        let x = cfg.origin_m[0] + (best % cfg.width) as f64 * 0.5 + 0.25;
+        let y = cfg.origin_m[1] + (cfg.height as f64 - 0.5 - (best / cfg.width) as f64) * 0.5;
+        assert!((x - 3.0).abs() <= 0.5 && (y - 7.0).abs() <= 0.5, "peak at ({x}, {y})");
+    }
+
+    #[test]
+    fn a_high_gamma_is_dropped_and_decay_fades_towards_the_prior() {
+        let g = CartesianGrid::new(40, 40, 0.5).unwrap();
+        let sure = IsmMap::new(g, vec![3.0; 1600], vec![0.1; 1600], vec![0.95; 1600]).unwrap();
+        let unsure = IsmMap::new(g, vec![3.0; 1600], vec![3.0; 1600], vec![0.75; 1600]).unwrap();
+        let mut m = Mapper::new(MapperConfig { gamma_max: Some(1.0), ..small() }).unwrap();
+        m.update(&unsure, pose(0.0, 0.0, 0.0)).unwrap();
+        assert!(m.known().iter().all(|k| !k));
+        m.update(&sure, pose(0.0, 0.0, 0.0)).unwrap();
+        assert!(m.known().iter().any(|&k| k));
+        let mut d = Mapper::new(MapperConfig { decay: 0.5, ..small() }).unwrap();
+        d.update(&sure, pose(0.0, 0.0, 0.0)).unwrap();
+        let before: f32 = d.log_odds().iter().sum();
+        d.update(&uniform(0.5), pose(0.0, 0.0, 0.0)).unwrap();
+        let after: f32 = d.log_odds().iter().sum();
+        assert!((after - 0.5 * before).abs() < 1e-3 * before.abs());
+    }
+
+    #[test]
+    fn bad_options_and_poses_are_errors() {
+        assert!(Mapper::new(MapperConfig { prior: 1.0, ..small() }).is_err());
+        assert!(Mapper::new(MapperConfig { l_min: 0.5, ..small() }).is_err());
+        assert!(Mapper::new(MapperConfig { width: 0, ..small() }).is_err());
+        assert!(Mapper::new(MapperConfig { decay: 1.0, ..small() }).is_err());
+        let mut m = Mapper::new(small()).unwrap();
+        let e = m.update(&uniform(0.7), pose(f64::NAN, 0.0, 0.0)).unwrap_err().to_string();
+        assert!(e.contains("pose"), "{e}");
+        assert!(MapperConfig::covering(&[], 10.0, 0.3).is_err());
+    }
+
+    #[test]
+    fn exports_follow_ros_conventions() {
+        let mut m = Mapper::new(small()).unwrap();
+        // Occupied ahead (north of) the sensor, free behind.
+        let g = CartesianGrid::new(40, 40, 0.5).unwrap();
+        let p: Vec<f32> = (0..g.len()).map(|k| if k / 40 < 20 { 0.9 } else { 0.1 }).collect();
+        m.update(
+            &IsmMap::from_probability(g, p).unwrap(),
+            pose(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        )
+        .unwrap();
+        let grid = m.to_occupancy_grid("map");
+        assert_eq!(grid.data.len(), 80 * 60);
+        assert_eq!(grid.info.origin.position, [-20.0, -15.0, 0.0]);
+        // Row 0 of the ROS data is the southern edge: at the sensor's column, south is free.
+        let (row_south, row_north) = ((15.0 - 3.0) / 0.5, (15.0 + 3.0) / 0.5);
+        let col = (20.0 / 0.5) as usize;
+        assert!(grid.data[row_south as usize * 80 + col] < 20);
+        assert!(grid.data[row_north as usize * 80 + col] > 80);
+        assert_eq!(grid.data[0], -1, "the corner was never seen");
+        let (pgm, yaml) = m.to_map_server("map.pgm", ROS_OCCUPIED_THRESH, ROS_FREE_THRESH);
+        assert!(pgm.starts_with(b"P5\n"));
+        assert_eq!(pgm.len() - pgm.iter().rposition(|&b| b == b'\n').unwrap() - 1, 80 * 60);
+        assert!(yaml.contains("origin: [-20, -15, 0.0]") && yaml.contains("free_thresh: 0.196"));
+    }
+
+    #[test]
+    fn the_beam_model_frees_up_to_the_first_detection_and_leaves_the_rest_unknown() {
+        let grid = PolarGrid::new(4, 10, 1.0).unwrap();
+        let mut d = vec![false; 40];
+        d[3] = true;
+        d[7] = true;
+        let m = BeamModel { p_occ: 0.8, p_free: 0.3, later_detections: false };
+        let p = m.polar(&d, &grid).unwrap();
+        assert_eq!(&p[..10], &[0.3, 0.3, 0.3, 0.8, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5]);
+        assert!(p[10..20].iter().all(|&v| v == 0.3), "a beam with no detection is free");
+        let later = BeamModel { later_detections: true, ..m }.polar(&d, &grid).unwrap();
+        assert_eq!(later[7], 0.8);
+        assert!(BeamModel { p_occ: 0.4, ..m }.validate().is_err());
+        assert!(m.polar(&d[..39], &grid).is_err());
+    }
+}
