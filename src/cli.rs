@@ -158,6 +158,76 @@ enum Command {
         #[arg(long)]
         range_resolution: Option<f64>,
     },
+    /// Fuse a folder of Navtech scans into one occupancy grid map with their poses, written as
+    /// ROS users load it: map.pgm + map.yaml (map_server), map.json (nav_msgs/OccupancyGrid)
+    /// and map.png, into OUT.
+    Map {
+        /// Folder of Navtech polar PNGs.
+        scans: PathBuf,
+        /// Poses: the manifest.json `simulate` writes, or a relative odometry CSV in the Oxford
+        /// Radar RobotCar layout (radar_odometry.csv).
+        #[arg(long)]
+        poses: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Shipped models index.
+        #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
+        models: PathBuf,
+        /// The deep model.
+        #[arg(long, default_value = "deep-ism")]
+        model: String,
+        /// Map cell size (m).
+        #[arg(long, default_value_t = 0.3)]
+        cell: f64,
+        /// Drop cells whose gamma exceeds this (the Fig. 5(d) "unknown").
+        #[arg(long)]
+        gamma_max: Option<f32>,
+        /// Metres per range bin of the scans (default: guessed from the bin count).
+        #[arg(long)]
+        range_resolution: Option<f64>,
+    },
+    /// Fuse whole simulated drives into maps (deep ISM, CFAR beam ISM, lidar labels) with the
+    /// binary Bayes filter and score them against the town's true occupancy (table, JSON and
+    /// pictures in OUT).
+    MapEval {
+        /// train, validation or test.
+        #[arg(long, default_value = "test")]
+        split: Split,
+        /// Data-set seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Drives to fuse.
+        #[arg(long, default_value_t = 20)]
+        drives: usize,
+        /// Frames per drive (at most the simulator's 40).
+        #[arg(long, default_value_t = 40)]
+        frames: usize,
+        /// Training drives on which the CFAR beam model's p_occ / p_free are tuned.
+        #[arg(long, default_value_t = 4)]
+        tune_drives: usize,
+        /// Map cell size (m).
+        #[arg(long, default_value_t = 0.3)]
+        cell: f64,
+        /// Tuned detector parameters (the 1D CA-CFAR's are used).
+        #[arg(long, default_value = "results/tuned-baselines.json")]
+        baselines: PathBuf,
+        /// Shipped models index.
+        #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
+        models: PathBuf,
+        /// The deep model.
+        #[arg(long, default_value = "deep-ism")]
+        model: String,
+        /// Also fuse the deep ISM dropping cells whose gamma exceeds this (Fig. 5(d)).
+        #[arg(long)]
+        gamma_max: Option<f32>,
+        /// Pictures of the first drives.
+        #[arg(long, default_value_t = 3)]
+        pictures: usize,
+        /// Output folder.
+        #[arg(long, default_value = "results/mapping")]
+        out: PathBuf,
+    },
     /// Print a model's structure as JSON (levels, channels, kernels, paddings, skips, FLOPs):
     /// what `scripts/onnx_twin.py` builds its twin from.
     Plan {
@@ -463,6 +533,262 @@ fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
     });
     write_atomic(out, serde_json::to_string_pretty(&json).expect("json").as_bytes())?;
     eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn map_drive(
+    scans: &Path,
+    poses: &Path,
+    out: &Path,
+    models: &Path,
+    model: &str,
+    cell: f64,
+    gamma_max: Option<f32>,
+    range_resolution: Option<f64>,
+) -> Result<()> {
+    use radar_ism::mapping::{Mapper, MapperConfig, poses as posed};
+    let text = radar_ism::error::read_file(poses)?;
+    let named = if poses.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) {
+        posed::from_manifest(&text)
+    } else {
+        posed::from_oxford_odometry(&String::from_utf8_lossy(&text))
+    }
+    .map_err(|e| Error::data(format!("{}: {e}", poses.display())))?;
+    // The scans the poses name that the folder holds, in the poses' order.
+    let found: Vec<(PathBuf, radar_ism::sim::Pose)> = named
+        .iter()
+        .filter_map(|s| {
+            let file =
+                if s.name.ends_with(".png") { s.name.clone() } else { format!("{}.png", s.name) };
+            // Only plain file names: a manifest cannot point outside the scans' folder.
+            let plain = Path::new(&file).file_name().is_some_and(|f| f == file.as_str());
+            let path = scans.join(&file);
+            (plain && path.is_file()).then_some((path, s.pose))
+        })
+        .collect();
+    if found.is_empty() {
+        return Err(Error::data(format!(
+            "none of the {} scans {} names is in {}",
+            named.len(),
+            poses.display(),
+            scans.display()
+        )));
+    }
+    let zoo = radar_ism::zoo::Zoo::load(models)?;
+    let m = zoo.model(model)?;
+    let cfg = m.model.config().clone();
+    let trail: Vec<radar_ism::sim::Pose> = found.iter().map(|(_, p)| *p).collect();
+    let mut mapper = Mapper::new(MapperConfig {
+        gamma_max,
+        ..MapperConfig::covering(&trail, cfg.polar.max_range_m(), cell)?
+    })?;
+    let bar = progress(found.len(), "mapping");
+    for (path, pose) in &found {
+        let s = NavtechScan::decode_png(&radar_ism::error::read_file(path)?, range_resolution)
+            .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
+        let polar = s.to_polar_grid(&cfg.polar)?;
+        let ism = radar_ism::zoo::infer_scans(&m, &[polar.as_slice()])?;
+        mapper.update(&ism[0], *pose)?;
+        bar.inc(1);
+    }
+    bar.finish();
+    std::fs::create_dir_all(out)?;
+    let (pgm, yaml) = mapper.to_map_server(
+        "map.pgm",
+        radar_ism::mapping::ROS_OCCUPIED_THRESH,
+        radar_ism::mapping::ROS_FREE_THRESH,
+    );
+    let grid = mapper.to_occupancy_grid("map");
+    let c = mapper.config();
+    let picture_trail: Vec<(usize, usize)> =
+        trail.iter().filter_map(|p| c.cell_of(p.x_m, p.y_m)).collect();
+    let png = figures::fused_map(
+        &c.grid(),
+        &mapper.probability(),
+        &mapper.known(),
+        &vec![true; c.width * c.height],
+        &picture_trail,
+    )?
+    .png()?;
+    // Everything is encoded before the first file is written: a failure leaves nothing.
+    let json = serde_json::to_vec(&grid).map_err(|e| Error::data(e.to_string()))?;
+    write_atomic(&out.join("map.pgm"), &pgm)?;
+    write_atomic(&out.join("map.yaml"), yaml.as_bytes())?;
+    write_atomic(&out.join("map.json"), &json)?;
+    write_atomic(&out.join("map.png"), &png)?;
+    eprintln!(
+        "fused {} scans into a {} x {} map of {} m cells: {}/map.pgm, map.yaml, map.json, map.png",
+        found.len(),
+        c.width,
+        c.height,
+        c.cell_size_m,
+        out.display()
+    );
+    Ok(())
+}
+
+struct MapEvalArgs {
+    split: Split,
+    seed: u64,
+    drives: usize,
+    frames: usize,
+    tune_drives: usize,
+    cell: f64,
+    baselines: PathBuf,
+    models: PathBuf,
+    model: String,
+    gamma_max: Option<f32>,
+    pictures: usize,
+    out: PathBuf,
+}
+
+fn map_eval(a: &MapEvalArgs) -> Result<()> {
+    use radar_ism::mapping::eval::{Drive, MapCounts, Source, Thresholds, tune_beam};
+    if !(1..=1000).contains(&a.drives) || !(1..=1000).contains(&a.tune_drives) {
+        return Err(Error::param("drives / tune-drives", "1 to 1000", a.drives.max(a.tune_drives)));
+    }
+    if !(1..=100_000).contains(&a.frames) {
+        return Err(Error::param("frames", "1 to 100000", a.frames));
+    }
+    let cfar = load_detectors(&a.baselines)?
+        .into_iter()
+        .find_map(|d| match d {
+            radar_ism::cfar::Detector::Cfar1dPolar(c) => Some(c),
+            _ => None,
+        })
+        .ok_or_else(|| {
+            Error::data(format!("{}: no cfar-1d-polar detector", a.baselines.display()))
+        })?;
+    let zoo = radar_ism::zoo::Zoo::load(&a.models)?;
+    let deep = zoo.model(&a.model)?;
+    let cfg = SimConfig::default();
+    let sampler = PolarToCartesian::new(cfg.polar, cfg.cartesian);
+    let t = Thresholds::default();
+    std::fs::create_dir_all(&a.out)?;
+    // The CFAR beam model, tuned on training drives as the detectors were.
+    let train = Dataset::new(cfg.clone(), Split::Train, 0)?;
+    let bar = progress(a.tune_drives, "simulating training drives");
+    let tuning: Vec<Drive> = (0..a.tune_drives)
+        .map(|d| {
+            let drive = Drive::simulate(&train.drive(d)?, a.frames.min(20), a.cell);
+            bar.inc(1);
+            drive
+        })
+        .collect::<Result<_>>()?;
+    bar.finish();
+    let candidates = radar_ism::mapping::eval::beam_candidates().len();
+    let bar = progress(candidates, "tuning the CFAR beam model");
+    let (beam, tuned) = tune_beam(&tuning, cfar, &sampler, t, &|| bar.inc(1))?;
+    bar.finish();
+    drop(tuning);
+    let lidar = radar_ism::mapping::BeamModel { p_occ: 0.9, p_free: 0.2, later_detections: false };
+    let mut sources: Vec<(String, Source<'_>, Option<f32>)> = vec![
+        ("lidar labels".into(), Source::Lidar(lidar), None),
+        ("CFAR beam ISM".into(), Source::Beam { detector: cfar, model: beam }, None),
+        (a.model.clone(), Source::Deep { model: &deep, gamma_max: None }, None),
+    ];
+    if let Some(g) = a.gamma_max {
+        sources.push((
+            format!("{} (gamma <= {g})", a.model),
+            Source::Deep { model: &deep, gamma_max: Some(g) },
+            Some(g),
+        ));
+    }
+    let ds = Dataset::new(cfg.clone(), a.split, a.seed)?;
+    let mut totals = vec![MapCounts::default(); sources.len()];
+    let bar = progress(a.drives, "fusing drives");
+    for d in 0..a.drives {
+        let drive = Drive::simulate(&ds.drive(d)?, a.frames, a.cell)?;
+        let mut row = Vec::new();
+        let grid = drive.map.grid();
+        let trail: Vec<(usize, usize)> =
+            drive.poses().iter().filter_map(|p| drive.map.cell_of(p.x_m, p.y_m)).collect();
+        if d < a.pictures {
+            row.push(figures::binary_map(&grid, &drive.truth)?.mask_outside(&drive.region));
+        }
+        let mut deep_isms = None;
+        for (k, (_, source, gamma_max)) in sources.iter().enumerate() {
+            let isms = match source {
+                Source::Deep { .. } => {
+                    deep_isms.get_or_insert(drive.isms(source, &sampler)?).clone()
+                }
+                _ => drive.isms(source, &sampler)?,
+            };
+            let map = drive.fuse(&isms, *gamma_max, 0.0)?;
+            totals[k].merge(&drive.score(&map, t));
+            if d < a.pictures {
+                row.push(figures::fused_map(
+                    &grid,
+                    &map.probability(),
+                    &map.known(),
+                    &drive.region,
+                    &trail,
+                )?);
+            }
+        }
+        if d < a.pictures {
+            write_atomic(
+                &a.out.join(format!("drive{d}.png")),
+                &figures::Picture::row(&row)?.png()?,
+            )?;
+        }
+        bar.inc(1);
+    }
+    bar.finish();
+    let command = format!(
+        "radar-ism map-eval --split {} --seed {} --drives {} --frames {} --tune-drives {} --cell {} --model {}{} --out {}",
+        a.split,
+        a.seed,
+        a.drives,
+        a.frames,
+        a.tune_drives,
+        a.cell,
+        a.model,
+        a.gamma_max.map(|g| format!(" --gamma-max {g}")).unwrap_or_default(),
+        a.out.display()
+    );
+    let scores: Vec<_> = totals.iter().map(MapCounts::scores).collect();
+    let mut md = format!(
+        "# Maps of whole drives against the true occupancy\n\nCommand: `{command}`, {}.\n\n{} drives of the {} split, {} frames each, fused with the binary Bayes filter (cells of {} m, log-odds clamped to [-2, 3.5], bilinear in the ISM's log-odds). Occupied means p > {}, free p < {} (map_server's defaults). Scored: cells within the radar's reach of some pose, less the inside of objects. The CFAR beam ISM is the 1D CA-CFAR of Table I through the textbook beam model, p_occ {} / p_free {}{}, tuned on {} training drives (mean IoU {:.3}); the lidar map puts p 0.9 on observed occupied and 0.2 on observed free labels.\n\n",
+        today(),
+        a.drives,
+        a.split,
+        a.frames,
+        a.cell,
+        t.occupied,
+        t.free,
+        beam.p_occ,
+        beam.p_free,
+        if beam.later_detections {
+            ", later detections occupied too"
+        } else {
+            ", first detection only"
+        },
+        a.tune_drives,
+        0.5 * (tuned.occupied_iou + tuned.free_iou),
+    );
+    md.push_str("| map | occupied IoU | free IoU | truly occupied called free | unknown | ECE |\n|---|---|---|---|---|---|\n");
+    for ((name, _, _), s) in sources.iter().zip(&scores) {
+        md.push_str(&format!(
+            "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+            s.occupied_iou, s.free_iou, s.wrongly_free, s.unknown, s.ece
+        ));
+    }
+    md.push_str("\nPictures: `driveK.png` = truth (occupied white), then each map in the order of the table (p in grey, white occupied; never updated in blue; the drive's poses in red).\n");
+    print!("{md}");
+    write_atomic(&a.out.join("map-eval.md"), md.as_bytes())?;
+    let json = serde_json::json!({
+        "command": command,
+        "thresholds": t,
+        "beam_model": beam,
+        "beam_model_training_scores": tuned,
+        "maps": sources.iter().zip(&scores).map(|((name, _, _), s)| serde_json::json!({"map": name, "scores": s})).collect::<Vec<_>>(),
+    });
+    write_atomic(
+        &a.out.join("map-eval.json"),
+        serde_json::to_string_pretty(&json).expect("json").as_bytes(),
+    )?;
     Ok(())
 }
 
@@ -1088,6 +1414,36 @@ fn run(cli: Cli) -> Result<()> {
         Command::RealEval { real, models, index, out, range_resolution, sim_count } => {
             real_eval(&real, &models, &index, &out, range_resolution, sim_count)?
         }
+        Command::Map { scans, poses, out, models, model, cell, gamma_max, range_resolution } => {
+            map_drive(&scans, &poses, &out, &models, &model, cell, gamma_max, range_resolution)?
+        }
+        Command::MapEval {
+            split,
+            seed,
+            drives,
+            frames,
+            tune_drives,
+            cell,
+            baselines,
+            models,
+            model,
+            gamma_max,
+            pictures,
+            out,
+        } => map_eval(&MapEvalArgs {
+            split,
+            seed,
+            drives,
+            frames,
+            tune_drives,
+            cell,
+            baselines,
+            models,
+            model,
+            gamma_max,
+            pictures,
+            out,
+        })?,
         Command::Plan { config } => {
             let plan = radar_ism::model::IsmConfig::load(&config)?.plan()?;
             println!(

@@ -127,6 +127,36 @@ pub fn heat_map(
     })
 }
 
+/// Colour of map cells no frame has moved from the prior.
+pub const UNKNOWN_RGBA: [u8; 4] = [58, 72, 104, 255];
+
+/// A map fused over a drive, north up: p in grey (white occupied, black free), cells still at
+/// the prior in [`UNKNOWN_RGBA`], cells outside `region` in the panel colour, and the drive's
+/// `trail` (map cells of its poses) in red.
+pub fn fused_map(
+    grid: &CartesianGrid,
+    p: &[f32],
+    known: &[bool],
+    region: &[bool],
+    trail: &[(usize, usize)],
+) -> Result<Picture> {
+    crate::error::ensure_len("known", known.len(), p.len(), "one per cell")?;
+    let mut picture = heat_map(grid, p, Colormap::Greys, 0.0, 1.0)?;
+    for (px, &k) in picture.rgba.chunks_exact_mut(4).zip(known) {
+        if !k {
+            px.copy_from_slice(&UNKNOWN_RGBA);
+        }
+    }
+    let mut picture = picture.mask_outside(region);
+    for &(r, c) in trail {
+        if r < grid.height && c < grid.width {
+            let k = 4 * (r * grid.width + c);
+            picture.rgba[k..k + 4].copy_from_slice(&[230, 60, 50, 255]);
+        }
+    }
+    Ok(picture)
+}
+
 /// A town from above, north up, `cell_m` metres per pixel: what stands in the truth band in
 /// white, what is lower (kerbs, roundabout islands' kerbs) in grey, and the drive's `route`
 /// (poses in the town frame) in red, its start marked green.

@@ -13,6 +13,10 @@
 //! truth rasteriser and the figures read it as they read a frame). ROS's layout (row 0 at the
 //! origin, the south-west corner) is produced on export.
 
+#[cfg(not(target_arch = "wasm32"))]
+pub mod eval;
+pub mod poses;
+
 use crate::error::{Error, Result};
 use crate::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
 use crate::model::IsmMap;
@@ -130,6 +134,14 @@ impl MapperConfig {
     /// The map's cells as a grid looking north (row 0 the northern edge).
     pub fn grid(&self) -> CartesianGrid {
         CartesianGrid { height: self.height, width: self.width, cell_size_m: self.cell_size_m }
+    }
+
+    /// The cell `(row, column)` holding world point `(x, y)`, if on the map.
+    pub fn cell_of(&self, x_m: f64, y_m: f64) -> Option<(usize, usize)> {
+        let col = ((x_m - self.origin_m[0]) / self.cell_size_m).floor();
+        let up = ((y_m - self.origin_m[1]) / self.cell_size_m).floor();
+        (col >= 0.0 && up >= 0.0 && (col as usize) < self.width && (up as usize) < self.height)
+            .then(|| (self.height - 1 - up as usize, col as usize))
     }
 
     /// World position of the map's centre.

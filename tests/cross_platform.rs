@@ -51,3 +51,44 @@ fn native_output_of_the_tiny_fixture_model_is_stable() {
     let spread = p.iter().fold(0.0f32, |m, v| m.max(*v)) - p.iter().fold(1.0f32, |m, v| m.min(*v));
     assert!(spread > 1e-3, "spread {spread}");
 }
+
+/// The drive of `mapper_fixture_*`: three synthetic ISM maps on the paper's grid, fused at three
+/// poses; `tests/wasm_node.rs` fuses the same through the JS API and must agree within 1e-5.
+fn synthetic_p(frame: usize) -> Vec<f32> {
+    (0..600 * 600).map(|k| 0.5 + 0.45 * (k as f32 * 1e-3 + frame as f32).sin()).collect()
+}
+
+#[test]
+fn native_fused_map_of_the_synthetic_drive_is_stable() {
+    use radar_ism::geometry::CartesianGrid;
+    use radar_ism::mapping::{Mapper, MapperConfig};
+    use radar_ism::model::IsmMap;
+    let mut m = Mapper::new(MapperConfig {
+        cell_size_m: 0.5,
+        width: 120,
+        height: 100,
+        origin_m: [-30.0, -25.0],
+        max_range_m: 20.0,
+        ..MapperConfig::default()
+    })
+    .unwrap();
+    for (k, (x_m, y_m, heading_rad)) in
+        [(0.0, 0.0, 0.0), (2.0, 1.0, 0.4), (4.0, 3.0, 1.2)].into_iter().enumerate()
+    {
+        let ism = IsmMap::from_probability(CartesianGrid::paper(), synthetic_p(k)).unwrap();
+        m.update(&ism, radar_ism::sim::Pose { x_m, y_m, heading_rad }).unwrap();
+    }
+    let l = m.log_odds();
+    if std::env::var("RADAR_ISM_BLESS").is_ok() {
+        std::fs::write(
+            fixture("mapper_log_odds.f32"),
+            l.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>(),
+        )
+        .unwrap();
+    }
+    let want = f32s(&std::fs::read(fixture("mapper_log_odds.f32")).unwrap());
+    assert_eq!(l.len(), want.len());
+    let worst = l.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-6, "the fused map moved by {worst}");
+    assert!(l.iter().filter(|v| v.abs() > 0.1).count() > 1000, "the drive updates the map");
+}

@@ -172,3 +172,42 @@ fn the_page_asks_the_library_for_grids_and_pictures() {
     assert!(wasm::segmentation_image(f32a(&p), f32a(&gamma[1..]), 1.0).is_err());
     assert!(wasm::segmentation_image(f32a(&p), f32a(&gamma), f64::NAN).is_err());
 }
+
+#[wasm_bindgen_test]
+fn the_mapper_fuses_a_drive_as_natively_and_refuses_bad_input() {
+    let synthetic_p = |frame: usize| -> Vec<f32> {
+        (0..600 * 600).map(|k| 0.5 + 0.45 * (k as f32 * 1e-3 + frame as f32).sin()).collect()
+    };
+    let options = obj(serde_json::json!({
+        "cellSizeM": 0.5, "width": 120, "height": 100, "originM": [-30.0, -25.0], "maxRangeM": 20.0
+    }));
+    let mut m = wasm::Mapper::new(options).unwrap();
+    for (k, (x, y, yaw)) in
+        [(0.0, 0.0, 0.0), (2.0, 1.0, 0.4), (4.0, 3.0, 1.2)].into_iter().enumerate()
+    {
+        m.update(f32a(&synthetic_p(k)), obj(serde_json::json!({ "x": x, "y": y, "yaw": yaw })))
+            .unwrap();
+    }
+    assert_eq!(m.frames(), 3);
+    let want = f32s(include_bytes!("fixtures/mapper_log_odds.f32"));
+    let got = m.log_odds();
+    assert_eq!(got.len(), want.len());
+    let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "wasm vs native {worst}");
+    assert_eq!(m.rgba().unwrap().len(), 120 * 100 * 4);
+    assert!(m.to_occupancy_grid(None).is_ok());
+    // Bad options, poses and maps are errors; the mapper stays usable after them.
+    assert!(wasm::Mapper::new(obj(serde_json::json!({ "prior": 1.5 }))).is_err());
+    assert!(wasm::Mapper::new(obj(serde_json::json!({ "cell": 0.3 }))).is_err());
+    let pose = || obj(serde_json::json!({ "x": 0.0, "y": 0.0, "yaw": 0.0 }));
+    assert!(m.update(f32a(&[0.5; 10]), pose()).is_err());
+    assert!(m.update(f32a(&synthetic_p(0)), obj(serde_json::json!({ "x": 0.0 }))).is_err());
+    assert!(m.update(wasm_bindgen::JsValue::from_str("p"), pose()).is_err());
+    let mut nan = synthetic_p(0);
+    nan[7] = f32::NAN;
+    assert!(m.update(f32a(&nan), pose()).is_err());
+    assert_eq!(m.frames(), 3);
+    m.reset();
+    assert_eq!(m.frames(), 0);
+    assert!(m.log_odds().iter().all(|&l| l == 0.0));
+}

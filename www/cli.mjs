@@ -5,6 +5,15 @@
 //   node www/cli.mjs infer IN_DIR --out OUT_DIR [--model NAME|WEIGHTS.bpk] [--workers N]
 //                    [--gamma-threshold G] [--range-resolution M] [--backend auto|cpu]
 //
+//   node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model NAME|WEIGHTS.bpk]
+//                    [--gamma-max G] [--cell M] [--range-resolution M]
+//
+// `map` fuses the scans of IN_DIR that FILE names (the manifest.json `radar-ism simulate`
+// writes, or an Oxford Radar RobotCar radar_odometry.csv) into one occupancy grid with the
+// binary Bayes filter (the library's Mapper, as natively) and writes map.pgm + map.yaml
+// (ROS map_server), map.json (nav_msgs/OccupancyGrid) and map.png into OUT_DIR, each atomically
+// and only once every scan has been fused.
+//
 // Scans: Navtech-layout polar PNGs (Oxford Radar RobotCar / Boreas, and what `radar-ism
 // simulate` writes) and `.npy` (f32 or u8, shape (400, 300)). Per scan it writes the folder
 // OUT_DIR/STEM/ with p.npy, gamma.npy, occupancy.png, uncertainty.png and segmentation.png,
@@ -30,6 +39,7 @@ const LABEL_SUFFIXES = ['.labels.png', '.observability.png', '.truth.png', '.fig
 const WORKER_ROLE = 'radar-ism-cli-worker';
 
 const USAGE = `usage: node www/cli.mjs infer IN_DIR --out OUT_DIR [options]
+       node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model M] [--gamma-max G] [--cell M]
 
 options:
   --model NAME|FILE.bpk    shipped variant from www/models/index.json (default: its default)
@@ -38,6 +48,9 @@ options:
   --gamma-threshold G      cells with gamma above G are unknown in the segmentation (default 1)
   --range-resolution M     metres per range bin of the PNG scans (default: from the bin count)
   --backend auto|cpu       inference backend (default cpu; Node has no WebGPU)
+  --poses FILE             (map) manifest.json of \`radar-ism simulate\` or radar_odometry.csv
+  --gamma-max G            (map) cells whose gamma exceeds G are not fused (default: none)
+  --cell M                 (map) map cell size in metres (default 0.3)
   -h, --help               this text`;
 
 class UsageError extends Error {}
@@ -266,6 +279,9 @@ function parse(argv) {
       'gamma-threshold': { type: 'string', default: '1' },
       'range-resolution': { type: 'string', default: '0' },
       backend: { type: 'string', default: 'cpu' },
+      poses: { type: 'string' },
+      'gamma-max': { type: 'string' },
+      cell: { type: 'string', default: '0.3' },
       help: { type: 'boolean', short: 'h' },
     },
     });
@@ -275,7 +291,7 @@ function parse(argv) {
   const { values, positionals } = parsed;
   if (values.help) { console.log(USAGE); process.exit(0); }
   const [command, inDir, ...rest] = positionals;
-  if (command !== 'infer') throw new UsageError(`unknown command ${command ?? '(none)'}: expected \`infer\``);
+  if (command !== 'infer' && command !== 'map') throw new UsageError(`unknown command ${command ?? '(none)'}: expected \`infer\` or \`map\``);
   if (!inDir || rest.length) throw new UsageError('expected exactly one input folder');
   if (!fs.existsSync(inDir) || !fs.statSync(inDir).isDirectory()) throw new UsageError(`${inDir} is not a folder`);
   if (!values.out) throw new UsageError('--out OUT_DIR is required');
@@ -286,7 +302,17 @@ function parse(argv) {
   const rangeResolution = Number(values['range-resolution']);
   if (!Number.isFinite(rangeResolution) || rangeResolution < 0 || rangeResolution > 10) throw new UsageError(`--range-resolution ${values['range-resolution']}: expected metres per bin in (0, 10] (0 guesses from the bin count)`);
   if (!['auto', 'cpu'].includes(values.backend)) throw new UsageError(`--backend ${values.backend}: expected auto or cpu`);
-  return { inDir: path.resolve(inDir), outDir: path.resolve(values.out), model: resolveModel(values.model), workers, gammaThreshold, rangeResolution, backend: values.backend };
+  const common = { command, inDir: path.resolve(inDir), outDir: path.resolve(values.out), model: resolveModel(values.model), rangeResolution, backend: values.backend };
+  if (command === 'map') {
+    if (!values.poses) throw new UsageError('map: --poses FILE is required (manifest.json or radar_odometry.csv)');
+    if (!fs.existsSync(values.poses)) throw new UsageError(`--poses ${values.poses} does not exist`);
+    const cell = Number(values.cell);
+    if (!Number.isFinite(cell) || cell < 0.05 || cell > 10) throw new UsageError(`--cell ${values.cell}: expected metres in [0.05, 10]`);
+    const gammaMax = values['gamma-max'] === undefined ? undefined : Number(values['gamma-max']);
+    if (gammaMax !== undefined && !(Number.isFinite(gammaMax) && gammaMax > 0)) throw new UsageError(`--gamma-max ${values['gamma-max']}: expected a number > 0`);
+    return { ...common, poses: path.resolve(values.poses), cell, gammaMax };
+  }
+  return { ...common, workers, gammaThreshold };
 }
 
 function markdownTable(rows) {
@@ -294,8 +320,50 @@ function markdownTable(rows) {
   return ['| Method | Occupied | Free | Mean |', '| --- | --- | --- | --- |', ...rows.map((r) => `| ${r.method} | ${f(r.occupied)} | ${f(r.free)} | ${f(r.mean)} |`)].join('\n');
 }
 
+/** `map`: every posed scan fused in order on this thread, then the four files written. */
+async function mapMain(opts) {
+  const ism = loadWasm();
+  const grids = ism.modelGrids();
+  const [AZIMUTHS, RANGE_BINS, REACH] = [grids.azimuths, grids.rangeBins, grids.maxRangeM];
+  grids.free();
+  const text = fs.readFileSync(opts.poses, 'utf8');
+  const posed = opts.poses.toLowerCase().endsWith('.json') ? ism.posesFromManifest(text) : ism.posesFromOdometry(text);
+  // Only plain file names inside IN_DIR: a manifest cannot point elsewhere.
+  const scans = posed
+    .map((s) => ({ ...s, file: s.name.endsWith('.png') ? s.name : `${s.name}.png` }))
+    .filter((s) => path.basename(s.file) === s.file && fs.existsSync(path.join(opts.inDir, s.file)));
+  if (!scans.length) throw new UsageError(`none of the ${posed.length} scans ${opts.poses} names is in ${opts.inDir}`);
+  const [xs, ys] = [scans.map((s) => s.x), scans.map((s) => s.y)];
+  const origin = [Math.min(...xs) - REACH, Math.min(...ys) - REACH];
+  const side = (v) => Math.ceil((Math.max(...v) - Math.min(...v) + 2 * REACH) / opts.cell) + 1;
+  const mapper = new ism.Mapper({ cellSizeM: opts.cell, width: side(xs), height: side(ys), originM: origin, maxRangeM: REACH, ...(opts.gammaMax ? { gammaMax: opts.gammaMax } : {}) });
+  const net = await ism.Ism.create(new Uint8Array(fs.readFileSync(opts.model.weights)), { backend: opts.backend, config: JSON.parse(fs.readFileSync(opts.model.config, 'utf8')), ...(opts.model.sha256 ? { sha256: opts.model.sha256 } : {}) });
+  for (const [k, s] of scans.entries()) {
+    const scan = ism.decodeNavtechPng(new Uint8Array(fs.readFileSync(path.join(opts.inDir, s.file))), opts.rangeResolution);
+    const map = await net.infer(scan, AZIMUTHS, RANGE_BINS);
+    mapper.update(map, { x: s.x, y: s.y, yaw: s.yaw });
+    map.free();
+    process.stderr.write(`${process.stderr.isTTY ? '\r\x1b[2K' : ''}[${k + 1}/${scans.length}] ${s.file} fused${process.stderr.isTTY ? '' : '\n'}`);
+  }
+  if (process.stderr.isTTY) process.stderr.write('\n');
+  // Everything is encoded before the first file is written.
+  const { pgm, yaml } = mapper.toMapServer('map.pgm');
+  const files = {
+    'map.pgm': pgm,
+    'map.yaml': yaml,
+    'map.json': JSON.stringify(mapper.toOccupancyGrid('map')),
+    'map.png': ism.encodePngRgba(mapper.rgba(), mapper.width, mapper.height),
+  };
+  fs.mkdirSync(opts.outDir, { recursive: true });
+  for (const [name, data] of Object.entries(files)) writeAtomic(path.join(opts.outDir, name), data);
+  const summary = `fused ${scans.length} scans into a ${mapper.width} x ${mapper.height} map of ${opts.cell} m cells: ${Object.keys(files).join(', ')} in ${opts.outDir}\n`;
+  process.stdout.write(summary);
+  return 0;
+}
+
 async function main() {
   const opts = parse(process.argv.slice(2));
+  if (opts.command === 'map') return mapMain(opts);
   fs.mkdirSync(opts.outDir, { recursive: true });
   // Sets a killed run left half-written are dropped.
   for (const n of fs.readdirSync(opts.outDir)) if (n.startsWith(PARTIAL_PREFIX)) fs.rmSync(path.join(opts.outDir, n), { recursive: true, force: true });

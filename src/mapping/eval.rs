@@ -1,0 +1,368 @@
+//! Maps of whole simulated drives, fused from the deep ISM, the CFAR beam ISM and the lidar's
+//! labels, scored against the town's true occupancy (`radar-ism map-eval`).
+//!
+//! The truth is the town's static objects in the truth height band, rasterised by the rule
+//! every frame's truth uses ([`crate::sim::lidar::truth`]) on the map's grid. It is scored
+//! where the drive could have seen: cells within the radar's reach of some pose, less the
+//! inside of objects (a cell of a footprint whose four neighbours are all occupied: no sensor
+//! sees into a building, and counting its interior would score the footprints' areas rather
+//! than the maps). Moving objects are not in the truth: a map of a drive is a map of what
+//! stays.
+
+use super::{BeamModel, Mapper, MapperConfig, lidar_map};
+use crate::cfar::{CaCfar, DEFAULT_SPAN_DB};
+use crate::error::Result;
+use crate::geometry::PolarToCartesian;
+use crate::model::IsmMap;
+use crate::sim::{Frame, Pose, Simulator};
+use crate::zoo::{DeepModel, infer};
+use rayon::prelude::*;
+
+/// How maps are thresholded and fused.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Thresholds {
+    /// Occupied above this probability.
+    pub occupied: f32,
+    /// Free below this probability.
+    pub free: f32,
+}
+
+impl Default for Thresholds {
+    fn default() -> Self {
+        Self { occupied: super::ROS_OCCUPIED_THRESH, free: super::ROS_FREE_THRESH }
+    }
+}
+
+/// Where the inverse sensor model of a map comes from.
+pub enum Source<'a> {
+    /// The deep ISM's p (dropping cells whose gamma exceeds `gamma_max`, if given).
+    Deep {
+        /// The model.
+        model: &'a DeepModel,
+        /// The Fig. 5(d) cut.
+        gamma_max: Option<f32>,
+    },
+    /// CFAR detections along each beam through the textbook beam model.
+    Beam {
+        /// The detector (1D CA-CFAR along range, as tuned for Table I).
+        detector: CaCfar,
+        /// Its beam model.
+        model: BeamModel,
+    },
+    /// The lidar's labels (the upper reference).
+    Lidar(BeamModel),
+}
+
+/// One drive's frames with everything a map needs.
+pub struct Drive {
+    /// The frames, in order.
+    pub frames: Vec<Frame>,
+    /// The town's true static occupancy on the map's grid.
+    pub truth: Vec<u8>,
+    /// The cells scored.
+    pub region: Vec<bool>,
+    /// The map's layout (covering every pose's reach).
+    pub map: MapperConfig,
+}
+
+impl Drive {
+    /// The first `frames` frames of a simulated drive (generated in parallel), the truth and
+    /// the scored region on a map of `cell_size_m` covering them.
+    pub fn simulate(sim: &Simulator, frames: usize, cell_size_m: f64) -> Result<Self> {
+        let frames: Vec<Frame> =
+            (0..frames.min(sim.len())).into_par_iter().map(|i| sim.frame(i)).collect();
+        let poses: Vec<Pose> = frames.iter().map(|f| f.pose).collect();
+        let reach = sim.config().polar.max_range_m();
+        let map = MapperConfig::covering(&poses, reach, cell_size_m)?;
+        let grid = map.grid();
+        let statics: Vec<&crate::sim::world::Object> = sim.world().statics.iter().collect();
+        let truth = crate::sim::lidar::truth(
+            &sim.config().lidar,
+            &statics,
+            map.centre_m(),
+            std::f64::consts::FRAC_PI_2,
+            &grid,
+        );
+        let mut region = vec![false; grid.len()];
+        for p in &poses {
+            for_cells_within(&map, p, reach, |k| region[k] = true);
+        }
+        let (h, w) = (grid.height, grid.width);
+        let occupied = |r: usize, c: usize| truth[r * w + c] > 0;
+        for r in 1..h.saturating_sub(1) {
+            for c in 1..w.saturating_sub(1) {
+                if occupied(r, c)
+                    && occupied(r - 1, c)
+                    && occupied(r + 1, c)
+                    && occupied(r, c - 1)
+                    && occupied(r, c + 1)
+                {
+                    region[r * w + c] = false;
+                }
+            }
+        }
+        Ok(Self { frames, truth, region, map })
+    }
+
+    /// The poses of the frames.
+    pub fn poses(&self) -> Vec<Pose> {
+        self.frames.iter().map(|f| f.pose).collect()
+    }
+
+    /// The ISM maps of every frame from `source` on the model's `sampler` grid.
+    pub fn isms(&self, source: &Source<'_>, sampler: &PolarToCartesian) -> Result<Vec<IsmMap>> {
+        match source {
+            Source::Deep { model, .. } => infer(model, &self.frames),
+            Source::Beam { detector, model } => self
+                .frames
+                .par_iter()
+                .map(|f| {
+                    let d = detector.detect_polar(&f.scan, &sampler.polar, DEFAULT_SPAN_DB)?;
+                    model.map(&d, sampler)
+                })
+                .collect(),
+            Source::Lidar(model) => self
+                .frames
+                .iter()
+                .map(|f| lidar_map(sampler.cartesian, &f.labels, &f.observability, model))
+                .collect(),
+        }
+    }
+
+    /// The map fused from `isms` (one per frame) with the frames' poses.
+    pub fn fuse(&self, isms: &[IsmMap], gamma_max: Option<f32>, decay: f32) -> Result<Mapper> {
+        let mut m = Mapper::new(MapperConfig { gamma_max, decay, ..self.map.clone() })?;
+        for (ism, f) in isms.iter().zip(&self.frames) {
+            m.update(ism, f.pose)?;
+        }
+        Ok(m)
+    }
+
+    /// The counts of a fused map against the truth.
+    pub fn score(&self, map: &Mapper, t: Thresholds) -> MapCounts {
+        let mut c = MapCounts::default();
+        let known = map.known();
+        for (k, p) in map.probability().into_iter().enumerate() {
+            if !self.region[k] {
+                continue;
+            }
+            let truth = self.truth[k] > 0;
+            let occ = known[k] && p > t.occupied;
+            let free = known[k] && p < t.free;
+            c.cells += 1;
+            c.truth_occupied += truth as u64;
+            c.occ_tp += (occ && truth) as u64;
+            c.occ_union += (occ || truth) as u64;
+            c.free_tp += (free && !truth) as u64;
+            c.free_union += (free || !truth) as u64;
+            c.wrongly_free += (free && truth) as u64;
+            c.unknown += (!occ && !free) as u64;
+            if known[k] {
+                let b = ((p * CALIBRATION_BINS as f32) as usize).min(CALIBRATION_BINS - 1);
+                c.calibration[b].0 += p as f64;
+                c.calibration[b].1 += truth as u64 as f64;
+                c.calibration[b].2 += 1.0;
+            }
+        }
+        c
+    }
+}
+
+/// Calls `f` with the index of every map cell whose centre lies within `reach_m` of `pose`.
+fn for_cells_within(map: &MapperConfig, pose: &Pose, reach_m: f64, mut f: impl FnMut(usize)) {
+    let cs = map.cell_size_m;
+    let (cx, cy) = ((pose.x_m - map.origin_m[0]) / cs, (pose.y_m - map.origin_m[1]) / cs);
+    let n = (reach_m / cs).ceil() as i64 + 1;
+    let r2 = (reach_m / cs) * (reach_m / cs);
+    for dy in -n..=n {
+        for dx in -n..=n {
+            let (col, up) = (cx.floor() as i64 + dx, cy.floor() as i64 + dy);
+            if col < 0 || up < 0 || col as usize >= map.width || up as usize >= map.height {
+                continue;
+            }
+            let (ex, ey) = (col as f64 + 0.5 - cx, up as f64 + 0.5 - cy);
+            if ex * ex + ey * ey <= r2 {
+                f((map.height - 1 - up as usize) * map.width + col as usize);
+            }
+        }
+    }
+}
+
+/// Reliability bins of the fused probability.
+pub const CALIBRATION_BINS: usize = 10;
+
+/// Counts of one or more fused maps against the truth (they add up over drives).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MapCounts {
+    /// Scored cells.
+    pub cells: u64,
+    /// Truly occupied scored cells.
+    pub truth_occupied: u64,
+    /// Called occupied and occupied.
+    pub occ_tp: u64,
+    /// Called occupied or occupied.
+    pub occ_union: u64,
+    /// Called free and free.
+    pub free_tp: u64,
+    /// Called free or free.
+    pub free_union: u64,
+    /// Called free but occupied (what a planner would drive into).
+    pub wrongly_free: u64,
+    /// Called neither.
+    pub unknown: u64,
+    /// Per bin of p: sum of p, occupied count, cells (known cells only).
+    pub calibration: [(f64, f64, f64); CALIBRATION_BINS],
+}
+
+impl MapCounts {
+    /// Adds another map's counts.
+    pub fn merge(&mut self, o: &MapCounts) {
+        self.cells += o.cells;
+        self.truth_occupied += o.truth_occupied;
+        self.occ_tp += o.occ_tp;
+        self.occ_union += o.occ_union;
+        self.free_tp += o.free_tp;
+        self.free_union += o.free_union;
+        self.wrongly_free += o.wrongly_free;
+        self.unknown += o.unknown;
+        for (a, b) in self.calibration.iter_mut().zip(&o.calibration) {
+            a.0 += b.0;
+            a.1 += b.1;
+            a.2 += b.2;
+        }
+    }
+
+    /// The scores.
+    pub fn scores(&self) -> MapScores {
+        let r = |a: u64, b: u64| if b == 0 { 0.0 } else { a as f64 / b as f64 };
+        let known: f64 = self.calibration.iter().map(|b| b.2).sum();
+        let ece = if known == 0.0 {
+            0.0
+        } else {
+            self.calibration.iter().map(|&(p, y, _)| (p - y).abs()).sum::<f64>() / known
+        };
+        MapScores {
+            occupied_iou: r(self.occ_tp, self.occ_union),
+            free_iou: r(self.free_tp, self.free_union),
+            wrongly_free: r(self.wrongly_free, self.truth_occupied),
+            unknown: r(self.unknown, self.cells),
+            ece,
+            cells: self.cells,
+        }
+    }
+}
+
+/// What a fused map scores.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct MapScores {
+    /// IoU of the cells called occupied with the truly occupied.
+    pub occupied_iou: f64,
+    /// IoU of the cells called free with the truly free.
+    pub free_iou: f64,
+    /// Fraction of truly occupied cells called free.
+    pub wrongly_free: f64,
+    /// Fraction of scored cells called neither.
+    pub unknown: f64,
+    /// Expected calibration error of the fused p against the truth (known cells).
+    pub ece: f64,
+    /// Scored cells.
+    pub cells: u64,
+}
+
+/// The beam models a grid search tries for the CFAR ISM.
+pub fn beam_candidates() -> Vec<BeamModel> {
+    let mut out = Vec::new();
+    for p_occ in [0.6, 0.7, 0.8, 0.9] {
+        for p_free in [0.2, 0.3, 0.4, 0.45] {
+            for later_detections in [false, true] {
+                out.push(BeamModel { p_occ, p_free, later_detections });
+            }
+        }
+    }
+    out
+}
+
+/// The candidate whose fused maps have the highest mean of occupied and free IoU over
+/// `drives` (the training split's, as the detectors were tuned), with its scores.
+pub fn tune_beam(
+    drives: &[Drive],
+    detector: CaCfar,
+    sampler: &PolarToCartesian,
+    t: Thresholds,
+    tried: &(dyn Fn() + Sync),
+) -> Result<(BeamModel, MapScores)> {
+    // Detections once per frame; each candidate only re-fuses.
+    let detections: Vec<Vec<Vec<bool>>> = drives
+        .iter()
+        .map(|d| {
+            d.frames
+                .par_iter()
+                .map(|f| detector.detect_polar(&f.scan, &sampler.polar, DEFAULT_SPAN_DB))
+                .collect::<Result<Vec<_>>>()
+        })
+        .collect::<Result<_>>()?;
+    let scored: Vec<(BeamModel, MapScores)> = beam_candidates()
+        .into_par_iter()
+        .map(|model| {
+            let mut total = MapCounts::default();
+            for (drive, dets) in drives.iter().zip(&detections) {
+                let isms =
+                    dets.iter().map(|d| model.map(d, sampler)).collect::<Result<Vec<_>>>()?;
+                total.merge(&drive.score(&drive.fuse(&isms, None, 0.0)?, t));
+            }
+            tried();
+            Ok((model, total.scores()))
+        })
+        .collect::<Result<_>>()?;
+    let mean = |s: &MapScores| 0.5 * (s.occupied_iou + s.free_iou);
+    scored
+        .into_iter()
+        .reduce(|a, b| if mean(&b.1) > mean(&a.1) { b } else { a })
+        .ok_or_else(|| crate::Error::data("no beam-model candidates"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{Dataset, SimConfig, Split};
+
+    #[test]
+    fn counts_add_up_and_score_a_perfect_map_perfectly() {
+        let mut c = MapCounts {
+            cells: 10,
+            truth_occupied: 2,
+            occ_tp: 2,
+            occ_union: 2,
+            free_tp: 8,
+            free_union: 8,
+            ..Default::default()
+        };
+        c.calibration[9] = (2.0, 2.0, 2.0);
+        c.calibration[0] = (0.0, 0.0, 8.0);
+        let s = c.scores();
+        assert_eq!(
+            (s.occupied_iou, s.free_iou, s.wrongly_free, s.unknown, s.ece),
+            (1.0, 1.0, 0.0, 0.0, 0.0)
+        );
+        let mut twice = c;
+        twice.merge(&c);
+        assert_eq!(twice.cells, 20);
+        assert_eq!(twice.scores().occupied_iou, 1.0);
+    }
+
+    #[test]
+    fn the_region_covers_the_reach_and_leaves_out_the_inside_of_buildings() {
+        let cfg = SimConfig { frames_per_drive: 4, ..SimConfig::default() };
+        let sim = Dataset::new(cfg, Split::Test, 0).unwrap().drive(0).unwrap();
+        let d = Drive::simulate(&sim, 2, 1.0).unwrap();
+        let g = d.map.grid();
+        assert_eq!(d.truth.len(), g.len());
+        let scored = d.region.iter().filter(|&&r| r).count();
+        let interior = (0..g.len()).filter(|&k| d.truth[k] > 0 && !d.region[k]).count();
+        // pi r^2 at 1 m cells for r = 90 m, a little more for two poses, less the interiors.
+        let disc = std::f64::consts::PI * 90.0 * 90.0;
+        let within = (scored + interior) as f64;
+        assert!(within > disc && within < 1.2 * disc, "{scored} + {interior} cells");
+        assert!(interior > 0, "building interiors are left out");
+    }
+}
