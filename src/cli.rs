@@ -191,42 +191,8 @@ enum Command {
     /// binary Bayes filter and score them against the town's true occupancy (table, JSON and
     /// pictures in OUT).
     MapEval {
-        /// train, validation or test.
-        #[arg(long, default_value = "test")]
-        split: Split,
-        /// Data-set seed.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Drives to fuse.
-        #[arg(long, default_value_t = 20)]
-        drives: usize,
-        /// Frames per drive (at most the simulator's 40).
-        #[arg(long, default_value_t = 40)]
-        frames: usize,
-        /// Training drives on which the CFAR beam model's p_occ / p_free are tuned.
-        #[arg(long, default_value_t = 4)]
-        tune_drives: usize,
-        /// Map cell size (m).
-        #[arg(long, default_value_t = 0.3)]
-        cell: f64,
-        /// Tuned detector parameters (the 1D CA-CFAR's are used).
-        #[arg(long, default_value = "results/tuned-baselines.json")]
-        baselines: PathBuf,
-        /// Shipped models index.
-        #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
-        models: PathBuf,
-        /// The deep model.
-        #[arg(long, default_value = "deep-ism")]
-        model: String,
-        /// Also fuse the deep ISM dropping cells whose gamma exceeds this (Fig. 5(d)).
-        #[arg(long)]
-        gamma_max: Option<f32>,
-        /// Pictures of the first drives.
-        #[arg(long, default_value_t = 3)]
-        pictures: usize,
-        /// Output folder.
-        #[arg(long, default_value = "results/mapping")]
-        out: PathBuf,
+        #[command(flatten)]
+        args: MapEvalArgs,
     },
     /// Print a model's structure as JSON (levels, channels, kernels, paddings, skips, FLOPs):
     /// what `scripts/onnx_twin.py` builds its twin from.
@@ -628,18 +594,44 @@ fn map_drive(
     Ok(())
 }
 
+/// Which drives `map-eval` fuses and how.
+#[derive(clap::Args, Clone)]
 struct MapEvalArgs {
+    /// train, validation or test.
+    #[arg(long, default_value = "test")]
     split: Split,
+    /// Data-set seed.
+    #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Drives to fuse.
+    #[arg(long, default_value_t = 20)]
     drives: usize,
+    /// Frames per drive (at most the simulator's 40).
+    #[arg(long, default_value_t = 40)]
     frames: usize,
+    /// Training drives on which the CFAR beam model's p_occ / p_free are tuned.
+    #[arg(long, default_value_t = 4)]
     tune_drives: usize,
+    /// Map cell size (m).
+    #[arg(long, default_value_t = 0.3)]
     cell: f64,
+    /// Tuned detector parameters (the 1D CA-CFAR's are used).
+    #[arg(long, default_value = "results/tuned-baselines.json")]
     baselines: PathBuf,
+    /// Shipped models index.
+    #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
     models: PathBuf,
+    /// The deep model.
+    #[arg(long, default_value = "deep-ism")]
     model: String,
+    /// Also fuse the deep ISM dropping cells whose gamma exceeds this (Fig. 5(d)).
+    #[arg(long)]
     gamma_max: Option<f32>,
+    /// Pictures of the first drives.
+    #[arg(long, default_value_t = 3)]
     pictures: usize,
+    /// Output folder.
+    #[arg(long, default_value = "results/mapping")]
     out: PathBuf,
 }
 
@@ -1417,33 +1409,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Map { scans, poses, out, models, model, cell, gamma_max, range_resolution } => {
             map_drive(&scans, &poses, &out, &models, &model, cell, gamma_max, range_resolution)?
         }
-        Command::MapEval {
-            split,
-            seed,
-            drives,
-            frames,
-            tune_drives,
-            cell,
-            baselines,
-            models,
-            model,
-            gamma_max,
-            pictures,
-            out,
-        } => map_eval(&MapEvalArgs {
-            split,
-            seed,
-            drives,
-            frames,
-            tune_drives,
-            cell,
-            baselines,
-            models,
-            model,
-            gamma_max,
-            pictures,
-            out,
-        })?,
+        Command::MapEval { args } => map_eval(&args)?,
         Command::Plan { config } => {
             let plan = radar_ism::model::IsmConfig::load(&config)?.plan()?;
             println!(
