@@ -777,6 +777,13 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         "beam_model_training_scores": tuned,
         "maps": sources.iter().zip(&scores).map(|((name, _, _), s)| serde_json::json!({"map": name, "scores": s})).collect::<Vec<_>>(),
     });
+    // The tuned beam model on its own, for the demo's map panel (www/models/beam-model.json).
+    let beam_json =
+        serde_json::json!({ "command": command, "beam_model": beam, "training_scores": tuned });
+    write_atomic(
+        &a.out.join("beam-model.json"),
+        serde_json::to_string_pretty(&beam_json).expect("json").as_bytes(),
+    )?;
     write_atomic(
         &a.out.join("map-eval.json"),
         serde_json::to_string_pretty(&json).expect("json").as_bytes(),

@@ -32,10 +32,12 @@ function gammaParam() {
   return 1;
 }
 const state = {
-  seed: intParam('seed', 7, 0, 4294967295), frame: intParam('frame', 0, 0, 1000000), playing: params.get('play') === '1',
+  // A first-time visitor sees the stream at once; a share link of a paused frame says play=0.
+  seed: intParam('seed', 7, 0, 4294967295), frame: intParam('frame', 0, 0, 1000000), playing: params.get('play') !== '0',
   speed: choiceParam('speed', 1, [0.5, 1, 2]), gamma: gammaParam(), model: params.get('model') || null,
   artefacts: Object.fromEntries(['speckle', 'saturation', 'phaseNoise', 'ghosts', 'secondReturns'].map((k) => [k, params.get(k) !== '0'])),
   busy: false, last: null, frames: 0, started: performance.now(), notices: [],
+  map: { frames: 0, known: 0, source: 'deep' },
 };
 window.radarIsm = state; // for the end-to-end test and the curious
 
@@ -95,6 +97,7 @@ function showFrame(f) {
   }
   draw('c-cfar', f.cfar, w, h);
   if (f.p) { draw('c-p', f.p, w, h); draw('c-gamma', f.gamma, w, h); redrawSegmentation(); }
+  if (f.index >= 0 && f.pose) fuseIntoMap(f);
   const body = $('iou').tBodies[0];
   body.replaceChildren();
   const row = (cells, span) => {
@@ -112,6 +115,56 @@ function showFrame(f) {
   const fps = state.recent.length > 1 ? (state.recent.length - 1) / ((now - state.recent[0]) / 1000) : 0;
   $('timing').textContent = `frame ${f.index >= 0 ? f.index : '–'} · model ${f.timings.model ? f.timings.model.toFixed(0) + ' ms' : 'n/a'} · CFAR ${f.timings.cfar.toFixed(0)} ms · ${fps.toFixed(1)} frames/s`;
 }
+
+// ---- The map of the drive: the library's Mapper (the binary Bayes filter, as natively) on
+// this thread, fed every simulated frame in the order shown. 1200 x 1200 cells around the
+// drive's first pose; dropped and real scans have no pose and are not fused.
+const MAP_SIDE = 1200;
+let mapper = null;
+let mapOrigin = null;
+let mapTrail = [];
+let mapLastIndex = -1;
+function resetMap() {
+  if (mapper) mapper.free();
+  mapper = null;
+  mapTrail = [];
+  mapLastIndex = -1;
+  state.map = { frames: 0, known: 0, source: state.map.source };
+  const c = $('c-map'), g = c.getContext('2d');
+  g.fillStyle = PANEL; g.fillRect(0, 0, c.width, c.height);
+  $('map-stats').textContent = 'no frame fused yet';
+}
+function fuseIntoMap(f) {
+  const values = state.map.source === 'deep' ? f.pValues : f.beamP;
+  if (!values) return;
+  // Going back in the drive starts a new map: the filter assumes each frame is new evidence.
+  if (f.index <= mapLastIndex) resetMap();
+  const [x, y, yaw] = f.pose;
+  const cell = f.size.cellSizeM;
+  if (!mapper) {
+    mapOrigin = [x - (MAP_SIDE / 2) * cell, y - (MAP_SIDE / 2) * cell];
+    mapper = new ism.Mapper({ width: MAP_SIDE, height: MAP_SIDE, cellSizeM: cell, originM: mapOrigin, maxRangeM: f.size.maxRangeM });
+  }
+  try {
+    mapper.update(values, { x, y, yaw });
+  } catch (e) {
+    notice(`map: ${e.message}`);
+    return;
+  }
+  mapLastIndex = f.index;
+  mapTrail.push([x, y]);
+  draw('c-map', new Uint8ClampedArray(mapper.rgba().buffer), MAP_SIDE, MAP_SIDE);
+  const g = $('c-map').getContext('2d');
+  g.fillStyle = 'rgb(230,60,50)';
+  for (const [px, py] of mapTrail) g.fillRect((px - mapOrigin[0]) / cell - 2, MAP_SIDE - (py - mapOrigin[1]) / cell - 2, 4, 4);
+  const l = mapper.logOdds();
+  let known = 0;
+  for (let i = 0; i < l.length; i++) if (l[i] !== 0) known += 1;
+  state.map = { frames: mapper.frames, known, source: state.map.source };
+  $('map-stats').textContent = `${mapper.frames} frames fused · ${(known * cell * cell / 1e4).toFixed(2)} ha observed`;
+}
+$('map-source').onchange = () => { state.map.source = $('map-source').value; resetMap(); };
+$('map-reset').onclick = () => resetMap();
 
 // Two workers on two or more cores, each with its own module, drive and model, take
 // alternate frames: one frame's simulation and inference then overlaps the next one's, which
@@ -217,6 +270,7 @@ function sendFrame(index) {
 }
 
 function newDrive() {
+  resetMap();
   broadcast({ type: 'drive', seed: state.seed, artefacts: state.artefacts });
 }
 
@@ -253,12 +307,12 @@ for (const k of Object.keys(state.artefacts)) {
   $(k).checked = state.artefacts[k];
   $(k).onchange = () => { state.artefacts[k] = $(k).checked; newDrive(); requestFrame(); };
 }
-$('model').onchange = () => { workers.forEach((w) => { w.ready = false; }); broadcast({ type: 'model', name: $('model').value }); };
+$('model').onchange = () => { resetMap(); workers.forEach((w) => { w.ready = false; }); broadcast({ type: 'model', name: $('model').value }); };
 $('gamma').value = state.gamma;
 $('gamma-value').textContent = state.gamma.toFixed(2);
 $('gamma').oninput = () => { state.gamma = Number($('gamma').value); $('gamma-value').textContent = state.gamma.toFixed(2); redrawSegmentation(); };
 $('share').onclick = async () => {
-  const p = new URLSearchParams({ seed: state.seed, frame: state.last && state.last.index >= 0 ? state.last.index : state.frame, gamma: state.gamma, speed: state.speed, model: $('model').value || '' });
+  const p = new URLSearchParams({ seed: state.seed, frame: state.last && state.last.index >= 0 ? state.last.index : state.frame, gamma: state.gamma, speed: state.speed, model: $('model').value || '', play: state.playing ? '1' : '0' });
   for (const [k, v] of Object.entries(state.artefacts)) if (!v) p.set(k, '0');
   location.hash = p.toString();
   try { await navigator.clipboard.writeText(location.href); $('share').textContent = 'link copied'; } catch { $('share').textContent = 'link in the address bar'; }
@@ -399,6 +453,12 @@ function teach() {
     const d = tuned.detectors.find((x) => x.method === 'cfar-1d-polar');
     if (d) baselines = d;
   } catch { /* the defaults above */ }
-  broadcast({ type: 'init', baselines, model: state.model });
+  // The CFAR beam ISM's p_occ / p_free, as `radar-ism map-eval` tuned them.
+  let beamModel = null;
+  try {
+    beamModel = (await (await fetch('models/beam-model.json')).json()).beam_model ?? null;
+  } catch { notice('models/beam-model.json could not be read: the map panel offers the deep ISM only'); }
+  resetMap();
+  broadcast({ type: 'init', baselines, beamModel, model: state.model });
   setPlaying(state.playing);
 })();

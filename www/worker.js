@@ -48,6 +48,7 @@ async function loadBuild() {
 let drive = null;
 let model = null;
 let baselines = null;
+let beamModel = null; // the CFAR beam ISM's p_occ / p_free, as map-eval tuned them
 let modelInfo = null;
 let wasm = null; // the module's exports, for its memory size
 
@@ -134,11 +135,11 @@ async function run(scan, labels, observability, truth, t0) {
   // pictures follow (colour maps, the radar's reach masked in the map images).
   if (!grids) {
     const m = ism.modelGrids();
-    grids = { azimuths: m.azimuths, rangeBins: m.rangeBins, rangeBinM: m.rangeBinM, width: m.width, height: m.height, cellSizeM: m.cellSizeM };
+    grids = { azimuths: m.azimuths, rangeBins: m.rangeBins, rangeBinM: m.rangeBinM, maxRangeM: m.maxRangeM, width: m.width, height: m.height, cellSizeM: m.cellSizeM };
     m.free();
   }
   const g = grids;
-  const out = { timings: {}, size: { polar: [g.rangeBins, g.azimuths], map: [g.width, g.height], cellSizeM: g.cellSizeM } };
+  const out = { timings: {}, size: { polar: [g.rangeBins, g.azimuths], map: [g.width, g.height], cellSizeM: g.cellSizeM, maxRangeM: g.maxRangeM } };
   const transfer = [];
   const put = (k, v) => { out[k] = v; transfer.push(v.buffer); };
   put('polar', rgba(ism.colorize(scan, 'greys', 0, 1)));
@@ -149,6 +150,8 @@ async function run(scan, labels, observability, truth, t0) {
   out.timings.cfar = performance.now() - c0;
   put('cfar', rgba(ism.mapImage(Float32Array.from(cfar), 'greys', 0, 1)));
   if (labels) out.iouCfar = Array.from(ism.frameIou(cfar, labels, observability, truth));
+  // The classical inverse sensor model of the same detections, for the map panel.
+  if (beamModel) put('beamP', ism.beamIsm(scan, baselines, beamModel));
   if (model) {
     const m0 = performance.now();
     const map = await model.infer(scan, g.azimuths, g.rangeBins);
@@ -187,6 +190,7 @@ self.onmessage = async (e) => {
     if (m.type === 'init') {
       wasm = await loadBuild();
       baselines = m.baselines;
+      beamModel = m.beamModel ?? null;
       postMessage({ status: 'ready' });
       try {
         postMessage({ status: 'model', info: await loadModel(m.model) });
@@ -206,6 +210,7 @@ self.onmessage = async (e) => {
       const t0 = performance.now();
       const f = drive.frame(m.index);
       const [out, transfer] = await run(f.scan, f.labels, f.observability, f.truth, t0);
+      out.pose = Array.from(f.pose);
       f.free();
       out.index = m.index;
       out.seek = m.seek;

@@ -608,6 +608,40 @@ pub fn detect(
     Ok(d.detect(&scan, sampler, DEFAULT_SPAN_DB)?.into_iter().map(|b| b as u8).collect())
 }
 
+/// The classical inverse sensor model of a 400 x 300 scan on the 600 x 600 map: a polar
+/// detector's detections along each beam through the textbook beam model (`beam`: `{ p_occ,
+/// p_free, later_detections }`, as `radar-ism map-eval` tunes it), p per cell, 0.5 unknown.
+/// `detector` must be a polar one (`cfar-1d-polar`, `os-cfar-1d` or `static-threshold`).
+#[wasm_bindgen(js_name = beamIsm)]
+pub fn beam_ism(
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "DetectorOptions")] detector: JsValue,
+    #[wasm_bindgen(
+        unchecked_param_type = "{ p_occ: number; p_free: number; later_detections: boolean }"
+    )]
+    beam: JsValue,
+) -> Result<Vec<f32>, JsError> {
+    let d: Detector = self::options("detector options", &detector)?
+        .ok_or_else(|| JsError::new("detector options: expected an object, got undefined"))?;
+    let beam: crate::mapping::BeamModel = self::options("beam model", &beam)?.ok_or_else(|| {
+        JsError::new("beam model: expected { p_occ, p_free, later_detections }, got undefined")
+    })?;
+    let sampler = sampler();
+    let scan = floats("scan", &scan, Some((sampler.polar.len(), "400 azimuths x 300 range bins")))?;
+    unit_interval("scan", &scan)?;
+    let detections = match d {
+        Detector::Cfar1dPolar(c) => c.detect_polar(&scan, &sampler.polar, DEFAULT_SPAN_DB)?,
+        Detector::OsCfar1d(c) => c.detect_polar(&scan, &sampler.polar, DEFAULT_SPAN_DB)?,
+        Detector::StaticThreshold(c) => c.detect_polar(&scan)?,
+        Detector::Cfar2dCartesian(_) => {
+            return Err(JsError::new(
+                "detector options: the beam model needs a polar detector (cfar-1d-polar, os-cfar-1d or static-threshold), got cfar-2d-cartesian",
+            ));
+        }
+    };
+    Ok(beam.map(&detections, sampler)?.p().to_vec())
+}
+
 /// 1D CA-CFAR along range on a polar scan of any size (e.g. a full-resolution Navtech scan of
 /// 400 x 3768): polar detections, 1 where occupied. Values in `[0, 1]` (the sensor's bytes /
 /// 255), compressed over the simulator's dynamic range.

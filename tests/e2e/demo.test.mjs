@@ -50,10 +50,12 @@ test('the demo streams, draws every map and teaches', async (t) => {
   page.on('pageerror', (e) => problems.push(`page error: ${e.message}`));
   const measurements = {};
 
+  // A bare address streams at once; this test takes the paused frame a share link asks for.
   const t0 = Date.now();
-  await page.goto(url);
+  await page.goto(`${url}#play=0`);
   await page.waitForFunction(() => window.radarIsm?.last?.pValues, null, { timeout: 120_000 });
   measurements.first_map_ms = Date.now() - t0;
+  assert.equal(await page.evaluate(() => window.radarIsm.playing), false);
   await page.screenshot({ path: path.join(artifacts, '1-first-frame.png'), fullPage: true });
 
   // No GPU here: the badge says CPU and why.
@@ -136,6 +138,33 @@ test('the demo streams, draws every map and teaches', async (t) => {
   // wasm memory never shrinks, so a leak of even one map per frame shows as growth here.
   assert.ok(stop.memory.wasmBytes <= start.memory.wasmBytes * 1.1, `wasm memory grew from ${start.memory.wasmBytes} to ${stop.memory.wasmBytes} bytes over ${measurements.frames_streamed} frames`);
   await page.screenshot({ path: path.join(artifacts, '3-after-stream.png'), fullPage: true });
+
+  // The map of the drive grew over the stream, one update per frame shown; a new drive starts
+  // a new map, and so does the switch to the CFAR beam ISM.
+  const grown = await page.evaluate(() => ({ ...window.radarIsm.map, frames_shown: window.radarIsm.frames }));
+  assert.ok(grown.frames >= STREAM_FRAMES && grown.known > 50_000, `map after the stream: ${JSON.stringify(grown)}`);
+  await page.locator('#mapping').screenshot({ path: path.join(artifacts, '3b-map-of-the-drive.png') });
+  const mapHash = async () => page.evaluate(() => {
+    const c = document.getElementById('c-map');
+    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+    let h = 2166136261;
+    for (let i = 0; i < d.length; i += 16) h = Math.imul(h ^ d[i], 16777619);
+    return h >>> 0;
+  });
+  const grownHash = await mapHash();
+  const seedFrames = await page.evaluate(() => window.radarIsm.frames);
+  await page.$eval('#seed', (el) => { el.value = '8'; el.dispatchEvent(new Event('change')); });
+  await page.waitForFunction((n) => window.radarIsm.frames > n, seedFrames);
+  const fresh = await page.evaluate(() => window.radarIsm.map);
+  assert.equal(fresh.frames, 1, `a new drive starts a new map: ${JSON.stringify(fresh)}`);
+  assert.ok(fresh.known < grown.known);
+  assert.notEqual(await mapHash(), grownHash);
+  await page.selectOption('#map-source', 'cfar');
+  assert.equal(await page.evaluate(() => window.radarIsm.map.frames), 0);
+  const cfarFrames = await page.evaluate(() => window.radarIsm.frames);
+  await page.click('#step');
+  await page.waitForFunction((n) => window.radarIsm.frames > n && window.radarIsm.map.frames === 1, cfarFrames);
+  await page.selectOption('#map-source', 'deep');
 
   // Dropping a Navtech PNG made by the simulator runs CFAR and the model on it.
   const png = new ism.Drive(3, {}).frame(5).navtechPng();
