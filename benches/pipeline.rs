@@ -70,4 +70,28 @@ fn main() {
         });
         println!("{} on the paper grid, to the 600 x 600 map: {ms:.2} ms", d.id());
     }
+
+    // One 600 x 600 ISM map fused into a 1200 x 1200 drive map (the demo's), at a heading that
+    // is not a multiple of 90 degrees.
+    use radar_ism::mapping::{Mapper, MapperConfig};
+    let p: Vec<f32> = (0..600 * 600).map(|k| 0.5 + 0.45 * (k as f32 * 1e-3).sin()).collect();
+    let ism =
+        radar_ism::model::IsmMap::from_probability(radar_ism::geometry::CartesianGrid::paper(), p)
+            .unwrap();
+    let mut mapper = Mapper::new(MapperConfig {
+        width: 1200,
+        height: 1200,
+        origin_m: [-180.0, -180.0],
+        ..MapperConfig::default()
+    })
+    .unwrap();
+    let mut k = 0;
+    let map_ms = median_ms(21, || {
+        k += 1;
+        let pose = radar_ism::sim::Pose { x_m: 0.1 * k as f64, y_m: 0.0, heading_rad: 0.37 };
+        mapper.update(&ism, pose).unwrap();
+    });
+    println!(
+        "mapping: one 600 x 600 ISM map fused into the drive map (binary Bayes filter): {map_ms:.2} ms"
+    );
 }

@@ -61,6 +61,16 @@ const scan = drive.frame(3).scan;
 out.model_inference_ms = await medianMs(5, async () => { (await net.infer(scan, 400, 300)).free(); });
 console.log(`wasm model inference (${v.name}, CPU, batch 1): ${out.model_inference_ms.toFixed(1)} ms = ${(1e3 / out.model_inference_ms).toFixed(2)} Hz`);
 
+// One 600 x 600 ISM map fused into a 1200 x 1200 drive map, as natively (benches/pipeline.rs).
+{
+  const p = Float32Array.from({ length: 600 * 600 }, (_, k) => 0.5 + 0.45 * Math.sin(k * 1e-3));
+  const mapper = new ism.Mapper({ width: 1200, height: 1200, originM: [-180, -180] });
+  let k = 0;
+  out.mapping_update_ms = await medianMs(21, () => { k += 1; mapper.update(p, { x: 0.1 * k, y: 0, yaw: 0.37 }); });
+  mapper.free();
+  console.log(`wasm mapping: one 600 x 600 ISM map fused into the drive map: ${out.mapping_update_ms.toFixed(2)} ms (${(out.mapping_update_ms / out.model_inference_ms).toFixed(3)} of one inference)`);
+}
+
 // The batch CLI over a folder of simulated scans, with 1 and 2 workers.
 const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-bench-'));
 const count = Number(process.env.BENCH_SCANS ?? 16);

@@ -234,15 +234,19 @@ impl Mapper {
         let g = *ism.grid();
         let l0 = self.prior_log_odds;
         // The increment per ISM cell; NaN marks cells the options drop.
+        // logit(p) is the probit head's argument, mu / sqrt(1 + pi gamma^2 / 8) (eq.
+        // analytic_approx): no logarithm per cell. Capped at the log-odds of p = 1e-4.
+        let cap = logit(1.0 - 1e-4);
+        let k = crate::probit::PI_OVER_8 as f32;
         let increment: Vec<f32> = ism
-            .p()
+            .mu()
             .iter()
             .zip(ism.gamma())
-            .map(|(&p, &gamma)| {
+            .map(|(&mu, &gamma)| {
                 if cfg.gamma_max.is_some_and(|t| gamma > t) {
                     f32::NAN
                 } else {
-                    logit(p.clamp(1e-4, 1.0 - 1e-4)) - l0
+                    (mu / (1.0 + k * gamma * gamma).sqrt()).clamp(-cap, cap) - l0
                 }
             })
             .collect();
@@ -258,38 +262,42 @@ impl Mapper {
         );
         let cs = cfg.cell_size_m;
         let reach = cfg.max_range_m.min(0.5 * (g.height.min(g.width) as f64 - 2.0) * g.cell_size_m);
-        // The map cells whose centres can lie within reach.
-        let col_of = |x: f64| (x - cfg.origin_m[0]) / cs - 0.5;
         let row_of = |y: f64| cfg.height as f64 - 0.5 - (y - cfg.origin_m[1]) / cs;
         let clamp_to = |v: f64, n: usize| v.clamp(0.0, n as f64 - 1.0) as usize;
-        let (c0, c1) = (
-            clamp_to(col_of(pose.x_m - reach).floor(), cfg.width),
-            clamp_to(col_of(pose.x_m + reach).ceil(), cfg.width),
-        );
         let (r0, r1) = (
             clamp_to(row_of(pose.y_m + reach).floor(), cfg.height),
             clamp_to(row_of(pose.y_m - reach).ceil(), cfg.height),
         );
         let (l_min, l_max) = (cfg.l_min, cfg.l_max);
         let (ih, iw, ics) = (g.height as f64, g.width as f64, g.cell_size_m);
-        let reach2 = reach * reach;
+        // The ISM grid's fractional (row, column) is affine in the map's column along a row.
+        let (step_r, step_c) = (-cs * fwd[0] / ics, cs * right[0] / ics);
         for row in r0..=r1 {
             let wy = cfg.origin_m[1] + (cfg.height as f64 - 0.5 - row as f64) * cs - pose.y_m;
-            let cells = &mut self.log_odds[row * cfg.width..(row + 1) * cfg.width];
-            for (col, l) in cells.iter_mut().enumerate().take(c1 + 1).skip(c0) {
-                let wx = cfg.origin_m[0] + (col as f64 + 0.5) * cs - pose.x_m;
-                if wx * wx + wy * wy > reach2 {
+            if wy.abs() > reach {
+                continue;
+            }
+            // The columns whose centres lie within reach on this row.
+            let half = (reach * reach - wy * wy).sqrt();
+            let first = ((pose.x_m - half - cfg.origin_m[0]) / cs - 0.5).ceil().max(0.0);
+            let last = ((pose.x_m + half - cfg.origin_m[0]) / cs - 0.5).floor();
+            if last < first {
+                continue;
+            }
+            let (c0, c1) = (first as usize, (last as usize).min(cfg.width - 1));
+            // Sensor frame (x forward, y right) of the first column's centre, then the ISM's
+            // fractional cell.
+            let wx = cfg.origin_m[0] + (c0 as f64 + 0.5) * cs - pose.x_m;
+            let (x, y) = (wx * fwd[0] + wy * fwd[1], wx * right[0] + wy * right[1]);
+            let (fr0, fc0) = (0.5 * ih - 0.5 - x / ics, y / ics + 0.5 * iw - 0.5);
+            let cells = &mut self.log_odds[row * cfg.width + c0..=row * cfg.width + c1];
+            for (n, l) in cells.iter_mut().enumerate() {
+                let (fr, fc) = (fr0 + n as f64 * step_r, fc0 + n as f64 * step_c);
+                if !(fr >= 0.0 && fc >= 0.0 && fr < ih - 1.0 && fc < iw - 1.0) {
                     continue;
                 }
-                // Sensor frame (x forward, y right), then the ISM grid's fractional cell.
-                let x = wx * fwd[0] + wy * fwd[1];
-                let y = wx * right[0] + wy * right[1];
-                let (fr, fc) = (0.5 * ih - 0.5 - x / ics, y / ics + 0.5 * iw - 0.5);
-                let (r, c) = (fr.floor(), fc.floor());
-                if r < 0.0 || c < 0.0 || r + 1.0 >= ih || c + 1.0 >= iw {
-                    continue;
-                }
-                let (r, c, dr, dc) = (r as usize, c as usize, (fr - r) as f32, (fc - c) as f32);
+                let (r, c) = (fr as usize, fc as usize);
+                let (dr, dc) = ((fr - r as f64) as f32, (fc - c as f64) as f32);
                 let k = r * g.width + c;
                 let v = (1.0 - dr) * ((1.0 - dc) * increment[k] + dc * increment[k + 1])
                     + dr * ((1.0 - dc) * increment[k + g.width] + dc * increment[k + g.width + 1]);
