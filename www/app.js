@@ -97,7 +97,7 @@ function showFrame(f) {
   }
   draw('c-cfar', f.cfar, w, h);
   if (f.p) { draw('c-p', f.p, w, h); draw('c-gamma', f.gamma, w, h); redrawSegmentation(); }
-  if (f.index >= 0 && f.pose) fuseIntoMap(f);
+  if (f.pose) fuseIntoMap(f);
   const body = $('iou').tBodies[0];
   body.replaceChildren();
   const row = (cells, span) => {
@@ -138,7 +138,9 @@ function fuseIntoMap(f) {
   const values = state.map.source === 'deep' ? f.pValues : f.beamP;
   if (!values) return;
   // Going back in the drive starts a new map: the filter assumes each frame is new evidence.
-  if (f.index <= mapLastIndex) resetMap();
+  // Real scans (index -1) carry their place in their drive instead.
+  const order = f.index >= 0 ? f.index : f.driveIndex;
+  if (order <= mapLastIndex) resetMap();
   const [x, y, yaw] = f.pose;
   const cell = f.size.cellSizeM;
   if (!mapper) {
@@ -151,7 +153,7 @@ function fuseIntoMap(f) {
     notice(`map: ${e.message}`);
     return;
   }
-  mapLastIndex = f.index;
+  mapLastIndex = order;
   mapTrail.push([x, y]);
   draw('c-map', new Uint8ClampedArray(mapper.rgba().buffer), MAP_SIDE, MAP_SIDE);
   const g = $('c-map').getContext('2d');
@@ -349,10 +351,10 @@ drop.ondrop = async (e) => {
   setPlaying(false);
   pngToWorker(await file.arrayBuffer(), file.name);
 };
-function pngToWorker(bytes, name) {
+function pngToWorker(bytes, name, pose = null, driveIndex = -1) {
   seekId += 1;
   workers[0].busy = true;
-  workers[0].postMessage({ type: 'png', bytes, name, seek: seekId });
+  workers[0].postMessage({ type: 'png', bytes, name, seek: seekId, pose, driveIndex });
 }
 window.radarIsmDropPng = (bytes, name) => { setPlaying(false); pngToWorker(bytes, name); };
 
@@ -392,6 +394,36 @@ async function showReal(name) {
   }
 }
 $('real-scan').onchange = () => showReal($('real-scan').value);
+// The Oxford sample as a drive: its radar odometry chained into poses by the library, each scan
+// run and fused in turn into a new map.
+$('real-drive').onclick = async () => {
+  setPlaying(false);
+  try {
+    const res = await fetch(REAL + 'radar_odometry.csv');
+    if (!res.ok) throw new Error(`HTTP ${res.status}`);
+    const posed = ism.posesFromOdometry(await res.text());
+    const names = new Set([...$('real-scan').options].map((o) => o.value));
+    const drive = posed.filter((s) => names.has(`${s.name}.png`));
+    if (!drive.length) throw new Error('no scan of the sample has a pose');
+    state.map.source = 'deep';
+    $('map-source').value = 'deep';
+    resetMap();
+    for (const [k, s] of drive.entries()) {
+      const png = await (await fetch(REAL + encodeURIComponent(`${s.name}.png`))).arrayBuffer();
+      const shown = state.frames;
+      pngToWorker(png, `Oxford ${s.name}.png`, [s.x, s.y, s.yaw], k);
+      // One at a time, in order: the next scan goes once this one is drawn and fused.
+      const asked = performance.now();
+      await new Promise((resolve, reject) => {
+        const t = setInterval(() => {
+          if (state.frames > shown) { clearInterval(t); resolve(); } else if (performance.now() - asked > 30_000) { clearInterval(t); reject(new Error(`${s.name}.png was not drawn within 30 s`)); }
+        }, 50);
+      });
+    }
+  } catch (e) {
+    notice(`the Oxford drive could not be mapped: ${e.message}`);
+  }
+};
 $('real-next').onclick = () => {
   const sel = $('real-scan');
   sel.selectedIndex = sel.selectedIndex % (sel.options.length - 1) + 1;

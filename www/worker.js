@@ -222,6 +222,7 @@ self.onmessage = async (e) => {
       out.index = -1;
       out.seek = m.seek;
       out.name = m.name;
+      if (m.pose) { out.pose = m.pose; out.driveIndex = m.driveIndex; }
       postMessage({ frame: out }, transfer);
     }
   } catch (err) {

@@ -191,6 +191,12 @@ test('the demo streams, draws every map and teaches', async (t) => {
   for (const id of ['c-polar', 'c-cart', 'c-p', 'c-gamma', 'c-seg', 'c-cfar']) assert.ok(real[id].varied, `${id} blank on a real scan`);
   await page.screenshot({ path: path.join(artifacts, '5-real-scan.png'), fullPage: true });
 
+  // The Oxford sample as a drive: its 11 scans fused with their radar odometry.
+  await page.click('#real-drive');
+  await page.waitForFunction(() => window.radarIsm.map.frames === 11, null, { timeout: 120_000, polling: 200 });
+  assert.ok((await page.evaluate(() => window.radarIsm.map.known)) > 50_000);
+  await page.locator('#mapping').screenshot({ path: path.join(artifacts, '6-oxford-drive-map.png') });
+
   fs.writeFileSync(path.join(artifacts, 'measurements.json'), JSON.stringify(measurements, null, 2));
   console.log('demo measurements:', JSON.stringify(measurements));
   assert.deepEqual(problems, [], `console errors or warnings:\n${problems.join('\n')}`);
