@@ -151,3 +151,40 @@ fn the_plan_command_prints_the_structure_the_model_walks() {
     assert_eq!(plan["encoder"].as_array().map(Vec::len), Some(4));
     fails_with(&["plan", "no-such-model.json"], "no-such-model.json");
 }
+
+#[test]
+fn map_writes_the_ros_pair_of_the_oxford_drive_and_nothing_on_bad_poses() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let sample = root.join("www/samples/oxford-radar-robotcar");
+    let out = tempdir("map").join("out");
+    let (s, o) = (sample.to_str().unwrap(), out.to_str().unwrap());
+    let odometry = sample.join("radar_odometry.csv");
+    let r = radar_ism(&["map", s, "--poses", odometry.to_str().unwrap(), "--out", o], root);
+    assert!(r.status.success(), "{}", stderr(&r));
+    for f in ["map.pgm", "map.yaml", "map.json", "map.png"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let grid: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("map.json")).unwrap()).unwrap();
+    let (w, h) =
+        (grid["info"]["width"].as_u64().unwrap(), grid["info"]["height"].as_u64().unwrap());
+    assert_eq!(grid["data"].as_array().unwrap().len() as u64, w * h);
+    // A bad odometry file is the data's fault (65) and leaves nothing.
+    let bad = tempdir("map-bad");
+    std::fs::write(bad.join("odometry.csv"), "x,y,yaw\n1,2\n").unwrap();
+    let out2 = bad.join("out");
+    let r = radar_ism(
+        &[
+            "map",
+            s,
+            "--poses",
+            bad.join("odometry.csv").to_str().unwrap(),
+            "--out",
+            out2.to_str().unwrap(),
+        ],
+        root,
+    );
+    assert_eq!(r.status.code(), Some(65), "{}", stderr(&r));
+    assert!(stderr(&r).contains("odometry.csv"));
+    assert!(!out2.exists());
+}
