@@ -636,7 +636,9 @@ struct MapEvalArgs {
 }
 
 fn map_eval(a: &MapEvalArgs) -> Result<()> {
-    use radar_ism::mapping::eval::{Drive, MapCounts, Source, Thresholds, tune_beam};
+    use radar_ism::mapping::eval::{
+        Drive, Fusion, MapCounts, PoseNoise, Source, Thresholds, tune_beam,
+    };
     if !(1..=1000).contains(&a.drives) || !(1..=1000).contains(&a.tune_drives) {
         return Err(Error::param("drives / tune-drives", "1 to 1000", a.drives.max(a.tune_drives)));
     }
@@ -675,18 +677,48 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     bar.finish();
     drop(tuning);
     let lidar = radar_ism::mapping::BeamModel { p_occ: 0.9, p_free: 0.2, later_detections: false };
-    let mut sources: Vec<(String, Source<'_>, Option<f32>)> = vec![
-        ("lidar labels".into(), Source::Lidar(lidar), None),
-        ("CFAR beam ISM".into(), Source::Beam { detector: cfar, model: beam }, None),
-        (a.model.clone(), Source::Deep { model: &deep, gamma_max: None }, None),
+    // Each map: its name, source, how it is fused, and whether it is drawn.
+    let plain = Fusion::default();
+    let noise = PoseNoise {
+        drift: 0.01,
+        heading_drift_deg_per_100m: 1.0,
+        jitter_m: 0.2,
+        jitter_deg: 0.5,
+        seed: a.seed,
+    };
+    let noisy = Fusion { pose_noise: Some(noise), ..plain };
+    let mut sources: Vec<(String, Source<'_>, Fusion, bool)> = vec![
+        ("lidar labels".into(), Source::Lidar(lidar), plain, true),
+        ("CFAR beam ISM".into(), Source::Beam { detector: cfar, model: beam }, plain, true),
+        (a.model.clone(), Source::Deep { model: &deep, gamma_max: None }, plain, true),
     ];
     if let Some(g) = a.gamma_max {
         sources.push((
             format!("{} (gamma <= {g})", a.model),
             Source::Deep { model: &deep, gamma_max: Some(g) },
-            Some(g),
+            Fusion { gamma_max: Some(g), ..plain },
+            true,
         ));
     }
+    sources.push((
+        format!("{}, decay 0.05 per frame", a.model),
+        Source::Deep { model: &deep, gamma_max: None },
+        Fusion { decay: 0.05, ..plain },
+        false,
+    ));
+    let noise_name = "poses with 1 % drift, 1 deg / 100 m, jitter 0.2 m / 0.5 deg";
+    sources.push((
+        format!("CFAR beam ISM, {noise_name}"),
+        Source::Beam { detector: cfar, model: beam },
+        noisy,
+        false,
+    ));
+    sources.push((
+        format!("{}, {noise_name}", a.model),
+        Source::Deep { model: &deep, gamma_max: None },
+        noisy,
+        false,
+    ));
     let ds = Dataset::new(cfg.clone(), a.split, a.seed)?;
     let mut totals = vec![MapCounts::default(); sources.len()];
     let bar = progress(a.drives, "fusing drives");
@@ -699,17 +731,17 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         if d < a.pictures {
             row.push(figures::binary_map(&grid, &drive.truth)?.mask_outside(&drive.region));
         }
-        let mut deep_isms = None;
-        for (k, (_, source, gamma_max)) in sources.iter().enumerate() {
+        // Each source's ISM maps once per drive, whatever the fusions of them.
+        let (mut deep_isms, mut beam_isms) = (None, None);
+        for (k, (_, source, how, drawn)) in sources.iter().enumerate() {
             let isms = match source {
-                Source::Deep { .. } => {
-                    deep_isms.get_or_insert(drive.isms(source, &sampler)?).clone()
-                }
-                _ => drive.isms(source, &sampler)?,
+                Source::Deep { .. } => &*deep_isms.get_or_insert(drive.isms(source, &sampler)?),
+                Source::Beam { .. } => &*beam_isms.get_or_insert(drive.isms(source, &sampler)?),
+                Source::Lidar(_) => &drive.isms(source, &sampler)?,
             };
-            let map = drive.fuse(&isms, *gamma_max, 0.0)?;
+            let map = drive.fuse(isms, how)?;
             totals[k].merge(&drive.score(&map, t));
-            if d < a.pictures {
+            if d < a.pictures && *drawn {
                 row.push(figures::fused_map(
                     &grid,
                     &map.probability(),
@@ -761,13 +793,13 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         0.5 * (tuned.occupied_iou + tuned.free_iou),
     );
     md.push_str("| map | occupied IoU | free IoU | truly occupied called free | unknown | ECE |\n|---|---|---|---|---|---|\n");
-    for ((name, _, _), s) in sources.iter().zip(&scores) {
+    for ((name, _, _, _), s) in sources.iter().zip(&scores) {
         md.push_str(&format!(
             "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
             s.occupied_iou, s.free_iou, s.wrongly_free, s.unknown, s.ece
         ));
     }
-    md.push_str("\nPictures: `driveK.png` = truth (occupied white), then each map in the order of the table (p in grey, white occupied; never updated in blue; the drive's poses in red).\n");
+    md.push_str("\nPictures: `driveK.png` = truth (occupied white), then the first maps in the order of the table (p in grey, white occupied; never updated in blue; the drive's poses in red).\n");
     print!("{md}");
     write_atomic(&a.out.join("map-eval.md"), md.as_bytes())?;
     let json = serde_json::json!({
@@ -775,7 +807,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         "thresholds": t,
         "beam_model": beam,
         "beam_model_training_scores": tuned,
-        "maps": sources.iter().zip(&scores).map(|((name, _, _), s)| serde_json::json!({"map": name, "scores": s})).collect::<Vec<_>>(),
+        "maps": sources.iter().zip(&scores).map(|((name, _, how, _), s)| serde_json::json!({"map": name, "fusion": how, "scores": s})).collect::<Vec<_>>(),
     });
     // The tuned beam model on its own, for the demo's map panel (www/models/beam-model.json).
     let beam_json =

@@ -129,11 +129,20 @@ impl Drive {
         }
     }
 
-    /// The map fused from `isms` (one per frame) with the frames' poses.
-    pub fn fuse(&self, isms: &[IsmMap], gamma_max: Option<f32>, decay: f32) -> Result<Mapper> {
-        let mut m = Mapper::new(MapperConfig { gamma_max, decay, ..self.map.clone() })?;
-        for (ism, f) in isms.iter().zip(&self.frames) {
-            m.update(ism, f.pose)?;
+    /// The map fused from `isms` (one per frame) with the frames' poses (made noisy by
+    /// `how.pose_noise`, if given: the truth stays where it is).
+    pub fn fuse(&self, isms: &[IsmMap], how: &Fusion) -> Result<Mapper> {
+        let mut m = Mapper::new(MapperConfig {
+            gamma_max: how.gamma_max,
+            decay: how.decay,
+            ..self.map.clone()
+        })?;
+        let poses = match &how.pose_noise {
+            Some(n) => n.apply(&self.poses()),
+            None => self.poses(),
+        };
+        for (ism, pose) in isms.iter().zip(poses) {
+            m.update(ism, pose)?;
         }
         Ok(m)
     }
@@ -165,6 +174,61 @@ impl Drive {
             }
         }
         c
+    }
+}
+
+/// How the frames of a drive are fused.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Fusion {
+    /// Drop cells whose gamma exceeds this.
+    pub gamma_max: Option<f32>,
+    /// Per-frame fade towards the prior.
+    pub decay: f32,
+    /// Pose errors, as odometry makes them.
+    pub pose_noise: Option<PoseNoise>,
+}
+
+/// Odometry-like pose errors: a drift that grows with the distance driven (position along a
+/// fixed random direction, heading at a fixed rate) and independent jitter per frame.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct PoseNoise {
+    /// Position drift as a fraction of the distance driven.
+    pub drift: f64,
+    /// Heading drift (degrees per 100 m driven).
+    pub heading_drift_deg_per_100m: f64,
+    /// Per-frame position jitter (m, one standard deviation per axis).
+    pub jitter_m: f64,
+    /// Per-frame heading jitter (degrees, one standard deviation).
+    pub jitter_deg: f64,
+    /// Seed of the errors.
+    pub seed: u64,
+}
+
+impl PoseNoise {
+    /// The poses as a drifting, jittering odometry would report them.
+    pub fn apply(&self, poses: &[Pose]) -> Vec<Pose> {
+        let mut rng = crate::sim::rng::SimRng::new(self.seed);
+        let direction = rng.range(0.0, std::f64::consts::TAU);
+        let mut driven = 0.0;
+        let mut prev: Option<Pose> = None;
+        poses
+            .iter()
+            .map(|p| {
+                if let Some(q) = prev {
+                    driven += (p.x_m - q.x_m).hypot(p.y_m - q.y_m);
+                }
+                prev = Some(*p);
+                let off = self.drift * driven;
+                Pose {
+                    x_m: p.x_m + off * direction.cos() + self.jitter_m * rng.normal(),
+                    y_m: p.y_m + off * direction.sin() + self.jitter_m * rng.normal(),
+                    heading_rad: p.heading_rad
+                        + (self.heading_drift_deg_per_100m * driven / 100.0
+                            + self.jitter_deg * rng.normal())
+                        .to_radians(),
+                }
+            })
+            .collect()
     }
 }
 
@@ -308,7 +372,7 @@ pub fn tune_beam(
             for (drive, dets) in drives.iter().zip(&detections) {
                 let isms =
                     dets.iter().map(|d| model.map(d, sampler)).collect::<Result<Vec<_>>>()?;
-                total.merge(&drive.score(&drive.fuse(&isms, None, 0.0)?, t));
+                total.merge(&drive.score(&drive.fuse(&isms, &Fusion::default())?, t));
             }
             tried();
             Ok((model, total.scores()))
@@ -325,6 +389,26 @@ pub fn tune_beam(
 mod tests {
     use super::*;
     use crate::sim::{Dataset, SimConfig, Split};
+
+    #[test]
+    fn pose_noise_drifts_with_the_distance_driven() {
+        let straight: Vec<Pose> =
+            (0..11).map(|i| Pose { x_m: 10.0 * i as f64, y_m: 0.0, heading_rad: 0.0 }).collect();
+        let n = PoseNoise {
+            drift: 0.02,
+            heading_drift_deg_per_100m: 1.0,
+            jitter_m: 0.0,
+            jitter_deg: 0.0,
+            seed: 3,
+        };
+        let noisy = n.apply(&straight);
+        assert_eq!(noisy[0], straight[0], "no error before the car has moved");
+        let err = (noisy[10].x_m - 100.0).hypot(noisy[10].y_m);
+        assert!((err - 2.0).abs() < 1e-9, "2 % of 100 m: {err}");
+        assert!((noisy[10].heading_rad - 1f64.to_radians()).abs() < 1e-12);
+        let jittery = PoseNoise { jitter_m: 0.5, ..n }.apply(&straight);
+        assert_ne!(jittery, noisy);
+    }
 
     #[test]
     fn counts_add_up_and_score_a_perfect_map_perfectly() {
