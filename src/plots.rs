@@ -29,6 +29,21 @@ fn chart_error(e: impl std::fmt::Debug) -> Error {
     Error::data(format!("drawing a chart: {e:?}"))
 }
 
+/// The series' legend in the charts' one style, at `position`.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, 13))
+        .draw()
+        .map_err(chart_error)
+}
+
 /// Draws with `draw` on a white `width x height` canvas and returns the picture.
 fn canvas(
     width: usize,
@@ -98,14 +113,7 @@ pub fn reliability_diagram(c: &Calibration, title: &str) -> Result<Picture> {
             .legend(|(x, y)| {
                 PathElement::new([(x, y), (x + 14, y)], RED_REFERENCE.stroke_width(2))
             });
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(chart_error)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         Ok(())
     })
 }
@@ -168,14 +176,7 @@ pub fn occluded_calibration(bins: &[GammaBin], title: &str) -> Result<Picture> {
             .map_err(chart_error)?
             .label("fraction truly occupied")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 14, y)], GREY_TRUTH.stroke_width(2)));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(chart_error)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         Ok(())
     })
 }
@@ -252,14 +253,7 @@ pub fn training_curves(
                     PathElement::new([(x, y), (x + 14, y)], colour.stroke_width(2))
                 });
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(chart_error)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }
