@@ -624,9 +624,10 @@ struct MapEvalArgs {
     /// The deep model.
     #[arg(long, default_value = "deep-ism")]
     model: String,
-    /// Also fuse the deep ISM dropping cells whose gamma exceeds this (Fig. 5(d)).
-    #[arg(long)]
-    gamma_max: Option<f32>,
+    /// Also fuse the deep ISM dropping cells whose gamma exceeds each of these (Fig. 5(d);
+    /// comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    gamma_max: Vec<f32>,
     /// Pictures of the first drives.
     #[arg(long, default_value_t = 3)]
     pictures: usize,
@@ -690,19 +691,19 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     let mut sources: Vec<(String, Source<'_>, Fusion, bool)> = vec![
         ("lidar labels".into(), Source::Lidar(lidar), plain, true),
         ("CFAR beam ISM".into(), Source::Beam { detector: cfar, model: beam }, plain, true),
-        (a.model.clone(), Source::Deep { model: &deep, gamma_max: None }, plain, true),
+        (a.model.clone(), Source::Deep(&deep), plain, true),
     ];
-    if let Some(g) = a.gamma_max {
+    for &g in &a.gamma_max {
         sources.push((
             format!("{} (gamma <= {g})", a.model),
-            Source::Deep { model: &deep, gamma_max: Some(g) },
+            Source::Deep(&deep),
             Fusion { gamma_max: Some(g), ..plain },
             true,
         ));
     }
     sources.push((
         format!("{}, decay 0.05 per frame", a.model),
-        Source::Deep { model: &deep, gamma_max: None },
+        Source::Deep(&deep),
         Fusion { decay: 0.05, ..plain },
         false,
     ));
@@ -713,12 +714,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         noisy,
         false,
     ));
-    sources.push((
-        format!("{}, {noise_name}", a.model),
-        Source::Deep { model: &deep, gamma_max: None },
-        noisy,
-        false,
-    ));
+    sources.push((format!("{}, {noise_name}", a.model), Source::Deep(&deep), noisy, false));
     let ds = Dataset::new(cfg.clone(), a.split, a.seed)?;
     let mut totals = vec![MapCounts::default(); sources.len()];
     let bar = progress(a.drives, "fusing drives");
@@ -735,7 +731,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         let (mut deep_isms, mut beam_isms) = (None, None);
         for (k, (_, source, how, drawn)) in sources.iter().enumerate() {
             let isms = match source {
-                Source::Deep { .. } => &*deep_isms.get_or_insert(drive.isms(source, &sampler)?),
+                Source::Deep(_) => &*deep_isms.get_or_insert(drive.isms(source, &sampler)?),
                 Source::Beam { .. } => &*beam_isms.get_or_insert(drive.isms(source, &sampler)?),
                 Source::Lidar(_) => &drive.isms(source, &sampler)?,
             };
@@ -769,7 +765,14 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         a.tune_drives,
         a.cell,
         a.model,
-        a.gamma_max.map(|g| format!(" --gamma-max {g}")).unwrap_or_default(),
+        if a.gamma_max.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " --gamma-max {}",
+                a.gamma_max.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(",")
+            )
+        },
         a.out.display()
     );
     let scores: Vec<_> = totals.iter().map(MapCounts::scores).collect();

@@ -35,13 +35,8 @@ impl Default for Thresholds {
 
 /// Where the inverse sensor model of a map comes from.
 pub enum Source<'a> {
-    /// The deep ISM's p (dropping cells whose gamma exceeds `gamma_max`, if given).
-    Deep {
-        /// The model.
-        model: &'a DeepModel,
-        /// The Fig. 5(d) cut.
-        gamma_max: Option<f32>,
-    },
+    /// The deep ISM (its p, and its gamma for [`Fusion::gamma_max`]).
+    Deep(&'a DeepModel),
     /// CFAR detections along each beam through the textbook beam model.
     Beam {
         /// The detector (1D CA-CFAR along range, as tuned for Table I).
@@ -112,7 +107,7 @@ impl Drive {
     /// The ISM maps of every frame from `source` on the model's `sampler` grid.
     pub fn isms(&self, source: &Source<'_>, sampler: &PolarToCartesian) -> Result<Vec<IsmMap>> {
         match source {
-            Source::Deep { model, .. } => infer(model, &self.frames),
+            Source::Deep(model) => infer(model, &self.frames),
             Source::Beam { detector, model } => self
                 .frames
                 .par_iter()
