@@ -923,6 +923,10 @@ fn eval(args: &EvalArgs) -> Result<()> {
                 b.gamma_lo, b.gamma_hi, b.cells, b.mean_p, b.truth_occupied, b.mean_gap
             );
         }
+        println!(
+            "\n{}: unobserved cells (o = 0) with p in (0.5, 0.51]: {:.3}",
+            r.method, r.unobserved_just_above_half
+        );
     }
     if let Some(path) = &args.json {
         let json = serde_json::json!({

@@ -64,6 +64,10 @@ pub struct OccludedReport {
     pub uncertain_half_mean_gap: f64,
     /// Mean `|p - 0.5|` over observed cells, for comparison.
     pub observed_mean_gap: f64,
+    /// Fraction of unobserved cells (o = 0) with p in (0.5, 0.51]: "unknown" to gamma and to a
+    /// Bayes update's first frame, but a bare p > 0.5 calls them occupied, and a map fusing
+    /// many frames adds their small bias up.
+    pub unobserved_just_above_half: f64,
     /// Deciles of `gamma` among occluded cells, in increasing `gamma`.
     pub bins: Vec<GammaBin>,
 }
@@ -86,6 +90,7 @@ pub fn evaluate(
     let mut occluded_cals: Vec<OccludedCalibration> =
         methods.iter().map(|_| OccludedCalibration::new(0.0, 8.0, 4000)).collect();
     let mut observed_gap: Vec<(f64, u64)> = vec![(0.0, 0); methods.len()];
+    let mut just_above_half: Vec<(u64, u64)> = vec![(0, 0); methods.len()];
     if let Some(dir) = png {
         std::fs::create_dir_all(dir)?;
     }
@@ -118,6 +123,13 @@ pub fn evaluate(
                                 observed_gap[mi].0 += (o.p()[c] as f64 - 0.5).abs();
                                 observed_gap[mi].1 += 1;
                             } else {
+                                if f.observability[c]
+                                    == crate::sim::lidar::observability::UNOBSERVED
+                                {
+                                    let p = o.p()[c];
+                                    just_above_half[mi].0 += (p > 0.5 && p <= 0.51) as u64;
+                                    just_above_half[mi].1 += 1;
+                                }
                                 occluded_cals[mi].add(
                                     o.gamma()[c] as f64,
                                     o.p()[c] as f64,
@@ -211,6 +223,8 @@ pub fn evaluate(
                     .sum::<f64>()
                     / upper_cells.max(1) as f64,
                 observed_mean_gap: observed_gap[mi].0 / observed_gap[mi].1.max(1) as f64,
+                unobserved_just_above_half: just_above_half[mi].0 as f64
+                    / just_above_half[mi].1.max(1) as f64,
                 bins,
             };
             if let Some(dir) = png {
