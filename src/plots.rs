@@ -221,7 +221,14 @@ pub fn training_curves(
     }
     let pad = ((y1 - y0) * 0.05).max(1e-3);
     let (y0, y1) = (y0 - pad, y1 + pad);
-    let palette = [BLUE_P, RGBColor(230, 120, 30), RGBColor(40, 160, 90), GREY_TRUTH];
+    let palette = [
+        BLUE_P,
+        RGBColor(230, 120, 30),
+        RGBColor(40, 160, 90),
+        GREY_TRUTH,
+        RGBColor(150, 60, 170),
+        RGBColor(200, 30, 30),
+    ];
     canvas(640, 420, |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(title, (FONT, 18))
