@@ -134,9 +134,17 @@ function resetMap() {
   g.fillStyle = PANEL; g.fillRect(0, 0, c.width, c.height);
   $('map-stats').textContent = 'no frame fused yet';
 }
+// The deep ISM's cells whose gamma is near the prior's 1 carry no evidence (the paper's
+// "unknown", Fig. 5(d)): the map drops them, as `radar-ism map-eval` shows it should
+// (results/mapping/: without the cut, unobserved space drifts to grey over the frames).
+const MAP_GAMMA_MAX = 0.9;
 function fuseIntoMap(f) {
-  const values = state.map.source === 'deep' ? f.pValues : f.beamP;
-  if (!values) return;
+  const deep = state.map.source === 'deep';
+  if (deep ? !f.pValues : !f.beamP) return;
+  const [w, h] = f.size.map;
+  const values = deep
+    ? { probability: f.pValues, mu: f.muValues, gamma: f.gammaValues, width: w, height: h, resolution: f.size.cellSizeM }
+    : f.beamP;
   // Going back in the drive starts a new map: the filter assumes each frame is new evidence.
   // Real scans (index -1) carry their place in their drive instead.
   const order = f.index >= 0 ? f.index : f.driveIndex;
@@ -145,7 +153,7 @@ function fuseIntoMap(f) {
   const cell = f.size.cellSizeM;
   if (!mapper) {
     mapOrigin = [x - (MAP_SIDE / 2) * cell, y - (MAP_SIDE / 2) * cell];
-    mapper = new ism.Mapper({ width: MAP_SIDE, height: MAP_SIDE, cellSizeM: cell, originM: mapOrigin, maxRangeM: f.size.maxRangeM });
+    mapper = new ism.Mapper({ width: MAP_SIDE, height: MAP_SIDE, cellSizeM: cell, originM: mapOrigin, maxRangeM: f.size.maxRangeM, ...(deep ? { gammaMax: MAP_GAMMA_MAX } : {}) });
   }
   try {
     mapper.update(values, { x, y, yaw });
