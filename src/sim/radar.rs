@@ -430,7 +430,14 @@ pub struct Radar {
     saturation_fade: Vec<f64>,
     /// Per range bin: the receiver's range gain `(r / r_ref)^exponent`.
     range_gain: Vec<f64>,
+    /// Linear power of one quantisation level, `10^(floor_db / 10)`: `compress` runs per cell.
+    level_power: f64,
+    /// `10 log10(n)` for the first whole levels `n` (most cells of a scan are near the noise).
+    level_db: Vec<f64>,
 }
+
+/// Whole quantisation levels whose dB value is tabulated.
+const LEVEL_TABLE: usize = 4096;
 
 impl Radar {
     /// A radar with `config` on `grid`.
@@ -476,6 +483,8 @@ impl Radar {
                 libm::pow(r / config.range_gain_ref_m, config.range_gain_exponent) * near
             })
             .collect();
+        let level_power = db(config.floor_db);
+        let level_db = (0..LEVEL_TABLE).map(|n| 10.0 * libm::log10(n as f64)).collect();
         Ok(Self {
             config,
             grid,
@@ -485,6 +494,8 @@ impl Radar {
             clutter_falloff,
             saturation_fade,
             range_gain,
+            level_power,
+            level_db,
         })
     }
 
@@ -1079,8 +1090,14 @@ impl Radar {
     pub fn compress(&self, p: f64) -> u8 {
         let cfg = &self.config;
         let db_above_floor = if cfg.integer_levels {
-            let n = libm::floor(p / db(cfg.floor_db));
-            if n < 1.0 { 0.0 } else { 10.0 * libm::log10(n) }
+            let n = libm::floor(p / self.level_power);
+            if n < 1.0 {
+                0.0
+            } else if n < LEVEL_TABLE as f64 {
+                self.level_db[n as usize]
+            } else {
+                10.0 * libm::log10(n)
+            }
         } else {
             10.0 * libm::log10(p) - cfg.floor_db
         };
