@@ -38,12 +38,12 @@ fn main() {
     let g = PolarGrid::navtech();
     let cfar = CaCfar { guard: 2, train: 16, pfa: 1e-3 };
     let ca_ms = median_ms(11, || {
-        let _ = cfar.detect_polar(&f.scan, &g, DEFAULT_SPAN_DB).unwrap();
+        let _ = cfar.detect_polar(&f.scan, DEFAULT_SPAN_DB).unwrap();
     });
     println!("CA-CFAR 1D on a full-resolution Navtech scan (400 x 3768): {ca_ms:.2} ms");
     let os = OsCfar { guard: 2, train: 16, rank: 0.75, pfa: 1e-3 };
     let os_ms = median_ms(5, || {
-        let _ = os.detect_polar(&f.scan, &g, DEFAULT_SPAN_DB).unwrap();
+        let _ = os.detect_polar(&f.scan, DEFAULT_SPAN_DB).unwrap();
     });
     println!("OS-CFAR 1D on the same scan: {os_ms:.2} ms");
     let png = NavtechScan::from_grid(&g, &f.scan_bytes, 0, 250_000).unwrap().encode_png().unwrap();

@@ -17,7 +17,7 @@ fn weights(data: &[u8]) {
 /// A JSON config as a user hands it in: the model's architecture (built when it validates and
 /// is small, so that one run stays fast), the simulator's, or a detector's (run on a small scan).
 fn config_json(data: &[u8]) {
-    use radar_ism::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
+    use radar_ism::geometry::{CartesianGrid, PolarGrid, PolarScan, PolarToCartesian};
     if let Ok(c) = serde_json::from_slice::<radar_ism::model::IsmConfig>(data)
         && c.validate().is_ok() && c.polar.len() <= 64 * 64 && c.cartesian.len() <= 64 * 64 && c.encoder_channels.iter().chain(&c.decoder_channels).all(|&ch| ch <= 16) {
             let _ = c.init(&burn::tensor::Device::flex());
@@ -28,7 +28,8 @@ fn config_json(data: &[u8]) {
     if let Ok(d) = serde_json::from_slice::<radar_ism::cfar::Detector>(data) {
         let grid = PolarGrid::new(8, 16, 1.0).expect("grid");
         let sampler = PolarToCartesian::new(grid, CartesianGrid::new(12, 12, 1.5).expect("grid"));
-        let _ = d.detect(&vec![0.25; grid.len()], &sampler, radar_ism::cfar::DEFAULT_SPAN_DB);
+        let scan = PolarScan::new(grid, vec![0.25; grid.len()]).expect("scan");
+        let _ = d.detect(&scan, &sampler, radar_ism::cfar::DEFAULT_SPAN_DB);
     }
 }
 

@@ -11,7 +11,7 @@
 //! alarm rate stays the design `pfa` (a cell with no training cell at all is never a detection).
 
 use crate::error::{Error, Result};
-use crate::geometry::{PolarGrid, PolarToCartesian};
+use crate::geometry::{PolarScan, PolarToCartesian};
 
 /// How a `[0, 1]` scan value maps to power: `P = 10^(value * span_db / 10)`.
 pub const DEFAULT_SPAN_DB: f64 = 72.0;
@@ -181,8 +181,8 @@ impl CaCfar {
     }
 
     /// 1D CA-CFAR along range on every azimuth of a polar scan: true where occupied.
-    pub fn detect_polar(&self, scan: &[f32], grid: &PolarGrid, span_db: f64) -> Result<Vec<bool>> {
-        crate::error::ensure_len("scan", scan.len(), grid.len(), "azimuths x range_bins")?;
+    pub fn detect_polar(&self, scan: &PolarScan, span_db: f64) -> Result<Vec<bool>> {
+        let (grid, scan) = (scan.grid(), scan.values());
         self.validate(grid.range_bins)?;
         let table = PowerTable::new(span_db);
         let r = grid.range_bins;
@@ -354,8 +354,8 @@ impl OsCfar {
     /// 1D OS-CFAR along range: the noise level is the `rank`-th order statistic of the training
     /// cells (robust to interfering targets in the window). Scan values are quantised to 256
     /// levels (as the sensor's bytes), so a sliding histogram gives the order statistic.
-    pub fn detect_polar(&self, scan: &[f32], grid: &PolarGrid, span_db: f64) -> Result<Vec<bool>> {
-        crate::error::ensure_len("scan", scan.len(), grid.len(), "azimuths x range_bins")?;
+    pub fn detect_polar(&self, scan: &PolarScan, span_db: f64) -> Result<Vec<bool>> {
+        let (grid, scan) = (scan.grid(), scan.values());
         self.validate(grid.range_bins)?;
         let r = grid.range_bins;
         let level: Vec<u8> =
@@ -426,11 +426,11 @@ impl OsCfar {
 
 impl StaticThreshold {
     /// Thresholds a polar scan.
-    pub fn detect_polar(&self, scan: &[f32]) -> Result<Vec<bool>> {
+    pub fn detect_polar(&self, scan: &PolarScan) -> Result<Vec<bool>> {
         if !(self.threshold.is_finite() && (0.0..=1.0).contains(&self.threshold)) {
             return Err(Error::param("threshold", "a value in [0, 1]", self.threshold));
         }
-        Ok(scan.iter().map(|&v| v as f64 > self.threshold).collect())
+        Ok(scan.values().iter().map(|&v| v as f64 > self.threshold).collect())
     }
 }
 
@@ -440,8 +440,12 @@ pub fn polar_to_map(detections: &[bool], sampler: &PolarToCartesian) -> Result<V
 }
 
 /// The Cartesian linear-power image of a scan (bilinear in power) for 2D CFAR.
-pub fn cartesian_power(scan: &[f32], sampler: &PolarToCartesian, span_db: f64) -> Result<Vec<f64>> {
-    let p: Vec<f32> = to_power(scan, span_db).into_iter().map(|v| v as f32).collect();
+pub fn cartesian_power(
+    scan: &PolarScan,
+    sampler: &PolarToCartesian,
+    span_db: f64,
+) -> Result<Vec<f64>> {
+    let p: Vec<f32> = to_power(scan.values(), span_db).into_iter().map(|v| v as f32).collect();
     Ok(sampler.sample(&p, 0.0)?.into_iter().map(|v| v as f64).collect())
 }
 
@@ -477,18 +481,14 @@ impl Detector {
     /// The occupancy map (true = occupied) of a polar scan on the sampler's Cartesian grid.
     pub fn detect(
         &self,
-        scan: &[f32],
+        scan: &PolarScan,
         sampler: &PolarToCartesian,
         span_db: f64,
     ) -> Result<Vec<bool>> {
-        crate::error::ensure_finite("scan", scan)?;
+        sampler.ensure_source(scan.grid())?;
         match self {
-            Detector::Cfar1dPolar(p) => {
-                polar_to_map(&p.detect_polar(scan, &sampler.polar, span_db)?, sampler)
-            }
-            Detector::OsCfar1d(p) => {
-                polar_to_map(&p.detect_polar(scan, &sampler.polar, span_db)?, sampler)
-            }
+            Detector::Cfar1dPolar(p) => polar_to_map(&p.detect_polar(scan, span_db)?, sampler),
+            Detector::OsCfar1d(p) => polar_to_map(&p.detect_polar(scan, span_db)?, sampler),
             Detector::StaticThreshold(p) => polar_to_map(&p.detect_polar(scan)?, sampler),
             Detector::Cfar2dCartesian(p) => {
                 let img = cartesian_power(scan, sampler, span_db)?;
@@ -506,6 +506,11 @@ impl Detector {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::PolarGrid;
+
+    fn on(grid: &PolarGrid, values: &[f32]) -> PolarScan {
+        PolarScan::new(*grid, values.to_vec()).unwrap()
+    }
     use crate::sim::rng::SimRng;
 
     /// Scan value of a linear power.
@@ -524,7 +529,7 @@ mod tests {
         let mut scan = vec![value(2.0); grid.len()];
         scan[100] = value(500.0);
         let d = CaCfar { guard: 2, train: 8, pfa: 1e-3 }
-            .detect_polar(&scan, &grid, DEFAULT_SPAN_DB)
+            .detect_polar(&on(&grid, &scan), DEFAULT_SPAN_DB)
             .unwrap();
         assert!(d[100]);
         assert_eq!(d.iter().filter(|v| **v).count(), 1);
@@ -536,10 +541,10 @@ mod tests {
         let mut scan = vec![value(2.0); grid.len()];
         scan[98..=102].fill(value(500.0));
         let with_guard = CaCfar { guard: 3, train: 8, pfa: 1e-3 }
-            .detect_polar(&scan, &grid, DEFAULT_SPAN_DB)
+            .detect_polar(&on(&grid, &scan), DEFAULT_SPAN_DB)
             .unwrap();
         let without = CaCfar { guard: 0, train: 8, pfa: 1e-3 }
-            .detect_polar(&scan, &grid, DEFAULT_SPAN_DB)
+            .detect_polar(&on(&grid, &scan), DEFAULT_SPAN_DB)
             .unwrap();
         assert!(with_guard[100], "the centre of a wide target is found with guard cells");
         assert!(!without[100], "without guard cells the target inflates its own noise estimate");
@@ -554,9 +559,11 @@ mod tests {
         // The realised false-alarm rate on exponential noise matches the design.
         let grid = PolarGrid::new(200, 400, 0.3).unwrap();
         let mut r = SimRng::new(9);
-        let scan: Vec<f32> = (0..grid.len()).map(|_| value(r.exp1().max(1e-3))).collect();
+        // Scaled by 1000 so that the weakest noise sits at 0 dB: a scan holds no negative
+        // values, and CA-CFAR's test is the same at any scale.
+        let scan: Vec<f32> = (0..grid.len()).map(|_| value(1e3 * r.exp1().max(1e-3))).collect();
         let d = CaCfar { guard: 1, train: 16, pfa: 1e-2 }
-            .detect_polar(&scan, &grid, DEFAULT_SPAN_DB)
+            .detect_polar(&on(&grid, &scan), DEFAULT_SPAN_DB)
             .unwrap();
         let rate = d.iter().filter(|v| **v).count() as f64 / d.len() as f64;
         assert!((rate - 1e-2).abs() < 4e-3, "false alarm rate {rate}");
@@ -601,7 +608,7 @@ mod tests {
         for scan in [&scan, &bytes] {
             for (g, t, pfa) in [(0, 4, 1e-2), (2, 8, 1e-3), (5, 3, 0.1), (0, 59, 1e-3)] {
                 let cfar = CaCfar { guard: g, train: t, pfa };
-                let fast = cfar.detect_polar(scan, &grid, DEFAULT_SPAN_DB).unwrap();
+                let fast = cfar.detect_polar(&on(&grid, scan), DEFAULT_SPAN_DB).unwrap();
                 let naive = naive_ca(&cfar, scan, 7, 120);
                 for (k, (f, n)) in fast.iter().zip(&naive).enumerate() {
                     assert_eq!(f, n, "g {g} t {t} at {},{}", k / 120, k % 120);
@@ -646,7 +653,7 @@ mod tests {
         }
         scan.iter_mut().for_each(|v| *v = (*v * 255.0).round() / 255.0);
         let os = OsCfar { guard: 2, train: 6, rank: 0.75, pfa: 1e-2 };
-        let fast = os.detect_polar(&scan, &grid, DEFAULT_SPAN_DB).unwrap();
+        let fast = os.detect_polar(&on(&grid, &scan), DEFAULT_SPAN_DB).unwrap();
         for i in 0..4 {
             for j in 0..90i64 {
                 let mut w: Vec<u8> = (0..90i64)
@@ -711,21 +718,24 @@ mod tests {
         let scan = vec![0.1f32; grid.len()];
         assert!(
             CaCfar { guard: 5, train: 6, pfa: 1e-3 }
-                .detect_polar(&scan, &grid, 72.0)
+                .detect_polar(&on(&grid, &scan), 72.0)
                 .unwrap_err()
                 .to_string()
                 .contains("window")
         );
-        assert!(CaCfar { guard: 1, train: 2, pfa: 1.5 }.detect_polar(&scan, &grid, 72.0).is_err());
-        assert!(CaCfar { guard: 1, train: 0, pfa: 0.1 }.detect_polar(&scan, &grid, 72.0).is_err());
+        assert!(
+            CaCfar { guard: 1, train: 2, pfa: 1.5 }.detect_polar(&on(&grid, &scan), 72.0).is_err()
+        );
+        assert!(
+            CaCfar { guard: 1, train: 0, pfa: 0.1 }.detect_polar(&on(&grid, &scan), 72.0).is_err()
+        );
         assert!(
             OsCfar { guard: 1, train: 2, rank: 0.0, pfa: 0.1 }
-                .detect_polar(&scan, &grid, 72.0)
+                .detect_polar(&on(&grid, &scan), 72.0)
                 .is_err()
         );
-        assert!(StaticThreshold { threshold: f64::NAN }.detect_polar(&scan).is_err());
-        assert!(
-            CaCfar { guard: 1, train: 2, pfa: 0.1 }.detect_polar(&scan[1..], &grid, 72.0).is_err()
-        );
+        assert!(StaticThreshold { threshold: f64::NAN }.detect_polar(&on(&grid, &scan)).is_err());
+        let short = PolarScan::new(grid, scan[1..].to_vec()).unwrap_err().to_string();
+        assert!(short.contains("79 values, expected 80"), "{short}");
     }
 }

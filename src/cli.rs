@@ -2,7 +2,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use radar_ism::datasets::FrameSource;
 use radar_ism::files::{write_atomic, write_npy_f32};
-use radar_ism::geometry::PolarToCartesian;
+use radar_ism::geometry::{PolarScan, PolarToCartesian};
 use radar_ism::navtech::NavtechScan;
 use radar_ism::sim::{Dataset, SimConfig, Split};
 use radar_ism::{Error, Result, figures, probit};
@@ -420,7 +420,6 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
             let g = cfg.cartesian;
             let mut entry = radar_ism::datasets::folder::write_frame(
                 out,
-                &cfg.polar,
                 &g,
                 &radar_ism::datasets::folder::FrameFiles {
                     stem: &stem,
@@ -701,7 +700,7 @@ fn infer(
             let s = NavtechScan::decode_png(&radar_ism::error::read_file(scan)?, range_resolution)
                 .map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
             let polar = s.to_polar_grid(&cfg.polar)?;
-            let maps = radar_ism::zoo::infer_scans(&m, &[polar.as_slice()])?;
+            let maps = radar_ism::zoo::infer_scans(&m, &[&polar])?;
             let map = &maps[0];
             let heat = |v: &[f32], c, hi| -> Result<Vec<u8>> {
                 figures::heat_map(&g, v, c, 0.0, hi)?.mask_outside(&inside).png()
@@ -854,7 +853,7 @@ fn map_drive(
         let s = NavtechScan::decode_png(&radar_ism::error::read_file(path)?, range_resolution)
             .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
         let polar = s.to_polar_grid(&cfg.polar)?;
-        let ism = radar_ism::zoo::infer_scans(&m, &[polar.as_slice()])?;
+        let ism = radar_ism::zoo::infer_scans(&m, &[&polar])?;
         mapper.update(&ism[0], *pose)?;
         bar.inc(1);
     }
@@ -1459,12 +1458,11 @@ Command: `radar-ism realism --real {} --sim-count {sim_count} --out {}`, commit 
     for s in &picks {
         let polar = s.to_polar_grid(&model_grid)?;
         top.push(figures::cartesian_radar(&sampler, &polar)?);
-        let x: Vec<f32> =
-            radar_ism::model::input::normalise(&polar, model_grid.azimuths, model_grid.range_bins)
-                .iter()
-                .map(|v| (v * 0.5 + 0.1).clamp(0.0, 1.0))
-                .collect();
-        bottom.push(figures::cartesian_radar(&sampler, &x)?);
+        let x: Vec<f32> = radar_ism::model::input::normalise(&polar)
+            .iter()
+            .map(|v| (v * 0.5 + 0.1).clamp(0.0, 1.0))
+            .collect();
+        bottom.push(figures::cartesian_radar(&sampler, &PolarScan::new(model_grid, x)?)?);
     }
     write_atomic(&out.join("real_vs_sim.png"), &figures::Picture::row(&top)?.png()?)?;
     write_atomic(&out.join("real_vs_sim_input.png"), &figures::Picture::row(&bottom)?.png()?)?;
@@ -1511,7 +1509,7 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
         let mut per_scan = Vec::new();
         for (stem, scan) in &real {
             let polar = scan.to_polar_grid(&cfg.polar)?;
-            let maps = radar_ism::zoo::infer_scans(&m, &[polar.as_slice()])?;
+            let maps = radar_ism::zoo::infer_scans(&m, &[&polar])?;
             let masks = ProxyMasks::of(scan, &sampler)?;
             let counts = ProxyCounts::of(maps[0].p(), &masks);
             total.merge(&counts);
@@ -1636,7 +1634,7 @@ fn proxies_on_simulated_frames(
         let m = zoo.model(id)?;
         let mut total = ProxyCounts::default();
         for (f, mask) in frames.iter().zip(&masks) {
-            let maps = radar_ism::zoo::infer_scans(&m, &[f.scan.as_slice()])?;
+            let maps = radar_ism::zoo::infer_scans(&m, &[&f.scan])?;
             total.merge(&ProxyCounts::of(maps[0].p(), mask));
         }
         rows.push((id.to_string(), total));

@@ -4,7 +4,7 @@
 //! Also the plan of a simulated town with its drive's route.
 
 use crate::error::Result;
-use crate::geometry::{CartesianGrid, PolarToCartesian};
+use crate::geometry::{CartesianGrid, PolarScan, PolarToCartesian};
 use crate::render::{self, Colormap};
 use crate::sim::lidar::LidarConfig;
 use crate::sim::world::{Object, Vec2, World};
@@ -52,8 +52,8 @@ impl Picture {
 }
 
 /// The scan resampled to the Cartesian grid, in grey.
-pub fn cartesian_radar(sampler: &PolarToCartesian, scan: &[f32]) -> Result<Picture> {
-    let cart = sampler.sample(scan, 0.0)?;
+pub fn cartesian_radar(sampler: &PolarToCartesian, scan: &PolarScan) -> Result<Picture> {
+    let cart = sampler.sample_scan(scan)?;
     let g = sampler.cartesian;
     Ok(Picture {
         width: g.width,
@@ -64,19 +64,18 @@ pub fn cartesian_radar(sampler: &PolarToCartesian, scan: &[f32]) -> Result<Pictu
 }
 
 /// The polar scan as an image (azimuth down, range right).
-pub fn polar_radar(scan: &[f32], azimuths: usize, range_bins: usize) -> Result<Picture> {
-    crate::error::ensure_len("scan", scan.len(), azimuths * range_bins, "azimuths x range_bins")?;
+pub fn polar_radar(scan: &PolarScan) -> Result<Picture> {
     Ok(Picture {
-        width: range_bins,
-        height: azimuths,
-        rgba: render::colorize(scan, Colormap::Greys, 0.0, 1.0)?,
+        width: scan.grid().range_bins,
+        height: scan.grid().azimuths,
+        rgba: render::colorize(scan.values(), Colormap::Greys, 0.0, 1.0)?,
     })
 }
 
 /// Fig. 2, left: the Cartesian radar with the lidar points (red) over it.
 pub fn radar_with_lidar(
     sampler: &PolarToCartesian,
-    scan: &[f32],
+    scan: &PolarScan,
     points: &[[f32; 2]],
 ) -> Result<Picture> {
     let mut p = cartesian_radar(sampler, scan)?;

@@ -140,6 +140,85 @@ impl PolarGrid {
     }
 }
 
+/// A scan on its polar grid: one value in `[0, 1]` (the sensor's 8-bit value / 255) per azimuth
+/// and range bin, azimuth-major. Built once where a scan enters the library (simulator, Navtech
+/// reader, the JS boundary), so that past construction its size cannot disagree with its grid
+/// and no value is NaN, infinite or out of range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolarScan {
+    grid: PolarGrid,
+    values: Vec<f32>,
+}
+
+impl std::ops::Index<usize> for PolarScan {
+    type Output = f32;
+    fn index(&self, k: usize) -> &f32 {
+        &self.values[k]
+    }
+}
+
+impl PolarScan {
+    /// `values` on `grid`: an error names the expected and the given length, or the first value
+    /// outside `[0, 1]` (NaN included).
+    pub fn new(grid: PolarGrid, values: Vec<f32>) -> Result<Self> {
+        crate::error::ensure_len(
+            "scan",
+            values.len(),
+            grid.len(),
+            &format!("{} azimuths x {} range bins", grid.azimuths, grid.range_bins),
+        )?;
+        if let Some(k) = values.iter().position(|v| !(0.0..=1.0).contains(v)) {
+            return Err(Error::data(format!(
+                "scan[{k}] (azimuth {}, bin {}) is {}, expected a value in [0, 1] (bytes / 255)",
+                k / grid.range_bins,
+                k % grid.range_bins,
+                values[k]
+            )));
+        }
+        Ok(Self { grid, values })
+    }
+
+    /// The 8-bit values of a sensor (`byte / 255`) on `grid`.
+    pub fn from_bytes(grid: PolarGrid, bytes: &[u8]) -> Result<Self> {
+        Self::new(grid, bytes.iter().map(|&b| b as f32 / 255.0).collect())
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &PolarGrid {
+        &self.grid
+    }
+
+    /// The values, `azimuths x range_bins`, azimuth-major.
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// The values of azimuth `i`.
+    pub fn row(&self, i: usize) -> &[f32] {
+        &self.values[i * self.grid.range_bins..(i + 1) * self.grid.range_bins]
+    }
+
+    /// The values, giving up the grid.
+    pub fn into_values(self) -> Vec<f32> {
+        self.values
+    }
+
+    /// Number of values (azimuths x range bins).
+    pub fn len(&self) -> usize {
+        self.values.len()
+    }
+
+    /// Whether the scan has no values (never, for a valid grid).
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+
+    /// The same scan rotated by `k` azimuths (row `i` becomes row `i + k`).
+    pub fn shifted(&self, k: usize) -> Self {
+        Self { grid: self.grid, values: shift_azimuth(&self.values, &self.grid, k) }
+    }
+}
+
 /// The Cartesian map: `height x width` cells of `cell_size_m`, sensor at the centre, row-major.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CartesianGrid {
@@ -293,6 +372,29 @@ impl PolarToCartesian {
             }
         }
         Self { polar, cartesian, index, weight, inside }
+    }
+
+    /// An error unless `grid` is the polar grid this sampler reads.
+    pub fn ensure_source(&self, grid: &PolarGrid) -> Result<()> {
+        if *grid == self.polar {
+            Ok(())
+        } else {
+            Err(Error::data(format!(
+                "scan on a polar grid of {} azimuths x {} bins of {} m, expected {} x {} of {} m",
+                grid.azimuths,
+                grid.range_bins,
+                grid.bin_size_m,
+                self.polar.azimuths,
+                self.polar.range_bins,
+                self.polar.bin_size_m
+            )))
+        }
+    }
+
+    /// The polar scan resampled onto the Cartesian grid (bilinear; 0 outside the range).
+    pub fn sample_scan(&self, scan: &PolarScan) -> Result<Vec<f32>> {
+        self.ensure_source(scan.grid())?;
+        self.sample(scan.values(), 0.0)
     }
 
     /// The paper's sampler: 400 x 300 polar onto 600 x 600 Cartesian.

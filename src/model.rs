@@ -19,7 +19,7 @@
 
 // `crate::Result` spelt out: burn's `Config` derive expands to code that means std's `Result`.
 use crate::error::Error;
-use crate::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
+use crate::geometry::{CartesianGrid, PolarGrid, PolarScan, PolarToCartesian};
 use burn::config::Config;
 use burn::module::Module;
 use burn::nn::PaddingConfig2d;
@@ -744,7 +744,7 @@ pub fn check_weights_digest(bytes: &[u8], sha256: &str) -> crate::Result<()> {
 /// ([`input::normalise`]), so the network never sees a sensor's gain or compression; every
 /// caller (training, native, Node, the browser) comes here.
 pub fn scans_to_tensor(
-    scans: &[&[f32]],
+    scans: &[&PolarScan],
     config: &IsmConfig,
     device: &Device,
 ) -> crate::Result<Tensor<4>> {
@@ -752,26 +752,23 @@ pub fn scans_to_tensor(
     if scans.is_empty() {
         return Err(Error::data("empty batch: expected at least one scan"));
     }
-    let n = polar.len();
-    let mut data = Vec::with_capacity(scans.len() * n);
-    for (i, s) in scans.iter().enumerate() {
-        crate::error::ensure_len(
-            &format!("scan {i}"),
-            s.len(),
-            n,
-            &format!("{} azimuths x {} range bins", polar.azimuths, polar.range_bins),
-        )?;
-        if let Some(k) = s.iter().position(|v| !(v.is_finite() && (0.0..=1.0).contains(v))) {
+    let mut data = Vec::with_capacity(scans.len() * polar.len());
+    for s in scans {
+        if s.grid() != polar {
+            let g = s.grid();
             return Err(Error::data(format!(
-                "scan {i}[{k}] is {}, expected a value in [0, 1]",
-                s[k]
+                "scan on a polar grid of {} azimuths x {} bins of {} m, the model reads {} x {} of {} m",
+                g.azimuths,
+                g.range_bins,
+                g.bin_size_m,
+                polar.azimuths,
+                polar.range_bins,
+                polar.bin_size_m
             )));
         }
         match config.input {
-            InputMode::Raw => data.extend_from_slice(s),
-            InputMode::NoiseFloor => {
-                data.extend(input::normalise(s, polar.azimuths, polar.range_bins))
-            }
+            InputMode::Raw => data.extend_from_slice(s.values()),
+            InputMode::NoiseFloor => data.extend(input::normalise(s)),
         }
     }
     Ok(Tensor::from_data(
@@ -967,13 +964,14 @@ mod tests {
     fn bad_scans_are_rejected_before_burn() {
         let mut cfg = IsmConfig::fast();
         cfg.polar = PolarGrid::new(16, 10, 1.0).unwrap();
-        let short = vec![0.0f32; 159];
-        assert!(
-            scans_to_tensor(&[&short], &cfg, &device()).unwrap_err().to_string().contains("159")
-        );
+        let short = PolarScan::new(cfg.polar, vec![0.0f32; 159]).unwrap_err().to_string();
+        assert!(short.contains("159"), "{short}");
         let mut nan = vec![0.0f32; 160];
         nan[3] = f32::NAN;
-        assert!(scans_to_tensor(&[&nan], &cfg, &device()).is_err());
+        assert!(PolarScan::new(cfg.polar, nan).is_err());
+        let other = PolarScan::new(PolarGrid::new(16, 11, 1.0).unwrap(), vec![0.0; 176]).unwrap();
+        let e = scans_to_tensor(&[&other], &cfg, &device()).unwrap_err().to_string();
+        assert!(e.contains("the model reads 16 x 10"), "{e}");
         assert!(scans_to_tensor(&[], &cfg, &device()).is_err());
     }
 
@@ -981,7 +979,8 @@ mod tests {
     fn the_input_mode_decides_what_the_network_reads() {
         let mut cfg = IsmConfig::fast();
         cfg.polar = PolarGrid::new(16, 10, 1.0).unwrap();
-        let scan: Vec<f32> = (0..160).map(|i| 0.1 + 0.01 * (i % 7) as f32).collect();
+        let values: Vec<f32> = (0..160).map(|i| 0.1 + 0.01 * (i % 7) as f32).collect();
+        let scan = PolarScan::new(cfg.polar, values.clone()).unwrap();
         let read = |cfg: &IsmConfig| {
             scans_to_tensor(&[&scan], cfg, &device())
                 .unwrap()
@@ -990,9 +989,9 @@ mod tests {
                 .unwrap()
         };
         assert_eq!(cfg.input, InputMode::NoiseFloor);
-        assert_eq!(read(&cfg), input::normalise(&scan, 16, 10));
+        assert_eq!(read(&cfg), input::normalise(&scan));
         cfg.input = InputMode::Raw;
-        assert_eq!(read(&cfg), scan);
+        assert_eq!(read(&cfg), values);
         // A config must say what its weights read: a missing field is an error, not a guess.
         let mut json: serde_json::Value = serde_json::to_value(IsmConfig::fast()).unwrap();
         json.as_object_mut().unwrap().remove("input");

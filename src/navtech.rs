@@ -15,7 +15,7 @@
 //! Boreas uses 0.0596 m before 2021-09-21 and 0.04381 m after.
 
 use crate::error::{Error, Result};
-use crate::geometry::PolarGrid;
+use crate::geometry::{PolarGrid, PolarScan};
 
 /// Columns of metadata before the power bins.
 pub const META_COLUMNS: usize = 11;
@@ -240,7 +240,7 @@ impl NavtechScan {
     /// Resamples onto a model's polar grid in `[0, 1]`: range bins averaged into the grid's
     /// bins (source bin centres within each target bin), azimuths interpolated linearly from the
     /// encoder angles of the valid rows (not assumed uniform), wrapping at 360 degrees.
-    pub fn to_polar_grid(&self, grid: &PolarGrid) -> Result<Vec<f32>> {
+    pub fn to_polar_grid(&self, grid: &PolarGrid) -> Result<PolarScan> {
         let rows: Vec<usize> = (0..self.rows()).filter(|&i| self.valid[i]).collect();
         if rows.is_empty() {
             return Err(Error::data("the scan has no valid azimuth rows"));
@@ -293,7 +293,16 @@ impl NavtechScan {
                 out[i * grid.range_bins + j] = l[j] * (1.0 - f) + h[j] * f;
             }
         }
-        Ok(out)
+        PolarScan::new(*grid, out)
+    }
+
+    /// The scan as the sensor wrote it, on its own grid (its rows and bins, azimuth 0 first):
+    /// what the detectors run on at native resolution.
+    pub fn native_scan(&self) -> Result<PolarScan> {
+        PolarScan::from_bytes(
+            PolarGrid::new(self.rows(), self.bins, self.range_resolution_m)?,
+            &self.power,
+        )
     }
 
     /// The Oxford SDK's `radar_polar_to_cartesian`: a `width x width` image of `resolution_m`

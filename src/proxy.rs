@@ -17,7 +17,7 @@
 
 use crate::cfar::CaCfar;
 use crate::error::Result;
-use crate::geometry::{PolarGrid, PolarToCartesian};
+use crate::geometry::PolarToCartesian;
 use crate::navtech::NavtechScan;
 use crate::realism::{COUNTS_PER_DB, saturated_rows};
 
@@ -45,9 +45,7 @@ impl ProxyMasks {
     pub fn of(scan: &NavtechScan, sampler: &PolarToCartesian) -> Result<Self> {
         let polar = sampler.polar;
         let bin = scan.range_resolution_m;
-        let native = PolarGrid::new(scan.rows(), scan.bins, bin)?;
-        let unit: Vec<f32> = scan.power.iter().map(|&v| v as f32 / 255.0).collect();
-        let hits = strict_cfar(bin).detect_polar(&unit, &native, 255.0 / COUNTS_PER_DB)?;
+        let hits = strict_cfar(bin).detect_polar(&scan.native_scan()?, 255.0 / COUNTS_PER_DB)?;
         let saturated = saturated_rows(scan);
         // Native rows to model rows by azimuth, native bins pooled into the model's bins (any
         // detection among them counts).
@@ -71,11 +69,7 @@ impl ProxyMasks {
         }
         let start = (2.0 / polar.bin_size_m).ceil() as usize;
         let near = (1.0 / polar.bin_size_m).ceil() as usize;
-        let x = crate::model::input::normalise(
-            &scan.to_polar_grid(&polar)?,
-            polar.azimuths,
-            polar.range_bins,
-        );
+        let x = crate::model::input::normalise(&scan.to_polar_grid(&polar)?);
         let quiet_threshold = 1.0 / crate::model::input::SCALE;
         let (mut sight, mut silent) = (vec![false; polar.len()], vec![false; polar.len()]);
         let rb = polar.range_bins;
@@ -167,7 +161,7 @@ pub fn meets_targets(f: (f64, f64, f64)) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::CartesianGrid;
+    use crate::geometry::{CartesianGrid, PolarGrid};
 
     /// A scan of noise with a wall at 20 m on every azimuth.
     fn walled(rows: usize, bins: usize, bin: f64) -> NavtechScan {

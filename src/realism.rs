@@ -110,10 +110,8 @@ impl ScanStats {
         }
         let mut values = Vec::new();
         let mut push = |name: String, v: f64| values.push((name, v));
-        let native_grid = PolarGrid::new(rows, bins, bin)?;
-        let unit: Vec<f32> = scan.power.iter().map(|&v| v as f32 / 255.0).collect();
         let detections =
-            native_cfar(bin, 1e-3).detect_polar(&unit, &native_grid, 255.0 / COUNTS_PER_DB)?;
+            native_cfar(bin, 1e-3).detect_polar(&scan.native_scan()?, 255.0 / COUNTS_PER_DB)?;
         let saturated = saturated_rows(scan);
         for (lo, hi) in BANDS_M {
             let (a, b) = (((lo / bin) as usize).min(bins), ((hi / bin) as usize).min(bins));
@@ -193,11 +191,7 @@ impl ScanStats {
             if runs == 0 { 0.0 } else { metres / runs as f64 },
         );
         // What the network sees.
-        let input = crate::model::input::normalise(
-            &scan.to_polar_grid(model_grid)?,
-            model_grid.azimuths,
-            model_grid.range_bins,
-        );
+        let input = crate::model::input::normalise(&scan.to_polar_grid(model_grid)?);
         let mut x: Vec<f64> =
             input.iter().map(|&v| (v * crate::model::input::SCALE) as f64).collect();
         x.sort_by(f64::total_cmp);

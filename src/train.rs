@@ -6,7 +6,7 @@
 use crate::datasets::FrameSource;
 use crate::error::{Error, Result};
 use crate::eval::{Confusion, Masks};
-use crate::geometry::{rotate_map_nearest, shift_azimuth};
+use crate::geometry::{PolarScan, rotate_map_nearest};
 use crate::loss::{LossConfig, Targets, variational_loss};
 use crate::model::{Ism, IsmConfig, scans_to_tensor};
 use crate::sim::{Dataset, Frame, SimConfig, Split};
@@ -113,8 +113,8 @@ impl TrainConfig {
 
 /// A training example: scan and targets after augmentation.
 pub struct Example {
-    /// Scan `[azimuths * range_bins]`.
-    pub scan: Vec<f32>,
+    /// The scan, rotated.
+    pub scan: PolarScan,
     /// `y`.
     pub labels: Vec<u8>,
     /// `o`.
@@ -125,7 +125,7 @@ pub struct Example {
 pub fn rotate_example(frame: &Frame, sim: &SimConfig, k: usize) -> Example {
     let angle = k as f64 * sim.polar.azimuth_step_rad();
     Example {
-        scan: shift_azimuth(&frame.scan, &sim.polar, k),
+        scan: frame.scan.shifted(k),
         labels: rotate_map_nearest(&frame.labels, &sim.cartesian, angle, 0),
         observability: rotate_map_nearest(&frame.observability, &sim.cartesian, angle, 0),
     }
@@ -167,7 +167,7 @@ pub fn validate(model: &Ism, frames: &[Frame], device: &Device) -> Result<Confus
     let masks = Masks::new(&cfg.cartesian, cfg.polar.max_range_m());
     let mut total = Confusion::default();
     for chunk in frames.chunks(4) {
-        let scans: Vec<&[f32]> = chunk.iter().map(|f| f.scan.as_slice()).collect();
+        let scans: Vec<&PolarScan> = chunk.iter().map(|f| &f.scan).collect();
         let x = scans_to_tensor(&scans, &cfg, device)?;
         let p = model
             .forward(x)
@@ -275,7 +275,7 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
                 Ok(rotate_example(&f, &cfg.sim, rot))
             })
             .collect::<Result<_>>()?;
-        let scans: Vec<&[f32]> = examples.iter().map(|e| e.scan.as_slice()).collect();
+        let scans: Vec<&PolarScan> = examples.iter().map(|e| &e.scan).collect();
         let x = scans_to_tensor(&scans, &cfg.model, &device)?;
         let t = targets(&examples, &cfg.model, &device);
         let outp = model.forward(x);

@@ -3,6 +3,7 @@
 //! only). Scoring them over a split is [`crate::scoring`]'s.
 
 use crate::error::{Error, Result};
+use crate::geometry::PolarScan;
 use crate::model::{Ism, IsmConfig, IsmMap, scans_to_tensor};
 use crate::sim::Frame;
 use burn::tensor::Device;
@@ -130,13 +131,13 @@ impl Zoo {
 
 /// Runs a deep model on frames (batches of 4).
 pub fn infer(m: &DeepModel, frames: &[Frame]) -> Result<Vec<IsmMap>> {
-    let scans: Vec<&[f32]> = frames.iter().map(|f| f.scan.as_slice()).collect();
+    let scans: Vec<&PolarScan> = frames.iter().map(|f| &f.scan).collect();
     infer_scans(m, &scans)
 }
 
-/// Runs a deep model on scans on its polar grid (values in `[0, 1]`), in batches of 4: real
+/// Runs a deep model on scans on its polar grid, in batches of 4: real
 /// scans after [`crate::navtech::NavtechScan::to_polar_grid`], or simulated ones.
-pub fn infer_scans(m: &DeepModel, all: &[&[f32]]) -> Result<Vec<IsmMap>> {
+pub fn infer_scans(m: &DeepModel, all: &[&PolarScan]) -> Result<Vec<IsmMap>> {
     let cfg = m.model.config();
     let mut out = Vec::with_capacity(all.len());
     for chunk in all.chunks(4) {

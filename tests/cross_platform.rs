@@ -32,7 +32,11 @@ fn native_output_of_the_tiny_fixture_model_is_stable() {
     }
     let model =
         Ism::from_bytes(&cfg, &std::fs::read(fixture("tiny.bpk")).unwrap(), &device).unwrap();
-    let scan = f32s(&std::fs::read(fixture("tiny_scan.f32")).unwrap());
+    let scan = radar_ism::geometry::PolarScan::new(
+        cfg.polar,
+        f32s(&std::fs::read(fixture("tiny_scan.f32")).unwrap()),
+    )
+    .unwrap();
     let out = model.forward(scans_to_tensor(&[&scan], &cfg, &device).unwrap());
     let p = out.probability().into_data().try_into_vec::<f32>().unwrap();
     if std::env::var("RADAR_ISM_BLESS").is_ok() {

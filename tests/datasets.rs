@@ -64,7 +64,13 @@ fn round_trip(kind: DatasetKind, frames: usize) -> (f64, f64) {
             occ(&real.observability, &real.labels).into_iter(),
         );
         // The scan read back through the dataset's layout is the simulator's, resampled alike.
-        let gap = sim.scan.iter().zip(&real.scan).map(|(a, b)| (a - b).abs()).sum::<f32>()
+        let gap = sim
+            .scan
+            .values()
+            .iter()
+            .zip(real.scan.values())
+            .map(|(a, b)| (a - b).abs())
+            .sum::<f32>()
             / sim.scan.len() as f32;
         assert!(gap < 0.02, "{kind} frame {k}: scans differ by {gap} on average");
     }

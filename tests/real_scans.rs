@@ -39,7 +39,7 @@ fn proxies(zoo: &Zoo, id: &str, scans: &[NavtechScan]) -> ((f64, f64, f64), f64)
     let mut spread = 0.0;
     for s in scans {
         let polar = s.to_polar_grid(&cfg.polar).unwrap();
-        let maps = infer_scans(&m, &[polar.as_slice()]).unwrap();
+        let maps = infer_scans(&m, &[&polar]).unwrap();
         total.merge(&ProxyCounts::of(maps[0].p(), &ProxyMasks::of(s, &sampler).unwrap()));
         let inside: Vec<f32> =
             maps[0].p().iter().zip(&sampler.inside).filter(|(_, i)| **i).map(|(p, _)| *p).collect();

@@ -242,7 +242,11 @@ fn every_artefact_can_be_switched_off() {
     cfg.radar.artefacts = Artefacts::none();
     let sim = Simulator::new(cfg, 5).unwrap();
     let f = sim.frame(3);
-    assert!(f.scan.iter().all(|v| (0.0..=1.0).contains(v)));
+    // Without speckle, noise or any artefact the scan is the bare returns over a flat floor.
+    let v = f.scan.values();
+    let floor = v.iter().copied().fold(f32::INFINITY, f32::min);
+    let above = v.iter().filter(|&&x| x > floor).count() as f64 / v.len() as f64;
+    assert!(above > 0.001 && above < 0.5, "cells above the floor: {above}");
 }
 
 fn fnv1a(bytes: impl IntoIterator<Item = u8>) -> u64 {

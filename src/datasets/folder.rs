@@ -9,7 +9,7 @@
 
 use crate::error::{Error, Result};
 use crate::files::{write_atomic, write_npy_f32};
-use crate::geometry::{CartesianGrid, PolarGrid};
+use crate::geometry::{CartesianGrid, PolarGrid, PolarScan};
 use crate::navtech::NavtechScan;
 use crate::sim::Pose;
 use std::path::{Path, PathBuf};
@@ -30,8 +30,8 @@ pub fn encoding() -> serde_json::Value {
 pub struct FrameFiles<'a> {
     /// File name stem.
     pub stem: &'a str,
-    /// The scan on the model's polar grid, `[0, 1]`.
-    pub scan: &'a [f32],
+    /// The scan on the model's polar grid.
+    pub scan: &'a PolarScan,
     /// The scan's first azimuth time (UNIX microseconds) and rotation period.
     pub scan_time_us: (i64, i64),
     /// Labels `y`.
@@ -49,18 +49,19 @@ pub struct FrameFiles<'a> {
 /// Writes one frame's files into `out` (each atomically) and returns its manifest entry.
 pub fn write_frame(
     out: &Path,
-    polar: &PolarGrid,
     cartesian: &CartesianGrid,
     frame: &FrameFiles<'_>,
 ) -> Result<serde_json::Value> {
     let stem = frame.stem;
-    let bytes: Vec<u8> = frame.scan.iter().map(|&v| libm::roundf(v * 255.0) as u8).collect();
+    let polar = frame.scan.grid();
+    let bytes: Vec<u8> =
+        frame.scan.values().iter().map(|&v| libm::roundf(v * 255.0) as u8).collect();
     let nav = NavtechScan::from_grid(polar, &bytes, frame.scan_time_us.0, frame.scan_time_us.1)?;
     write_atomic(&out.join(format!("{stem}.png")), &nav.encode_png()?)?;
     write_npy_f32(
         &out.join(format!("{stem}.scan.npy")),
         &[polar.azimuths as u64, polar.range_bins as u64],
-        frame.scan,
+        frame.scan.values(),
     )?;
     let grey = |data: &[u8]| crate::render::png_grey(cartesian.width, cartesian.height, data);
     write_atomic(&out.join(format!("{stem}.labels.png")), &grey(frame.labels)?)?;
@@ -111,8 +112,8 @@ pub fn write_manifest_as(
 /// A frame of a labelled folder, read back.
 #[derive(Debug, Clone)]
 pub struct LabelledFrame {
-    /// The scan on the model's polar grid, `[0, 1]`.
-    pub scan: Vec<f32>,
+    /// The scan on the model's polar grid.
+    pub scan: PolarScan,
     /// Labels `y`.
     pub labels: Vec<u8>,
     /// Observability `o`.

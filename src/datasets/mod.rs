@@ -17,7 +17,7 @@ pub mod rigid;
 
 pub(crate) use crate::error::read_file as read;
 use crate::error::{Error, Result};
-use crate::geometry::{CartesianGrid, PolarGrid};
+use crate::geometry::{CartesianGrid, PolarGrid, PolarScan};
 use crate::labels::{CellPolar, LabelRule, Labels};
 use crate::navtech::NavtechScan;
 use rigid::{PoseTrack, Se3};
@@ -195,8 +195,8 @@ impl LabelOptions {
 pub struct LabelledScan {
     /// The radar scan's time.
     pub timestamp_us: i64,
-    /// The scan resampled to the model's polar grid, `[0, 1]`.
-    pub scan: Vec<f32>,
+    /// The scan resampled to the model's polar grid.
+    pub scan: PolarScan,
     /// The labels on the model's Cartesian grid.
     pub labels: Labels,
     /// The sweeps used: `(lidar name, sweep time)`.
@@ -407,7 +407,6 @@ pub fn label_drive(
             };
             let mut entry = folder::write_frame(
                 out,
-                polar,
                 cartesian,
                 &folder::FrameFiles {
                     stem: &stem,
@@ -559,7 +558,7 @@ impl FrameSource for Folders {
         let f = self.folders[k].frame(index - self.starts[k])?;
         let cells = f.labels.len();
         Ok(crate::sim::Frame {
-            scan_bytes: f.scan.iter().map(|&v| libm::roundf(v * 255.0) as u8).collect(),
+            scan_bytes: f.scan.values().iter().map(|&v| libm::roundf(v * 255.0) as u8).collect(),
             scan: f.scan,
             power: Vec::new(),
             native: None,

@@ -112,7 +112,7 @@ impl Drive {
                 .frames
                 .par_iter()
                 .map(|f| {
-                    let d = detector.detect_polar(&f.scan, &sampler.polar, DEFAULT_SPAN_DB)?;
+                    let d = detector.detect_polar(&f.scan, DEFAULT_SPAN_DB)?;
                     model.map(&d, sampler)
                 })
                 .collect(),
@@ -356,7 +356,7 @@ pub fn tune_beam(
         .map(|d| {
             d.frames
                 .par_iter()
-                .map(|f| detector.detect_polar(&f.scan, &sampler.polar, DEFAULT_SPAN_DB))
+                .map(|f| detector.detect_polar(&f.scan, DEFAULT_SPAN_DB))
                 .collect::<Result<Vec<_>>>()
         })
         .collect::<Result<_>>()?;

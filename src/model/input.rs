@@ -21,6 +21,8 @@
 //! takes Oxford, Boreas, RADIATE and simulated scans alike. It is the same function in training,
 //! native inference, Node and the browser (called by [`super::scans_to_tensor`]).
 
+use crate::geometry::PolarScan;
+
 /// Smallest noise spread (in `[0, 1]` units: half a count of 8 bits), so a blank or constant
 /// scan does not divide by zero.
 pub const MIN_SPREAD: f32 = 0.5 / 255.0;
@@ -56,8 +58,13 @@ pub fn noise_floor(scan: &[f32], azimuths: usize, range_bins: usize) -> (Vec<f32
     (floor, spread)
 }
 
-/// The network's input for one scan (see the module doc), same layout as `scan`.
-pub fn normalise(scan: &[f32], azimuths: usize, range_bins: usize) -> Vec<f32> {
+/// The network's input for one scan (see the module doc), on the scan's grid.
+pub fn normalise(scan: &PolarScan) -> Vec<f32> {
+    let g = scan.grid();
+    normalise_values(scan.values(), g.azimuths, g.range_bins)
+}
+
+fn normalise_values(scan: &[f32], azimuths: usize, range_bins: usize) -> Vec<f32> {
     let (floor, spread) = noise_floor(scan, azimuths, range_bins);
     let mut out = Vec::with_capacity(scan.len());
     for row in scan.chunks_exact(range_bins) {
@@ -103,10 +110,10 @@ mod tests {
     fn an_affine_change_of_the_values_leaves_the_input_unchanged() {
         let (a, b) = (64, 40);
         let s = scan(a, b, 7);
-        let x = normalise(&s, a, b);
+        let x = normalise_values(&s, a, b);
         // Another gain (offset) and another compression (counts per dB).
         let t: Vec<f32> = s.iter().map(|v| 0.03 + 0.6 * v).collect();
-        let y = normalise(&t, a, b);
+        let y = normalise_values(&t, a, b);
         for (u, v) in x.iter().zip(&y) {
             assert!((u - v).abs() < 1e-4, "{u} vs {v}");
         }
@@ -119,7 +126,7 @@ mod tests {
         let (floor, spread) = noise_floor(&s, a, b);
         assert!(floor[2] > floor[37] + 0.03, "floor near {} far {}", floor[2], floor[37]);
         assert!(spread > 0.005 && spread < 0.03, "spread {spread}");
-        let x = normalise(&s, a, b);
+        let x = normalise_values(&s, a, b);
         assert!(x[20] > 2.0, "wall {}", x[20]);
         let quiet = x[(a - 1) * b + 20];
         assert!(quiet.abs() < 0.5, "floor cell {quiet}");
@@ -127,9 +134,9 @@ mod tests {
 
     #[test]
     fn a_constant_scan_is_all_zero_not_nan() {
-        let x = normalise(&vec![0.3; 24 * 10], 24, 10);
+        let x = normalise_values(&vec![0.3; 24 * 10], 24, 10);
         assert!(x.iter().all(|v| *v == 0.0));
-        let x = normalise(&vec![0.0; 24 * 10], 24, 10);
+        let x = normalise_values(&vec![0.0; 24 * 10], 24, 10);
         assert!(x.iter().all(|v| v.is_finite()));
     }
 }

@@ -17,7 +17,7 @@ pub mod rng;
 pub mod world;
 
 use crate::error::{Error, Result};
-use crate::geometry::{CartesianGrid, PolarGrid};
+use crate::geometry::{CartesianGrid, PolarGrid, PolarScan};
 use crate::navtech::{Layout, NavtechScan};
 use lidar::{CellPolar, LidarConfig};
 use radar::{Radar, RadarConfig};
@@ -250,8 +250,8 @@ pub struct Pose {
 /// One frame: the radar scan, the lidar labels and the truth, all at one timestamp.
 #[derive(Debug, Clone)]
 pub struct Frame {
-    /// Scan in `[0, 1]` (the 8-bit value / 255), `azimuths x range_bins`, row-major.
-    pub scan: Vec<f32>,
+    /// Scan in `[0, 1]` (the 8-bit value / 255) on the model's polar grid.
+    pub scan: PolarScan,
     /// The 8-bit scan on the model's polar grid (`scan` x 255, rounded).
     pub scan_bytes: Vec<u8>,
     /// Linear received power before compression (relative to mean noise), on the model's polar
@@ -552,7 +552,9 @@ impl Simulator {
             }
         }
         let (scan, power, native) = if self.native == self.config.polar {
-            (radar.bytes.iter().map(|&b| b as f32 / 255.0).collect(), radar.power, None)
+            let scan = PolarScan::from_bytes(self.native, &radar.bytes)
+                .expect("the radar renders its own grid");
+            (scan, radar.power, None)
         } else {
             let rotation_us = (1e6 / self.config.frame_rate_hz) as i64;
             let nav = NavtechScan::from_grid(
@@ -566,7 +568,7 @@ impl Simulator {
                 nav.to_polar_grid(&self.config.polar).expect("a simulated scan has valid rows");
             (scan, pool_power(&radar.power, &self.native, &self.config.polar), Some(nav))
         };
-        let scan_bytes = scan.iter().map(|&v| libm::roundf(v * 255.0) as u8).collect();
+        let scan_bytes = scan.values().iter().map(|&v| libm::roundf(v * 255.0) as u8).collect();
         Frame {
             scan,
             scan_bytes,

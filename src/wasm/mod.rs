@@ -11,7 +11,7 @@
 //! copies out.
 
 use crate::cfar::{CaCfar, DEFAULT_SPAN_DB, Detector};
-use crate::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
+use crate::geometry::{CartesianGrid, PolarGrid, PolarScan, PolarToCartesian};
 use crate::model::{Ism as Network, IsmConfig, scans_to_tensor};
 use crate::render::Colormap;
 use crate::sim::{SimConfig, Simulator};
@@ -125,15 +125,9 @@ fn text(name: &str, v: &JsValue) -> Result<String, JsError> {
         .ok_or_else(|| JsError::new(&format!("{name}: expected a string, got {}", describe(v))))
 }
 
-/// Values that must lie in `[0, 1]` (a scan as the sensor's bytes / 255).
-fn unit_interval(name: &str, values: &[f32]) -> Result<(), JsError> {
-    match values.iter().position(|v| !(v.is_finite() && (0.0..=1.0).contains(v))) {
-        None => Ok(()),
-        Some(i) => Err(JsError::new(&format!(
-            "{name}[{i}] is {}, expected a value in [0, 1] (bytes / 255)",
-            values[i]
-        ))),
-    }
+/// A scan argument: a `Float32Array` of the sensor's bytes / 255 on `grid` (`shape` names it).
+fn polar_scan(v: &JsValue, grid: PolarGrid, shape: &str) -> Result<PolarScan, JsError> {
+    Ok(PolarScan::new(grid, floats("scan", v, Some((grid.len(), shape)))?)?)
 }
 
 /// An options object (`undefined` or `null`: `None`), read as JSON so that serde's rules hold:
@@ -510,7 +504,7 @@ impl SimFrame {
     /// The scan in `[0, 1]` (`azimuths x rangeBins`).
     #[wasm_bindgen(getter)]
     pub fn scan(&self) -> Vec<f32> {
-        self.frame.scan.clone()
+        self.frame.scan.values().to_vec()
     }
     /// The raw 8-bit scan.
     #[wasm_bindgen(getter, js_name = scanBytes)]
@@ -589,7 +583,7 @@ pub fn decode_navtech_png(
         }
     };
     let scan = crate::navtech::NavtechScan::decode_png(&png, res)?;
-    scan.to_polar_grid(&PolarGrid::paper()).map_err(JsError::from)
+    Ok(scan.to_polar_grid(&PolarGrid::paper())?.into_values())
 }
 
 /// Runs a classical detector on a 400 x 300 scan and returns the 600 x 600 map (1 occupied).
@@ -603,8 +597,7 @@ pub fn detect(
 ) -> Result<Vec<u8>, JsError> {
     let d: Detector = self::options("detector options", &options)?.ok_or_else(|| JsError::new("detector options: expected an object such as { method: \"cfar-1d-polar\", guard, train, pfa }, got undefined"))?;
     let sampler = sampler();
-    let scan = floats("scan", &scan, Some((sampler.polar.len(), "400 azimuths x 300 range bins")))?;
-    unit_interval("scan", &scan)?;
+    let scan = polar_scan(&scan, sampler.polar, "400 azimuths x 300 range bins")?;
     Ok(d.detect(&scan, sampler, DEFAULT_SPAN_DB)?.into_iter().map(|b| b as u8).collect())
 }
 
@@ -627,11 +620,10 @@ pub fn beam_ism(
         JsError::new("beam model: expected { p_occ, p_free, later_detections }, got undefined")
     })?;
     let sampler = sampler();
-    let scan = floats("scan", &scan, Some((sampler.polar.len(), "400 azimuths x 300 range bins")))?;
-    unit_interval("scan", &scan)?;
+    let scan = polar_scan(&scan, sampler.polar, "400 azimuths x 300 range bins")?;
     let detections = match d {
-        Detector::Cfar1dPolar(c) => c.detect_polar(&scan, &sampler.polar, DEFAULT_SPAN_DB)?,
-        Detector::OsCfar1d(c) => c.detect_polar(&scan, &sampler.polar, DEFAULT_SPAN_DB)?,
+        Detector::Cfar1dPolar(c) => c.detect_polar(&scan, DEFAULT_SPAN_DB)?,
+        Detector::OsCfar1d(c) => c.detect_polar(&scan, DEFAULT_SPAN_DB)?,
         Detector::StaticThreshold(c) => c.detect_polar(&scan)?,
         Detector::Cfar2dCartesian(_) => {
             return Err(JsError::new(
@@ -665,9 +657,8 @@ pub fn cfar_polar(
         train: whole("train", train, 1, side)?,
         pfa: finite("pfa", pfa)?,
     };
-    let scan = floats("scan", &scan, Some((grid.len(), "azimuths x rangeBins")))?;
-    unit_interval("scan", &scan)?;
-    let hits = cfar.detect_polar(&scan, &grid, DEFAULT_SPAN_DB)?;
+    let scan = polar_scan(&scan, grid, "azimuths x rangeBins")?;
+    let hits = cfar.detect_polar(&scan, DEFAULT_SPAN_DB)?;
     Ok(hits.into_iter().map(|b| b as u8).collect())
 }
 
@@ -1370,16 +1361,19 @@ impl Ism {
             )));
         }
         let shape = Some((cfg.polar.len(), "azimuths x rangeBins"));
-        let values: Vec<f32> = if scan.dyn_ref::<js_sys::Float32Array>().is_some() {
-            floats("scan", &scan, shape)?
-        } else if scan.dyn_ref::<js_sys::Uint8Array>().is_some() {
-            bytes("scan", &scan, shape)?.into_iter().map(|b| b as f32 / 255.0).collect()
-        } else {
-            return Err(JsError::new(&format!(
-                "scan: expected a Float32Array (values in [0, 1]) or a Uint8Array (raw 8-bit), got {}",
-                describe(&scan)
-            )));
-        };
+        let values = PolarScan::new(
+            cfg.polar,
+            if scan.dyn_ref::<js_sys::Float32Array>().is_some() {
+                floats("scan", &scan, shape)?
+            } else if scan.dyn_ref::<js_sys::Uint8Array>().is_some() {
+                bytes("scan", &scan, shape)?.into_iter().map(|b| b as f32 / 255.0).collect()
+            } else {
+                return Err(JsError::new(&format!(
+                    "scan: expected a Float32Array (values in [0, 1]) or a Uint8Array (raw 8-bit), got {}",
+                    describe(&scan)
+                )));
+            },
+        )?;
         // Clones share the weights; no borrow is held across an await.
         let (model, device, backend) = {
             let s = self.state.borrow();
