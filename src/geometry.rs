@@ -1,4 +1,6 @@
-//! Polar and Cartesian grids and the fixed polar-to-Cartesian bilinear sampler: the paper's
+//! Polar and Cartesian grids, the scan typed by its polar grid ([`PolarScan`]: a wrong size or a
+//! value outside `[0, 1]` is refused once, where a scan enters), and the fixed polar-to-Cartesian
+//! bilinear sampler: the paper's
 //! "polar transformer unit" (section IV-A, Fig. 4's architecture: "polar features u are converted
 //! to Cartesian features v through bi-linear interpolation, with a fixed polar to Cartesian grid").
 //!

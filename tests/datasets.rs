@@ -167,3 +167,24 @@ fn motion_compensation_moves_points_to_each_azimuths_time() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_one_scan_export_opens_and_labels_in_every_layout() {
+    // A drive of one scan has no relative odometry: the Oxford export writes none (a header
+    // alone is no odometry, and the reader refuses it), and every layout still labels.
+    let base = SimConfig::default();
+    for kind in [DatasetKind::Oxford, DatasetKind::Boreas, DatasetKind::Radiate] {
+        let ds = Dataset::new(export::config_for(kind, &base), Split::Test, 4).unwrap();
+        let dir = scratch(&format!("one-scan-{kind}"));
+        let written = export::export(kind, &ds, 0..1, &dir.join("raw"), &|| {}).unwrap();
+        let drive = Drive::open(kind, &written[0].folder).unwrap();
+        assert_eq!(drive.radar.len(), 1, "{kind}");
+        let options = LabelOptions::paper(base.polar.max_range_m());
+        let out = dir.join("labelled");
+        let run =
+            label_drive(&drive, &out, &base.polar, &base.cartesian, &options, Shard::ALL, &|| {})
+                .unwrap();
+        assert_eq!(run.labelled, 1, "{kind}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -251,3 +251,166 @@ fn drives_are_mapped_by_rusts_rules_for_their_files_and_extent() {
         wasm::Mapper::covering(poses, 90.0, 0.5, obj(serde_json::json!({ "width": 10 }))).is_err()
     );
 }
+
+/// A JS object's field.
+fn field(o: &js_sys::Object, key: &str) -> wasm_bindgen::JsValue {
+    js_sys::Reflect::get(o, &key.into()).unwrap()
+}
+
+fn bytes_of(o: &js_sys::Object, key: &str) -> Vec<u8> {
+    js_sys::Uint8Array::new(&field(o, key)).to_vec()
+}
+
+#[wasm_bindgen_test]
+async fn one_call_draws_a_frame_as_the_single_calls_do() {
+    use wasm_bindgen::JsValue;
+    let drive = wasm::Drive::new(3.0, JsValue::UNDEFINED).unwrap();
+    let f = drive.frame(5.0).unwrap();
+    let baselines: serde_json::Value =
+        serde_json::from_str(include_str!("../www/models/baselines.json")).unwrap();
+    let detector = obj(baselines["detectors"][0].clone());
+    let beam_json: serde_json::Value =
+        serde_json::from_str(include_str!("../www/models/beam-model.json")).unwrap();
+    let beam = obj(beam_json["beam_model"].clone());
+    let (scan, labels, obs, truth) =
+        (f32a(&f.scan()), u8a(&f.labels()), u8a(&f.observability()), u8a(&f.truth()));
+    let out = wasm::frame_pictures(
+        scan.clone(),
+        detector.clone(),
+        beam.clone(),
+        labels.clone(),
+        obs.clone(),
+        truth.clone(),
+    )
+    .unwrap();
+    // The same bytes as the calls the page made one by one before.
+    assert_eq!(
+        bytes_of(&out, "polar"),
+        wasm::colorize(scan.clone(), "greys".into(), 0.0, 1.0).unwrap()
+    );
+    let cfar = wasm::detect(scan.clone(), detector.clone()).unwrap();
+    let cfar_f: Vec<f32> = cfar.iter().map(|&b| b as f32).collect();
+    assert_eq!(
+        bytes_of(&out, "cfar"),
+        wasm::map_image(f32a(&cfar_f), "greys".into(), 0.0, 1.0).unwrap()
+    );
+    assert_eq!(bytes_of(&out, "labels"), wasm::labels_rgba(labels.clone(), obs.clone()).unwrap());
+    let iou = js_sys::Float64Array::new(&field(&out, "iouCfar")).to_vec();
+    assert_eq!(
+        iou,
+        wasm::frame_iou(u8a(&cfar), labels.clone(), obs.clone(), truth.clone()).unwrap()
+    );
+    let beam_p = js_sys::Float32Array::new(&field(&out, "beamP")).to_vec();
+    assert_eq!(beam_p, wasm::beam_ism(scan.clone(), detector.clone(), beam.clone()).unwrap());
+    let cart = wasm::polar_to_cartesian(scan.clone(), 400.0, 300.0, 0.3, 600.0, 0.3).unwrap();
+    assert_eq!(
+        bytes_of(&out, "cart"),
+        wasm::map_image(f32a(&cart), "greys".into(), 0.0, 1.0).unwrap()
+    );
+    assert!(field(&field(&out, "timings").into(), "cfar").as_f64().unwrap() >= 0.0);
+    // A real scan has no labels: no label pictures, no IoU; no beam model, no beamP.
+    let bare = wasm::frame_pictures(
+        scan.clone(),
+        detector.clone(),
+        JsValue::NULL,
+        JsValue::NULL,
+        JsValue::NULL,
+        JsValue::NULL,
+    )
+    .unwrap();
+    assert!(field(&bare, "labels").is_undefined() && field(&bare, "iouCfar").is_undefined());
+    assert!(field(&bare, "beamP").is_undefined());
+    // Bad input is an error that names it.
+    let mut nan = f.scan();
+    nan[7] = f32::NAN;
+    assert!(
+        wasm::frame_pictures(
+            f32a(&nan),
+            detector.clone(),
+            JsValue::NULL,
+            JsValue::NULL,
+            JsValue::NULL,
+            JsValue::NULL
+        )
+        .is_err()
+    );
+    assert!(
+        wasm::frame_pictures(
+            f32a(&nan[1..]),
+            detector.clone(),
+            JsValue::NULL,
+            JsValue::NULL,
+            JsValue::NULL,
+            JsValue::NULL
+        )
+        .is_err()
+    );
+    assert!(
+        wasm::frame_pictures(
+            scan.clone(),
+            JsValue::UNDEFINED,
+            JsValue::NULL,
+            JsValue::NULL,
+            JsValue::NULL,
+            JsValue::NULL
+        )
+        .is_err()
+    );
+    assert!(
+        wasm::frame_pictures(
+            scan.clone(),
+            detector.clone(),
+            JsValue::NULL,
+            labels.clone(),
+            JsValue::NULL,
+            JsValue::NULL
+        )
+        .is_err()
+    );
+    // With the shipped model: its maps as infer gives them, in the same call.
+    let ism = wasm::Ism::create(
+        u8a(include_bytes!("../www/models/fast.bpk")),
+        obj(serde_json::json!({ "backend": "cpu" })),
+    )
+    .await
+    .unwrap();
+    let out = ism
+        .frame_pictures(
+            scan.clone(),
+            detector.clone(),
+            beam.clone(),
+            labels.clone(),
+            obs.clone(),
+            truth.clone(),
+        )
+        .await
+        .unwrap();
+    let map = ism.infer(scan.clone(), 400.0, 300.0).await.unwrap();
+    assert_eq!(js_sys::Float32Array::new(&field(&out, "pValues")).to_vec(), map.probability());
+    assert_eq!(js_sys::Float32Array::new(&field(&out, "gammaValues")).to_vec(), map.gamma());
+    assert_eq!(
+        bytes_of(&out, "gamma"),
+        wasm::map_image(f32a(&map.gamma()), "inferno".into(), 0.0, 2.0).unwrap()
+    );
+    let occ: Vec<u8> = map.probability().iter().map(|&p| (p > 0.5) as u8).collect();
+    assert_eq!(
+        js_sys::Float64Array::new(&field(&out, "iouModel")).to_vec(),
+        wasm::frame_iou(u8a(&occ), labels.clone(), obs.clone(), truth.clone()).unwrap()
+    );
+    assert_eq!(
+        bytes_of(&out, "cfar"),
+        bytes_of(
+            &wasm::frame_pictures(scan, detector.clone(), beam, labels, obs, truth).unwrap(),
+            "cfar"
+        )
+    );
+    // A model on other grids cannot draw the shipped pictures: it says so.
+    let tiny = wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), tiny_options("cpu"))
+        .await
+        .unwrap();
+    let scan = f32a(&f.scan());
+    let err = tiny
+        .frame_pictures(scan, detector, JsValue::NULL, JsValue::NULL, JsValue::NULL, JsValue::NULL)
+        .await;
+    assert!(err.is_err());
+}

@@ -139,45 +139,25 @@ async function run(scan, labels, observability, truth, t0) {
     m.free();
   }
   const g = grids;
-  const out = { timings: {}, size: { polar: [g.rangeBins, g.azimuths], map: [g.width, g.height], cellSizeM: g.cellSizeM, maxRangeM: g.maxRangeM } };
-  const transfer = [];
-  const put = (k, v) => { out[k] = v; transfer.push(v.buffer); };
-  put('polar', rgba(ism.colorize(scan, 'greys', 0, 1)));
-  put('cart', rgba(ism.mapImage(ism.polarToCartesian(scan, g.azimuths, g.rangeBins, g.rangeBinM, g.width, g.cellSizeM), 'greys', 0, 1)));
-  if (labels) put('labels', rgba(ism.labelsRgba(labels, observability)));
-  const c0 = performance.now();
-  const cfar = ism.detect(scan, baselines);
-  out.timings.cfar = performance.now() - c0;
-  put('cfar', rgba(ism.mapImage(Float32Array.from(cfar), 'greys', 0, 1)));
-  if (labels) out.iouCfar = Array.from(ism.frameIou(cfar, labels, observability, truth));
-  // The classical inverse sensor model of the same detections, for the map panel.
-  if (beamModel) put('beamP', ism.beamIsm(scan, baselines, beamModel));
-  if (model) {
-    const m0 = performance.now();
-    const map = await model.infer(scan, g.azimuths, g.rangeBins);
-    if (model.backend !== modelInfo.backend) {
-      // The library moved the model to the CPU itself (WebGPU failed on this frame, which it
-      // redid on the CPU): show it on the badge.
-      modelInfo = { ...modelInfo, backend: model.backend, fallbackReason: model.fallbackReason };
-      postMessage({ status: 'model', info: modelInfo });
-    }
-    out.timings.model = performance.now() - m0;
-    const p = map.probability;
-    const gamma = map.gamma;
-    const mu = map.mu;
-    put('p', rgba(ism.mapImage(p, 'greys', 0, 1)));
-    put('gamma', rgba(ism.mapImage(gamma, 'inferno', 0, 2)));
-    put('pValues', p);
-    put('gammaValues', gamma);
-    put('muValues', mu);
-    if (labels) {
-      const occ = new Uint8Array(p.length);
-      for (let i = 0; i < p.length; i++) occ[i] = p[i] > 0.5 ? 1 : 0;
-      out.iouModel = Array.from(ism.frameIou(occ, labels, observability, truth));
-    }
-    map.free();
+  // One call draws the whole frame: the scan crosses into the module once.
+  const pictures = model
+    ? await model.framePictures(scan, baselines, beamModel, labels, observability, truth)
+    : ism.framePictures(scan, baselines, beamModel, labels, observability, truth);
+  if (model && model.backend !== modelInfo.backend) {
+    // The library moved the model to the CPU itself (WebGPU failed on this frame, which it
+    // redid on the CPU): show it on the badge.
+    modelInfo = { ...modelInfo, backend: model.backend, fallbackReason: model.fallbackReason };
+    postMessage({ status: 'model', info: modelInfo });
   }
-  if (labels) { put('labelValues', labels); put('obsValues', observability); }
+  const out = { timings: pictures.timings, size: { polar: [g.rangeBins, g.azimuths], map: [g.width, g.height], cellSizeM: g.cellSizeM, maxRangeM: g.maxRangeM } };
+  const transfer = [];
+  const images = ['polar', 'cart', 'labels', 'cfar', 'p', 'gamma'];
+  for (const k of images) if (pictures[k]) { out[k] = rgba(pictures[k]); transfer.push(pictures[k].buffer); }
+  for (const k of ['beamP', 'pValues', 'gammaValues', 'muValues', 'labelValues', 'obsValues']) {
+    if (pictures[k]) { out[k] = pictures[k]; transfer.push(pictures[k].buffer); }
+  }
+  if (pictures.iouCfar) out.iouCfar = Array.from(pictures.iouCfar);
+  if (pictures.iouModel) out.iouModel = Array.from(pictures.iouModel);
   out.timings.total = performance.now() - t0;
   // Memory, so that a long stream can be checked for growth (the end-to-end test does).
   out.memory = { wasmBytes: wasm ? wasm.memory.buffer.byteLength : null, jsHeapBytes: performance.memory ? performance.memory.usedJSHeapSize : null };

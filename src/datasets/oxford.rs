@@ -200,8 +200,13 @@ pub fn write_extrinsics(path: &Path, vehicle_from_sensor: &Se3) -> Result<()> {
 }
 
 /// Writes `gt/radar_odometry.csv` for scans at `times_us` with town poses `poses`, in the
-/// convention [`crate::mapping::poses::from_oxford_odometry`] reads.
+/// convention [`crate::mapping::poses::from_oxford_odometry`] reads. Odometry is relative, one
+/// row per pair of scans: a drive of one scan has none, so nothing is written (a file of only a
+/// header is no odometry, and the reader refuses it).
 pub fn write_odometry(path: &Path, times_us: &[i64], poses: &[crate::sim::Pose]) -> Result<()> {
+    if poses.len() < 2 {
+        return Ok(());
+    }
     let mut text = String::from(
         "source_timestamp,destination_timestamp,x,y,z,roll,pitch,yaw,source_radar_timestamp,destination_radar_timestamp\n",
     );

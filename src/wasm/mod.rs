@@ -37,6 +37,15 @@ export interface OccupancyGrid { header: { frame_id: string }; info: { resolutio
 /** A scan's name (its file, or the timestamp its file is named by) and where it was taken. */
 export interface PosedScan { name: string; x: number; y: number; yaw: number; }
 /** Options of `Ism.create`: the backend, and the architecture as its JSON config or a variant name. */
+/** The beam model of the classical inverse sensor model, as `radar-ism map-eval` tunes it. */
+export interface BeamModel { p_occ: number; p_free: number; later_detections: boolean; }
+/** What `framePictures` returns: RGBA pictures of the shipped grids (the polar scan 300 x 400, the others 600 x 600), the values behind them and the frame's IoUs (occupied, free, mean) where labels were given. The `Ism.framePictures` fields come only from a model. */
+export interface FramePictures {
+  polar: Uint8Array; cart: Uint8Array; cfar: Uint8Array; beamP?: Float32Array;
+  labels?: Uint8Array; labelValues?: Uint8Array; obsValues?: Uint8Array; iouCfar?: Float64Array;
+  p?: Uint8Array; gamma?: Uint8Array; pValues?: Float32Array; muValues?: Float32Array; gammaValues?: Float32Array; iouModel?: Float64Array;
+  timings: { cfar: number; model?: number };
+}
 export interface IsmOptions { backend?: "auto" | "webgpu" | "cpu" | "cpu-ndarray"; config?: object; variant?: "fast" | "large"; }
 "#;
 
@@ -379,13 +388,12 @@ pub fn map_image(
     let shape = format!("{} x {} map cells", grid.height, grid.width);
     let values = floats("values", &values, Some((grid.len(), &shape)))?;
     let m: Colormap = text("map", &map)?.parse()?;
-    let picture = crate::figures::heat_map(
-        &grid,
-        &values,
-        m,
-        finite("vmin", vmin)? as f32,
-        finite("vmax", vmax)? as f32,
-    )?;
+    masked_map_image(&values, m, finite("vmin", vmin)? as f32, finite("vmax", vmax)? as f32)
+}
+
+/// [`map_image`] of values already checked to fill the model's Cartesian grid.
+fn masked_map_image(values: &[f32], m: Colormap, vmin: f32, vmax: f32) -> Result<Vec<u8>, JsError> {
+    let picture = crate::figures::heat_map(&CartesianGrid::paper(), values, m, vmin, vmax)?;
     Ok(MODEL_MAP_INSIDE.with(|inside| picture.mask_outside(inside)).rgba)
 }
 
@@ -621,17 +629,26 @@ pub fn beam_ism(
     })?;
     let sampler = sampler();
     let scan = polar_scan(&scan, sampler.polar, "400 azimuths x 300 range bins")?;
+    beam_probability(&d, &beam, &scan)
+}
+
+/// The beam model's p of a scan on the model's polar grid.
+fn beam_probability(
+    d: &Detector,
+    beam: &crate::mapping::BeamModel,
+    scan: &PolarScan,
+) -> Result<Vec<f32>, JsError> {
     let detections = match d {
-        Detector::Cfar1dPolar(c) => c.detect_polar(&scan, DEFAULT_SPAN_DB)?,
-        Detector::OsCfar1d(c) => c.detect_polar(&scan, DEFAULT_SPAN_DB)?,
-        Detector::StaticThreshold(c) => c.detect_polar(&scan)?,
+        Detector::Cfar1dPolar(c) => c.detect_polar(scan, DEFAULT_SPAN_DB)?,
+        Detector::OsCfar1d(c) => c.detect_polar(scan, DEFAULT_SPAN_DB)?,
+        Detector::StaticThreshold(c) => c.detect_polar(scan)?,
         Detector::Cfar2dCartesian(_) => {
             return Err(JsError::new(
                 "detector options: the beam model needs a polar detector (cfar-1d-polar, os-cfar-1d or static-threshold), got cfar-2d-cartesian",
             ));
         }
     };
-    Ok(beam.map(&detections, sampler)?.p().to_vec())
+    Ok(beam.map(&detections, sampler())?.p().to_vec())
 }
 
 /// 1D CA-CFAR along range on a polar scan of any size (e.g. a full-resolution Navtech scan of
@@ -686,10 +703,157 @@ pub fn frame_iou(
             ("truth", &truth),
         ],
     )?;
-    let masks = crate::eval::Masks::new(&g, PolarGrid::paper().max_range_m());
     let p: Vec<bool> = p.iter().map(|&v| v > 0).collect();
-    let s = crate::eval::score_frame(&p, &labels, &observability, &truth, &masks).observed;
-    Ok(vec![s.iou_occupied(), s.iou_free(), s.iou_mean()])
+    Ok(FrameTruth { labels, observability, truth }.iou(&p))
+}
+
+/// A simulated frame's labels, observability and truth on the model's Cartesian grid.
+struct FrameTruth {
+    labels: Vec<u8>,
+    observability: Vec<u8>,
+    truth: Vec<u8>,
+}
+
+impl FrameTruth {
+    /// All three, or none when `labels` is `null` / `undefined` (a real scan has no labels).
+    fn read(
+        labels: &JsValue,
+        observability: &JsValue,
+        truth: &JsValue,
+    ) -> Result<Option<Self>, JsError> {
+        if labels.is_null() || labels.is_undefined() {
+            return Ok(None);
+        }
+        let [labels, observability, truth] = map_set(
+            &CartesianGrid::paper(),
+            [("labels", labels), ("observability", observability), ("truth", truth)],
+        )?;
+        Ok(Some(Self { labels, observability, truth }))
+    }
+
+    /// The paper's IoU of a map against the labels on observed cells: occupied, free, mean.
+    fn iou(&self, occupied: &[bool]) -> Vec<f64> {
+        let g = CartesianGrid::paper();
+        let masks = crate::eval::Masks::new(&g, PolarGrid::paper().max_range_m());
+        let s = crate::eval::score_frame(
+            occupied,
+            &self.labels,
+            &self.observability,
+            &self.truth,
+            &masks,
+        )
+        .observed;
+        vec![s.iou_occupied(), s.iou_free(), s.iou_mean()]
+    }
+}
+
+/// Milliseconds from the host's clock (`performance.now()` where there is one).
+fn now_ms() -> f64 {
+    let performance = js_sys::Reflect::get(&js_sys::global(), &"performance".into()).ok();
+    performance
+        .and_then(|p| {
+            let now = js_sys::Reflect::get(&p, &"now".into()).ok()?;
+            now.dyn_ref::<js_sys::Function>()?.call0(&p).ok()?.as_f64()
+        })
+        .unwrap_or_else(js_sys::Date::now)
+}
+
+/// Sets `key` of a result object.
+fn put(o: &js_sys::Object, key: &str, v: impl Into<JsValue>) -> Result<(), JsError> {
+    js_sys::Reflect::set(o, &key.into(), &v.into())
+        .map(|_| ())
+        .map_err(|_| JsError::new(&format!("could not set {key} on the frame's result")))
+}
+
+/// The parts of [`frame_pictures`] that need no model, into `out`; the detections are returned
+/// for the caller's own use.
+fn classical_pictures(
+    out: &js_sys::Object,
+    scan: &PolarScan,
+    detector: &Detector,
+    beam: Option<&crate::mapping::BeamModel>,
+    truth: Option<&FrameTruth>,
+) -> Result<(), JsError> {
+    let sampler = sampler();
+    let timings = js_sys::Object::new();
+    put(
+        out,
+        "polar",
+        js_sys::Uint8Array::from(
+            &crate::render::colorize(scan.values(), Colormap::Greys, 0.0, 1.0)?[..],
+        ),
+    )?;
+    put(
+        out,
+        "cart",
+        js_sys::Uint8Array::from(
+            &masked_map_image(&sampler.sample_scan(scan)?, Colormap::Greys, 0.0, 1.0)?[..],
+        ),
+    )?;
+    if let Some(t) = truth {
+        put(
+            out,
+            "labels",
+            js_sys::Uint8Array::from(&crate::render::labels_rgba(&t.labels, &t.observability)?[..]),
+        )?;
+        put(out, "labelValues", js_sys::Uint8Array::from(&t.labels[..]))?;
+        put(out, "obsValues", js_sys::Uint8Array::from(&t.observability[..]))?;
+    }
+    let t0 = now_ms();
+    let cfar = detector.detect(scan, sampler, DEFAULT_SPAN_DB)?;
+    put(&timings, "cfar", now_ms() - t0)?;
+    let cfar_values: Vec<f32> = cfar.iter().map(|&b| b as u8 as f32).collect();
+    put(
+        out,
+        "cfar",
+        js_sys::Uint8Array::from(&masked_map_image(&cfar_values, Colormap::Greys, 0.0, 1.0)?[..]),
+    )?;
+    if let Some(t) = truth {
+        put(out, "iouCfar", js_sys::Float64Array::from(&t.iou(&cfar)[..]))?;
+    }
+    if let Some(b) = beam {
+        put(out, "beamP", js_sys::Float32Array::from(&beam_probability(detector, b, scan)?[..]))?;
+    }
+    put(out, "timings", timings)?;
+    Ok(())
+}
+
+/// Reads the arguments every frame call shares.
+#[allow(clippy::type_complexity)]
+fn frame_arguments(
+    scan: &JsValue,
+    detector: &JsValue,
+    beam: &JsValue,
+    labels: &JsValue,
+    observability: &JsValue,
+    truth: &JsValue,
+) -> Result<(PolarScan, Detector, Option<crate::mapping::BeamModel>, Option<FrameTruth>), JsError> {
+    let scan = polar_scan(scan, PolarGrid::paper(), "400 azimuths x 300 range bins")?;
+    let detector: Detector = self::options("detector options", detector)?
+        .ok_or_else(|| JsError::new("detector options: expected an object such as { method: \"cfar-1d-polar\", guard, train, pfa }, got undefined"))?;
+    let beam: Option<crate::mapping::BeamModel> = self::options("beam model", beam)?;
+    Ok((scan, detector, beam, FrameTruth::read(labels, observability, truth)?))
+}
+
+/// Everything the page draws of one frame without a model, in one call (the scan crosses once):
+/// an object with `polar` and `cart` (the scan as RGBA), `cfar` (the detector's map as RGBA),
+/// `beamP` (the beam model's p, when `beam` is given), `timings.cfar` (ms) and, when `labels` is
+/// given (with `observability` and `truth`), `labels` (RGBA), `labelValues`, `obsValues` and
+/// `iouCfar` (occupied, free, mean). `Ism.framePictures` adds the model's maps.
+#[wasm_bindgen(js_name = framePictures, unchecked_return_type = "FramePictures")]
+pub fn frame_pictures(
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "DetectorOptions")] detector: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "BeamModel | null | undefined")] beam: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array | null | undefined")] labels: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array | null | undefined")] observability: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array | null | undefined")] truth: JsValue,
+) -> Result<js_sys::Object, JsError> {
+    let (scan, detector, beam, frame_truth) =
+        frame_arguments(&scan, &detector, &beam, &labels, &observability, &truth)?;
+    let out = js_sys::Object::new();
+    classical_pictures(&out, &scan, &detector, beam.as_ref(), frame_truth.as_ref())?;
+    Ok(out)
 }
 
 /// A predicted map with its labels, observability (0, 1 or 2) and truth, all on `grid`.
@@ -1374,13 +1538,76 @@ impl Ism {
                 )));
             },
         )?;
+        self.infer_scan(&values).await
+    }
+
+    /// [`frame_pictures`] and the model's maps of the same scan in one call: adds `p` and
+    /// `gamma` (RGBA), `pValues`, `muValues`, `gammaValues`, `timings.model` (ms) and, with
+    /// labels, `iouModel` (p > 0.5 occupied).
+    #[wasm_bindgen(js_name = framePictures, unchecked_return_type = "FramePictures")]
+    pub async fn frame_pictures(
+        &self,
+        #[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "DetectorOptions")] detector: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "BeamModel | null | undefined")] beam: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "Uint8Array | null | undefined")] labels: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "Uint8Array | null | undefined")]
+        observability: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "Uint8Array | null | undefined")] truth: JsValue,
+    ) -> Result<js_sys::Object, JsError> {
+        // Every argument is read before the first await: the caller may reuse its buffers.
+        let (scan, detector, beam, frame_truth) =
+            frame_arguments(&scan, &detector, &beam, &labels, &observability, &truth)?;
+        if self.config.polar != PolarGrid::paper()
+            || self.config.cartesian != CartesianGrid::paper()
+        {
+            return Err(JsError::new(&format!(
+                "framePictures draws the shipped grids (400 x 300 polar, 600 x 600 map); this model reads {} x {} and writes {} x {}: use infer",
+                self.config.polar.azimuths,
+                self.config.polar.range_bins,
+                self.config.cartesian.height,
+                self.config.cartesian.width
+            )));
+        }
+        let out = js_sys::Object::new();
+        classical_pictures(&out, &scan, &detector, beam.as_ref(), frame_truth.as_ref())?;
+        let t0 = now_ms();
+        let map = self.infer_scan(&scan).await?;
+        let timings = js_sys::Reflect::get(&out, &"timings".into())
+            .map_err(|_| JsError::new("the frame's result lost its timings"))?;
+        put(timings.unchecked_ref(), "model", now_ms() - t0)?;
+        put(
+            &out,
+            "p",
+            js_sys::Uint8Array::from(&masked_map_image(&map.p, Colormap::Greys, 0.0, 1.0)?[..]),
+        )?;
+        put(
+            &out,
+            "gamma",
+            js_sys::Uint8Array::from(
+                &masked_map_image(&map.gamma, Colormap::Inferno, 0.0, 2.0)?[..],
+            ),
+        )?;
+        put(&out, "pValues", js_sys::Float32Array::from(&map.p[..]))?;
+        put(&out, "muValues", js_sys::Float32Array::from(&map.mu[..]))?;
+        put(&out, "gammaValues", js_sys::Float32Array::from(&map.gamma[..]))?;
+        if let Some(t) = &frame_truth {
+            let occupied: Vec<bool> = map.p.iter().map(|&v| v > 0.5).collect();
+            put(&out, "iouModel", js_sys::Float64Array::from(&t.iou(&occupied)[..]))?;
+        }
+        Ok(out)
+    }
+
+    /// The model on a checked scan, falling back to the CPU if WebGPU fails mid-stream.
+    async fn infer_scan(&self, values: &PolarScan) -> Result<OccupancyMap, JsError> {
+        let cfg = self.config.clone();
         // Clones share the weights; no borrow is held across an await.
         let (model, device, backend) = {
             let s = self.state.borrow();
             (s.model.clone(), s.device.clone(), s.backend.clone())
         };
         // Bad input is the caller's error on any backend, so it is checked before running.
-        let x = scans_to_tensor(&[&values], &cfg, &device)?;
+        let x = scans_to_tensor(&[values], &cfg, &device)?;
         let result = if backend == "webgpu" && self.fail_next_gpu_run.replace(false) {
             Err(crate::Error::Device("the GPU device was lost (simulated)".into()))
         } else {
@@ -1400,7 +1627,7 @@ impl Ism {
                         "WebGPU failed while streaming ({why}); running on the CPU since"
                     )),
                 };
-                let x = scans_to_tensor(&[&values], &cfg, &cpu)?;
+                let x = scans_to_tensor(&[values], &cfg, &cpu)?;
                 run_model(&model, x, &cfg).await.map_err(JsError::from)
             }
             Err(why) => Err(why.into()),
