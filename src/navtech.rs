@@ -31,6 +31,43 @@ pub const BOREAS_RECONFIGURED_US: i64 = 1_632_182_400_000_000;
 /// 2015-01-01 in UNIX microseconds: row timestamps before it are not real times.
 const PLAUSIBLE_SINCE_US: i64 = 1_420_070_400_000_000;
 
+/// The datasets whose layouts radar-ism reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DatasetKind {
+    /// Oxford Radar RobotCar.
+    Oxford,
+    /// Boreas.
+    Boreas,
+    /// RADIATE.
+    Radiate,
+}
+
+impl std::str::FromStr for DatasetKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "oxford" => Ok(Self::Oxford),
+            "boreas" => Ok(Self::Boreas),
+            "radiate" => Ok(Self::Radiate),
+            _ => Err(Error::param("dataset", "oxford, boreas or radiate", s)),
+        }
+    }
+}
+
+impl std::fmt::Display for DatasetKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Oxford => "oxford",
+            Self::Boreas => "boreas",
+            Self::Radiate => "radiate",
+        })
+    }
+}
+
+/// Azimuths of a RADIATE scan.
+pub const RADIATE_AZIMUTHS: usize = 400;
+
 /// Known data-set layouts (bins and bin size).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -171,6 +208,59 @@ impl NavtechScan {
             w.write_image_data(&raw).map_err(|e| Error::io_other("PNG encoder", e))?;
         }
         Ok(out)
+    }
+
+    /// A radar file as dataset `kind` stores it, taken at `timestamp_us` (its file name's time
+    /// for Oxford and Boreas, the times file's for RADIATE): Oxford's and Boreas' Navtech PNGs
+    /// (Boreas' bin size follows the time, as pyboreas' `load_radar` does: [`Layout::boreas_at`]),
+    /// RADIATE's grey images of one azimuth per column (576 range bins of 0.1736 m by 400
+    /// azimuths; the other orientation, one azimuth per row, is read too: the axis of 400 is the
+    /// azimuths'), every azimuth at the scan's time, evenly spaced clockwise from forward.
+    pub fn decode_dataset(bytes: &[u8], kind: DatasetKind, timestamp_us: i64) -> Result<Self> {
+        match kind {
+            DatasetKind::Oxford => {
+                Self::decode_png(bytes, Some(Layout::Oxford.range_resolution_m()))
+            }
+            DatasetKind::Boreas => {
+                Self::decode_png(bytes, Some(Layout::boreas_at(timestamp_us).range_resolution_m()))
+            }
+            DatasetKind::Radiate => Self::decode_radiate(bytes, timestamp_us),
+        }
+    }
+
+    fn decode_radiate(bytes: &[u8], timestamp_us: i64) -> Result<Self> {
+        const AZIMUTHS: usize = RADIATE_AZIMUTHS;
+        let (width, height, pixels) = crate::render::decode_grey_png(bytes)?;
+        let bounded = |rows: usize, bins: usize| {
+            (1..=MAX_ROWS).contains(&rows) && (1..=MAX_BINS).contains(&bins)
+        };
+        let columns_are_azimuths = width == AZIMUTHS && height != AZIMUTHS;
+        let (rows, bins) = if columns_are_azimuths { (width, height) } else { (height, width) };
+        if !bounded(rows, bins) {
+            return Err(Error::data(format!(
+                "expected 576 range bins by 400 azimuths, got {width} x {height} pixels"
+            )));
+        }
+        let power = if columns_are_azimuths {
+            (0..rows)
+                .flat_map(|a| (0..bins).map(move |r| (a, r)))
+                .map(|(a, r)| pixels[r * width + a])
+                .collect()
+        } else {
+            pixels
+        };
+        Ok(Self {
+            timestamps_us: vec![timestamp_us; rows],
+            encoders: (0..rows)
+                .map(|k| {
+                    ((k as f64 * ENCODER_SIZE / rows as f64).round() as u16) % ENCODER_SIZE as u16
+                })
+                .collect(),
+            valid: vec![true; rows],
+            power,
+            bins,
+            range_resolution_m: Layout::Radiate.range_resolution_m(),
+        })
     }
 
     /// Decodes a PNG in the Navtech layout. `range_resolution_m` of `None` guesses it from the

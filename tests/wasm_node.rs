@@ -414,3 +414,35 @@ async fn one_call_draws_a_frame_as_the_single_calls_do() {
         .await;
     assert!(err.is_err());
 }
+
+#[wasm_bindgen_test]
+fn dataset_radar_files_decode_in_wasm_as_label_reads_them() {
+    // RADIATE: one azimuth per column, 576 bins of 0.1736 m; a bright return at azimuth 100
+    // (90 degrees clockwise of forward) and 40 m lands at the model grid's row 100, bin 133.
+    let (azimuths, bins) = (400usize, 576usize);
+    let mut image = vec![3u8; azimuths * bins];
+    let bin = (40.0 / 0.1736f64) as usize;
+    for r in bin - 1..=bin + 1 {
+        image[r * azimuths + 100] = 200;
+    }
+    let png = radar_ism::render::png_grey(azimuths, bins, &image).unwrap();
+    let scan = wasm::decode_dataset_scan(u8a(&png), "radiate".into(), 1.5e15).unwrap();
+    assert_eq!(scan.len(), 400 * 300);
+    let row = &scan[100 * 300..101 * 300];
+    let brightest = (0..300).max_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
+    assert_eq!(brightest, 133, "{:?}", &row[128..138]);
+    assert!(scan[300 * 300 + 133] < 0.05, "another azimuth stays dark");
+    // Boreas: the bin size follows the scan's time (0.0596 m before 2021-09-21, 0.04381 m from).
+    let drive = wasm::Drive::new(7.0, wasm_bindgen::JsValue::UNDEFINED).unwrap();
+    let native = drive.frame(0.0).unwrap().native_png().unwrap().unwrap();
+    let early = wasm::decode_dataset_scan(u8a(&native), "boreas".into(), 1.6e15).unwrap();
+    let late = wasm::decode_dataset_scan(u8a(&native), "boreas".into(), 1.64e15).unwrap();
+    assert_eq!(early, wasm::decode_navtech_png(u8a(&native), 0.0596).unwrap());
+    assert_eq!(late, wasm::decode_navtech_png(u8a(&native), 0.04381).unwrap());
+    assert_ne!(early, late);
+    // Bad names, times and bytes are errors.
+    assert!(wasm::decode_dataset_scan(u8a(&png), "navtech".into(), 0.0).is_err());
+    assert!(wasm::decode_dataset_scan(u8a(&png), "radiate".into(), 0.5).is_err());
+    assert!(wasm::decode_dataset_scan(u8a(&png), "radiate".into(), f64::NAN).is_err());
+    assert!(wasm::decode_dataset_scan(u8a(&png[..40]), "radiate".into(), 0.0).is_err());
+}

@@ -10,7 +10,7 @@
 use super::rigid::{self, PoseTrack, Se3};
 use super::{DatasetKind, Drive, Lidar, LidarPoint, Stamped, numbered_files, read};
 use crate::error::{Error, Result};
-use crate::navtech::{Layout, NavtechScan};
+use crate::navtech::NavtechScan;
 use nalgebra::{Matrix3, Rotation3, Translation3, UnitQuaternion};
 use std::path::Path;
 
@@ -57,8 +57,7 @@ pub fn open(dir: &Path) -> Result<Drive> {
 
 /// Reads a radar scan; its bin size follows its file's time, as pyboreas' `load_radar` does.
 pub fn read_radar(scan: &Stamped) -> Result<NavtechScan> {
-    let resolution = Layout::boreas_at(scan.timestamp_us).range_resolution_m();
-    NavtechScan::decode_png(&read(&scan.path)?, Some(resolution))
+    NavtechScan::decode_dataset(&read(&scan.path)?, DatasetKind::Boreas, scan.timestamp_us)
         .map_err(|e| Error::data(format!("{}: {e}", scan.path.display())))
 }
 

@@ -23,39 +23,7 @@ use crate::navtech::NavtechScan;
 use rigid::{PoseTrack, Se3};
 use std::path::{Path, PathBuf};
 
-/// The datasets whose layouts radar-ism reads.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum DatasetKind {
-    /// Oxford Radar RobotCar.
-    Oxford,
-    /// Boreas.
-    Boreas,
-    /// RADIATE.
-    Radiate,
-}
-
-impl std::str::FromStr for DatasetKind {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "oxford" => Ok(Self::Oxford),
-            "boreas" => Ok(Self::Boreas),
-            "radiate" => Ok(Self::Radiate),
-            _ => Err(Error::param("dataset", "oxford, boreas or radiate", s)),
-        }
-    }
-}
-
-impl std::fmt::Display for DatasetKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Self::Oxford => "oxford",
-            Self::Boreas => "boreas",
-            Self::Radiate => "radiate",
-        })
-    }
-}
+pub use crate::navtech::DatasetKind;
 
 /// A file of a drive and its time (UNIX microseconds).
 #[derive(Debug, Clone, PartialEq, Eq)]

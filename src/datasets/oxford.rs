@@ -11,7 +11,7 @@
 use super::rigid::{self, PoseTrack, Se3};
 use super::{DatasetKind, Drive, Lidar, LidarPoint, Stamped, numbered_files, read};
 use crate::error::{Error, Result};
-use crate::navtech::{Layout, NavtechScan};
+use crate::navtech::NavtechScan;
 use std::path::Path;
 
 /// The two lidars' folder (and extrinsics file) names.
@@ -84,7 +84,7 @@ pub fn open(dir: &Path) -> Result<Drive> {
 
 /// Reads a radar scan (Oxford's CTS350-X: bins of 0.0438 m).
 pub fn read_radar(scan: &Stamped) -> Result<NavtechScan> {
-    NavtechScan::decode_png(&read(&scan.path)?, Some(Layout::Oxford.range_resolution_m()))
+    NavtechScan::decode_dataset(&read(&scan.path)?, DatasetKind::Oxford, scan.timestamp_us)
         .map_err(|e| Error::data(format!("{}: {e}", scan.path.display())))
 }
 

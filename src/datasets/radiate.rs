@@ -14,7 +14,7 @@
 use super::rigid::{self, Se3};
 use super::{DatasetKind, Drive, Lidar, LidarPoint, Stamped, read};
 use crate::error::{Error, Result};
-use crate::navtech::{ENCODER_SIZE, Layout, NavtechScan};
+use crate::navtech::NavtechScan;
 use std::path::Path;
 
 /// The SDK's frame (x right, y forward, z up) in the radar frame (x forward, y right, z down).
@@ -29,7 +29,7 @@ pub fn radar_from_sdk() -> Se3 {
 }
 
 /// Azimuths of a RADIATE scan.
-pub const AZIMUTHS: usize = 400;
+pub const AZIMUTHS: usize = crate::navtech::RADIATE_AZIMUTHS;
 
 /// Opens a RADIATE sequence folder; `calibration` (the SDK's calibration file) places the lidar,
 /// else it is taken at the radar as the SDK takes it.
@@ -100,43 +100,10 @@ pub fn write_times(path: &Path, times: &[(u32, i64)]) -> Result<()> {
     crate::files::write_atomic(path, text.as_bytes())
 }
 
-/// Reads a polar scan: every azimuth at the scan's time, evenly spaced. The images hold one
-/// azimuth per column (576 range rows by 400 azimuth columns, as the dataset describes them);
-/// an image with one azimuth per row (400 x 576, as the SDK's README also says) is read too:
-/// the axis of 400 is the azimuths'.
+/// Reads a polar scan ([`NavtechScan::decode_dataset`]: the same code reads it in wasm).
 pub fn read_radar(scan: &Stamped) -> Result<NavtechScan> {
-    let (width, height, pixels) = crate::render::decode_grey_png(&read(&scan.path)?)
-        .map_err(|e| Error::data(format!("{}: {e}", scan.path.display())))?;
-    let bounded = |rows: usize, bins: usize| {
-        (1..=crate::navtech::MAX_ROWS).contains(&rows)
-            && (1..=crate::navtech::MAX_BINS).contains(&bins)
-    };
-    let columns_are_azimuths = width == AZIMUTHS && height != AZIMUTHS;
-    let (rows, bins) = if columns_are_azimuths { (width, height) } else { (height, width) };
-    if !bounded(rows, bins) {
-        return Err(Error::data(format!(
-            "{}: expected 576 range bins by 400 azimuths, got {width} x {height} pixels",
-            scan.path.display()
-        )));
-    }
-    let power = if columns_are_azimuths {
-        (0..rows)
-            .flat_map(|a| (0..bins).map(move |r| (a, r)))
-            .map(|(a, r)| pixels[r * width + a])
-            .collect()
-    } else {
-        pixels
-    };
-    Ok(NavtechScan {
-        timestamps_us: vec![scan.timestamp_us; rows],
-        encoders: (0..rows)
-            .map(|k| ((k as f64 * ENCODER_SIZE / rows as f64).round() as u16) % ENCODER_SIZE as u16)
-            .collect(),
-        valid: vec![true; rows],
-        power,
-        bins,
-        range_resolution_m: Layout::Radiate.range_resolution_m(),
-    })
+    NavtechScan::decode_dataset(&read(&scan.path)?, DatasetKind::Radiate, scan.timestamp_us)
+        .map_err(|e| Error::data(format!("{}: {e}", scan.path.display())))
 }
 
 /// Writes a polar scan as the dataset holds it: one azimuth per column.

@@ -119,6 +119,16 @@ fn whole(name: &str, v: f64, min: u64, max: u64) -> Result<usize, JsError> {
     }
 }
 
+/// A time in UNIX microseconds: a whole number in `[0, 2^53)`, which a JS number holds exactly
+/// (not read through [`whole`]: `usize` is 32 bits wide in wasm32).
+fn microseconds(name: &str, v: f64) -> Result<i64, JsError> {
+    if v.is_finite() && v.fract() == 0.0 && (0.0..9_007_199_254_740_992.0).contains(&v) {
+        Ok(v as i64)
+    } else {
+        Err(JsError::new(&format!("{name}: expected whole microseconds in [0, 2^53), got {v}")))
+    }
+}
+
 /// A finite number argument.
 fn finite(name: &str, v: f64) -> Result<f64, JsError> {
     if v.is_finite() {
@@ -570,6 +580,25 @@ impl SimFrame {
         .and_then(|s| s.encode_png())
         .map_err(JsError::from)
     }
+}
+
+/// Decodes a radar file as a dataset stores it (`dataset`: `"oxford"`, `"boreas"` or
+/// `"radiate"`; `timestampUs`: its time in UNIX microseconds, the file name's for Oxford and
+/// Boreas, the times file's for RADIATE, which sets a Boreas scan's bin size as pyboreas does)
+/// and resamples it onto the model's 400 x 300 grid of 0.3 m bins: a `Float32Array` in
+/// `[0, 1]`. The same reader as `radar-ism label`'s.
+#[wasm_bindgen(js_name = decodeDatasetScan)]
+pub fn decode_dataset_scan(
+    #[wasm_bindgen(unchecked_param_type = "Uint8Array")] bytes: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "\"oxford\" | \"boreas\" | \"radiate\"")]
+    dataset: JsValue,
+    timestamp_us: f64,
+) -> Result<Vec<f32>, JsError> {
+    let kind: crate::navtech::DatasetKind = text("dataset", &dataset)?.parse()?;
+    let t = microseconds("timestampUs", timestamp_us)?;
+    let scan =
+        crate::navtech::NavtechScan::decode_dataset(&self::bytes("bytes", &bytes, None)?, kind, t)?;
+    Ok(scan.to_polar_grid(&PolarGrid::paper())?.into_values())
 }
 
 /// Decodes a Navtech polar PNG (Oxford / Boreas layout) and resamples it onto the model's
