@@ -975,7 +975,17 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     let bar = progress(candidates, "tuning the CFAR beam model");
     let (beam, tuned) = tune_beam(&tuning, cfar, &sampler, t, &|| bar.inc(1))?;
     bar.finish();
-    drop(tuning);
+    // The deep ISM's bounds on p, tuned on the same drives by the same objective.
+    let tuning_isms: Vec<_> =
+        tuning.iter().map(|d| d.isms(&Source::Deep(&deep), &sampler)).collect::<Result<_>>()?;
+    let bar = progress(
+        radar_ism::mapping::eval::bound_candidates().len(),
+        "tuning the deep ISM's bounds",
+    );
+    let (bounds, bounds_tuned) =
+        radar_ism::mapping::eval::tune_bounds(&tuning, &tuning_isms, t, &|| bar.inc(1))?;
+    bar.finish();
+    drop((tuning, tuning_isms));
     let lidar = radar_ism::mapping::BeamModel { p_occ: 0.9, p_free: 0.2, later_detections: false };
     // Each map: its name, source, how it is fused, and whether it is drawn.
     let plain = Fusion::default();
@@ -999,6 +1009,23 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
             Fusion { gamma_max: Some(g), ..plain },
             true,
         ));
+    }
+    if let Some([lo, hi]) = bounds {
+        let bounded = Fusion { p_bounds: bounds, ..plain };
+        sources.push((
+            format!("{}, p bounded to [{lo}, {hi}]", a.model),
+            Source::Deep(&deep),
+            bounded,
+            true,
+        ));
+        for &g in &a.gamma_max {
+            sources.push((
+                format!("{}, p bounded to [{lo}, {hi}], gamma <= {g}", a.model),
+                Source::Deep(&deep),
+                Fusion { gamma_max: Some(g), ..bounded },
+                false,
+            ));
+        }
     }
     sources.push((
         format!("{}, decay 0.05 per frame", a.model),
@@ -1076,7 +1103,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     );
     let scores: Vec<_> = totals.iter().map(MapCounts::scores).collect();
     let mut md = format!(
-        "# Maps of whole drives against the true occupancy\n\nCommand: `{command}`, {}.\n\n{} drives of the {} split, {} frames each, fused with the binary Bayes filter (cells of {} m, log-odds clamped to [-2, 3.5], bilinear in the ISM's log-odds). Occupied means p > {}, free p < {} (map_server's defaults). Scored: cells within the radar's reach of some pose, less the inside of objects. The CFAR beam ISM is the 1D CA-CFAR of Table I through the textbook beam model, p_occ {} / p_free {}{}, tuned on {} training drives (mean IoU {:.3}); the lidar map puts p 0.9 on observed occupied and 0.2 on observed free labels.\n\n",
+        "# Maps of whole drives against the true occupancy\n\nCommand: `{command}`, {}.\n\n{} drives of the {} split, {} frames each, fused with the binary Bayes filter (cells of {} m, log-odds clamped to [-2, 3.5], bilinear in the ISM's log-odds). Occupied means p > {}, free p < {} (map_server's defaults). Scored: cells within the radar's reach of some pose, less the inside of objects. The CFAR beam ISM is the 1D CA-CFAR of Table I through the textbook beam model, p_occ {} / p_free {}{}, tuned on {} training drives (mean IoU {:.3}); the deep ISM's bounds on each frame's p (the grid of `mapping::eval::bound_candidates`) tuned on the same drives by the same objective: {} (mean IoU {:.3}); the lidar map puts p 0.9 on observed occupied and 0.2 on observed free labels.\n\n",
         today(),
         a.drives,
         a.split,
@@ -1093,6 +1120,8 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         },
         a.tune_drives,
         0.5 * (tuned.occupied_iou + tuned.free_iou),
+        bounds.map_or("none".to_string(), |[lo, hi]| format!("[{lo}, {hi}]")),
+        0.5 * (bounds_tuned.occupied_iou + bounds_tuned.free_iou),
     );
     md.push_str("| map | occupied IoU | free IoU | truly occupied called free | unknown | ECE |\n|---|---|---|---|---|---|\n");
     for ((name, _, _, _), s) in sources.iter().zip(&scores) {
@@ -1109,6 +1138,8 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         "thresholds": t,
         "beam_model": beam,
         "beam_model_training_scores": tuned,
+        "deep_p_bounds": bounds,
+        "deep_p_bounds_training_scores": bounds_tuned,
         "maps": sources.iter().zip(&scores).map(|((name, _, how, _), s)| serde_json::json!({"map": name, "fusion": how, "scores": s})).collect::<Vec<_>>(),
     });
     // The tuned beam model on its own, for the demo's map panel (www/models/beam-model.json).

@@ -171,10 +171,10 @@ impl PolarScan {
         )?;
         if let Some(k) = values.iter().position(|v| !(0.0..=1.0).contains(v)) {
             return Err(Error::data(format!(
-                "scan[{k}] (azimuth {}, bin {}) is {}, expected a value in [0, 1] (bytes / 255)",
+                "scan[{k}] is {}, expected a value in [0, 1] (bytes / 255; azimuth {}, bin {})",
+                values[k],
                 k / grid.range_bins,
-                k % grid.range_bins,
-                values[k]
+                k % grid.range_bins
             )));
         }
         Ok(Self { grid, values })

@@ -55,6 +55,11 @@ pub struct MapperConfig {
     /// Per frame, every cell's log-odds moves this fraction of the way back to the prior
     /// (0: never), so that what moved away fades.
     pub decay: f32,
+    /// Bounds `[lo, hi]` on what one frame may say of a cell: its p is clamped into them before
+    /// it is fused. The frames of a drive are not independent views (the same wall, the same
+    /// shadow, the same error of the ISM), which the filter's sum of log-odds assumes; OctoMap's
+    /// sensor model bounds a miss at 0.4 and a hit at 0.7 for that reason. `None`: p as is.
+    pub p_bounds: Option<[f32; 2]>,
 }
 
 impl Default for MapperConfig {
@@ -70,6 +75,7 @@ impl Default for MapperConfig {
             max_range_m: 90.0,
             gamma_max: None,
             decay: 0.0,
+            p_bounds: None,
         }
     }
 }
@@ -103,6 +109,15 @@ impl MapperConfig {
         }
         if !(0.0..1.0).contains(&self.decay) {
             return Err(Error::param("decay", "a fraction in [0, 1)", self.decay));
+        }
+        if let Some([lo, hi]) = self.p_bounds
+            && !(lo > 0.0 && lo <= 0.5 && (0.5..1.0).contains(&hi))
+        {
+            return Err(Error::param(
+                "p_bounds",
+                "[lo, hi] with 0 < lo <= 0.5 <= hi < 1",
+                format!("[{lo}, {hi}]"),
+            ));
         }
         Ok(())
     }
@@ -237,6 +252,7 @@ impl Mapper {
         // logit(p) is the probit head's argument, mu / sqrt(1 + pi gamma^2 / 8) (eq.
         // analytic_approx): no logarithm per cell. Capped at the log-odds of p = 1e-4.
         let cap = logit(1.0 - 1e-4);
+        let (lo, hi) = cfg.p_bounds.map_or((-cap, cap), |[lo, hi]| (logit(lo), logit(hi)));
         let k = crate::probit::PI_OVER_8 as f32;
         let increment: Vec<f32> = ism
             .mu()
@@ -246,7 +262,7 @@ impl Mapper {
                 if cfg.gamma_max.is_some_and(|t| gamma > t) {
                     f32::NAN
                 } else {
-                    (mu / (1.0 + k * gamma * gamma).sqrt()).clamp(-cap, cap) - l0
+                    (mu / (1.0 + k * gamma * gamma).sqrt()).clamp(lo, hi) - l0
                 }
             })
             .collect();
@@ -618,6 +634,29 @@ mod tests {
         d.update(&uniform(0.5), pose(0.0, 0.0, 0.0)).unwrap();
         let after: f32 = d.log_odds().iter().sum();
         assert!((after - 0.5 * before).abs() < 1e-3 * before.abs());
+    }
+
+    #[test]
+    fn bounds_limit_what_one_frame_says() {
+        // Ten frames of p = 0.05 would call a cell free at once; bounded to 0.4, each frame
+        // adds logit(0.4) and p = 0.5 still adds nothing.
+        let bounded = MapperConfig { p_bounds: Some([0.4, 0.7]), ..small() };
+        let mut m = Mapper::new(bounded.clone()).unwrap();
+        m.update(&uniform(0.05), pose(0.0, 0.0, 0.0)).unwrap();
+        let l = m.log_odds().iter().copied().filter(|&l| l != 0.0).fold(0.0f32, f32::min);
+        assert!((l - logit(0.4)).abs() < 1e-5, "{l}");
+        m.update(&uniform(0.99), pose(0.0, 0.0, 0.0)).unwrap();
+        let l = m.log_odds().iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        assert!((l - (logit(0.4) + logit(0.7))).abs() < 1e-5, "{l}");
+        let mut n = Mapper::new(bounded).unwrap();
+        n.update(&uniform(0.5), pose(0.0, 0.0, 0.0)).unwrap();
+        assert!(n.log_odds().iter().all(|&l| l.abs() < 1e-6));
+        for bad in [[0.6, 0.7], [0.4, 0.45], [0.0, 0.7], [0.4, 1.0], [f32::NAN, 0.7]] {
+            assert!(
+                Mapper::new(MapperConfig { p_bounds: Some(bad), ..small() }).is_err(),
+                "{bad:?}"
+            );
+        }
     }
 
     #[test]

@@ -175,6 +175,26 @@ function fuseIntoMap(f) {
 }
 $('map-source').onchange = () => { state.map.source = $('map-source').value; resetMap(); };
 $('map-reset').onclick = () => resetMap();
+// The fused map as robotics users load it: the map_server pair (what `map_saver` writes) and
+// the OccupancyGrid message as JSON, made by the library (`Mapper.toMapServer` /
+// `toOccupancyGrid`: the same code as `radar-ism map`).
+function save(name, bytes, type) {
+  const a = document.createElement('a');
+  a.href = URL.createObjectURL(new Blob([bytes], { type }));
+  a.download = name;
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+}
+$('map-ros').onclick = () => {
+  if (!mapper) { notice('map: no frame fused yet'); return; }
+  const { pgm, yaml } = mapper.toMapServer('map.pgm');
+  save('map.pgm', pgm, 'image/x-portable-graymap');
+  save('map.yaml', yaml, 'text/yaml');
+};
+$('map-grid').onclick = () => {
+  if (!mapper) { notice('map: no frame fused yet'); return; }
+  save('occupancy_grid.json', JSON.stringify(mapper.toOccupancyGrid('map')), 'application/json');
+};
 
 // Two workers on two or more cores, each with its own module, drive and model, take
 // alternate frames: one frame's simulation and inference then overlaps the next one's, which

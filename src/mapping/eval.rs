@@ -130,6 +130,7 @@ impl Drive {
         let mut m = Mapper::new(MapperConfig {
             gamma_max: how.gamma_max,
             decay: how.decay,
+            p_bounds: how.p_bounds,
             ..self.map.clone()
         })?;
         let poses = match &how.pose_noise {
@@ -179,6 +180,8 @@ pub struct Fusion {
     pub gamma_max: Option<f32>,
     /// Per-frame fade towards the prior.
     pub decay: f32,
+    /// Bounds on each frame's p ([`MapperConfig::p_bounds`]).
+    pub p_bounds: Option<[f32; 2]>,
     /// Pose errors, as odometry makes them.
     pub pose_noise: Option<PoseNoise>,
 }
@@ -378,6 +381,46 @@ pub fn tune_beam(
         .into_iter()
         .reduce(|a, b| if mean(&b.1) > mean(&a.1) { b } else { a })
         .ok_or_else(|| crate::Error::data("no beam-model candidates"))
+}
+
+/// The bounds a grid search tries for the deep ISM's p ([`MapperConfig::p_bounds`]): none, and
+/// OctoMap's 0.4 / 0.7 among its neighbours.
+pub fn bound_candidates() -> Vec<Option<[f32; 2]>> {
+    let mut out = vec![None];
+    for lo in [0.3, 0.4, 0.45] {
+        for hi in [0.6, 0.7, 0.8, 0.9] {
+            out.push(Some([lo, hi]));
+        }
+    }
+    out
+}
+
+/// The bounds on the deep ISM's p whose fused maps have the highest mean of occupied and free
+/// IoU over `drives` (`isms`: each drive's ISM maps), the objective [`tune_beam`] tunes the CFAR
+/// beam model by, on the same drives; with their scores.
+pub fn tune_bounds(
+    drives: &[Drive],
+    isms: &[Vec<IsmMap>],
+    t: Thresholds,
+    tried: &(dyn Fn() + Sync),
+) -> Result<(Option<[f32; 2]>, MapScores)> {
+    let scored: Vec<(Option<[f32; 2]>, MapScores)> = bound_candidates()
+        .into_par_iter()
+        .map(|p_bounds| {
+            let mut total = MapCounts::default();
+            for (drive, maps) in drives.iter().zip(isms) {
+                let how = Fusion { p_bounds, ..Fusion::default() };
+                total.merge(&drive.score(&drive.fuse(maps, &how)?, t));
+            }
+            tried();
+            Ok((p_bounds, total.scores()))
+        })
+        .collect::<Result<_>>()?;
+    let mean = |s: &MapScores| 0.5 * (s.occupied_iou + s.free_iou);
+    scored
+        .into_iter()
+        .reduce(|a, b| if mean(&b.1) > mean(&a.1) { b } else { a })
+        .ok_or_else(|| crate::Error::data("no bound candidates"))
 }
 
 #[cfg(test)]

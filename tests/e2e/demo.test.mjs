@@ -144,6 +144,27 @@ test('the demo streams, draws every map and teaches', async (t) => {
   const grown = await page.evaluate(() => ({ ...window.radarIsm.map, frames_shown: window.radarIsm.frames }));
   assert.ok(grown.frames >= STREAM_FRAMES && grown.known > 50_000, `map after the stream: ${JSON.stringify(grown)}`);
   await page.locator('#mapping').screenshot({ path: path.join(artifacts, '3b-map-of-the-drive.png') });
+  // The map saved as ROS users load it: the map_server pair and the OccupancyGrid message.
+  const downloads = [];
+  page.on('download', (d) => downloads.push(d));
+  await page.click('#map-ros');
+  const waitFor = async (n) => { for (let i = 0; i < 100 && downloads.length < n; i++) await new Promise((r) => setTimeout(r, 50)); };
+  await waitFor(2);
+  const read = async (d) => { const p = await d.path(); return fs.readFileSync(p); };
+  const byName = Object.fromEntries(await Promise.all(downloads.map(async (d) => [d.suggestedFilename(), await read(d)])));
+  assert.ok(byName['map.pgm'] && byName['map.yaml'], `downloads: ${Object.keys(byName)}`);
+  assert.equal(byName['map.pgm'].subarray(0, 2).toString(), 'P5');
+  const yaml = byName['map.yaml'].toString();
+  assert.match(yaml, /image: map\.pgm/);
+  assert.match(yaml, /resolution: 0\.3/);
+  assert.match(yaml, /occupied_thresh: 0\.65/);
+  await page.click('#map-grid');
+  await waitFor(3);
+  const grid = JSON.parse((await read(downloads[2])).toString());
+  assert.equal(downloads[2].suggestedFilename(), 'occupancy_grid.json');
+  assert.equal(grid.info.width, 1200);
+  assert.equal(grid.data.length, 1200 * 1200);
+  assert.ok(grid.data.some((v) => v === -1) && grid.data.some((v) => v >= 0), 'known and unknown cells');
   const mapHash = async () => page.evaluate(() => {
     const c = document.getElementById('c-map');
     const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
