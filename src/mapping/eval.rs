@@ -376,11 +376,16 @@ pub fn tune_beam(
             Ok((model, total.scores()))
         })
         .collect::<Result<_>>()?;
+    best_mean_iou(scored, "beam-model")
+}
+
+/// The candidate of the highest mean of occupied and free IoU (the first of equals).
+fn best_mean_iou<T>(scored: Vec<(T, MapScores)>, what: &str) -> Result<(T, MapScores)> {
     let mean = |s: &MapScores| 0.5 * (s.occupied_iou + s.free_iou);
     scored
         .into_iter()
         .reduce(|a, b| if mean(&b.1) > mean(&a.1) { b } else { a })
-        .ok_or_else(|| crate::Error::data("no beam-model candidates"))
+        .ok_or_else(|| crate::Error::data(format!("no {what} candidates")))
 }
 
 /// The bounds a grid search tries for the deep ISM's p ([`MapperConfig::p_bounds`]): none, and
@@ -416,11 +421,7 @@ pub fn tune_bounds(
             Ok((p_bounds, total.scores()))
         })
         .collect::<Result<_>>()?;
-    let mean = |s: &MapScores| 0.5 * (s.occupied_iou + s.free_iou);
-    scored
-        .into_iter()
-        .reduce(|a, b| if mean(&b.1) > mean(&a.1) { b } else { a })
-        .ok_or_else(|| crate::Error::data("no bound candidates"))
+    best_mean_iou(scored, "bound")
 }
 
 #[cfg(test)]
