@@ -12,7 +12,7 @@ cores=$(nproc)
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 echo '{"sensor": {"layouts": ["oxford"], "vary": true}}' > "$work/oxford.json"
-"$bin" simulate --split test --count "$count" --config "$work/oxford.json" --out "$work/sim" > /dev/null
+"$bin" simulate --split test --count "$count" --config "$work/oxford.json" --out "$work/sim" > /dev/null 2>&1
 mkdir -p "$work/scans"
 for f in "$work"/sim/*.native.png; do cp "$f" "$work/scans/$(basename "$f" .native.png).png"; done
 n=$(ls "$work/scans" | wc -l)
