@@ -154,6 +154,22 @@ fn window_cells(guard: usize, train: usize) -> Option<usize> {
     guard.checked_add(train)?.checked_mul(2)?.checked_add(1)
 }
 
+/// A window of `guard` and `train` cells each side that fits a line of `len` cells, with at
+/// least one training cell.
+fn check_window(guard: usize, train: usize, len: usize) -> Result<()> {
+    if train == 0 {
+        return Err(Error::param("train", "at least 1 training cell", 0));
+    }
+    if window_cells(guard, train).is_none_or(|w| w > len) {
+        return Err(Error::param(
+            "guard + train",
+            format!("a window of at most {len} cells (2 (guard + train) + 1)"),
+            window_text(guard, train),
+        ));
+    }
+    Ok(())
+}
+
 /// The window size for an error message, overflow or not.
 fn window_text(guard: usize, train: usize) -> String {
     format!("2 ({guard} + {train}) + 1 = {}", 2 * (guard as u128 + train as u128) + 1)
@@ -167,17 +183,7 @@ impl CaCfar {
     /// Validates against a line of `len` cells.
     pub fn validate(&self, len: usize) -> Result<()> {
         check_pfa(self.pfa)?;
-        if self.train == 0 {
-            return Err(Error::param("train", "at least 1 training cell", 0));
-        }
-        if window_cells(self.guard, self.train).is_none_or(|w| w > len) {
-            return Err(Error::param(
-                "guard + train",
-                format!("a window of at most {len} cells (2 (guard + train) + 1)"),
-                window_text(self.guard, self.train),
-            ));
-        }
-        Ok(())
+        check_window(self.guard, self.train, len)
     }
 
     /// 1D CA-CFAR along range on every azimuth of a polar scan: true where occupied.
@@ -273,17 +279,7 @@ impl CaCfar {
         height: usize,
     ) -> Result<Vec<bool>> {
         crate::error::ensure_len("image", image.len(), width * height, "height x width")?;
-        check_pfa(self.pfa)?;
-        if self.train == 0 {
-            return Err(Error::param("train", "at least 1 training cell", 0));
-        }
-        if window_cells(self.guard, self.train).is_none_or(|w| w > width.min(height)) {
-            return Err(Error::param(
-                "guard + train",
-                format!("a window of at most {} cells", width.min(height)),
-                window_text(self.guard, self.train),
-            ));
-        }
+        self.validate(width.min(height))?;
         // Summed-area tables of power and of valid cells.
         let w1 = width + 1;
         let mut sat = vec![0.0f64; w1 * (height + 1)];
@@ -335,20 +331,10 @@ impl OsCfar {
     /// Validates against a line of `len` cells.
     pub fn validate(&self, len: usize) -> Result<()> {
         check_pfa(self.pfa)?;
-        if self.train == 0 {
-            return Err(Error::param("train", "at least 1 training cell", 0));
-        }
         if !(self.rank.is_finite() && self.rank > 0.0 && self.rank <= 1.0) {
             return Err(Error::param("rank", "a fraction in (0, 1]", self.rank));
         }
-        if window_cells(self.guard, self.train).is_none_or(|w| w > len) {
-            return Err(Error::param(
-                "guard + train",
-                format!("a window of at most {len} cells (2 (guard + train) + 1)"),
-                window_text(self.guard, self.train),
-            ));
-        }
-        Ok(())
+        check_window(self.guard, self.train, len)
     }
 
     /// 1D OS-CFAR along range: the noise level is the `rank`-th order statistic of the training
