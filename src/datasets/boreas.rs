@@ -87,7 +87,10 @@ pub fn parse_sweep(bytes: &[u8], timestamp_us: i64) -> Result<Vec<LidarPoint>> {
                     "point {i} is not finite or its time ({t} s) is not within 10 s of the file's"
                 )));
             }
-            Ok(LidarPoint { p, t_us: timestamp_us + (t * 1e6).round() as i64 })
+            let t_us = timestamp_us.checked_add((t * 1e6).round() as i64).ok_or_else(|| {
+                Error::data(format!("point {i}: the file's time {timestamp_us} us is out of range"))
+            })?;
+            Ok(LidarPoint { p, t_us })
         })
         .collect()
 }

@@ -86,7 +86,19 @@ pub fn parse_times(text: &str, what: &str) -> Result<Vec<(u32, i64)>> {
         }
         // Microseconds from the first six fractional digits (the file has nine).
         let micros: i64 = format!("{frac:0<6}")[..6].parse().map_err(|_| bad())?;
-        out.push((frame, secs * 1_000_000 + micros));
+        // UNIX seconds: neither negative nor past what microseconds in an i64 hold.
+        let t = (secs >= 0)
+            .then(|| secs.checked_mul(1_000_000)?.checked_add(micros))
+            .flatten()
+            .ok_or_else(|| {
+                Error::data(format!(
+                    "{what} line {}: time {} s is out of range (UNIX seconds, 0 to {})",
+                    n + 1,
+                    words[3],
+                    i64::MAX / 1_000_000 - 1
+                ))
+            })?;
+        out.push((frame, t));
     }
     Ok(out)
 }
