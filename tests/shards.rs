@@ -141,7 +141,7 @@ fn a_killed_run_restarts_where_it_stopped() {
 }
 
 #[test]
-fn infer_shards_from_a_list_merge_to_a_single_run() {
+fn infer_shards_from_a_list_and_an_array_jobs_index_merge_to_a_single_run() {
     let dir = scratch("infer-shards");
     let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar");
     let mut scans: Vec<String> = std::fs::read_dir(&samples)
@@ -154,23 +154,25 @@ fn infer_shards_from_a_list_merge_to_a_single_run() {
     // A list of paths relative to the list's folder, as a job's input list would be.
     let list = samples.join(format!("list-{}.txt", std::process::id()));
     std::fs::write(&list, scans.join("\n")).unwrap();
-    let infer = |out: &Path, shard: &str| {
-        let o = Command::new(env!("CARGO_BIN_EXE_radar-ism"))
-            .arg("infer")
-            .arg(&list)
-            .arg("--out")
-            .arg(out)
-            .args(["--shard", shard])
-            .output()
-            .unwrap();
+    // `env`: the shard comes from the array job's index, as the Kubernetes Indexed Job and the
+    // Slurm array of deploy/ run it.
+    let infer = |out: &Path, shard: &[&str], index: Option<(&str, &str)>| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_radar-ism"));
+        c.arg("infer").arg(&list).arg("--out").arg(out).args(shard);
+        c.env_remove("JOB_COMPLETION_INDEX").env_remove("SLURM_ARRAY_TASK_ID");
+        if let Some((k, v)) = index {
+            c.env(k, v);
+        }
+        let o = c.output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     let single = dir.join("single");
-    infer(&single, "1/1");
+    infer(&single, &["--shard", "1/1"], None);
     let sharded = dir.join("sharded");
-    for k in 1..=3 {
-        infer(&sharded, &format!("{k}/3"));
-    }
+    let env = ["--shard", "env", "--shards", "3"];
+    infer(&sharded, &env, Some(("JOB_COMPLETION_INDEX", "0")));
+    infer(&sharded, &env, Some(("SLURM_ARRAY_TASK_ID", "1")));
+    infer(&sharded, &["--shard", "3/3"], None);
     let merge =
         Command::new(env!("CARGO_BIN_EXE_radar-ism")).arg("merge").arg(&sharded).output().unwrap();
     std::fs::remove_file(&list).ok();
