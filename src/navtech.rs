@@ -229,12 +229,11 @@ impl NavtechScan {
     }
 
     fn decode_radiate(bytes: &[u8], timestamp_us: i64) -> Result<Self> {
-        const AZIMUTHS: usize = RADIATE_AZIMUTHS;
         let (width, height, pixels) = crate::render::decode_grey_png(bytes)?;
         let bounded = |rows: usize, bins: usize| {
             (1..=MAX_ROWS).contains(&rows) && (1..=MAX_BINS).contains(&bins)
         };
-        let columns_are_azimuths = width == AZIMUTHS && height != AZIMUTHS;
+        let columns_are_azimuths = width == RADIATE_AZIMUTHS && height != RADIATE_AZIMUTHS;
         let (rows, bins) = if columns_are_azimuths { (width, height) } else { (height, width) };
         if !bounded(rows, bins) {
             return Err(Error::data(format!(

@@ -264,6 +264,15 @@ fn bytes_of(o: &js_sys::Object, key: &str) -> Vec<u8> {
     js_sys::Uint8Array::new(&field(o, key)).to_vec()
 }
 
+/// `framePictures` of a scan without beam model or labels, as for a real scan.
+fn pictures_without_labels(
+    scan: wasm_bindgen::JsValue,
+    detector: wasm_bindgen::JsValue,
+) -> Result<js_sys::Object, wasm_bindgen::JsError> {
+    use wasm_bindgen::JsValue;
+    wasm::frame_pictures(scan, detector, JsValue::NULL, JsValue::NULL, JsValue::NULL, JsValue::NULL)
+}
+
 #[wasm_bindgen_test]
 async fn one_call_draws_a_frame_as_the_single_calls_do() {
     use wasm_bindgen::JsValue;
@@ -312,53 +321,15 @@ async fn one_call_draws_a_frame_as_the_single_calls_do() {
     );
     assert!(field(&field(&out, "timings").into(), "cfar").as_f64().unwrap() >= 0.0);
     // A real scan has no labels: no label pictures, no IoU; no beam model, no beamP.
-    let bare = wasm::frame_pictures(
-        scan.clone(),
-        detector.clone(),
-        JsValue::NULL,
-        JsValue::NULL,
-        JsValue::NULL,
-        JsValue::NULL,
-    )
-    .unwrap();
+    let bare = pictures_without_labels(scan.clone(), detector.clone()).unwrap();
     assert!(field(&bare, "labels").is_undefined() && field(&bare, "iouCfar").is_undefined());
     assert!(field(&bare, "beamP").is_undefined());
     // Bad input is an error that names it.
     let mut nan = f.scan();
     nan[7] = f32::NAN;
-    assert!(
-        wasm::frame_pictures(
-            f32a(&nan),
-            detector.clone(),
-            JsValue::NULL,
-            JsValue::NULL,
-            JsValue::NULL,
-            JsValue::NULL
-        )
-        .is_err()
-    );
-    assert!(
-        wasm::frame_pictures(
-            f32a(&nan[1..]),
-            detector.clone(),
-            JsValue::NULL,
-            JsValue::NULL,
-            JsValue::NULL,
-            JsValue::NULL
-        )
-        .is_err()
-    );
-    assert!(
-        wasm::frame_pictures(
-            scan.clone(),
-            JsValue::UNDEFINED,
-            JsValue::NULL,
-            JsValue::NULL,
-            JsValue::NULL,
-            JsValue::NULL
-        )
-        .is_err()
-    );
+    assert!(pictures_without_labels(f32a(&nan), detector.clone()).is_err());
+    assert!(pictures_without_labels(f32a(&nan[1..]), detector.clone()).is_err());
+    assert!(pictures_without_labels(scan.clone(), JsValue::UNDEFINED).is_err());
     assert!(
         wasm::frame_pictures(
             scan.clone(),
