@@ -61,13 +61,13 @@ pub fn score(
             detectors
                 .iter()
                 .map(|d| {
-                    Ok(score_frame(
+                    score_frame(
                         &d.detect(&f.scan, sampler, span_db)?,
                         &f.labels,
                         &f.observability,
                         &f.truth,
                         &masks,
-                    ))
+                    )
                 })
                 .collect::<Result<Vec<_>>>()
         })

@@ -2,7 +2,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use radar_ism::datasets::FrameSource;
 use radar_ism::files::{write_atomic, write_npy_f32};
-use radar_ism::geometry::{PolarScan, PolarToCartesian};
+use radar_ism::geometry::{CartesianMap, PolarScan, PolarToCartesian};
 use radar_ism::navtech::NavtechScan;
 use radar_ism::sim::{Dataset, SimConfig, Split};
 use radar_ism::{Error, Result, figures, probit};
@@ -417,10 +417,8 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
             let start_us = 1_600_000_000_000_000i64
                 + (f.timestamp_s * 1e6) as i64
                 + ds.drive_seed(i / cfg.frames_per_drive) as i64 % 1_000_000_000;
-            let g = cfg.cartesian;
             let mut entry = radar_ism::datasets::folder::write_frame(
                 out,
-                &g,
                 &radar_ism::datasets::folder::FrameFiles {
                     stem: &stem,
                     scan: &f.scan,
@@ -447,9 +445,8 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
             if png {
                 let fig = figures::Picture::row(&[
                     figures::radar_with_lidar(&sampler, &f.scan, &f.lidar_points)?,
-                    figures::label_map(&g, &f.labels, &f.observability)?
-                        .mask_outside(&sampler.inside),
-                    figures::binary_map(&g, &f.truth)?.mask_outside(&sampler.inside),
+                    figures::label_map(&f.labels, &f.observability)?.mask_outside(&sampler.inside),
+                    figures::binary_map(&f.truth)?.mask_outside(&sampler.inside),
                 ])?;
                 write_atomic(&out.join(format!("{stem}.fig2.png")), &fig.png()?)?;
                 let fig3 = figures::cartesian_radar(&sampler, &f.scan)?;
@@ -1051,7 +1048,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         let trail: Vec<(usize, usize)> =
             drive.poses().iter().filter_map(|p| drive.map.cell_of(p.x_m, p.y_m)).collect();
         if d < a.pictures {
-            row.push(figures::binary_map(&grid, &drive.truth)?.mask_outside(&drive.region));
+            row.push(figures::binary_map(&drive.truth)?.mask_outside(&drive.region));
         }
         // Each source's ISM maps once per drive, whatever the fusions of them.
         let (mut deep_isms, mut beam_isms) = (None, None);
@@ -1570,7 +1567,7 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
                 maps[0].gamma(),
                 sorted[sorted.len() / 2],
             ));
-            let cfar: Vec<u8> = masks.detected.iter().map(|&d| d as u8).collect();
+            let cfar = CartesianMap::new(g, masks.detected.iter().map(|&d| d as u8).collect())?;
             let row = figures::Picture::row(&[
                 figures::cartesian_radar(&sampler, &polar)?,
                 figures::heat_map(&g, maps[0].p(), radar_ism::render::Colormap::Greys, 0.0, 1.0)?
@@ -1585,7 +1582,7 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
                 .mask_outside(&sampler.inside),
                 figures::Picture { width: g.width, height: g.height, rgba: seg }
                     .mask_outside(&sampler.inside),
-                figures::binary_map(&g, &cfar)?.mask_outside(&sampler.inside),
+                figures::binary_map(&cfar)?.mask_outside(&sampler.inside),
             ])?;
             write_atomic(&out.join(format!("{}_{stem}.png", id.replace(':', "_"))), &row.png()?)?;
         }

@@ -9,7 +9,8 @@
 //! the expected calibration error of `p` on observed cells, with its reliability diagram, and `p`
 //! against the truth in occluded cells by deciles of `gamma` ([`OccludedCalibration`]).
 
-use crate::geometry::CartesianGrid;
+use crate::error::Result;
+use crate::geometry::{CartesianGrid, CartesianMap};
 
 /// A 2x2 confusion matrix with occupied as the positive class.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
@@ -113,29 +114,41 @@ impl Scores {
     }
 }
 
-/// Scores one predicted binary map (`predicted[c]` true = occupied) of one frame.
+/// Scores one predicted binary map (`predicted[c]` true = occupied) of one frame against its
+/// labels, observability and truth, which must share one grid (the masks' and the prediction's).
 pub fn score_frame(
     predicted: &[bool],
-    labels: &[u8],
-    observability: &[u8],
-    truth: &[u8],
+    labels: &CartesianMap<u8>,
+    observability: &CartesianMap<u8>,
+    truth: &CartesianMap<u8>,
     masks: &Masks,
-) -> Scores {
+) -> Result<Scores> {
+    use crate::sim::lidar::observability::OBSERVED;
+    labels.ensure_grid("observability", observability)?;
+    labels.ensure_grid("truth", truth)?;
+    let g = labels.grid();
+    crate::error::ensure_len(
+        "predicted map",
+        predicted.len(),
+        g.len(),
+        &format!("{} x {} cells", g.height, g.width),
+    )?;
+    crate::error::ensure_len("masks", masks.vehicle.len(), g.len(), "one per cell")?;
     let mut s = Scores::default();
     for c in 0..predicted.len() {
         if masks.vehicle[c] || !masks.in_range[c] {
             continue;
         }
         let p = predicted[c];
-        if observability[c] == crate::sim::lidar::observability::OBSERVED {
+        if observability[c] == OBSERVED {
             s.observed.add(p, labels[c] == 1);
         }
         s.truth.add(p, truth[c] == 1);
-        if observability[c] != 1 {
+        if observability[c] != OBSERVED {
             s.occluded.add(p, truth[c] == 1);
         }
     }
-    s
+    Ok(s)
 }
 
 /// The bin of `v` among `n` equal-width bins over `[lo, hi]`, values outside clamped.
@@ -369,13 +382,19 @@ mod tests {
         assert_eq!(m.vehicle.iter().filter(|v| **v).count(), 36);
         let n = g.len();
         let predicted = vec![true; n];
-        let labels = vec![1u8; n];
-        let mut obs = vec![1u8; n];
-        obs[0] = 0;
-        let s = score_frame(&predicted, &labels, &obs, &labels, &m);
+        let labels = CartesianMap::filled(g, 1u8);
+        let mut obs = CartesianMap::filled(g, 1u8);
+        obs.values_mut()[0] = 0;
+        let s = score_frame(&predicted, &labels, &obs, &labels, &m).unwrap();
         assert_eq!(s.observed.total(), (n - 36 - 1) as u64);
         assert_eq!(s.occluded.total(), 1);
         assert_eq!(s.truth.total(), (n - 36) as u64);
+        // Maps of another grid, or a prediction of another size, are refused with both sizes.
+        let other = CartesianMap::filled(CartesianGrid::new(20, 10, 0.3).unwrap(), 0u8);
+        let e = score_frame(&predicted, &labels, &other, &labels, &m).unwrap_err().to_string();
+        assert!(e.contains("observability is on a 20 x 10 grid") && e.contains("20 x 20"), "{e}");
+        let e = score_frame(&predicted[1..], &labels, &obs, &labels, &m).unwrap_err().to_string();
+        assert!(e.contains("399 values, expected 400"), "{e}");
     }
 
     #[test]

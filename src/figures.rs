@@ -4,7 +4,7 @@
 //! Also the plan of a simulated town with its drive's route.
 
 use crate::error::Result;
-use crate::geometry::{CartesianGrid, PolarScan, PolarToCartesian};
+use crate::geometry::{CartesianGrid, CartesianMap, PolarScan, PolarToCartesian};
 use crate::render::{self, Colormap};
 use crate::sim::lidar::LidarConfig;
 use crate::sim::world::{Object, Vec2, World};
@@ -92,7 +92,9 @@ pub fn radar_with_lidar(
 
 /// Fig. 2, right: the partial labels (occupied white, free black, partial dark grey,
 /// unobserved light grey).
-pub fn label_map(grid: &CartesianGrid, labels: &[u8], observability: &[u8]) -> Result<Picture> {
+pub fn label_map(labels: &CartesianMap<u8>, observability: &CartesianMap<u8>) -> Result<Picture> {
+    labels.ensure_grid("observability", observability)?;
+    let grid = labels.grid();
     Ok(Picture {
         width: grid.width,
         height: grid.height,
@@ -101,8 +103,8 @@ pub fn label_map(grid: &CartesianGrid, labels: &[u8], observability: &[u8]) -> R
 }
 
 /// A binary map: occupied white, free black.
-pub fn binary_map(grid: &CartesianGrid, occupied: &[u8]) -> Result<Picture> {
-    crate::error::ensure_len("map", occupied.len(), grid.len(), "height x width")?;
+pub fn binary_map(occupied: &CartesianMap<u8>) -> Result<Picture> {
+    let grid = occupied.grid();
     let rgba = occupied
         .iter()
         .flat_map(|&o| if o > 0 { [255, 255, 255, 255] } else { [0, 0, 0, 255] })

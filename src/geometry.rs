@@ -1,5 +1,6 @@
 //! Polar and Cartesian grids, the scan typed by its polar grid ([`PolarScan`]: a wrong size or a
-//! value outside `[0, 1]` is refused once, where a scan enters), and the fixed polar-to-Cartesian
+//! value outside `[0, 1]` is refused once, where a scan enters), maps typed by their Cartesian
+//! grid ([`CartesianMap`]: labels, observability, truth), and the fixed polar-to-Cartesian
 //! bilinear sampler: the paper's
 //! "polar transformer unit" (section IV-A, Fig. 4's architecture: "polar features u are converted
 //! to Cartesian features v through bi-linear interpolation, with a fixed polar to Cartesian grid").
@@ -297,6 +298,94 @@ impl CartesianGrid {
     }
 }
 
+/// A map on its Cartesian grid: one value per cell, row-major (labels, observability, the true
+/// occupancy, an ISM's p). Built once where a map is made or read, so that past construction its
+/// size cannot disagree with its grid; code that takes two maps asks [`CartesianMap::ensure_grid`]
+/// instead of comparing lengths. It reads as a slice of its values (`Deref`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CartesianMap<T> {
+    grid: CartesianGrid,
+    values: Vec<T>,
+}
+
+impl<T> CartesianMap<T> {
+    /// `values` on `grid`: an error names the expected and the given length.
+    pub fn new(grid: CartesianGrid, values: Vec<T>) -> Result<Self> {
+        crate::error::ensure_len(
+            "map",
+            values.len(),
+            grid.len(),
+            &format!("{} x {} cells", grid.height, grid.width),
+        )?;
+        Ok(Self { grid, values })
+    }
+
+    /// Every cell of `grid` holding `value`.
+    pub fn filled(grid: CartesianGrid, value: T) -> Self
+    where
+        T: Clone,
+    {
+        Self { values: vec![value; grid.len()], grid }
+    }
+
+    /// The grid.
+    pub fn grid(&self) -> &CartesianGrid {
+        &self.grid
+    }
+
+    /// The values, row-major.
+    pub fn values(&self) -> &[T] {
+        &self.values
+    }
+
+    /// The values, row-major, to change in place (the size stays the grid's).
+    pub fn values_mut(&mut self) -> &mut [T] {
+        &mut self.values
+    }
+
+    /// The values, giving up the grid.
+    pub fn into_values(self) -> Vec<T> {
+        self.values
+    }
+
+    /// The same grid's map of `f` of each value.
+    pub fn map<U>(&self, f: impl FnMut(&T) -> U) -> CartesianMap<U> {
+        CartesianMap { grid: self.grid, values: self.values.iter().map(f).collect() }
+    }
+
+    /// An error unless `other` lies on this map's grid (`what` names it in the message).
+    pub fn ensure_grid<U>(&self, what: &str, other: &CartesianMap<U>) -> Result<()> {
+        other.ensure_on(what, &self.grid)
+    }
+
+    /// An error unless this map lies on `grid` (`what` names the map in the message).
+    pub fn ensure_on(&self, what: &str, grid: &CartesianGrid) -> Result<()> {
+        if self.grid == *grid {
+            return Ok(());
+        }
+        let (a, b) = (grid, &self.grid);
+        Err(Error::data(format!(
+            "{what} is on a {} x {} grid of {} m cells, expected the {} x {} grid of {} m cells",
+            b.height, b.width, b.cell_size_m, a.height, a.width, a.cell_size_m
+        )))
+    }
+}
+
+impl<'a, T> IntoIterator for &'a CartesianMap<T> {
+    type Item = &'a T;
+    type IntoIter = std::slice::Iter<'a, T>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.values.iter()
+    }
+}
+
+impl<T> std::ops::Deref for CartesianMap<T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        &self.values
+    }
+}
+
 /// Polar coordinates of a sensor-frame point: `(range_m, azimuth_rad in [0, 2 pi))`.
 pub fn to_polar(x_m: f64, y_m: f64) -> (f64, f64) {
     let r = (x_m * x_m + y_m * y_m).sqrt();
@@ -590,6 +679,20 @@ mod tests {
         );
         let e = s.sample(&[0.0; 31], 0.0).unwrap_err().to_string();
         assert!(e.contains("31") && e.contains("32"), "{e}");
+    }
+
+    #[test]
+    fn a_map_is_built_only_with_one_value_per_cell_of_its_grid() {
+        let g = CartesianGrid::new(4, 3, 0.5).unwrap();
+        let e = CartesianMap::new(g, vec![0u8; 11]).unwrap_err().to_string();
+        assert!(e.contains("11 values, expected 12 (4 x 3 cells)"), "{e}");
+        let m = CartesianMap::new(g, (0..12u8).collect()).unwrap();
+        assert_eq!((m.len(), m[5], *m.grid()), (12, 5, g));
+        assert_eq!(m.map(|&v| v as f32 * 0.5).values()[3], 1.5);
+        assert!(m.ensure_grid("twin", &CartesianMap::filled(g, 0.0f32)).is_ok());
+        let other = CartesianMap::filled(CartesianGrid::new(3, 4, 0.5).unwrap(), 0u8);
+        let e = m.ensure_grid("other", &other).unwrap_err().to_string();
+        assert!(e.contains("other is on a 3 x 4 grid") && e.contains("the 4 x 3 grid"), "{e}");
     }
 }
 

@@ -19,7 +19,7 @@
 //! far edge (centre + half a cell) is, so a free cell never touches the return's cell.
 
 use crate::error::{Error, Result};
-use crate::geometry::CartesianGrid;
+use crate::geometry::{CartesianGrid, CartesianMap};
 
 /// Observability codes of the paper.
 pub mod observability {
@@ -78,9 +78,9 @@ impl LabelRule {
 #[derive(Debug, Clone)]
 pub struct Labels {
     /// `y`: 1 occupied, 0 free (meaningful where `observability == 1`).
-    pub occupancy: Vec<u8>,
+    pub occupancy: CartesianMap<u8>,
     /// `o`: 0 unobserved, 1 observed, 2 partially observed.
-    pub observability: Vec<u8>,
+    pub observability: CartesianMap<u8>,
     /// In-band lidar points in the sensor frame `(x forward, y right)`, metres.
     pub points: Vec<[f32; 2]>,
 }
@@ -168,7 +168,11 @@ pub fn from_points(
             *o = 0;
         }
     }
-    Labels { occupancy, observability, points }
+    Labels {
+        occupancy: CartesianMap::new(*grid, occupancy).expect("one value per cell"),
+        observability: CartesianMap::new(*grid, observability).expect("one value per cell"),
+        points,
+    }
 }
 
 #[cfg(test)]

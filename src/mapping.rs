@@ -18,7 +18,7 @@ pub mod eval;
 pub mod poses;
 
 use crate::error::{Error, Result};
-use crate::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};
+use crate::geometry::{CartesianGrid, CartesianMap, PolarGrid, PolarToCartesian};
 use crate::model::IsmMap;
 use crate::probit::logit;
 use crate::sim::Pose;
@@ -492,18 +492,17 @@ impl BeamModel {
 /// The lidar's labels as an ISM map (the upper reference): observed occupied `p_occ`, observed
 /// free `p_free`, the rest (unobserved, partially observed) unknown.
 pub fn lidar_map(
-    grid: CartesianGrid,
-    labels: &[u8],
-    observability: &[u8],
+    labels: &CartesianMap<u8>,
+    observability: &CartesianMap<u8>,
     model: &BeamModel,
 ) -> Result<IsmMap> {
     use crate::sim::lidar::observability::OBSERVED;
     model.validate()?;
-    crate::error::ensure_len("labels", labels.len(), grid.len(), "height x width")?;
-    crate::error::ensure_len("observability", observability.len(), grid.len(), "height x width")?;
+    labels.ensure_grid("observability", observability)?;
+    let grid = *labels.grid();
     let p = labels
         .iter()
-        .zip(observability)
+        .zip(observability.iter())
         .map(|(&y, &o)| match (o == OBSERVED, y == 1) {
             (true, true) => model.p_occ,
             (true, false) => model.p_free,

@@ -9,7 +9,8 @@ use crate::eval::{
     Calibration, GammaBin, Masks, OccludedCalibration, RocHistogram, Row, Scores, score_frame,
 };
 use crate::figures::{self, Picture};
-use crate::geometry::PolarToCartesian;
+use crate::geometry::{CartesianMap, PolarToCartesian};
+use crate::labels::observability::{OBSERVED, UNOBSERVED};
 use crate::model::IsmMap;
 use crate::render::Colormap;
 use crate::sim::Frame;
@@ -118,19 +119,18 @@ pub fn evaluate(
                 Method::Deep(model) => {
                     let out = infer(model, &frames)?;
                     for (f, o) in frames.iter().zip(&out) {
+                        f.labels.ensure_on("a frame's labels", o.grid())?;
                         for c in 0..f.labels.len() {
                             if masks.vehicle[c] || !masks.in_range[c] {
                                 continue;
                             }
-                            rocs[mi].add(o.gamma()[c] as f64, f.observability[c] != 1);
-                            if f.observability[c] == crate::sim::lidar::observability::OBSERVED {
+                            rocs[mi].add(o.gamma()[c] as f64, f.observability[c] != OBSERVED);
+                            if f.observability[c] == OBSERVED {
                                 cals[mi].add(o.p()[c] as f64, f.labels[c] == 1);
                                 observed_gap[mi].0 += (o.p()[c] as f64 - 0.5).abs();
                                 observed_gap[mi].1 += 1;
                             } else {
-                                if f.observability[c]
-                                    == crate::sim::lidar::observability::UNOBSERVED
-                                {
+                                if f.observability[c] == UNOBSERVED {
                                     let p = o.p()[c];
                                     just_above_half[mi].0 += (p > 0.5 && p <= 0.51) as u64;
                                     just_above_half[mi].1 += 1;
@@ -156,22 +156,27 @@ pub fn evaluate(
         }
         for (mi, per_frame) in maps.iter().enumerate() {
             for (f, pred) in frames.iter().zip(per_frame) {
-                scores[mi].merge(&score_frame(pred, &f.labels, &f.observability, &f.truth, &masks));
+                scores[mi].merge(&score_frame(
+                    pred,
+                    &f.labels,
+                    &f.observability,
+                    &f.truth,
+                    &masks,
+                )?);
             }
         }
         if let (Some(dir), true) = (png, start == 0) {
             for (k, f) in frames.iter().enumerate().take(4) {
                 let mut row = vec![
                     figures::cartesian_radar(&sampler, &f.scan)?,
-                    figures::label_map(&sampler.cartesian, &f.labels, &f.observability)?
-                        .mask_outside(&sampler.inside),
+                    figures::label_map(&f.labels, &f.observability)?.mask_outside(&sampler.inside),
                 ];
                 for per_frame in &maps {
-                    let occ: Vec<u8> = per_frame[k].iter().map(|&b| b as u8).collect();
-                    row.push(
-                        figures::binary_map(&sampler.cartesian, &occ)?
-                            .mask_outside(&sampler.inside),
-                    );
+                    let occ = CartesianMap::new(
+                        sampler.cartesian,
+                        per_frame[k].iter().map(|&b| b as u8).collect(),
+                    )?;
+                    row.push(figures::binary_map(&occ)?.mask_outside(&sampler.inside));
                 }
                 std::fs::write(
                     dir.join(format!("frame{k}_methods.png")),

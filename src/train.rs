@@ -6,7 +6,7 @@
 use crate::datasets::FrameSource;
 use crate::error::{Error, Result};
 use crate::eval::{Confusion, Masks};
-use crate::geometry::{PolarScan, rotate_map_nearest};
+use crate::geometry::{CartesianMap, PolarScan, rotate_map_nearest};
 use crate::loss::{LossConfig, Targets, variational_loss};
 use crate::model::{Ism, IsmConfig, scans_to_tensor};
 use crate::sim::{Dataset, Frame, SimConfig, Split};
@@ -115,41 +115,50 @@ impl TrainConfig {
 pub struct Example {
     /// The scan, rotated.
     pub scan: PolarScan,
-    /// `y`.
-    pub labels: Vec<u8>,
-    /// `o`.
-    pub observability: Vec<u8>,
+    /// `y`, rotated.
+    pub labels: CartesianMap<u8>,
+    /// `o`, rotated.
+    pub observability: CartesianMap<u8>,
 }
 
 /// Rotates a frame by `k` azimuth rows: scan shifted, label maps rotated to match.
 pub fn rotate_example(frame: &Frame, sim: &SimConfig, k: usize) -> Example {
     let angle = k as f64 * sim.polar.azimuth_step_rad();
+    let rotated = |m: &CartesianMap<u8>| {
+        let g = *m.grid();
+        CartesianMap::new(g, rotate_map_nearest(m, &g, angle, 0)).expect("rotation keeps the grid")
+    };
     Example {
         scan: frame.scan.shifted(k),
-        labels: rotate_map_nearest(&frame.labels, &sim.cartesian, angle, 0),
-        observability: rotate_map_nearest(&frame.observability, &sim.cartesian, angle, 0),
+        labels: rotated(&frame.labels),
+        observability: rotated(&frame.observability),
     }
 }
 
-/// Batch targets as tensors.
-pub fn targets(examples: &[Example], cfg: &IsmConfig, device: &Device) -> Targets {
+/// Batch targets as tensors (an error if an example's maps are not on the model's grid).
+pub fn targets(examples: &[Example], cfg: &IsmConfig, device: &Device) -> Result<Targets> {
     let (h, w) = (cfg.cartesian.height, cfg.cartesian.width);
     let b = examples.len();
+    for e in examples {
+        e.labels.ensure_on("an example's labels", &cfg.cartesian)?;
+        e.observability.ensure_on("an example's observability", &cfg.cartesian)?;
+    }
     let mut y = Vec::with_capacity(b * h * w);
     let mut obs = Vec::with_capacity(b * h * w);
     let mut un = Vec::with_capacity(b * h * w);
     let masks = Masks::new(&cfg.cartesian, f64::INFINITY);
+    use crate::labels::observability::{OBSERVED, PARTIAL, UNOBSERVED};
     for e in examples {
         for c in 0..h * w {
             // The vehicle's own square carries no label.
-            let o = if masks.vehicle[c] { 2 } else { e.observability[c] };
+            let o = if masks.vehicle[c] { PARTIAL } else { e.observability[c] };
             y.push(e.labels[c] as f32);
-            obs.push((o == crate::sim::lidar::observability::OBSERVED) as u8 as f32);
-            un.push((o == crate::sim::lidar::observability::UNOBSERVED) as u8 as f32);
+            obs.push((o == OBSERVED) as u8 as f32);
+            un.push((o == UNOBSERVED) as u8 as f32);
         }
     }
     let t = |v: Vec<f32>| Tensor::<4>::from_data(TensorData::new(v, [b, 1, h, w]), device);
-    Targets { occupied: t(y), observed: t(obs), unobserved: t(un) }
+    Ok(Targets { occupied: t(y), observed: t(obs), unobserved: t(un) })
 }
 
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
@@ -179,7 +188,7 @@ pub fn validate(model: &Ism, frames: &[Frame], device: &Device) -> Result<Confus
         for (k, f) in chunk.iter().enumerate() {
             let pred: Vec<bool> = p[k * n..(k + 1) * n].iter().map(|&v| v > 0.5).collect();
             total.merge(
-                &crate::eval::score_frame(&pred, &f.labels, &f.observability, &f.truth, &masks)
+                &crate::eval::score_frame(&pred, &f.labels, &f.observability, &f.truth, &masks)?
                     .observed,
             );
         }
@@ -277,7 +286,7 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
             .collect::<Result<_>>()?;
         let scans: Vec<&PolarScan> = examples.iter().map(|e| &e.scan).collect();
         let x = scans_to_tensor(&scans, &cfg.model, &device)?;
-        let t = targets(&examples, &cfg.model, &device);
+        let t = targets(&examples, &cfg.model, &device)?;
         let outp = model.forward(x);
         let parts = variational_loss(&outp, &t, &cfg.loss);
         let grads = parts.total.backward();

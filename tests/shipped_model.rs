@@ -30,7 +30,11 @@ fn shipped_weights_decode_and_give_the_recorded_validation_iou() {
         for (f, o) in frames.iter().zip(&maps) {
             assert!(o.gamma().iter().all(|g| g.is_finite() && *g > 0.0));
             let pred: Vec<bool> = o.p().iter().map(|&p| p > 0.5).collect();
-            c.merge(&score_frame(&pred, &f.labels, &f.observability, &f.truth, &masks).observed);
+            c.merge(
+                &score_frame(&pred, &f.labels, &f.observability, &f.truth, &masks)
+                    .unwrap()
+                    .observed,
+            );
         }
         let got = [c.iou_occupied(), c.iou_free()];
         let record = dir.join(format!("{}.validation.json", id.replace(':', "_")));

@@ -9,7 +9,7 @@
 
 use crate::error::{Error, Result};
 use crate::files::{write_atomic, write_npy_f32};
-use crate::geometry::{CartesianGrid, PolarGrid, PolarScan};
+use crate::geometry::{CartesianGrid, CartesianMap, PolarGrid, PolarScan};
 use crate::navtech::NavtechScan;
 use crate::sim::Pose;
 use std::path::{Path, PathBuf};
@@ -34,12 +34,12 @@ pub struct FrameFiles<'a> {
     pub scan: &'a PolarScan,
     /// The scan's first azimuth time (UNIX microseconds) and rotation period.
     pub scan_time_us: (i64, i64),
-    /// Labels `y`.
-    pub labels: &'a [u8],
-    /// Observability `o`.
-    pub observability: &'a [u8],
-    /// The true occupancy, where known (the simulator).
-    pub truth: Option<&'a [u8]>,
+    /// Labels `y`, on the model's Cartesian grid.
+    pub labels: &'a CartesianMap<u8>,
+    /// Observability `o`, on the labels' grid.
+    pub observability: &'a CartesianMap<u8>,
+    /// The true occupancy, where known (the simulator), on the labels' grid.
+    pub truth: Option<&'a CartesianMap<u8>>,
     /// Where the frame was taken, where known.
     pub pose: Option<Pose>,
     /// Seconds since the drive began.
@@ -47,12 +47,13 @@ pub struct FrameFiles<'a> {
 }
 
 /// Writes one frame's files into `out` (each atomically) and returns its manifest entry.
-pub fn write_frame(
-    out: &Path,
-    cartesian: &CartesianGrid,
-    frame: &FrameFiles<'_>,
-) -> Result<serde_json::Value> {
+pub fn write_frame(out: &Path, frame: &FrameFiles<'_>) -> Result<serde_json::Value> {
     let stem = frame.stem;
+    frame.labels.ensure_grid("observability", frame.observability)?;
+    if let Some(truth) = frame.truth {
+        frame.labels.ensure_grid("truth", truth)?;
+    }
+    let cartesian = frame.labels.grid();
     let polar = frame.scan.grid();
     let bytes: Vec<u8> =
         frame.scan.values().iter().map(|&v| libm::roundf(v * 255.0) as u8).collect();
@@ -115,11 +116,11 @@ pub struct LabelledFrame {
     /// The scan on the model's polar grid.
     pub scan: PolarScan,
     /// Labels `y`.
-    pub labels: Vec<u8>,
+    pub labels: CartesianMap<u8>,
     /// Observability `o`.
-    pub observability: Vec<u8>,
+    pub observability: CartesianMap<u8>,
     /// The truth, where the folder has it.
-    pub truth: Option<Vec<u8>>,
+    pub truth: Option<CartesianMap<u8>>,
     /// The pose, where the folder has it.
     pub pose: Option<Pose>,
 }
@@ -200,7 +201,7 @@ impl LabelledFolder {
         )
         .and_then(|s| s.to_polar_grid(&self.polar))
         .map_err(|e| Error::data(format!("{}: {e}", scan_path.display())))?;
-        let grey = |path: PathBuf| -> Result<Vec<u8>> {
+        let grey = |path: PathBuf| -> Result<CartesianMap<u8>> {
             let (w, h, data) = crate::render::decode_grey_png(&crate::error::read_file(&path)?)
                 .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
             if (w, h) != (self.cartesian.width, self.cartesian.height) {
@@ -211,11 +212,15 @@ impl LabelledFolder {
                     self.cartesian.height
                 )));
             }
-            Ok(data)
+            CartesianMap::new(self.cartesian, data)
         };
         let labels = grey(need("labels")?)?;
         let observability = grey(need("observability")?)?;
-        if let Some((c, &o)) = observability.iter().enumerate().find(|(_, o)| **o > 2) {
+        if let Some((c, &o)) = observability
+            .iter()
+            .enumerate()
+            .find(|(_, o)| **o > crate::labels::observability::PARTIAL)
+        {
             return Err(Error::data(format!(
                 "{}: observability of cell {c} is {o}; expected 0, 1 or 2",
                 self.dir.display()

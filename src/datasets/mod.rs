@@ -17,7 +17,7 @@ pub mod rigid;
 
 pub(crate) use crate::error::read_file as read;
 use crate::error::{Error, Result};
-use crate::geometry::{CartesianGrid, PolarGrid, PolarScan};
+use crate::geometry::{CartesianGrid, CartesianMap, PolarGrid, PolarScan};
 use crate::labels::{CellPolar, LabelRule, Labels};
 use crate::navtech::NavtechScan;
 use rigid::{PoseTrack, Se3};
@@ -375,7 +375,6 @@ pub fn label_drive(
             };
             let mut entry = folder::write_frame(
                 out,
-                cartesian,
                 &folder::FrameFiles {
                     stem: &stem,
                     scan: &l.scan,
@@ -524,7 +523,8 @@ impl FrameSource for Folders {
         }
         let k = self.starts.partition_point(|&s| s <= index) - 1;
         let f = self.folders[k].frame(index - self.starts[k])?;
-        let cells = f.labels.len();
+        let grid = *f.labels.grid();
+        let no_truth = || CartesianMap::filled(grid, 0);
         Ok(crate::sim::Frame {
             scan_bytes: f.scan.values().iter().map(|&v| libm::roundf(v * 255.0) as u8).collect(),
             scan: f.scan,
@@ -532,7 +532,7 @@ impl FrameSource for Folders {
             native: None,
             labels: f.labels,
             observability: f.observability,
-            truth: f.truth.unwrap_or_else(|| vec![0; cells]),
+            truth: f.truth.unwrap_or_else(no_truth),
             lidar_points: Vec::new(),
             pose: f.pose.unwrap_or(crate::sim::Pose { x_m: 0.0, y_m: 0.0, heading_rad: 0.0 }),
             timestamp_s: 0.0,

@@ -12,7 +12,7 @@
 use super::{BeamModel, Mapper, MapperConfig, lidar_map};
 use crate::cfar::{CaCfar, DEFAULT_SPAN_DB};
 use crate::error::Result;
-use crate::geometry::PolarToCartesian;
+use crate::geometry::{CartesianMap, PolarToCartesian};
 use crate::model::IsmMap;
 use crate::sim::{Frame, Pose, Simulator};
 use crate::zoo::{DeepModel, infer};
@@ -53,7 +53,7 @@ pub struct Drive {
     /// The frames, in order.
     pub frames: Vec<Frame>,
     /// The town's true static occupancy on the map's grid.
-    pub truth: Vec<u8>,
+    pub truth: CartesianMap<u8>,
     /// The cells scored.
     pub region: Vec<bool>,
     /// The map's layout (covering every pose's reach).
@@ -116,11 +116,9 @@ impl Drive {
                     model.map(&d, sampler)
                 })
                 .collect(),
-            Source::Lidar(model) => self
-                .frames
-                .iter()
-                .map(|f| lidar_map(sampler.cartesian, &f.labels, &f.observability, model))
-                .collect(),
+            Source::Lidar(model) => {
+                self.frames.iter().map(|f| lidar_map(&f.labels, &f.observability, model)).collect()
+            }
         }
     }
 

@@ -12,7 +12,7 @@
 use super::rng::SimRng;
 use super::world::{Crossing, Object, Scene, Stamp, Vec2};
 use crate::error::{Error, Result};
-use crate::geometry::CartesianGrid;
+use crate::geometry::{CartesianGrid, CartesianMap};
 use crate::labels::LabelRule;
 
 pub use crate::labels::{CellPolar, Labels, observability};
@@ -248,7 +248,7 @@ pub fn truth(
     origin: Vec2,
     heading_rad: f64,
     grid: &CartesianGrid,
-) -> Vec<u8> {
+) -> CartesianMap<u8> {
     let mut out = vec![0u8; grid.len()];
     let (fwd, right) = (
         [libm::cos(heading_rad), libm::sin(heading_rad)],
@@ -285,7 +285,7 @@ pub fn truth(
             }
         }
     }
-    out
+    CartesianMap::new(*grid, out).expect("one value per cell")
 }
 
 /// Column span of a convex polygon within the strip `v0 <= row < v1`.

@@ -17,7 +17,7 @@ pub mod rng;
 pub mod world;
 
 use crate::error::{Error, Result};
-use crate::geometry::{CartesianGrid, PolarGrid, PolarScan};
+use crate::geometry::{CartesianGrid, CartesianMap, PolarGrid, PolarScan};
 use crate::navtech::{Layout, NavtechScan};
 use lidar::{CellPolar, LidarConfig};
 use radar::{Radar, RadarConfig};
@@ -260,11 +260,11 @@ pub struct Frame {
     /// The scan as the sensor wrote it, at its native range bins (what a real data set holds).
     pub native: Option<NavtechScan>,
     /// Lidar labels `y` on the Cartesian grid (1 occupied, 0 free).
-    pub labels: Vec<u8>,
+    pub labels: CartesianMap<u8>,
     /// Observability `o` (0 unobserved, 1 observed, 2 partially observed).
-    pub observability: Vec<u8>,
+    pub observability: CartesianMap<u8>,
     /// True occupancy (1 where an object spans the truth band).
-    pub truth: Vec<u8>,
+    pub truth: CartesianMap<u8>,
     /// In-band lidar points, sensor frame (x forward, y right).
     pub lidar_points: Vec<[f32; 2]>,
     /// Ego pose.
@@ -546,7 +546,7 @@ impl Simulator {
             &self.config.cartesian,
         );
         let reach = self.config.polar.max_range_m() as f32;
-        for (t, r) in truth.iter_mut().zip(&self.cells_range()) {
+        for (t, r) in truth.values_mut().iter_mut().zip(&self.cells_range()) {
             if *r > reach {
                 *t = 0;
             }

@@ -11,7 +11,7 @@
 //! copies out.
 
 use crate::cfar::{CaCfar, DEFAULT_SPAN_DB, Detector};
-use crate::geometry::{CartesianGrid, PolarGrid, PolarScan, PolarToCartesian};
+use crate::geometry::{CartesianGrid, CartesianMap, PolarGrid, PolarScan, PolarToCartesian};
 use crate::model::{Ism as Network, IsmConfig, scans_to_tensor};
 use crate::render::Colormap;
 use crate::sim::{SimConfig, Simulator};
@@ -532,17 +532,17 @@ impl SimFrame {
     /// Lidar labels (1 occupied, 0 free).
     #[wasm_bindgen(getter)]
     pub fn labels(&self) -> Vec<u8> {
-        self.frame.labels.clone()
+        self.frame.labels.values().to_vec()
     }
     /// Observability (0 unobserved, 1 observed, 2 partially observed).
     #[wasm_bindgen(getter)]
     pub fn observability(&self) -> Vec<u8> {
-        self.frame.observability.clone()
+        self.frame.observability.values().to_vec()
     }
     /// True occupancy.
     #[wasm_bindgen(getter)]
     pub fn truth(&self) -> Vec<u8> {
-        self.frame.truth.clone()
+        self.frame.truth.values().to_vec()
     }
     /// Ego pose `[x_m, y_m, heading_rad]`.
     #[wasm_bindgen(getter)]
@@ -733,14 +733,14 @@ pub fn frame_iou(
         ],
     )?;
     let p: Vec<bool> = p.iter().map(|&v| v > 0).collect();
-    Ok(FrameTruth { labels, observability, truth }.iou(&p))
+    FrameTruth { labels, observability, truth }.iou(&p)
 }
 
 /// A simulated frame's labels, observability and truth on the model's Cartesian grid.
 struct FrameTruth {
-    labels: Vec<u8>,
-    observability: Vec<u8>,
-    truth: Vec<u8>,
+    labels: CartesianMap<u8>,
+    observability: CartesianMap<u8>,
+    truth: CartesianMap<u8>,
 }
 
 impl FrameTruth {
@@ -761,7 +761,7 @@ impl FrameTruth {
     }
 
     /// The paper's IoU of a map against the labels on observed cells: occupied, free, mean.
-    fn iou(&self, occupied: &[bool]) -> Vec<f64> {
+    fn iou(&self, occupied: &[bool]) -> Result<Vec<f64>, JsError> {
         let g = CartesianGrid::paper();
         let masks = crate::eval::Masks::new(&g, PolarGrid::paper().max_range_m());
         let s = crate::eval::score_frame(
@@ -770,9 +770,9 @@ impl FrameTruth {
             &self.observability,
             &self.truth,
             &masks,
-        )
+        )?
         .observed;
-        vec![s.iou_occupied(), s.iou_free(), s.iou_mean()]
+        Ok(vec![s.iou_occupied(), s.iou_free(), s.iou_mean()])
     }
 }
 
@@ -838,7 +838,7 @@ fn classical_pictures(
         js_sys::Uint8Array::from(&masked_map_image(&cfar_values, Colormap::Greys, 0.0, 1.0)?[..]),
     )?;
     if let Some(t) = truth {
-        put(out, "iouCfar", js_sys::Float64Array::from(&t.iou(&cfar)[..]))?;
+        put(out, "iouCfar", js_sys::Float64Array::from(&t.iou(&cfar)?[..]))?;
     }
     if let Some(b) = beam {
         put(out, "beamP", js_sys::Float32Array::from(&beam_probability(detector, b, scan)?[..]))?;
@@ -889,22 +889,23 @@ pub fn frame_pictures(
 fn map_set<const N: usize>(
     grid: &CartesianGrid,
     arrays: [(&str, &JsValue); N],
-) -> Result<[Vec<u8>; N], JsError> {
+) -> Result<[CartesianMap<u8>; N], JsError> {
     let shape = format!("{} x {} cells", grid.height, grid.width);
-    let mut out: [Vec<u8>; N] = std::array::from_fn(|_| Vec::new());
-    for (slot, (name, v)) in out.iter_mut().zip(arrays) {
-        *slot = bytes(name, v, Some((grid.len(), &shape)))?;
+    let mut out = Vec::with_capacity(N);
+    for (name, v) in arrays {
+        let values = bytes(name, v, Some((grid.len(), &shape)))?;
         if name == "observability"
             && let Some(i) =
-                slot.iter().position(|&o| o > crate::sim::lidar::observability::PARTIAL)
+                values.iter().position(|&o| o > crate::sim::lidar::observability::PARTIAL)
         {
             return Err(JsError::new(&format!(
                 "observability[{i}] is {}, expected 0 (unobserved), 1 (observed) or 2 (partially observed)",
-                slot[i]
+                values[i]
             )));
         }
+        out.push(CartesianMap::new(*grid, values)?);
     }
-    Ok(out)
+    Ok(out.try_into().unwrap_or_else(|_| unreachable!("one map per array")))
 }
 
 /// Encodes RGBA bytes (from `colorize`, `labelsRgba`, ...) of a `width x height` image as a
@@ -1022,7 +1023,7 @@ impl IouAccumulator {
             &observability,
             &truth,
             &self.masks,
-        ));
+        )?);
         self.frames += 1;
         Ok(())
     }
@@ -1625,7 +1626,7 @@ impl Ism {
         put(&out, "gammaValues", js_sys::Float32Array::from(&map.gamma[..]))?;
         if let Some(t) = &frame_truth {
             let occupied: Vec<bool> = map.p.iter().map(|&v| v > 0.5).collect();
-            put(&out, "iouModel", js_sys::Float64Array::from(&t.iou(&occupied)[..]))?;
+            put(&out, "iouModel", js_sys::Float64Array::from(&t.iou(&occupied)?[..]))?;
         }
         Ok(out)
     }
