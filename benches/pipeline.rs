@@ -94,6 +94,14 @@ fn main() {
     println!(
         "mapping: one 600 x 600 ISM map fused into the drive map (binary Bayes filter): {map_ms:.2} ms"
     );
+    let mut hits =
+        Mapper::new(MapperConfig { hit_p: Some(0.65), ..mapper.config().clone() }).unwrap();
+    let hits_ms = median_ms(21, || {
+        k += 1;
+        let pose = radar_ism::sim::Pose { x_m: 0.1 * k as f64, y_m: 0.0, heading_rad: 0.37 };
+        hits.update(&ism, pose).unwrap();
+    });
+    println!("mapping: the same with hits winning above p 0.65: {hits_ms:.2} ms");
 
     // The datasets' readers on one frame each (a simulated drive exported in each layout:
     // ~115,000 lidar returns), and the labelling of a Boreas scan from its sweep.

@@ -924,6 +924,10 @@ struct MapEvalArgs {
     /// comma-separated).
     #[arg(long, value_delimiter = ',')]
     gamma_max: Vec<f32>,
+    /// Also fuse the CFAR beam ISM and the deep ISM with hits winning above this p
+    /// (`MapperConfig::hit_p`), with each `--gamma-max` too.
+    #[arg(long)]
+    hit_p: Option<f32>,
     /// Pictures of the first drives.
     #[arg(long, default_value_t = 3)]
     pictures: usize,
@@ -1024,6 +1028,29 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
             ));
         }
     }
+    if let Some(h) = a.hit_p {
+        let hits = Fusion { hit_p: Some(h), ..plain };
+        sources.push((
+            format!("CFAR beam ISM, hits win above p {h}"),
+            Source::Beam { detector: cfar, model: beam },
+            hits,
+            false,
+        ));
+        sources.push((
+            format!("{}, hits win above p {h}", a.model),
+            Source::Deep(&deep),
+            hits,
+            true,
+        ));
+        for &g in &a.gamma_max {
+            sources.push((
+                format!("{}, hits win above p {h}, gamma <= {g}", a.model),
+                Source::Deep(&deep),
+                Fusion { gamma_max: Some(g), ..hits },
+                false,
+            ));
+        }
+    }
     sources.push((
         format!("{}, decay 0.05 per frame", a.model),
         Source::Deep(&deep),
@@ -1080,7 +1107,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     }
     bar.finish();
     let command = format!(
-        "radar-ism map-eval --split {} --seed {} --drives {} --frames {} --tune-drives {} --cell {} --model {}{} --out {}",
+        "radar-ism map-eval --split {} --seed {} --drives {} --frames {} --tune-drives {} --cell {} --model {}{}{} --out {}",
         a.split,
         a.seed,
         a.drives,
@@ -1096,11 +1123,12 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
                 a.gamma_max.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(",")
             )
         },
+        a.hit_p.map(|h| format!(" --hit-p {h}")).unwrap_or_default(),
         a.out.display()
     );
     let scores: Vec<_> = totals.iter().map(MapCounts::scores).collect();
     let mut md = format!(
-        "# Maps of whole drives against the true occupancy\n\nCommand: `{command}`, {}.\n\n{} drives of the {} split, {} frames each, fused with the binary Bayes filter (cells of {} m, log-odds clamped to [-2, 3.5], bilinear in the ISM's log-odds). Occupied means p > {}, free p < {} (map_server's defaults). Scored: cells within the radar's reach of some pose, less the inside of objects. The CFAR beam ISM is the 1D CA-CFAR of Table I through the textbook beam model, p_occ {} / p_free {}{}, tuned on {} training drives (mean IoU {:.3}); the deep ISM's bounds on each frame's p (the grid of `mapping::eval::bound_candidates`) tuned on the same drives by the same objective: {} (mean IoU {:.3}); the lidar map puts p 0.9 on observed occupied and 0.2 on observed free labels.\n\n",
+        "# Maps of whole drives against the true occupancy\n\nCommand: `{command}`, {}.\n\n{} drives of the {} split, {} frames each, fused with the binary Bayes filter (cells of {} m, log-odds clamped to [-2, 3.5], bilinear in the ISM's log-odds, or, in the rows that say hits win, the most occupied of the four ISM cells where one is a hit: `MapperConfig::hit_p`). Occupied means p > {}, free p < {} (map_server's defaults). Scored: cells within the radar's reach of some pose, less the inside of objects. The CFAR beam ISM is the 1D CA-CFAR of Table I through the textbook beam model, p_occ {} / p_free {}{}, tuned on {} training drives (mean IoU {:.3}); the deep ISM's bounds on each frame's p (the grid of `mapping::eval::bound_candidates`) tuned on the same drives by the same objective: {} (mean IoU {:.3}); the lidar map puts p 0.9 on observed occupied and 0.2 on observed free labels.\n\n",
         today(),
         a.drives,
         a.split,

@@ -60,6 +60,13 @@ pub struct MapperConfig {
     /// shadow, the same error of the ISM), which the filter's sum of log-odds assumes; OctoMap's
     /// sensor model bounds a miss at 0.4 and a hit at 0.7 for that reason. `None`: p as is.
     pub p_bounds: Option<[f32; 2]>,
+    /// Hits win: where one of the four ISM cells a map cell reads says occupied (p above this),
+    /// the map cell takes the most occupied of them instead of their bilinear blend. OctoMap
+    /// counts a voxel that one scan both passes through and hits as a hit; here a thin wall one
+    /// ISM cell thick, blended with the confident free space in front of it, would otherwise
+    /// read as free whenever the map's cell centre falls between the two, frame after frame.
+    /// `None`: always bilinear.
+    pub hit_p: Option<f32>,
 }
 
 impl Default for MapperConfig {
@@ -76,6 +83,7 @@ impl Default for MapperConfig {
             gamma_max: None,
             decay: 0.0,
             p_bounds: None,
+            hit_p: None,
         }
     }
 }
@@ -118,6 +126,11 @@ impl MapperConfig {
                 "[lo, hi] with 0 < lo <= 0.5 <= hi < 1",
                 format!("[{lo}, {hi}]"),
             ));
+        }
+        if let Some(h) = self.hit_p
+            && !(h > 0.5 && h < 1.0)
+        {
+            return Err(Error::param("hit_p", "a probability in (0.5, 1)", h));
         }
         Ok(())
     }
@@ -242,7 +255,9 @@ impl Mapper {
     /// ISM grid would leave gaps, no cell counted twice. The read is bilinear in the ISM's
     /// log-odds increments (computed once per ISM cell): nearest sampling would take some ISM
     /// cells twice and skip others at oblique headings, bilinear uses each in proportion.
-    /// Cells whose four ISM neighbours are not all within the ISM grid are left alone.
+    /// With [`MapperConfig::hit_p`], a cell one of whose four ISM neighbours is a hit takes
+    /// the most occupied of them instead. Cells whose four ISM neighbours are not all within
+    /// the ISM grid are left alone.
     pub fn update(&mut self, ism: &IsmMap, pose: Pose) -> Result<()> {
         check_poses(&[pose])?;
         let cfg = &self.config;
@@ -288,6 +303,8 @@ impl Mapper {
         let (ih, iw, ics) = (g.height as f64, g.width as f64, g.cell_size_m);
         // The ISM grid's fractional (row, column) is affine in the map's column along a row.
         let (step_r, step_c) = (-cs * fwd[0] / ics, cs * right[0] / ics);
+        // Increments above this are hits (`hit_p`); infinity: none is.
+        let hit = cfg.hit_p.map_or(f32::INFINITY, |h| logit(h).clamp(lo, hi) - l0);
         for row in r0..=r1 {
             let wy = cfg.origin_m[1] + (cfg.height as f64 - 0.5 - row as f64) * cs - pose.y_m;
             if wy.abs() > reach {
@@ -315,8 +332,20 @@ impl Mapper {
                 let (r, c) = (fr as usize, fc as usize);
                 let (dr, dc) = ((fr - r as f64) as f32, (fc - c as f64) as f32);
                 let k = r * g.width + c;
-                let v = (1.0 - dr) * ((1.0 - dc) * increment[k] + dc * increment[k + 1])
-                    + dr * ((1.0 - dc) * increment[k + g.width] + dc * increment[k + g.width + 1]);
+                let four = [
+                    increment[k],
+                    increment[k + 1],
+                    increment[k + g.width],
+                    increment[k + g.width + 1],
+                ];
+                let blend = (1.0 - dr) * ((1.0 - dc) * four[0] + dc * four[1])
+                    + dr * ((1.0 - dc) * four[2] + dc * four[3]);
+                let v = if hit.is_finite() {
+                    let most = four.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    if most > hit { most } else { blend }
+                } else {
+                    blend
+                };
                 if v.is_nan() {
                     continue;
                 }
@@ -589,6 +618,33 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_thin_wall_behind_free_space_survives_a_half_cell_offset_only_when_hits_win() {
+        // The ISM: free (0.05) up to a one-cell wall (0.8) 5 m ahead, unknown behind. The pose
+        // puts every map cell centre half an ISM cell off, so each reads two ISM rows.
+        let g = CartesianGrid::new(40, 40, 0.5).unwrap();
+        let (wall, _) = g.cell_of(5.0, 0.0).unwrap();
+        let p: Vec<f32> = (0..g.len())
+            .map(|k| match k / g.width {
+                r if r == wall => 0.8,
+                r if r > wall => 0.05,
+                _ => 0.5,
+            })
+            .collect();
+        let ism = IsmMap::from_probability(g, p).unwrap();
+        let at_wall = |hit_p: Option<f32>| {
+            let mut m = Mapper::new(MapperConfig { hit_p, ..small() }).unwrap();
+            // The map cell centred at (0.25, 5.25) is 4.5 m ahead: between the wall's ISM row
+            // (4.75 m) and the free row before it (4.25 m).
+            m.update(&ism, pose(0.0, 0.75, std::f64::consts::FRAC_PI_2)).unwrap();
+            let (r, c) = m.config().cell_of(0.1, 5.3).unwrap();
+            m.probability()[r * m.config().width + c]
+        };
+        assert!(at_wall(None) < 0.5, "blended with the free cell in front: {}", at_wall(None));
+        assert!((at_wall(Some(0.65)) - 0.8).abs() < 1e-4, "the hit: {}", at_wall(Some(0.65)));
+        assert!(MapperConfig { hit_p: Some(0.5), ..small() }.validate().is_err());
     }
 
     #[test]

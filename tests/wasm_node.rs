@@ -202,6 +202,8 @@ fn the_mapper_fuses_a_drive_as_natively_and_refuses_bad_input() {
     assert!(wasm::Mapper::new(obj(serde_json::json!({ "pBounds": [0.4, 0.7] }))).is_ok());
     assert!(wasm::Mapper::new(obj(serde_json::json!({ "pBounds": [0.6, 0.7] }))).is_err());
     assert!(wasm::Mapper::new(obj(serde_json::json!({ "pBounds": [0.4] }))).is_err());
+    assert!(wasm::Mapper::new(obj(serde_json::json!({ "hitP": 0.65 }))).is_ok());
+    assert!(wasm::Mapper::new(obj(serde_json::json!({ "hitP": 0.4 }))).is_err());
     let pose = || obj(serde_json::json!({ "x": 0.0, "y": 0.0, "yaw": 0.0 }));
     assert!(m.update(f32a(&[0.5; 10]), pose()).is_err());
     assert!(m.update(f32a(&synthetic_p(0)), obj(serde_json::json!({ "x": 0.0 }))).is_err());

@@ -129,6 +129,7 @@ impl Drive {
             gamma_max: how.gamma_max,
             decay: how.decay,
             p_bounds: how.p_bounds,
+            hit_p: how.hit_p,
             ..self.map.clone()
         })?;
         let poses = match &how.pose_noise {
@@ -180,6 +181,8 @@ pub struct Fusion {
     pub decay: f32,
     /// Bounds on each frame's p ([`MapperConfig::p_bounds`]).
     pub p_bounds: Option<[f32; 2]>,
+    /// Hits win above this p ([`MapperConfig::hit_p`]).
+    pub hit_p: Option<f32>,
     /// Pose errors, as odometry makes them.
     pub pose_noise: Option<PoseNoise>,
 }

@@ -29,7 +29,7 @@ export type DetectorOptions =
   | { method: "static-threshold"; threshold: number }
   | { method: "os-cfar-1d"; guard: number; train: number; rank: number; pfa: number };
 /** Options of `new Mapper(options)`: the map's layout (cells of `cellSizeM` m, `width` along east, `height` along north, `originM` its south-west corner), the prior, log-odds clamping, the sensor's reach, the gamma cut, per-frame decay and the bounds `[lo, hi]` each frame's p is clamped into before it is fused. Defaults: 0.3 m, 1000 x 1000, [-150, -150], 0.5, -2, 3.5, 90 m, none, 0, none. */
-export interface MapperOptions { cellSizeM?: number; width?: number; height?: number; originM?: [number, number]; prior?: number; lMin?: number; lMax?: number; maxRangeM?: number; gammaMax?: number; decay?: number; pBounds?: [number, number]; }
+export interface MapperOptions { cellSizeM?: number; width?: number; height?: number; originM?: [number, number]; prior?: number; lMin?: number; lMax?: number; maxRangeM?: number; gammaMax?: number; decay?: number; pBounds?: [number, number]; hitP?: number; }
 /** A sensor pose in the map's frame: x east, y north (m), yaw counter-clockwise from east (rad). */
 export interface Pose { x: number; y: number; yaw: number; }
 /** `nav_msgs/OccupancyGrid` as rosbridge writes it: data row-major from the origin, -1 unknown, else 0..100. */
@@ -1205,6 +1205,7 @@ struct MapperOptions {
     gamma_max: Option<f32>,
     decay: Option<f32>,
     p_bounds: Option<[f32; 2]>,
+    hit_p: Option<f32>,
 }
 
 /// A sensor pose as JS writes it.
@@ -1246,6 +1247,7 @@ impl Mapper {
             gamma_max: o.gamma_max.or(d.gamma_max),
             decay: o.decay.unwrap_or(d.decay),
             p_bounds: o.p_bounds.or(d.p_bounds),
+            hit_p: o.hit_p.or(d.hit_p),
         };
         Ok(Mapper { inner: crate::mapping::Mapper::new(config)? })
     }
@@ -1281,7 +1283,7 @@ impl Mapper {
             || o.max_range_m.is_some()
         {
             return Err(JsError::new(
-                "mapper options: covering() sets cellSizeM, width, height, originM and maxRangeM itself; pass only prior, lMin, lMax, gammaMax, decay or pBounds",
+                "mapper options: covering() sets cellSizeM, width, height, originM and maxRangeM itself; pass only prior, lMin, lMax, gammaMax, decay, pBounds or hitP",
             ));
         }
         let d = crate::mapping::MapperConfig::covering(&trail, reach_m, cell_size_m)?;
@@ -1292,6 +1294,7 @@ impl Mapper {
             gamma_max: o.gamma_max.or(d.gamma_max),
             decay: o.decay.unwrap_or(d.decay),
             p_bounds: o.p_bounds.or(d.p_bounds),
+            hit_p: o.hit_p.or(d.hit_p),
             ..d
         };
         Ok(Mapper { inner: crate::mapping::Mapper::new(config)? })
