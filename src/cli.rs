@@ -240,6 +240,10 @@ enum Command {
         /// Drop cells whose gamma exceeds this (the Fig. 5(d) "unknown").
         #[arg(long)]
         gamma_max: Option<f32>,
+        /// Hits win above this p: a map cell one of whose four ISM cells says more takes the
+        /// most occupied of them, not their blend (`map-eval`'s best deep rows use 0.65).
+        #[arg(long)]
+        hit_p: Option<f32>,
         /// Metres per range bin of the scans (default: guessed from the bin count).
         #[arg(long)]
         range_resolution: Option<f64>,
@@ -812,7 +816,7 @@ fn map_drive(
     models: &Path,
     model: &str,
     cell: f64,
-    gamma_max: Option<f32>,
+    (gamma_max, hit_p): (Option<f32>, Option<f32>),
     range_resolution: Option<f64>,
 ) -> Result<()> {
     use radar_ism::mapping::{Mapper, MapperConfig, poses as posed};
@@ -843,6 +847,7 @@ fn map_drive(
     let trail: Vec<radar_ism::sim::Pose> = found.iter().map(|(_, p)| *p).collect();
     let mut mapper = Mapper::new(MapperConfig {
         gamma_max,
+        hit_p,
         ..MapperConfig::covering(&trail, cfg.polar.max_range_m(), cell)?
     })?;
     let bar = progress(found.len(), "mapping");
@@ -1817,9 +1822,26 @@ fn run(cli: Cli) -> Result<()> {
         Command::RealEval { real, models, index, out, range_resolution, sim_count } => {
             real_eval(&real, &models, &index, &out, range_resolution, sim_count)?
         }
-        Command::Map { scans, poses, out, models, model, cell, gamma_max, range_resolution } => {
-            map_drive(&scans, &poses, &out, &models, &model, cell, gamma_max, range_resolution)?
-        }
+        Command::Map {
+            scans,
+            poses,
+            out,
+            models,
+            model,
+            cell,
+            gamma_max,
+            hit_p,
+            range_resolution,
+        } => map_drive(
+            &scans,
+            &poses,
+            &out,
+            &models,
+            &model,
+            cell,
+            (gamma_max, hit_p),
+            range_resolution,
+        )?,
         Command::MapEval { args } => map_eval(&args)?,
         Command::Plan { config } => {
             let plan = radar_ism::model::IsmConfig::load(&config)?.plan()?;

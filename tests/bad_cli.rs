@@ -187,4 +187,17 @@ fn map_writes_the_ros_pair_of_the_oxford_drive_and_nothing_on_bad_poses() {
     assert_eq!(r.status.code(), Some(65), "{}", stderr(&r));
     assert!(stderr(&r).contains("odometry.csv"));
     assert!(!out2.exists());
+    // Hits win with the gamma cut fuses too; a hit threshold that is no hit is the caller's.
+    let o = odometry.to_str().unwrap();
+    let hits = bad.join("hits");
+    let with = |h: &str, dir: &Path| {
+        let d = dir.to_str().unwrap();
+        radar_ism(&["map", s, "--poses", o, "--out", d, "--hit-p", h, "--gamma-max", "0.9"], root)
+    };
+    let r = with("0.65", &hits);
+    assert!(r.status.success() && hits.join("map.pgm").is_file(), "{}", stderr(&r));
+    let r = with("0.3", &bad.join("no-hits"));
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(stderr(&r).contains("hit_p"), "{}", stderr(&r));
+    assert!(!bad.join("no-hits").exists());
 }

@@ -138,6 +138,9 @@ function resetMap() {
 // "unknown", Fig. 5(d)): the map drops them, as `radar-ism map-eval` shows it should
 // (results/mapping/: without the cut, unobserved space drifts to grey over the frames).
 const MAP_GAMMA_MAX = 0.9;
+// Hits win above this p (both ISMs): a thin wall is not blended away with the free space in
+// front of it (README, "Maps of whole drives").
+const MAP_HIT_P = 0.65;
 function fuseIntoMap(f) {
   const deep = state.map.source === 'deep';
   if (deep ? !f.pValues : !f.beamP) return;
@@ -153,7 +156,7 @@ function fuseIntoMap(f) {
   const cell = f.size.cellSizeM;
   if (!mapper) {
     mapOrigin = [x - (MAP_SIDE / 2) * cell, y - (MAP_SIDE / 2) * cell];
-    mapper = new ism.Mapper({ width: MAP_SIDE, height: MAP_SIDE, cellSizeM: cell, originM: mapOrigin, maxRangeM: f.size.maxRangeM, ...(deep ? { gammaMax: MAP_GAMMA_MAX } : {}) });
+    mapper = new ism.Mapper({ width: MAP_SIDE, height: MAP_SIDE, cellSizeM: cell, originM: mapOrigin, maxRangeM: f.size.maxRangeM, hitP: MAP_HIT_P, ...(deep ? { gammaMax: MAP_GAMMA_MAX } : {}) });
   }
   try {
     mapper.update(values, { x, y, yaw });

@@ -6,7 +6,7 @@
 //                    [--gamma-threshold G] [--range-resolution M] [--backend auto|cpu]
 //
 //   node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model NAME|WEIGHTS.bpk]
-//                    [--gamma-max G] [--cell M] [--range-resolution M]
+//                    [--gamma-max G] [--hit-p P] [--cell M] [--range-resolution M]
 //
 // `map` fuses the scans of IN_DIR that FILE names (the manifest.json `radar-ism simulate`
 // writes, or an Oxford Radar RobotCar radar_odometry.csv) into one occupancy grid with the
@@ -39,7 +39,7 @@ const LABEL_SUFFIXES = ['.labels.png', '.observability.png', '.truth.png', '.fig
 const WORKER_ROLE = 'radar-ism-cli-worker';
 
 const USAGE = `usage: node www/cli.mjs infer IN_DIR --out OUT_DIR [options]
-       node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model M] [--gamma-max G] [--cell M]
+       node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model M] [--gamma-max G] [--hit-p P] [--cell M]
 
 options:
   --model NAME|FILE.bpk    shipped variant from www/models/index.json (default: its default)
@@ -50,6 +50,7 @@ options:
   --backend auto|cpu       inference backend (default cpu; Node has no WebGPU)
   --poses FILE             (map) manifest.json of \`radar-ism simulate\` or radar_odometry.csv
   --gamma-max G            (map) cells whose gamma exceeds G are not fused (default: none)
+  --hit-p P                (map) hits win: a cell one of whose four ISM cells has p > P takes the most occupied of them (default: none)
   --cell M                 (map) map cell size in metres (default 0.3)
   -h, --help               this text`;
 
@@ -281,6 +282,7 @@ function parse(argv) {
       backend: { type: 'string', default: 'cpu' },
       poses: { type: 'string' },
       'gamma-max': { type: 'string' },
+      'hit-p': { type: 'string' },
       cell: { type: 'string', default: '0.3' },
       help: { type: 'boolean', short: 'h' },
     },
@@ -310,7 +312,9 @@ function parse(argv) {
     if (!Number.isFinite(cell) || cell < 0.05 || cell > 10) throw new UsageError(`--cell ${values.cell}: expected metres in [0.05, 10]`);
     const gammaMax = values['gamma-max'] === undefined ? undefined : Number(values['gamma-max']);
     if (gammaMax !== undefined && !(Number.isFinite(gammaMax) && gammaMax > 0)) throw new UsageError(`--gamma-max ${values['gamma-max']}: expected a number > 0`);
-    return { ...common, poses: path.resolve(values.poses), cell, gammaMax };
+    const hitP = values['hit-p'] === undefined ? undefined : Number(values['hit-p']);
+    if (hitP !== undefined && !(Number.isFinite(hitP) && hitP > 0.5 && hitP < 1)) throw new UsageError(`--hit-p ${values['hit-p']}: expected a probability in (0.5, 1)`);
+    return { ...common, poses: path.resolve(values.poses), cell, gammaMax, hitP };
   }
   return { ...common, workers, gammaThreshold };
 }
@@ -332,7 +336,8 @@ async function mapMain(opts) {
   // manifest cannot point elsewhere), and a map covering the radar's reach around them.
   const scans = ism.scansIn(posed, fs.readdirSync(opts.inDir).filter((n) => fs.statSync(path.join(opts.inDir, n)).isFile()));
   if (!scans.length) throw new UsageError(`none of the ${posed.length} scans ${opts.poses} names is in ${opts.inDir}`);
-  const mapper = ism.Mapper.covering(scans, REACH, opts.cell, opts.gammaMax ? { gammaMax: opts.gammaMax } : undefined);
+  const options = { ...(opts.gammaMax ? { gammaMax: opts.gammaMax } : {}), ...(opts.hitP ? { hitP: opts.hitP } : {}) };
+  const mapper = ism.Mapper.covering(scans, REACH, opts.cell, options);
   const net = await ism.Ism.create(new Uint8Array(fs.readFileSync(opts.model.weights)), { backend: opts.backend, config: JSON.parse(fs.readFileSync(opts.model.config, 'utf8')), ...(opts.model.sha256 ? { sha256: opts.model.sha256 } : {}) });
   for (const [k, s] of scans.entries()) {
     const scan = ism.decodeNavtechPng(new Uint8Array(fs.readFileSync(path.join(opts.inDir, s.file))), opts.rangeResolution);

@@ -37,6 +37,14 @@ test('the Oxford sample drive fuses into a map ROS can load', () => {
   const pgm = fs.readFileSync(path.join(out, 'map.pgm'));
   assert.equal(pgm.subarray(0, 3).toString(), 'P5\n');
   assert.equal(fs.readFileSync(path.join(out, 'map.png')).subarray(1, 4).toString(), 'PNG');
+  // Hits win: a wall is never blended away, so no fewer cells are occupied than without.
+  const hits = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-map-hits-'));
+  const h = run(['map', sample, '--poses', path.join(sample, 'radar_odometry.csv'), '--out', hits, '--hit-p', '0.65']);
+  assert.equal(h.code, 0, h.stderr);
+  const occupied = (g) => g.data.filter((v) => v > 65).length;
+  const withHits = JSON.parse(fs.readFileSync(path.join(hits, 'map.json'), 'utf8'));
+  assert.equal(withHits.data.length, grid.data.length);
+  assert.ok(occupied(withHits) > occupied(grid), `${occupied(withHits)} occupied cells with hits winning, ${occupied(grid)} without`);
 });
 
 test('bad poses are usage errors and leave nothing', () => {
@@ -54,5 +62,8 @@ test('bad poses are usage errors and leave nothing', () => {
   r = run(['map', sample, '--poses', elsewhere, '--out', out]);
   assert.equal(r.code, 2);
   assert.match(r.stderr, /none of the 1 scans/);
+  r = run(['map', sample, '--poses', path.join(sample, 'radar_odometry.csv'), '--out', out, '--hit-p', '0.4']);
+  assert.equal(r.code, 2);
+  assert.match(r.stderr, /--hit-p 0\.4: expected a probability in \(0\.5, 1\)/);
   assert.ok(!fs.existsSync(out), 'nothing is written');
 });
