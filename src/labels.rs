@@ -29,6 +29,18 @@ pub mod observability {
     pub const OBSERVED: u8 = 1;
     /// Between first and last return, or on an azimuth without return.
     pub const PARTIAL: u8 = 2;
+
+    /// Checks that every value is one of the three codes, naming the first that is not (what a
+    /// labelled folder's PNG or the JS API brings in).
+    pub fn check(codes: &[u8]) -> crate::Result<()> {
+        match codes.iter().position(|&o| o > PARTIAL) {
+            None => Ok(()),
+            Some(i) => Err(crate::Error::data(format!(
+                "observability[{i}] is {}, expected {UNOBSERVED} (unobserved), {OBSERVED} (observed) or {PARTIAL} (partially observed)",
+                codes[i]
+            ))),
+        }
+    }
 }
 
 /// The labelling rule's parameters.
@@ -206,6 +218,13 @@ mod tests {
         // Behind the sensor no return: partially observed; beyond the radar's reach: unobserved.
         assert_eq!(at(-10.0, 0.0).1, observability::PARTIAL);
         assert_eq!(at(-49.0, -49.0).1, observability::UNOBSERVED);
+    }
+
+    #[test]
+    fn only_the_three_observability_codes_pass() {
+        assert!(observability::check(&[0, 1, 2, 1]).is_ok());
+        let e = observability::check(&[0, 1, 3]).unwrap_err().to_string();
+        assert!(e.contains("observability[2] is 3, expected 0 (unobserved)"), "{e}");
     }
 
     #[test]

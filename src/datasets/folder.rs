@@ -216,16 +216,8 @@ impl LabelledFolder {
         };
         let labels = grey(need("labels")?)?;
         let observability = grey(need("observability")?)?;
-        if let Some((c, &o)) = observability
-            .iter()
-            .enumerate()
-            .find(|(_, o)| **o > crate::labels::observability::PARTIAL)
-        {
-            return Err(Error::data(format!(
-                "{}: observability of cell {c} is {o}; expected 0, 1 or 2",
-                self.dir.display()
-            )));
-        }
+        crate::labels::observability::check(&observability)
+            .map_err(|e| Error::data(format!("{}: {e}", self.dir.display())))?;
         let truth = self.file(index, "truth")?.map(grey).transpose()?;
         let pose = self.frames[index]
             .get("pose")

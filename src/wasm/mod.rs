@@ -894,14 +894,8 @@ fn map_set<const N: usize>(
     let mut out = Vec::with_capacity(N);
     for (name, v) in arrays {
         let values = bytes(name, v, Some((grid.len(), &shape)))?;
-        if name == "observability"
-            && let Some(i) =
-                values.iter().position(|&o| o > crate::sim::lidar::observability::PARTIAL)
-        {
-            return Err(JsError::new(&format!(
-                "observability[{i}] is {}, expected 0 (unobserved), 1 (observed) or 2 (partially observed)",
-                values[i]
-            )));
+        if name == "observability" {
+            crate::labels::observability::check(&values)?;
         }
         out.push(CartesianMap::new(*grid, values)?);
     }
