@@ -303,8 +303,9 @@ impl Mapper {
         let (ih, iw, ics) = (g.height as f64, g.width as f64, g.cell_size_m);
         // The ISM grid's fractional (row, column) is affine in the map's column along a row.
         let (step_r, step_c) = (-cs * fwd[0] / ics, cs * right[0] / ics);
-        // Increments above this are hits (`hit_p`); infinity: none is.
-        let hit = cfg.hit_p.map_or(f32::INFINITY, |h| logit(h).clamp(lo, hi) - l0);
+        // Increments above this are hits (`hit_p`); infinity: none is. (Above `p_bounds`' upper
+        // bound nothing is a hit: the increments are clamped below it.)
+        let hit = cfg.hit_p.map_or(f32::INFINITY, |h| logit(h) - l0);
         for row in r0..=r1 {
             let wy = cfg.origin_m[1] + (cfg.height as f64 - 0.5 - row as f64) * cs - pose.y_m;
             if wy.abs() > reach {

@@ -28,7 +28,7 @@ export type DetectorOptions =
   | { method: "cfar-2d-cartesian"; guard: number; train: number; pfa: number }
   | { method: "static-threshold"; threshold: number }
   | { method: "os-cfar-1d"; guard: number; train: number; rank: number; pfa: number };
-/** Options of `new Mapper(options)`: the map's layout (cells of `cellSizeM` m, `width` along east, `height` along north, `originM` its south-west corner), the prior, log-odds clamping, the sensor's reach, the gamma cut, per-frame decay and the bounds `[lo, hi]` each frame's p is clamped into before it is fused. Defaults: 0.3 m, 1000 x 1000, [-150, -150], 0.5, -2, 3.5, 90 m, none, 0, none. */
+/** Options of `new Mapper(options)`: the map's layout (cells of `cellSizeM` m, `width` along east, `height` along north, `originM` its south-west corner), the prior, log-odds clamping, the sensor's reach, the gamma cut, per-frame decay, the bounds `[lo, hi]` each frame's p is clamped into before it is fused, and `hitP`: a map cell one of whose four ISM cells has p above it takes the most occupied of them instead of their blend. Defaults: 0.3 m, 1000 x 1000, [-150, -150], 0.5, -2, 3.5, 90 m, none, 0, none, none. */
 export interface MapperOptions { cellSizeM?: number; width?: number; height?: number; originM?: [number, number]; prior?: number; lMin?: number; lMax?: number; maxRangeM?: number; gammaMax?: number; decay?: number; pBounds?: [number, number]; hitP?: number; }
 /** A sensor pose in the map's frame: x east, y north (m), yaw counter-clockwise from east (rad). */
 export interface Pose { x: number; y: number; yaw: number; }
