@@ -152,6 +152,30 @@ enum Command {
         #[arg(long, default_value_t = 24)]
         sim_count: usize,
     },
+    /// How the deep ISM holds up when simulated frames are given nuisances real scans show (a
+    /// range tail behind returns, weak clutter, a wider beam): Table I's IoUs and the labelled
+    /// occupied cells it still calls occupied, per nuisance and model, into OUT
+    Robustness {
+        /// train, validation, test or ood.
+        #[arg(long, default_value = "validation")]
+        split: Split,
+        /// Data-set seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Frames scored (every tenth frame of the split: four per drive).
+        #[arg(long, default_value_t = 48)]
+        count: usize,
+        /// Models to score: deep-ism or deep-ism:NAME, comma-separated.
+        #[arg(long, default_value = "deep-ism")]
+        models: String,
+        /// Shipped models index [default: $RADAR_ISM_MODELS, else www/models/index.json in the
+        /// working directory, else in the source tree this binary was built from].
+        #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
+        index: PathBuf,
+        /// Output folder (robustness.md and robustness.json).
+        #[arg(long, default_value = "results/robustness")]
+        out: PathBuf,
+    },
     /// The plan of a simulated drive's town from above (objects, kerbs and islands, the route) as a PNG.
     Town {
         /// train, validation, test or ood.
@@ -320,6 +344,10 @@ enum Command {
         /// Fraction of the training frames drawn from `--data` (the rest simulated).
         #[arg(long, default_value_t = 1.0)]
         data_fraction: f64,
+        /// Give each training example nuisances real scans show (a range tail behind returns,
+        /// weak clutter, a wider beam), the labels unchanged.
+        #[arg(long)]
+        augment: bool,
     },
 }
 
@@ -1535,6 +1563,47 @@ Command: `radar-ism realism --real {} --sim-count {sim_count} --out {}`, commit 
     Ok(())
 }
 
+fn robustness(
+    split: Split,
+    seed: u64,
+    count: usize,
+    models: &str,
+    index: &Path,
+    out: &Path,
+) -> Result<()> {
+    if count == 0 {
+        return Err(Error::param("count", "at least one frame", count));
+    }
+    let data = radar_ism::sim::Dataset::new(SimConfig::default(), split, seed)?;
+    // Every tenth frame: four per 40-frame drive, so few frames still span many towns.
+    let frames =
+        (0..count).into_par_iter().map(|i| data.frame(i * 10)).collect::<Result<Vec<_>>>()?;
+    let zoo = radar_ism::zoo::Zoo::load(index)?;
+    std::fs::create_dir_all(out)?;
+    let mut md = format!(
+        "# Robustness to nuisances real scans show\n\nCommand: `radar-ism robustness --split {split} --seed {seed} --count {count} --models {models}`, {} ({count} frames of the {split} split: every tenth, so four per drive). Each case gives every frame's scan one nuisance at a fixed level (`radar_ism::augment::robustness_cases`): a range tail behind every return, 30 or 22 dB below it and decaying over 8 bins; weak clutter (each cell at least 0.25 u^3); a Gaussian blur of one azimuth row across azimuth. IoUs on observed cells against the lidar labels (p > 0.5 occupied); held: labelled occupied cells with p > 0.65; gamma: their mean gamma.\n\n| model | case | occupied IoU | free IoU | held | gamma |\n|---|---|---|---|---|---|\n",
+        today()
+    );
+    let mut json = Vec::new();
+    for id in models.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let m = zoo.model(id)?;
+        for row in radar_ism::augment::robustness(&m, &frames)? {
+            md.push_str(&format!(
+                "| {id} | {} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+                row.case, row.occupied_iou, row.free_iou, row.occupied_held, row.occupied_gamma
+            ));
+            json.push(serde_json::json!({"model": id, "result": row}));
+        }
+    }
+    radar_ism::files::write_atomic(&out.join("robustness.md"), md.as_bytes())?;
+    radar_ism::files::write_atomic(
+        &out.join("robustness.json"),
+        serde_json::to_string_pretty(&json).map_err(|e| Error::data(e.to_string()))?.as_bytes(),
+    )?;
+    print!("{md}");
+    Ok(())
+}
+
 fn real_eval(
     real_dir: &Path,
     models: &str,
@@ -1819,6 +1888,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Realism { real, sim_count, config, out, range_resolution } => {
             realism(&real, sim_count, config.as_deref(), &out, range_resolution)?
         }
+        Command::Robustness { split, seed, count, models, index, out } => {
+            robustness(split, seed, count, &models, &index, &out)?
+        }
         Command::RealEval { real, models, index, out, range_resolution, sim_count } => {
             real_eval(&real, &models, &index, &out, range_resolution, sim_count)?
         }
@@ -1868,6 +1940,7 @@ fn run(cli: Cli) -> Result<()> {
             init,
             data,
             data_fraction,
+            augment,
         } => {
             let mut cfg =
                 radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);
@@ -1881,6 +1954,7 @@ fn run(cli: Cli) -> Result<()> {
             cfg.init = init;
             cfg.data = data;
             cfg.data_fraction = data_fraction;
+            cfg.augment = augment;
             let w = radar_ism::train::train(&cfg, &out)?;
             eprintln!("weights written to {}", w.display());
         }

@@ -10,6 +10,8 @@
 #![warn(missing_docs)]
 
 #[cfg(not(target_arch = "wasm32"))]
+pub mod augment;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod baselines;
 pub mod cfar;
 #[cfg(not(target_arch = "wasm32"))]

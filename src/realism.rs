@@ -14,7 +14,9 @@
 //!   at one range;
 //!
 //! and, on the model's polar grid after resampling, the quantiles of the network's input
-//! ([`crate::model::input::normalise`]), the statistic the model actually sees.
+//! ([`crate::model::input::normalise`]), the statistic the model actually sees, and its bright
+//! peaks ([`BrightPeaks`]): how many per azimuth, their tail along range and width across
+//! azimuth (real scans hold about three times the simulator's, sharper across azimuth).
 //!
 //! [`compare`] sets the mean and spread of each statistic over real scans against those over
 //! simulated ones and says, per statistic, whether the simulator's mean lies within the real
@@ -194,6 +196,14 @@ impl ScanStats {
         let input = crate::model::input::normalise(&scan.to_polar_grid(model_grid)?);
         let mut x: Vec<f64> =
             input.iter().map(|&v| (v * crate::model::input::SCALE) as f64).collect();
+        let peaks = BrightPeaks::of(&x, model_grid.azimuths, model_grid.range_bins);
+        push("bright peaks per azimuth (input above 7 spreads)".into(), peaks.per_azimuth);
+        push("azimuths with a bright peak (fraction)".into(), peaks.azimuths_with_one);
+        push(
+            "tail behind a bright peak (spreads, 2.4-3.6 m behind less before)".into(),
+            peaks.tail,
+        );
+        push("bright peak width across azimuth (rows above half its height)".into(), peaks.width);
         x.sort_by(f64::total_cmp);
         for q in [0.9, 0.99, 0.999] {
             push(format!("network input q{} (noise spreads)", q * 100.0), quantile(&x, q));
@@ -203,6 +213,75 @@ impl ScanStats {
             x.iter().filter(|&&v| v > 5.0).count() as f64 / x.len() as f64,
         );
         Ok(Self { values })
+    }
+}
+
+/// Local maxima along range of the network's input above [`BrightPeaks::LEVEL`] noise spreads
+/// (the returns a network keys on), on the model's polar grid: how many per azimuth, and their
+/// mean shape around them along range and across azimuth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BrightPeaks {
+    /// Peaks per azimuth row.
+    pub per_azimuth: f64,
+    /// Fraction of rows holding at least one.
+    pub azimuths_with_one: f64,
+    /// Mean input 8-12 bins behind a peak less the mean 8-12 bins in front of it: a range tail.
+    pub tail: f64,
+    /// Rows across azimuth, at the peak's range, that stay above half the peak's height over the
+    /// row's median (the mean over peaks).
+    pub width: f64,
+}
+
+impl BrightPeaks {
+    /// Noise spreads above the floor a peak must reach.
+    pub const LEVEL: f64 = 7.0;
+    const REACH: usize = 12;
+
+    /// The peaks of `x` (`rows x bins`, row-major, in noise spreads).
+    pub fn of(x: &[f64], rows: usize, bins: usize) -> Self {
+        let (mut count, mut with_one, mut tail, mut width) = (0usize, 0usize, 0.0, 0.0);
+        let r = Self::REACH;
+        let mut row_medians: Vec<f64> = Vec::with_capacity(rows);
+        for row in x.chunks_exact(bins) {
+            let mut sorted = row.to_vec();
+            sorted.sort_by(f64::total_cmp);
+            row_medians.push(quantile(&sorted, 0.5));
+        }
+        for i in 0..rows {
+            let row = &x[i * bins..(i + 1) * bins];
+            let mut seen = false;
+            for j in r..bins.saturating_sub(r) {
+                let v = row[j];
+                if v <= Self::LEVEL || v < row[j - 1] || v < row[j + 1] {
+                    continue;
+                }
+                count += 1;
+                seen = true;
+                let mean = |k: std::ops::RangeInclusive<usize>| {
+                    let n = k.clone().count() as f64;
+                    k.map(|k| row[k]).sum::<f64>() / n
+                };
+                tail += mean(j + 8..=j + r) - mean(j - r..=j - 8);
+                let half = row_medians[i] + 0.5 * (v - row_medians[i]);
+                let above = |step: i64| {
+                    (1..rows as i64 / 2)
+                        .take_while(|k| {
+                            let ii = (i as i64 + step * k).rem_euclid(rows as i64) as usize;
+                            x[ii * bins + j] > half
+                        })
+                        .count()
+                };
+                width += (1 + above(1) + above(-1)) as f64;
+            }
+            with_one += seen as usize;
+        }
+        let n = count.max(1) as f64;
+        Self {
+            per_azimuth: count as f64 / rows.max(1) as f64,
+            azimuths_with_one: with_one as f64 / rows.max(1) as f64,
+            tail: tail / n,
+            width: width / n,
+        }
     }
 }
 
@@ -343,5 +422,26 @@ mod tests {
             ScanStats::of(&scan(4, 10, 1.0, 1, false), &PolarGrid::new(4, 10, 1.0).unwrap())
                 .is_err()
         );
+    }
+
+    #[test]
+    fn bright_peaks_count_rows_and_measure_the_tail_and_width() {
+        let (rows, bins) = (40, 60);
+        let mut x = vec![1.0; rows * bins];
+        // One return 3 rows wide at bin 30, with a tail of 2 spreads behind it.
+        for i in 9..12 {
+            x[i * bins + 30] = if i == 10 { 20.0 } else { 12.0 };
+            for j in 31..50 {
+                x[i * bins + j] = 3.0;
+            }
+        }
+        let p = BrightPeaks::of(&x, rows, bins);
+        assert!((p.per_azimuth - 3.0 / 40.0).abs() < 1e-9, "{p:?}");
+        assert!((p.azimuths_with_one - 3.0 / 40.0).abs() < 1e-9);
+        assert!((p.tail - 2.0).abs() < 1e-9, "{p:?}");
+        // The centre row's peak (20 over a median of 1) keeps rows above 10.5: all three; the
+        // side rows' (12) keep rows above 6.5: the three as well.
+        assert!((p.width - 3.0).abs() < 1e-9, "{p:?}");
+        assert_eq!(BrightPeaks::of(&vec![1.0; rows * bins], rows, bins).per_azimuth, 0.0);
     }
 }

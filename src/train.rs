@@ -3,6 +3,7 @@
 //! rotated to match, as the paper), minimising eq. (final_loss); validation IoU every epoch,
 //! checkpoints with resume, a progress bar and a metrics CSV.
 
+use crate::augment::Nuisances;
 use crate::datasets::FrameSource;
 use crate::error::{Error, Result};
 use crate::eval::{Confusion, Masks};
@@ -52,6 +53,10 @@ pub struct TrainConfig {
     /// Fraction of the training frames drawn from `data` (the rest from the simulator).
     #[serde(default = "all_from_data")]
     pub data_fraction: f64,
+    /// Whether each training example is given nuisances real scans show (a range tail behind
+    /// returns, weak clutter, a wider beam: [`crate::augment`]), the labels unchanged.
+    #[serde(default)]
+    pub augment: bool,
 }
 
 fn all_from_data() -> f64 {
@@ -78,6 +83,7 @@ impl TrainConfig {
             init: None,
             data: Vec::new(),
             data_fraction: 1.0,
+            augment: false,
         }
     }
 
@@ -281,7 +287,12 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
                     _ => train_set.frame(index as usize)?,
                 };
                 let rot = crate::sim::rng::mix(cfg.seed ^ i) as usize % cfg.sim.polar.azimuths;
-                Ok(rotate_example(&f, &cfg.sim, rot))
+                let mut example = rotate_example(&f, &cfg.sim, rot);
+                if cfg.augment {
+                    let seed = crate::sim::rng::mix(cfg.seed ^ i ^ 0x6175_6720);
+                    example.scan = Nuisances::draw(seed).apply(&example.scan, seed);
+                }
+                Ok(example)
             })
             .collect::<Result<_>>()?;
         let scans: Vec<&PolarScan> = examples.iter().map(|e| &e.scan).collect();

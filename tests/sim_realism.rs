@@ -329,7 +329,11 @@ fn native_speckle_is_correlated_along_range_like_oxfords() {
     // Noise only (an empty world): neighbouring native bins of a CTS350-X are correlated ~0.95,
     // so the simulator's must be too (the first simulator drew each bin independently).
     let cfg = SimConfig {
-        sensor: SensorConfig { layouts: vec![Layout::Oxford], vary: false },
+        sensor: SensorConfig {
+            layouts: vec![Layout::Oxford],
+            vary: false,
+            ..SensorConfig::default()
+        },
         ..SimConfig::default()
     };
     let f = frame_of(cfg, vec![]);

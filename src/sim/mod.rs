@@ -131,6 +131,12 @@ pub struct SensorConfig {
     pub layouts: Vec<Layout>,
     /// Whether each drive varies the base radar within real sensors' spread.
     pub vary: bool,
+    /// Range of the factor a varied drive draws (uniformly) for its azimuth beam width, a
+    /// multiple of the 2.6 degrees two-way of the base real-sensor radar.
+    pub beam_scale: [f64; 2],
+    /// Range of the factor a varied drive draws (uniformly) for the mean spacing of dominant
+    /// scatterers along solid faces (`radar.glint_spacing_m`, 3 m in the base real-sensor radar).
+    pub glint_spacing_scale: [f64; 2],
 }
 
 impl Default for SensorConfig {
@@ -138,6 +144,8 @@ impl Default for SensorConfig {
         Self {
             layouts: vec![Layout::Oxford, Layout::BoreasEarly, Layout::BoreasLate, Layout::Radiate],
             vary: true,
+            beam_scale: [0.85, 1.15],
+            glint_spacing_scale: [0.6, 1.6],
         }
     }
 }
@@ -145,13 +153,25 @@ impl Default for SensorConfig {
 impl SensorConfig {
     /// The old simulator: the model's grid, the base radar as configured.
     pub fn model_grid() -> Self {
-        Self { layouts: vec![Layout::Simulated], vary: false }
+        Self { layouts: vec![Layout::Simulated], vary: false, ..Self::default() }
     }
 
     /// Validates the fields.
     pub fn validate(&self) -> Result<()> {
         if self.layouts.is_empty() || self.layouts.len() > 16 {
             return Err(Error::param("sensor.layouts", "1 to 16 layouts", self.layouts.len()));
+        }
+        for (name, [lo, hi]) in [
+            ("sensor.beam_scale", self.beam_scale),
+            ("sensor.glint_spacing_scale", self.glint_spacing_scale),
+        ] {
+            if !(0.1..=4.0).contains(&lo) || !(lo..=4.0).contains(&hi) {
+                return Err(Error::param(
+                    name,
+                    "a range [lo, hi] with 0.1 <= lo <= hi <= 4",
+                    format!("[{lo}, {hi}]"),
+                ));
+            }
         }
         Ok(())
     }
@@ -221,13 +241,14 @@ impl SensorConfig {
             radar.speckle_range_m *= rng.range(0.8, 1.25);
             radar.range_resolution_m *= rng.range(0.8, 1.25);
             radar.saturation_db += rng.range(-4.0, 4.0);
-            radar.beam_width_deg *= rng.range(0.85, 1.15);
+            radar.beam_width_deg *= rng.range(self.beam_scale[0], self.beam_scale[1]);
             radar.near_rolloff_m *= rng.range(0.7, 1.3);
             radar.beam_side_lobe_db += rng.range(-4.0, 4.0);
             radar.elevation_beam_deg *= rng.range(0.6, 1.6);
             radar.elevation_side_lobe_db += rng.range(-5.0, 5.0);
             radar.range_side_lobe_db += rng.range(-4.0, 4.0);
-            radar.glint_spacing_m *= rng.range(0.6, 1.6);
+            radar.glint_spacing_m *=
+                rng.range(self.glint_spacing_scale[0], self.glint_spacing_scale[1]);
             radar.glint_db += rng.range(-4.0, 4.0);
             radar.noise_azimuth_tap = rng.range(0.0, 0.5);
         }

@@ -497,6 +497,9 @@ pub struct TownConfig {
     pub pedestrians_per_100m: f64,
     /// Probability that a kerbside slot holds a parked car.
     pub parked_fraction: f64,
+    /// Range of the gap between pieces of street furniture along a kerb (poles, trees,
+    /// bollards), metres.
+    pub furniture_gap_m: [f64; 2],
     /// Layout styles, one drawn per town (uniformly).
     pub styles: Vec<TownStyle>,
     /// Most street segments built over per town (drawn uniformly from 0 to this): each turns
@@ -520,6 +523,7 @@ impl Default for TownConfig {
             traffic_per_100m: 1.0,
             pedestrians_per_100m: 1.5,
             parked_fraction: 0.45,
+            furniture_gap_m: [12.0, 30.0],
             styles: TownStyle::IN_DISTRIBUTION.to_vec(),
             max_closures: 4,
             max_roundabouts: 3,
@@ -545,6 +549,7 @@ impl TownConfig {
         range("town.road_width_m", self.road_width_m, 5.0, 30.0)?;
         range("town.building_height_m", self.building_height_m, 2.0, 200.0)?;
         range("town.island_m", self.island_m, 0.5, 12.0)?;
+        range("town.furniture_gap_m", self.furniture_gap_m, 1.0, 200.0)?;
         if self.max_closures > 64 {
             return Err(Error::param(
                 "town.max_closures",
@@ -828,7 +833,7 @@ impl World {
                             _ => {}
                         }
                     }
-                    along += rng.range(12.0, 30.0);
+                    along += rng.range(config.furniture_gap_m[0], config.furniture_gap_m[1]);
                 }
                 // Traffic: one lane per side, travelling on the right-hand side of the road.
                 let lane = s.centre + side * 0.25 * s.road_m;
