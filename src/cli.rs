@@ -1619,10 +1619,10 @@ fn real_eval(
     let mut md = format!(
         "# Label-free checks on {} real scans ({})
 
-Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {sim_count}`, {}. Occupied means p > 0.65. Targets (issue 15): strict-CFAR cells called occupied >= 0.70, line-of-sight cells not occupied >= 0.80, silent cells occupied < 0.10.
+Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {sim_count}`, {}. Occupied means p > 0.65. Targets (issue 15): strict-CFAR cells called occupied >= 0.70, line-of-sight cells not occupied >= 0.80, silent cells occupied < 0.10. First returns: the strict-CFAR cells of the first detection on each azimuth, the surfaces a lidar beside the radar would mostly see (no target; further detections lie behind a first return, where a model trained on lidar labels answers unknown).
 
-| model | scan | strict-CFAR cells occupied | line of sight not occupied | silent cells occupied | mean p | targets met |
-|---|---|---|---|---|---|---|
+| model | scan | strict-CFAR cells occupied | first returns occupied | line of sight not occupied | silent cells occupied | mean p | targets met |
+|---|---|---|---|---|---|---|---|
 ",
         real.len(),
         real_dir.display(),
@@ -1653,14 +1653,15 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
                 .collect();
             let mean_p = inside.iter().sum::<f32>() as f64 / inside.len().max(1) as f64;
             md.push_str(&format!(
-                "| {id} | {stem} | {:.3} | {:.3} | {:.3} | {mean_p:.3} | {} |
+                "| {id} | {stem} | {:.3} | {:.3} | {:.3} | {:.3} | {mean_p:.3} | {} |
 ",
                 f.0,
+                counts.first_returns_held(),
                 f.1,
                 f.2,
                 if meets_targets(f) { "yes" } else { "no" }
             ));
-            per_scan.push(serde_json::json!({"scan": stem, "detections_held": f.0, "line_of_sight_free": f.1, "silence_occupied": f.2, "mean_p": mean_p, "counts": counts}));
+            per_scan.push(serde_json::json!({"scan": stem, "detections_held": f.0, "first_returns_held": counts.first_returns_held(), "line_of_sight_free": f.1, "silence_occupied": f.2, "mean_p": mean_p, "counts": counts}));
             let g = cfg.cartesian;
             let mut sorted = maps[0].gamma().to_vec();
             sorted.sort_by(f32::total_cmp);
@@ -1690,15 +1691,16 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
         }
         let f = total.fractions();
         md.push_str(&format!(
-            "| **{id}** | **all {} scans** | **{:.3}** | **{:.3}** | **{:.3}** | | **{}** |
+            "| **{id}** | **all {} scans** | **{:.3}** | **{:.3}** | **{:.3}** | **{:.3}** | | **{}** |
 ",
             real.len(),
             f.0,
+            total.first_returns_held(),
             f.1,
             f.2,
             if meets_targets(f) { "yes" } else { "no" }
         ));
-        json.push(serde_json::json!({"model": id, "detections_held": f.0, "line_of_sight_free": f.1, "silence_occupied": f.2, "meets_targets": meets_targets(f), "counts": total, "scans": per_scan}));
+        json.push(serde_json::json!({"model": id, "detections_held": f.0, "first_returns_held": total.first_returns_held(), "line_of_sight_free": f.1, "silence_occupied": f.2, "meets_targets": meets_targets(f), "counts": total, "scans": per_scan}));
     }
     md.push_str("
 Pictures: `MODEL_SCAN.png` = scan (Cartesian, 0.3 m), p, gamma (0 to 2), segmentation at the median gamma (occupied / free / unknown), strict CA-CFAR detections.
@@ -1775,15 +1777,21 @@ fn proxies_on_simulated_frames(
 
 `truth` is the true occupancy and `lidar labels` the cells the lidar labels occupied, each as a map with p = 1 there: what a map that is right about the world scores on these checks.
 
-| map | strict-CFAR cells occupied | line of sight not occupied | silent cells occupied |
-|---|---|---|---|
+| map | strict-CFAR cells occupied | first returns occupied | line of sight not occupied | silent cells occupied |
+|---|---|---|---|---|
 "
     );
     let mut json = Vec::new();
     for (id, c) in &rows {
         let f = c.fractions();
-        md.push_str(&format!("| {id} | {:.3} | {:.3} | {:.3} |\n", f.0, f.1, f.2));
-        json.push(serde_json::json!({"map": id, "detections_held": f.0, "line_of_sight_free": f.1, "silence_occupied": f.2, "counts": c}));
+        md.push_str(&format!(
+            "| {id} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+            f.0,
+            c.first_returns_held(),
+            f.1,
+            f.2
+        ));
+        json.push(serde_json::json!({"map": id, "detections_held": f.0, "first_returns_held": c.first_returns_held(), "line_of_sight_free": f.1, "silence_occupied": f.2, "counts": c}));
     }
     Ok((
         md,

@@ -5,6 +5,11 @@
 //! - **detections held**: of the cells a strict detector finds (CA-CFAR at pfa 1e-6 along
 //!   range on the native bins, azimuths lifted by saturation left out), the fraction the model
 //!   calls occupied;
+//! - **first returns held**: of those, the cells of the first return on each azimuth (its
+//!   first run of two or more consecutive detected bins): the surfaces a lidar beside the radar would mostly see
+//!   too, so the part of the proxy the paper's lidar labels speak to (detections further out
+//!   lie behind a first return, where a model trained on those labels is taught to answer
+//!   "unknown");
 //! - **line of sight free**: of the cells between the sensor (from 2 m) and the first strict
 //!   detection on each azimuth, the fraction the model does *not* call occupied;
 //! - **silence not occupied**: of the cells with no return above the noise floor (the
@@ -34,6 +39,8 @@ pub fn strict_cfar(bin_m: f64) -> CaCfar {
 pub struct ProxyMasks {
     /// Cells of a strict detection (on the model's polar grid, mapped to Cartesian).
     pub detected: Vec<bool>,
+    /// Cells of the first return of their azimuth (its first run of two or more detected bins).
+    pub first_return: Vec<bool>,
     /// Cells between the sensor and the first strict detection of their azimuth.
     pub line_of_sight: Vec<bool>,
     /// Cells with no return above the noise floor.
@@ -72,6 +79,7 @@ impl ProxyMasks {
         let x = crate::model::input::normalise(&scan.to_polar_grid(&polar)?);
         let quiet_threshold = 1.0 / crate::model::input::SCALE;
         let (mut sight, mut silent) = (vec![false; polar.len()], vec![false; polar.len()]);
+        let mut first_return = vec![false; polar.len()];
         let rb = polar.range_bins;
         for i in 0..polar.azimuths {
             let row = i * rb;
@@ -87,6 +95,13 @@ impl ProxyMasks {
                     *s = true;
                 }
             }
+            // The first return: the first run of at least two detected bins (a surface is
+            // thicker than one bin; a lone bin may be a false alarm).
+            if let Some(f) = (start..rb - 1).find(|&j| detected[row + j] && detected[row + j + 1]) {
+                for j in (f..rb).take_while(|&j| detected[row + j]) {
+                    first_return[row + j] = true;
+                }
+            }
             for j in start..rb {
                 let quiet = (-1i64..=1).all(|di| {
                     let ii = (i as i64 + di).rem_euclid(polar.azimuths as i64) as usize;
@@ -100,6 +115,7 @@ impl ProxyMasks {
         }
         Ok(Self {
             detected: sampler.sample_nearest(&detected, false)?,
+            first_return: sampler.sample_nearest(&first_return, false)?,
             line_of_sight: sampler.sample_nearest(&sight, false)?,
             silent: sampler.sample_nearest(&silent, false)?,
         })
@@ -111,6 +127,8 @@ impl ProxyMasks {
 pub struct ProxyCounts {
     /// Strict-detection cells, and those called occupied.
     pub detected: (u64, u64),
+    /// First-return cells, and those called occupied.
+    pub first_return: (u64, u64),
     /// Line-of-sight cells, and those not called occupied.
     pub line_of_sight: (u64, u64),
     /// Silent cells, and those called occupied.
@@ -128,6 +146,7 @@ impl ProxyCounts {
         };
         Self {
             detected: count(&masks.detected, &|v| v > OCCUPIED_P),
+            first_return: count(&masks.first_return, &|v| v > OCCUPIED_P),
             line_of_sight: count(&masks.line_of_sight, &|v| v <= OCCUPIED_P),
             silent: count(&masks.silent, &|v| v > OCCUPIED_P),
         }
@@ -137,6 +156,7 @@ impl ProxyCounts {
     pub fn merge(&mut self, o: &Self) {
         for (a, b) in [
             (&mut self.detected, o.detected),
+            (&mut self.first_return, o.first_return),
             (&mut self.line_of_sight, o.line_of_sight),
             (&mut self.silent, o.silent),
         ] {
@@ -149,6 +169,12 @@ impl ProxyCounts {
     pub fn fractions(&self) -> (f64, f64, f64) {
         let f = |(n, k): (u64, u64)| if n == 0 { f64::NAN } else { k as f64 / n as f64 };
         (f(self.detected), f(self.line_of_sight), f(self.silent))
+    }
+
+    /// First returns held: the fraction of first-return cells called occupied.
+    pub fn first_returns_held(&self) -> f64 {
+        let (n, k) = self.first_return;
+        if n == 0 { f64::NAN } else { k as f64 / n as f64 }
     }
 }
 
@@ -163,14 +189,14 @@ mod tests {
     use super::*;
     use crate::geometry::{CartesianGrid, PolarGrid};
 
-    /// A scan of noise with a wall at 20 m on every azimuth.
+    /// A scan of noise with a wall at 20 m on every azimuth and a second one behind it at 32 m.
     fn walled(rows: usize, bins: usize, bin: f64) -> NavtechScan {
         let mut rng = crate::sim::rng::SimRng::new(5);
         let grid = PolarGrid::new(rows, bins, bin).unwrap();
-        let wall = (20.0 / bin) as usize;
+        let (wall, behind) = ((20.0 / bin) as usize, (32.0 / bin) as usize);
         let power = (0..rows * bins)
             .map(|c| {
-                if (c % bins).abs_diff(wall) <= 2 {
+                if (c % bins).abs_diff(wall) <= 2 || (c % bins).abs_diff(behind) <= 2 {
                     130
                 } else {
                     (6.0 * rng.exp1()).min(40.0) as u8
@@ -187,7 +213,8 @@ mod tests {
         let m = ProxyMasks::of(&walled(64, 1000, 0.04), &sampler).unwrap();
         let g = sampler.cartesian;
         let at = |x: f64, y: f64| g.cell_of(x, y).map(|(r, c)| r * g.width + c).unwrap();
-        assert!(m.detected[at(20.0, 0.0)]);
+        assert!(m.detected[at(20.0, 0.0)] && m.first_return[at(20.0, 0.0)]);
+        assert!(m.detected[at(32.0, 0.0)] && !m.first_return[at(32.0, 0.0)]);
         assert!(m.line_of_sight[at(10.0, 0.0)] && !m.line_of_sight[at(30.0, 0.0)]);
         assert!(!m.silent[at(20.0, 0.0)]);
         // A map that marks the wall and nothing else meets every target.
@@ -195,8 +222,16 @@ mod tests {
         assert!(meets_targets(ProxyCounts::of(&p, &m).fractions()));
         // The first shipped model's answer on real scans, 0.5 everywhere, holds no detection.
         let half = vec![0.5f32; g.len()];
-        let f = ProxyCounts::of(&half, &m).fractions();
+        let counts = ProxyCounts::of(&half, &m);
+        let f = counts.fractions();
         assert_eq!(f.0, 0.0);
+        assert_eq!(counts.first_returns_held(), 0.0);
+        // A map that marks only the first wall holds every first return, not the detections
+        // behind it (the second wall, the noise's false alarms).
+        let first: Vec<f32> = m.first_return.iter().map(|&d| if d { 0.9 } else { 0.3 }).collect();
+        let counts = ProxyCounts::of(&first, &m);
+        assert_eq!(counts.first_returns_held(), 1.0);
+        assert!(counts.fractions().0 < 0.5, "{counts:?}");
         assert!(!meets_targets(f));
     }
 }
