@@ -171,10 +171,7 @@ mod tests {
         assert!(a.values().iter().zip(s.values()).filter(|(x, y)| x > y).count() > 100);
         assert_eq!(Nuisances::draw(3), Nuisances::draw(3));
         let drawn: Vec<_> = (0..64).map(Nuisances::draw).collect();
-        assert!(
-            drawn.iter().any(|d| *d == Nuisances::NONE)
-                && drawn.iter().any(|d| d.clutter.is_some())
-        );
+        assert!(drawn.contains(&Nuisances::NONE) && drawn.iter().any(|d| d.clutter.is_some()));
     }
 }
 
