@@ -8,8 +8,13 @@
 //! is a stress, not a correction), cut its occupied IoU from 0.402 to 0.315 and its labelled
 //! occupied cells held at p > 0.65 from 0.268 to 0.155, raising gamma there from 0.55 to 0.65;
 //! a texture of weak returns (real clutter) held 0.203, all three nuisances together 0.169.
-//! Each is drawn per example here, so the network learns to read a wall as a wall whatever
-//! sits around it, not the simulator's clean floor.
+//! Each is drawn per example here, so that the network may learn to read a wall as a wall
+//! whatever sits around it, not the simulator's clean floor.
+//!
+//! Measured (MODEL.md, "Tried, not shipped"): a 78-minute fine-tune with these draws made the
+//! model more unsure everywhere instead (validation occupied IoU 0.363 against 0.387, first
+//! returns of real scans held 0.072 against 0.105), so `--augment` is off by default and the
+//! shipped model was not trained with it.
 //!
 //! Every nuisance acts on the scan on the model's polar grid (values `byte / 255`), in power
 //! at the CTS350-X's 2 counts per dB ([`COUNTS_PER_DB`]; other sensors' compressions differ by
