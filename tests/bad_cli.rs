@@ -201,3 +201,36 @@ fn map_writes_the_ros_pair_of_the_oxford_drive_and_nothing_on_bad_poses() {
     assert!(stderr(&r).contains("hit_p"), "{}", stderr(&r));
     assert!(!bad.join("no-hits").exists());
 }
+
+#[test]
+fn robustness_scores_every_nuisance_and_refuses_an_empty_run() {
+    let out = tempdir("robustness");
+    let o = out.to_str().unwrap();
+    fails_with(&["robustness", "--count", "0", "--out", o], "count");
+    assert!(!out.join("robustness.md").exists(), "a refused run writes nothing");
+    let r = radar_ism(
+        &["robustness", "--count", "2", "--out", o],
+        Path::new(env!("CARGO_MANIFEST_DIR")),
+    );
+    assert!(r.status.success(), "{}", stderr(&r));
+    let rows: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("robustness.json")).unwrap()).unwrap();
+    let rows = rows.as_array().unwrap();
+    let cases: Vec<&str> = rows.iter().map(|r| r["result"]["case"].as_str().unwrap()).collect();
+    assert_eq!(cases.len(), 6, "{cases:?}");
+    assert_eq!(cases[0], "none");
+    let value = |case: &str, what: &str| {
+        rows.iter().find(|r| r["result"]["case"] == case).unwrap()["result"][what].as_f64().unwrap()
+    };
+    for case in &cases {
+        let iou = value(case, "occupied_iou");
+        assert!(iou > 0.0 && iou < 1.0, "{case}: {iou}");
+    }
+    // A nuisance is applied: the scan the model reads is not the clean one.
+    assert_ne!(value("none", "occupied_gamma"), value("range tail -22 dB", "occupied_gamma"));
+    assert!(
+        std::fs::read_to_string(out.join("robustness.md"))
+            .unwrap()
+            .contains("| deep-ism | all three |")
+    );
+}
