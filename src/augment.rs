@@ -22,10 +22,8 @@
 //! the training stream), so a resumed run sees the same examples.
 
 use crate::geometry::PolarScan;
+use crate::realism::COUNTS_PER_DB;
 use crate::sim::rng::SimRng;
-
-/// The 8-bit counts per dB assumed when a scan's values are taken back to power.
-pub const COUNTS_PER_DB: f64 = 2.0;
 
 /// The nuisances of one example (each `None` when not drawn).
 #[derive(Debug, Clone, Copy, PartialEq)]
