@@ -132,7 +132,7 @@ pub struct SensorConfig {
     /// Whether each drive varies the base radar within real sensors' spread.
     pub vary: bool,
     /// Range of the factor a varied drive draws (uniformly) for its azimuth beam width, a
-    /// multiple of the 2.6 degrees two-way of the base real-sensor radar.
+    /// multiple of the 1.8 degrees two-way of the base real-sensor radar.
     pub beam_scale: [f64; 2],
     /// Range of the factor a varied drive draws (uniformly) for the mean spacing of dominant
     /// scatterers along solid faces (`radar.glint_spacing_m`, 3 m in the base real-sensor radar).
@@ -199,10 +199,12 @@ impl SensorConfig {
         let native = PolarGrid::with_offset(polar.azimuths, bins, bin, polar.azimuth0_rad)?;
         radar.integer_levels = true;
         radar.span_db = 127.5;
-        radar.floor_db = -6.7;
+        radar.floor_db = -6.0;
         let radiate = layout == Layout::Radiate;
-        radar.range_resolution_m = if radiate { 0.3 } else { 0.2 };
-        radar.speckle_range_m = if radiate { 0.35 } else { 0.3 };
+        // A real scan's speckle decorrelates over ~0.35 m along range (`radar-ism realism`):
+        // the impulse response and the speckle's correlation are shorter than they first were.
+        radar.range_resolution_m = if radiate { 0.21 } else { 0.14 };
+        radar.speckle_range_m = if radiate { 0.245 } else { 0.21 };
         // Real streets are brighter than the first simulator's, relative to the noise, and their
         // clutter falls more slowly with range (`radar-ism realism`).
         radar.system_db += 12.0;
@@ -213,17 +215,28 @@ impl SensorConfig {
         // The beat signal's high-pass filter darkens the near range more steeply than R^2.
         radar.range_gain_exponent = 2.8;
         radar.near_rolloff_m = 10.0;
-        // Neighbouring azimuths of a real scan are correlated 0.5 and walls spread over ~2 m
-        // across azimuth: the effective beam is wider than the 1.8 degrees of the data sheet.
-        radar.beam_width_deg = 2.6;
+        // The data sheet's 1.8 degrees: with the facade texture below, the neighbouring azimuths'
+        // correlation (0.5) and the bright peaks' width across azimuth (~9 rows above half
+        // their height) match the real scans' (`radar-ism realism`).
+        radar.beam_width_deg = 1.8;
         // A fan beam a few degrees tall: what is low and close (parked cars, kerbs within
         // ~10 m) is below it (real scans: dark at 2-10 m, `radar-ism realism`).
         radar.elevation_beam_deg = 5.0;
         radar.elevation_side_lobe_db = -35.0;
         // A real antenna's side lobes sit lower than the first simulator's: its floor between
         // walls is thermal noise, not smeared wall power.
-        radar.beam_side_lobe_db = -34.0;
+        // Lower still (-42 dB, and the phase-noise skirt 10 dB below the first simulator's): at
+        // -34 dB every strong return stood above half its height in noise spreads over a dozen
+        // azimuths, where a real scan's fall within ~9.
+        radar.beam_side_lobe_db = -42.0;
         radar.range_side_lobe_db = -30.0;
+        radar.phase_noise_level_db -= 10.0;
+        // Rough faces, recesses and what stands behind a facade: a real return's tail 2-4 m
+        // behind it stands half a noise spread above the floor in front (`realism`: tail).
+        radar.surface_depth_m = 1.4;
+        // Windows, doors and pilasters: a facade's return varies by several dB metre by metre.
+        radar.facade_texture_db = 8.0;
+        radar.facade_texture_m = 1.5;
         // Real facades are chains of bright points (corners, frames, fittings) that the beam
         // spreads into arcs, and a real scan's noise is correlated across azimuth as its signal
         // is (`radar-ism realism`: both raise the correlation between azimuths, the saturated
@@ -237,7 +250,7 @@ impl SensorConfig {
             radar.clutter_exponent += rng.range(-0.5, 0.5);
             radar.range_gain_exponent = rng.range(2.4, 3.2);
             radar.span_db = 255.0 / rng.range(1.6, 3.2);
-            radar.floor_db = rng.range(-8.5, -5.0);
+            radar.floor_db = rng.range(-7.8, -4.3);
             radar.speckle_range_m *= rng.range(0.8, 1.25);
             radar.range_resolution_m *= rng.range(0.8, 1.25);
             radar.saturation_db += rng.range(-4.0, 4.0);

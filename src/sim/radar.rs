@@ -128,6 +128,15 @@ pub struct RadarConfig {
     pub glint_db: f64,
     /// Log-normal spread of the dominant scatterers' cross-sections (dB, one standard deviation).
     pub glint_spread_db: f64,
+    /// Log-normal spread (dB, one standard deviation) of a solid face's diffuse and specular
+    /// return along the face, in pieces of [`RadarConfig::facade_texture_m`]: windows, doors,
+    /// recesses, pilasters and panel joints make a real facade's return rise and fall by
+    /// several dB from metre to metre, so a wall seen broadside breaks up across azimuth instead
+    /// of staying bright over a dozen rows (`radar-ism realism`: bright peak width). A property
+    /// of the face, the same from frame to frame. 0 turns it off.
+    pub facade_texture_db: f64,
+    /// Length (m) of the pieces of [`RadarConfig::facade_texture_db`] along a face.
+    pub facade_texture_m: f64,
     /// Depth (m) of the scattering tail behind a solid face (rough brick, car bodies, the beam's
     /// elevation footprint), which makes returns a few bins thick as in real scans.
     pub surface_depth_m: f64,
@@ -188,6 +197,8 @@ impl Default for RadarConfig {
             glint_spacing_m: 0.0,
             glint_db: 0.0,
             glint_spread_db: 6.0,
+            facade_texture_db: 0.0,
+            facade_texture_m: 1.0,
             surface_depth_m: 0.6,
             overpass: 0.3,
             saturation_db: 50.0,
@@ -241,6 +252,8 @@ impl RadarConfig {
         }
         check("glint_db", self.glint_db, -60.0, 60.0)?;
         check("glint_spread_db", self.glint_spread_db, 0.0, 30.0)?;
+        check("facade_texture_db", self.facade_texture_db, 0.0, 30.0)?;
+        check("facade_texture_m", self.facade_texture_m, 0.1, 20.0)?;
         check("overpass", self.overpass, 0.0, 1.0)?;
         check("saturation_db", self.saturation_db, 0.0, 200.0)?;
         check("saturation_range_m", self.saturation_range_m, 0.0, 100.0)?;
@@ -317,6 +330,27 @@ fn has_glints(kind: Kind) -> bool {
     )
 }
 
+/// Seed of an object's own properties (its dominant scatterers, its facade's texture): a hash
+/// of its footprint and kind, so they stay with the object from frame to frame.
+fn object_seed(object: &Object) -> u64 {
+    object.footprint.iter().fold(object.kind as u64, |h, v| {
+        super::rng::mix(h ^ v[0].to_bits()).wrapping_add(v[1].to_bits())
+    })
+}
+
+/// The power gain (log-normal, mean 1, `spread_db` one standard deviation) of the piece of a
+/// face, `piece_m` long, holding `point`: the face is told apart by its outward `normal`, the
+/// piece by its position along the face.
+fn facade_gain(seed: u64, point: Vec2, normal: Vec2, spread_db: f64, piece_m: f64) -> f64 {
+    let along = point[0] * -normal[1] + point[1] * normal[0];
+    let piece = libm::floor(along / piece_m) as i64;
+    let face = ((libm::atan2(normal[1], normal[0]) * 64.0 / std::f64::consts::PI).round() as i64)
+        .rem_euclid(128);
+    let mut rng = SimRng::new(super::rng::mix(seed ^ (face as u64) << 48 ^ piece as u64));
+    let s = spread_db * std::f64::consts::LN_10 / 10.0;
+    libm::exp(s * rng.normal() - 0.5 * s * s)
+}
+
 /// A dominant scatterer on an object's face: where it is and the face's outward normal.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Glint {
@@ -334,10 +368,7 @@ fn glints(object: &Object, spacing_m: f64, spread_db: f64) -> Vec<(Glint, f64)> 
     if n < 2 {
         return out;
     }
-    let seed = object.footprint.iter().fold(object.kind as u64, |h, v| {
-        super::rng::mix(h ^ v[0].to_bits()).wrapping_add(v[1].to_bits())
-    });
-    let mut rng = SimRng::new(super::rng::mix(seed));
+    let mut rng = SimRng::new(super::rng::mix(object_seed(object)));
     // ln(10)/10 converts dB to nepers; the mean of a log-normal is exp(mu + s^2/2).
     let s = spread_db * std::f64::consts::LN_10 / 10.0;
     for k in 0..n {
@@ -639,10 +670,22 @@ impl Radar {
                         self.deposit(dp, rr, p);
                     }
                 } else {
-                    let pd =
-                        k_sys * m.reflectivity * (1.0 - m.specularity) * cos_i * width * t2 / r4;
+                    let texture = if cfg.facade_texture_db > 0.0 && has_glints(c.object.kind) {
+                        let hit = [origin[0] + r * dir[0], origin[1] + r * dir[1]];
+                        facade_gain(
+                            object_seed(c.object),
+                            hit,
+                            c.hit.normal,
+                            cfg.facade_texture_db,
+                            cfg.facade_texture_m,
+                        )
+                    } else {
+                        1.0
+                    };
+                    let reflectivity = m.reflectivity * texture;
+                    let pd = k_sys * reflectivity * (1.0 - m.specularity) * cos_i * width * t2 / r4;
                     let ps = k_sys
-                        * m.reflectivity
+                        * reflectivity
                         * m.specularity
                         * 6.0
                         * libm::pow(cos_i, 20.0)

@@ -500,6 +500,11 @@ pub struct TownConfig {
     /// Range of the gap between pieces of street furniture along a kerb (poles, trees,
     /// bollards), metres.
     pub furniture_gap_m: [f64; 2],
+    /// Range of the gap between small street details along a pavement (sign posts, litter
+    /// bins, cycle racks, guard railings, street cabinets), metres: the small strong
+    /// scatterers that fill a real street's radar scan (`radar-ism realism`: bright peaks per
+    /// azimuth). Drawn from their own stream, so the rest of a town does not depend on them.
+    pub detail_gap_m: [f64; 2],
     /// Layout styles, one drawn per town (uniformly).
     pub styles: Vec<TownStyle>,
     /// Most street segments built over per town (drawn uniformly from 0 to this): each turns
@@ -524,6 +529,7 @@ impl Default for TownConfig {
             pedestrians_per_100m: 1.5,
             parked_fraction: 0.45,
             furniture_gap_m: [12.0, 30.0],
+            detail_gap_m: [6.0, 18.0],
             styles: TownStyle::IN_DISTRIBUTION.to_vec(),
             max_closures: 4,
             max_roundabouts: 3,
@@ -550,6 +556,7 @@ impl TownConfig {
         range("town.building_height_m", self.building_height_m, 2.0, 200.0)?;
         range("town.island_m", self.island_m, 0.5, 12.0)?;
         range("town.furniture_gap_m", self.furniture_gap_m, 1.0, 200.0)?;
+        range("town.detail_gap_m", self.detail_gap_m, 1.0, 200.0)?;
         if self.max_closures > 64 {
             return Err(Error::param(
                 "town.max_closures",
@@ -720,6 +727,7 @@ impl World {
         let mut junction_rng = SimRng::stream(seed, 0x4a55_4e43);
         let closures = draw_closures(&mut junction_rng, config, xs.len());
         let roundabouts = draw_roundabouts(&mut junction_rng, config, &xs, &ys, &closures);
+        let mut detail_rng = SimRng::stream(seed, 0x4445_5441);
         let mut statics = Vec::new();
         let pave = config.pavement_m;
         // Blocks between consecutive streets; a closed segment joins the blocks on its sides.
@@ -834,6 +842,14 @@ impl World {
                         }
                     }
                     along += rng.range(config.furniture_gap_m[0], config.furniture_gap_m[1]);
+                }
+                let mut along = lo + detail_rng.range(2.0, 10.0);
+                while along < hi {
+                    if !cross.iter().any(|&c| (along - c).abs() < 6.0) && !built_over(along) {
+                        let at = |d: f64| place(along, kerb + side * d);
+                        street_detail(&mut detail_rng, at, heading, pave, &mut statics);
+                    }
+                    along += detail_rng.range(config.detail_gap_m[0], config.detail_gap_m[1]);
                 }
                 // Traffic: one lane per side, travelling on the right-hand side of the road.
                 let lane = s.centre + side * 0.25 * s.road_m;
@@ -1129,6 +1145,47 @@ fn roundabout_island(rng: &mut SimRng, r: &Roundabout, out: &mut Vec<Object>) {
 }
 
 /// Adds buildings, walls, fences and glass fronts to one block `[x0, y0, x1, y1]`.
+/// One small street detail on a pavement, `at(d)` being the point `d` metres in from the kerb
+/// (the pavement `pave` metres wide) and `heading` the street's direction: a sign post with its
+/// plate, a litter bin, a cycle rack with bicycles, a length of guard railing or a street
+/// cabinet. Metal and close to the kerb, each is a strong small scatterer a lidar sees too.
+fn street_detail(
+    rng: &mut SimRng,
+    at: impl Fn(f64) -> Vec2,
+    heading: f64,
+    pave: f64,
+    out: &mut Vec<Object>,
+) {
+    let (c, s) = (libm::cos(heading), libm::sin(heading));
+    let shift = |p: Vec2, along: f64| [p[0] + along * c, p[1] + along * s];
+    match rng.below(10) {
+        0..=2 => {
+            let p = at(0.4);
+            out.push(Object::disc(p, 0.05, 0.0, rng.range(2.2, 3.0), Kind::Pole));
+            // The plate faces along the street or across it.
+            let turn = if rng.chance(0.5) { 0.0 } else { std::f64::consts::FRAC_PI_2 };
+            out.push(Object::rect(p, heading + turn, 0.6, 0.04, 1.8, 2.5, Kind::Fence));
+        }
+        3 | 4 => out.push(Object::disc(at(0.5), 0.3, 0.0, 1.0, Kind::Bollard)),
+        5 => {
+            let p = at((pave - 0.8).max(0.5));
+            for k in 0..2 + rng.below(5) {
+                out.push(Object::disc(shift(p, 0.8 * k as f64), 0.25, 0.0, 1.0, Kind::Bollard));
+            }
+        }
+        6 | 7 => {
+            let length = rng.range(4.0, 15.0);
+            let p = shift(at(0.3), 0.5 * length);
+            out.push(Object::rect(p, heading, length, 0.05, 0.0, 1.1, Kind::Fence));
+        }
+        8 => {
+            let p = at((pave - 0.5).max(0.5));
+            out.push(Object::rect(p, heading, 0.8, 0.5, 0.0, 1.3, Kind::Wall));
+        }
+        _ => {}
+    }
+}
+
 fn generate_block(
     rng: &mut SimRng,
     config: &TownConfig,
