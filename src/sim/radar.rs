@@ -1295,4 +1295,49 @@ mod tests {
         assert!(runs.len() >= 3, "bright points along the facade: {runs:?}");
         assert!(runs.iter().all(|&r| r >= 2), "each spread by the beam over azimuths: {runs:?}");
     }
+
+    #[test]
+    fn a_facades_texture_is_fixed_per_piece_and_averages_to_one() {
+        let (seed, normal) = (42, [0.0, -1.0]);
+        let gain = |x: f64| facade_gain(seed, [x, 3.0], normal, 8.0, 1.5);
+        // One piece, one gain; the next piece its own; another face or object its own too.
+        assert_eq!(gain(0.1), gain(1.4));
+        assert_ne!(gain(0.1), gain(1.6));
+        assert_ne!(gain(0.1), facade_gain(seed, [0.1, 3.0], [1.0, 0.0], 8.0, 1.5));
+        assert_ne!(gain(0.1), facade_gain(seed + 1, [0.1, 3.0], normal, 8.0, 1.5));
+        let gains: Vec<f64> = (0..4000).map(|k| gain(1.5 * k as f64 + 0.7)).collect();
+        let mean = gains.iter().sum::<f64>() / gains.len() as f64;
+        assert!((0.85..1.15).contains(&mean), "log-normal of mean 1: {mean}");
+        let spread_db = {
+            let l: Vec<f64> = gains.iter().map(|g| 10.0 * g.log10()).collect();
+            let m = l.iter().sum::<f64>() / l.len() as f64;
+            (l.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / l.len() as f64).sqrt()
+        };
+        assert!((7.0..9.0).contains(&spread_db), "8 dB asked, {spread_db} dB drawn");
+    }
+
+    #[test]
+    fn a_textured_facade_seen_square_on_breaks_up_across_azimuth() {
+        // The same wall 15 m ahead, plain and textured: the azimuths within 3 dB of the
+        // brightest at the wall's range are fewer when its pieces differ.
+        let wall = Object::rect([15.0, 0.0], 0.0, 1.0, 30.0, 0.0, 8.0, Kind::Building);
+        let world = World::from_objects(vec![wall], [-50.0, -50.0, 50.0, 50.0]);
+        let scene = Scene::of(&world, vec![]);
+        let bright_rows = |facade_texture_db: f64| {
+            let c = RadarConfig {
+                facade_texture_db,
+                artefacts: Artefacts::none(),
+                ..RadarConfig::default()
+            };
+            let grid = PolarGrid::new(400, 200, 0.2).unwrap();
+            let scan = Radar::new(c, grid).unwrap().scan(&scene, [0.0, 0.0], 0.0, 1);
+            let peak = |row: &[f32]| row[60..90].iter().fold(0.0f32, |m, &v| m.max(v));
+            let peaks: Vec<f32> = scan.power.chunks_exact(200).map(peak).collect();
+            let top = peaks.iter().fold(0.0f32, |m, &v| m.max(v));
+            peaks.iter().filter(|&&p| p > 0.5 * top).count()
+        };
+        let (plain, textured) = (bright_rows(0.0), bright_rows(8.0));
+        assert!(plain >= 20, "a plain wall square on is bright over many azimuths: {plain}");
+        assert!(textured * 2 <= plain, "textured {textured} rows against plain {plain}");
+    }
 }

@@ -556,7 +556,7 @@ impl TownConfig {
         range("town.building_height_m", self.building_height_m, 2.0, 200.0)?;
         range("town.island_m", self.island_m, 0.5, 12.0)?;
         range("town.furniture_gap_m", self.furniture_gap_m, 1.0, 200.0)?;
-        range("town.detail_gap_m", self.detail_gap_m, 1.0, 200.0)?;
+        range("town.detail_gap_m", self.detail_gap_m, 1.0, 1000.0)?;
         if self.max_closures > 64 {
             return Err(Error::param(
                 "town.max_closures",
@@ -1554,6 +1554,35 @@ mod tests {
             let got_d: Vec<f64> = got.iter().map(|c| c.hit.enter_m).collect();
             assert_eq!(got_d, want);
         }
+    }
+
+    fn plates_in_band(w: &World) -> usize {
+        w.statics
+            .iter()
+            .filter(|o| o.kind == Kind::Fence && o.spans(1.2, 2.9) && o.base_m > 1.0)
+            .count()
+    }
+
+    #[test]
+    fn streets_carry_small_details_a_lidar_sees_too() {
+        let config = TownConfig { styles: vec![TownStyle::Grid], ..TownConfig::default() };
+        let town = World::generate(&config, 7).unwrap();
+        let none = TownConfig { detail_gap_m: [200.0, 200.0], ..config.clone() };
+        let bare = World::generate(&none, 7).unwrap();
+        let small = |w: &World, kind: Kind, below_m: f64| {
+            w.statics.iter().filter(|o| o.kind == kind && o.top_m <= below_m).count()
+        };
+        // Sign plates (fences of 0.6 m), bins and racks (bollards taller than 0.9 m), railings.
+        let plates = town.statics.iter().filter(|o| o.kind == Kind::Fence && o.base_m > 1.0);
+        assert!(plates.count() > 10);
+        assert!(small(&town, Kind::Bollard, 1.0) > small(&bare, Kind::Bollard, 1.0) + 20);
+        assert!(small(&town, Kind::Fence, 1.1) > small(&bare, Kind::Fence, 1.1) + 10);
+        // Drawn from their own stream: the rest of the town is the same without them.
+        let buildings = |w: &World| w.statics.iter().filter(|o| o.kind == Kind::Building).count();
+        assert_eq!(buildings(&town), buildings(&bare));
+        // Sign posts and plates reach the lidar's labelling band (1.2-2.9 m above the ground).
+        assert!(town.statics.iter().filter(|o| o.kind == Kind::Pole).any(|o| o.top_m < 3.5));
+        assert!(plates_in_band(&town) > 10);
     }
 
     #[test]
