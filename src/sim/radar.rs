@@ -1260,24 +1260,27 @@ mod tests {
         assert_ne!(glints(&moved, 3.0, 6.0), a, "another object draws its own");
     }
 
-    #[test]
-    fn glints_make_a_facade_a_chain_of_bright_arcs_across_azimuth() {
-        // A facade 15 m ahead, square to the sensor: each azimuth's peak at the wall's range,
-        // with and without dominant scatterers.
+    /// Each azimuth's peak power at the range of a facade 15 m ahead, square to the sensor,
+    /// seen by a radar of `config` (artefacts off).
+    fn square_on_wall_peaks(config: RadarConfig) -> Vec<f32> {
         let wall = Object::rect([15.0, 0.0], 0.0, 1.0, 30.0, 0.0, 8.0, Kind::Building);
         let world = World::from_objects(vec![wall], [-50.0, -50.0, 50.0, 50.0]);
         let scene = Scene::of(&world, vec![]);
+        let config = RadarConfig { artefacts: Artefacts::none(), ..config };
+        let grid = PolarGrid::new(400, 200, 0.2).unwrap();
+        let scan = Radar::new(config, grid).unwrap().scan(&scene, [0.0, 0.0], 0.0, 1);
+        let peak = |row: &[f32]| row[60..90].iter().fold(0.0f32, |m, &v| m.max(v));
+        scan.power.chunks_exact(200).map(peak).collect()
+    }
+
+    #[test]
+    fn glints_make_a_facade_a_chain_of_bright_arcs_across_azimuth() {
         let peaks = |glint_spacing_m: f64| {
-            let c = RadarConfig {
+            square_on_wall_peaks(RadarConfig {
                 glint_spacing_m,
                 glint_db: 10.0,
-                artefacts: Artefacts::none(),
                 ..RadarConfig::default()
-            };
-            let grid = PolarGrid::new(400, 200, 0.2).unwrap();
-            let scan = Radar::new(c, grid).unwrap().scan(&scene, [0.0, 0.0], 0.0, 1);
-            let peak = |row: &[f32]| row[60..90].iter().fold(0.0f32, |m, &v| m.max(v));
-            scan.power.chunks_exact(200).map(peak).collect::<Vec<f32>>()
+            })
         };
         let (plain, glinting) = (peaks(0.0), peaks(3.0));
         let brightest = plain.iter().fold(0.0f32, |m, &v| m.max(v));
@@ -1318,21 +1321,11 @@ mod tests {
 
     #[test]
     fn a_textured_facade_seen_square_on_breaks_up_across_azimuth() {
-        // The same wall 15 m ahead, plain and textured: the azimuths within 3 dB of the
-        // brightest at the wall's range are fewer when its pieces differ.
-        let wall = Object::rect([15.0, 0.0], 0.0, 1.0, 30.0, 0.0, 8.0, Kind::Building);
-        let world = World::from_objects(vec![wall], [-50.0, -50.0, 50.0, 50.0]);
-        let scene = Scene::of(&world, vec![]);
+        // The same wall, plain and textured: the azimuths above half the brightest at the
+        // wall's range are fewer when its pieces differ.
         let bright_rows = |facade_texture_db: f64| {
-            let c = RadarConfig {
-                facade_texture_db,
-                artefacts: Artefacts::none(),
-                ..RadarConfig::default()
-            };
-            let grid = PolarGrid::new(400, 200, 0.2).unwrap();
-            let scan = Radar::new(c, grid).unwrap().scan(&scene, [0.0, 0.0], 0.0, 1);
-            let peak = |row: &[f32]| row[60..90].iter().fold(0.0f32, |m, &v| m.max(v));
-            let peaks: Vec<f32> = scan.power.chunks_exact(200).map(peak).collect();
+            let peaks =
+                square_on_wall_peaks(RadarConfig { facade_texture_db, ..RadarConfig::default() });
             let top = peaks.iter().fold(0.0f32, |m, &v| m.max(v));
             peaks.iter().filter(|&&p| p > 0.5 * top).count()
         };
