@@ -16,7 +16,8 @@
 //! and, on the model's polar grid after resampling, the quantiles of the network's input
 //! ([`crate::model::input::normalise`]), the statistic the model actually sees, and its bright
 //! peaks ([`BrightPeaks`]): how many per azimuth, their tail along range and width across
-//! azimuth (real scans hold about three times the simulator's, sharper across azimuth).
+//! azimuth (the statistics the simulator's speckle, side lobes and facade texture were
+//! calibrated on: `results/realism/`).
 //!
 //! [`compare`] sets the mean and spread of each statistic over real scans against those over
 //! simulated ones and says, per statistic, whether the simulator's mean lies within the real
