@@ -1110,7 +1110,10 @@ impl Radar {
                     };
                     let a = libm::sqrt(dif[cell]);
                     let (re, im) = (a * zr + nr, a * zi + ni);
-                    power[cell] = (re * re + im * im + spe[cell] * 0.25 * rng.erlang(4)) as f32;
+                    // Specular glints fluctuate as Gamma(4); most cells hold none (no draw).
+                    let glint =
+                        if spe[cell] > 0.0 { spe[cell] * 0.25 * rng.erlang(4) } else { 0.0 };
+                    power[cell] = (re * re + im * im + glint) as f32;
                 }
             }
         } else {
@@ -1176,10 +1179,8 @@ fn correlated_field(rng: &mut SimRng, taps: &[f64], out: &mut [[f64; 2]]) {
     let n = out.len();
     let white: Vec<[f64; 2]> = (0..n + 2 * half)
         .map(|_| {
-            [
-                rng.normal() * std::f64::consts::FRAC_1_SQRT_2,
-                rng.normal() * std::f64::consts::FRAC_1_SQRT_2,
-            ]
+            let (re, im) = rng.normal_pair();
+            [re * std::f64::consts::FRAC_1_SQRT_2, im * std::f64::consts::FRAC_1_SQRT_2]
         })
         .collect();
     for (k, o) in out.iter_mut().enumerate() {

@@ -52,6 +52,16 @@ impl SimRng {
         -libm::log(product)
     }
 
+    /// Two independent standard normals from one Box-Muller draw (one `log`, one `sqrt` and one
+    /// `sincos` for both: the simulator draws two per complex speckle sample).
+    pub fn normal_pair(&mut self) -> (f64, f64) {
+        let u1 = 1.0 - self.uniform();
+        let u2 = self.uniform();
+        let r = libm::sqrt(-2.0 * libm::log(u1));
+        let (s, c) = libm::sincos(std::f64::consts::TAU * u2);
+        (r * c, r * s)
+    }
+
     /// Standard normal (Box-Muller).
     pub fn normal(&mut self) -> f64 {
         let u1 = 1.0 - self.uniform();
@@ -87,6 +97,17 @@ mod tests {
         let n = n as f64;
         assert!((se / n - 1.0).abs() < 0.01 && (se2 / n - 2.0).abs() < 0.05);
         assert!((sn / n).abs() < 0.01 && (sn2 / n - 1.0).abs() < 0.01);
+        // The two halves of a pair: each standard normal, and uncorrelated.
+        let (mut sa, mut sa2, mut sb2, mut sab) = (0.0, 0.0, 0.0, 0.0);
+        for _ in 0..n as usize {
+            let (a, b) = r.normal_pair();
+            sa += a;
+            sa2 += a * a;
+            sb2 += b * b;
+            sab += a * b;
+        }
+        assert!((sa / n).abs() < 0.01 && (sa2 / n - 1.0).abs() < 0.01);
+        assert!((sb2 / n - 1.0).abs() < 0.01 && (sab / n).abs() < 0.01);
     }
 
     #[test]

@@ -1,0 +1,92 @@
+#!/usr/bin/env bash
+# Re-runs the commands whose outputs lie in results/ (with the shipped weights of www/models/),
+# in the order they depend on each other: the detectors are tuned before Table I scores them.
+#
+#   bash scripts/results.sh                 # every step (about 50 minutes on a 2-core CPU)
+#   bash scripts/results.sh table1 real     # only some: baselines table1 realism real
+#                                           # robustness mapping towns training
+#
+# Each step writes where results/README.md says its files come from; the figures in README.md
+# and MODEL.md are read from those files by hand, so check them after a run.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/cache/radar-ism/target}"
+cargo build --release --quiet --bin radar-ism
+bin="$CARGO_TARGET_DIR/release/radar-ism"
+samples=www/samples/oxford-radar-robotcar
+
+steps=("$@")
+if [ ${#steps[@]} -eq 0 ]; then
+    steps=(baselines table1 realism real robustness mapping towns training)
+fi
+
+step() {
+    echo "== $1 ($(date -u +%H:%M:%S) UTC)"
+}
+
+for s in "${steps[@]}"; do
+    case "$s" in
+    baselines)
+        step "tune the classical detectors on the training split"
+        "$bin" tune-baselines --count 48 --seed 0 --out results/tuned-baselines.json
+        cp results/tuned-baselines.json www/models/baselines.json
+        ;;
+    table1)
+        methods=cfar-1d-polar,cfar-2d-cartesian,static-threshold,os-cfar-1d,deep-ism
+        step "Table I on 200 test frames"
+        "$bin" eval --split test --count 200 --methods "$methods" \
+            --json results/table1-test-200.json --png results/figures | tee results/table1-test-200.md
+        step "Table I on 200 frames of the held-out organic towns"
+        "$bin" eval --split ood --count 200 --methods "$methods" \
+            --json results/table1-ood-200.json | tee results/table1-ood-200.md
+        ;;
+    realism)
+        step "real scans against simulated ones"
+        "$bin" realism --real "$samples" --sim-count 40 --out results/realism
+        ;;
+    real)
+        step "label-free checks on the real scans"
+        "$bin" real-eval --real "$samples" --models deep-ism,deep-ism:fast-v1 --sim-count 24 \
+            --out results/real
+        ;;
+    robustness)
+        step "nuisances real scans show"
+        "$bin" robustness --split validation --count 48 --models deep-ism,deep-ism:fast-v1 \
+            --out results/robustness
+        ;;
+    mapping)
+        step "maps of 20 whole test drives"
+        "$bin" map-eval --split test --drives 20 --frames 40 --gamma-max 0.8,0.9 --hit-p 0.65 \
+            --out results/mapping
+        cp results/mapping/beam-model.json www/models/beam-model.json
+        step "the real scans fused with their odometry"
+        tmp=$(mktemp -d)
+        trap 'rm -rf "$tmp"' EXIT
+        "$bin" map "$samples" --poses "$samples/radar_odometry.csv" --out "$tmp/map"
+        cp "$tmp/map/map.png" results/mapping/oxford-map.png
+        cp "$tmp/map/map.yaml" results/mapping/oxford-map.yaml
+        "$bin" map "$samples" --poses "$samples/radar_odometry.csv" --gamma-max 0.9 \
+            --out "$tmp/map-gamma"
+        cp "$tmp/map-gamma/map.png" results/mapping/oxford-map-gamma0.9.png
+        ;;
+    towns)
+        step "plans of two test towns"
+        "$bin" town --split test --drive 1 --out results/figures/town-test-1.png
+        "$bin" town --split test --drive 3 --out results/figures/town-test-3.png
+        ;;
+    training)
+        step "the shipped model's training curves"
+        csvs=()
+        for f in www/models/fast-stage*.metrics.csv www/models/fast.metrics.csv; do
+            csvs+=("$f")
+        done
+        "$bin" plot-training "${csvs[@]}" --out results/figures/training-fast.png
+        ;;
+    *)
+        echo "unknown step '$s' (baselines table1 realism real robustness mapping towns training)" >&2
+        exit 2
+        ;;
+    esac
+done
+echo "== done ($(date -u +%H:%M:%S) UTC)"
