@@ -42,7 +42,7 @@ index["variants"].append(tuned)
 json.dump(index, open(f"{d}/index.json", "w"), indent=2)
 PY
 echo "== Table I on the held-out drive, after the fine-tune"
-"$bin" eval --data "$work/labelled-test/drive-000" "${tune_dirs[@]}" --models "$work/models/index.json" \
+"$bin" eval --data "$work/labelled-test/drive-000" "${tune_dirs[@]}" --index "$work/models/index.json" \
   --methods cfar-1d-polar,deep-ism,deep-ism:tuned --json "$work/after.json"
 echo "== label throughput (40 scans of the test drive)"
 for threads in 1 2; do

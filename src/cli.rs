@@ -225,7 +225,7 @@ enum Command {
         model: String,
         /// Shipped models index [default: $RADAR_ISM_MODELS, else www/models/index.json in the
         /// working directory, else in the source tree this binary was built from].
-        #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
+        #[arg(long = "index", alias = "models", value_name = "INDEX", default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
         models: PathBuf,
         /// Metres per range bin (default: guessed from the bin count).
         #[arg(long)]
@@ -253,7 +253,7 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
         /// Shipped models index.
-        #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
+        #[arg(long = "index", alias = "models", value_name = "INDEX", default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
         models: PathBuf,
         /// The deep model.
         #[arg(long, default_value = "deep-ism")]
@@ -371,7 +371,7 @@ struct EvalArgs {
     baselines: PathBuf,
     /// Shipped models index [default: $RADAR_ISM_MODELS, else www/models/index.json in the
     /// working directory, else in the source tree this binary was built from].
-    #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
+    #[arg(long = "index", alias = "models", value_name = "INDEX", default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
     models: PathBuf,
     /// Write the numbers as JSON here.
     #[arg(long)]
@@ -948,7 +948,7 @@ struct MapEvalArgs {
     #[arg(long, default_value = "results/tuned-baselines.json")]
     baselines: PathBuf,
     /// Shipped models index.
-    #[arg(long, default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
+    #[arg(long = "index", alias = "models", value_name = "INDEX", default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
     models: PathBuf,
     /// The deep model.
     #[arg(long, default_value = "deep-ism")]

@@ -75,6 +75,7 @@ fn a_missing_or_corrupt_file_is_named() {
             junk.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
+            // The index's old flag name, kept as an alias of `--index`.
             "--models",
             dir.join("none.json").to_str().unwrap(),
         ],
@@ -126,7 +127,7 @@ fn a_weights_file_that_does_not_match_its_digest_is_refused() {
             scan.to_str().unwrap(),
             "--out",
             dir.join("o").to_str().unwrap(),
-            "--models",
+            "--index",
             dir.join("index.json").to_str().unwrap(),
         ],
         "sha256",
