@@ -11,9 +11,15 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/cache/radar-ism/target}"
-cargo build --release --quiet --bin radar-ism
-bin="$CARGO_TARGET_DIR/release/radar-ism"
+# RADAR_ISM_BIN names a binary already built from this tree (e.g. while another cargo holds
+# the build directory's lock); otherwise the release binary is built first.
+if [ -n "${RADAR_ISM_BIN:-}" ]; then
+    bin="$RADAR_ISM_BIN"
+else
+    export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/cache/radar-ism/target}"
+    cargo build --release --quiet --bin radar-ism
+    bin="$CARGO_TARGET_DIR/release/radar-ism"
+fi
 samples=www/samples/oxford-radar-robotcar
 
 steps=("$@")
