@@ -3,7 +3,7 @@
 //!
 //! Why: a model trained on the simulator alone is fragile to small departures from the
 //! simulator's look that real scans show. `radar-ism robustness` (48 validation frames) on the
-//! model shipped before this module: a range tail 30 dB below each return, decaying over 8 bins
+//! model shipped before this module (the fifth stage, on the simulator of its day): a range tail 30 dB below each return, decaying over 8 bins
 //! (the simulator's own tails are within the real scans' spread, `radar-ism realism`, so this
 //! is a stress, not a correction), cut its occupied IoU from 0.402 to 0.315 and its labelled
 //! occupied cells held at p > 0.65 from 0.268 to 0.155, raising gamma there from 0.55 to 0.65;
