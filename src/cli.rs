@@ -1,7 +1,7 @@
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use radar_ism::datasets::FrameSource;
-use radar_ism::files::{write_atomic, write_npy_f32};
+use radar_ism::files::{write_atomic, write_npy_f32, write_set_atomic};
 use radar_ism::geometry::{CartesianMap, PolarScan, PolarToCartesian};
 use radar_ism::navtech::NavtechScan;
 use radar_ism::sim::{Dataset, SimConfig, Split};
@@ -908,10 +908,13 @@ fn map_drive(
     .png()?;
     // Everything is encoded before the first file is written: a failure leaves nothing.
     let json = serde_json::to_vec(&grid).map_err(|e| Error::data(e.to_string()))?;
-    write_atomic(&out.join("map.pgm"), &pgm)?;
-    write_atomic(&out.join("map.yaml"), yaml.as_bytes())?;
-    write_atomic(&out.join("map.json"), &json)?;
-    write_atomic(&out.join("map.png"), &png)?;
+    let names = ["map.pgm", "map.yaml", "map.json", "map.png"].map(|n| out.join(n));
+    write_set_atomic(&[
+        (&names[0], &pgm),
+        (&names[1], yaml.as_bytes()),
+        (&names[2], &json),
+        (&names[3], &png),
+    ])?;
     eprintln!(
         "fused {} scans into a {} x {} map of {} m cells: {}/map.pgm, map.yaml, map.json, map.png",
         found.len(),
@@ -1084,12 +1087,28 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
             ));
         }
     }
+    // What clamping and decay do, to moving objects' trails (the ghosts column) above all.
+    let unclamped = Fusion { clamp: Some([-50.0, 50.0]), ..plain };
+    let decay = Fusion { decay: 0.05, ..plain };
     sources.push((
-        format!("{}, decay 0.05 per frame", a.model),
-        Source::Deep(&deep),
-        Fusion { decay: 0.05, ..plain },
+        "CFAR beam ISM, log-odds unclamped".into(),
+        Source::Beam { detector: cfar, model: beam },
+        unclamped,
         false,
     ));
+    sources.push((
+        format!("{}, log-odds unclamped", a.model),
+        Source::Deep(&deep),
+        unclamped,
+        false,
+    ));
+    sources.push((
+        "CFAR beam ISM, decay 0.05 per frame".into(),
+        Source::Beam { detector: cfar, model: beam },
+        decay,
+        false,
+    ));
+    sources.push((format!("{}, decay 0.05 per frame", a.model), Source::Deep(&deep), decay, false));
     let noise_name = "poses with 1 % drift, 1 deg / 100 m, jitter 0.2 m / 0.5 deg";
     sources.push((
         format!("CFAR beam ISM, {noise_name}"),
@@ -1181,13 +1200,17 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         bounds.map_or("none".to_string(), |[lo, hi]| format!("[{lo}, {hi}]")),
         0.5 * (bounds_tuned.occupied_iou + bounds_tuned.free_iou),
     );
-    md.push_str("| map | occupied IoU | free IoU | truly occupied called free | unknown | ECE |\n|---|---|---|---|---|---|\n");
+    md.push_str("| map | occupied IoU | free IoU | truly occupied called free | unknown | ECE | movers' cells left occupied |\n|---|---|---|---|---|---|---|\n");
     for ((name, _, _, _), s) in sources.iter().zip(&scores) {
         md.push_str(&format!(
-            "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
-            s.occupied_iou, s.free_iou, s.wrongly_free, s.unknown, s.ece
+            "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+            s.occupied_iou, s.free_iou, s.wrongly_free, s.unknown, s.ece, s.ghosts
         ));
     }
+    md.push_str(&format!(
+        "\nMovers' cells: the {} scored cells that traffic or a pedestrian covered in some frame of its drive and no static object covers; the last column is the fraction of them the final map calls occupied (a moving object's ghost). Unclamped: log-odds bounded to [-50, 50] instead.\n",
+        totals.first().map_or(0, |c| c.swept)
+    ));
     md.push_str("\nPictures: `driveK.png` = truth (occupied white), then the first maps in the order of the table (p in grey, white occupied; never updated in blue; the drive's poses in red).\n");
     print!("{md}");
     write_atomic(&a.out.join("map-eval.md"), md.as_bytes())?;

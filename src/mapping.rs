@@ -674,6 +674,128 @@ mod tests {
         assert!((x - 3.0).abs() <= 0.5 && (y - 7.0).abs() <= 0.5, "peak at ({x}, {y})");
     }
 
+    /// A hand-made world whose truth is known exactly (a solid block and a long wall) and a
+    /// drive through it of poses at unaligned headings. Each frame's ISM is what a perfect range
+    /// sensor at the pose reports: free along every clear line of sight, occupied at the first
+    /// surface it meets, unknown behind. The fused map must then hold what was seen and nothing
+    /// else: the drive's pose-to-map transform, the filter and the sampling together.
+    #[test]
+    fn a_drive_through_a_hand_made_world_maps_what_was_seen_and_nothing_else() {
+        let occupied = |x: f64, y: f64| {
+            let block = (4.0..7.0).contains(&x) && (-3.0..2.0).contains(&y);
+            let wall = (-12.0..12.0).contains(&x) && (6.0..6.5).contains(&y);
+            block || wall
+        };
+        // Whether the segment from (x0, y0) to (x1, y1) is clear of surfaces until `short`
+        // metres before its end.
+        let clear = |x0: f64, y0: f64, x1: f64, y1: f64, short: f64| {
+            let d = (x1 - x0).hypot(y1 - y0);
+            let steps = ((d - short).max(0.0) / 0.05) as usize;
+            (0..steps).all(|s| {
+                let t = s as f64 * 0.05 / d;
+                !occupied(x0 + (x1 - x0) * t, y0 + (y1 - y0) * t)
+            })
+        };
+        let g = CartesianGrid::new(40, 40, 0.5).unwrap();
+        let reach = 7.5;
+        let perfect_ism = |pose: Pose| {
+            let (s, c) = pose.heading_rad.sin_cos();
+            let p = (0..g.len())
+                .map(|k| {
+                    // The ISM cell's centre in the sensor frame (x forward, y right), then the
+                    // world.
+                    let x = (0.5 * g.height as f64 - 0.5 - (k / g.width) as f64) * g.cell_size_m;
+                    let y = ((k % g.width) as f64 - 0.5 * g.width as f64 + 0.5) * g.cell_size_m;
+                    let (wx, wy) = (pose.x_m + x * c + y * s, pose.y_m + x * s - y * c);
+                    match () {
+                        _ if x.hypot(y) > reach => 0.5,
+                        _ if !clear(pose.x_m, pose.y_m, wx, wy, 0.35) => 0.5,
+                        _ if occupied(wx, wy) => 0.9,
+                        _ => 0.1,
+                    }
+                })
+                .collect();
+            IsmMap::from_probability(g, p).unwrap()
+        };
+        let drive = [
+            pose(-6.0, 0.0, 0.2),
+            pose(-3.0, -1.0, 0.9),
+            pose(0.0, 0.5, -0.4),
+            pose(2.0, 4.0, 2.8),
+            pose(-1.0, 3.0, 1.6),
+        ];
+        for hit_p in [None, Some(0.65)] {
+            let mut m = Mapper::new(MapperConfig { hit_p, ..small() }).unwrap();
+            for &p in &drive {
+                m.update(&perfect_ism(p), p).unwrap();
+            }
+            let cfg = m.config().clone();
+            let (prob, known) = (m.probability(), m.known());
+            let centre = |k: usize| {
+                let x = cfg.origin_m[0] + ((k % cfg.width) as f64 + 0.5) * cfg.cell_size_m;
+                let y = cfg.origin_m[1]
+                    + ((cfg.height - 1 - k / cfg.width) as f64 + 0.5) * cfg.cell_size_m;
+                (x, y)
+            };
+            let near_surface = |x: f64, y: f64, by: f64| {
+                (-4..=4).any(|i| {
+                    (-4..=4).any(|j| occupied(x + by * i as f64 / 4.0, y + by * j as f64 / 4.0))
+                })
+            };
+            let (mut called_occ, mut occ_right, mut faces, mut faces_found) = (0, 0, 0, 0);
+            let (mut clear_free, mut clear_free_found, mut wrongly_free) = (0, 0, 0);
+            for k in 0..prob.len() {
+                let (x, y) = centre(k);
+                let truth = occupied(x, y);
+                let seen_clearly = drive.iter().any(|p| {
+                    (x - p.x_m).hypot(y - p.y_m) < reach - 1.0 && clear(p.x_m, p.y_m, x, y, 0.0)
+                });
+                if prob[k] > ROS_OCCUPIED_THRESH {
+                    called_occ += 1;
+                    occ_right += near_surface(x, y, 0.5) as usize;
+                }
+                if truth && known[k] && prob[k] < ROS_FREE_THRESH {
+                    wrongly_free += 1;
+                }
+                // A face: an occupied cell one of whose neighbours a pose sees clearly.
+                let face = truth
+                    && [(0.5, 0.0), (-0.5, 0.0), (0.0, 0.5), (0.0, -0.5)].iter().any(|(dx, dy)| {
+                        !occupied(x + dx, y + dy)
+                            && drive.iter().any(|p| {
+                                (x + dx - p.x_m).hypot(y + dy - p.y_m) < reach - 1.5
+                                    && clear(p.x_m, p.y_m, x + dx, y + dy, 0.0)
+                            })
+                    });
+                if face {
+                    faces += 1;
+                    faces_found += (prob[k] > ROS_OCCUPIED_THRESH) as usize;
+                }
+                if !truth && seen_clearly && !near_surface(x, y, 1.0) {
+                    clear_free += 1;
+                    clear_free_found += (prob[k] < ROS_FREE_THRESH) as usize;
+                }
+                // Nothing is known of what no pose could see: inside the block more than a
+                // bilinear read (an ISM cell and a half) from its faces, or behind the wall.
+                if (5.2..5.8).contains(&x) && (-1.8..0.8).contains(&y) || y > 7.25 {
+                    assert!(!known[k], "{hit_p:?}: ({x}, {y}) is hidden but has p {}", prob[k]);
+                }
+            }
+            let precision = occ_right as f64 / called_occ as f64;
+            let recall = faces_found as f64 / faces as f64;
+            let free = clear_free_found as f64 / clear_free as f64;
+            // Bilinear blends a face with the free cell before it (0.82 of the faces found);
+            // hits win keeps them (0.96).
+            let want = if hit_p.is_some() { 0.9 } else { 0.75 };
+            assert!(
+                precision > 0.95,
+                "{hit_p:?}: {occ_right} of {called_occ} occupied lie on a surface"
+            );
+            assert!(recall > want, "{hit_p:?}: {faces_found} of {faces} faces seen found occupied");
+            assert!(free > 0.98, "{hit_p:?}: {clear_free_found} of {clear_free} clear cells free");
+            assert_eq!(wrongly_free, 0, "{hit_p:?}: occupied cells called free");
+        }
+    }
+
     #[test]
     fn a_high_gamma_is_dropped_and_decay_fades_towards_the_prior() {
         let g = CartesianGrid::new(40, 40, 0.5).unwrap();

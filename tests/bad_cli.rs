@@ -204,6 +204,78 @@ fn map_writes_the_ros_pair_of_the_oxford_drive_and_nothing_on_bad_poses() {
 }
 
 #[test]
+fn map_fuses_a_simulated_drive_from_its_manifest() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempdir("map-manifest");
+    let (frames, out) = (dir.join("frames"), dir.join("map"));
+    let f = frames.to_str().unwrap();
+    let r = radar_ism(&["simulate", "--split", "test", "--count", "3", "--out", f], root);
+    assert!(r.status.success(), "{}", stderr(&r));
+    let manifest = frames.join("manifest.json");
+    let o = out.to_str().unwrap();
+    let r = radar_ism(&["map", f, "--poses", manifest.to_str().unwrap(), "--out", o], root);
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(stderr(&r).contains("fused 3 scans"), "{}", stderr(&r));
+    let grid: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("map.json")).unwrap()).unwrap();
+    let data = grid["data"].as_array().unwrap();
+    assert!(data.iter().any(|v| v.as_i64() == Some(-1)), "cells beyond reach are unknown");
+    assert!(
+        data.iter().filter(|v| v.as_i64().is_some_and(|p| (0..20).contains(&p))).count() > 1000
+    );
+    // The map is laid out round the drive's own poses (the manifest's, in the town frame).
+    let origin = grid["info"]["origin"]["position"].as_array().unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&manifest).unwrap()).unwrap();
+    let x0 = manifest["frames"][0]["pose"]["x_m"].as_f64().unwrap();
+    let width = grid["info"]["width"].as_f64().unwrap() * 0.3;
+    let ox = origin[0].as_f64().unwrap();
+    assert!(ox < x0 && x0 < ox + width, "the first pose {x0} lies on the map from {ox}");
+    let leftovers: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.contains("tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn map_eval_scores_every_map_of_a_short_drive_and_refuses_an_empty_run() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = tempdir("map-eval");
+    let o = out.to_str().unwrap();
+    fails_with(&["map-eval", "--drives", "0", "--out", o], "drives");
+    fails_with(&["map-eval", "--frames", "0", "--out", o], "frames");
+    let args = ["map-eval", "--drives", "1", "--frames", "3", "--tune-drives", "1"];
+    let r = radar_ism(
+        &[&args[..], &["--gamma-max", "0.8", "--hit-p", "0.65", "--out", o]].concat(),
+        root,
+    );
+    assert!(r.status.success(), "{}", stderr(&r));
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("map-eval.json")).unwrap()).unwrap();
+    let maps = json["maps"].as_array().unwrap();
+    let names: Vec<&str> = maps.iter().map(|m| m["map"].as_str().unwrap()).collect();
+    for want in ["lidar labels", "CFAR beam ISM", "deep-ism", "deep-ism, log-odds unclamped"] {
+        assert!(names.contains(&want), "{want} missing from {names:?}");
+    }
+    for m in maps {
+        let s = &m["scores"];
+        for k in ["occupied_iou", "free_iou", "wrongly_free", "unknown", "ece", "ghosts"] {
+            let v = s[k].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&v), "{}: {k} = {v}", m["map"]);
+        }
+        assert!(s["cells"].as_u64().unwrap() > 10_000, "{}", m["map"]);
+    }
+    let md = std::fs::read_to_string(out.join("map-eval.md")).unwrap();
+    assert_eq!(
+        md.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| map")).count(),
+        maps.len()
+    );
+    assert!(out.join("drive0.png").is_file() && out.join("beam-model.json").is_file());
+}
+
+#[test]
 fn robustness_scores_every_nuisance_and_refuses_an_empty_run() {
     let out = tempdir("robustness");
     let o = out.to_str().unwrap();

@@ -71,6 +71,26 @@ function writeAtomic(file, data) {
   fs.renameSync(tmp, file);
 }
 
+/**
+ * Writes files (path -> bytes) beside each other as one set: every temporary first, the
+ * renames only once all are on disk, so a failed write leaves the previous set and no
+ * temporaries (Rust's `files::write_set_atomic`).
+ */
+function writeFilesAtomic(files) {
+  const written = [];
+  try {
+    for (const [file, data] of files) {
+      const tmp = `${file}.tmp-${process.pid}-${threadId}`;
+      written.push([tmp, file]);
+      fs.writeFileSync(tmp, data);
+    }
+  } catch (e) {
+    for (const [tmp] of written) fs.rmSync(tmp, { force: true });
+    throw e;
+  }
+  for (const [tmp, file] of written) fs.renameSync(tmp, file);
+}
+
 const PARTIAL_PREFIX = '.radar-ism-partial-';
 
 /**
@@ -356,7 +376,7 @@ async function mapMain(opts) {
     'map.png': ism.encodePngRgba(mapper.rgba(), mapper.width, mapper.height),
   };
   fs.mkdirSync(opts.outDir, { recursive: true });
-  for (const [name, data] of Object.entries(files)) writeAtomic(path.join(opts.outDir, name), data);
+  writeFilesAtomic(Object.entries(files).map(([name, data]) => [path.join(opts.outDir, name), data]));
   const summary = `fused ${scans.length} scans into a ${mapper.width} x ${mapper.height} map of ${opts.cell} m cells: ${Object.keys(files).join(', ')} in ${opts.outDir}\n`;
   process.stdout.write(summary);
   return 0;

@@ -7,7 +7,8 @@
 //! inside of objects (a cell of a footprint whose four neighbours are all occupied: no sensor
 //! sees into a building, and counting its interior would score the footprints' areas rather
 //! than the maps). Moving objects are not in the truth: a map of a drive is a map of what
-//! stays.
+//! stays. What they leave behind is scored apart: the cells some mover covered during the drive
+//! (and no static object does) that the final map still calls occupied, its ghosts.
 
 use super::{BeamModel, Mapper, MapperConfig, lidar_map};
 use crate::cfar::{CaCfar, DEFAULT_SPAN_DB};
@@ -56,6 +57,9 @@ pub struct Drive {
     pub truth: CartesianMap<u8>,
     /// The cells scored.
     pub region: Vec<bool>,
+    /// Cells a moving object (traffic, pedestrians) covered in some frame, as the sensors saw
+    /// them, and no static object covers.
+    pub swept: Vec<bool>,
     /// The map's layout (covering every pose's reach).
     pub map: MapperConfig,
 }
@@ -70,14 +74,13 @@ impl Drive {
         let reach = sim.config().polar.max_range_m();
         let map = MapperConfig::covering(&poses, reach, cell_size_m)?;
         let grid = map.grid();
-        let statics: Vec<&crate::sim::world::Object> = sim.world().statics.iter().collect();
-        let truth = crate::sim::lidar::truth(
-            &sim.config().lidar,
-            &statics,
-            map.centre_m(),
-            std::f64::consts::FRAC_PI_2,
-            &grid,
-        );
+        // Objects rasterised on the map by the rule every frame's truth uses.
+        let on_map = |objects: &[crate::sim::world::Object]| {
+            let objects: Vec<&crate::sim::world::Object> = objects.iter().collect();
+            let (centre, north) = (map.centre_m(), std::f64::consts::FRAC_PI_2);
+            crate::sim::lidar::truth(&sim.config().lidar, &objects, centre, north, &grid)
+        };
+        let truth = on_map(&sim.world().statics);
         let mut region = vec![false; grid.len()];
         for p in &poses {
             for_cells_within(&map, p, reach, |k| region[k] = true);
@@ -96,7 +99,14 @@ impl Drive {
                 }
             }
         }
-        Ok(Self { frames, truth, region, map })
+        let mut swept = vec![false; grid.len()];
+        for i in 0..frames.len() {
+            let at = on_map(&sim.movers(i));
+            for (k, &m) in at.iter().enumerate() {
+                swept[k] |= m > 0 && truth[k] == 0;
+            }
+        }
+        Ok(Self { frames, truth, region, swept, map })
     }
 
     /// The poses of the frames.
@@ -130,6 +140,8 @@ impl Drive {
             decay: how.decay,
             p_bounds: how.p_bounds,
             hit_p: how.hit_p,
+            l_min: how.clamp.map_or(self.map.l_min, |c| c[0]),
+            l_max: how.clamp.map_or(self.map.l_max, |c| c[1]),
             ..self.map.clone()
         })?;
         let poses = match &how.pose_noise {
@@ -152,6 +164,8 @@ impl Drive {
             }
             let truth = self.truth[k] > 0;
             let occ = known[k] && p > t.occupied;
+            c.swept += self.swept[k] as u64;
+            c.ghosts += (self.swept[k] && occ) as u64;
             let free = known[k] && p < t.free;
             c.cells += 1;
             c.truth_occupied += truth as u64;
@@ -185,6 +199,8 @@ pub struct Fusion {
     pub hit_p: Option<f32>,
     /// Pose errors, as odometry makes them.
     pub pose_noise: Option<PoseNoise>,
+    /// The log-odds clamp `[l_min, l_max]` instead of the map's (OctoMap's -2 / 3.5).
+    pub clamp: Option<[f32; 2]>,
 }
 
 /// Odometry-like pose errors: a drift that grows with the distance driven (position along a
@@ -273,6 +289,10 @@ pub struct MapCounts {
     pub wrongly_free: u64,
     /// Called neither.
     pub unknown: u64,
+    /// Scored cells a mover covered ([`Drive::swept`]).
+    pub swept: u64,
+    /// Of them, called occupied.
+    pub ghosts: u64,
     /// Per bin of p: sum of p, occupied count, cells (known cells only).
     pub calibration: [(f64, f64, f64); CALIBRATION_BINS],
 }
@@ -288,6 +308,8 @@ impl MapCounts {
         self.free_union += o.free_union;
         self.wrongly_free += o.wrongly_free;
         self.unknown += o.unknown;
+        self.swept += o.swept;
+        self.ghosts += o.ghosts;
         for (a, b) in self.calibration.iter_mut().zip(&o.calibration) {
             a.0 += b.0;
             a.1 += b.1;
@@ -309,6 +331,7 @@ impl MapCounts {
             free_iou: r(self.free_tp, self.free_union),
             wrongly_free: r(self.wrongly_free, self.truth_occupied),
             unknown: r(self.unknown, self.cells),
+            ghosts: r(self.ghosts, self.swept),
             ece,
             cells: self.cells,
         }
@@ -326,6 +349,8 @@ pub struct MapScores {
     pub wrongly_free: f64,
     /// Fraction of scored cells called neither.
     pub unknown: f64,
+    /// Fraction of the cells movers covered that the map still calls occupied.
+    pub ghosts: f64,
     /// Expected calibration error of the fused p against the truth (known cells).
     pub ece: f64,
     /// Scored cells.
@@ -472,6 +497,67 @@ mod tests {
         twice.merge(&c);
         assert_eq!(twice.cells, 20);
         assert_eq!(twice.scores().occupied_iou, 1.0);
+    }
+
+    #[test]
+    fn a_drive_maps_close_to_its_lidar_map_and_movers_sweep_cells_apart_from_the_truth() {
+        let cfg = SimConfig { frames_per_drive: 6, ..SimConfig::default() };
+        let sim = Dataset::new(cfg.clone(), Split::Test, 0).unwrap().drive(0).unwrap();
+        let d = Drive::simulate(&sim, 6, 0.3).unwrap();
+        let sampler = PolarToCartesian::new(cfg.polar, cfg.cartesian);
+        let t = Thresholds::default();
+        let lidar_model = BeamModel { p_occ: 0.9, p_free: 0.2, later_detections: false };
+        let lidar = d
+            .fuse(&d.isms(&Source::Lidar(lidar_model), &sampler).unwrap(), &Fusion::default())
+            .unwrap();
+        let beam = Source::Beam {
+            detector: CaCfar { guard: 1, train: 32, pfa: 1e-3 },
+            model: BeamModel { p_occ: 0.8, p_free: 0.2, later_detections: true },
+        };
+        let cfar = d.fuse(&d.isms(&beam, &sampler).unwrap(), &Fusion::default()).unwrap();
+        let (ls, cs) = (d.score(&lidar, t).scores(), d.score(&cfar, t).scores());
+        // Against each other: what the lidar map calls free, the radar map seldom calls
+        // occupied, and what it calls occupied, the radar map seldom calls free.
+        let (lp, cp) = (lidar.probability(), cfar.probability());
+        let (lk, ck) = (lidar.known(), cfar.known());
+        let both = |a: &dyn Fn(usize) -> bool, b: &dyn Fn(usize) -> bool| {
+            let n = (0..lp.len()).filter(|&k| d.region[k] && a(k)).count();
+            let m = (0..lp.len()).filter(|&k| d.region[k] && a(k) && b(k)).count();
+            (m as f64 / n.max(1) as f64, n)
+        };
+        let (free_called_occ, lidar_free) =
+            both(&|k| lk[k] && lp[k] < t.free, &|k| ck[k] && cp[k] > t.occupied);
+        let (occ_called_free, lidar_occ) =
+            both(&|k| lk[k] && lp[k] > t.occupied, &|k| ck[k] && cp[k] < t.free);
+        // A map fused with every heading turned half round must agree far less: the agreement
+        // is the poses', not chance.
+        let turned: Vec<Pose> = d
+            .poses()
+            .iter()
+            .map(|p| Pose { heading_rad: p.heading_rad + std::f64::consts::PI, ..*p })
+            .collect();
+        let mut wrong = Mapper::new(d.map.clone()).unwrap();
+        for (ism, &p) in d.isms(&beam, &sampler).unwrap().iter().zip(&turned) {
+            wrong.update(ism, p).unwrap();
+        }
+        let (wp, wk) = (wrong.probability(), wrong.known());
+        let lidar_occupied = |k: usize| lk[k] && lp[k] > t.occupied;
+        let (agree, _) = both(&lidar_occupied, &|k| ck[k] && cp[k] > t.occupied);
+        let (agree_wrong, _) = both(&lidar_occupied, &|k| wk[k] && wp[k] > t.occupied);
+        assert!(lidar_free > 1000 && lidar_occ > 100, "{lidar_free} free, {lidar_occ} occupied");
+        assert!(free_called_occ < 0.12, "{free_called_occ} of the lidar's free called occupied");
+        assert!(occ_called_free < 0.15, "{occ_called_free} of the lidar's occupied called free");
+        assert!(
+            agree > 3.0 * agree_wrong,
+            "agreement {agree}, with the poses turned {agree_wrong}"
+        );
+        assert!(ls.occupied_iou > cs.occupied_iou, "the lidar map is the upper reference");
+        // Movers leave cells apart from the truth; the lidar map, fused from instants that each
+        // see them where they are, keeps few of them.
+        let swept = d.swept.iter().filter(|&&s| s).count();
+        assert!(swept > 100, "{swept} cells swept by movers");
+        assert!((0..d.swept.len()).all(|k| !(d.swept[k] && d.truth[k] > 0)));
+        assert!(ls.ghosts < 0.2, "the lidar map keeps {} of the movers' cells", ls.ghosts);
     }
 
     #[test]

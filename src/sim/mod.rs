@@ -542,6 +542,12 @@ impl Simulator {
         lidar::scan(&self.config.lidar, &scene, origin, pose.heading_rad, lidar_seed(frame_seed))
     }
 
+    /// The moving objects (traffic, pedestrians) around the ego in frame `index`, where its
+    /// sensors see them.
+    pub fn movers(&self, index: usize) -> Vec<world::Object> {
+        self.moment(index).2.dynamics
+    }
+
     /// Frame `index`'s time, pose, scene around the ego and seed.
     fn moment(&self, index: usize) -> (f64, Pose, world::Scene<'_>, u64) {
         let t = index as f64 / self.config.frame_rate_hz;
