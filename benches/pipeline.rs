@@ -102,6 +102,18 @@ fn main() {
         hits.update(&ism, pose).unwrap();
     });
     println!("mapping: the same with hits winning above p 0.65: {hits_ms:.2} ms");
+    // One native inference of the shipped model (CPU backend), for the update's ratio to it.
+    let zoo = radar_ism::zoo::Zoo::load(&radar_ism::zoo::default_index()).unwrap();
+    let model = zoo.model("deep-ism").unwrap();
+    let scan = sim.frame(5).scan;
+    let infer_ms = median_ms(7, || {
+        let _ = radar_ism::zoo::infer_scans(&model, &[&scan]).unwrap();
+    });
+    println!(
+        "deep ISM inference, one scan, native CPU: {infer_ms:.1} ms; the map update is {:.3} of it ({:.3} with hits winning)",
+        map_ms / infer_ms,
+        hits_ms / infer_ms
+    );
 
     // The datasets' readers on one frame each (a simulated drive exported in each layout:
     // ~115,000 lidar returns), and the labelling of a Boreas scan from its sweep.

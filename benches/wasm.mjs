@@ -69,6 +69,10 @@ console.log(`wasm model inference (${v.name}, CPU, batch 1): ${out.model_inferen
   out.mapping_update_ms = await medianMs(21, () => { k += 1; mapper.update(p, { x: 0.1 * k, y: 0, yaw: 0.37 }); });
   mapper.free();
   console.log(`wasm mapping: one 600 x 600 ISM map fused into the drive map: ${out.mapping_update_ms.toFixed(2)} ms (${(out.mapping_update_ms / out.model_inference_ms).toFixed(3)} of one inference)`);
+  const hits = new ism.Mapper({ width: 1200, height: 1200, originM: [-180, -180], hitP: 0.65 });
+  out.mapping_update_hits_ms = await medianMs(21, () => { k += 1; hits.update(p, { x: 0.1 * k, y: 0, yaw: 0.37 }); });
+  hits.free();
+  console.log(`wasm mapping: the same with hits winning above p 0.65: ${out.mapping_update_hits_ms.toFixed(2)} ms (${(out.mapping_update_hits_ms / out.model_inference_ms).toFixed(3)} of one inference)`);
 }
 
 // The batch CLI over a folder of simulated scans, with 1 and 2 workers.

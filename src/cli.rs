@@ -1364,11 +1364,65 @@ fn eval(args: &EvalArgs) -> Result<()> {
             r.method, r.unobserved_just_above_half
         );
     }
+    // Each deep model against the best classical detector (by occupied IoU), with intervals:
+    // are the leads more than the drives' luck?
+    const RESAMPLES: usize = 2000;
+    let best_classical = methods
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| matches!(m, radar_ism::scoring::Method::Detector(_)))
+        .max_by(|a, b| result.observed[a.0].occupied.total_cmp(&result.observed[b.0].occupied));
+    let mut differences = Vec::new();
+    if let Some((bi, _)) = best_classical {
+        let drives = {
+            let mut d = result.drives.clone();
+            d.sort_unstable();
+            d.dedup();
+            d.len()
+        };
+        let mut md = format!(
+            "\nLeads on observed cells over the best classical detector by occupied IoU ({}), with 95 % intervals of a paired bootstrap over the {drives} drives ({RESAMPLES} resamples drawing whole drives with replacement: a drive's frames see the same streets):\n\n| | occupied | free | mean |\n|---|---|---|---|\n",
+            result.observed[bi].method
+        );
+        for (mi, m) in methods.iter().enumerate() {
+            if !matches!(m, radar_ism::scoring::Method::Deep(_)) {
+                continue;
+            }
+            let [occ, free, mean] = radar_ism::eval::paired_bootstrap(
+                &result.per_frame_observed[mi],
+                &result.per_frame_observed[bi],
+                &result.drives,
+                RESAMPLES,
+                args.seed,
+            )?;
+            let cell = |i: radar_ism::eval::Interval| {
+                format!("{:+.3} [{:+.3}, {:+.3}]", i.point, i.lo, i.hi)
+            };
+            md.push_str(&format!(
+                "| {} - {} | {} | {} | {} |\n",
+                result.observed[mi].method,
+                result.observed[bi].method,
+                cell(occ),
+                cell(free),
+                cell(mean)
+            ));
+            differences.push(serde_json::json!({
+                "method": result.observed[mi].method,
+                "against": result.observed[bi].method,
+                "occupied": occ, "free": free, "mean": mean,
+                "drives": drives, "resamples": RESAMPLES,
+            }));
+        }
+        if !differences.is_empty() {
+            print!("{md}");
+        }
+    }
     if let Some(path) = &args.json {
         let json = serde_json::json!({
             "split": args.split, "seed": args.seed, "count": args.count,
             "observed": result.observed, "truth": result.truth, "occluded": result.occluded,
             "occluded_calibration": result.occluded_calibration,
+            "leads_over_best_classical": differences,
             "note": "IoU counts accumulated over the whole split",
         });
         if let Some(dir) = path.parent() {

@@ -362,9 +362,104 @@ impl OccludedCalibration {
     }
 }
 
+/// A 95 % interval of a difference in IoU between two methods scored on the same frames.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Interval {
+    /// The difference on all the frames.
+    pub point: f64,
+    /// 2.5th percentile of the resampled differences.
+    pub lo: f64,
+    /// 97.5th percentile.
+    pub hi: f64,
+}
+
+/// How much two methods' occupied, free and mean IoU differ (`a` minus `b`), with 95 %
+/// intervals from a paired bootstrap over groups of frames: `groups[i]` names frame `i`'s
+/// drive, and a resample draws whole drives with replacement, since the frames of one drive see
+/// the same streets and are not independent. `a[i]` and `b[i]` are frame `i`'s counts.
+pub fn paired_bootstrap(
+    a: &[Confusion],
+    b: &[Confusion],
+    groups: &[usize],
+    resamples: usize,
+    seed: u64,
+) -> Result<[Interval; 3]> {
+    if a.len() != b.len() || a.len() != groups.len() || a.is_empty() || resamples == 0 {
+        return Err(crate::Error::data(format!(
+            "paired bootstrap: expected as many counts of each method as group names, and at least one frame and one resample, got {}, {}, {} and {resamples}",
+            a.len(),
+            b.len(),
+            groups.len()
+        )));
+    }
+    // Counts per drive, so that a resample adds drives, not frames.
+    let mut ids: Vec<usize> = groups.to_vec();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut per: Vec<(Confusion, Confusion)> = vec![Default::default(); ids.len()];
+    for ((x, y), g) in a.iter().zip(b).zip(groups) {
+        let k = ids.binary_search(g).expect("every group was collected");
+        per[k].0.merge(x);
+        per[k].1.merge(y);
+    }
+    let diff = |pick: &mut dyn FnMut() -> usize| {
+        let (mut x, mut y) = (Confusion::default(), Confusion::default());
+        for _ in 0..per.len() {
+            let k = pick();
+            x.merge(&per[k].0);
+            y.merge(&per[k].1);
+        }
+        [
+            x.iou_occupied() - y.iou_occupied(),
+            x.iou_free() - y.iou_free(),
+            x.iou_mean() - y.iou_mean(),
+        ]
+    };
+    let mut all = 0..per.len();
+    let point = diff(&mut || all.next().expect("one pass over the drives"));
+    let mut rng = crate::sim::rng::SimRng::new(seed);
+    let n = per.len() as u64;
+    let draws: Vec<[f64; 3]> =
+        (0..resamples).map(|_| diff(&mut || rng.below(n) as usize)).collect();
+    let interval = |j: usize| {
+        let mut v: Vec<f64> = draws.iter().map(|d| d[j]).collect();
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+        Interval { point: point[j], lo: at(0.025), hi: at(0.975) }
+    };
+    Ok([interval(0), interval(1), interval(2)])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_bootstrap_interval_holds_the_difference_and_widens_with_disagreeing_drives() {
+        let c = |tp, fp, fn_, tn| Confusion { tp, fp, fn_, tn };
+        // Method a finds 20 more of 100 occupied cells than b on every frame of four drives.
+        let a: Vec<Confusion> = (0..8).map(|_| c(60, 20, 40, 880)).collect();
+        let b: Vec<Confusion> = (0..8).map(|_| c(40, 20, 60, 880)).collect();
+        let groups: Vec<usize> = (0..8).map(|i| i / 2).collect();
+        let [occ, _, mean] = paired_bootstrap(&a, &b, &groups, 500, 1).unwrap();
+        assert!((occ.point - (0.5 - 40.0 / 120.0)).abs() < 1e-12, "{occ:?}");
+        assert!((occ.lo - occ.point).abs() < 1e-12 && (occ.hi - occ.point).abs() < 1e-12);
+        assert!(mean.point > 0.0);
+        // The same lead on average, but one drive where b wins: the interval widens round it.
+        let mut mixed = a.clone();
+        mixed[0] = c(20, 20, 80, 880);
+        mixed[1] = c(20, 20, 80, 880);
+        mixed[2] = c(100, 20, 0, 880);
+        mixed[3] = c(100, 20, 0, 880);
+        let [occ, ..] = paired_bootstrap(&mixed, &b, &groups, 2000, 1).unwrap();
+        assert!(occ.lo < occ.point && occ.point < occ.hi, "{occ:?}");
+        assert!(occ.lo < 0.1 && occ.hi > 0.2, "drives disagree, so the interval is wide: {occ:?}");
+        // One group: every resample is the whole set.
+        let [occ, ..] = paired_bootstrap(&mixed, &b, &[0; 8], 100, 1).unwrap();
+        assert_eq!((occ.lo, occ.hi), (occ.point, occ.point));
+        assert!(paired_bootstrap(&a, &b[1..], &groups, 10, 1).is_err());
+        assert!(paired_bootstrap(&a, &b, &groups, 0, 1).is_err());
+    }
 
     #[test]
     fn iou_of_a_known_confusion_matrix() {

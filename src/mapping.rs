@@ -231,6 +231,44 @@ impl Mapper {
         self.frames = 0;
     }
 
+    /// Slides the map's window by whole cells so that its centre comes as near `(x_m, y_m)` as
+    /// the cells allow (a rolling window, as ROS costmaps keep round a robot): what lies in
+    /// both windows keeps its log-odds, cells that leave are forgotten, cells that enter start
+    /// at the prior. Returns the shift in cells (east, north).
+    pub fn recentre(&mut self, x_m: f64, y_m: f64) -> Result<(i64, i64)> {
+        if !(x_m.is_finite() && y_m.is_finite() && x_m.abs() < 1e7 && y_m.abs() < 1e7) {
+            return Err(Error::data(format!("recentre at ({x_m}, {y_m}): expected finite metres")));
+        }
+        let cfg = &mut self.config;
+        let [cx, cy] = cfg.centre_m();
+        let east = ((x_m - cx) / cfg.cell_size_m).round() as i64;
+        let north = ((y_m - cy) / cfg.cell_size_m).round() as i64;
+        if east == 0 && north == 0 {
+            return Ok((0, 0));
+        }
+        let (w, h) = (cfg.width as i64, cfg.height as i64);
+        let mut moved = vec![self.prior_log_odds; self.log_odds.len()];
+        for row in 0..h {
+            // Row `row` of the new window is row `row - north` of the old one (row 0 the north).
+            let old_row = row - north;
+            if !(0..h).contains(&old_row) {
+                continue;
+            }
+            let (c0, c1) = ((-east).max(0), (w - east).min(w));
+            if c0 >= c1 {
+                continue;
+            }
+            let (to, from) = ((row * w) as usize, (old_row * w) as usize);
+            moved[to + c0 as usize..to + c1 as usize].copy_from_slice(
+                &self.log_odds[from + (c0 + east) as usize..from + (c1 + east) as usize],
+            );
+        }
+        self.log_odds = moved;
+        cfg.origin_m[0] += east as f64 * cfg.cell_size_m;
+        cfg.origin_m[1] += north as f64 * cfg.cell_size_m;
+        Ok((east, north))
+    }
+
     /// The log-odds of every cell (row 0 the northern edge).
     pub fn log_odds(&self) -> &[f32] {
         &self.log_odds
@@ -812,6 +850,53 @@ mod tests {
         d.update(&uniform(0.5), pose(0.0, 0.0, 0.0)).unwrap();
         let after: f32 = d.log_odds().iter().sum();
         assert!((after - 0.5 * before).abs() < 1e-3 * before.abs());
+    }
+
+    #[test]
+    fn a_recentred_window_keeps_what_it_shares_with_a_larger_map() {
+        // A map fused in a small window that follows the drive, against the same frames fused
+        // into one large map: wherever the small window lies at the end, it holds exactly what
+        // the large map holds there, less what it forgot when the window moved away.
+        let ism = |k: usize| {
+            let g = CartesianGrid::new(40, 40, 0.5).unwrap();
+            let p =
+                (0..g.len()).map(|i| 0.5 + 0.4 * ((i * 7 + k * 13) as f32 * 0.01).sin()).collect();
+            IsmMap::from_probability(g, p).unwrap()
+        };
+        let drive: Vec<Pose> =
+            (0..8).map(|k| pose(3.0 * k as f64, 0.5 * k as f64, 0.1 * k as f64)).collect();
+        let large = MapperConfig { width: 200, height: 120, origin_m: [-50.0, -30.0], ..small() };
+        let mut big = Mapper::new(large).unwrap();
+        let mut rolling = Mapper::new(small()).unwrap();
+        let mut moved = (0, 0);
+        for (k, p) in drive.iter().enumerate() {
+            let (e, n) = rolling.recentre(p.x_m, p.y_m).unwrap();
+            moved = (moved.0 + e, moved.1 + n);
+            rolling.update(&ism(k), *p).unwrap();
+            big.update(&ism(k), *p).unwrap();
+        }
+        assert_eq!(moved, (42, 7), "21 m east, 3.5 m north in cells of 0.5 m");
+        let c = rolling.config().clone();
+        assert_eq!(c.origin_m, [-20.0 + 21.0, -15.0 + 3.5]);
+        let last = drive.last().unwrap();
+        let (mut same, mut checked) = (0, 0);
+        for (k, &l) in rolling.log_odds().iter().enumerate() {
+            let x = c.origin_m[0] + ((k % c.width) as f64 + 0.5) * c.cell_size_m;
+            let y = c.origin_m[1] + ((c.height - 1 - k / c.width) as f64 + 0.5) * c.cell_size_m;
+            let (r, col) = big.config().cell_of(x, y).unwrap();
+            let b = big.log_odds()[r * big.config().width + col];
+            // Within reach of the last pose: seen by the frames the window held all along.
+            if (x - last.x_m).hypot(y - last.y_m) < 5.0 {
+                checked += 1;
+                same += ((l - b).abs() < 1e-5) as usize;
+            }
+        }
+        assert!(checked > 300 && same == checked, "{same} of {checked} cells as in the large map");
+        assert_eq!(rolling.recentre(c.centre_m()[0], c.centre_m()[1]).unwrap(), (0, 0));
+        assert!(rolling.recentre(f64::NAN, 0.0).is_err());
+        // A jump beyond the window forgets everything.
+        rolling.recentre(1000.0, 0.0).unwrap();
+        assert!(rolling.known().iter().all(|k| !k));
     }
 
     #[test]

@@ -6,7 +6,8 @@ use crate::cfar::{DEFAULT_SPAN_DB, Detector};
 use crate::datasets::FrameSource;
 use crate::error::Result;
 use crate::eval::{
-    Calibration, GammaBin, Masks, OccludedCalibration, RocHistogram, Row, Scores, score_frame,
+    Calibration, Confusion, GammaBin, Masks, OccludedCalibration, RocHistogram, Row, Scores,
+    score_frame,
 };
 use crate::figures::{self, Picture};
 use crate::geometry::{CartesianMap, PolarToCartesian};
@@ -47,6 +48,11 @@ pub struct Evaluation {
     pub occluded: Vec<Row>,
     /// Deep models only: `p` against the truth in occluded cells, by deciles of `gamma`.
     pub occluded_calibration: Vec<OccludedReport>,
+    /// Each method's counts on observed cells, frame by frame (`[method][frame]`, the methods'
+    /// order), for intervals ([`crate::eval::paired_bootstrap`]).
+    pub per_frame_observed: Vec<Vec<Confusion>>,
+    /// The drive of each frame ([`FrameSource::drive`]).
+    pub drives: Vec<usize>,
 }
 
 /// How a deep model's `p` sits against the truth in occluded cells (o = 0 or 2), by how
@@ -90,6 +96,8 @@ pub fn evaluate(
     let masks = Masks::new(&sampler.cartesian, sampler.polar.max_range_m());
     let has_truth = source.has_truth();
     let mut scores = vec![Scores::default(); methods.len()];
+    let mut per_frame_observed: Vec<Vec<Confusion>> =
+        vec![Vec::with_capacity(count); methods.len()];
     let mut rocs: Vec<RocHistogram> =
         methods.iter().map(|_| RocHistogram::new(0.0, 8.0, 4000)).collect();
     let mut cals: Vec<Calibration> = methods.iter().map(|_| Calibration::new(10)).collect();
@@ -156,13 +164,9 @@ pub fn evaluate(
         }
         for (mi, per_frame) in maps.iter().enumerate() {
             for (f, pred) in frames.iter().zip(per_frame) {
-                scores[mi].merge(&score_frame(
-                    pred,
-                    &f.labels,
-                    &f.observability,
-                    &f.truth,
-                    &masks,
-                )?);
+                let s = score_frame(pred, &f.labels, &f.observability, &f.truth, &masks)?;
+                per_frame_observed[mi].push(s.observed);
+                scores[mi].merge(&s);
             }
         }
         if let (Some(dir), true) = (png, start == 0) {
@@ -204,6 +208,8 @@ pub fn evaluate(
         truth: Vec::new(),
         occluded: Vec::new(),
         occluded_calibration: Vec::new(),
+        per_frame_observed,
+        drives: (0..count).map(|i| source.drive(i)).collect(),
     };
     for (mi, m) in methods.iter().enumerate() {
         let id = m.id();

@@ -4,8 +4,12 @@
 
 #![cfg(not(target_arch = "wasm32"))]
 
+mod mapper_drive;
+
 use burn::tensor::Device;
-use radar_ism::model::{Ism, IsmConfig, scans_to_tensor};
+use radar_ism::geometry::CartesianGrid;
+use radar_ism::mapping::{Mapper, MapperConfig};
+use radar_ism::model::{Ism, IsmConfig, IsmMap, scans_to_tensor};
 
 fn fixture(name: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
@@ -56,43 +60,55 @@ fn native_output_of_the_tiny_fixture_model_is_stable() {
     assert!(spread > 1e-3, "spread {spread}");
 }
 
-/// The drive of `mapper_fixture_*`: three synthetic ISM maps on the paper's grid, fused at three
-/// poses; `tests/wasm_node.rs` fuses the same through the JS API and must agree within 1e-5.
-fn synthetic_p(frame: usize) -> Vec<f32> {
-    (0..600 * 600).map(|k| 0.5 + 0.45 * (k as f32 * 1e-3 + frame as f32).sin()).collect()
-}
-
-#[test]
-fn native_fused_map_of_the_synthetic_drive_is_stable() {
-    use radar_ism::geometry::CartesianGrid;
-    use radar_ism::mapping::{Mapper, MapperConfig};
-    use radar_ism::model::IsmMap;
-    let mut m = Mapper::new(MapperConfig {
+/// The log-odds of [`mapper_drive`] fused under `options` (the deep ISM's mu and gamma, or p
+/// alone).
+fn fuse_drive(options: impl Fn(MapperConfig) -> MapperConfig, deep: bool) -> Vec<f32> {
+    let mut m = Mapper::new(options(MapperConfig {
         cell_size_m: 0.5,
         width: 120,
         height: 100,
         origin_m: [-30.0, -25.0],
         max_range_m: 20.0,
         ..MapperConfig::default()
-    })
+    }))
     .unwrap();
-    for (k, (x_m, y_m, heading_rad)) in
-        [(0.0, 0.0, 0.0), (2.0, 1.0, 0.4), (4.0, 3.0, 1.2)].into_iter().enumerate()
-    {
-        let ism = IsmMap::from_probability(CartesianGrid::paper(), synthetic_p(k)).unwrap();
+    for (k, (x_m, y_m, heading_rad)) in mapper_drive::POSES.into_iter().enumerate() {
+        let ism = if deep {
+            let (mu, gamma, p) = mapper_drive::mu_gamma_p(k);
+            IsmMap::new(CartesianGrid::paper(), mu, gamma, p).unwrap()
+        } else {
+            IsmMap::from_probability(CartesianGrid::paper(), mapper_drive::p(k)).unwrap()
+        };
         m.update(&ism, radar_ism::sim::Pose { x_m, y_m, heading_rad }).unwrap();
     }
-    let l = m.log_odds();
+    m.log_odds().to_vec()
+}
+
+/// `l` against (or, with `RADAR_ISM_BLESS`, into) the fixture `name`.
+fn check_fixture(name: &str, l: &[f32]) {
     if std::env::var("RADAR_ISM_BLESS").is_ok() {
-        std::fs::write(
-            fixture("mapper_log_odds.f32"),
-            l.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>(),
-        )
-        .unwrap();
+        std::fs::write(fixture(name), l.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>())
+            .unwrap();
     }
-    let want = f32s(&std::fs::read(fixture("mapper_log_odds.f32")).unwrap());
+    let want = f32s(&std::fs::read(fixture(name)).unwrap());
     assert_eq!(l.len(), want.len());
     let worst = l.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
-    assert!(worst < 1e-6, "the fused map moved by {worst}");
+    assert!(worst < 1e-6, "{name}: the fused map moved by {worst}");
+}
+
+#[test]
+fn native_fused_map_of_the_synthetic_drive_is_stable() {
+    let l = fuse_drive(|c| c, false);
+    check_fixture("mapper_log_odds.f32", &l);
     assert!(l.iter().filter(|v| v.abs() > 0.1).count() > 1000, "the drive updates the map");
+}
+
+#[test]
+fn native_fused_map_with_the_gamma_cut_and_hits_winning_is_stable() {
+    let l = fuse_drive(|c| MapperConfig { gamma_max: Some(0.9), hit_p: Some(0.65), ..c }, true);
+    check_fixture("mapper_gamma_hits_log_odds.f32", &l);
+    // The options change the map: cells the cut leaves alone, others where hits win.
+    let plain = fuse_drive(|c| c, true);
+    let changed = l.iter().zip(&plain).filter(|(a, b)| (*a - *b).abs() > 0.1).count();
+    assert!(changed > 1000, "{changed} cells differ from the plain fusion");
 }

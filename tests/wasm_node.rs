@@ -4,6 +4,7 @@
 
 use radar_ism::wasm;
 
+mod mapper_drive;
 mod wasm_common;
 use wasm_bindgen_test::*;
 use wasm_common::{f32a, obj, u8a};
@@ -175,17 +176,12 @@ fn the_page_asks_the_library_for_grids_and_pictures() {
 
 #[wasm_bindgen_test]
 fn the_mapper_fuses_a_drive_as_natively_and_refuses_bad_input() {
-    let synthetic_p = |frame: usize| -> Vec<f32> {
-        (0..600 * 600).map(|k| 0.5 + 0.45 * (k as f32 * 1e-3 + frame as f32).sin()).collect()
-    };
     let options = obj(serde_json::json!({
         "cellSizeM": 0.5, "width": 120, "height": 100, "originM": [-30.0, -25.0], "maxRangeM": 20.0
     }));
     let mut m = wasm::Mapper::new(options).unwrap();
-    for (k, (x, y, yaw)) in
-        [(0.0, 0.0, 0.0), (2.0, 1.0, 0.4), (4.0, 3.0, 1.2)].into_iter().enumerate()
-    {
-        m.update(f32a(&synthetic_p(k)), obj(serde_json::json!({ "x": x, "y": y, "yaw": yaw })))
+    for (k, (x, y, yaw)) in mapper_drive::POSES.into_iter().enumerate() {
+        m.update(f32a(&mapper_drive::p(k)), obj(serde_json::json!({ "x": x, "y": y, "yaw": yaw })))
             .unwrap();
     }
     assert_eq!(m.frames(), 3);
@@ -206,15 +202,65 @@ fn the_mapper_fuses_a_drive_as_natively_and_refuses_bad_input() {
     assert!(wasm::Mapper::new(obj(serde_json::json!({ "hitP": 0.4 }))).is_err());
     let pose = || obj(serde_json::json!({ "x": 0.0, "y": 0.0, "yaw": 0.0 }));
     assert!(m.update(f32a(&[0.5; 10]), pose()).is_err());
-    assert!(m.update(f32a(&synthetic_p(0)), obj(serde_json::json!({ "x": 0.0 }))).is_err());
+    assert!(m.update(f32a(&mapper_drive::p(0)), obj(serde_json::json!({ "x": 0.0 }))).is_err());
     assert!(m.update(wasm_bindgen::JsValue::from_str("p"), pose()).is_err());
-    let mut nan = synthetic_p(0);
+    let mut nan = mapper_drive::p(0);
     nan[7] = f32::NAN;
     assert!(m.update(f32a(&nan), pose()).is_err());
     assert_eq!(m.frames(), 3);
+    // The rolling window: as natively (src/mapping.rs tests), whole cells, a bad centre refused.
+    let before = m.log_odds();
+    assert_eq!(m.recentre(1.0, -0.5).unwrap(), [2.0, -1.0]);
+    assert_eq!(m.origin_m(), [-29.0, -25.5]);
+    let after = m.log_odds();
+    // New row r, column c is old row r + 1 (0.5 m further south), column c + 2 (1 m east).
+    let mut kept = 0;
+    for r in 0..99 {
+        for c in 0..118 {
+            assert_eq!(after[r * 120 + c], before[(r + 1) * 120 + c + 2], "row {r}, column {c}");
+            kept += (after[r * 120 + c] != 0.0) as usize;
+        }
+    }
+    assert!(kept > 1000, "{kept} known cells kept");
+    assert!(after[99 * 120..].iter().all(|&l| l == 0.0), "the row that entered is at the prior");
+    assert!(m.recentre(f64::NAN, 0.0).is_err());
     m.reset();
     assert_eq!(m.frames(), 0);
     assert!(m.log_odds().iter().all(|&l| l == 0.0));
+}
+
+#[wasm_bindgen_test]
+fn the_mapper_cuts_by_gamma_and_lets_hits_win_as_natively() {
+    // An OccupancyMap-shaped object (what `Ism.infer` returns): the fixture of
+    // tests/cross_platform.rs `native_fused_map_with_the_gamma_cut_and_hits_winning_is_stable`.
+    let grid = radar_ism::geometry::CartesianGrid::paper();
+    let ism = |frame: usize| {
+        let (mu, gamma, p) = mapper_drive::mu_gamma_p(frame);
+        let o = js_sys::Object::new();
+        let set = |k: &str, v: &wasm_bindgen::JsValue| {
+            js_sys::Reflect::set(&o, &k.into(), v).unwrap();
+        };
+        set("width", &(grid.width as f64).into());
+        set("height", &(grid.height as f64).into());
+        set("resolution", &grid.cell_size_m.into());
+        set("probability", &f32a(&p));
+        set("mu", &f32a(&mu));
+        set("gamma", &f32a(&gamma));
+        wasm_bindgen::JsValue::from(o)
+    };
+    let options = obj(serde_json::json!({
+        "cellSizeM": 0.5, "width": 120, "height": 100, "originM": [-30.0, -25.0],
+        "maxRangeM": 20.0, "gammaMax": 0.9, "hitP": 0.65
+    }));
+    let mut m = wasm::Mapper::new(options).unwrap();
+    for (k, (x, y, yaw)) in mapper_drive::POSES.into_iter().enumerate() {
+        m.update(ism(k), obj(serde_json::json!({ "x": x, "y": y, "yaw": yaw }))).unwrap();
+    }
+    let want = f32s(include_bytes!("fixtures/mapper_gamma_hits_log_odds.f32"));
+    let got = m.log_odds();
+    assert_eq!(got.len(), want.len());
+    let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "wasm vs native {worst}");
 }
 
 #[wasm_bindgen_test]

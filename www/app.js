@@ -117,8 +117,8 @@ function showFrame(f) {
 }
 
 // ---- The map of the drive: the library's Mapper (the binary Bayes filter, as natively) on
-// this thread, fed every simulated frame in the order shown. 1200 x 1200 cells around the
-// drive's first pose; dropped and real scans have no pose and are not fused.
+// this thread, fed every simulated frame in the order shown. 1200 x 1200 cells round the car (a
+// rolling window: `Mapper.recentre`); dropped scans have no pose and are not fused.
 const MAP_SIDE = 1200;
 let mapper = null;
 let mapOrigin = null;
@@ -158,6 +158,15 @@ function fuseIntoMap(f) {
     mapOrigin = [x - (MAP_SIDE / 2) * cell, y - (MAP_SIDE / 2) * cell];
     mapper = new ism.Mapper({ width: MAP_SIDE, height: MAP_SIDE, cellSizeM: cell, originM: mapOrigin, maxRangeM: f.size.maxRangeM, hitP: MAP_HIT_P, ...(deep ? { gammaMax: MAP_GAMMA_MAX } : {}) });
   }
+  // The window follows the car: when the radar's reach would cross its edge, it is slid (by
+  // whole cells, keeping what it shares with the old one) to centre on the car.
+  const half = (MAP_SIDE / 2) * cell - f.size.maxRangeM;
+  const [cx, cy] = [mapOrigin[0] + (MAP_SIDE / 2) * cell, mapOrigin[1] + (MAP_SIDE / 2) * cell];
+  if (Math.abs(x - cx) > half || Math.abs(y - cy) > half) {
+    mapper.recentre(x, y);
+    mapOrigin = mapper.originM;
+    state.map.recentred = (state.map.recentred ?? 0) + 1;
+  }
   try {
     mapper.update(values, { x, y, yaw });
   } catch (e) {
@@ -173,7 +182,7 @@ function fuseIntoMap(f) {
   const l = mapper.logOdds();
   let known = 0;
   for (let i = 0; i < l.length; i++) if (l[i] !== 0) known += 1;
-  state.map = { frames: mapper.frames, known, source: state.map.source };
+  state.map = { frames: mapper.frames, known, source: state.map.source, recentred: state.map.recentred ?? 0 };
   $('map-stats').textContent = `${mapper.frames} frames fused · ${(known * cell * cell / 1e4).toFixed(2)} ha observed`;
 }
 $('map-source').onchange = () => { state.map.source = $('map-source').value; resetMap(); };

@@ -439,6 +439,9 @@ pub trait FrameSource: Sync {
     fn frame(&self, index: usize) -> Result<crate::sim::Frame>;
     /// Whether frames carry the true occupancy (the simulator's), not only lidar labels.
     fn has_truth(&self) -> bool;
+    /// The drive frame `index` belongs to (frames of one drive see the same streets: a
+    /// bootstrap resamples them together).
+    fn drive(&self, index: usize) -> usize;
 }
 
 impl FrameSource for crate::sim::Dataset {
@@ -453,6 +456,9 @@ impl FrameSource for crate::sim::Dataset {
     }
     fn has_truth(&self) -> bool {
         true
+    }
+    fn drive(&self, index: usize) -> usize {
+        index / self.config.frames_per_drive
     }
 }
 
@@ -540,5 +546,9 @@ impl FrameSource for Folders {
     }
     fn has_truth(&self) -> bool {
         self.truth
+    }
+    /// Each folder is one drive (as `label` writes them).
+    fn drive(&self, index: usize) -> usize {
+        self.starts.partition_point(|&s| s <= index).saturating_sub(1)
     }
 }

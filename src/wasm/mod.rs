@@ -1403,6 +1403,15 @@ impl Mapper {
         self.inner.reset();
     }
 
+    /// Slides the map's window by whole cells so that its centre comes as near `(x, y)` (m) as
+    /// the cells allow (a rolling window round the car): what both windows share is kept,
+    /// cells that enter start at the prior. Returns the shift `[east, north]` in cells; read
+    /// `originM` again after it.
+    pub fn recentre(&mut self, x: f64, y: f64) -> Result<Vec<f64>, JsError> {
+        let (e, n) = self.inner.recentre(x, y)?;
+        Ok(vec![e as f64, n as f64])
+    }
+
     /// Frames fused since the start or the last reset.
     #[wasm_bindgen(getter)]
     pub fn frames(&self) -> usize {

@@ -173,6 +173,10 @@ test('the demo streams, draws every map and teaches', async (t) => {
     return h >>> 0;
   });
   const grownHash = await mapHash();
+  // The reset button empties the map at once (the click handler runs before any next frame).
+  const afterReset = await page.evaluate(() => { document.getElementById('map-reset').click(); return { ...window.radarIsm.map }; });
+  assert.equal(afterReset.frames, 0, `after reset: ${JSON.stringify(afterReset)}`);
+  assert.equal(afterReset.known, 0);
   const seedFrames = await page.evaluate(() => window.radarIsm.frames);
   await page.$eval('#seed', (el) => { el.value = '8'; el.dispatchEvent(new Event('change')); });
   await page.waitForFunction((n) => window.radarIsm.frames > n, seedFrames);
