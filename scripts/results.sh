@@ -46,6 +46,12 @@ for s in "${steps[@]}"; do
         step "Table I on 200 frames of the held-out organic towns"
         "$bin" eval --split ood --count 200 --methods "$methods" \
             --json results/table1-ood-200.json | tee results/table1-ood-200.md
+        # Four times the drives, for intervals a quarter as wide as the 200 frames' (5 drives).
+        step "Table I on 800 test frames and 800 organic-town frames (20 drives each)"
+        "$bin" eval --split test --count 800 --methods "$methods" \
+            --json results/table1-test-800.json | tee results/table1-test-800.md
+        "$bin" eval --split ood --count 800 --methods "$methods" \
+            --json results/table1-ood-800.json | tee results/table1-ood-800.md
         ;;
     realism)
         step "real scans against simulated ones"
