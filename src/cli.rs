@@ -1117,12 +1117,26 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         false,
     ));
     sources.push((format!("{}, {noise_name}", a.model), Source::Deep(&deep), noisy, false));
+    // The maps whose errors are drawn (`driveK_errors.png`): the CFAR beam map and the deep
+    // map of the best fusion asked for (hits win, the first gamma cut).
+    let best_deep = Fusion { hit_p: a.hit_p, gamma_max: a.gamma_max.first().copied(), ..plain };
+    let errors_drawn: Vec<usize> = sources
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, source, how, _))| match source {
+            Source::Beam { .. } => *how == plain,
+            Source::Deep(_) => *how == best_deep,
+            Source::Lidar(_) => false,
+        })
+        .map(|(k, _)| k)
+        .collect();
     let ds = Dataset::new(cfg.clone(), a.split, a.seed)?;
     let mut totals = vec![MapCounts::default(); sources.len()];
+    let mut totals_in_band = vec![MapCounts::default(); sources.len()];
     let bar = progress(a.drives, "fusing drives");
     for d in 0..a.drives {
         let drive = Drive::simulate(&ds.drive(d)?, a.frames, a.cell)?;
-        let mut row = Vec::new();
+        let (mut row, mut errors) = (Vec::new(), Vec::new());
         let grid = drive.map.grid();
         let trail: Vec<(usize, usize)> =
             drive.poses().iter().filter_map(|p| drive.map.cell_of(p.x_m, p.y_m)).collect();
@@ -1139,6 +1153,17 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
             };
             let map = drive.fuse(isms, how)?;
             totals[k].merge(&drive.score(&map, t));
+            totals_in_band[k].merge(&drive.score_against(&drive.truth_in_label_band, &map, t));
+            if d < a.pictures && errors_drawn.contains(&k) {
+                let (p, known) = (map.probability(), map.known());
+                errors.push(figures::map_errors(
+                    &drive.truth,
+                    &p,
+                    &known,
+                    &drive.region,
+                    (t.occupied, t.free),
+                )?);
+            }
             if d < a.pictures && *drawn {
                 row.push(figures::fused_map(
                     &grid,
@@ -1153,6 +1178,10 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
             write_atomic(
                 &a.out.join(format!("drive{d}.png")),
                 &figures::Picture::row(&row)?.png()?,
+            )?;
+            write_atomic(
+                &a.out.join(format!("drive{d}_errors.png")),
+                &figures::Picture::row(&errors)?.png()?,
             )?;
         }
         bar.inc(1);
@@ -1207,11 +1236,32 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
             s.occupied_iou, s.free_iou, s.wrongly_free, s.unknown, s.ece, s.ghosts
         ));
     }
+    let lidar_cfg = &cfg.lidar;
+    md.push_str(&format!(
+        "\nThe same maps against the objects that reach into the lidar labels' height band ({:.1} to {:.1} m above the ground: the paper's 0.7 m below to 1 m above the roof), what the ISMs learn to call occupied; lower objects (litter bins, cycle racks, railings, low walls and hedges) count as not occupied here. Same cells scored:\n\n| map | occupied IoU | free IoU | truly occupied called free |\n|---|---|---|---|\n",
+        lidar_cfg.roof_m - lidar_cfg.band_below_roof_m,
+        lidar_cfg.roof_m + lidar_cfg.band_above_roof_m
+    ));
+    let scores_in_band: Vec<_> = totals_in_band.iter().map(MapCounts::scores).collect();
+    for ((name, _, _, _), s) in sources.iter().zip(&scores_in_band) {
+        md.push_str(&format!(
+            "| {name} | {:.3} | {:.3} | {:.3} |\n",
+            s.occupied_iou, s.free_iou, s.wrongly_free
+        ));
+    }
     md.push_str(&format!(
         "\nMovers' cells: the {} scored cells that traffic or a pedestrian covered in some frame of its drive and no static object covers; the last column is the fraction of them the final map calls occupied (a moving object's ghost). Unclamped: log-odds bounded to [-50, 50] instead.\n",
         totals.first().map_or(0, |c| c.swept)
     ));
-    md.push_str("\nPictures: `driveK.png` = truth (occupied white), then the first maps in the order of the table (p in grey, white occupied; never updated in blue; the drive's poses in red).\n");
+    md.push_str("\nPictures: `driveK.png` = truth (occupied white), then the first maps in the order of the table (p in grey, white occupied; never updated in blue; the drive's poses in red). `driveK_errors.png` = ");
+    md.push_str(
+        &errors_drawn
+            .iter()
+            .map(|&k| format!("\"{}\"", sources[k].0))
+            .collect::<Vec<_>>()
+            .join(", then "),
+    );
+    md.push_str(" against the truth: truly occupied cells called free in red, called occupied in green, left unknown in amber; free cells called occupied in magenta, called free in dark grey; never updated in blue.\n");
     print!("{md}");
     write_atomic(&a.out.join("map-eval.md"), md.as_bytes())?;
     let json = serde_json::json!({
@@ -1221,7 +1271,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         "beam_model_training_scores": tuned,
         "deep_p_bounds": bounds,
         "deep_p_bounds_training_scores": bounds_tuned,
-        "maps": sources.iter().zip(&scores).map(|((name, _, how, _), s)| serde_json::json!({"map": name, "fusion": how, "scores": s})).collect::<Vec<_>>(),
+        "maps": sources.iter().zip(&scores).zip(&scores_in_band).map(|(((name, _, how, _), s), b)| serde_json::json!({"map": name, "fusion": how, "scores": s, "scores_in_label_band": b})).collect::<Vec<_>>(),
     });
     // The tuned beam model on its own, for the demo's map panel (www/models/beam-model.json).
     let beam_json =

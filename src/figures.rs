@@ -158,6 +158,41 @@ pub fn fused_map(
     Ok(picture)
 }
 
+/// Where a fused map is right and wrong about the truth, cell by cell (a planner's view):
+/// truly occupied cells the map calls free in red (what a planner would drive into), called
+/// occupied in green, left unknown in amber; free cells it calls occupied in magenta, free in
+/// dark grey; never updated in [`UNKNOWN_RGBA`]; outside `region` in the panel colour.
+/// Occupied means `p > occupied`, free `p < free`.
+pub fn map_errors(
+    truth: &CartesianMap<u8>,
+    p: &[f32],
+    known: &[bool],
+    region: &[bool],
+    (occupied, free): (f32, f32),
+) -> Result<Picture> {
+    let grid = truth.grid();
+    crate::error::ensure_len("p", p.len(), grid.len(), "one per cell of the truth's grid")?;
+    crate::error::ensure_len("known", known.len(), grid.len(), "one per cell")?;
+    let rgba = truth
+        .iter()
+        .zip(p)
+        .zip(known)
+        .flat_map(|((&t, &p), &k)| {
+            let (occ, fr) = (k && p > occupied, k && p < free);
+            match (t > 0, occ, fr) {
+                (true, _, true) => [230, 60, 50, 255],
+                (true, true, _) => [60, 200, 90, 255],
+                (true, ..) => [220, 170, 40, 255],
+                (false, true, _) => [200, 80, 200, 255],
+                (false, _, true) => [70, 70, 70, 255],
+                _ if !k => UNKNOWN_RGBA,
+                _ => [120, 120, 120, 255],
+            }
+        })
+        .collect();
+    Ok(Picture { width: grid.width, height: grid.height, rgba }.mask_outside(region))
+}
+
 /// A town from above, north up, `cell_m` metres per pixel: what stands in the truth band in
 /// white, what is lower (kerbs, roundabout islands' kerbs) in grey, and the drive's `route`
 /// (poses in the town frame) in red, its start marked green.
@@ -215,6 +250,24 @@ pub fn town_plan(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn map_errors_colour_each_cell_by_what_the_map_says_of_the_truth() {
+        // Two rows of three cells: the truth occupied along the first.
+        let grid = CartesianGrid::new(2, 3, 1.0).unwrap();
+        let truth = CartesianMap::new(grid, vec![1, 1, 1, 0, 0, 0]).unwrap();
+        let p = [0.1, 0.9, 0.5, 0.9, 0.1, 0.5];
+        let known = [true, true, true, true, true, false];
+        let pic = map_errors(&truth, &p, &known, &[true; 6], (0.65, 0.196)).unwrap();
+        let px: Vec<&[u8]> = pic.rgba.chunks_exact(4).collect();
+        assert_eq!(px[0], [230, 60, 50, 255], "occupied called free: red");
+        assert_eq!(px[1], [60, 200, 90, 255], "occupied called occupied: green");
+        assert_eq!(px[2], [220, 170, 40, 255], "occupied left unknown: amber");
+        assert_eq!(px[3], [200, 80, 200, 255], "free called occupied: magenta");
+        assert_eq!(px[4], [70, 70, 70, 255]);
+        assert_eq!(px[5], UNKNOWN_RGBA);
+        assert!(map_errors(&truth, &p[1..], &known, &[true; 6], (0.65, 0.196)).is_err());
+    }
 
     #[test]
     fn cells_beyond_the_radars_reach_are_painted_as_outside() {

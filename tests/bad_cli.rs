@@ -266,13 +266,19 @@ fn map_eval_scores_every_map_of_a_short_drive_and_refuses_an_empty_run() {
             assert!((0.0..=1.0).contains(&v), "{}: {k} = {v}", m["map"]);
         }
         assert!(s["cells"].as_u64().unwrap() > 10_000, "{}", m["map"]);
+        let b = &m["scores_in_label_band"];
+        assert_eq!(b["cells"], s["cells"], "the same cells against either truth");
+        assert!(b["wrongly_free"].as_f64().unwrap() <= 1.0);
     }
     let md = std::fs::read_to_string(out.join("map-eval.md")).unwrap();
+    // Two tables: against the truth, and against the objects in the labels' band.
     assert_eq!(
         md.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| map")).count(),
-        maps.len()
+        2 * maps.len()
     );
     assert!(out.join("drive0.png").is_file() && out.join("beam-model.json").is_file());
+    assert!(out.join("drive0_errors.png").is_file());
+    assert!(md.contains("driveK_errors.png` = \"CFAR beam ISM\", then \"deep-ism, hits win above p 0.65, gamma <= 0.8\""), "{md}");
 }
 
 #[test]

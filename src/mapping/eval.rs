@@ -55,6 +55,10 @@ pub struct Drive {
     pub frames: Vec<Frame>,
     /// The town's true static occupancy on the map's grid.
     pub truth: CartesianMap<u8>,
+    /// The same for the objects that reach into the lidar labels' height band (the paper's
+    /// 0.7 m below to 1 m above the roof): what the ISMs were trained to call occupied. Lower
+    /// objects (bins, cycle racks, low walls, much of a parked car's body) are in `truth` only.
+    pub truth_in_label_band: CartesianMap<u8>,
     /// The cells scored.
     pub region: Vec<bool>,
     /// Cells a moving object (traffic, pedestrians) covered in some frame, as the sensors saw
@@ -75,12 +79,18 @@ impl Drive {
         let map = MapperConfig::covering(&poses, reach, cell_size_m)?;
         let grid = map.grid();
         // Objects rasterised on the map by the rule every frame's truth uses.
-        let on_map = |objects: &[crate::sim::world::Object]| {
+        let lidar = &sim.config().lidar;
+        let on_map_in = |band: [f64; 2], objects: &[crate::sim::world::Object]| {
             let objects: Vec<&crate::sim::world::Object> = objects.iter().collect();
             let (centre, north) = (map.centre_m(), std::f64::consts::FRAC_PI_2);
-            crate::sim::lidar::truth(&sim.config().lidar, &objects, centre, north, &grid)
+            let cfg = crate::sim::lidar::LidarConfig { truth_band_m: band, ..lidar.clone() };
+            crate::sim::lidar::truth(&cfg, &objects, centre, north, &grid)
         };
+        let on_map = |objects: &[crate::sim::world::Object]| on_map_in(lidar.truth_band_m, objects);
         let truth = on_map(&sim.world().statics);
+        let label_band =
+            [lidar.roof_m - lidar.band_below_roof_m, lidar.roof_m + lidar.band_above_roof_m];
+        let truth_in_label_band = on_map_in(label_band, &sim.world().statics);
         let mut region = vec![false; grid.len()];
         for p in &poses {
             for_cells_within(&map, p, reach, |k| region[k] = true);
@@ -106,7 +116,7 @@ impl Drive {
                 swept[k] |= m > 0 && truth[k] == 0;
             }
         }
-        Ok(Self { frames, truth, region, swept, map })
+        Ok(Self { frames, truth, truth_in_label_band, region, swept, map })
     }
 
     /// The poses of the frames.
@@ -156,13 +166,23 @@ impl Drive {
 
     /// The counts of a fused map against the truth.
     pub fn score(&self, map: &Mapper, t: Thresholds) -> MapCounts {
+        self.score_against(&self.truth, map, t)
+    }
+
+    /// The counts of a fused map against `truth` (one of the drive's) in the scored region.
+    pub fn score_against(
+        &self,
+        truth: &CartesianMap<u8>,
+        map: &Mapper,
+        t: Thresholds,
+    ) -> MapCounts {
         let mut c = MapCounts::default();
         let known = map.known();
         for (k, p) in map.probability().into_iter().enumerate() {
             if !self.region[k] {
                 continue;
             }
-            let truth = self.truth[k] > 0;
+            let truth = truth[k] > 0;
             let occ = known[k] && p > t.occupied;
             c.swept += self.swept[k] as u64;
             c.ghosts += (self.swept[k] && occ) as u64;
