@@ -344,6 +344,11 @@ impl Mapper {
         // Increments above this are hits (`hit_p`); infinity: none is. (Above `p_bounds`' upper
         // bound nothing is a hit: the increments are clamped below it.)
         let hit = cfg.hit_p.map_or(f32::INFINITY, |h| logit(h) - l0);
+        // Which ISM cells are hits, once per ISM cell: a map cell then asks four bytes whether
+        // it reads one, and takes the maximum (`f32::max`, many instructions in wasm where it
+        // must skip NaN) only when it does.
+        let is_hit: Vec<bool> =
+            if hit.is_finite() { increment.iter().map(|&v| v > hit).collect() } else { Vec::new() };
         for row in r0..=r1 {
             let wy = cfg.origin_m[1] + (cfg.height as f64 - 0.5 - row as f64) * cs - pose.y_m;
             if wy.abs() > reach {
@@ -363,27 +368,35 @@ impl Mapper {
             let (x, y) = (wx * fwd[0] + wy * fwd[1], wx * right[0] + wy * right[1]);
             let (fr0, fc0) = (0.5 * ih - 0.5 - x / ics, y / ics + 0.5 * iw - 0.5);
             let cells = &mut self.log_odds[row * cfg.width + c0..=row * cfg.width + c1];
-            for (n, l) in cells.iter_mut().enumerate() {
-                let (fr, fc) = (fr0 + n as f64 * step_r, fc0 + n as f64 * step_c);
-                if !(fr >= 0.0 && fc >= 0.0 && fr < ih - 1.0 && fc < iw - 1.0) {
-                    continue;
-                }
+            // The ISM position is affine (so monotonic) in n: the cells whose four ISM
+            // neighbours all lie inside the ISM grid are one run, found from both ends, and the
+            // loop over it needs no test.
+            let at = |n: usize| (fr0 + n as f64 * step_r, fc0 + n as f64 * step_c);
+            let inside = |n: usize| {
+                let (fr, fc) = at(n);
+                fr >= 0.0 && fc >= 0.0 && fr < ih - 1.0 && fc < iw - 1.0
+            };
+            let Some(start) = (0..cells.len()).find(|&n| inside(n)) else {
+                continue;
+            };
+            let end = (start..cells.len()).rev().find(|&n| inside(n)).expect("start is inside");
+            for (n, l) in cells.iter_mut().enumerate().take(end + 1).skip(start) {
+                let (fr, fc) = at(n);
                 let (r, c) = (fr as usize, fc as usize);
                 let (dr, dc) = ((fr - r as f64) as f32, (fc - c as f64) as f32);
                 let k = r * g.width + c;
-                let four = [
-                    increment[k],
-                    increment[k + 1],
-                    increment[k + g.width],
-                    increment[k + g.width + 1],
-                ];
-                let blend = (1.0 - dr) * ((1.0 - dc) * four[0] + dc * four[1])
-                    + dr * ((1.0 - dc) * four[2] + dc * four[3]);
-                let v = if hit.is_finite() {
-                    let most = four.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                    if most > hit { most } else { blend }
+                // The 2 x 2 ISM cells round the point, through one slice of known length: one
+                // bounds check instead of four (eight with hits).
+                let (w, block) = (g.width, &increment[k..k + g.width + 2]);
+                let four = [block[0], block[1], block[w], block[w + 1]];
+                let v = if !is_hit.is_empty() && {
+                    let h = &is_hit[k..k + w + 2];
+                    h[0] | h[1] | h[w] | h[w + 1]
+                } {
+                    four.iter().copied().fold(f32::NEG_INFINITY, f32::max)
                 } else {
-                    blend
+                    (1.0 - dr) * ((1.0 - dc) * four[0] + dc * four[1])
+                        + dr * ((1.0 - dc) * four[2] + dc * four[3])
                 };
                 if v.is_nan() {
                     continue;

@@ -168,8 +168,16 @@ fn options<T: serde::de::DeserializeOwned + serde::Serialize>(
     })?;
     let given: serde_json::Value =
         serde_json::from_str(&json).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
-    let parsed: T =
-        serde_json::from_value(given.clone()).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
+    let parsed: T = serde_json::from_value(given.clone()).map_err(|e| {
+        // JSON has no NaN or Infinity: `JSON.stringify` writes them as null.
+        let why = e.to_string();
+        let hint = if why.contains("invalid type: null") {
+            " (a NaN or an Infinity arrives as null: every number must be finite)"
+        } else {
+            ""
+        };
+        JsError::new(&format!("{what}: {why}{hint}"))
+    })?;
     let known = serde_json::to_value(&parsed).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
     let mut unknown = Vec::new();
     unknown_keys(&given, &known, "", &mut unknown);

@@ -23,6 +23,8 @@ const cfar = { method: 'cfar-1d-polar', guard: 2, train: 16, pfa: 1e-3 };
 // Built once: a drive holds a town, and JS does not free wasm objects it drops.
 const drive = new ism.Drive(1, {});
 const accumulator = new ism.IouAccumulator();
+const mapper = new ism.Mapper({ width: 40, height: 40, cellSizeM: 0.5, originM: [-10, -10], maxRangeM: 5 });
+const onePFrame = new Float32Array(600 * 600).fill(0.7);
 
 // What a working instance answers, checked after each storm of rejected calls.
 function stillWorks() {
@@ -32,6 +34,11 @@ function stillWorks() {
   const f = drive.frame(1);
   assert.equal(f.scan.length, 400 * 300);
   f.free();
+  // The mapper the rejected calls hit still fuses (and was not changed by them).
+  const before = mapper.frames;
+  mapper.update(onePFrame, { x: 0, y: 0, yaw: 0.3 });
+  assert.equal(mapper.frames, before + 1);
+  assert.ok(mapper.logOdds().some((l) => l > 0), 'the frame was fused');
 }
 
 function isError(e, pattern) {
@@ -97,6 +104,14 @@ const cases = [
   ['Drive.frame past the drive', () => drive.frame(100000), /index: expected an integer in \[0, 99999\]/],
   ['IouAccumulator.add of a short map', () => accumulator.add(new Uint8Array(1), map(), map(), map()), /map has 1 values/],
   ['sha256Hex of a number', () => ism.sha256Hex(5), /bytes: expected a Uint8Array, got a number/],
+  ['new Mapper with a prior of 1.5', () => new ism.Mapper({ prior: 1.5 }), /prior: expected a probability in \(0, 1\), got 1.5/],
+  ['new Mapper with an unknown option', () => new ism.Mapper({ widht: 3 }), /unknown field `widht`/],
+  ['Mapper.update of a short p', () => mapper.update(new Float32Array(10), { x: 0, y: 0, yaw: 0 }), /p has 10 values, expected 360000/],
+  ['Mapper.update without a yaw', () => mapper.update(new Float32Array(10), { x: 0, y: 0 }), /pose: missing field `yaw`/],
+  ['Mapper.update at a NaN pose', () => mapper.update(onePFrame, { x: NaN, y: 0, yaw: 0 }), /pose: .*NaN or an Infinity arrives as null/],
+  ['Mapper.update of a string', () => mapper.update('p', { x: 0, y: 0, yaw: 0 }), /ism: expected an OccupancyMap or a Float32Array of p, got a string/],
+  ['Mapper.recentre at NaN', () => mapper.recentre(NaN, 0), /recentre at \(NaN, 0\): expected finite metres/],
+  ['Mapper.covering of no poses', () => ism.Mapper.covering([], 90, 0.3), /no poses/],
 ];
 
 for (const [name, call, pattern] of cases) {
