@@ -344,11 +344,6 @@ impl Mapper {
         // Increments above this are hits (`hit_p`); infinity: none is. (Above `p_bounds`' upper
         // bound nothing is a hit: the increments are clamped below it.)
         let hit = cfg.hit_p.map_or(f32::INFINITY, |h| logit(h) - l0);
-        // Which ISM cells are hits, once per ISM cell: a map cell then asks four bytes whether
-        // it reads one, and takes the maximum (`f32::max`, many instructions in wasm where it
-        // must skip NaN) only when it does.
-        let is_hit: Vec<bool> =
-            if hit.is_finite() { increment.iter().map(|&v| v > hit).collect() } else { Vec::new() };
         for row in r0..=r1 {
             let wy = cfg.origin_m[1] + (cfg.height as f64 - 0.5 - row as f64) * cs - pose.y_m;
             if wy.abs() > reach {
@@ -386,14 +381,17 @@ impl Mapper {
                 let (dr, dc) = ((fr - r as f64) as f32, (fc - c as f64) as f32);
                 let k = r * g.width + c;
                 // The 2 x 2 ISM cells round the point, through one slice of known length: one
-                // bounds check instead of four (eight with hits).
+                // bounds check instead of four.
                 let (w, block) = (g.width, &increment[k..k + g.width + 2]);
                 let four = [block[0], block[1], block[w], block[w + 1]];
-                let v = if !is_hit.is_empty() && {
-                    let h = &is_hit[k..k + w + 2];
-                    h[0] | h[1] | h[w] | h[w + 1]
-                } {
-                    four.iter().copied().fold(f32::NEG_INFINITY, f32::max)
+                // A hit among the four (never when `hit` is infinite; NaN is never above it):
+                // four comparisons of values already loaded, no branch but this one.
+                let any_hit = (four[0] > hit) | (four[1] > hit) | (four[2] > hit) | (four[3] > hit);
+                let v = if any_hit {
+                    // The largest, skipping NaN (cells the gamma cut drops) as `f32::max` does,
+                    // in two compares each: `f32::max` is a library sequence in wasm.
+                    let most = |a: f32, b: f32| if b > a || a.is_nan() { b } else { a };
+                    most(most(four[0], four[1]), most(four[2], four[3]))
                 } else {
                     (1.0 - dr) * ((1.0 - dc) * four[0] + dc * four[1])
                         + dr * ((1.0 - dc) * four[2] + dc * four[3])
