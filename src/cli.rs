@@ -1445,8 +1445,13 @@ fn eval(args: &EvalArgs) -> Result<()> {
                 RESAMPLES,
                 args.seed,
             )?;
+            // One drive resamples to itself: no interval, not a zero-width one.
             let cell = |i: radar_ism::eval::Interval| {
-                format!("{:+.3} [{:+.3}, {:+.3}]", i.point, i.lo, i.hi)
+                if drives < 2 {
+                    format!("{:+.3} (one drive: no interval)", i.point)
+                } else {
+                    format!("{:+.3} [{:+.3}, {:+.3}]", i.point, i.lo, i.hi)
+                }
             };
             md.push_str(&format!(
                 "| {} - {} | {} | {} | {} |\n",
