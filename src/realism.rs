@@ -11,7 +11,7 @@
 //! - saturation streaks: the fraction of azimuths whose whole profile is lifted, and the mean
 //!   run of consecutive such azimuths;
 //! - continuous bright returns (walls): the mean run, in metres across azimuth, of detections
-//!   at one range;
+//!   at one range, within the bands' reach;
 //!
 //! and, on the model's polar grid after resampling, the quantiles of the network's input
 //! ([`crate::model::input::normalise`]), the statistic the model actually sees, and its bright
@@ -170,9 +170,13 @@ impl ScanStats {
             saturated.iter().filter(|&&s| s).count() as f64 / rows as f64,
         );
         push("saturation streak length (azimuths)".into(), mean_run(saturated.iter().copied()));
-        // Walls: runs across azimuth of detections at one 0.3 m range cell, in metres.
+        // Walls: runs across azimuth of detections at one 0.3 m range cell, in metres, over the
+        // bands' ranges only: a run's length in metres grows with range, so a real scan read out
+        // to 165 m against a simulated one rendered to the model's reach would compare far
+        // cells with none (the first version did: 2.18 m real against 1.27 m simulated).
         let cell = (0.3 / bin).round().max(1.0) as usize;
-        let cells = bins / cell;
+        let reach_m = BANDS_M[BANDS_M.len() - 1].1;
+        let cells = (bins / cell).min((reach_m / (cell as f64 * bin)).floor() as usize);
         let pooled: Vec<bool> = (0..rows)
             .flat_map(|i| (0..cells).map(move |c| (i, c)))
             .map(|(i, c)| {
@@ -404,6 +408,29 @@ mod tests {
                 .iter()
                 .all(|c| c.within && c.distance.abs() < 1e-9)
         );
+    }
+
+    #[test]
+    fn wall_length_counts_only_the_bands_reach() {
+        // The same scan read to 88 m and to 176 m (the extra half holding long arcs across
+        // azimuth, as a real scan's far range does) must give the same wall length.
+        let (rows, bin) = (64, 0.088);
+        let near = scan(rows, 1000, bin, 4, true);
+        let mut far_power = Vec::with_capacity(rows * 2000);
+        for i in 0..rows {
+            far_power.extend_from_slice(&near.power[i * 1000..(i + 1) * 1000]);
+            far_power.extend((0..1000).map(|b| if b == 500 { 250u8 } else { 10u8 }));
+        }
+        let grid = PolarGrid::new(rows, 2000, bin).unwrap();
+        let far = NavtechScan::from_grid(&grid, &far_power, 0, 250_000).unwrap();
+        let g = PolarGrid::new(rows, 100, 0.88).unwrap();
+        let name = "bright return length across azimuth (m)";
+        let get = |s: &NavtechScan| {
+            ScanStats::of(s, &g).unwrap().values.iter().find(|(n, _)| n == name).unwrap().1
+        };
+        let (a, b) = (get(&near), get(&far));
+        // (CFAR's training cells at the 88 m edge see the far half: a hair of difference.)
+        assert!(a > 0.0 && (a - b).abs() < 0.02 * a, "{a} vs {b}");
     }
 
     #[test]
