@@ -1430,8 +1430,15 @@ fn eval(args: &EvalArgs) -> Result<()> {
             d.dedup();
             d.len()
         };
+        let how = if drives < 2 {
+            "without an interval: the frames come from one drive, which a bootstrap over drives can only redraw as itself".to_string()
+        } else {
+            format!(
+                "with 95 % intervals of a paired bootstrap over the {drives} drives ({RESAMPLES} resamples drawing whole drives with replacement: a drive's frames see the same streets)"
+            )
+        };
         let mut md = format!(
-            "\nLeads on observed cells over the best classical detector by occupied IoU ({}), with 95 % intervals of a paired bootstrap over the {drives} drives ({RESAMPLES} resamples drawing whole drives with replacement: a drive's frames see the same streets):\n\n| | occupied | free | mean |\n|---|---|---|---|\n",
+            "\nLeads on observed cells over the best classical detector by occupied IoU ({}), {how}:\n\n| | occupied | free | mean |\n|---|---|---|---|\n",
             result.observed[bi].method
         );
         for (mi, m) in methods.iter().enumerate() {
