@@ -1770,6 +1770,7 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
         today()
     );
     let mut json = Vec::new();
+    let mut by_band: NamedCounts = Vec::new();
     for id in models.split(',').map(str::trim).filter(|s| !s.is_empty()) {
         let m = zoo.model(id)?;
         let cfg = m.model.config().clone();
@@ -1840,15 +1841,18 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
             if meets_targets(f) { "yes" } else { "no" }
         ));
         json.push(serde_json::json!({"model": id, "detections_held": f.0, "first_returns_held": total.first_returns_held(), "line_of_sight_free": f.1, "silence_occupied": f.2, "meets_targets": meets_targets(f), "counts": total, "scans": per_scan}));
+        by_band.push((format!("{id}, real scans"), total));
     }
     md.push_str("
 Pictures: `MODEL_SCAN.png` = scan (Cartesian, 0.3 m), p, gamma (0 to 2), segmentation at the median gamma (occupied / free / unknown), strict CA-CFAR detections.
 ");
     if sim_count > 0 {
-        let (table, sim_json) = proxies_on_simulated_frames(&zoo, models, sim_count)?;
+        let (table, sim_json, sim_rows) = proxies_on_simulated_frames(&zoo, models, sim_count)?;
         md.push_str(&table);
         json.push(sim_json);
+        by_band.extend(sim_rows.into_iter().map(|(id, c)| (format!("{id}, simulated"), c)));
     }
+    md.push_str(&first_returns_by_band_table(&by_band));
     write_atomic(&out.join("real-eval.md"), md.as_bytes())?;
     write_atomic(
         &out.join("real-eval.json"),
@@ -1858,6 +1862,9 @@ Pictures: `MODEL_SCAN.png` = scan (Cartesian, 0.3 m), p, gamma (0 to 2), segment
     Ok(())
 }
 
+/// Proxy counts by the map they score.
+type NamedCounts = Vec<(String, radar_ism::proxy::ProxyCounts)>;
+
 /// The same proxies on simulated Oxford frames, for the models and for two maps that know the
 /// world: the true occupancy and the lidar's occupied labels (p = 1 there, 0 elsewhere). What
 /// the truth scores is what a model that is right about the world can reach on these checks.
@@ -1865,7 +1872,7 @@ fn proxies_on_simulated_frames(
     zoo: &radar_ism::zoo::Zoo,
     models: &str,
     count: usize,
-) -> Result<(String, serde_json::Value)> {
+) -> Result<(String, serde_json::Value, NamedCounts)> {
     use radar_ism::proxy::{ProxyCounts, ProxyMasks};
     let mut cfg = SimConfig::default();
     cfg.sensor.layouts = vec![radar_ism::navtech::Layout::Oxford];
@@ -1935,7 +1942,30 @@ fn proxies_on_simulated_frames(
     Ok((
         md,
         serde_json::json!({"simulated_reference": {"frames": count, "split": "test", "sensor": "oxford", "rows": json}}),
+        rows,
     ))
+}
+
+/// Where the first returns lie and how many of each range band a map holds, real scans and
+/// simulated frames side by side: a model that holds fewer real first returns at every range
+/// transfers worse; one that holds as many per band but fewer overall meets real first
+/// returns where it holds any scan's less.
+fn first_returns_by_band_table(rows: &NamedCounts) -> String {
+    let bands = radar_ism::realism::BANDS_M;
+    let names: Vec<String> = bands.iter().map(|(lo, hi)| format!("{lo:.0}-{hi:.0} m")).collect();
+    let mut md = format!(
+        "\n## First returns by range band\n\nPer band: the share of the first-return cells that lie in it, then the fraction of them called occupied.\n\n| map, data | {} | {} |\n|---|{}\n",
+        names.iter().map(|n| format!("share {n}")).collect::<Vec<_>>().join(" | "),
+        names.iter().map(|n| format!("occupied {n}")).collect::<Vec<_>>().join(" | "),
+        "---|".repeat(2 * bands.len())
+    );
+    for (id, c) in rows {
+        let b = c.first_returns_by_band();
+        let share: Vec<String> = b.iter().map(|(s, _)| format!("{s:.3}")).collect();
+        let held: Vec<String> = b.iter().map(|(_, h)| format!("{h:.3}")).collect();
+        md.push_str(&format!("| {id} | {} | {} |\n", share.join(" | "), held.join(" | ")));
+    }
+    md
 }
 
 /// Today's date (UTC) as YYYY-MM-DD, for the provenance lines of results.

@@ -17,7 +17,9 @@
 //!   strict detection within 1 m), the fraction the model calls occupied.
 //!
 //! Each is counted over the cells of all scans and per scan, so one scan cannot hide behind
-//! the others. They are proxies, not IoU: a model could meet them and still misplace things
+//! the others; first returns are also counted per range band ([`crate::realism::BANDS_M`]),
+//! so that a model holding fewer real first returns can be told from real scans having theirs
+//! further out. They are proxies, not IoU: a model could meet them and still misplace things
 //! a lidar would show, which the paper's protocol on labelled data ([`crate::eval`]) measures.
 
 use crate::cfar::CaCfar;
@@ -45,7 +47,15 @@ pub struct ProxyMasks {
     pub line_of_sight: Vec<bool>,
     /// Cells with no return above the noise floor.
     pub silent: Vec<bool>,
+    /// Each cell's range band ([`crate::realism::BANDS_M`]'s index; [`NO_BAND`] outside them).
+    pub band: Vec<u8>,
 }
+
+/// [`ProxyMasks::band`] of a cell in none of the range bands.
+pub const NO_BAND: u8 = u8::MAX;
+
+/// Range bands of the first-return breakdown: [`crate::realism::BANDS_M`].
+pub const BANDS: usize = crate::realism::BANDS_M.len();
 
 impl ProxyMasks {
     /// The masks of `scan` for a model reading `polar` and writing through `sampler`.
@@ -118,8 +128,23 @@ impl ProxyMasks {
             first_return: sampler.sample_nearest(&first_return, false)?,
             line_of_sight: sampler.sample_nearest(&sight, false)?,
             silent: sampler.sample_nearest(&silent, false)?,
+            band: cell_bands(&sampler.cartesian),
         })
     }
+}
+
+/// The range band of every cell of `grid` (by its centre's distance from the sensor).
+fn cell_bands(grid: &crate::geometry::CartesianGrid) -> Vec<u8> {
+    let mut bands = Vec::with_capacity(grid.len());
+    for row in 0..grid.height {
+        for col in 0..grid.width {
+            let (x, y) = grid.cell_centre_m(row, col);
+            let r = x.hypot(y);
+            let band = crate::realism::BANDS_M.iter().position(|&(lo, hi)| r >= lo && r < hi);
+            bands.push(band.map_or(NO_BAND, |b| b as u8));
+        }
+    }
+    bands
 }
 
 /// Cell counts of the three proxies for one or more scans.
@@ -133,6 +158,10 @@ pub struct ProxyCounts {
     pub line_of_sight: (u64, u64),
     /// Silent cells, and those called occupied.
     pub silent: (u64, u64),
+    /// First-return cells in each range band, and those called occupied: whether a model
+    /// holds real first returns less at every range, or real scans have theirs where it holds
+    /// any scan's less.
+    pub first_return_by_band: [(u64, u64); BANDS],
 }
 
 impl ProxyCounts {
@@ -144,7 +173,16 @@ impl ProxyCounts {
                 .filter(|(m, _)| **m)
                 .fold((0u64, 0u64), |(n, k), (_, &v)| (n + 1, k + hit(v) as u64))
         };
+        let mut first_return_by_band = [(0u64, 0u64); BANDS];
+        for ((&first, &band), &v) in masks.first_return.iter().zip(&masks.band).zip(p) {
+            if first && band != NO_BAND {
+                let c = &mut first_return_by_band[band as usize];
+                c.0 += 1;
+                c.1 += (v > OCCUPIED_P) as u64;
+            }
+        }
         Self {
+            first_return_by_band,
             detected: count(&masks.detected, &|v| v > OCCUPIED_P),
             first_return: count(&masks.first_return, &|v| v > OCCUPIED_P),
             line_of_sight: count(&masks.line_of_sight, &|v| v <= OCCUPIED_P),
@@ -163,6 +201,18 @@ impl ProxyCounts {
             a.0 += b.0;
             a.1 += b.1;
         }
+        for (a, b) in self.first_return_by_band.iter_mut().zip(o.first_return_by_band) {
+            a.0 += b.0;
+            a.1 += b.1;
+        }
+    }
+
+    /// Per range band: the share of all first-return cells that lie in it, and the fraction of
+    /// its first-return cells called occupied.
+    pub fn first_returns_by_band(&self) -> [(f64, f64); BANDS] {
+        let all: u64 = self.first_return_by_band.iter().map(|c| c.0).sum();
+        let f = |k: u64, n: u64| if n == 0 { f64::NAN } else { k as f64 / n as f64 };
+        self.first_return_by_band.map(|(n, k)| (f(n, all), f(k, n)))
     }
 
     /// `(detections held, line of sight free, silence occupied)` as fractions.
@@ -206,12 +256,16 @@ mod tests {
         NavtechScan::from_grid(&grid, &power, 0, 250_000).unwrap()
     }
 
-    #[test]
-    fn masks_put_the_wall_detected_the_street_in_sight_and_behind_it_silent_or_not() {
+    /// The masks of [`walled`] on a 0.4 m grid, and that grid.
+    fn walled_masks() -> (ProxyMasks, CartesianGrid) {
         let polar = PolarGrid::new(64, 100, 0.4).unwrap();
         let sampler = PolarToCartesian::new(polar, CartesianGrid::new(200, 200, 0.4).unwrap());
-        let m = ProxyMasks::of(&walled(64, 1000, 0.04), &sampler).unwrap();
-        let g = sampler.cartesian;
+        (ProxyMasks::of(&walled(64, 1000, 0.04), &sampler).unwrap(), sampler.cartesian)
+    }
+
+    #[test]
+    fn masks_put_the_wall_detected_the_street_in_sight_and_behind_it_silent_or_not() {
+        let (m, g) = walled_masks();
         let at = |x: f64, y: f64| g.cell_of(x, y).map(|(r, c)| r * g.width + c).unwrap();
         assert!(m.detected[at(20.0, 0.0)] && m.first_return[at(20.0, 0.0)]);
         assert!(m.detected[at(32.0, 0.0)] && !m.first_return[at(32.0, 0.0)]);
@@ -233,5 +287,37 @@ mod tests {
         assert_eq!(counts.first_returns_held(), 1.0);
         assert!(counts.fractions().0 < 0.5, "{counts:?}");
         assert!(!meets_targets(f));
+    }
+
+    #[test]
+    fn first_returns_are_broken_down_by_range_band() {
+        let (m, g) = walled_masks();
+        let at = |x: f64, y: f64| g.cell_of(x, y).map(|(r, c)| r * g.width + c).unwrap();
+        assert_eq!(m.band[at(5.0, 0.0)], 0);
+        assert_eq!(m.band[at(0.0, -20.0)], 1);
+        assert_eq!(m.band[at(0.5, 0.5)], NO_BAND);
+        // The wall at 20 m is the first return: its cells in the 10-30 m band, held where
+        // the map marks them, in half of the azimuths (x > 0).
+        let p: Vec<f32> = (0..g.len())
+            .map(|i| {
+                if m.first_return[i] && g.cell_centre_m(i / g.width, i % g.width).0 > 0.0 {
+                    0.9
+                } else {
+                    0.3
+                }
+            })
+            .collect();
+        let bands = ProxyCounts::of(&p, &m).first_returns_by_band();
+        // (A noise run or two near the sensor may count as a first return too.)
+        assert!(bands[1].0 > 0.99, "{bands:?}");
+        assert!((bands[1].1 - 0.5).abs() < 0.05, "{bands:?}");
+        assert!(bands[2].0 == 0.0 && bands[3].0 == 0.0 && bands[3].1.is_nan(), "{bands:?}");
+        let mut twice = ProxyCounts::of(&p, &m);
+        twice.merge(&ProxyCounts::of(&p, &m));
+        assert_eq!(twice.first_returns_by_band()[1], bands[1]);
+        assert_eq!(
+            twice.first_return_by_band[1].0,
+            2 * ProxyCounts::of(&p, &m).first_return_by_band[1].0
+        );
     }
 }
