@@ -1770,7 +1770,7 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
         today()
     );
     let mut json = Vec::new();
-    let mut by_band: NamedCounts = Vec::new();
+    let mut by_zone: NamedCounts = Vec::new();
     for id in models.split(',').map(str::trim).filter(|s| !s.is_empty()) {
         let m = zoo.model(id)?;
         let cfg = m.model.config().clone();
@@ -1841,7 +1841,7 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
             if meets_targets(f) { "yes" } else { "no" }
         ));
         json.push(serde_json::json!({"model": id, "detections_held": f.0, "first_returns_held": total.first_returns_held(), "line_of_sight_free": f.1, "silence_occupied": f.2, "meets_targets": meets_targets(f), "counts": total, "scans": per_scan}));
-        by_band.push((format!("{id}, real scans"), total));
+        by_zone.push((format!("{id}, real scans"), total));
     }
     md.push_str("
 Pictures: `MODEL_SCAN.png` = scan (Cartesian, 0.3 m), p, gamma (0 to 2), segmentation at the median gamma (occupied / free / unknown), strict CA-CFAR detections.
@@ -1850,9 +1850,9 @@ Pictures: `MODEL_SCAN.png` = scan (Cartesian, 0.3 m), p, gamma (0 to 2), segment
         let (table, sim_json, sim_rows) = proxies_on_simulated_frames(&zoo, models, sim_count)?;
         md.push_str(&table);
         json.push(sim_json);
-        by_band.extend(sim_rows.into_iter().map(|(id, c)| (format!("{id}, simulated"), c)));
+        by_zone.extend(sim_rows.into_iter().map(|(id, c)| (format!("{id}, simulated"), c)));
     }
-    md.push_str(&first_returns_by_band_table(&by_band));
+    md.push_str(&first_returns_by_zone_table(&by_zone));
     write_atomic(&out.join("real-eval.md"), md.as_bytes())?;
     write_atomic(
         &out.join("real-eval.json"),
@@ -1946,26 +1946,27 @@ fn proxies_on_simulated_frames(
     ))
 }
 
-/// Where the first returns lie and how many of each range band a map holds, real scans and
-/// simulated frames side by side: a model that holds fewer real first returns at every range
-/// transfers worse; one that holds as many per band but fewer overall meets real first
-/// returns where it holds any scan's less.
-fn first_returns_by_band_table(rows: &NamedCounts) -> String {
-    let bands = radar_ism::realism::BANDS_M;
-    let names: Vec<String> = bands.iter().map(|(lo, hi)| format!("{lo:.0}-{hi:.0} m")).collect();
-    let mut md = format!(
-        "\n## First returns by range band\n\nPer band: the share of the first-return cells that lie in it, then the fraction of them called occupied.\n\n| map, data | {} | {} |\n|---|{}\n",
-        names.iter().map(|n| format!("share {n}")).collect::<Vec<_>>().join(" | "),
-        names.iter().map(|n| format!("occupied {n}")).collect::<Vec<_>>().join(" | "),
-        "---|".repeat(2 * bands.len())
-    );
-    for (id, c) in rows {
-        let b = c.first_returns_by_band();
-        let share: Vec<String> = b.iter().map(|(s, _)| format!("{s:.3}")).collect();
-        let held: Vec<String> = b.iter().map(|(_, h)| format!("{h:.3}")).collect();
-        md.push_str(&format!("| {id} | {} | {} |\n", share.join(" | "), held.join(" | ")));
-    }
-    md
+/// Where the first returns lie and how many of each zone (range band, along the vehicle's
+/// axis or across it) a map holds, real scans and simulated frames side by side: a model that
+/// holds fewer real first returns in every zone transfers worse; one that holds as many per
+/// zone but fewer overall meets real first returns where it holds any scan's less.
+fn first_returns_by_zone_table(rows: &NamedCounts) -> String {
+    use radar_ism::proxy::{ALONG_DEG, ZONES, zone_name};
+    let names: Vec<String> = (0..ZONES).map(zone_name).collect();
+    let header = format!("| map, data | {} |\n|---|{}\n", names.join(" | "), "---|".repeat(ZONES));
+    let table = |what: &dyn Fn(usize, &radar_ism::proxy::ProxyCounts) -> f64| {
+        let mut md = header.clone();
+        for (id, c) in rows {
+            let cells: Vec<String> = (0..ZONES).map(|z| format!("{:.3}", what(z, c))).collect();
+            md.push_str(&format!("| {id} | {} |\n", cells.join(" | ")));
+        }
+        md
+    };
+    format!(
+        "\n## First returns by zone\n\nZones: range bands, \"along\" within {ALONG_DEG} degrees of ahead or behind (the street, its facades at a grazing angle), \"across\" the rest. The share of the first-return cells in each zone:\n\n{}\nThe fraction of each zone's first-return cells called occupied:\n\n{}",
+        table(&|z, c| c.first_returns_by_zone()[z].0),
+        table(&|z, c| c.first_returns_by_zone()[z].1)
+    )
 }
 
 /// Today's date (UTC) as YYYY-MM-DD, for the provenance lines of results.

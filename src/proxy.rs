@@ -17,9 +17,9 @@
 //!   strict detection within 1 m), the fraction the model calls occupied.
 //!
 //! Each is counted over the cells of all scans and per scan, so one scan cannot hide behind
-//! the others; first returns are also counted per range band ([`crate::realism::BANDS_M`]),
-//! so that a model holding fewer real first returns can be told from real scans having theirs
-//! further out. They are proxies, not IoU: a model could meet them and still misplace things
+//! the others; first returns are also counted per zone (range band of
+//! [`crate::realism::BANDS_M`], along the street or across it), so that a model holding fewer
+//! real first returns can be told from real scans having theirs elsewhere. They are proxies, not IoU: a model could meet them and still misplace things
 //! a lidar would show, which the paper's protocol on labelled data ([`crate::eval`]) measures.
 
 use crate::cfar::CaCfar;
@@ -47,15 +47,29 @@ pub struct ProxyMasks {
     pub line_of_sight: Vec<bool>,
     /// Cells with no return above the noise floor.
     pub silent: Vec<bool>,
-    /// Each cell's range band ([`crate::realism::BANDS_M`]'s index; [`NO_BAND`] outside them).
-    pub band: Vec<u8>,
+    /// Each cell's zone ([`zone_name`]; [`NO_ZONE`] outside the range bands).
+    pub zone: Vec<u8>,
 }
 
-/// [`ProxyMasks::band`] of a cell in none of the range bands.
-pub const NO_BAND: u8 = u8::MAX;
+/// [`ProxyMasks::zone`] of a cell in none of the range bands.
+pub const NO_ZONE: u8 = u8::MAX;
 
 /// Range bands of the first-return breakdown: [`crate::realism::BANDS_M`].
 pub const BANDS: usize = crate::realism::BANDS_M.len();
+
+/// Zones of the first-return breakdown: each range band, along the vehicle's axis (within 30
+/// degrees of ahead or behind: the street a car drives, its facades seen at a grazing angle)
+/// and across it.
+pub const ZONES: usize = 2 * BANDS;
+
+/// Within this angle (degrees) of ahead or behind a cell is "along" the vehicle's axis.
+pub const ALONG_DEG: f64 = 30.0;
+
+/// The name of zone `z` ("along 10-30 m").
+pub fn zone_name(z: usize) -> String {
+    let (lo, hi) = crate::realism::BANDS_M[z % BANDS];
+    format!("{} {lo:.0}-{hi:.0} m", if z < BANDS { "along" } else { "across" })
+}
 
 impl ProxyMasks {
     /// The masks of `scan` for a model reading `polar` and writing through `sampler`.
@@ -128,23 +142,25 @@ impl ProxyMasks {
             first_return: sampler.sample_nearest(&first_return, false)?,
             line_of_sight: sampler.sample_nearest(&sight, false)?,
             silent: sampler.sample_nearest(&silent, false)?,
-            band: cell_bands(&sampler.cartesian),
+            zone: cell_zones(&sampler.cartesian),
         })
     }
 }
 
-/// The range band of every cell of `grid` (by its centre's distance from the sensor).
-fn cell_bands(grid: &crate::geometry::CartesianGrid) -> Vec<u8> {
-    let mut bands = Vec::with_capacity(grid.len());
+/// The zone of every cell of `grid` (by its centre's distance and bearing from the sensor).
+fn cell_zones(grid: &crate::geometry::CartesianGrid) -> Vec<u8> {
+    let along = ALONG_DEG.to_radians().tan();
+    let mut zones = Vec::with_capacity(grid.len());
     for row in 0..grid.height {
         for col in 0..grid.width {
             let (x, y) = grid.cell_centre_m(row, col);
             let r = x.hypot(y);
             let band = crate::realism::BANDS_M.iter().position(|&(lo, hi)| r >= lo && r < hi);
-            bands.push(band.map_or(NO_BAND, |b| b as u8));
+            let across = (y.abs() > x.abs() * along) as usize;
+            zones.push(band.map_or(NO_ZONE, |b| (across * BANDS + b) as u8));
         }
     }
-    bands
+    zones
 }
 
 /// Cell counts of the three proxies for one or more scans.
@@ -158,10 +174,10 @@ pub struct ProxyCounts {
     pub line_of_sight: (u64, u64),
     /// Silent cells, and those called occupied.
     pub silent: (u64, u64),
-    /// First-return cells in each range band, and those called occupied: whether a model
-    /// holds real first returns less at every range, or real scans have theirs where it holds
+    /// First-return cells in each zone ([`zone_name`]), and those called occupied: whether a
+    /// model holds real first returns less everywhere, or real scans have theirs where it holds
     /// any scan's less.
-    pub first_return_by_band: [(u64, u64); BANDS],
+    pub first_return_by_zone: [(u64, u64); ZONES],
 }
 
 impl ProxyCounts {
@@ -173,16 +189,16 @@ impl ProxyCounts {
                 .filter(|(m, _)| **m)
                 .fold((0u64, 0u64), |(n, k), (_, &v)| (n + 1, k + hit(v) as u64))
         };
-        let mut first_return_by_band = [(0u64, 0u64); BANDS];
-        for ((&first, &band), &v) in masks.first_return.iter().zip(&masks.band).zip(p) {
-            if first && band != NO_BAND {
-                let c = &mut first_return_by_band[band as usize];
+        let mut first_return_by_zone = [(0u64, 0u64); ZONES];
+        for ((&first, &zone), &v) in masks.first_return.iter().zip(&masks.zone).zip(p) {
+            if first && zone != NO_ZONE {
+                let c = &mut first_return_by_zone[zone as usize];
                 c.0 += 1;
                 c.1 += (v > OCCUPIED_P) as u64;
             }
         }
         Self {
-            first_return_by_band,
+            first_return_by_zone,
             detected: count(&masks.detected, &|v| v > OCCUPIED_P),
             first_return: count(&masks.first_return, &|v| v > OCCUPIED_P),
             line_of_sight: count(&masks.line_of_sight, &|v| v <= OCCUPIED_P),
@@ -201,18 +217,18 @@ impl ProxyCounts {
             a.0 += b.0;
             a.1 += b.1;
         }
-        for (a, b) in self.first_return_by_band.iter_mut().zip(o.first_return_by_band) {
+        for (a, b) in self.first_return_by_zone.iter_mut().zip(o.first_return_by_zone) {
             a.0 += b.0;
             a.1 += b.1;
         }
     }
 
-    /// Per range band: the share of all first-return cells that lie in it, and the fraction of
-    /// its first-return cells called occupied.
-    pub fn first_returns_by_band(&self) -> [(f64, f64); BANDS] {
-        let all: u64 = self.first_return_by_band.iter().map(|c| c.0).sum();
+    /// Per zone: the share of all first-return cells that lie in it, and the fraction of its
+    /// first-return cells called occupied.
+    pub fn first_returns_by_zone(&self) -> [(f64, f64); ZONES] {
+        let all: u64 = self.first_return_by_zone.iter().map(|c| c.0).sum();
         let f = |k: u64, n: u64| if n == 0 { f64::NAN } else { k as f64 / n as f64 };
-        self.first_return_by_band.map(|(n, k)| (f(n, all), f(k, n)))
+        self.first_return_by_zone.map(|(n, k)| (f(n, all), f(k, n)))
     }
 
     /// `(detections held, line of sight free, silence occupied)` as fractions.
@@ -290,34 +306,36 @@ mod tests {
     }
 
     #[test]
-    fn first_returns_are_broken_down_by_range_band() {
+    fn first_returns_are_broken_down_by_zone() {
         let (m, g) = walled_masks();
         let at = |x: f64, y: f64| g.cell_of(x, y).map(|(r, c)| r * g.width + c).unwrap();
-        assert_eq!(m.band[at(5.0, 0.0)], 0);
-        assert_eq!(m.band[at(0.0, -20.0)], 1);
-        assert_eq!(m.band[at(0.5, 0.5)], NO_BAND);
-        // The wall at 20 m is the first return: its cells in the 10-30 m band, held where
-        // the map marks them, in half of the azimuths (x > 0).
+        assert_eq!(m.zone[at(5.0, 0.0)], 0);
+        assert_eq!(zone_name(0), "along 2-10 m");
+        assert_eq!(m.zone[at(0.0, -20.0)] as usize, BANDS + 1);
+        assert_eq!(zone_name(BANDS + 1), "across 10-30 m");
+        assert_eq!(m.zone[at(-20.0, 5.0)], 1);
+        assert_eq!(m.zone[at(0.5, 0.5)], NO_ZONE);
+        // The wall at 20 m on every azimuth is the first return, in the two 10-30 m zones (a
+        // third of the bearings along, two thirds across); the map holds it ahead only.
         let p: Vec<f32> = (0..g.len())
             .map(|i| {
-                if m.first_return[i] && g.cell_centre_m(i / g.width, i % g.width).0 > 0.0 {
-                    0.9
-                } else {
-                    0.3
-                }
+                let ahead = g.cell_centre_m(i / g.width, i % g.width).0 > 0.0;
+                if m.first_return[i] && ahead { 0.9 } else { 0.3 }
             })
             .collect();
-        let bands = ProxyCounts::of(&p, &m).first_returns_by_band();
+        let zones = ProxyCounts::of(&p, &m).first_returns_by_zone();
+        let (along, across) = (zones[1], zones[BANDS + 1]);
         // (A noise run or two near the sensor may count as a first return too.)
-        assert!(bands[1].0 > 0.99, "{bands:?}");
-        assert!((bands[1].1 - 0.5).abs() < 0.05, "{bands:?}");
-        assert!(bands[2].0 == 0.0 && bands[3].0 == 0.0 && bands[3].1.is_nan(), "{bands:?}");
+        assert!(along.0 + across.0 > 0.99, "{zones:?}");
+        assert!((along.0 - 1.0 / 3.0).abs() < 0.03, "{zones:?}");
+        assert!((along.1 - 0.5).abs() < 0.05 && (across.1 - 0.5).abs() < 0.05, "{zones:?}");
+        assert!(zones[2].0 == 0.0 && zones[3].0 == 0.0 && zones[3].1.is_nan(), "{zones:?}");
         let mut twice = ProxyCounts::of(&p, &m);
         twice.merge(&ProxyCounts::of(&p, &m));
-        assert_eq!(twice.first_returns_by_band()[1], bands[1]);
+        assert_eq!(twice.first_returns_by_zone()[1], along);
         assert_eq!(
-            twice.first_return_by_band[1].0,
-            2 * ProxyCounts::of(&p, &m).first_return_by_band[1].0
+            twice.first_return_by_zone[1].0,
+            2 * ProxyCounts::of(&p, &m).first_return_by_zone[1].0
         );
     }
 }
