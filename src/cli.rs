@@ -1951,7 +1951,7 @@ fn proxies_on_simulated_frames(
 /// holds fewer real first returns in every zone transfers worse; one that holds as many per
 /// zone but fewer overall meets real first returns where it holds any scan's less.
 fn first_returns_by_zone_table(rows: &NamedCounts) -> String {
-    use radar_ism::proxy::{ALONG_DEG, ZONES, zone_name};
+    use radar_ism::proxy::{ALONG_DEG, FREE_P, OCCUPIED_P, ZONES, zone_name};
     let names: Vec<String> = (0..ZONES).map(zone_name).collect();
     let header = format!("| map, data | {} |\n|---|{}\n", names.join(" | "), "---|".repeat(ZONES));
     let table = |what: &dyn Fn(usize, &radar_ism::proxy::ProxyCounts) -> f64| {
@@ -1963,9 +1963,10 @@ fn first_returns_by_zone_table(rows: &NamedCounts) -> String {
         md
     };
     format!(
-        "\n## First returns by zone\n\nZones: range bands, \"along\" within {ALONG_DEG} degrees of ahead or behind (the street, its facades at a grazing angle), \"across\" the rest. The share of the first-return cells in each zone:\n\n{}\nThe fraction of each zone's first-return cells called occupied:\n\n{}",
-        table(&|z, c| c.first_returns_by_zone()[z].0),
-        table(&|z, c| c.first_returns_by_zone()[z].1)
+        "\n## First returns by zone\n\nZones: range bands, \"along\" within {ALONG_DEG} degrees of ahead or behind (the street, its facades at a grazing angle), \"across\" the rest. The share of the first-return cells in each zone:\n\n{}\nThe fraction of each zone's first-return cells called occupied (p > {OCCUPIED_P}):\n\n{}\nThe fraction called free (p < {FREE_P}, ROS map_server's `free_thresh`; the truth is free in many first-return cells too, where the beam smears a return across azimuth into the free space beside it):\n\n{}",
+        table(&|z, c| c.first_returns_by_zone()[z].share),
+        table(&|z, c| c.first_returns_by_zone()[z].occupied),
+        table(&|z, c| c.first_returns_by_zone()[z].free)
     )
 }
 

@@ -31,6 +31,9 @@ use crate::realism::{COUNTS_PER_DB, saturated_rows};
 /// `p` above which a cell counts as occupied (ROS map_server's default `occupied_thresh`).
 pub const OCCUPIED_P: f32 = 0.65;
 
+/// `p` below which a cell counts as free (ROS map_server's default `free_thresh`).
+pub const FREE_P: f32 = 0.196;
+
 /// The strict detector of the proxies: CA-CFAR along range on native bins at pfa 1e-6.
 pub fn strict_cfar(bin_m: f64) -> CaCfar {
     crate::realism::native_cfar(bin_m, 1e-6)
@@ -174,10 +177,32 @@ pub struct ProxyCounts {
     pub line_of_sight: (u64, u64),
     /// Silent cells, and those called occupied.
     pub silent: (u64, u64),
-    /// First-return cells in each zone ([`zone_name`]), and those called occupied: whether a
-    /// model holds real first returns less everywhere, or real scans have theirs where it holds
-    /// any scan's less.
-    pub first_return_by_zone: [(u64, u64); ZONES],
+    /// First-return cells in each zone ([`zone_name`]): whether a model holds real first
+    /// returns less everywhere, or real scans have theirs where it holds any scan's less, and
+    /// whether what it does not hold it calls unsure or free.
+    pub first_return_by_zone: [ZoneCounts; ZONES],
+}
+
+/// First-return cells of one zone.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct ZoneCounts {
+    /// First-return cells.
+    pub cells: u64,
+    /// Those called occupied (`p > OCCUPIED_P`).
+    pub occupied: u64,
+    /// Those called free (`p < FREE_P`).
+    pub free: u64,
+}
+
+/// One zone's first returns as fractions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZoneFractions {
+    /// The zone's share of all first-return cells.
+    pub share: f64,
+    /// The fraction of its first-return cells called occupied.
+    pub occupied: f64,
+    /// The fraction called free.
+    pub free: f64,
 }
 
 impl ProxyCounts {
@@ -189,12 +214,13 @@ impl ProxyCounts {
                 .filter(|(m, _)| **m)
                 .fold((0u64, 0u64), |(n, k), (_, &v)| (n + 1, k + hit(v) as u64))
         };
-        let mut first_return_by_zone = [(0u64, 0u64); ZONES];
+        let mut first_return_by_zone = [ZoneCounts::default(); ZONES];
         for ((&first, &zone), &v) in masks.first_return.iter().zip(&masks.zone).zip(p) {
             if first && zone != NO_ZONE {
                 let c = &mut first_return_by_zone[zone as usize];
-                c.0 += 1;
-                c.1 += (v > OCCUPIED_P) as u64;
+                c.cells += 1;
+                c.occupied += (v > OCCUPIED_P) as u64;
+                c.free += (v < FREE_P) as u64;
             }
         }
         Self {
@@ -218,17 +244,22 @@ impl ProxyCounts {
             a.1 += b.1;
         }
         for (a, b) in self.first_return_by_zone.iter_mut().zip(o.first_return_by_zone) {
-            a.0 += b.0;
-            a.1 += b.1;
+            a.cells += b.cells;
+            a.occupied += b.occupied;
+            a.free += b.free;
         }
     }
 
-    /// Per zone: the share of all first-return cells that lie in it, and the fraction of its
-    /// first-return cells called occupied.
-    pub fn first_returns_by_zone(&self) -> [(f64, f64); ZONES] {
-        let all: u64 = self.first_return_by_zone.iter().map(|c| c.0).sum();
+    /// Per zone: its share of all first-return cells, and the fractions of its first-return
+    /// cells called occupied and called free.
+    pub fn first_returns_by_zone(&self) -> [ZoneFractions; ZONES] {
+        let all: u64 = self.first_return_by_zone.iter().map(|c| c.cells).sum();
         let f = |k: u64, n: u64| if n == 0 { f64::NAN } else { k as f64 / n as f64 };
-        self.first_return_by_zone.map(|(n, k)| (f(n, all), f(k, n)))
+        self.first_return_by_zone.map(|c| ZoneFractions {
+            share: f(c.cells, all),
+            occupied: f(c.occupied, c.cells),
+            free: f(c.free, c.cells),
+        })
     }
 
     /// `(detections held, line of sight free, silence occupied)` as fractions.
@@ -326,16 +357,24 @@ mod tests {
         let zones = ProxyCounts::of(&p, &m).first_returns_by_zone();
         let (along, across) = (zones[1], zones[BANDS + 1]);
         // (A noise run or two near the sensor may count as a first return too.)
-        assert!(along.0 + across.0 > 0.99, "{zones:?}");
-        assert!((along.0 - 1.0 / 3.0).abs() < 0.03, "{zones:?}");
-        assert!((along.1 - 0.5).abs() < 0.05 && (across.1 - 0.5).abs() < 0.05, "{zones:?}");
-        assert!(zones[2].0 == 0.0 && zones[3].0 == 0.0 && zones[3].1.is_nan(), "{zones:?}");
+        assert!(along.share + across.share > 0.99, "{zones:?}");
+        assert!((along.share - 1.0 / 3.0).abs() < 0.03, "{zones:?}");
+        for z in [along, across] {
+            assert!((z.occupied - 0.5).abs() < 0.05, "{zones:?}");
+            // 0.3 is neither occupied nor free.
+            assert_eq!(z.free, 0.0, "{zones:?}");
+        }
+        assert!(zones[2].share == 0.0 && zones[3].share == 0.0, "{zones:?}");
+        assert!(zones[3].occupied.is_nan(), "{zones:?}");
+        // A map that calls every first return free.
+        let free = vec![0.1f32; g.len()];
+        assert_eq!(ProxyCounts::of(&free, &m).first_returns_by_zone()[1].free, 1.0);
         let mut twice = ProxyCounts::of(&p, &m);
         twice.merge(&ProxyCounts::of(&p, &m));
         assert_eq!(twice.first_returns_by_zone()[1], along);
         assert_eq!(
-            twice.first_return_by_zone[1].0,
-            2 * ProxyCounts::of(&p, &m).first_return_by_zone[1].0
+            twice.first_return_by_zone[1].cells,
+            2 * ProxyCounts::of(&p, &m).first_return_by_zone[1].cells
         );
     }
 }
