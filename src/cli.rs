@@ -1954,19 +1954,20 @@ fn first_returns_by_zone_table(rows: &NamedCounts) -> String {
     use radar_ism::proxy::{ALONG_DEG, FREE_P, OCCUPIED_P, ZONES, zone_name};
     let names: Vec<String> = (0..ZONES).map(zone_name).collect();
     let header = format!("| map, data | {} |\n|---|{}\n", names.join(" | "), "---|".repeat(ZONES));
-    let table = |what: &dyn Fn(usize, &radar_ism::proxy::ProxyCounts) -> f64| {
+    let fractions: Vec<_> = rows.iter().map(|(id, c)| (id, c.first_returns_by_zone())).collect();
+    let table = |what: &dyn Fn(&radar_ism::proxy::ZoneFractions) -> f64| {
         let mut md = header.clone();
-        for (id, c) in rows {
-            let cells: Vec<String> = (0..ZONES).map(|z| format!("{:.3}", what(z, c))).collect();
+        for (id, zones) in &fractions {
+            let cells: Vec<String> = zones.iter().map(|z| format!("{:.3}", what(z))).collect();
             md.push_str(&format!("| {id} | {} |\n", cells.join(" | ")));
         }
         md
     };
     format!(
         "\n## First returns by zone\n\nZones: range bands, \"along\" within {ALONG_DEG} degrees of ahead or behind (the street, its facades at a grazing angle), \"across\" the rest. The share of the first-return cells in each zone:\n\n{}\nThe fraction of each zone's first-return cells called occupied (p > {OCCUPIED_P}):\n\n{}\nThe fraction called free (p < {FREE_P}, ROS map_server's `free_thresh`; the truth is free in many first-return cells too, where the beam smears a return across azimuth into the free space beside it):\n\n{}",
-        table(&|z, c| c.first_returns_by_zone()[z].share),
-        table(&|z, c| c.first_returns_by_zone()[z].occupied),
-        table(&|z, c| c.first_returns_by_zone()[z].free)
+        table(&|z| z.share),
+        table(&|z| z.occupied),
+        table(&|z| z.free)
     )
 }
 

@@ -19,7 +19,8 @@
 //! Each is counted over the cells of all scans and per scan, so one scan cannot hide behind
 //! the others; first returns are also counted per zone (range band of
 //! [`crate::realism::BANDS_M`], along the street or across it), so that a model holding fewer
-//! real first returns can be told from real scans having theirs elsewhere. They are proxies, not IoU: a model could meet them and still misplace things
+//! real first returns can be told from real scans having theirs elsewhere. They are proxies,
+//! not IoU: a model could meet them and still misplace things
 //! a lidar would show, which the paper's protocol on labelled data ([`crate::eval`]) measures.
 
 use crate::cfar::CaCfar;
