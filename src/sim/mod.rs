@@ -244,6 +244,11 @@ impl SensorConfig {
         radar.glint_spacing_m = 3.0;
         radar.glint_db = 6.0;
         radar.noise_azimuth_tap = 0.3;
+        // Half of the receiver's noise enters before its high-pass filter and is darkened at
+        // near range as the returns are: real Oxford scans' floor at 2-10 m is below the
+        // simulator's flat noise (`radar-ism realism`: 21 of 37 statistics within the real
+        // spread at 0.5 against 18 with flat noise; 0.6 overshoots the zero fraction there).
+        radar.noise_before_high_pass = 0.5;
         if self.vary {
             radar.system_db += rng.range(-6.0, 6.0);
             radar.clutter_db_at_10m += rng.range(-4.0, 4.0);
@@ -264,6 +269,7 @@ impl SensorConfig {
                 rng.range(self.glint_spacing_scale[0], self.glint_spacing_scale[1]);
             radar.glint_db += rng.range(-4.0, 4.0);
             radar.noise_azimuth_tap = rng.range(0.0, 0.5);
+            radar.noise_before_high_pass = rng.range(0.35, 0.65);
         }
         radar.validate()?;
         Ok((native, radar))

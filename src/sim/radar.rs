@@ -1106,46 +1106,59 @@ impl Radar {
             // signal's speckle is also shared by neighbouring azimuths, whose beams overlap
             // (amplitude taps [c, 1, c]: Oxford's neighbouring rows correlate ~0.5 in
             // intensity); the thermal noise of each azimuth is its own.
-            let mut field_s = vec![[0.0f64; 2]; a_n * b_n];
-            for row in field_s.chunks_exact_mut(b_n) {
-                correlated_field(&mut rng, &taps, row);
-            }
-            let c = AZIMUTH_SPECKLE_TAP;
-            let norm = 1.0 / libm::sqrt(1.0 + 2.0 * c * c);
-            let mut field_n = vec![[0.0f64; 2]; a_n * b_n];
-            for row in field_n.chunks_exact_mut(b_n) {
-                correlated_field(&mut rng, &taps, row);
-            }
-            let cn = cfg.noise_azimuth_tap;
-            let norm_n = 1.0 / libm::sqrt(1.0 + 2.0 * cn * cn);
+            let fields = |rng: &mut SimRng| {
+                let mut field = ComplexField::zeros(a_n * b_n);
+                let mut white = ComplexField::zeros(0);
+                for (re, im) in field.re.chunks_exact_mut(b_n).zip(field.im.chunks_exact_mut(b_n)) {
+                    correlated_field(rng, &taps, &mut white, re, im);
+                }
+                field
+            };
+            let field_s = fields(&mut rng);
+            let field_n = fields(&mut rng);
+            // Taps of 0 leave a row as it is (x + 0 (y + z) = x exactly), so one loop serves.
+            let c = AZIMUTH_SPECKLE_TAP as f32;
+            let norm = 1.0 / (1.0 + 2.0 * c * c).sqrt();
+            let cn = cfg.noise_azimuth_tap as f32;
+            let norm_n = 1.0 / (1.0 + 2.0 * cn * cn).sqrt();
+            let gain: Vec<f32> = match self.noise_amplitude.is_empty() {
+                true => vec![1.0; b_n],
+                false => self.noise_amplitude.iter().map(|&g| g as f32).collect(),
+            };
+            let mut amplitude = vec![0.0f32; b_n];
+            let mut mixed =
+                [vec![0.0f32; b_n], vec![0.0f32; b_n], vec![0.0f32; b_n], vec![0.0f32; b_n]];
             for i in 0..a_n {
                 let (prev, next) = ((i + a_n - 1) % a_n, (i + 1) % a_n);
-                for k in 0..b_n {
-                    let cell = i * b_n + k;
-                    let z = |j: usize, part: usize| field_s[j * b_n + k][part];
-                    let (zr, zi) = (
-                        (z(i, 0) + c * (z(prev, 0) + z(next, 0))) * norm,
-                        (z(i, 1) + c * (z(prev, 1) + z(next, 1))) * norm,
-                    );
-                    let n = |j: usize, part: usize| field_n[j * b_n + k][part];
-                    let (nr, ni) = if cn > 0.0 {
-                        (
-                            (n(i, 0) + cn * (n(prev, 0) + n(next, 0))) * norm_n,
-                            (n(i, 1) + cn * (n(prev, 1) + n(next, 1))) * norm_n,
-                        )
-                    } else {
-                        (n(i, 0), n(i, 1))
-                    };
-                    let (nr, ni) = match self.noise_amplitude.get(k) {
-                        Some(g) => (nr * g, ni * g),
-                        None => (nr, ni),
-                    };
-                    let a = libm::sqrt(dif[cell]);
-                    let (re, im) = (a * zr + nr, a * zi + ni);
-                    // Specular glints fluctuate as Gamma(4); most cells hold none (no draw).
-                    let glint =
-                        if spe[cell] > 0.0 { spe[cell] * 0.25 * rng.erlang(4) } else { 0.0 };
-                    power[cell] = (re * re + im * im + glint) as f32;
+                let mix = |plane: &[f32], tap: f32, norm: f32, out: &mut [f32]| {
+                    let row = |j: usize| &plane[j * b_n..(j + 1) * b_n];
+                    let rows = row(i).iter().zip(row(prev)).zip(row(next));
+                    for (o, ((h, p), n)) in out.iter_mut().zip(rows) {
+                        *o = (h + tap * (p + n)) * norm;
+                    }
+                };
+                let [zr, zi, wr, wi] = &mut mixed;
+                mix(&field_s.re, c, norm, zr);
+                mix(&field_s.im, c, norm, zi);
+                mix(&field_n.re, cn, norm_n, wr);
+                mix(&field_n.im, cn, norm_n, wi);
+                let cells = i * b_n..(i + 1) * b_n;
+                for (a, &d) in amplitude.iter_mut().zip(&dif[cells.clone()]) {
+                    *a = (d as f32).sqrt();
+                }
+                let out = &mut power[cells.clone()];
+                let terms = amplitude.iter().zip(&gain).zip(zr.iter().zip(zi.iter()));
+                for ((o, ((a, g), (zr, zi))), (wr, wi)) in
+                    out.iter_mut().zip(terms).zip(wr.iter().zip(wi.iter()))
+                {
+                    let (re, im) = (a * zr + g * wr, a * zi + g * wi);
+                    *o = re * re + im * im;
+                }
+                // Specular glints fluctuate as Gamma(4); most cells hold none (no draw).
+                for (o, &sp) in out.iter_mut().zip(&spe[cells]) {
+                    if sp > 0.0 {
+                        *o += (sp * 0.25 * rng.erlang(4)) as f32;
+                    }
                 }
             }
         } else {
@@ -1210,24 +1223,47 @@ fn speckle_taps(sigma_m: f64, bin_m: f64) -> Vec<f64> {
     taps.into_iter().map(|t| t / energy).collect()
 }
 
-/// Fills `out` with a complex Gaussian field of unit mean power, correlated along the row by
-/// `taps` (a white field convolved with them).
-fn correlated_field(rng: &mut SimRng, taps: &[f64], out: &mut [[f64; 2]]) {
-    let half = taps.len() / 2;
-    let n = out.len();
-    let white: Vec<[f64; 2]> = (0..n + 2 * half)
-        .map(|_| {
-            let (re, im) = rng.normal_pair();
-            [re * std::f64::consts::FRAC_1_SQRT_2, im * std::f64::consts::FRAC_1_SQRT_2]
-        })
-        .collect();
-    for (k, o) in out.iter_mut().enumerate() {
-        let mut acc = [0.0, 0.0];
-        for (t, w) in taps.iter().zip(&white[k..k + taps.len()]) {
-            acc[0] += t * w[0];
-            acc[1] += t * w[1];
+/// A complex field as two planes, real and imaginary (apart, so that the smoothing and the
+/// per-cell sums run four lanes wide).
+struct ComplexField {
+    re: Vec<f32>,
+    im: Vec<f32>,
+}
+
+impl ComplexField {
+    fn zeros(n: usize) -> Self {
+        Self { re: vec![0.0; n], im: vec![0.0; n] }
+    }
+}
+
+/// Fills `re` + i `im` with a complex Gaussian field of unit mean power, correlated along the
+/// row by `taps` (a white field, drawn into `white`, convolved with them).
+fn correlated_field(
+    rng: &mut SimRng,
+    taps: &[f64],
+    white: &mut ComplexField,
+    re: &mut [f32],
+    im: &mut [f32],
+) {
+    let n = re.len();
+    let width = n + taps.len() - 1;
+    white.re.resize(width, 0.0);
+    white.im.resize(width, 0.0);
+    for (wr, wi) in white.re.iter_mut().zip(white.im.iter_mut()) {
+        let (a, b) = rng.normal_pair();
+        *wr = (a * std::f64::consts::FRAC_1_SQRT_2) as f32;
+        *wi = (b * std::f64::consts::FRAC_1_SQRT_2) as f32;
+    }
+    re.fill(0.0);
+    im.fill(0.0);
+    for (j, &t) in taps.iter().enumerate() {
+        let t = t as f32;
+        for (o, w) in re.iter_mut().zip(&white.re[j..j + n]) {
+            *o += t * w;
         }
-        *o = acc;
+        for (o, w) in im.iter_mut().zip(&white.im[j..j + n]) {
+            *o += t * w;
+        }
     }
 }
 

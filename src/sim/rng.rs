@@ -1,6 +1,16 @@
 //! The simulator's random numbers: ChaCha8 streams (from `rand_chacha`) turned into uniform,
 //! normal and exponential variates with `libm`'s functions, so that a seed gives the same scan bit
 //! for bit natively and in wasm (the platform `exp`/`ln` may differ in the last bit).
+//!
+//! Normals come from a Ziggurat (Marsaglia and Tsang 2000, in Doornik's 2005 ZIGNOR form: 128
+//! layers, one 64-bit draw per normal 99 % of the time). It is written here rather than taken
+//! from `rand_distr` because `rand_distr` evaluates its wedges and tail with the platform's
+//! `exp`/`ln` once any crate in the build enables `num-traits/std`, which would let native and
+//! wasm frames part; its tables and its rare wedge and tail steps here use `libm` only. The
+//! speckle fields draw millions of normals per frame: Box-Muller's `log`, `sqrt` and `sincos`
+//! per pair were a fifth of a frame.
+
+use std::sync::OnceLock;
 
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -52,22 +62,74 @@ impl SimRng {
         -libm::log(product)
     }
 
-    /// Two independent standard normals from one Box-Muller draw (one `log`, one `sqrt` and one
-    /// `sincos` for both: the simulator draws two per complex speckle sample).
+    /// Two independent standard normals (the two parts of a complex speckle sample).
     pub fn normal_pair(&mut self) -> (f64, f64) {
-        let u1 = 1.0 - self.uniform();
-        let u2 = self.uniform();
-        let r = libm::sqrt(-2.0 * libm::log(u1));
-        let (s, c) = libm::sincos(std::f64::consts::TAU * u2);
-        (r * c, r * s)
+        (self.normal(), self.normal())
     }
 
-    /// Standard normal (Box-Muller).
+    /// Standard normal (Ziggurat: see the module doc).
     pub fn normal(&mut self) -> f64 {
-        let u1 = 1.0 - self.uniform();
-        let u2 = self.uniform();
-        libm::sqrt(-2.0 * libm::log(u1)) * libm::cos(std::f64::consts::TAU * u2)
+        let z = ziggurat();
+        loop {
+            // One draw gives the layer (its low 7 bits) and a uniform in (-1, 1) (its high 53).
+            let bits = self.0.next_u64();
+            let layer = (bits & 0x7F) as usize;
+            let u = 2.0 * ((bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64)) - 1.0;
+            if u.abs() < z.ratio[layer] {
+                return u * z.x[layer];
+            }
+            if layer == 0 {
+                return self.normal_tail(u < 0.0);
+            }
+            // The wedge between the layer's rectangle and the density.
+            let x = u * z.x[layer];
+            let f0 = libm::exp(-0.5 * (z.x[layer] * z.x[layer] - x * x));
+            let f1 = libm::exp(-0.5 * (z.x[layer + 1] * z.x[layer + 1] - x * x));
+            if f1 + self.uniform() * (f0 - f1) < 1.0 {
+                return x;
+            }
+        }
     }
+
+    /// The normal's tail beyond the base layer's edge (Marsaglia 1964).
+    fn normal_tail(&mut self, negative: bool) -> f64 {
+        loop {
+            let x = libm::log(1.0 - self.uniform()) / ZIGGURAT_R;
+            let y = libm::log(1.0 - self.uniform());
+            if -2.0 * y >= x * x {
+                return if negative { x - ZIGGURAT_R } else { ZIGGURAT_R - x };
+            }
+        }
+    }
+}
+
+/// The Ziggurat's layer count, the base layer's edge and each layer's area (Doornik 2005).
+const ZIGGURAT_LAYERS: usize = 128;
+const ZIGGURAT_R: f64 = 3.442619855899;
+const ZIGGURAT_AREA: f64 = 9.91256303526217e-3;
+
+/// The Ziggurat's layer edges `x` (`x[0]` the base's equivalent width, `x[128] = 0`) and the
+/// share of each layer that lies under the density for sure (`x[i + 1] / x[i]`).
+struct Ziggurat {
+    x: [f64; ZIGGURAT_LAYERS + 1],
+    ratio: [f64; ZIGGURAT_LAYERS],
+}
+
+fn ziggurat() -> &'static Ziggurat {
+    static TABLES: OnceLock<Ziggurat> = OnceLock::new();
+    TABLES.get_or_init(|| {
+        let (r, v) = (ZIGGURAT_R, ZIGGURAT_AREA);
+        let mut x = [0.0; ZIGGURAT_LAYERS + 1];
+        let mut f = libm::exp(-0.5 * r * r);
+        x[0] = v / f;
+        x[1] = r;
+        for i in 2..ZIGGURAT_LAYERS {
+            x[i] = libm::sqrt(-2.0 * libm::log(v / x[i - 1] + f));
+            f = libm::exp(-0.5 * x[i] * x[i]);
+        }
+        let ratio = std::array::from_fn(|i| x[i + 1] / x[i]);
+        Ziggurat { x, ratio }
+    })
 }
 
 /// SplitMix64 finaliser: decorrelates seeds derived from one another.
@@ -108,6 +170,24 @@ mod tests {
         }
         assert!((sa / n).abs() < 0.01 && (sa2 / n - 1.0).abs() < 0.01);
         assert!((sb2 / n - 1.0).abs() < 0.01 && (sab / n).abs() < 0.01);
+    }
+
+    #[test]
+    fn normals_follow_the_normal_distribution_into_the_tails() {
+        // The share below each point against Phi (via erfc), within 4.5 binomial sigmas; the
+        // points straddle the layers, the wedges and the tail beyond 3.44.
+        let mut r = SimRng::new(11);
+        let n = 2_000_000;
+        let draws: Vec<f64> = (0..n).map(|_| r.normal()).collect();
+        for t in [-4.0, -3.44, -3.0, -2.0, -1.0, -0.3, 0.0, 0.5, 1.5, 2.5, 3.44, 3.8] {
+            let phi = 0.5 * libm::erfc(-t / std::f64::consts::SQRT_2);
+            let share = draws.iter().filter(|&&z| z < t).count() as f64 / n as f64;
+            let sigma = (phi * (1.0 - phi) / n as f64).sqrt();
+            assert!((share - phi).abs() < 4.5 * sigma, "P(z < {t}) = {share}, Phi = {phi}");
+        }
+        let kurtosis = draws.iter().map(|z| z.powi(4)).sum::<f64>() / n as f64;
+        assert!((kurtosis - 3.0).abs() < 0.03, "fourth moment {kurtosis}");
+        assert!(draws.iter().all(|z| z.is_finite()) && draws.iter().any(|&z| z.abs() > 4.5));
     }
 
     #[test]
