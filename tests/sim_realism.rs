@@ -433,3 +433,17 @@ fn the_ood_split_holds_the_only_organic_towns() {
         assert_eq!(ood.drive(d).unwrap().world().style, TownStyle::Organic);
     }
 }
+
+#[test]
+fn the_navtech_profile_gives_oxfords_bins_in_bytes() {
+    // A scan as a Navtech PNG holds it: at the sensor's own bins, every value a byte's level
+    // (no drive drawn with another sensor's bins and resampled onto these).
+    for seed in 0..4 {
+        let sim = Simulator::new(SimConfig::navtech(), seed).unwrap();
+        assert_eq!(sim.native_grid(), &radar_ism::geometry::PolarGrid::navtech());
+        let f = sim.frame(0);
+        let v = f.scan.values();
+        assert!(v.iter().all(|&x| (x * 255.0).round() / 255.0 == x), "seed {seed}");
+        assert!(v.iter().zip(&f.scan_bytes).all(|(&x, &b)| x == b as f32 / 255.0), "seed {seed}");
+    }
+}

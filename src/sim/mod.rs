@@ -113,9 +113,12 @@ impl SimConfig {
         Ok(())
     }
 
-    /// The native-resolution Navtech profile: 400 x 3768 bins of 0.0438 m.
+    /// The native-resolution Navtech profile: 400 x 3768 bins of 0.0438 m, Oxford's own
+    /// layout, so that a scan comes at its sensor's bins and in its bytes (a drawn Boreas or
+    /// RADIATE drive would be resampled onto Oxford's bins, and its values be bytes no more).
     pub fn navtech() -> Self {
-        Self { polar: PolarGrid::navtech(), ..Self::default() }
+        let sensor = SensorConfig { layouts: vec![Layout::Oxford], ..SensorConfig::default() };
+        Self { polar: PolarGrid::navtech(), sensor, ..Self::default() }
     }
 }
 
