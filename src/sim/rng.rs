@@ -3,9 +3,9 @@
 //! for bit natively and in wasm (the platform `exp`/`ln` may differ in the last bit).
 //!
 //! Normals come from a Ziggurat (Marsaglia and Tsang 2000, in Doornik's 2005 ZIGNOR form: 128
-//! layers, one 64-bit draw per normal 99 % of the time). It is written here rather than taken
+//! layers, one 64-bit draw per normal about 99 % of the time). It is written here rather than taken
 //! from `rand_distr` because `rand_distr` evaluates its wedges and tail with the platform's
-//! `exp`/`ln` once any crate in the build enables `num-traits/std`, which would let native and
+//! `exp`/`ln` once any crate in the build enables `num-traits/std`, which could let native and
 //! wasm frames part; its tables and its rare wedge and tail steps here use `libm` only. The
 //! speckle fields draw millions of normals per frame: Box-Muller's `log`, `sqrt` and `sincos`
 //! per pair were a fifth of a frame.
