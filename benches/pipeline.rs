@@ -32,6 +32,17 @@ fn main() {
         "simulator, default frame (radar 400x300 + lidar + labels + truth 600x600): {frame_ms:.1} ms = {:.1} frames/s on one thread",
         1e3 / frame_ms
     );
+    // The CLI runs with the allocator keeping freed memory; the rest of the bench does too.
+    let retained = radar_ism::process::retain_freed_memory();
+    let retained_ms = median_ms(15, || {
+        let _ = sim.frame(i);
+        i += 1;
+    });
+    println!(
+        "simulator, the same with process::retain_freed_memory (as the CLI runs; taken: {retained}): {retained_ms:.1} ms = {:.1} frames/s, {:.2}x",
+        1e3 / retained_ms,
+        frame_ms / retained_ms
+    );
 
     let nav = Simulator::new(SimConfig::navtech(), 7).unwrap();
     let f = nav.frame(0);

@@ -32,6 +32,8 @@ pub mod navtech;
 pub mod plots;
 pub mod probit;
 #[cfg(not(target_arch = "wasm32"))]
+pub mod process;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod proxy;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod realism;

@@ -5,6 +5,7 @@ mod cli;
 
 #[cfg(not(target_arch = "wasm32"))]
 fn main() -> std::process::ExitCode {
+    radar_ism::process::retain_freed_memory();
     cli::main()
 }
 
