@@ -1105,7 +1105,7 @@ impl Radar {
             // along range (unit mean power), added before the detector takes |.|^2. The
             // signal's speckle is also shared by neighbouring azimuths, whose beams overlap
             // (amplitude taps [c, 1, c]: Oxford's neighbouring rows correlate ~0.5 in
-            // intensity); the thermal noise of each azimuth is its own.
+            // intensity); the thermal noise's by `noise_azimuth_tap` (0: each azimuth its own).
             let fields = |rng: &mut SimRng| {
                 let mut field = ComplexField::zeros(a_n * b_n);
                 let mut white = ComplexField::zeros(0);
@@ -1121,9 +1121,10 @@ impl Radar {
             let norm = 1.0 / (1.0 + 2.0 * c * c).sqrt();
             let cn = cfg.noise_azimuth_tap as f32;
             let norm_n = 1.0 / (1.0 + 2.0 * cn * cn).sqrt();
-            let gain: Vec<f32> = match self.noise_amplitude.is_empty() {
-                true => vec![1.0; b_n],
-                false => self.noise_amplitude.iter().map(|&g| g as f32).collect(),
+            let gain: Vec<f32> = if self.noise_amplitude.is_empty() {
+                vec![1.0; b_n]
+            } else {
+                self.noise_amplitude.iter().map(|&g| g as f32).collect()
             };
             let mut amplitude = vec![0.0f32; b_n];
             let mut mixed =
