@@ -250,7 +250,8 @@ impl SensorConfig {
         // Half of the receiver's noise enters before its high-pass filter and is darkened at
         // near range as the returns are: real Oxford scans' floor at 2-10 m is below the
         // simulator's flat noise (`radar-ism realism`: 21 of 37 statistics within the real
-        // spread at 0.5 against 18 with flat noise; 0.6 overshoots the zero fraction there).
+        // spread at 0.5 against 18 with flat noise, 22 drawn per drive in [0.35, 0.65] as
+        // below; 0.6 overshoots the zero fraction there).
         radar.noise_before_high_pass = 0.5;
         if self.vary {
             radar.system_db += rng.range(-6.0, 6.0);

@@ -32,7 +32,7 @@ impl SimRng {
 
     /// Uniform in `[0, 1)`.
     pub fn uniform(&mut self) -> f64 {
-        (self.0.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        unit_from_high_bits(self.0.next_u64())
     }
 
     /// Uniform in `[lo, hi)`.
@@ -74,7 +74,7 @@ impl SimRng {
             // One draw gives the layer (its low 7 bits) and a uniform in (-1, 1) (its high 53).
             let bits = self.0.next_u64();
             let layer = (bits & 0x7F) as usize;
-            let u = 2.0 * ((bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64)) - 1.0;
+            let u = 2.0 * unit_from_high_bits(bits) - 1.0;
             if u.abs() < z.ratio[layer] {
                 return u * z.x[layer];
             }
@@ -101,6 +101,11 @@ impl SimRng {
             }
         }
     }
+}
+
+/// A draw's high 53 bits as a uniform in `[0, 1)`: every value an `f64` spaces evenly there.
+fn unit_from_high_bits(bits: u64) -> f64 {
+    (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
 /// The Ziggurat's layer count, the base layer's edge and each layer's area (Doornik 2005).
