@@ -275,7 +275,18 @@ impl SensorConfig {
             radar.noise_azimuth_tap = rng.range(0.0, 0.5);
             radar.noise_before_high_pass = rng.range(0.35, 0.65);
         }
-        radar.validate()?;
+        // A configured value near the edge of its range can be pushed past it by the layout's
+        // offset or the drive's draw: say so, or the caller reads a value they never gave.
+        radar.validate().map_err(|e| match e {
+            Error::InvalidParameter { name, expected, got } => Error::InvalidParameter {
+                name: format!(
+                    "{name} of a drive's {layout:?} sensor (drawn around the configured value)"
+                ),
+                expected: format!("{expected}: move the configured value further inside"),
+                got,
+            },
+            other => other,
+        })?;
         Ok((native, radar))
     }
 }
@@ -796,6 +807,18 @@ mod tests {
         assert!(Simulator::new(c, 1).unwrap_err().to_string().contains("frame_rate_hz"));
         let c: std::result::Result<SimConfig, _> = serde_json::from_str(r#"{"bogus": 1}"#);
         assert!(c.is_err());
+    }
+
+    #[test]
+    fn a_configured_value_the_drives_draw_pushes_out_of_range_is_named_as_drawn() {
+        let mut c = SimConfig::default();
+        c.radar.clutter_db_at_10m = -100.0; // valid, but the real layouts' offset lowers it
+        c.validate().expect("the configuration itself is valid");
+        let message = Simulator::new(c, 1).unwrap_err().to_string();
+        assert!(
+            message.contains("radar.clutter_db_at_10m") && message.contains("drawn around"),
+            "{message}"
+        );
     }
 
     #[test]
