@@ -899,7 +899,7 @@ fn map_drive(
         "map.pgm",
         radar_ism::mapping::ROS_OCCUPIED_THRESH,
         radar_ism::mapping::ROS_FREE_THRESH,
-    );
+    )?;
     let grid = mapper.to_occupancy_grid("map");
     let c = mapper.config();
     let picture_trail: Vec<(usize, usize)> =

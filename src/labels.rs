@@ -43,6 +43,19 @@ pub mod observability {
     }
 }
 
+/// Checks that a binary map (labels `y`, the truth) holds only 0 (free) and 1 (occupied),
+/// naming the first value that is not: a map stored as 0 / 255 would otherwise score as if
+/// nothing were occupied.
+pub fn check_binary(name: &str, values: &[u8]) -> Result<()> {
+    match values.iter().position(|&v| v > 1) {
+        None => Ok(()),
+        Some(i) => Err(Error::data(format!(
+            "{name}[{i}] is {}, expected 0 (free) or 1 (occupied)",
+            values[i]
+        ))),
+    }
+}
+
 /// The labelling rule's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LabelRule {

@@ -456,13 +456,24 @@ impl Mapper {
     }
 
     /// The map as `map_saver` writes it (trinary PGM: occupied 0, free 254, unknown 205) and
-    /// the YAML `map_server` reads beside it, naming `image`.
+    /// the YAML `map_server` reads beside it, naming `image`: a path of letters, digits and
+    /// `. _ - /` (written into the YAML as a plain scalar, so that no name can add a key).
     pub fn to_map_server(
         &self,
         image: &str,
         occupied_thresh: f32,
         free_thresh: f32,
-    ) -> (Vec<u8>, String) {
+    ) -> Result<(Vec<u8>, String)> {
+        let plain = |c: char| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-' | '/');
+        let starts_well =
+            image.starts_with(|c: char| c.is_ascii_alphanumeric() || "._/".contains(c));
+        if image.is_empty() || image.len() > 255 || !starts_well || !image.chars().all(plain) {
+            return Err(Error::param(
+                "image",
+                "1 to 255 of letters, digits and . _ - / (not starting with -)",
+                format!("{image:?}"),
+            ));
+        }
         let cfg = &self.config;
         let known = self.known();
         let pixels: Vec<u8> = self
@@ -483,7 +494,7 @@ impl Mapper {
             "image: {image}\nmode: trinary\nresolution: {}\norigin: [{}, {}, 0.0]\nnegate: 0\noccupied_thresh: {occupied_thresh}\nfree_thresh: {free_thresh}\n",
             cfg.cell_size_m, cfg.origin_m[0], cfg.origin_m[1]
         );
-        (pgm, yaml)
+        Ok((pgm, yaml))
     }
 }
 
@@ -1022,8 +1033,12 @@ mod tests {
         assert!(grid.data[row_south as usize * 80 + col] < 20);
         assert!(grid.data[row_north as usize * 80 + col] > 80);
         assert_eq!(grid.data[0], -1, "the corner was never seen");
-        let (pgm, yaml) = m.to_map_server("map.pgm", ROS_OCCUPIED_THRESH, ROS_FREE_THRESH);
+        let (pgm, yaml) = m.to_map_server("map.pgm", ROS_OCCUPIED_THRESH, ROS_FREE_THRESH).unwrap();
         assert!(pgm.starts_with(b"P5\n"));
+        for bad in ["a.pgm\nnegate: 1", "", "-a.pgm", "a b.pgm", "a:b"] {
+            assert!(m.to_map_server(bad, 0.65, 0.196).is_err(), "{bad:?} was taken");
+        }
+        assert!(m.to_map_server("maps/drive_1.pgm", 0.65, 0.196).is_ok());
         assert_eq!(pgm.len() - pgm.iter().rposition(|&b| b == b'\n').unwrap() - 1, 80 * 60);
         assert!(yaml.contains("origin: [-20, -15, 0.0]") && yaml.contains("free_thresh: 0.196"));
     }

@@ -155,12 +155,21 @@ pub fn quadrature(mu: f64, gamma: f64) -> Result<f64> {
         }
         total += h * s;
     }
-    Ok(total)
+    // The rule's rounding can lift a probability of ~1 a few ulps above it.
+    Ok(total.clamp(0.0, 1.0))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn quadrature_stays_a_probability_at_the_extremes() {
+        for (mu, gamma) in [(400.0, 1.0), (-400.0, 1.0), (50.0, 0.01), (1e6, 1e3)] {
+            let p = quadrature(mu, gamma).unwrap();
+            assert!((0.0..=1.0).contains(&p), "mu {mu}, gamma {gamma}: {p}");
+        }
+    }
 
     #[test]
     fn analytic_is_within_0_015_of_the_true_integral() {

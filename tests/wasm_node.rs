@@ -191,7 +191,7 @@ fn the_mapper_fuses_a_drive_as_natively_and_refuses_bad_input() {
     let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(worst < 1e-5, "wasm vs native {worst}");
     assert_eq!(m.rgba().unwrap().len(), 120 * 100 * 4);
-    assert!(m.to_occupancy_grid(None).is_ok());
+    assert!(m.to_occupancy_grid(wasm_bindgen::JsValue::UNDEFINED).is_ok());
     // Bad options, poses and maps are errors; the mapper stays usable after them.
     assert!(wasm::Mapper::new(obj(serde_json::json!({ "prior": 1.5 }))).is_err());
     assert!(wasm::Mapper::new(obj(serde_json::json!({ "cell": 0.3 }))).is_err());

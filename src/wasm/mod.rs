@@ -53,6 +53,9 @@ export interface IsmOptions { backend?: "auto" | "webgpu" | "cpu" | "cpu-ndarray
 /// is copied into the module's memory.
 pub const MAX_ARRAY_LEN: u32 = 1 << 26;
 
+/// The most poses `Mapper.covering` reads: seven hours of a 4 Hz radar.
+const MAX_POSES: u32 = 100_000;
+
 /// What a JS value is, for error messages (`a number`, `an Array`, `a Float64Array`, ...).
 fn describe(v: &JsValue) -> String {
     if v.is_undefined() {
@@ -74,7 +77,57 @@ fn describe(v: &JsValue) -> String {
         .and_then(|f| f.name().as_string())
         .filter(|n| !n.is_empty())
         .unwrap_or_else(|| "Object".into());
-    format!("a {name}")
+    let article = if name.starts_with(['A', 'E', 'I', 'O']) { "an" } else { "a" };
+    format!("{article} {name}")
+}
+
+/// Whether `v` is a typed array of the kind `kind` (`Float32Array`, ...) of any realm: a view
+/// of an `ArrayBuffer` whose tag names the kind (a Proxy, or an object made from a typed
+/// array's prototype, has neither slot; nothing here can throw).
+fn is_typed_array(v: &JsValue, kind: &str) -> bool {
+    if !js_sys::ArrayBuffer::is_view(v) {
+        return false;
+    }
+    let Some(object_to_string) = js_sys::Reflect::get(&js_sys::Object::new(), &"toString".into())
+        .ok()
+        .and_then(|f| f.dyn_into::<js_sys::Function>().ok())
+    else {
+        return false;
+    };
+    js_sys::Reflect::apply(&object_to_string, v, &js_sys::Array::new())
+        .ok()
+        .and_then(|t| t.as_string())
+        .is_some_and(|tag| tag == format!("[object {kind}]"))
+}
+
+/// A typed-array argument of the kind `kind` (`Float32Array`, ...) as a fresh array of that
+/// kind made by `new kind(v)`: the type is checked with `ArrayBuffer.isView` and the object's
+/// tag, not `instanceof` (an array of another realm, a worker's or a `vm` context's, is one;
+/// a Proxy of one or an object made from its prototype is not), and the copy is made through
+/// `Reflect.construct`, which returns what a detached buffer throws instead of unwinding
+/// through Rust's frames (an exception passing them would leave a borrowed object borrowed
+/// for good). The copy reads the source's own slots only, never a `length` its owner defined.
+fn typed_array(name: &str, v: &JsValue, kind: &str) -> Result<JsValue, JsError> {
+    if !is_typed_array(v, kind) {
+        let got = describe(v);
+        let got = if got.ends_with(&format!(" {kind}")) {
+            "an imitation of one (a Proxy, or an object made from its prototype)".to_string()
+        } else {
+            got
+        };
+        return Err(JsError::new(&format!("{name}: expected a {kind}, got {got}")));
+    }
+    let constructor = js_sys::Reflect::get(&js_sys::global(), &kind.into())
+        .ok()
+        .and_then(|c| c.dyn_into::<js_sys::Function>().ok())
+        .ok_or_else(|| JsError::new(&format!("{kind} is missing from this JavaScript realm")))?;
+    js_sys::Reflect::construct(&constructor, &js_sys::Array::of1(v)).map_err(|e| {
+        let why = e
+            .dyn_ref::<js_sys::Error>()
+            .and_then(|e| e.message().as_string())
+            .unwrap_or_else(|| "it cannot be read".into());
+        JsError::new(&format!("{name}: the {kind} cannot be read ({why}: a detached buffer?)"))
+    })
 }
 
 fn check_len(name: &str, len: u32, expected: Option<(usize, &str)>) -> Result<(), JsError> {
@@ -93,18 +146,14 @@ fn check_len(name: &str, len: u32, expected: Option<(usize, &str)>) -> Result<()
 
 /// A `Float32Array` argument, its length checked before it is copied.
 fn floats(name: &str, v: &JsValue, expected: Option<(usize, &str)>) -> Result<Vec<f32>, JsError> {
-    let a = v.dyn_ref::<js_sys::Float32Array>().ok_or_else(|| {
-        JsError::new(&format!("{name}: expected a Float32Array, got {}", describe(v)))
-    })?;
+    let a: js_sys::Float32Array = typed_array(name, v, "Float32Array")?.unchecked_into();
     check_len(name, a.length(), expected)?;
     Ok(a.to_vec())
 }
 
 /// A `Uint8Array` argument, its length checked before it is copied.
 fn bytes(name: &str, v: &JsValue, expected: Option<(usize, &str)>) -> Result<Vec<u8>, JsError> {
-    let a = v.dyn_ref::<js_sys::Uint8Array>().ok_or_else(|| {
-        JsError::new(&format!("{name}: expected a Uint8Array, got {}", describe(v)))
-    })?;
+    let a: js_sys::Uint8Array = typed_array(name, v, "Uint8Array")?.unchecked_into();
     check_len(name, a.length(), expected)?;
     Ok(a.to_vec())
 }
@@ -115,7 +164,10 @@ fn whole(name: &str, v: f64, min: u64, max: u64) -> Result<usize, JsError> {
     if v.is_finite() && v.fract() == 0.0 && v >= min as f64 && v <= max as f64 {
         Ok(v as usize)
     } else {
-        Err(JsError::new(&format!("{name}: expected an integer in [{min}, {max}], got {v}")))
+        Err(JsError::new(&format!(
+            "{name}: expected an integer in [{min}, {max}], got {}",
+            shown(v)
+        )))
     }
 }
 
@@ -125,7 +177,10 @@ fn microseconds(name: &str, v: f64) -> Result<i64, JsError> {
     if v.is_finite() && v.fract() == 0.0 && (0.0..9_007_199_254_740_992.0).contains(&v) {
         Ok(v as i64)
     } else {
-        Err(JsError::new(&format!("{name}: expected whole microseconds in [0, 2^53), got {v}")))
+        Err(JsError::new(&format!(
+            "{name}: expected whole microseconds in [0, 2^53), got {}",
+            shown(v)
+        )))
     }
 }
 
@@ -138,10 +193,25 @@ fn finite(name: &str, v: f64) -> Result<f64, JsError> {
     }
 }
 
+/// A number as an error message shows it: in exponent form where plain digits would run long
+/// (`1e308` is 309 digits in Rust's `Display`).
+fn shown(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-6..1e15).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// A string argument.
 fn text(name: &str, v: &JsValue) -> Result<String, JsError> {
     v.as_string()
         .ok_or_else(|| JsError::new(&format!("{name}: expected a string, got {}", describe(v))))
+}
+
+/// An optional string argument (`undefined` or `null`: `None`).
+fn optional_text(name: &str, v: &JsValue) -> Result<Option<String>, JsError> {
+    if v.is_undefined() || v.is_null() { Ok(None) } else { text(name, v).map(Some) }
 }
 
 /// A scan argument: a `Float32Array` of the sensor's bytes / 255 on `grid` (`shape` names it).
@@ -160,25 +230,56 @@ fn options<T: serde::de::DeserializeOwned + serde::Serialize>(
     if v.is_undefined() || v.is_null() {
         return Ok(None);
     }
-    let json = js_sys::JSON::stringify(v).ok().and_then(|s| s.as_string()).ok_or_else(|| {
-        JsError::new(&format!(
-            "{what}: expected a plain object, got {} that JSON cannot represent",
-            describe(v)
-        ))
-    })?;
+    // JSON has no NaN or Infinity: `JSON.stringify` writes them as null, which an optional
+    // field would read as "not given", so the replacer notes the first one it meets.
+    let non_finite = std::rc::Rc::new(std::cell::RefCell::new(None::<(String, f64)>));
+    let seen = non_finite.clone();
+    let replacer = Closure::<dyn FnMut(JsValue, JsValue) -> JsValue>::new(
+        move |key: JsValue, value: JsValue| {
+            if let Some(x) = value.as_f64()
+                && !x.is_finite()
+            {
+                seen.borrow_mut().get_or_insert((key.as_string().unwrap_or_default(), x));
+            }
+            value
+        },
+    );
+    let json = js_sys::JSON::stringify_with_replacer(v, replacer.as_ref())
+        .ok()
+        .and_then(|s| s.as_string())
+        .ok_or_else(|| {
+            JsError::new(&format!(
+                "{what}: expected a plain object, got {} that JSON cannot represent",
+                describe(v)
+            ))
+        })?;
+    drop(replacer);
+    if let Some((key, x)) = non_finite.borrow_mut().take() {
+        let x = if x.is_nan() {
+            "NaN"
+        } else if x > 0.0 {
+            "Infinity"
+        } else {
+            "-Infinity"
+        };
+        return Err(JsError::new(&format!("{what}: {key} is {x}, expected a finite number")));
+    }
+    let an_array = || JsError::new(&format!("{what}: expected a plain object, got an Array"));
     let given: serde_json::Value =
         serde_json::from_str(&json).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
     let parsed: T = serde_json::from_value(given.clone()).map_err(|e| {
-        // JSON has no NaN or Infinity: `JSON.stringify` writes them as null.
         let why = e.to_string();
-        let hint = if why.contains("invalid type: null") {
-            " (a NaN or an Infinity arrives as null: every number must be finite)"
-        } else {
-            ""
-        };
-        JsError::new(&format!("{what}: {why}{hint}"))
+        // serde reads a struct from an array too, field by field in order.
+        if given.is_array() && why.contains("expected struct") {
+            return an_array();
+        }
+        JsError::new(&format!("{what}: {why}"))
     })?;
     let known = serde_json::to_value(&parsed).map_err(|e| JsError::new(&format!("{what}: {e}")))?;
+    // serde reads a struct from an array too, field by field in order.
+    if given.is_array() && known.is_object() {
+        return Err(an_array());
+    }
     let mut unknown = Vec::new();
     unknown_keys(&given, &known, "", &mut unknown);
     if !unknown.is_empty() {
@@ -309,6 +410,12 @@ pub fn colormap_legend(
 ) -> Result<Vec<f32>, JsError> {
     let m: Colormap = text("map", &map)?.parse()?;
     let (vmin, vmax) = (finite("vmin", vmin)?, finite("vmax", vmax)?);
+    // The legend is computed in f32.
+    if vmin.abs() > f32::MAX as f64 || vmax.abs() > f32::MAX as f64 {
+        return Err(JsError::new(&format!(
+            "vmin, vmax: expected values within +-3.4e38 (32-bit floats), got {vmin:e}, {vmax:e}"
+        )));
+    }
     if vmax <= vmin {
         return Err(JsError::new(&format!("vmin, vmax: expected vmin < vmax, got {vmin}, {vmax}")));
     }
@@ -327,8 +434,10 @@ pub fn labels_rgba(
     #[wasm_bindgen(unchecked_param_type = "Uint8Array")] observability: JsValue,
 ) -> Result<Vec<u8>, JsError> {
     let labels = bytes("labels", &labels, None)?;
+    crate::labels::check_binary("labels", &labels)?;
     let observability =
         bytes("observability", &observability, Some((labels.len(), "one per label")))?;
+    crate::labels::observability::check(&observability)?;
     crate::render::labels_rgba(&labels, &observability).map_err(JsError::from)
 }
 
@@ -926,8 +1035,10 @@ fn map_set<const N: usize>(
     let mut out = Vec::with_capacity(N);
     for (name, v) in arrays {
         let values = bytes(name, v, Some((grid.len(), &shape)))?;
-        if name == "observability" {
-            crate::labels::observability::check(&values)?;
+        match name {
+            "observability" => crate::labels::observability::check(&values)?,
+            "labels" | "truth" => crate::labels::check_binary(name, &values)?,
+            _ => {}
         }
         out.push(CartesianMap::new(*grid, values)?);
     }
@@ -1289,6 +1400,19 @@ impl Mapper {
     ) -> Result<Mapper, JsError> {
         finite("reachM", reach_m)?;
         finite("cellSizeM", cell_size_m)?;
+        // Counted before they are read: each pose costs a few hundred bytes of the module's
+        // memory on its way through JSON, which a wasm instance never gives back.
+        if js_sys::Array::is_array(&poses) {
+            let n = js_sys::Reflect::get(&poses, &"length".into())
+                .ok()
+                .and_then(|n| n.as_f64())
+                .ok_or_else(|| JsError::new("poses: its length cannot be read"))?;
+            if n > MAX_POSES as f64 {
+                return Err(JsError::new(&format!(
+                    "poses: {n} poses, expected at most {MAX_POSES} (map a longer drive in parts)"
+                )));
+            }
+        }
         let rows: Vec<serde_json::Value> = self::options("poses", &poses)?
             .ok_or_else(|| JsError::new("poses: expected an array of { x, y, yaw }"))?;
         let trail = rows
@@ -1339,7 +1463,9 @@ impl Mapper {
         let pose: PoseOptions = self::options("pose", &pose)?
             .ok_or_else(|| JsError::new("pose: expected { x, y, yaw }, got undefined"))?;
         let pose = crate::sim::Pose { x_m: pose.x, y_m: pose.y, heading_rad: pose.yaw };
-        let map = if ism.dyn_ref::<js_sys::Float32Array>().is_some() {
+        let map = if is_typed_array(&ism, "Float32Array")
+            || ism.dyn_ref::<js_sys::Float32Array>().is_some()
+        {
             let grid = IsmConfig::fast().cartesian;
             let p = floats("p", &ism, Some((grid.len(), "the model's height x width")))?;
             crate::model::IsmMap::from_probability(grid, p)?
@@ -1393,7 +1519,11 @@ impl Mapper {
 
     /// The map as a `nav_msgs/OccupancyGrid` object in `frameId` (default `map`).
     #[wasm_bindgen(js_name = toOccupancyGrid, unchecked_return_type = "OccupancyGrid")]
-    pub fn to_occupancy_grid(&self, frame_id: Option<String>) -> Result<JsValue, JsError> {
+    pub fn to_occupancy_grid(
+        &self,
+        #[wasm_bindgen(unchecked_param_type = "string | undefined")] frame_id: JsValue,
+    ) -> Result<JsValue, JsError> {
+        let frame_id = optional_text("frameId", &frame_id)?;
         let grid = self.inner.to_occupancy_grid(frame_id.as_deref().unwrap_or("map"));
         let json = serde_json::to_string(&grid).map_err(|e| JsError::new(&e.to_string()))?;
         js_sys::JSON::parse(&json).map_err(|_| JsError::new("the occupancy grid is not JSON"))
@@ -1402,12 +1532,16 @@ impl Mapper {
     /// The map as `map_saver` writes it: `{ pgm: Uint8Array, yaml: string }`, the YAML naming
     /// `image` (default `map.pgm`), thresholds map_server's defaults (0.65 / 0.196).
     #[wasm_bindgen(js_name = toMapServer, unchecked_return_type = "{ pgm: Uint8Array; yaml: string }")]
-    pub fn to_map_server(&self, image: Option<String>) -> Result<JsValue, JsError> {
+    pub fn to_map_server(
+        &self,
+        #[wasm_bindgen(unchecked_param_type = "string | undefined")] image: JsValue,
+    ) -> Result<JsValue, JsError> {
+        let image = optional_text("image", &image)?;
         let (pgm, yaml) = self.inner.to_map_server(
             image.as_deref().unwrap_or("map.pgm"),
             crate::mapping::ROS_OCCUPIED_THRESH,
             crate::mapping::ROS_FREE_THRESH,
-        );
+        )?;
         let out = js_sys::Object::new();
         let set = |k: &str, v: JsValue| {
             js_sys::Reflect::set(&out, &JsValue::from_str(k), &v)
@@ -1600,9 +1734,13 @@ impl Ism {
         let shape = Some((cfg.polar.len(), "azimuths x rangeBins"));
         let values = PolarScan::new(
             cfg.polar,
-            if scan.dyn_ref::<js_sys::Float32Array>().is_some() {
+            if is_typed_array(&scan, "Float32Array")
+                || scan.dyn_ref::<js_sys::Float32Array>().is_some()
+            {
                 floats("scan", &scan, shape)?
-            } else if scan.dyn_ref::<js_sys::Uint8Array>().is_some() {
+            } else if is_typed_array(&scan, "Uint8Array")
+                || scan.dyn_ref::<js_sys::Uint8Array>().is_some()
+            {
                 bytes("scan", &scan, shape)?.into_iter().map(|b| b as f32 / 255.0).collect()
             } else {
                 return Err(JsError::new(&format!(

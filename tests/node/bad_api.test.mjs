@@ -25,6 +25,7 @@ const drive = new ism.Drive(1, {});
 const accumulator = new ism.IouAccumulator();
 const mapper = new ism.Mapper({ width: 40, height: 40, cellSizeM: 0.5, originM: [-10, -10], maxRangeM: 5 });
 const onePFrame = new Float32Array(600 * 600).fill(0.7);
+const manyPoses = Array.from({ length: 100_001 }, (_, i) => ({ x: i * 1e-3, y: 0, yaw: 0 }));
 
 // What a working instance answers, checked after each storm of rejected calls.
 function stillWorks() {
@@ -47,7 +48,7 @@ function isError(e, pattern) {
 
 // Each case: a call that must throw, and what its message must say.
 const cases = [
-  ['probitAnalytic of plain objects', () => ism.probitAnalytic({}, {}), /mu: expected a Float32Array, got a Object/],
+  ['probitAnalytic of plain objects', () => ism.probitAnalytic({}, {}), /mu: expected a Float32Array, got an Object/],
   ['probitAnalytic of unequal lengths', () => ism.probitAnalytic(new Float32Array(3), new Float32Array(2)), /gamma has 2 values, expected 3/],
   ['probitAnalytic of NaN', () => ism.probitAnalytic(Float32Array.of(NaN), Float32Array.of(1)), /finite/],
   ['probitMonteCarlo of 2.9 samples', () => ism.probitMonteCarlo(0, 1, 2.9, 1), /samples: expected an integer/],
@@ -109,13 +110,29 @@ const cases = [
   ['new Mapper with an unknown option', () => new ism.Mapper({ widht: 3 }), /unknown field `widht`/],
   ['Mapper.update of a short p', () => mapper.update(new Float32Array(10), { x: 0, y: 0, yaw: 0 }), /p has 10 values, expected 360000/],
   ['Mapper.update without a yaw', () => mapper.update(new Float32Array(10), { x: 0, y: 0 }), /pose: missing field `yaw`/],
-  ['Mapper.update at a NaN pose', () => mapper.update(onePFrame, { x: NaN, y: 0, yaw: 0 }), /pose: .*NaN or an Infinity arrives as null/],
+  ['Mapper.update at a NaN pose', () => mapper.update(onePFrame, { x: NaN, y: 0, yaw: 0 }), /pose: x is NaN, expected a finite number/],
   ['Mapper.update of a string', () => mapper.update('p', { x: 0, y: 0, yaw: 0 }), /ism: expected an OccupancyMap or a Float32Array of p, got a string/],
   ['Mapper.recentre at NaN', () => mapper.recentre(NaN, 0), /recentre at \(NaN, 0\): expected finite metres/],
   ['Mapper.covering of no poses', () => ism.Mapper.covering([], 90, 0.3), /no poses/],
   ['Mapper.covering with cells of 0 m', () => ism.Mapper.covering([{ x: 0, y: 0, yaw: 0 }], 90, 0), /cell_size_m: expected a positive, finite cell size/],
   ['Mapper.covering with an infinite reach', () => ism.Mapper.covering([{ x: 0, y: 0, yaw: 0 }], Infinity, 0.3), /reachM: expected a finite number/],
   ['decodeNavtechPng at 11 m a bin', () => ism.decodeNavtechPng(new Uint8Array(8), 11), /rangeResolutionM: expected 0 .* \(0, 10\], got 11/],
+  // Objects that pass `instanceof` but are no typed arrays: the glue's getters would throw
+  // through Rust's frames and leave the object they were called on borrowed for good.
+  ['probitAnalytic of a Proxy of a Float32Array', () => ism.probitAnalytic(new Proxy(new Float32Array(3), {}), new Float32Array(3)), /mu: expected a Float32Array, got/],
+  ['Mapper.update of a Proxy of p', () => mapper.update(new Proxy(new Float32Array(600 * 600), {}), { x: 0, y: 0, yaw: 0 }), /expected .*Float32Array/],
+  ['IouAccumulator.add of an object made from the Uint8Array prototype', () => accumulator.add(map(), map(), map(), Object.create(Uint8Array.prototype)), /truth: expected a Uint8Array, got/],
+  ['Mapper.toOccupancyGrid with a number for the frame', () => mapper.toOccupancyGrid(5), /frameId: expected a string, got a number/],
+  ['Mapper.toMapServer with an object for the image', () => mapper.toMapServer({}), /image: expected a string, got an Object/],
+  ['Mapper.toMapServer with a YAML key in the image', () => mapper.toMapServer('a.pgm\nnegate: 1'), /image: expected 1 to 255 of letters/],
+  ['new Mapper with NaN cells', () => new ism.Mapper({ cellSizeM: NaN }), /mapper options: cellSizeM is NaN, expected a finite number/],
+  ['new Mapper with an Infinity gamma cut', () => new ism.Mapper({ gammaMax: Infinity }), /gammaMax is Infinity, expected a finite number/],
+  ['new Mapper of an array', () => new ism.Mapper([0.3, 50, 50]), /mapper options: expected a plain object, got an Array/],
+  ['Mapper.covering of 100,001 poses', () => ism.Mapper.covering(manyPoses, 90, 0.3), /poses: 100001 poses, expected at most 100000/],
+  ['frameIou of labels stored as 0 / 255', () => ism.frameIou(map(), map().fill(255), map(), map()), /labels\[0\] is 255, expected 0 \(free\) or 1 \(occupied\)/],
+  ['labelsRgba of observability 7', () => ism.labelsRgba(new Uint8Array(4), new Uint8Array(4).fill(7)), /observability\[0\] is 7/],
+  ['colormapLegend beyond 32-bit floats', () => ism.colormapLegend('greys', 0, 1e39, 3), /32-bit floats/],
+  ['probitMonteCarlo of 1e308 samples', () => ism.probitMonteCarlo(0, 1, 1e308, 1), /got 1e308/],
 ];
 
 test('a drive renders at the bins of the sensor it is given, and draws one when given none', () => {
@@ -180,6 +197,21 @@ test('a 2 GiB Float32Array is refused before it is copied', () => {
   stillWorks();
 });
 
+test('typed arrays of another realm are read; a detached one is an error, not a dead promise', async () => {
+  const { runInNewContext } = await import('node:vm');
+  const foreign = runInNewContext('[new Float32Array([0.5]), new Float32Array([1])]');
+  assert.ok(!(foreign[0] instanceof Float32Array), 'the vm context has its own Float32Array');
+  const p = ism.probitAnalytic(foreign[0], foreign[1]);
+  assert.ok(Math.abs(p[0] - 0.6044) < 1e-3, `read across realms (${p[0]})`);
+  const detached = weights.slice();
+  structuredClone(detached.buffer, { transfer: [detached.buffer] });
+  assert.equal(detached.length, 0, 'the buffer was transferred');
+  await assert.rejects(ism.Ism.create(detached, { config, backend: 'cpu' }), /weights: the Uint8Array cannot be read/);
+  await assert.rejects(ism.Ism.create(new Proxy(weights, {}), { config, backend: 'cpu' }), /weights: expected a Uint8Array/);
+  assert.throws(() => ism.sha256Hex(detached), /bytes: the Uint8Array cannot be read/);
+  stillWorks();
+});
+
 test('Ism.create: unknown options, a flipped byte, a foreign architecture, a huge grid', async () => {
   const create = (w, o) => ism.Ism.create(w, o);
   await assert.rejects(create(weights, { varaint: 'large' }), /unknown field `varaint`/);
@@ -196,13 +228,13 @@ test('Ism.create: unknown options, a flipped byte, a foreign architecture, a hug
   await assert.rejects(create(flipped, { config, sha256: shipped.sha256 }), /sha256 .*expected/);
   await assert.rejects(create(weights, { config, sha256: 'abc' }), /sha256: expected 64 hexadecimal digits/);
   await assert.rejects(create(weights, { variant: 'tiny' }), /do not fit|architecture/);
-  await assert.rejects(create({}, { config }), /weights: expected a Uint8Array, got a Object/);
+  await assert.rejects(create({}, { config }), /weights: expected a Uint8Array, got an Object/);
   const net = await create(weights, { config, sha256: shipped.sha256, backend: 'cpu' });
   assert.equal(ism.sha256Hex(weights), shipped.sha256);
   await assert.rejects(net.infer(scan, 2 ** 32 + 400, 300), /azimuths: expected an integer/);
   await assert.rejects(net.infer(scan, 400.5, 300), /azimuths: expected an integer/);
   await assert.rejects(net.infer(new Float32Array(10), 400, 300), /scan has 10 values, expected 120000/);
-  await assert.rejects(net.infer([1, 2], 400, 300), /got a Array/);
+  await assert.rejects(net.infer([1, 2], 400, 300), /got an Array/);
   await assert.rejects(net.infer(new Float32Array(120000).fill(2), 400, 300), /expected a value in \[0, 1\]/);
   for (let i = 0; i < 2000; i++) await assert.rejects(net.infer(new Float32Array(3), 400, 300));
   const out = await net.infer(scan, 400, 300);
