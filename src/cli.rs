@@ -720,7 +720,7 @@ fn infer(
     for scan in &files {
         let stem = scan.file_stem().and_then(|s| s.to_str()).unwrap_or("scan").to_string();
         let entry_path = out.join(format!("{stem}.infer.json"));
-        if let Some(entry) = std::fs::read(&entry_path)
+        if let Some(entry) = radar_ism::error::read_file(&entry_path)
             .ok()
             .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
             .filter(|e| e["settings"] == settings)
@@ -1294,8 +1294,12 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
 }
 
 fn load_detectors(path: &Path) -> Result<Vec<radar_ism::cfar::Detector>> {
-    let text = std::fs::read(path).map_err(|e| {
-        Error::io(format!("{} (run `radar-ism tune-baselines` first)", path.display()), e)
+    let text = radar_ism::error::read_file(path).map_err(|e| match e {
+        Error::Io { context, source } => Error::Io {
+            context: format!("{context} (run `radar-ism tune-baselines` first)"),
+            source,
+        },
+        other => other,
     })?;
     let v: serde_json::Value = serde_json::from_slice(&text)
         .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
@@ -1504,7 +1508,8 @@ fn eval(args: &EvalArgs) -> Result<()> {
 /// Columns `names` of a metrics CSV written by `train` (which writes `NaN` where a row has no
 /// validation); a missing column or field is an error naming the file and row.
 fn read_metrics(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path.display(), e))?;
+    let text = String::from_utf8(radar_ism::error::read_file(path)?)
+        .map_err(|e| Error::data(format!("{}: not UTF-8 text ({e})", path.display())))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
     let idx: Vec<usize> = names

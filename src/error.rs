@@ -101,10 +101,39 @@ impl From<std::io::Error> for Error {
     }
 }
 
-/// A file's bytes, with its path in the error (`std::fs::read`'s own error does not say which
-/// file).
+/// The largest file [`read_file`] reads (512 MiB: a lidar sweep or a radar scan of any dataset
+/// we read is a few MB).
+pub const MAX_FILE_BYTES: u64 = 512 << 20;
+
+/// A regular file's bytes, with its path in the error (`std::fs::read`'s own error does not say
+/// which file). What is not a regular file is refused before it is opened (a FIFO would block
+/// the reader, `/dev/zero` never ends), and so is a file over [`MAX_FILE_BYTES`]; the read
+/// stops there too, should the file grow meanwhile.
 pub fn read_file(path: &std::path::Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|e| Error::io(path.display(), e))
+    use std::io::Read;
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path.display(), e))?;
+    if !meta.is_file() {
+        let kind = if meta.is_dir() { "a folder" } else { "a device, FIFO or socket" };
+        return Err(Error::param(path.display().to_string(), "a regular file", kind));
+    }
+    let too_large = |bytes: u64| {
+        Error::Limit(format!(
+            "{} has {bytes} bytes, expected at most {MAX_FILE_BYTES}",
+            path.display()
+        ))
+    };
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(too_large(meta.len()));
+    }
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path.display(), e))?;
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    file.take(MAX_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| Error::io(path.display(), e))?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(too_large(bytes.len() as u64));
+    }
+    Ok(bytes)
 }
 
 /// `Result` with [`Error`].
@@ -142,6 +171,13 @@ mod tests {
         assert_eq!(missing.fault(), Fault::Environment);
         let text = missing.to_string();
         assert!(text.contains("/nonexistent/radar-ism/scan.png"), "{text}");
+        let folder = read_file(&std::env::temp_dir()).unwrap_err().to_string();
+        assert!(folder.contains("expected a regular file, got a folder"), "{folder}");
+        #[cfg(unix)]
+        {
+            let fifo = read_file(std::path::Path::new("/dev/zero")).unwrap_err().to_string();
+            assert!(fifo.contains("a device, FIFO or socket"), "{fifo}");
+        }
         let source = std::error::Error::source(&missing).expect("the OS error is kept");
         assert_eq!(
             source.downcast_ref::<Arc<std::io::Error>>().map(|e| e.kind()),

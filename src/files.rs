@@ -3,45 +3,94 @@
 //! trust every file it finds.
 
 use crate::error::{Error, Result};
-use std::path::Path;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
-/// Writes `data` to `path` atomically.
-pub fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
-    let tmp = path
-        .with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
-    if let Err(e) = std::fs::write(&tmp, data) {
+/// Refuses a target that exists and is not a regular file: a rename over a symlink, a FIFO or
+/// a device (`--out /dev/null` run as root) would replace it with our file.
+pub fn check_target(path: &Path) -> Result<()> {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if !m.file_type().is_file() => {
+            let kind = if m.file_type().is_symlink() {
+                "a symbolic link"
+            } else if m.is_dir() {
+                "a folder"
+            } else {
+                "a device, FIFO or socket"
+            };
+            Err(Error::param(path.display().to_string(), "a regular file or a new name", kind))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// A new temporary file beside `path`, created exclusively (`O_EXCL`: a name planted before,
+/// a symlink included, is never opened) under a name of this process and a counter.
+fn temporary(path: &Path) -> Result<(PathBuf, std::fs::File)> {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
+    for _ in 0..16 {
+        let k = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let tmp = path.with_file_name(format!(".{name}.{}-{k}.tmp", std::process::id()));
+        match std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp) {
+            Ok(f) => return Ok((tmp, f)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(Error::io(tmp.display(), e)),
+        }
+    }
+    Err(Error::io(
+        path.display(),
+        std::io::Error::new(std::io::ErrorKind::AlreadyExists, "no free temporary name"),
+    ))
+}
+
+/// Writes `data` to a new temporary beside `path` and returns its name; nothing is left on
+/// failure.
+fn write_temporary(path: &Path, data: &[u8]) -> Result<PathBuf> {
+    let (tmp, mut file) = temporary(path)?;
+    if let Err(e) = file.write_all(data).and_then(|()| file.flush()) {
         // A partial temporary (a full disk) is not left behind.
+        drop(file);
         let _ = std::fs::remove_file(&tmp);
         return Err(Error::io(tmp.display(), e));
     }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::io(path.display(), e)
-    })
+    Ok(tmp)
 }
 
-/// Writes several files atomically as one set: every file's temporary is written first, and
-/// only when all are on disk are they renamed into place. A failure while writing (a full disk,
-/// a folder that vanished) leaves the previous set as it was and no temporaries; only a failed
-/// rename, which does not move data, can mix the sets.
+/// Writes `data` to `path` atomically.
+pub fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
+    write_set_atomic(&[(path, data)])
+}
+
+/// Writes several files atomically as one set: every target is checked and every file's
+/// temporary is written first, and only when all are on disk are they renamed into place. A
+/// failure while writing (a full disk, a folder that vanished, a target that is a folder or a
+/// link) leaves the previous set as it was and no temporaries; only a failed rename, which does
+/// not move data, can mix the sets.
 pub fn write_set_atomic(files: &[(&Path, &[u8])]) -> Result<()> {
-    let tmp = |path: &Path| {
-        path.with_extension(format!(
-            "{}.tmp",
-            path.extension().and_then(|e| e.to_str()).unwrap_or("")
-        ))
-    };
-    for (k, (path, data)) in files.iter().enumerate() {
-        let t = tmp(path);
-        if let Err(e) = std::fs::write(&t, data) {
-            for (p, _) in &files[..=k] {
-                let _ = std::fs::remove_file(tmp(p));
+    for (path, _) in files {
+        check_target(path)?;
+    }
+    let mut written: Vec<PathBuf> = Vec::with_capacity(files.len());
+    for (path, data) in files {
+        match write_temporary(path, data) {
+            Ok(tmp) => written.push(tmp),
+            Err(e) => {
+                for t in &written {
+                    let _ = std::fs::remove_file(t);
+                }
+                return Err(e);
             }
-            return Err(Error::io(t.display(), e));
         }
     }
-    for (path, _) in files {
-        std::fs::rename(tmp(path), path).map_err(|e| Error::io(path.display(), e))?;
+    for (k, ((path, _), tmp)) in files.iter().zip(&written).enumerate() {
+        if let Err(e) = std::fs::rename(tmp, path) {
+            for t in &written[k..] {
+                let _ = std::fs::remove_file(t);
+            }
+            return Err(Error::io(path.display(), e));
+        }
     }
     Ok(())
 }
@@ -88,6 +137,39 @@ mod tests {
         assert_eq!(names, ["map.pgm", "map.yaml"], "no temporaries left");
         write_set_atomic(&[(&a, b"new pgm"), (&b, b"new yaml")]).unwrap();
         assert_eq!(std::fs::read(&b).unwrap(), b"new yaml");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn links_folders_and_planted_temporaries_never_take_our_bytes_elsewhere() {
+        let dir = std::env::temp_dir().join(format!("radar-ism-links-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("out")).unwrap();
+        let victim = dir.join("victim.txt");
+        std::fs::write(&victim, b"keep").unwrap();
+        // A link as the target, and links planted under the names the old code used.
+        let linked = dir.join("out").join("linked.png");
+        std::os::unix::fs::symlink(&victim, &linked).unwrap();
+        let e = write_atomic(&linked, b"png").unwrap_err().to_string();
+        assert!(e.contains("a symbolic link"), "{e}");
+        let target = dir.join("out").join("x.png");
+        std::os::unix::fs::symlink(&victim, dir.join("out").join("x.png.tmp")).unwrap();
+        std::os::unix::fs::symlink(&victim, dir.join("out").join(".x.png.tmp")).unwrap();
+        write_atomic(&target, b"png").unwrap();
+        assert_eq!(std::fs::read(&target).unwrap(), b"png");
+        assert_eq!(std::fs::read(&victim).unwrap(), b"keep", "the victim was not written");
+        std::fs::create_dir(dir.join("out").join("folder.png")).unwrap();
+        let e = write_atomic(&dir.join("out").join("folder.png"), b"png").unwrap_err();
+        assert!(e.to_string().contains("a folder"), "{e}");
+        let e = write_atomic(Path::new("/dev/null"), b"png").unwrap_err().to_string();
+        assert!(e.contains("a device, FIFO or socket"), "{e}");
+        let names: Vec<String> = std::fs::read_dir(dir.join("out"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .filter(|n| n.ends_with(".tmp") && n.starts_with(".x.png.") && n != ".x.png.tmp")
+            .collect();
+        assert!(names.is_empty(), "temporaries left: {names:?}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -210,11 +210,16 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
     let infer_device = crate::device::named(&cfg.backend, false)?;
     let ck = out.join("checkpoint");
     let (mut model, mut optim, mut state) = if ck.join("state.json").exists() {
+        let named = |path: PathBuf| {
+            move |e: Error| Error::data(format!("{} (the checkpoint): {e}", path.display()))
+        };
         let state: State =
             serde_json::from_slice(&crate::error::read_file(&ck.join("state.json"))?)
-                .map_err(|e| Error::data(e.to_string()))?;
+                .map_err(|e| Error::data(e.to_string()))
+                .map_err(named(ck.join("state.json")))?;
         let model =
-            Ism::from_bytes(&cfg.model, &crate::error::read_file(&ck.join("model.bpk"))?, &device)?;
+            Ism::from_bytes(&cfg.model, &crate::error::read_file(&ck.join("model.bpk"))?, &device)
+                .map_err(named(ck.join("model.bpk")))?;
         let record = burn::optim::OptimizerRecord::load(ck.join("optim.bpk"))
             .map_err(|e| Error::io_other(ck.join("optim.bpk").display(), e))?;
         let optim = AdamConfig::new().init().load_record(record);
@@ -390,15 +395,22 @@ fn save_checkpoint(
     optim: &burn::optim::ModuleOptimizer,
     state: &State,
 ) -> Result<()> {
-    let tmp = dir.join("model.bpk.tmp");
-    std::fs::write(&tmp, model.clone().to_bytes()?)?;
-    std::fs::rename(&tmp, dir.join("model.bpk"))?;
-    optim
-        .to_record()
-        .save(dir.join("optim.bpk.tmp"))
-        .map_err(|e| Error::io_other(dir.join("optim.bpk.tmp").display(), e))?;
-    std::fs::rename(dir.join("optim.bpk.tmp"), dir.join("optim.bpk"))?;
-    std::fs::write(dir.join("state.json.tmp"), serde_json::to_string(state).expect("json"))?;
-    std::fs::rename(dir.join("state.json.tmp"), dir.join("state.json"))?;
+    crate::files::write_atomic(&dir.join("model.bpk"), &model.clone().to_bytes()?)?;
+    // burn writes the optimiser's record to a path itself: a stale temporary (or a link planted
+    // under its name) is removed first, and the record's target checked as ours are.
+    let (optim_tmp, optim_path) = (dir.join("optim.bpk.tmp"), dir.join("optim.bpk"));
+    crate::files::check_target(&optim_path)?;
+    match std::fs::remove_file(&optim_tmp) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(Error::io(optim_tmp.display(), e));
+        }
+        _ => {}
+    }
+    optim.to_record().save(&optim_tmp).map_err(|e| Error::io_other(optim_tmp.display(), e))?;
+    std::fs::rename(&optim_tmp, &optim_path).map_err(|e| Error::io(optim_path.display(), e))?;
+    crate::files::write_atomic(
+        &dir.join("state.json"),
+        serde_json::to_string(state).expect("json").as_bytes(),
+    )?;
     Ok(())
 }

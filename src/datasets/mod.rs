@@ -426,7 +426,7 @@ pub fn label_drive(
         .map(|i| -> Result<(serde_json::Value, bool)> {
             let stem = drive.radar[i].timestamp_us.to_string();
             let entry_path = out.join(format!("{stem}.entry.json"));
-            if let Ok(bytes) = std::fs::read(&entry_path)
+            if let Ok(bytes) = read(&entry_path)
                 && let Ok(entry) = serde_json::from_slice::<serde_json::Value>(&bytes)
                 && entry["settings"] == settings
             {
