@@ -29,6 +29,7 @@ import { parseArgs } from 'node:util';
 import { Worker, isMainThread, parentPort, workerData, threadId } from 'node:worker_threads';
 import { createRequire } from 'node:module';
 import { fileURLToPath } from 'node:url';
+import crypto from 'node:crypto';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
@@ -66,37 +67,118 @@ function loadWasm() {
   return require(pkg);
 }
 
-/** Writes `data` to `file` so that a reader never sees half of it. */
-function writeAtomic(file, data) {
-  const tmp = `${file}.tmp-${process.pid}-${threadId}`;
+// Input caps, checked on the file's size before a byte is read: a scan is some MB and the
+// library refuses much less than these anyway, but only after the whole file sits in memory
+// (a sparse 1.5 GB "scan" cost 3.2 GB).
+const MiB = 2 ** 20;
+const CAP = {
+  scan: { bytes: 64 * MiB, what: 'a scan or label image' },
+  weights: { bytes: 256 * MiB, what: 'a weights file' },
+  text: { bytes: 64 * MiB, what: 'a JSON or CSV file' },
+};
+
+/**
+ * The bytes of the regular file `file`, refused unread when it is anything else (a FIFO would
+ * hang the run, /dev/zero never ends) or larger than the cap of its `kind` (a key of CAP).
+ * A plain Uint8Array, not a Buffer: a Buffer's `slice` is a view, which `readNpy` must not get.
+ */
+function readInput(file, kind) {
+  const cap = CAP[kind];
+  // Non-blocking, so that opening a FIFO returns at once and fstat can refuse it.
+  const fd = fs.openSync(file, fs.constants.O_RDONLY | (fs.constants.O_NONBLOCK ?? 0));
   try {
-    fs.writeFileSync(tmp, data);
-    fs.renameSync(tmp, file);
-  } catch (e) {
-    // A partial temporary (a full disk, a folder in the way) is not left in --out.
-    fs.rmSync(tmp, { force: true });
-    throw e;
+    const st = fs.fstatSync(fd);
+    if (!st.isFile()) throw new Error(`${file} is not a regular file (${fileKind(st)})`);
+    if (st.size > cap.bytes) throw new Error(`${file} is ${st.size} bytes (${(st.size / MiB).toFixed(1)} MiB): ${cap.what} may be at most ${cap.bytes / MiB} MiB`);
+    const bytes = new Uint8Array(st.size);
+    let n = 0;
+    for (let got; n < bytes.length && (got = fs.readSync(fd, bytes, n, bytes.length - n, n)) > 0;) n += got;
+    return n === bytes.length ? bytes : bytes.subarray(0, n);
+  } finally {
+    fs.closeSync(fd);
   }
 }
 
+/** `readInput` of a JSON or CSV file, as text. */
+function readText(file) {
+  const bytes = readInput(file, 'text');
+  return Buffer.from(bytes.buffer, bytes.byteOffset, bytes.byteLength).toString('utf8');
+}
+
+function fileKind(st) {
+  if (st.isDirectory()) return 'a folder';
+  if (st.isSymbolicLink()) return 'a symbolic link';
+  if (st.isFIFO()) return 'a FIFO';
+  if (st.isSocket()) return 'a socket';
+  if (st.isCharacterDevice() || st.isBlockDevice()) return 'a device';
+  return 'not a plain file';
+}
+
 /**
- * Writes files (path -> bytes) beside each other as one set: every temporary first, the
- * renames only once all are on disk, so a failed write leaves the previous set and no
- * temporaries (Rust's `files::write_set_atomic`).
+ * A new temporary beside `file` holding `data`. Its name is random and it is created
+ * exclusively ('wx'), so a link planted in --out under a guessable name cannot redirect the
+ * write elsewhere.
+ */
+function writeTemp(file, data) {
+  for (let attempt = 0; ; attempt++) {
+    const tmp = `${file}.tmp-${crypto.randomBytes(8).toString('hex')}`;
+    let fd;
+    try {
+      fd = fs.openSync(tmp, 'wx', 0o666);
+    } catch (e) {
+      if (e.code === 'EEXIST' && attempt < 8) continue;
+      throw e;
+    }
+    try {
+      fs.writeFileSync(fd, data);
+    } catch (e) {
+      fs.closeSync(fd);
+      fs.rmSync(tmp, { force: true });
+      throw e;
+    }
+    fs.closeSync(fd);
+    return tmp;
+  }
+}
+
+/** Writes `data` to `file` so that a reader never sees half of it. */
+function writeAtomic(file, data) {
+  writeFilesAtomic([[file, data]]);
+}
+
+/**
+ * Writes files (path -> bytes) beside each other as one set: every temporary first, then
+ * every target checked, the renames only once all of that has passed, so a failed write or a
+ * folder in the way leaves the previous set and no temporaries (Rust's
+ * `files::write_set_atomic`). A rename failing after others (a target swapped in between)
+ * cannot be undone: the error says which files were already replaced.
  */
 function writeFilesAtomic(files) {
-  const written = [];
+  const temps = [];
+  const replaced = [];
   try {
-    for (const [file, data] of files) {
-      const tmp = `${file}.tmp-${process.pid}-${threadId}`;
-      written.push([tmp, file]);
-      fs.writeFileSync(tmp, data);
+    for (const [file, data] of files) temps.push([writeTemp(file, data), file]);
+    // Only a regular file is replaced: renaming over a link, a FIFO or a device would swap
+    // out something that is not ours, and a folder would fail only halfway through the set.
+    for (const [, file] of temps) {
+      let st;
+      try {
+        st = fs.lstatSync(file);
+      } catch (e) {
+        if (e.code === 'ENOENT') continue;
+        throw e;
+      }
+      if (!st.isFile()) throw new Error(`${file} is ${fileKind(st)}, not a regular file: refusing to replace it`);
+    }
+    for (const [tmp, file] of temps) {
+      fs.renameSync(tmp, file);
+      replaced.push(file);
     }
   } catch (e) {
-    for (const [tmp] of written) fs.rmSync(tmp, { force: true });
+    for (const [tmp, file] of temps) if (!replaced.includes(file)) fs.rmSync(tmp, { force: true });
+    if (replaced.length) e.message += ` (already replaced: ${replaced.join(', ')}; the rest of the set is unchanged)`;
     throw e;
   }
-  for (const [tmp, file] of written) fs.renameSync(tmp, file);
 }
 
 const PARTIAL_PREFIX = '.radar-ism-partial-';
@@ -120,23 +202,37 @@ export function outputFolder(outDir, stem) {
   return dir;
 }
 
+/** Whether anything, a dangling link too, has the name `file`. */
+function lexists(file) {
+  try {
+    fs.lstatSync(file);
+    return true;
+  } catch (e) {
+    if (e.code === 'ENOENT') return false;
+    throw e;
+  }
+}
+
 /** Writes a scan's outputs (name -> bytes) as the folder `dir`, all or nothing. */
 function writeSet(dir, files) {
   const parent = path.dirname(dir);
   const tmp = path.join(parent, `${PARTIAL_PREFIX}${path.basename(dir)}-${process.pid}-${threadId}`);
   fs.rmSync(tmp, { recursive: true, force: true });
   fs.mkdirSync(tmp);
+  const old = `${tmp}.old`;
+  let movedAside = false;
   try {
     for (const [name, data] of Object.entries(files)) fs.writeFileSync(path.join(tmp, name), data);
     // A previous run's set is moved aside first: a kill in between leaves no set, never half.
-    const old = `${tmp}.old`;
-    if (fs.existsSync(dir)) fs.renameSync(dir, old);
+    if (lexists(dir)) { fs.renameSync(dir, old); movedAside = true; }
     fs.renameSync(tmp, dir);
-    fs.rmSync(old, { recursive: true, force: true });
   } catch (e) {
     fs.rmSync(tmp, { recursive: true, force: true });
+    // A failed set leaves the previous one, as `writeFilesAtomic` does.
+    if (movedAside && !lexists(dir)) fs.renameSync(old, dir);
     throw e;
   }
+  fs.rmSync(old, { recursive: true, force: true });
 }
 
 // ---- .npy (format version 1.0 and 2.0/3.0 headers) --------------------------------------
@@ -231,6 +327,11 @@ function baselineOptions() {
   return tuned.detectors.find((d) => d.method === 'cfar-1d-polar');
 }
 
+// Shipped weights are checked against the digest the index records for them.
+function createNet(ism, model, backend) {
+  return ism.Ism.create(readInput(model.weights, 'weights'), { backend, config: JSON.parse(readText(model.config)), ...(model.sha256 ? { sha256: model.sha256 } : {}) });
+}
+
 // ---- worker: one wasm instance and model per thread ------------------------------------------
 
 async function workerMain() {
@@ -241,15 +342,14 @@ async function workerMain() {
   const [AZIMUTHS, RANGE_BINS] = [grids.azimuths, grids.rangeBins];
   grids.free();
   const { model, backend, inDir, outDir, gammaThreshold, rangeResolution } = workerData;
-  // Shipped weights are checked against the digest the index records for them.
-  const net = await ism.Ism.create(new Uint8Array(fs.readFileSync(model.weights)), { backend, config: JSON.parse(fs.readFileSync(model.config, 'utf8')), ...(model.sha256 ? { sha256: model.sha256 } : {}) });
+  const net = await createNet(ism, model, backend);
   const cfar = baselineOptions();
   parentPort.postMessage({ type: 'ready', backend: net.backend, fallbackReason: net.fallbackReason ?? null });
   parentPort.on('message', async (job) => {
     if (job.type === 'exit') { parentPort.close(); return; }
     const t0 = performance.now();
     try {
-      const bytes = new Uint8Array(fs.readFileSync(path.join(inDir, job.file)));
+      const bytes = readInput(path.join(inDir, job.file), 'scan');
       let scan;
       if (job.file.endsWith('.png')) {
         scan = ism.decodeNavtechPng(bytes, rangeResolution);
@@ -272,7 +372,7 @@ async function workerMain() {
       const labelFiles = ['labels', 'observability', 'truth'].map((k) => path.join(inDir, `${job.stem}.${k}.png`));
       if (labelFiles.every((f) => fs.existsSync(f))) {
         const [labels, observability, truth] = labelFiles.map((f) => {
-          const img = ism.decodeGreyPng(new Uint8Array(fs.readFileSync(f)));
+          const img = ism.decodeGreyPng(readInput(f, 'scan'));
           if (img.width !== w || img.height !== h) throw new Error(`${path.basename(f)} is ${img.width} x ${img.height}, the map ${w} x ${h}`);
           return img.data;
         });
@@ -330,6 +430,7 @@ function parse(argv) {
   if (!inDir || rest.length) throw new UsageError('expected exactly one input folder');
   if (!fs.existsSync(inDir) || !fs.statSync(inDir).isDirectory()) throw new UsageError(`${inDir} is not a folder`);
   if (!values.out) throw new UsageError('--out OUT_DIR is required');
+  checkOutDir(values.out);
   const workers = Number(values.workers);
   if (!Number.isInteger(workers) || workers < 1 || workers > 64) throw new UsageError(`--workers ${values.workers}: expected an integer from 1 to 64`);
   const gammaThreshold = Number(values['gamma-threshold']);
@@ -352,6 +453,41 @@ function parse(argv) {
   return { ...common, workers, gammaThreshold };
 }
 
+/**
+ * A usage error when `out` cannot be a folder: it, or the nearest of its parents that exists,
+ * is a file (or a dangling link), which mkdir would report as a bare EEXIST or ENOTDIR.
+ * Checked before any work, so a map is not computed for nothing.
+ */
+function checkOutDir(out) {
+  const full = path.resolve(out);
+  for (let p = full; ; p = path.dirname(p)) {
+    let st;
+    try {
+      st = fs.statSync(p);
+    } catch (e) {
+      if (e.code !== 'ENOENT' && e.code !== 'ENOTDIR') throw e;
+      let link = false;
+      try { link = fs.lstatSync(p).isSymbolicLink(); } catch { /* absent: look at the parent */ }
+      if (link) throw new UsageError(`--out ${out}: ${p} is a dangling symbolic link; --out must be a folder`);
+      if (p === path.dirname(p)) return;
+      continue;
+    }
+    if (st.isDirectory()) return;
+    const kind = st.isFile() ? 'a file' : fileKind(st);
+    throw new UsageError(p === full ? `--out ${out} is ${kind}: --out must be a folder` : `--out ${out}: ${p} is ${kind}, so --out cannot be a folder inside it`);
+  }
+}
+
+/** Creates --out, with a file in the way (put there since `checkOutDir`) a usage error too. */
+function makeOutDir(out) {
+  try {
+    fs.mkdirSync(out, { recursive: true });
+  } catch (e) {
+    if (e.code === 'EEXIST' || e.code === 'ENOTDIR') checkOutDir(out);
+    throw e;
+  }
+}
+
 function markdownTable(rows) {
   const f = (v) => (Number.isFinite(v) ? v.toFixed(3) : 'n/a');
   return ['| Method | Occupied | Free | Mean |', '| --- | --- | --- | --- |', ...rows.map((r) => `| ${r.method} | ${f(r.occupied)} | ${f(r.free)} | ${f(r.mean)} |`)].join('\n');
@@ -363,7 +499,7 @@ async function mapMain(opts) {
   const grids = ism.modelGrids();
   const [AZIMUTHS, RANGE_BINS, REACH] = [grids.azimuths, grids.rangeBins, grids.maxRangeM];
   grids.free();
-  const text = fs.readFileSync(opts.poses, 'utf8');
+  const text = readText(opts.poses);
   const posed = opts.poses.toLowerCase().endsWith('.json') ? ism.posesFromManifest(text) : ism.posesFromOdometry(text);
   // The scans the poses name that IN_DIR holds (Rust's rule: plain file names only, so a
   // manifest cannot point elsewhere), and a map covering the radar's reach around them.
@@ -373,11 +509,11 @@ async function mapMain(opts) {
   if (!scans.length) throw new UsageError(`none of the ${posed.length} scans ${opts.poses} names is in ${opts.inDir}`);
   const options = { ...(opts.gammaMax ? { gammaMax: opts.gammaMax } : {}), ...(opts.hitP ? { hitP: opts.hitP } : {}) };
   const mapper = ism.Mapper.covering(scans, REACH, opts.cell, options);
-  const net = await ism.Ism.create(new Uint8Array(fs.readFileSync(opts.model.weights)), { backend: opts.backend, config: JSON.parse(fs.readFileSync(opts.model.config, 'utf8')), ...(opts.model.sha256 ? { sha256: opts.model.sha256 } : {}) });
+  const net = await createNet(ism, opts.model, opts.backend);
   for (const [k, s] of scans.entries()) {
     // A map is one result: the first scan that fails stops it, and says which scan it was.
     try {
-      const scan = ism.decodeNavtechPng(new Uint8Array(fs.readFileSync(path.join(opts.inDir, s.file))), opts.rangeResolution);
+      const scan = ism.decodeNavtechPng(readInput(path.join(opts.inDir, s.file), 'scan'), opts.rangeResolution);
       const map = await net.infer(scan, AZIMUTHS, RANGE_BINS);
       mapper.update(map, { x: s.x, y: s.y, yaw: s.yaw });
       map.free();
@@ -395,7 +531,7 @@ async function mapMain(opts) {
     'map.json': JSON.stringify(mapper.toOccupancyGrid('map')),
     'map.png': ism.encodePngRgba(mapper.rgba(), mapper.width, mapper.height),
   };
-  fs.mkdirSync(opts.outDir, { recursive: true });
+  makeOutDir(opts.outDir);
   writeFilesAtomic(Object.entries(files).map(([name, data]) => [path.join(opts.outDir, name), data]));
   const summary = `fused ${scans.length} scans into a ${mapper.width} x ${mapper.height} map of ${opts.cell} m cells: ${Object.keys(files).join(', ')} in ${opts.outDir}\n`;
   process.stdout.write(summary);
@@ -405,7 +541,7 @@ async function mapMain(opts) {
 async function main() {
   const opts = parse(process.argv.slice(2));
   if (opts.command === 'map') return mapMain(opts);
-  fs.mkdirSync(opts.outDir, { recursive: true });
+  makeOutDir(opts.outDir);
   // Sets a killed run left half-written are dropped.
   for (const n of fs.readdirSync(opts.outDir)) if (n.startsWith(PARTIAL_PREFIX)) fs.rmSync(path.join(opts.outDir, n), { recursive: true, force: true });
   const scans = listScans(opts.inDir);

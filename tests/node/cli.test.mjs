@@ -3,7 +3,7 @@
 // wrongly shaped .npy. Needs pkg-node/ (`make pkg-node`).
 import test from 'node:test';
 import assert from 'node:assert/strict';
-import { spawnSync } from 'node:child_process';
+import { spawnSync, execFileSync } from 'node:child_process';
 import { createRequire } from 'node:module';
 import { fileURLToPath } from 'node:url';
 import fs from 'node:fs';
@@ -17,10 +17,30 @@ const ism = createRequire(import.meta.url)(path.join(root, 'pkg-node', 'radar_is
 
 const OUTPUTS = ['gamma.npy', 'occupancy.png', 'p.npy', 'segmentation.png', 'uncertainty.png'];
 
-function run(args) {
-  const r = spawnSync(process.execPath, [cli, ...args], { encoding: 'utf8', timeout: 600_000 });
+// `preload`: a CommonJS file run first in the CLI's process and its workers (node --require),
+// to break a file operation the test cannot break from outside (the tests may run as root).
+function run(args, { preload, env, timeout = 600_000 } = {}) {
+  const r = spawnSync(process.execPath, [...(preload ? ['--require', preload] : []), cli, ...args], { encoding: 'utf8', timeout, env: { ...process.env, ...env } });
   return { code: r.status, stdout: r.stdout, stderr: r.stderr };
 }
+
+function preloadFile(source) {
+  const file = path.join(fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-preload-')), 'preload.cjs');
+  fs.writeFileSync(file, source);
+  return file;
+}
+
+/** One Oxford sample scan and a manifest.json posing it, for `map`. */
+function makeMapInput() {
+  const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-map-'));
+  const scan = '1547131046353776.png';
+  fs.copyFileSync(path.join(root, 'www', 'samples', 'oxford-radar-robotcar', scan), path.join(dir, scan));
+  const poses = path.join(dir, 'manifest.json');
+  fs.writeFileSync(poses, JSON.stringify({ frames: [{ scan_png: scan, pose: { x_m: 0, y_m: 0, heading_rad: 0 } }] }));
+  return { dir, poses };
+}
+
+const MAP_FILES = ['map.json', 'map.pgm', 'map.png', 'map.yaml'];
 
 function makeFolder() {
   const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-'));
@@ -177,4 +197,130 @@ test('usage: a range resolution out of (0, 10] is a usage error', () => {
   const r = run(['infer', dir, '--out', os.tmpdir(), '--range-resolution', '20']);
   assert.equal(r.code, 2, r.stderr);
   assert.match(r.stderr, /--range-resolution 20: expected metres per bin in \(0, 10\]/);
+});
+
+test('map: a folder, link or FIFO in the way is refused before anything is replaced, and no temporary is left', () => {
+  const { dir, poses } = makeMapInput();
+  const out = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-map-out-'));
+  fs.writeFileSync(path.join(out, 'map.pgm'), 'previous');
+  fs.mkdirSync(path.join(out, 'map.png', 'x'), { recursive: true });
+  let r = run(['map', dir, '--poses', poses, '--out', out]);
+  assert.equal(r.code, 1, r.stderr);
+  assert.match(r.stderr, new RegExp(`${path.join(out, 'map.png').replace(/[.\\/]/g, '\\$&')} is a folder, not a regular file: refusing to replace it`));
+  assert.equal(fs.readFileSync(path.join(out, 'map.pgm'), 'utf8'), 'previous', 'nothing was replaced');
+  assert.deepEqual(fs.readdirSync(out).sort(), ['map.pgm', 'map.png']);
+  fs.rmSync(path.join(out, 'map.png'), { recursive: true });
+  // A link is not followed nor replaced: what it points at is not ours.
+  const target = path.join(dir, 'elsewhere.json');
+  fs.writeFileSync(target, 'not the map');
+  fs.symlinkSync(target, path.join(out, 'map.json'));
+  r = run(['map', dir, '--poses', poses, '--out', out]);
+  assert.equal(r.code, 1, r.stderr);
+  assert.match(r.stderr, /map\.json is a symbolic link, not a regular file/);
+  assert.ok(fs.lstatSync(path.join(out, 'map.json')).isSymbolicLink());
+  assert.equal(fs.readFileSync(target, 'utf8'), 'not the map');
+  assert.deepEqual(fs.readdirSync(out).sort(), ['map.json', 'map.pgm']);
+  fs.rmSync(path.join(out, 'map.json'));
+  execFileSync('mkfifo', [path.join(out, 'map.yaml')]);
+  r = run(['map', dir, '--poses', poses, '--out', out], { timeout: 120_000 });
+  assert.equal(r.code, 1, r.stderr);
+  assert.match(r.stderr, /map\.yaml is a FIFO, not a regular file/);
+  assert.deepEqual(fs.readdirSync(out).sort(), ['map.pgm', 'map.yaml']);
+  assert.equal(fs.readFileSync(path.join(out, 'map.pgm'), 'utf8'), 'previous');
+});
+
+test('map: a rename failing halfway names what was replaced and leaves no temporary', () => {
+  const { dir, poses } = makeMapInput();
+  const out = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-map-out-'));
+  // The third rename of the set (map.json) fails as a full disk or a racing process would make it.
+  const preload = preloadFile(`const fs = require('fs'); const rename = fs.renameSync; let n = 0;
+fs.renameSync = (from, to) => { if (String(to).includes('map.') && ++n === 3) { const e = new Error('EIO: injected, rename'); e.code = 'EIO'; throw e; } return rename(from, to); };`);
+  const r = run(['map', dir, '--poses', poses, '--out', out], { preload });
+  assert.equal(r.code, 1, r.stderr);
+  assert.match(r.stderr, /EIO: injected, rename \(already replaced: .*map\.pgm, .*map\.yaml; the rest of the set is unchanged\)/);
+  assert.deepEqual(fs.readdirSync(out).sort(), ['map.pgm', 'map.yaml'], 'no temporary is left');
+});
+
+test('map: temporaries cannot be redirected by links planted under guessable names', () => {
+  const { dir, poses } = makeMapInput();
+  const out = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-map-out-'));
+  const victim = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-victim-'));
+  // Planted, as another user of a shared --out could, under the name PID and thread make.
+  const preload = preloadFile(`const fs = require('fs'); const path = require('path');
+for (const n of ${JSON.stringify(MAP_FILES)}) fs.symlinkSync(path.join(${JSON.stringify(victim)}, n), path.join(${JSON.stringify(out)}, n + '.tmp-' + process.pid + '-0'));`);
+  const r = run(['map', dir, '--poses', poses, '--out', out], { preload });
+  assert.equal(r.code, 0, r.stderr);
+  assert.deepEqual(fs.readdirSync(victim), [], 'nothing was written through the links');
+  for (const n of MAP_FILES) assert.ok(fs.lstatSync(path.join(out, n)).isFile(), `${n} is a regular file`);
+});
+
+test('inputs: oversized files and FIFOs are refused unread, named with size and cap', () => {
+  const { dir } = makeFolder();
+  fs.rmSync(path.join(dir, 'corrupt.png'));
+  fs.rmSync(path.join(dir, 'wrong.npy'));
+  // Sparse: a 64 MiB + 1 byte "scan" costs no disk, and must cost no memory either.
+  fs.writeFileSync(path.join(dir, 'big.png'), '');
+  fs.truncateSync(path.join(dir, 'big.png'), 64 * 2 ** 20 + 1);
+  // A FIFO would block the worker for good.
+  fs.rmSync(path.join(dir, 'frame_1.truth.png'));
+  execFileSync('mkfifo', [path.join(dir, 'frame_1.truth.png')]);
+  const out = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-out-'));
+  let r = run(['infer', dir, '--out', out], { timeout: 120_000 });
+  assert.equal(r.code, 1, r.stderr);
+  assert.match(r.stderr, /big\.png: FAILED: .*big\.png is 67108865 bytes \(64\.0 MiB\): a scan or label image may be at most 64 MiB/);
+  assert.match(r.stderr, /frame_1\.png: FAILED: .*frame_1\.truth\.png is not a regular file \(a FIFO\)/);
+  assert.deepEqual(fs.readdirSync(out).sort(), ['frame_0', 'frame_2', 'summary.json', 'summary.md']);
+  const { dir: mapDir, poses } = makeMapInput();
+  const fifo = path.join(mapDir, 'fifo.json');
+  execFileSync('mkfifo', [fifo]);
+  r = run(['map', mapDir, '--poses', fifo, '--out', path.join(mapDir, 'out')], { timeout: 120_000 });
+  assert.equal(r.code, 1, r.stderr);
+  assert.match(r.stderr, /fifo\.json is not a regular file \(a FIFO\)/);
+  const weights = path.join(mapDir, 'big.bpk');
+  fs.writeFileSync(weights, '');
+  fs.truncateSync(weights, 256 * 2 ** 20 + 1);
+  fs.copyFileSync(path.join(root, 'www', 'models', JSON.parse(fs.readFileSync(path.join(root, 'www', 'models', 'index.json'), 'utf8')).variants[0].config), path.join(mapDir, 'big.json'));
+  r = run(['map', mapDir, '--poses', poses, '--out', path.join(mapDir, 'out'), '--model', weights]);
+  assert.equal(r.code, 1, r.stderr);
+  assert.match(r.stderr, /big\.bpk is 268435457 bytes \(256\.0 MiB\): a weights file may be at most 256 MiB/);
+  assert.ok(!fs.existsSync(path.join(mapDir, 'out')));
+});
+
+test('usage: an --out that is a file, or inside one, says --out must be a folder', () => {
+  const { dir } = makeFolder();
+  const file = path.join(dir, 'frame_2.npy');
+  let r = run(['infer', dir, '--out', file]);
+  assert.equal(r.code, 2, r.stderr);
+  assert.match(r.stderr, /--out .*frame_2\.npy is a file: --out must be a folder/);
+  assert.match(r.stderr, /usage: node www\/cli\.mjs/);
+  const { dir: mapDir, poses } = makeMapInput();
+  r = run(['map', mapDir, '--poses', poses, '--out', path.join(poses, 'out')]);
+  assert.equal(r.code, 2, r.stderr);
+  assert.match(r.stderr, /manifest\.json is a file, so --out cannot be a folder inside it/);
+});
+
+test('infer: a set failing halfway leaves none of its files, and a previous set stays whole', () => {
+  const { dir } = makeFolder();
+  fs.rmSync(path.join(dir, 'corrupt.png'));
+  fs.rmSync(path.join(dir, 'wrong.npy'));
+  const out = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-out-'));
+  // The third of frame_1's five files fails to write.
+  const failWrite = preloadFile(`const fs = require('fs'); const write = fs.writeFileSync;
+fs.writeFileSync = (f, ...rest) => { if (String(f).includes('frame_1') && String(f).endsWith('occupancy.png')) { const e = new Error('ENOSPC: injected, write'); e.code = 'ENOSPC'; throw e; } return write(f, ...rest); };`);
+  let r = run(['infer', dir, '--out', out], { preload: failWrite });
+  assert.equal(r.code, 1, r.stderr);
+  assert.match(r.stderr, /frame_1\.png: FAILED: ENOSPC: injected, write/);
+  assert.deepEqual(fs.readdirSync(out).sort(), ['frame_0', 'frame_2', 'summary.json', 'summary.md']);
+  r = run(['infer', dir, '--out', out]);
+  assert.equal(r.code, 0, r.stderr);
+  const before = fs.readFileSync(path.join(out, 'frame_1', 'p.npy'));
+  // A rerun whose new set cannot be renamed into place keeps the previous set, not none.
+  const failRename = preloadFile(`const fs = require('fs'); const path = require('path'); const rename = fs.renameSync;
+fs.renameSync = (from, to) => { if (/^\\.radar-ism-partial-frame_1-\\d+-\\d+$/.test(path.basename(String(from))) && path.basename(String(to)) === 'frame_1') { const e = new Error('EIO: injected, rename'); e.code = 'EIO'; throw e; } return rename(from, to); };`);
+  r = run(['infer', dir, '--out', out], { preload: failRename });
+  assert.equal(r.code, 1, r.stderr);
+  assert.match(r.stderr, /frame_1\.png: FAILED: EIO: injected, rename/);
+  assert.deepEqual(fs.readdirSync(out).sort(), ['frame_0', 'frame_1', 'frame_2', 'summary.json', 'summary.md']);
+  assert.deepEqual(fs.readdirSync(path.join(out, 'frame_1')).sort(), OUTPUTS);
+  assert.deepEqual(fs.readFileSync(path.join(out, 'frame_1', 'p.npy')), before);
 });
