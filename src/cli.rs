@@ -1,7 +1,7 @@
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use radar_ism::datasets::FrameSource;
-use radar_ism::files::{write_atomic, write_npy_f32, write_set_atomic};
+use radar_ism::files::{write_atomic, write_set_atomic};
 use radar_ism::geometry::{CartesianMap, PolarScan, PolarToCartesian};
 use radar_ism::navtech::NavtechScan;
 use radar_ism::sim::{Dataset, SimConfig, Split};
@@ -544,14 +544,35 @@ fn label(
                 .filter(|p| p.is_dir())
                 .collect();
             subs.sort();
-            let found: Vec<(PathBuf, PathBuf)> = subs
-                .into_iter()
-                .filter(|p| open(p).is_ok())
-                .map(|p| {
-                    let name = p.file_name().expect("a folder has a name").to_owned();
-                    (p, out.join(name))
-                })
-                .collect();
+            // A folder holding the layout's radar folder is a drive: one that does not open is
+            // an error, not skipped (a drive missing from the labels would go unnoticed).
+            let radar_folder = match kind {
+                radar_ism::datasets::DatasetKind::Radiate => "Navtech_Polar",
+                _ => "radar",
+            };
+            let mut found = Vec::new();
+            let mut broken = Vec::new();
+            for p in subs {
+                match open(&p) {
+                    Ok(_) => {
+                        let name = p.file_name().expect("a folder has a name").to_owned();
+                        let target = out.join(name);
+                        found.push((p, target));
+                    }
+                    Err(e) if p.join(radar_folder).is_dir() => {
+                        broken.push(format!("{}: {e}", p.display()))
+                    }
+                    Err(_) => {}
+                }
+            }
+            if !broken.is_empty() {
+                return Err(Error::data(format!(
+                    "{} of the drives in {} cannot be read (label the others by naming each, or fix these):\n  {}",
+                    broken.len(),
+                    src.display(),
+                    broken.join("\n  ")
+                )));
+            }
             if found.is_empty() {
                 return Err(first);
             }
@@ -739,17 +760,11 @@ fn infer(
             let heat = |v: &[f32], c, hi| -> Result<Vec<u8>> {
                 figures::heat_map(&g, v, c, 0.0, hi)?.mask_outside(&inside).png()
             };
-            write_atomic(
-                &out.join(format!("{stem}.p.png")),
-                &heat(map.p(), radar_ism::render::Colormap::Greys, 1.0)?,
-            )?;
-            write_atomic(
-                &out.join(format!("{stem}.gamma.png")),
-                &heat(map.gamma(), radar_ism::render::Colormap::Inferno, 2.0)?,
-            )?;
+            let p_png = heat(map.p(), radar_ism::render::Colormap::Greys, 1.0)?;
+            let gamma_png = heat(map.gamma(), radar_ism::render::Colormap::Inferno, 2.0)?;
             let shape = [g.height as u64, g.width as u64];
-            write_npy_f32(&out.join(format!("{stem}.p.npy")), &shape, map.p())?;
-            write_npy_f32(&out.join(format!("{stem}.gamma.npy")), &shape, map.gamma())?;
+            let p_npy = radar_ism::files::npy_f32(&shape, map.p())?;
+            let gamma_npy = radar_ism::files::npy_f32(&shape, map.gamma())?;
             let cells: Vec<usize> = (0..g.len()).filter(|&c| inside[c]).collect();
             let n = cells.len().max(1) as f64;
             let frac = |f: &dyn Fn(f32) -> bool| {
@@ -763,10 +778,18 @@ fn infer(
                 "free_fraction": frac(&|p| p < 0.196),
                 "mean_gamma": cells.iter().map(|&c| map.gamma()[c] as f64).sum::<f64>() / n,
             });
-            write_atomic(
-                &entry_path,
-                serde_json::to_string_pretty(&entry).expect("json").as_bytes(),
-            )?;
+            // One set, the entry last: a scan is done when its entry is there, and a failure
+            // leaves none of its files.
+            let entry_json = serde_json::to_string_pretty(&entry).expect("json");
+            let names = ["p.png", "gamma.png", "p.npy", "gamma.npy"]
+                .map(|k| out.join(format!("{stem}.{k}")));
+            radar_ism::files::write_set_atomic(&[
+                (&names[0], &p_png),
+                (&names[1], &gamma_png),
+                (&names[2], &p_npy),
+                (&names[3], &gamma_npy),
+                (&entry_path, entry_json.as_bytes()),
+            ])?;
             Ok(entry)
         })();
         match result {
@@ -805,6 +828,10 @@ fn infer(
 }
 
 fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
+    // The frames are held together while the grid search runs over them.
+    if !(1..=10_000).contains(&count) {
+        return Err(Error::param("count", "1 to 10000 training frames", count));
+    }
     let ds = Dataset::new(SimConfig::default(), Split::Train, seed)?;
     let sampler = PolarToCartesian::new(ds.config.polar, ds.config.cartesian);
     eprintln!("generating {count} training frames");
@@ -982,8 +1009,10 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     use radar_ism::mapping::eval::{
         Drive, Fusion, MapCounts, PoseNoise, Source, Thresholds, tune_beam,
     };
-    if !(1..=1000).contains(&a.drives) || !(1..=1000).contains(&a.tune_drives) {
-        return Err(Error::param("drives / tune-drives", "1 to 1000", a.drives.max(a.tune_drives)));
+    for (name, n) in [("drives", a.drives), ("tune-drives", a.tune_drives)] {
+        if !(1..=1000).contains(&n) {
+            return Err(Error::param(name, "1 to 1000", n));
+        }
     }
     if !(1..=100_000).contains(&a.frames) {
         return Err(Error::param("frames", "1 to 100000", a.frames));
@@ -1308,6 +1337,15 @@ fn load_detectors(path: &Path) -> Result<Vec<radar_ism::cfar::Detector>> {
 }
 
 fn eval(args: &EvalArgs) -> Result<()> {
+    if let Some(m) = &args.methods
+        && m.split(',').all(|s| s.trim().is_empty())
+    {
+        return Err(Error::param(
+            "methods",
+            "a comma-separated list of at least one method id",
+            format!("{m:?}"),
+        ));
+    }
     let detectors = if args.tune_data.is_empty() {
         load_detectors(&args.baselines)?
     } else {
@@ -1713,6 +1751,19 @@ Command: `radar-ism realism --real {} --sim-count {sim_count} --out {}`, commit 
     Ok(())
 }
 
+/// The model ids of a `--models` list (at least one).
+fn model_ids(models: &str) -> Result<Vec<&str>> {
+    let ids: Vec<&str> = models.split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
+    if ids.is_empty() {
+        return Err(Error::param(
+            "models",
+            "at least one model id (deep-ism, deep-ism:NAME)",
+            models,
+        ));
+    }
+    Ok(ids)
+}
+
 fn robustness(
     split: Split,
     seed: u64,
@@ -1721,9 +1772,11 @@ fn robustness(
     index: &Path,
     out: &Path,
 ) -> Result<()> {
-    if count == 0 {
-        return Err(Error::param("count", "at least one frame", count));
+    // Every frame is held while each model and nuisance runs over it.
+    if !(1..=10_000).contains(&count) {
+        return Err(Error::param("count", "1 to 10000 frames", count));
     }
+    model_ids(models)?;
     let data = radar_ism::sim::Dataset::new(SimConfig::default(), split, seed)?;
     // Every tenth frame: four per 40-frame drive, so few frames still span many towns.
     let frames =
@@ -1735,7 +1788,7 @@ fn robustness(
         today()
     );
     let mut json = Vec::new();
-    for id in models.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+    for id in model_ids(models)? {
         let m = zoo.model(id)?;
         for row in radar_ism::augment::robustness(&m, &frames)? {
             md.push_str(&format!(
@@ -1763,6 +1816,10 @@ fn real_eval(
     sim_count: usize,
 ) -> Result<()> {
     use radar_ism::proxy::{ProxyCounts, ProxyMasks, meets_targets};
+    if sim_count > 10_000 {
+        return Err(Error::param("sim-count", "0 to 10000 frames", sim_count));
+    }
+    model_ids(models)?;
     let real = read_real_scans(real_dir, range_resolution)?;
     let zoo = radar_ism::zoo::Zoo::load(index)?;
     std::fs::create_dir_all(out)?;
@@ -1782,7 +1839,7 @@ Command: `radar-ism real-eval --real {} --models {models} --out {} --sim-count {
     );
     let mut json = Vec::new();
     let mut by_zone: NamedCounts = Vec::new();
-    for id in models.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+    for id in model_ids(models)? {
         let m = zoo.model(id)?;
         let cfg = m.model.config().clone();
         let sampler = PolarToCartesian::new(cfg.polar, cfg.cartesian);
@@ -1919,7 +1976,7 @@ fn proxies_on_simulated_frames(
         rows[0].1.merge(&ProxyCounts::of(&truth, m));
         rows[1].1.merge(&ProxyCounts::of(&labels, m));
     }
-    for id in models.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+    for id in model_ids(models)? {
         let m = zoo.model(id)?;
         let mut total = ProxyCounts::default();
         for (f, mask) in frames.iter().zip(&masks) {

@@ -95,21 +95,25 @@ pub fn write_set_atomic(files: &[(&Path, &[u8])]) -> Result<()> {
     Ok(())
 }
 
+/// The bytes of an `.npy` file of float32 values of `shape` (row-major).
+pub fn npy_f32(shape: &[u64], data: &[f32]) -> Result<Vec<u8>> {
+    use npyz::WriterBuilder;
+    let mut bytes = Vec::new();
+    let npy = |e| Error::io("an .npy file in memory", e);
+    let mut w = npyz::WriteOptions::new()
+        .default_dtype()
+        .shape(shape)
+        .writer(&mut bytes)
+        .begin_nd()
+        .map_err(npy)?;
+    w.extend(data.iter().copied()).map_err(npy)?;
+    w.finish().map_err(npy)?;
+    Ok(bytes)
+}
+
 /// Writes an `.npy` file of float32 values of `shape` (row-major), atomically.
 pub fn write_npy_f32(path: &Path, shape: &[u64], data: &[f32]) -> Result<()> {
-    let mut bytes = Vec::new();
-    {
-        use npyz::WriterBuilder;
-        let mut w = npyz::WriteOptions::new()
-            .default_dtype()
-            .shape(shape)
-            .writer(&mut bytes)
-            .begin_nd()
-            .map_err(|e| Error::io(path.display(), e))?;
-        w.extend(data.iter().copied()).map_err(|e| Error::io(path.display(), e))?;
-        w.finish().map_err(|e| Error::io(path.display(), e))?;
-    }
-    write_atomic(path, &bytes)
+    write_atomic(path, &npy_f32(shape, data)?)
 }
 
 #[cfg(test)]

@@ -71,8 +71,9 @@ impl PolarGrid {
         if !(bin_size_m.is_finite() && bin_size_m > 1e-4 && bin_size_m <= 100.0) {
             return Err(Error::param("bin_size_m", "a size in (1e-4, 100] metres", bin_size_m));
         }
-        if !azimuth0_rad.is_finite() {
-            return Err(Error::param("azimuth0_rad", "a finite angle", azimuth0_rad));
+        // Beyond a turn either way an angle is a mistake (1e308 made every azimuth equal).
+        if !(azimuth0_rad.is_finite() && azimuth0_rad.abs() <= std::f64::consts::TAU) {
+            return Err(Error::param("azimuth0_rad", "an angle in [-2 pi, 2 pi]", azimuth0_rad));
         }
         Ok(Self { azimuths, range_bins, bin_size_m, azimuth0_rad })
     }

@@ -77,11 +77,11 @@ impl LabelRule {
 
     /// Validates the rule.
     pub fn validate(&self) -> Result<()> {
-        let ok = |v: f64| v.is_finite() && v >= 0.0;
+        let ok = |v: f64| v.is_finite() && (0.0..=10.0).contains(&v);
         if !(ok(self.band_below_m) && ok(self.band_above_m)) {
             return Err(Error::param(
                 "band",
-                "finite, non-negative metres below and above the lidars",
+                "0 to 10 metres below and above the lidars",
                 format!("{} / {}", self.band_below_m, self.band_above_m),
             ));
         }

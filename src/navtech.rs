@@ -256,9 +256,12 @@ impl NavtechScan {
         };
         let columns_are_azimuths = width == RADIATE_AZIMUTHS && height != RADIATE_AZIMUTHS;
         let (rows, bins) = if columns_are_azimuths { (width, height) } else { (height, width) };
-        if !bounded(rows, bins) {
+        // RADIATE's sensor writes 400 azimuths of 576 bins; a scan cut shorter in range (as
+        // `simulate --export radiate` writes, to the model's reach) is read as it is.
+        let full = Layout::Radiate.bins();
+        if !bounded(rows, bins) || rows != RADIATE_AZIMUTHS || bins > full {
             return Err(Error::data(format!(
-                "expected 576 range bins by 400 azimuths, got {width} x {height} pixels"
+                "expected {RADIATE_AZIMUTHS} azimuths of at most {full} range bins (576 x 400 pixels), got {width} x {height} pixels"
             )));
         }
         let power = if columns_are_azimuths {
@@ -377,12 +380,12 @@ impl NavtechScan {
                     let s: u32 = src[a..b].iter().map(|&v| v as u32).sum();
                     dst[j] = s as f32 / (255.0 * (b - a) as f32);
                 } else {
-                    // Target bins finer than the source: nearest source bin.
-                    let c = (((j as f64 + 0.5) * grid.bin_size_m / self.range_resolution_m - 0.5)
+                    // Target bins finer than the source: nearest source bin. Beyond the scan's
+                    // last bin nothing was measured: 0, not the last bin stretched outwards.
+                    let c = ((j as f64 + 0.5) * grid.bin_size_m / self.range_resolution_m - 0.5)
                         .round()
-                        .max(0.0) as usize)
-                        .min(self.bins - 1);
-                    dst[j] = src[c] as f32 / 255.0;
+                        .max(0.0) as usize;
+                    dst[j] = src.get(c).map_or(0.0, |&v| v as f32 / 255.0);
                 }
             }
         }
@@ -565,6 +568,31 @@ mod tests {
                 .to_string()
                 .contains("width of 11")
         );
+    }
+
+    #[test]
+    fn radiate_scans_must_have_its_azimuths_and_at_most_its_bins() {
+        let grey = |w, h| crate::render::png_grey(w, h, &vec![7u8; w * h]).unwrap();
+        let read = |png: &[u8]| NavtechScan::decode_dataset(png, DatasetKind::Radiate, 0);
+        for (w, h) in [(10, 10), (577, 400), (576, 399)] {
+            let e = read(&grey(w, h)).unwrap_err().to_string();
+            assert!(
+                e.contains("expected 400 azimuths of at most 576 range bins"),
+                "{w} x {h}: {e}"
+            );
+        }
+        assert_eq!(read(&grey(576, 400)).unwrap().bins, 576);
+        assert_eq!(read(&grey(511, 400)).unwrap().bins, 511, "cut to the model's reach");
+    }
+
+    #[test]
+    fn nothing_is_read_beyond_a_short_scans_last_bin() {
+        // Two bins of 0.3 m onto bins of 0.1 m out to 1 m: the last four lie beyond the scan.
+        let grid = PolarGrid::new(4, 2, 0.3).unwrap();
+        let s = NavtechScan::from_grid(&grid, &[255u8; 8], 0, 1000).unwrap();
+        let p = s.to_polar_grid(&PolarGrid::new(4, 10, 0.1).unwrap()).unwrap();
+        assert!(p.values()[..6].iter().all(|&v| v == 1.0), "{:?}", &p.values()[..10]);
+        assert!(p.values()[6..10].iter().all(|&v| v == 0.0), "{:?}", &p.values()[..10]);
     }
 
     #[test]

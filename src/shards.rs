@@ -140,6 +140,17 @@ pub fn merge(dir: &Path, name: &str, list: &str, key: &str) -> Result<PathBuf> {
         }
     }
     sort_entries(&mut items, key);
+    // Shards split the items once each: an item twice means a shard's file was copied or a
+    // run was merged into another.
+    if let Some(w) =
+        items.windows(2).find(|w| w[0].get(key).is_some() && w[0].get(key) == w[1].get(key))
+    {
+        return Err(Error::data(format!(
+            "{}: {key} {} is in more than one shard: not shards of one job",
+            dir.display(),
+            w[0][key]
+        )));
+    }
     let mut out = merged.expect("at least one shard");
     out.insert("count".into(), items.len().into());
     out.insert(list.into(), items.into());
@@ -176,5 +187,27 @@ mod tests {
         }
         assert_eq!(shards[1].summary_name("manifest.json"), "manifest.shard-2-of-3.json");
         assert_eq!(Shard::ALL.summary_name("manifest.json"), "manifest.json");
+    }
+
+    #[test]
+    fn an_item_in_two_shards_is_refused_on_merge() {
+        let dir = std::env::temp_dir().join(format!("radar-ism-merge-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let shard = |k: u32, scans: &[&str]| {
+            let items: Vec<_> = scans.iter().map(|s| serde_json::json!({ "scan": s })).collect();
+            let v = serde_json::json!({ "model": "m", "count": items.len(), "scans": items });
+            std::fs::write(dir.join(format!("summary.shard-{k}-of-2.json")), v.to_string())
+                .unwrap();
+        };
+        shard(1, &["a.png", "b.png"]);
+        shard(2, &["a.png", "b.png"]); // shard 1's file copied over shard 2's
+        let e = merge(&dir, "summary.json", "scans", "scan").unwrap_err().to_string();
+        assert!(e.contains("\"a.png\" is in more than one shard"), "{e}");
+        shard(2, &["c.png"]);
+        let merged = merge(&dir, "summary.json", "scans", "scan").unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(merged).unwrap()).unwrap();
+        assert_eq!(v["count"], 3);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

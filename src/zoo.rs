@@ -79,6 +79,20 @@ impl Zoo {
         let text = crate::error::read_file(path)?;
         let index: Index = serde_json::from_slice(&text)
             .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
+        // Names become parts of file names (`real-eval` writes `deep-ism:NAME_SCAN.png`).
+        let plain = |n: &str| {
+            !n.is_empty()
+                && n.len() <= 64
+                && !n.starts_with('.')
+                && n.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
+        };
+        if let Some(v) = index.variants.iter().find(|v| !plain(&v.name)) {
+            return Err(Error::data(format!(
+                "{}: variant name {:?}: expected 1 to 64 letters, digits, '.', '_' or '-', not starting with '.'",
+                path.display(),
+                v.name
+            )));
+        }
         Ok(Self { dir: path.parent().unwrap_or(Path::new(".")).to_path_buf(), index })
     }
 
@@ -99,10 +113,16 @@ impl Zoo {
 
     /// Loads the model behind a method id on the flex CPU device.
     pub fn model(&self, id: &str) -> Result<DeepModel> {
-        let name = if id == "deep-ism" {
-            self.index.default.as_str()
-        } else {
-            id.trim_start_matches("deep-ism:")
+        let name = match id.strip_prefix("deep-ism") {
+            Some("") => self.index.default.as_str(),
+            Some(rest) if rest.starts_with(':') => &rest[1..],
+            _ => {
+                return Err(Error::param(
+                    "model",
+                    format!("deep-ism or deep-ism:NAME, one of {:?}", self.method_ids()),
+                    id,
+                ));
+            }
         };
         let v = self.index.variants.iter().find(|v| v.name == name).ok_or_else(|| {
             Error::param(

@@ -313,3 +313,84 @@ fn robustness_scores_every_nuisance_and_refuses_an_empty_run() {
             .contains("| deep-ism | all three |")
     );
 }
+
+#[test]
+fn counts_lists_and_model_ids_out_of_range_are_refused_before_any_work() {
+    let dir = tempdir("limits");
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    let real = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar");
+    let r = real.to_str().unwrap();
+    // Each of these held every frame in memory until it ran out (1.2-1.9 GB a minute).
+    fails_with(&["tune-baselines", "--count", "100000000", "--out", o], "1 to 10000");
+    fails_with(&["tune-baselines", "--count", "0", "--out", o], "1 to 10000");
+    fails_with(&["robustness", "--count", "100000000", "--out", o], "1 to 10000");
+    fails_with(&["real-eval", "--real", r, "--sim-count", "100000000", "--out", o], "0 to 10000");
+    fails_with(&["eval", "--methods", ",,,", "--count", "1"], "at least one method id");
+    fails_with(
+        &["real-eval", "--real", r, "--models", ",,", "--sim-count", "0", "--out", o],
+        "at least one model id",
+    );
+    fails_with(
+        &["map-eval", "--drives", "0", "--out", o],
+        "invalid drives: expected 1 to 1000, got 0",
+    );
+    // A model id is deep-ism[:NAME]: anything else once became part of an output's file name.
+    fails_with(
+        &["real-eval", "--real", r, "--models", "../../escaped", "--sim-count", "0", "--out", o],
+        "expected deep-ism or deep-ism:NAME",
+    );
+    assert!(!dir.join("escaped_1547131046353776.png").exists());
+    // Inputs that are not regular files are refused unread (a FIFO hung, /dev/zero never ended).
+    fails_with(
+        &["cart", "/dev/zero", "--out", dir.join("c.png").to_str().unwrap()],
+        "a regular file",
+    );
+    fails_with(
+        &["cart", dir.to_str().unwrap(), "--out", dir.join("c.png").to_str().unwrap()],
+        "a folder",
+    );
+}
+
+#[test]
+fn a_drive_exported_at_the_models_own_grid_and_a_broken_drive_among_good_ones() {
+    let dir = tempdir("export");
+    let drives = dir.join("drives");
+    // `--navtech` renders on Oxford's own bins: the export once panicked there.
+    let o = radar_ism(
+        &[
+            "simulate",
+            "--count",
+            "2",
+            "--navtech",
+            "--export",
+            "oxford",
+            "--out",
+            drives.to_str().unwrap(),
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let good = drives.join("drive-000");
+    assert_eq!(std::fs::read_dir(good.join("radar")).unwrap().count(), 2);
+    // A copy without its extrinsics is a drive that cannot be read: named, not skipped.
+    let broken = drives.join("drive-001");
+    std::fs::create_dir_all(broken.join("radar")).unwrap();
+    for e in std::fs::read_dir(good.join("radar")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), broken.join("radar").join(e.file_name())).unwrap();
+    }
+    let labelled = dir.join("labelled");
+    fails_with(
+        &[
+            "label",
+            "--dataset",
+            "oxford",
+            drives.to_str().unwrap(),
+            "--out",
+            labelled.to_str().unwrap(),
+        ],
+        "drive-001",
+    );
+    assert!(!labelled.join("drive-000").exists(), "nothing labelled when a drive is broken");
+}

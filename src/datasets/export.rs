@@ -120,11 +120,15 @@ fn layout_folders(kind: DatasetKind, folder: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The frame's scan as its sensor wrote it, every azimuth at the frame's time.
-fn native_scan(frame: &Frame, t_us: i64) -> NavtechScan {
-    let mut scan = frame.native.clone().expect("an export draws a native layout");
+/// The frame's scan as its sensor wrote it, every azimuth at the frame's time (the scan itself
+/// where the model's grid is the sensor's own, as with `simulate --navtech`).
+fn native_scan(frame: &Frame, t_us: i64) -> Result<NavtechScan> {
+    let mut scan = match &frame.native {
+        Some(native) => native.clone(),
+        None => NavtechScan::from_grid(frame.scan.grid(), &frame.scan_bytes, t_us, 0)?,
+    };
     scan.timestamps_us.iter_mut().for_each(|t| *t = t_us);
-    scan
+    Ok(scan)
 }
 
 /// A simulated return in the radar frame (x forward, y right, z down).
@@ -142,7 +146,7 @@ fn write_frame(
     returns: &[Return],
 ) -> Result<()> {
     let (offsets, radar_h, lift) = (rig.offsets, rig.radar_h, rig.lift);
-    let scan = native_scan(frame, t_us);
+    let scan = native_scan(frame, t_us)?;
     let write = crate::files::write_atomic;
     match kind {
         DatasetKind::Boreas => {

@@ -8,7 +8,7 @@
 //! `<stem>.truth.png`; `manifest.json` lists the frames with their poses and times.
 
 use crate::error::{Error, Result};
-use crate::files::{write_atomic, write_npy_f32};
+use crate::files::{npy_f32, write_atomic, write_set_atomic};
 use crate::geometry::{CartesianGrid, CartesianMap, PolarGrid, PolarScan};
 use crate::navtech::NavtechScan;
 use crate::sim::Pose;
@@ -58,18 +58,21 @@ pub fn write_frame(out: &Path, frame: &FrameFiles<'_>) -> Result<serde_json::Val
     let bytes: Vec<u8> =
         frame.scan.values().iter().map(|&v| libm::roundf(v * 255.0) as u8).collect();
     let nav = NavtechScan::from_grid(polar, &bytes, frame.scan_time_us.0, frame.scan_time_us.1)?;
-    write_atomic(&out.join(format!("{stem}.png")), &nav.encode_png()?)?;
-    write_npy_f32(
-        &out.join(format!("{stem}.scan.npy")),
-        &[polar.azimuths as u64, polar.range_bins as u64],
-        frame.scan.values(),
-    )?;
     let grey = |data: &[u8]| crate::render::png_grey(cartesian.width, cartesian.height, data);
-    write_atomic(&out.join(format!("{stem}.labels.png")), &grey(frame.labels)?)?;
-    write_atomic(&out.join(format!("{stem}.observability.png")), &grey(frame.observability)?)?;
+    let mut files = vec![
+        (out.join(format!("{stem}.png")), nav.encode_png()?),
+        (
+            out.join(format!("{stem}.scan.npy")),
+            npy_f32(&[polar.azimuths as u64, polar.range_bins as u64], frame.scan.values())?,
+        ),
+        (out.join(format!("{stem}.labels.png")), grey(frame.labels)?),
+        (out.join(format!("{stem}.observability.png")), grey(frame.observability)?),
+    ];
     if let Some(truth) = frame.truth {
-        write_atomic(&out.join(format!("{stem}.truth.png")), &grey(truth)?)?;
+        files.push((out.join(format!("{stem}.truth.png")), grey(truth)?));
     }
+    // One set: a frame's files are all there or none are.
+    write_set_atomic(&files.iter().map(|(p, b)| (p.as_path(), b.as_slice())).collect::<Vec<_>>())?;
     Ok(serde_json::json!({
         "scan_png": format!("{stem}.png"),
         "scan_npy": format!("{stem}.scan.npy"),
@@ -221,11 +224,21 @@ impl LabelledFolder {
             }
             CartesianMap::new(self.cartesian, data)
         };
-        let labels = grey(need("labels")?)?;
+        let binary = |key: &str| -> Result<CartesianMap<u8>> {
+            let path = need(key)?;
+            let map = grey(path.clone())?;
+            crate::labels::check_binary(key, &map)
+                .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
+            Ok(map)
+        };
+        let labels = binary("labels")?;
         let observability = grey(need("observability")?)?;
         crate::labels::observability::check(&observability)
             .map_err(|e| Error::data(format!("{}: {e}", self.dir.display())))?;
-        let truth = self.file(index, "truth")?.map(grey).transpose()?;
+        let truth = match self.file(index, "truth")? {
+            Some(_) => Some(binary("truth")?),
+            None => None,
+        };
         let pose = self.frames[index]
             .get("pose")
             .filter(|p| !p.is_null())

@@ -53,15 +53,24 @@ pub fn open(dir: &Path, calibration: Option<&Path>) -> Result<Drive> {
 fn stamped(dir: &Path, folder: &str, extension: &str) -> Result<Vec<Stamped>> {
     let list = dir.join(format!("{folder}.txt"));
     let text = String::from_utf8_lossy(&read(&list)?).into_owned();
-    let mut out = parse_times(&text, &list.display().to_string())?
-        .into_iter()
-        .map(|(frame, t)| Stamped {
-            timestamp_us: t,
-            path: dir.join(folder).join(format!("{frame:06}.{extension}")),
-        })
-        .collect::<Vec<_>>();
-    out.sort_by_key(|s| s.timestamp_us);
-    Ok(out)
+    let times = parse_times(&text, &list.display().to_string())?;
+    let mut frames: Vec<u32> = times.iter().map(|&(frame, _)| frame).collect();
+    frames.sort_unstable();
+    if let Some(w) = frames.windows(2).find(|w| w[0] == w[1]) {
+        return Err(Error::data(format!(
+            "{}: frame {} is listed twice: one of its lines must go",
+            list.display(),
+            w[0]
+        )));
+    }
+    // Two frames of one time would be written over each other by `label`.
+    let files = super::sorted_without_twins(
+        times
+            .into_iter()
+            .map(|(frame, t)| (t, dir.join(folder).join(format!("{frame:06}.{extension}"))))
+            .collect(),
+    )?;
+    Ok(files.into_iter().map(|(timestamp_us, path)| Stamped { timestamp_us, path }).collect())
 }
 
 /// Parses a times file: `(frame, UNIX microseconds)` per line.
@@ -229,6 +238,17 @@ mod tests {
         write_times(&dir.join("t.txt"), &t).unwrap();
         let back = parse_times(&std::fs::read_to_string(dir.join("t.txt")).unwrap(), "t").unwrap();
         assert_eq!(back, t);
+        // Frames of one time, or one frame listed twice, would overwrite each other's labels.
+        write_times(&dir.join("Navtech_Polar.txt"), &[(1, 5), (2, 5)]).unwrap();
+        let e = stamped(&dir, "Navtech_Polar", "png").unwrap_err().to_string();
+        assert!(e.contains("the same time or number"), "{e}");
+        write_times(&dir.join("Navtech_Polar.txt"), &[(1, 5), (1, 6)]).unwrap();
+        let e = stamped(&dir, "Navtech_Polar", "png").unwrap_err().to_string();
+        assert!(e.contains("frame 1 is listed twice"), "{e}");
+        write_times(&dir.join("Navtech_Polar.txt"), &[(2, 6), (1, 5)]).unwrap();
+        let files = stamped(&dir, "Navtech_Polar", "png").unwrap();
+        assert_eq!(files.iter().map(|s| s.timestamp_us).collect::<Vec<_>>(), [5, 6]);
+        assert!(files[0].path.ends_with("Navtech_Polar/000001.png"));
         std::fs::remove_dir_all(&dir).ok();
     }
 
