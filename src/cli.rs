@@ -26,7 +26,7 @@ enum Command {
         #[arg(long, allow_hyphen_values = true)]
         mu: f64,
         /// Standard deviation of the logit (>= 0).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         gamma: f64,
         /// Monte-Carlo samples.
         #[arg(long, default_value_t = 1_000_000)]
@@ -1621,13 +1621,20 @@ fn plot_training(metrics: &[PathBuf], out: &Path, from_frames: f64) -> Result<()
         "frames seen",
         "loss",
     )?;
-    let right = radar_ism::plots::training_curves(
-        &as_curves(&val),
-        "validation occupied IoU",
-        "frames seen",
-        "IoU",
-    )?;
-    write_atomic(out, &figures::Picture::row(&[left, right])?.png()?)?;
+    // A run's first rows come before its first validation (`train` writes NaN there).
+    let picture = if val.iter().any(|(_, points)| !points.is_empty()) {
+        let right = radar_ism::plots::training_curves(
+            &as_curves(&val),
+            "validation occupied IoU",
+            "frames seen",
+            "IoU",
+        )?;
+        figures::Picture::row(&[left, right])?
+    } else {
+        eprintln!("no validation yet in these rows: the loss alone");
+        left
+    };
+    write_atomic(out, &picture.png()?)?;
     eprintln!("wrote {}", out.display());
     Ok(())
 }

@@ -35,7 +35,8 @@ pub fn logit(p: f32) -> f32 {
 /// The analytic probit head for one cell. `gamma = 0` gives `sigmoid(mu)`; finite inputs of any
 /// magnitude stay finite (computed in f64).
 pub fn analytic(mu: f64, gamma: f64) -> f64 {
-    let s = (1.0 + PI_OVER_8 * gamma * gamma).sqrt();
+    // sqrt(1 + pi gamma^2 / 8) as a hypotenuse: gamma^2 overflows from ~1e154.
+    let s = libm::hypot(1.0, PI_OVER_8.sqrt() * gamma);
     sigmoid_f64(mu / s)
 }
 
@@ -228,6 +229,8 @@ mod tests {
             }
         }
         assert!((analytic(3.0, 1e4) - 0.5).abs() < 1e-3);
+        // mu / gamma stays finite where gamma^2 would not (the true integral: 0.84).
+        assert!((analytic(1e300, 1e300) - sigmoid_f64(1.0 / PI_OVER_8.sqrt())).abs() < 1e-12);
         assert!((analytic(3.0, 0.0) - sigmoid_f64(3.0)).abs() < 1e-15);
     }
 

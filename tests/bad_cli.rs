@@ -394,3 +394,21 @@ fn a_drive_exported_at_the_models_own_grid_and_a_broken_drive_among_good_ones() 
     );
     assert!(!labelled.join("drive-000").exists(), "nothing labelled when a drive is broken");
 }
+
+#[test]
+fn a_run_before_its_first_validation_plots_its_loss_and_probit_reads_a_negative_gamma() {
+    let dir = tempdir("early-run");
+    let csv = dir.join("metrics.csv");
+    std::fs::write(&csv, "frames_seen,loss,val_occupied_iou\n4,2.5,NaN\n8,2.1,NaN\n12,1.9,NaN\n")
+        .unwrap();
+    let png = dir.join("curves.png");
+    let o =
+        radar_ism(&["plot-training", csv.to_str().unwrap(), "--out", png.to_str().unwrap()], &dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+    // A negative value is the parameter's fault, not an unknown flag.
+    fails_with(
+        &["probit", "--mu", "0", "--gamma", "-1"],
+        "expected a finite standard deviation >= 0, got -1",
+    );
+}
