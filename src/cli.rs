@@ -354,7 +354,7 @@ enum Command {
 /// What `eval` scores.
 #[derive(clap::Args, Clone)]
 struct EvalArgs {
-    /// train, validation or test.
+    /// train, validation, test or ood (towns of the style training never sees).
     #[arg(long, default_value = "test")]
     split: Split,
     /// Number of frames.
@@ -392,7 +392,7 @@ struct EvalArgs {
 /// Which frames.
 #[derive(clap::Args, Clone)]
 struct DataArgs {
-    /// train, validation or test.
+    /// train, validation, test or ood (towns of the style training never sees).
     #[arg(long, default_value = "test")]
     split: Split,
     /// Number of frames.
@@ -962,7 +962,7 @@ fn map_drive(
 /// Which drives `map-eval` fuses and how.
 #[derive(clap::Args, Clone)]
 struct MapEvalArgs {
-    /// train, validation or test.
+    /// train, validation, test or ood (towns of the style training never sees).
     #[arg(long, default_value = "test")]
     split: Split,
     /// Data-set seed.
