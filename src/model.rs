@@ -726,12 +726,49 @@ impl Ism {
                 bytes.len()
             ))
         })?;
-        model.try_load_record(record).map_err(|e| {
+        let model = model.try_load_record(record).map_err(|e| {
             Error::Unsupported(format!(
                 "weights do not fit the {} architecture {:?}/{:?}: {e}",
                 config.name, config.encoder_channels, config.decoder_channels
             ))
-        })
+        })?;
+        // A NaN or Inf weight would load and make every output NaN; inference would then
+        // blame the scan. The file is what is wrong, so it is named here.
+        if let Some(what) = model.first_non_finite_parameter() {
+            return Err(Error::data(format!(
+                "the weights ({} bytes) are not finite: {what} (a corrupt or diverged file)",
+                bytes.len()
+            )));
+        }
+        Ok(model)
+    }
+
+    /// The first parameter holding a NaN or an infinity, named with its layer and count.
+    fn first_non_finite_parameter(&self) -> Option<String> {
+        let layers = self
+            .encoder
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (format!("encoder layer {i}"), c))
+            .chain(self.decoder.iter().enumerate().map(|(i, c)| (format!("decoder layer {i}"), c)))
+            .chain(std::iter::once(("head".to_string(), &self.head)));
+        for (layer, conv) in layers {
+            let weight = conv.weight.val().into_data().try_into_vec::<f32>().ok()?;
+            let bias = match &conv.bias {
+                Some(b) => b.val().into_data().try_into_vec::<f32>().ok()?,
+                None => Vec::new(),
+            };
+            for (part, values) in [("weight", weight), ("bias", bias)] {
+                let bad = values.iter().filter(|v| !v.is_finite()).count();
+                if let Some(first) = values.iter().find(|v| !v.is_finite()) {
+                    return Some(format!(
+                        "the {layer} {part} holds {bad} of {} values that are not finite (first: {first})",
+                        values.len()
+                    ));
+                }
+            }
+        }
+        None
     }
 }
 
@@ -995,6 +1032,26 @@ mod tests {
         assert!(Ism::from_bytes(&other, &bytes, &device()).is_err());
         assert!(Ism::from_bytes(&cfg, &bytes[..bytes.len() / 2], &device()).is_err());
         assert!(Ism::from_bytes(&cfg, &[], &device()).is_err());
+    }
+
+    #[test]
+    fn weights_holding_nan_or_inf_are_refused_with_the_layer_named() {
+        let cfg = IsmConfig::variant("tiny").unwrap();
+        let m = cfg.init(&device()).unwrap();
+        let head = m.head.weight.val().into_data().try_into_vec::<f32>().unwrap();
+        let bytes = m.to_bytes().unwrap();
+        // The head's first weight, found by its bytes in the record (random: one match).
+        let needle = head[0].to_le_bytes();
+        let at: Vec<usize> =
+            bytes.windows(4).enumerate().filter(|(_, w)| *w == needle).map(|(i, _)| i).collect();
+        assert_eq!(at.len(), 1, "the weight's bytes are not unique in the record");
+        for bad in [f32::NAN, f32::INFINITY] {
+            let mut corrupt = bytes.clone();
+            corrupt[at[0]..at[0] + 4].copy_from_slice(&bad.to_le_bytes());
+            let e = Ism::from_bytes(&cfg, &corrupt, &device()).unwrap_err().to_string();
+            assert!(e.contains("head weight") && e.contains("not finite"), "{e}");
+        }
+        assert!(Ism::from_bytes(&cfg, &bytes, &device()).is_ok());
     }
 
     #[test]
