@@ -5,7 +5,7 @@ use radar_ism::wasm;
 
 mod wasm_common;
 use wasm_bindgen_test::*;
-use wasm_common::{f32a, obj, u8a};
+use wasm_common::{f32a, num, obj, u8a};
 
 wasm_bindgen_test_configure!(run_in_browser);
 
@@ -19,8 +19,15 @@ fn probit_head_runs_in_the_browser() {
 
 #[wasm_bindgen_test]
 fn resampling_runs_in_the_browser() {
-    let cart =
-        wasm::polar_to_cartesian(f32a(&vec![0.5f32; 32 * 24]), 32.0, 24.0, 1.0, 40.0, 1.0).unwrap();
+    let cart = wasm::polar_to_cartesian(
+        f32a(&vec![0.5f32; 32 * 24]),
+        num(32.0),
+        num(24.0),
+        num(1.0),
+        num(40.0),
+        num(1.0),
+    )
+    .unwrap();
     assert!((cart[20 * 40 + 20] - 0.5).abs() < 1e-6);
 }
 
@@ -38,8 +45,10 @@ async fn probability(backend: &str) -> (String, Option<String>, Vec<f32>) {
         .await
         .unwrap();
     let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
-    let map =
-        ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32.0, 24.0).await.unwrap();
+    let map = ism
+        .infer(js_sys::Float32Array::from(scan.as_slice()).into(), num(32.0), num(24.0))
+        .await
+        .unwrap();
     (ism.backend(), ism.fallback_reason(), map.probability())
 }
 
@@ -75,16 +84,16 @@ async fn a_gpu_lost_mid_stream_falls_back_to_the_cpu_and_carries_on() {
     assert_eq!(ism.backend(), "webgpu");
     let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
     let input = || -> wasm_bindgen::JsValue { js_sys::Float32Array::from(scan.as_slice()).into() };
-    let first = ism.infer(input(), 32.0, 24.0).await.unwrap().probability();
+    let first = ism.infer(input(), num(32.0), num(24.0)).await.unwrap().probability();
     ism.simulate_gpu_loss();
     let during = ism
-        .infer(input(), 32.0, 24.0)
+        .infer(input(), num(32.0), num(24.0))
         .await
         .expect("the frame the GPU was lost on is redone on the CPU")
         .probability();
     assert_eq!(ism.backend(), "cpu");
     assert!(ism.fallback_reason().unwrap().contains("WebGPU failed while streaming"));
-    let after = ism.infer(input(), 32.0, 24.0).await.unwrap().probability();
+    let after = ism.infer(input(), num(32.0), num(24.0)).await.unwrap().probability();
     let want = f32s(include_bytes!("fixtures/tiny_p.f32"));
     for p in [&during, &after] {
         let worst = p.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);

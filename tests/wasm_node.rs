@@ -7,7 +7,7 @@ use radar_ism::wasm;
 mod mapper_drive;
 mod wasm_common;
 use wasm_bindgen_test::*;
-use wasm_common::{f32a, obj, u8a};
+use wasm_common::{f32a, num, obj, u8a};
 
 #[wasm_bindgen_test]
 fn probit_head_matches_the_quadrature() {
@@ -15,11 +15,11 @@ fn probit_head_matches_the_quadrature() {
     let gamma = [0.0f32, 2.0, 5.0, 0.5, 20.0, 1.0];
     let p = wasm::probit_analytic(f32a(&mu), f32a(&gamma)).unwrap();
     for k in 0..mu.len() {
-        let q = wasm::probit_quadrature(mu[k] as f64, gamma[k] as f64).unwrap();
+        let q = wasm::probit_quadrature(num(mu[k] as f64), num(gamma[k] as f64)).unwrap();
         assert!((p[k] as f64 - q).abs() < 0.015, "{k}: {} vs {q}", p[k]);
     }
-    let mc = wasm::probit_monte_carlo(1.0, 2.0, 200_000.0, 3.0).unwrap();
-    assert!((mc - wasm::probit_quadrature(1.0, 2.0).unwrap()).abs() < 5e-3);
+    let mc = wasm::probit_monte_carlo(num(1.0), num(2.0), num(200_000.0), num(3.0)).unwrap();
+    assert!((mc - wasm::probit_quadrature(num(1.0), num(2.0)).unwrap()).abs() < 5e-3);
 }
 
 #[wasm_bindgen_test]
@@ -27,9 +27,29 @@ fn bad_inputs_are_errors_not_traps() {
     assert!(wasm::probit_analytic(f32a(&[0.0, 1.0]), f32a(&[1.0])).is_err());
     assert!(wasm::probit_analytic(f32a(&[f32::NAN]), f32a(&[1.0])).is_err());
     assert!(wasm::probit_analytic(f32a(&[0.0]), f32a(&[-1.0])).is_err());
-    assert!(wasm::probit_monte_carlo(0.0, 1.0, 0.0, 1.0).is_err());
-    assert!(wasm::polar_to_cartesian(f32a(&[0.0; 10]), 400.0, 300.0, 0.3, 600.0, 0.3).is_err());
-    assert!(wasm::polar_to_cartesian(f32a(&[0.0; 0]), 0.0, 300.0, 0.3, 600.0, 0.3).is_err());
+    assert!(wasm::probit_monte_carlo(num(0.0), num(1.0), num(0.0), num(1.0)).is_err());
+    assert!(
+        wasm::polar_to_cartesian(
+            f32a(&[0.0; 10]),
+            num(400.0),
+            num(300.0),
+            num(0.3),
+            num(600.0),
+            num(0.3)
+        )
+        .is_err()
+    );
+    assert!(
+        wasm::polar_to_cartesian(
+            f32a(&[0.0; 0]),
+            num(0.0),
+            num(300.0),
+            num(0.3),
+            num(600.0),
+            num(0.3)
+        )
+        .is_err()
+    );
 }
 
 #[wasm_bindgen_test]
@@ -39,7 +59,15 @@ fn polar_to_cartesian_puts_a_bright_azimuth_on_the_right() {
     for j in 0..r {
         scan[100 * r + j] = 1.0;
     }
-    let cart = wasm::polar_to_cartesian(f32a(&scan), a as f64, r as f64, 0.3, 600.0, 0.3).unwrap();
+    let cart = wasm::polar_to_cartesian(
+        f32a(&scan),
+        num(a as f64),
+        num(r as f64),
+        num(0.3),
+        num(600.0),
+        num(0.3),
+    )
+    .unwrap();
     assert_eq!(cart.len(), 600 * 600);
     assert!(cart[300 * 600 + 450] > 0.5);
     assert!(cart[300 * 600 + 150] < 1e-6);
@@ -75,17 +103,19 @@ async fn cpu_inference_equals_the_native_result() {
         .unwrap();
     assert_eq!(ism.backend(), "cpu");
     let scan = f32s(include_bytes!("fixtures/tiny_scan.f32"));
-    let map =
-        ism.infer(js_sys::Float32Array::from(scan.as_slice()).into(), 32.0, 24.0).await.unwrap();
+    let map = ism
+        .infer(js_sys::Float32Array::from(scan.as_slice()).into(), num(32.0), num(24.0))
+        .await
+        .unwrap();
     let want = f32s(include_bytes!("fixtures/tiny_p.f32"));
     let p = map.probability();
     assert_eq!((map.width(), map.height()), (40, 40));
     let worst = p.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(worst < 1e-5, "wasm vs native {worst}");
     assert!(map.gamma().iter().all(|g| *g > 0.0));
-    let seg = map.segment(0.5).unwrap();
+    let seg = map.segment(num(0.5)).unwrap();
     assert!(seg.iter().all(|c| *c <= 2));
-    assert!(map.segment(f64::NAN).is_err());
+    assert!(map.segment(num(f64::NAN)).is_err());
 }
 
 #[wasm_bindgen_test]
@@ -99,22 +129,32 @@ async fn bad_model_inputs_are_errors() {
     let fast = obj(serde_json::json!({ "backend": "cpu", "variant": "fast" }));
     assert!(wasm::Ism::create(u8a(&w), fast).await.is_err());
     let ism = wasm::Ism::create(u8a(&w), tiny_options("cpu")).await.unwrap();
-    assert!(ism.infer(js_sys::Float32Array::new_with_length(10).into(), 32.0, 24.0).await.is_err());
     assert!(
-        ism.infer(js_sys::Float32Array::new_with_length(32 * 24).into(), 30.0, 24.0).await.is_err()
+        ism.infer(js_sys::Float32Array::new_with_length(10).into(), num(32.0), num(24.0))
+            .await
+            .is_err()
+    );
+    assert!(
+        ism.infer(js_sys::Float32Array::new_with_length(32 * 24).into(), num(30.0), num(24.0))
+            .await
+            .is_err()
     );
     let mut nan = vec![0.1f32; 32 * 24];
     nan[5] = f32::NAN;
     assert!(
-        ism.infer(js_sys::Float32Array::from(nan.as_slice()).into(), 32.0, 24.0).await.is_err()
+        ism.infer(js_sys::Float32Array::from(nan.as_slice()).into(), num(32.0), num(24.0))
+            .await
+            .is_err()
     );
-    assert!(ism.infer(wasm_bindgen::JsValue::from_str("scan"), 32.0, 24.0).await.is_err());
+    assert!(
+        ism.infer(wasm_bindgen::JsValue::from_str("scan"), num(32.0), num(24.0)).await.is_err()
+    );
 }
 
 #[wasm_bindgen_test]
 fn detectors_and_drives_run_in_wasm() {
-    let drive = wasm::Drive::new(7.0, wasm_bindgen::JsValue::UNDEFINED).unwrap();
-    let f = drive.frame(2.0).unwrap();
+    let drive = wasm::Drive::new(num(7.0), wasm_bindgen::JsValue::UNDEFINED).unwrap();
+    let f = drive.frame(num(2.0)).unwrap();
     assert_eq!(f.scan().len(), 400 * 300);
     let opts =
         obj(serde_json::json!({ "method": "cfar-1d-polar", "guard": 1, "train": 32, "pfa": 1e-3 }));
@@ -129,9 +169,9 @@ fn detectors_and_drives_run_in_wasm() {
     );
     assert!(wasm::detect(f32a(&f.scan()), bad).is_err());
     let bogus = obj(serde_json::json!({ "speckel": false }));
-    assert!(wasm::Drive::new(7.0, bogus).is_err());
+    assert!(wasm::Drive::new(num(7.0), bogus).is_err());
     let png = f.navtech_png().unwrap();
-    let back = wasm::decode_navtech_png(u8a(&png), 0.3).unwrap();
+    let back = wasm::decode_navtech_png(u8a(&png), num(0.3)).unwrap();
     // The model-grid PNG holds the scan rounded to 8 bits (the scan itself is the native bins'
     // average); azimuth interpolation from the encoder values may leave round-off of ~1e-16.
     assert_eq!(back.len(), f.scan().len());
@@ -140,10 +180,10 @@ fn detectors_and_drives_run_in_wasm() {
     // The native scan, as the drive's sensor wrote it, decodes at its own bin size.
     let native = f.native_png().unwrap().expect("a drive draws a real sensor");
     assert_eq!(
-        wasm::decode_navtech_png(u8a(&native), f.native_range_resolution()).unwrap(),
+        wasm::decode_navtech_png(u8a(&native), num(f.native_range_resolution())).unwrap(),
         f.scan()
     );
-    assert!(wasm::decode_navtech_png(u8a(&png[..100]), 0.3).is_err());
+    assert!(wasm::decode_navtech_png(u8a(&png[..100]), num(0.3)).is_err());
 }
 
 #[wasm_bindgen_test]
@@ -153,7 +193,7 @@ fn the_page_asks_the_library_for_grids_and_pictures() {
     assert!((g.cell_size_m() - 0.3).abs() < 1e-12 && (g.max_range_m() - 90.0).abs() < 1e-9);
     let n = g.height() * g.width();
     // A map of 0.75 everywhere: grey inside the radar's reach, the panel colour in a corner.
-    let img = wasm::map_image(f32a(&vec![0.75; n]), "greys".into(), 0.0, 1.0).unwrap();
+    let img = wasm::map_image(f32a(&vec![0.75; n]), "greys".into(), num(0.0), num(1.0)).unwrap();
     assert_eq!(img.len(), 4 * n);
     let centre = 4 * (300 * 600 + 300);
     assert!(img[centre] > 150 && img[centre] < 220, "centre {:?}", &img[centre..centre + 4]);
@@ -162,16 +202,16 @@ fn the_page_asks_the_library_for_grids_and_pictures() {
     let (mut p, mut gamma) = (vec![0.9f32; n], vec![0.1f32; n]);
     p[centre / 4 + 1] = 0.2;
     gamma[centre / 4 + 2] = 3.0;
-    let seg = wasm::segmentation_image(f32a(&p), f32a(&gamma), 1.0).unwrap();
+    let seg = wasm::segmentation_image(f32a(&p), f32a(&gamma), num(1.0)).unwrap();
     let rgb = |c: usize| seg[4 * c];
     assert_eq!((rgb(centre / 4), rgb(centre / 4 + 1)), (255, 0));
     assert!(rgb(centre / 4 + 2) > 0 && rgb(centre / 4 + 2) < 255, "unknown is grey");
     assert_eq!(&seg[0..4], &radar_ism::figures::OUTSIDE_RGBA);
     // Wrong sizes, NaN thresholds and unknown colour maps are errors.
-    assert!(wasm::map_image(f32a(&[0.5; 10]), "greys".into(), 0.0, 1.0).is_err());
-    assert!(wasm::map_image(f32a(&vec![0.5; n]), "rainbow".into(), 0.0, 1.0).is_err());
-    assert!(wasm::segmentation_image(f32a(&p), f32a(&gamma[1..]), 1.0).is_err());
-    assert!(wasm::segmentation_image(f32a(&p), f32a(&gamma), f64::NAN).is_err());
+    assert!(wasm::map_image(f32a(&[0.5; 10]), "greys".into(), num(0.0), num(1.0)).is_err());
+    assert!(wasm::map_image(f32a(&vec![0.5; n]), "rainbow".into(), num(0.0), num(1.0)).is_err());
+    assert!(wasm::segmentation_image(f32a(&p), f32a(&gamma[1..]), num(1.0)).is_err());
+    assert!(wasm::segmentation_image(f32a(&p), f32a(&gamma), num(f64::NAN)).is_err());
 }
 
 #[wasm_bindgen_test]
@@ -210,7 +250,7 @@ fn the_mapper_fuses_a_drive_as_natively_and_refuses_bad_input() {
     assert_eq!(m.frames(), 3);
     // The rolling window: as natively (src/mapping.rs tests), whole cells, a bad centre refused.
     let before = m.log_odds();
-    assert_eq!(m.recentre(1.0, -0.5).unwrap(), [2.0, -1.0]);
+    assert_eq!(m.recentre(num(1.0), num(-0.5)).unwrap(), [2.0, -1.0]);
     assert_eq!(m.origin_m(), [-29.0, -25.5]);
     let after = m.log_odds();
     // New row r, column c is old row r + 1 (0.5 m further south), column c + 2 (1 m east).
@@ -223,7 +263,7 @@ fn the_mapper_fuses_a_drive_as_natively_and_refuses_bad_input() {
     }
     assert!(kept > 1000, "{kept} known cells kept");
     assert!(after[99 * 120..].iter().all(|&l| l == 0.0), "the row that entered is at the prior");
-    assert!(m.recentre(f64::NAN, 0.0).is_err());
+    assert!(m.recentre(num(f64::NAN), num(0.0)).is_err());
     m.reset();
     assert_eq!(m.frames(), 0);
     assert!(m.log_odds().iter().all(|&l| l == 0.0));
@@ -287,8 +327,13 @@ fn drives_are_mapped_by_rusts_rules_for_their_files_and_extent() {
     let poses = obj(
         serde_json::json!([{ "x": 0.0, "y": 0.0, "yaw": 0.0 }, { "x": 30.0, "y": -12.0, "yaw": 0.5 }]),
     );
-    let m = wasm::Mapper::covering(poses, 90.0, 0.5, obj(serde_json::json!({ "gammaMax": 0.9 })))
-        .unwrap();
+    let m = wasm::Mapper::covering(
+        poses,
+        num(90.0),
+        num(0.5),
+        obj(serde_json::json!({ "gammaMax": 0.9 })),
+    )
+    .unwrap();
     let trail = [
         radar_ism::sim::Pose { x_m: 0.0, y_m: 0.0, heading_rad: 0.0 },
         radar_ism::sim::Pose { x_m: 30.0, y_m: -12.0, heading_rad: 0.5 },
@@ -296,10 +341,14 @@ fn drives_are_mapped_by_rusts_rules_for_their_files_and_extent() {
     let native = radar_ism::mapping::MapperConfig::covering(&trail, 90.0, 0.5).unwrap();
     assert_eq!((m.width(), m.height()), (native.width, native.height));
     let none = obj(serde_json::json!([]));
-    assert!(wasm::Mapper::covering(none, 90.0, 0.5, wasm_bindgen::JsValue::UNDEFINED).is_err());
+    assert!(
+        wasm::Mapper::covering(none, num(90.0), num(0.5), wasm_bindgen::JsValue::UNDEFINED)
+            .is_err()
+    );
     let poses = obj(serde_json::json!([{ "x": 0.0, "y": 0.0, "yaw": 0.0 }]));
     assert!(
-        wasm::Mapper::covering(poses, 90.0, 0.5, obj(serde_json::json!({ "width": 10 }))).is_err()
+        wasm::Mapper::covering(poses, num(90.0), num(0.5), obj(serde_json::json!({ "width": 10 })))
+            .is_err()
     );
 }
 
@@ -324,8 +373,8 @@ fn pictures_without_labels(
 #[wasm_bindgen_test]
 async fn one_call_draws_a_frame_as_the_single_calls_do() {
     use wasm_bindgen::JsValue;
-    let drive = wasm::Drive::new(3.0, JsValue::UNDEFINED).unwrap();
-    let f = drive.frame(5.0).unwrap();
+    let drive = wasm::Drive::new(num(3.0), JsValue::UNDEFINED).unwrap();
+    let f = drive.frame(num(5.0)).unwrap();
     let baselines: serde_json::Value =
         serde_json::from_str(include_str!("../www/models/baselines.json")).unwrap();
     let detector = obj(baselines["detectors"][0].clone());
@@ -346,13 +395,13 @@ async fn one_call_draws_a_frame_as_the_single_calls_do() {
     // The same bytes as the calls the page made one by one before.
     assert_eq!(
         bytes_of(&out, "polar"),
-        wasm::colorize(scan.clone(), "greys".into(), 0.0, 1.0).unwrap()
+        wasm::colorize(scan.clone(), "greys".into(), num(0.0), num(1.0)).unwrap()
     );
     let cfar = wasm::detect(scan.clone(), detector.clone()).unwrap();
     let cfar_f: Vec<f32> = cfar.iter().map(|&b| b as f32).collect();
     assert_eq!(
         bytes_of(&out, "cfar"),
-        wasm::map_image(f32a(&cfar_f), "greys".into(), 0.0, 1.0).unwrap()
+        wasm::map_image(f32a(&cfar_f), "greys".into(), num(0.0), num(1.0)).unwrap()
     );
     assert_eq!(bytes_of(&out, "labels"), wasm::labels_rgba(labels.clone(), obs.clone()).unwrap());
     let iou = js_sys::Float64Array::new(&field(&out, "iouCfar")).to_vec();
@@ -362,10 +411,18 @@ async fn one_call_draws_a_frame_as_the_single_calls_do() {
     );
     let beam_p = js_sys::Float32Array::new(&field(&out, "beamP")).to_vec();
     assert_eq!(beam_p, wasm::beam_ism(scan.clone(), detector.clone(), beam.clone()).unwrap());
-    let cart = wasm::polar_to_cartesian(scan.clone(), 400.0, 300.0, 0.3, 600.0, 0.3).unwrap();
+    let cart = wasm::polar_to_cartesian(
+        scan.clone(),
+        num(400.0),
+        num(300.0),
+        num(0.3),
+        num(600.0),
+        num(0.3),
+    )
+    .unwrap();
     assert_eq!(
         bytes_of(&out, "cart"),
-        wasm::map_image(f32a(&cart), "greys".into(), 0.0, 1.0).unwrap()
+        wasm::map_image(f32a(&cart), "greys".into(), num(0.0), num(1.0)).unwrap()
     );
     assert!(field(&field(&out, "timings").into(), "cfar").as_f64().unwrap() >= 0.0);
     // A real scan has no labels: no label pictures, no IoU; no beam model, no beamP.
@@ -407,12 +464,12 @@ async fn one_call_draws_a_frame_as_the_single_calls_do() {
         )
         .await
         .unwrap();
-    let map = ism.infer(scan.clone(), 400.0, 300.0).await.unwrap();
+    let map = ism.infer(scan.clone(), num(400.0), num(300.0)).await.unwrap();
     assert_eq!(js_sys::Float32Array::new(&field(&out, "pValues")).to_vec(), map.probability());
     assert_eq!(js_sys::Float32Array::new(&field(&out, "gammaValues")).to_vec(), map.gamma());
     assert_eq!(
         bytes_of(&out, "gamma"),
-        wasm::map_image(f32a(&map.gamma()), "inferno".into(), 0.0, 2.0).unwrap()
+        wasm::map_image(f32a(&map.gamma()), "inferno".into(), num(0.0), num(2.0)).unwrap()
     );
     let occ: Vec<u8> = map.probability().iter().map(|&p| (p > 0.5) as u8).collect();
     assert_eq!(
@@ -448,23 +505,23 @@ fn dataset_radar_files_decode_in_wasm_as_label_reads_them() {
         image[r * azimuths + 100] = 200;
     }
     let png = radar_ism::render::png_grey(azimuths, bins, &image).unwrap();
-    let scan = wasm::decode_dataset_scan(u8a(&png), "radiate".into(), 1.5e15).unwrap();
+    let scan = wasm::decode_dataset_scan(u8a(&png), "radiate".into(), num(1.5e15)).unwrap();
     assert_eq!(scan.len(), 400 * 300);
     let row = &scan[100 * 300..101 * 300];
     let brightest = (0..300).max_by(|&a, &b| row[a].total_cmp(&row[b])).unwrap();
     assert_eq!(brightest, 133, "{:?}", &row[128..138]);
     assert!(scan[300 * 300 + 133] < 0.05, "another azimuth stays dark");
     // Boreas: the bin size follows the scan's time (0.0596 m before 2021-09-21, 0.04381 m from).
-    let drive = wasm::Drive::new(7.0, wasm_bindgen::JsValue::UNDEFINED).unwrap();
-    let native = drive.frame(0.0).unwrap().native_png().unwrap().unwrap();
-    let early = wasm::decode_dataset_scan(u8a(&native), "boreas".into(), 1.6e15).unwrap();
-    let late = wasm::decode_dataset_scan(u8a(&native), "boreas".into(), 1.64e15).unwrap();
-    assert_eq!(early, wasm::decode_navtech_png(u8a(&native), 0.0596).unwrap());
-    assert_eq!(late, wasm::decode_navtech_png(u8a(&native), 0.04381).unwrap());
+    let drive = wasm::Drive::new(num(7.0), wasm_bindgen::JsValue::UNDEFINED).unwrap();
+    let native = drive.frame(num(0.0)).unwrap().native_png().unwrap().unwrap();
+    let early = wasm::decode_dataset_scan(u8a(&native), "boreas".into(), num(1.6e15)).unwrap();
+    let late = wasm::decode_dataset_scan(u8a(&native), "boreas".into(), num(1.64e15)).unwrap();
+    assert_eq!(early, wasm::decode_navtech_png(u8a(&native), num(0.0596)).unwrap());
+    assert_eq!(late, wasm::decode_navtech_png(u8a(&native), num(0.04381)).unwrap());
     assert_ne!(early, late);
     // Bad names, times and bytes are errors.
-    assert!(wasm::decode_dataset_scan(u8a(&png), "navtech".into(), 0.0).is_err());
-    assert!(wasm::decode_dataset_scan(u8a(&png), "radiate".into(), 0.5).is_err());
-    assert!(wasm::decode_dataset_scan(u8a(&png), "radiate".into(), f64::NAN).is_err());
-    assert!(wasm::decode_dataset_scan(u8a(&png[..40]), "radiate".into(), 0.0).is_err());
+    assert!(wasm::decode_dataset_scan(u8a(&png), "navtech".into(), num(0.0)).is_err());
+    assert!(wasm::decode_dataset_scan(u8a(&png), "radiate".into(), num(0.5)).is_err());
+    assert!(wasm::decode_dataset_scan(u8a(&png), "radiate".into(), num(f64::NAN)).is_err());
+    assert!(wasm::decode_dataset_scan(u8a(&png[..40]), "radiate".into(), num(0.0)).is_err());
 }

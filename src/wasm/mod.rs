@@ -4,9 +4,9 @@
 //!
 //! The glue wasm-bindgen writes would coerce arguments silently (`2**32 + 400` to 400 for a
 //! `u32`, `"abc"` to 0, `{}` to an empty slice) and copy any array into the module's memory
-//! before Rust sees it, so the exports take numbers as `f64` and arrays and options as
-//! `JsValue`, and check type, range and length here first ([`MAX_ARRAY_LEN`] elements at
-//! most). Options are plain objects read through `JSON.stringify` and serde_json, so that an
+//! before Rust sees it, so the exports take numbers, arrays and options as `JsValue` (typed
+//! `number`, `Float32Array`, ... for TypeScript) and check type, range and length here first
+//! ([`MAX_ARRAY_LEN`] elements at most). Options are plain objects read through `JSON.stringify` and serde_json, so that an
 //! unknown key anywhere in them (`{varaint: "large"}`) is an error, not ignored. Typed-array
 //! copies out.
 
@@ -184,6 +184,13 @@ fn microseconds(name: &str, v: f64) -> Result<i64, JsError> {
     }
 }
 
+/// A number argument: a JS number, nothing the glue would coerce into one (`"400"`, `null`,
+/// `true`, `[7]`); NaN and infinities pass here and are refused by [`whole`] or [`finite`].
+fn number(name: &str, v: &JsValue) -> Result<f64, JsError> {
+    v.as_f64()
+        .ok_or_else(|| JsError::new(&format!("{name}: expected a number, got {}", describe(v))))
+}
+
 /// A finite number argument.
 fn finite(name: &str, v: f64) -> Result<f64, JsError> {
     if v.is_finite() {
@@ -347,7 +354,16 @@ pub fn probit_analytic(
 
 /// Monte-Carlo estimate of the occupancy probability with `samples` seeded normal draws.
 #[wasm_bindgen(js_name = probitMonteCarlo)]
-pub fn probit_monte_carlo(mu: f64, gamma: f64, samples: f64, seed: f64) -> Result<f64, JsError> {
+pub fn probit_monte_carlo(
+    #[wasm_bindgen(unchecked_param_type = "number")] mu: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] gamma: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] samples: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] seed: JsValue,
+) -> Result<f64, JsError> {
+    let mu = number("mu", &mu)?;
+    let gamma = number("gamma", &gamma)?;
+    let samples = number("samples", &samples)?;
+    let seed = number("seed", &seed)?;
     let samples = whole("samples", samples, 1, 100_000_000)?;
     let seed = whole("seed", seed, 0, u32::MAX as u64)?;
     crate::probit::monte_carlo(finite("mu", mu)?, finite("gamma", gamma)?, samples, seed as u64)
@@ -356,7 +372,12 @@ pub fn probit_monte_carlo(mu: f64, gamma: f64, samples: f64, seed: f64) -> Resul
 
 /// Accurate quadrature of the true integral (the reference the analytic head approximates).
 #[wasm_bindgen(js_name = probitQuadrature)]
-pub fn probit_quadrature(mu: f64, gamma: f64) -> Result<f64, JsError> {
+pub fn probit_quadrature(
+    #[wasm_bindgen(unchecked_param_type = "number")] mu: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] gamma: JsValue,
+) -> Result<f64, JsError> {
+    let mu = number("mu", &mu)?;
+    let gamma = number("gamma", &gamma)?;
     crate::probit::quadrature(finite("mu", mu)?, finite("gamma", gamma)?).map_err(JsError::from)
 }
 
@@ -366,12 +387,17 @@ pub fn probit_quadrature(mu: f64, gamma: f64) -> Result<f64, JsError> {
 #[wasm_bindgen(js_name = polarToCartesian)]
 pub fn polar_to_cartesian(
     #[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue,
-    azimuths: f64,
-    range_bins: f64,
-    bin_size_m: f64,
-    width: f64,
-    cell_size_m: f64,
+    #[wasm_bindgen(unchecked_param_type = "number")] azimuths: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] range_bins: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] bin_size_m: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] width: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] cell_size_m: JsValue,
 ) -> Result<Vec<f32>, JsError> {
+    let azimuths = number("azimuths", &azimuths)?;
+    let range_bins = number("rangeBins", &range_bins)?;
+    let bin_size_m = number("binSizeM", &bin_size_m)?;
+    let width = number("width", &width)?;
+    let cell_size_m = number("cellSizeM", &cell_size_m)?;
     let side = crate::geometry::MAX_GRID_SIDE as u64;
     let polar = PolarGrid::new(
         whole("azimuths", azimuths, 4, side)?,
@@ -390,9 +416,11 @@ pub fn polar_to_cartesian(
 pub fn colorize(
     #[wasm_bindgen(unchecked_param_type = "Float32Array")] values: JsValue,
     #[wasm_bindgen(unchecked_param_type = "string")] map: JsValue,
-    vmin: f64,
-    vmax: f64,
+    #[wasm_bindgen(unchecked_param_type = "number")] vmin: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] vmax: JsValue,
 ) -> Result<Vec<u8>, JsError> {
+    let vmin = number("vmin", &vmin)?;
+    let vmax = number("vmax", &vmax)?;
     let m: Colormap = text("map", &map)?.parse()?;
     let values = floats("values", &values, None)?;
     crate::render::colorize(&values, m, finite("vmin", vmin)? as f32, finite("vmax", vmax)? as f32)
@@ -404,10 +432,13 @@ pub fn colorize(
 /// `vmin < vmax`, finite; `n` from 2 to 256.
 pub fn colormap_legend(
     #[wasm_bindgen(unchecked_param_type = "string")] map: JsValue,
-    vmin: f64,
-    vmax: f64,
-    n: f64,
+    #[wasm_bindgen(unchecked_param_type = "number")] vmin: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] vmax: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] n: JsValue,
 ) -> Result<Vec<f32>, JsError> {
+    let vmin = number("vmin", &vmin)?;
+    let vmax = number("vmax", &vmax)?;
+    let n = number("n", &n)?;
     let m: Colormap = text("map", &map)?.parse()?;
     let (vmin, vmax) = (finite("vmin", vmin)?, finite("vmax", vmax)?);
     // The legend is computed in f32.
@@ -508,9 +539,11 @@ thread_local! {
 pub fn map_image(
     #[wasm_bindgen(unchecked_param_type = "Float32Array")] values: JsValue,
     #[wasm_bindgen(unchecked_param_type = "string")] map: JsValue,
-    vmin: f64,
-    vmax: f64,
+    #[wasm_bindgen(unchecked_param_type = "number")] vmin: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] vmax: JsValue,
 ) -> Result<Vec<u8>, JsError> {
+    let vmin = number("vmin", &vmin)?;
+    let vmax = number("vmax", &vmax)?;
     let grid = CartesianGrid::paper();
     let shape = format!("{} x {} map cells", grid.height, grid.width);
     let values = floats("values", &values, Some((grid.len(), &shape)))?;
@@ -530,8 +563,9 @@ fn masked_map_image(values: &[f32], m: Colormap, vmin: f32, vmax: f32) -> Result
 pub fn segmentation_image(
     #[wasm_bindgen(unchecked_param_type = "Float32Array")] p: JsValue,
     #[wasm_bindgen(unchecked_param_type = "Float32Array")] gamma: JsValue,
-    gamma_threshold: f64,
+    #[wasm_bindgen(unchecked_param_type = "number")] gamma_threshold: JsValue,
 ) -> Result<Vec<u8>, JsError> {
+    let gamma_threshold = number("gammaThreshold", &gamma_threshold)?;
     let grid = CartesianGrid::paper();
     let shape = format!("{} x {} map cells", grid.height, grid.width);
     let p = floats("p", &p, Some((grid.len(), &shape)))?;
@@ -599,9 +633,10 @@ impl Drive {
     /// 0.0438 m: ~4x RADIATE's 0.1736 m, `benches/wasm.mjs`).
     #[wasm_bindgen(constructor)]
     pub fn new(
-        seed: f64,
+        #[wasm_bindgen(unchecked_param_type = "number")] seed: JsValue,
         #[wasm_bindgen(unchecked_param_type = "DriveOptions | undefined")] options: JsValue,
     ) -> Result<Drive, JsError> {
+        let seed = number("seed", &seed)?;
         let seed = whole("seed", seed, 0, u32::MAX as u64)?;
         let o: DriveOptions = self::options("drive options", &options)?.unwrap_or_default();
         let mut cfg = SimConfig::default();
@@ -620,7 +655,11 @@ impl Drive {
     }
 
     /// Frame `index` (4 Hz), an integer in `[0, 100000)`.
-    pub fn frame(&self, index: f64) -> Result<SimFrame, JsError> {
+    pub fn frame(
+        &self,
+        #[wasm_bindgen(unchecked_param_type = "number")] index: JsValue,
+    ) -> Result<SimFrame, JsError> {
+        let index = number("index", &index)?;
         let index = whole("index", index, 0, self.sim.config().frames_per_drive as u64 - 1)?;
         Ok(SimFrame { frame: self.sim.frame(index) })
     }
@@ -732,8 +771,9 @@ pub fn decode_dataset_scan(
     #[wasm_bindgen(unchecked_param_type = "Uint8Array")] bytes: JsValue,
     #[wasm_bindgen(unchecked_param_type = "\"oxford\" | \"boreas\" | \"radiate\"")]
     dataset: JsValue,
-    timestamp_us: f64,
+    #[wasm_bindgen(unchecked_param_type = "number")] timestamp_us: JsValue,
 ) -> Result<Vec<f32>, JsError> {
+    let timestamp_us = number("timestampUs", &timestamp_us)?;
     let kind: crate::navtech::DatasetKind = text("dataset", &dataset)?.parse()?;
     let t = microseconds("timestampUs", timestamp_us)?;
     let scan =
@@ -747,8 +787,9 @@ pub fn decode_dataset_scan(
 #[wasm_bindgen(js_name = decodeNavtechPng)]
 pub fn decode_navtech_png(
     #[wasm_bindgen(unchecked_param_type = "Uint8Array")] png: JsValue,
-    range_resolution_m: f64,
+    #[wasm_bindgen(unchecked_param_type = "number")] range_resolution_m: JsValue,
 ) -> Result<Vec<f32>, JsError> {
+    let range_resolution_m = number("rangeResolutionM", &range_resolution_m)?;
     let png = bytes("png", &png, None)?;
     let res = match finite("rangeResolutionM", range_resolution_m)? {
         0.0 => None,
@@ -827,12 +868,17 @@ fn beam_probability(
 #[wasm_bindgen(js_name = cfarPolar)]
 pub fn cfar_polar(
     #[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue,
-    azimuths: f64,
-    range_bins: f64,
-    guard: f64,
-    train: f64,
-    pfa: f64,
+    #[wasm_bindgen(unchecked_param_type = "number")] azimuths: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] range_bins: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] guard: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] train: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] pfa: JsValue,
 ) -> Result<Vec<u8>, JsError> {
+    let azimuths = number("azimuths", &azimuths)?;
+    let range_bins = number("rangeBins", &range_bins)?;
+    let guard = number("guard", &guard)?;
+    let train = number("train", &train)?;
+    let pfa = number("pfa", &pfa)?;
     let side = crate::geometry::MAX_GRID_SIDE as u64;
     let grid = PolarGrid::new(
         whole("azimuths", azimuths, 4, side)?,
@@ -1050,9 +1096,11 @@ fn map_set<const N: usize>(
 #[wasm_bindgen(js_name = encodePngRgba)]
 pub fn encode_png_rgba(
     #[wasm_bindgen(unchecked_param_type = "Uint8Array")] rgba: JsValue,
-    width: f64,
-    height: f64,
+    #[wasm_bindgen(unchecked_param_type = "number")] width: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] height: JsValue,
 ) -> Result<Vec<u8>, JsError> {
+    let width = number("width", &width)?;
+    let height = number("height", &height)?;
     let (width, height) = image_size(width, height)?;
     let rgba = bytes("rgba", &rgba, Some((4 * width * height, "4 bytes per pixel")))?;
     crate::render::png_rgba(width, height, &rgba).map_err(JsError::from)
@@ -1062,9 +1110,11 @@ pub fn encode_png_rgba(
 #[wasm_bindgen(js_name = encodePngGrey)]
 pub fn encode_png_grey(
     #[wasm_bindgen(unchecked_param_type = "Uint8Array")] grey: JsValue,
-    width: f64,
-    height: f64,
+    #[wasm_bindgen(unchecked_param_type = "number")] width: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "number")] height: JsValue,
 ) -> Result<Vec<u8>, JsError> {
+    let width = number("width", &width)?;
+    let height = number("height", &height)?;
     let (width, height) = image_size(width, height)?;
     let grey = bytes("grey", &grey, Some((width * height, "1 byte per pixel")))?;
     crate::render::png_grey(width, height, &grey).map_err(JsError::from)
@@ -1394,10 +1444,12 @@ impl Mapper {
     /// `new Mapper`: what `radar-ism map` and `node www/cli.mjs map` build for a drive.
     pub fn covering(
         #[wasm_bindgen(unchecked_param_type = "Pose[]")] poses: JsValue,
-        reach_m: f64,
-        cell_size_m: f64,
+        #[wasm_bindgen(unchecked_param_type = "number")] reach_m: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "number")] cell_size_m: JsValue,
         #[wasm_bindgen(unchecked_param_type = "MapperOptions | undefined")] options: JsValue,
     ) -> Result<Mapper, JsError> {
+        let reach_m = number("reachM", &reach_m)?;
+        let cell_size_m = number("cellSizeM", &cell_size_m)?;
         finite("reachM", reach_m)?;
         finite("cellSizeM", cell_size_m)?;
         // Counted before they are read: each pose costs a few hundred bytes of the module's
@@ -1575,7 +1627,13 @@ impl Mapper {
     /// the cells allow (a rolling window round the car): what both windows share is kept,
     /// cells that enter start at the prior. Returns the shift `[east, north]` in cells; read
     /// `originM` again after it.
-    pub fn recentre(&mut self, x: f64, y: f64) -> Result<Vec<f64>, JsError> {
+    pub fn recentre(
+        &mut self,
+        #[wasm_bindgen(unchecked_param_type = "number")] x: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "number")] y: JsValue,
+    ) -> Result<Vec<f64>, JsError> {
+        let x = number("x", &x)?;
+        let y = number("y", &y)?;
         let (e, n) = self.inner.recentre(x, y)?;
         Ok(vec![e as f64, n as f64])
     }
@@ -1717,9 +1775,11 @@ impl Ism {
     pub async fn infer(
         &self,
         #[wasm_bindgen(unchecked_param_type = "Float32Array | Uint8Array")] scan: JsValue,
-        azimuths: f64,
-        range_bins: f64,
+        #[wasm_bindgen(unchecked_param_type = "number")] azimuths: JsValue,
+        #[wasm_bindgen(unchecked_param_type = "number")] range_bins: JsValue,
     ) -> Result<OccupancyMap, JsError> {
+        let azimuths = number("azimuths", &azimuths)?;
+        let range_bins = number("rangeBins", &range_bins)?;
         let cfg = self.config.clone();
         let (azimuths, range_bins) = (
             whole("azimuths", azimuths, 1, u32::MAX as u64)?,
@@ -1879,7 +1939,11 @@ impl OccupancyMap {
         self.resolution
     }
     /// Occupied (1) / free (0) / unknown (2): cells whose gamma exceeds the threshold are unknown.
-    pub fn segment(&self, gamma_threshold: f64) -> Result<Vec<u8>, JsError> {
+    pub fn segment(
+        &self,
+        #[wasm_bindgen(unchecked_param_type = "number")] gamma_threshold: JsValue,
+    ) -> Result<Vec<u8>, JsError> {
+        let gamma_threshold = number("gammaThreshold", &gamma_threshold)?;
         if !gamma_threshold.is_finite() || gamma_threshold < 0.0 {
             return Err(JsError::new(&format!(
                 "gammaThreshold: expected a finite number >= 0, got {gamma_threshold}"

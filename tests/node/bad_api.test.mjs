@@ -53,7 +53,17 @@ const cases = [
   ['probitAnalytic of NaN', () => ism.probitAnalytic(Float32Array.of(NaN), Float32Array.of(1)), /finite/],
   ['probitMonteCarlo of 2.9 samples', () => ism.probitMonteCarlo(0, 1, 2.9, 1), /samples: expected an integer/],
   ['probitMonteCarlo of 2**32 + 400 samples', () => ism.probitMonteCarlo(0, 1, 2 ** 32 + 400, 1), /samples: expected an integer in \[1, 100000000\]/],
-  ['probitMonteCarlo of "abc"', () => ism.probitMonteCarlo(0, 1, 'abc', 1), /samples: expected an integer.*NaN/],
+  ['probitMonteCarlo of "abc"', () => ism.probitMonteCarlo(0, 1, 'abc', 1), /samples: expected a number, got a string of 3 characters/],
+  // What the glue would coerce into a number (`"400"` to 400, `null` to 0, `true` to 1).
+  ['probitMonteCarlo of "400" samples', () => ism.probitMonteCarlo(0, 1, '400', 1), /samples: expected a number, got a string/],
+  ['polarToCartesian with null azimuths', () => ism.polarToCartesian(scan, null, 300, 0.3, 600, 0.3), /azimuths: expected a number, got null/],
+  ['polarToCartesian without a cell size', () => ism.polarToCartesian(scan, 400, 300, 0.3, 600), /cellSizeM: expected a number, got undefined/],
+  ['new Drive with a seed of true', () => new ism.Drive(true, {}), /seed: expected a number, got a boolean/],
+  ['Drive.frame of [7]', () => drive.frame([7]), /index: expected a number, got an Array/],
+  ['Drive.frame of a BigInt', () => drive.frame(7n), /index: expected a number, got a bigint/],
+  ['colorize with "1" for vmax', () => ism.colorize(scan, 'greys', 0, '1'), /vmax: expected a number, got a string/],
+  ['Mapper.recentre at "3"', () => mapper.recentre('3', 0), /x: expected a number, got a string/],
+  ['segmentationImage with a null gamma cut', () => ism.segmentationImage(onePFrame, onePFrame, null), /gammaThreshold: expected a number, got null/],
   ['probitQuadrature of NaN', () => ism.probitQuadrature(NaN, 1), /mu: expected a finite number/],
   ['detect with train 2**31', () => ism.detect(scan, { ...cfar, train: 2 ** 31 }), /guard \+ train/],
   ['detect with guard 2**31 - 1 and train 2**31', () => ism.detect(scan, { ...cfar, guard: 2 ** 31 - 1, train: 2 ** 31 }), /guard \+ train|expected/],
@@ -233,6 +243,8 @@ test('Ism.create: unknown options, a flipped byte, a foreign architecture, a hug
   assert.equal(ism.sha256Hex(weights), shipped.sha256);
   await assert.rejects(net.infer(scan, 2 ** 32 + 400, 300), /azimuths: expected an integer/);
   await assert.rejects(net.infer(scan, 400.5, 300), /azimuths: expected an integer/);
+  await assert.rejects(net.infer(scan, '400', 300), /azimuths: expected a number, got a string/);
+  await assert.rejects(net.infer(scan, 400, null), /rangeBins: expected a number, got null/);
   await assert.rejects(net.infer(new Float32Array(10), 400, 300), /scan has 10 values, expected 120000/);
   await assert.rejects(net.infer([1, 2], 400, 300), /got an Array/);
   await assert.rejects(net.infer(new Float32Array(120000).fill(2), 400, 300), /expected a value in \[0, 1\]/);

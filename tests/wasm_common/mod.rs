@@ -16,3 +16,9 @@ pub fn u8a(v: &[u8]) -> wasm_bindgen::JsValue {
 pub fn obj(v: serde_json::Value) -> wasm_bindgen::JsValue {
     js_sys::JSON::parse(&v.to_string()).unwrap()
 }
+
+/// A JS number (the exports take numbers as `JsValue`, to refuse what is not one).
+#[allow(dead_code)]
+pub fn num(v: f64) -> wasm_bindgen::JsValue {
+    wasm_bindgen::JsValue::from_f64(v)
+}
