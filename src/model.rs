@@ -711,11 +711,29 @@ impl Ism {
         Self::from_bytes(config, bytes, device)
     }
 
-    /// Loads weights (a burnpack record) into the architecture of `config`.
+    /// Loads weights (a burnpack record) into the architecture of `config`, refusing weights
+    /// that hold a NaN or an infinity (they would load and make every output NaN; inference
+    /// would then blame the scan). The check reads the parameters back, which only a CPU
+    /// device can do synchronously (WebGPU in wasm cannot), so for other devices the weights
+    /// are loaded on the CPU first to be checked.
     pub fn from_bytes(config: &IsmConfig, bytes: &[u8], device: &Device) -> crate::Result<Self> {
         if bytes.is_empty() {
             return Err(Error::data("empty weights file"));
         }
+        let cpu = crate::device::cpu();
+        let on_cpu = crate::device::host_readable(device);
+        let checked = Self::load_record(config, bytes, if on_cpu { device } else { &cpu })?;
+        if let Some(what) = checked.first_non_finite_parameter() {
+            return Err(Error::data(format!(
+                "the weights ({} bytes) are not finite: {what} (a corrupt or diverged file)",
+                bytes.len()
+            )));
+        }
+        if on_cpu { Ok(checked) } else { Self::load_record(config, bytes, device) }
+    }
+
+    /// The burnpack record in `bytes` loaded into a model of `config` on `device`.
+    fn load_record(config: &IsmConfig, bytes: &[u8], device: &Device) -> crate::Result<Self> {
         let model = config.init(device)?;
         let record = burn::store::ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(
             bytes.to_vec(),
@@ -726,21 +744,12 @@ impl Ism {
                 bytes.len()
             ))
         })?;
-        let model = model.try_load_record(record).map_err(|e| {
+        model.try_load_record(record).map_err(|e| {
             Error::Unsupported(format!(
                 "weights do not fit the {} architecture {:?}/{:?}: {e}",
                 config.name, config.encoder_channels, config.decoder_channels
             ))
-        })?;
-        // A NaN or Inf weight would load and make every output NaN; inference would then
-        // blame the scan. The file is what is wrong, so it is named here.
-        if let Some(what) = model.first_non_finite_parameter() {
-            return Err(Error::data(format!(
-                "the weights ({} bytes) are not finite: {what} (a corrupt or diverged file)",
-                bytes.len()
-            )));
-        }
-        Ok(model)
+        })
     }
 
     /// The first parameter holding a NaN or an infinity, named with its layer and count.
