@@ -158,9 +158,13 @@ fn bytes(name: &str, v: &JsValue, expected: Option<(usize, &str)>) -> Result<Vec
     Ok(a.to_vec())
 }
 
-/// A whole-number argument in `[min, max]` (NaN, fractions, strings and out-of-range values
-/// are errors, not coerced).
-fn whole(name: &str, v: f64, min: u64, max: u64) -> Result<usize, JsError> {
+/// A whole-number argument in `[min, max]`: a JS [`number`], not NaN, a fraction or out of range.
+fn whole(name: &str, v: &JsValue, min: u64, max: u64) -> Result<usize, JsError> {
+    whole_value(name, number(name, v)?, min, max)
+}
+
+/// [`whole`] of a number already read (a field of an object).
+fn whole_value(name: &str, v: f64, min: u64, max: u64) -> Result<usize, JsError> {
     if v.is_finite() && v.fract() == 0.0 && v >= min as f64 && v <= max as f64 {
         Ok(v as usize)
     } else {
@@ -173,7 +177,8 @@ fn whole(name: &str, v: f64, min: u64, max: u64) -> Result<usize, JsError> {
 
 /// A time in UNIX microseconds: a whole number in `[0, 2^53)`, which a JS number holds exactly
 /// (not read through [`whole`]: `usize` is 32 bits wide in wasm32).
-fn microseconds(name: &str, v: f64) -> Result<i64, JsError> {
+fn microseconds(name: &str, v: &JsValue) -> Result<i64, JsError> {
+    let v = number(name, v)?;
     if v.is_finite() && v.fract() == 0.0 && (0.0..9_007_199_254_740_992.0).contains(&v) {
         Ok(v as i64)
     } else {
@@ -185,14 +190,20 @@ fn microseconds(name: &str, v: f64) -> Result<i64, JsError> {
 }
 
 /// A number argument: a JS number, nothing the glue would coerce into one (`"400"`, `null`,
-/// `true`, `[7]`); NaN and infinities pass here and are refused by [`whole`] or [`finite`].
+/// `true`, `[7]`); NaN and infinities pass here and are refused by [`whole`] or [`finite`],
+/// which read it, or by the check of the callee it is handed to.
 fn number(name: &str, v: &JsValue) -> Result<f64, JsError> {
     v.as_f64()
         .ok_or_else(|| JsError::new(&format!("{name}: expected a number, got {}", describe(v))))
 }
 
-/// A finite number argument.
-fn finite(name: &str, v: f64) -> Result<f64, JsError> {
+/// A finite number argument: a JS [`number`], not NaN or an infinity.
+fn finite(name: &str, v: &JsValue) -> Result<f64, JsError> {
+    finite_value(name, number(name, v)?)
+}
+
+/// [`finite`] of a number already read (a field of an object).
+fn finite_value(name: &str, v: f64) -> Result<f64, JsError> {
     if v.is_finite() {
         Ok(v)
     } else {
@@ -360,13 +371,9 @@ pub fn probit_monte_carlo(
     #[wasm_bindgen(unchecked_param_type = "number")] samples: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] seed: JsValue,
 ) -> Result<f64, JsError> {
-    let mu = number("mu", &mu)?;
-    let gamma = number("gamma", &gamma)?;
-    let samples = number("samples", &samples)?;
-    let seed = number("seed", &seed)?;
-    let samples = whole("samples", samples, 1, 100_000_000)?;
-    let seed = whole("seed", seed, 0, u32::MAX as u64)?;
-    crate::probit::monte_carlo(finite("mu", mu)?, finite("gamma", gamma)?, samples, seed as u64)
+    let samples = whole("samples", &samples, 1, 100_000_000)?;
+    let seed = whole("seed", &seed, 0, u32::MAX as u64)?;
+    crate::probit::monte_carlo(finite("mu", &mu)?, finite("gamma", &gamma)?, samples, seed as u64)
         .map_err(JsError::from)
 }
 
@@ -376,9 +383,7 @@ pub fn probit_quadrature(
     #[wasm_bindgen(unchecked_param_type = "number")] mu: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] gamma: JsValue,
 ) -> Result<f64, JsError> {
-    let mu = number("mu", &mu)?;
-    let gamma = number("gamma", &gamma)?;
-    crate::probit::quadrature(finite("mu", mu)?, finite("gamma", gamma)?).map_err(JsError::from)
+    crate::probit::quadrature(finite("mu", &mu)?, finite("gamma", &gamma)?).map_err(JsError::from)
 }
 
 /// Resamples a polar scan (`azimuths x rangeBins`, row-major) onto a `width x width` Cartesian
@@ -393,19 +398,14 @@ pub fn polar_to_cartesian(
     #[wasm_bindgen(unchecked_param_type = "number")] width: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] cell_size_m: JsValue,
 ) -> Result<Vec<f32>, JsError> {
-    let azimuths = number("azimuths", &azimuths)?;
-    let range_bins = number("rangeBins", &range_bins)?;
-    let bin_size_m = number("binSizeM", &bin_size_m)?;
-    let width = number("width", &width)?;
-    let cell_size_m = number("cellSizeM", &cell_size_m)?;
     let side = crate::geometry::MAX_GRID_SIDE as u64;
     let polar = PolarGrid::new(
-        whole("azimuths", azimuths, 4, side)?,
-        whole("rangeBins", range_bins, 1, side)?,
-        finite("binSizeM", bin_size_m)?,
+        whole("azimuths", &azimuths, 4, side)?,
+        whole("rangeBins", &range_bins, 1, side)?,
+        finite("binSizeM", &bin_size_m)?,
     )?;
-    let width = whole("width", width, 2, 4096)?;
-    let cart = CartesianGrid::new(width, width, finite("cellSizeM", cell_size_m)?)?;
+    let width = whole("width", &width, 2, 4096)?;
+    let cart = CartesianGrid::new(width, width, finite("cellSizeM", &cell_size_m)?)?;
     let scan = floats("scan", &scan, Some((polar.len(), "azimuths x rangeBins")))?;
     crate::error::ensure_finite("scan", &scan)?;
     PolarToCartesian::new(polar, cart).sample(&scan, 0.0).map_err(JsError::from)
@@ -419,12 +419,15 @@ pub fn colorize(
     #[wasm_bindgen(unchecked_param_type = "number")] vmin: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] vmax: JsValue,
 ) -> Result<Vec<u8>, JsError> {
-    let vmin = number("vmin", &vmin)?;
-    let vmax = number("vmax", &vmax)?;
     let m: Colormap = text("map", &map)?.parse()?;
     let values = floats("values", &values, None)?;
-    crate::render::colorize(&values, m, finite("vmin", vmin)? as f32, finite("vmax", vmax)? as f32)
-        .map_err(JsError::from)
+    crate::render::colorize(
+        &values,
+        m,
+        finite("vmin", &vmin)? as f32,
+        finite("vmax", &vmax)? as f32,
+    )
+    .map_err(JsError::from)
 }
 
 /// Legend of a colour map: `n` entries of `[value, r, g, b]`, flattened.
@@ -436,11 +439,8 @@ pub fn colormap_legend(
     #[wasm_bindgen(unchecked_param_type = "number")] vmax: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] n: JsValue,
 ) -> Result<Vec<f32>, JsError> {
-    let vmin = number("vmin", &vmin)?;
-    let vmax = number("vmax", &vmax)?;
-    let n = number("n", &n)?;
     let m: Colormap = text("map", &map)?.parse()?;
-    let (vmin, vmax) = (finite("vmin", vmin)?, finite("vmax", vmax)?);
+    let (vmin, vmax) = (finite("vmin", &vmin)?, finite("vmax", &vmax)?);
     // The legend is computed in f32.
     if vmin.abs() > f32::MAX as f64 || vmax.abs() > f32::MAX as f64 {
         return Err(JsError::new(&format!(
@@ -450,7 +450,7 @@ pub fn colormap_legend(
     if vmax <= vmin {
         return Err(JsError::new(&format!("vmin, vmax: expected vmin < vmax, got {vmin}, {vmax}")));
     }
-    let n = whole("n", n, 2, 256)?;
+    let n = whole("n", &n, 2, 256)?;
     Ok(crate::render::legend(m, vmin as f32, vmax as f32, n)
         .into_iter()
         .flat_map(|(v, c)| [v, c[0] as f32, c[1] as f32, c[2] as f32])
@@ -542,13 +542,11 @@ pub fn map_image(
     #[wasm_bindgen(unchecked_param_type = "number")] vmin: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] vmax: JsValue,
 ) -> Result<Vec<u8>, JsError> {
-    let vmin = number("vmin", &vmin)?;
-    let vmax = number("vmax", &vmax)?;
     let grid = CartesianGrid::paper();
     let shape = format!("{} x {} map cells", grid.height, grid.width);
     let values = floats("values", &values, Some((grid.len(), &shape)))?;
     let m: Colormap = text("map", &map)?.parse()?;
-    masked_map_image(&values, m, finite("vmin", vmin)? as f32, finite("vmax", vmax)? as f32)
+    masked_map_image(&values, m, finite("vmin", &vmin)? as f32, finite("vmax", &vmax)? as f32)
 }
 
 /// [`map_image`] of values already checked to fill the model's Cartesian grid.
@@ -565,12 +563,11 @@ pub fn segmentation_image(
     #[wasm_bindgen(unchecked_param_type = "Float32Array")] gamma: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] gamma_threshold: JsValue,
 ) -> Result<Vec<u8>, JsError> {
-    let gamma_threshold = number("gammaThreshold", &gamma_threshold)?;
     let grid = CartesianGrid::paper();
     let shape = format!("{} x {} map cells", grid.height, grid.width);
     let p = floats("p", &p, Some((grid.len(), &shape)))?;
     let gamma = floats("gamma", &gamma, Some((grid.len(), &shape)))?;
-    let t = finite("gammaThreshold", gamma_threshold)?;
+    let t = finite("gammaThreshold", &gamma_threshold)?;
     let classes = crate::render::segment::classify(&p, &gamma, t as f32);
     let picture = crate::figures::Picture {
         width: grid.width,
@@ -636,8 +633,7 @@ impl Drive {
         #[wasm_bindgen(unchecked_param_type = "number")] seed: JsValue,
         #[wasm_bindgen(unchecked_param_type = "DriveOptions | undefined")] options: JsValue,
     ) -> Result<Drive, JsError> {
-        let seed = number("seed", &seed)?;
-        let seed = whole("seed", seed, 0, u32::MAX as u64)?;
+        let seed = whole("seed", &seed, 0, u32::MAX as u64)?;
         let o: DriveOptions = self::options("drive options", &options)?.unwrap_or_default();
         let mut cfg = SimConfig::default();
         let a = &mut cfg.radar.artefacts;
@@ -659,8 +655,7 @@ impl Drive {
         &self,
         #[wasm_bindgen(unchecked_param_type = "number")] index: JsValue,
     ) -> Result<SimFrame, JsError> {
-        let index = number("index", &index)?;
-        let index = whole("index", index, 0, self.sim.config().frames_per_drive as u64 - 1)?;
+        let index = whole("index", &index, 0, self.sim.config().frames_per_drive as u64 - 1)?;
         Ok(SimFrame { frame: self.sim.frame(index) })
     }
 
@@ -773,9 +768,8 @@ pub fn decode_dataset_scan(
     dataset: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] timestamp_us: JsValue,
 ) -> Result<Vec<f32>, JsError> {
-    let timestamp_us = number("timestampUs", &timestamp_us)?;
     let kind: crate::navtech::DatasetKind = text("dataset", &dataset)?.parse()?;
-    let t = microseconds("timestampUs", timestamp_us)?;
+    let t = microseconds("timestampUs", &timestamp_us)?;
     let scan =
         crate::navtech::NavtechScan::decode_dataset(&self::bytes("bytes", &bytes, None)?, kind, t)?;
     Ok(scan.to_polar_grid(&PolarGrid::paper())?.into_values())
@@ -789,9 +783,8 @@ pub fn decode_navtech_png(
     #[wasm_bindgen(unchecked_param_type = "Uint8Array")] png: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] range_resolution_m: JsValue,
 ) -> Result<Vec<f32>, JsError> {
-    let range_resolution_m = number("rangeResolutionM", &range_resolution_m)?;
     let png = bytes("png", &png, None)?;
-    let res = match finite("rangeResolutionM", range_resolution_m)? {
+    let res = match finite("rangeResolutionM", &range_resolution_m)? {
         0.0 => None,
         r if r > 0.0 && r <= crate::navtech::MAX_RANGE_RESOLUTION_M => Some(r),
         r => {
@@ -874,21 +867,16 @@ pub fn cfar_polar(
     #[wasm_bindgen(unchecked_param_type = "number")] train: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] pfa: JsValue,
 ) -> Result<Vec<u8>, JsError> {
-    let azimuths = number("azimuths", &azimuths)?;
-    let range_bins = number("rangeBins", &range_bins)?;
-    let guard = number("guard", &guard)?;
-    let train = number("train", &train)?;
-    let pfa = number("pfa", &pfa)?;
     let side = crate::geometry::MAX_GRID_SIDE as u64;
     let grid = PolarGrid::new(
-        whole("azimuths", azimuths, 4, side)?,
-        whole("rangeBins", range_bins, 1, side)?,
+        whole("azimuths", &azimuths, 4, side)?,
+        whole("rangeBins", &range_bins, 1, side)?,
         1.0,
     )?;
     let cfar = CaCfar {
-        guard: whole("guard", guard, 0, side)?,
-        train: whole("train", train, 1, side)?,
-        pfa: finite("pfa", pfa)?,
+        guard: whole("guard", &guard, 0, side)?,
+        train: whole("train", &train, 1, side)?,
+        pfa: finite("pfa", &pfa)?,
     };
     let scan = polar_scan(&scan, grid, "azimuths x rangeBins")?;
     let hits = cfar.detect_polar(&scan, DEFAULT_SPAN_DB)?;
@@ -1099,9 +1087,7 @@ pub fn encode_png_rgba(
     #[wasm_bindgen(unchecked_param_type = "number")] width: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] height: JsValue,
 ) -> Result<Vec<u8>, JsError> {
-    let width = number("width", &width)?;
-    let height = number("height", &height)?;
-    let (width, height) = image_size(width, height)?;
+    let (width, height) = image_size(&width, &height)?;
     let rgba = bytes("rgba", &rgba, Some((4 * width * height, "4 bytes per pixel")))?;
     crate::render::png_rgba(width, height, &rgba).map_err(JsError::from)
 }
@@ -1113,15 +1099,13 @@ pub fn encode_png_grey(
     #[wasm_bindgen(unchecked_param_type = "number")] width: JsValue,
     #[wasm_bindgen(unchecked_param_type = "number")] height: JsValue,
 ) -> Result<Vec<u8>, JsError> {
-    let width = number("width", &width)?;
-    let height = number("height", &height)?;
-    let (width, height) = image_size(width, height)?;
+    let (width, height) = image_size(&width, &height)?;
     let grey = bytes("grey", &grey, Some((width * height, "1 byte per pixel")))?;
     crate::render::png_grey(width, height, &grey).map_err(JsError::from)
 }
 
 /// An image's size: 1 to 16384 pixels a side, at most 2^26 pixels.
-fn image_size(width: f64, height: f64) -> Result<(usize, usize), JsError> {
+fn image_size(width: &JsValue, height: &JsValue) -> Result<(usize, usize), JsError> {
     let (width, height) = (whole("width", width, 1, 16384)?, whole("height", height, 1, 16384)?);
     if width * height > (MAX_ARRAY_LEN / 4) as usize {
         return Err(JsError::new(&format!(
@@ -1448,10 +1432,8 @@ impl Mapper {
         #[wasm_bindgen(unchecked_param_type = "number")] cell_size_m: JsValue,
         #[wasm_bindgen(unchecked_param_type = "MapperOptions | undefined")] options: JsValue,
     ) -> Result<Mapper, JsError> {
-        let reach_m = number("reachM", &reach_m)?;
-        let cell_size_m = number("cellSizeM", &cell_size_m)?;
-        finite("reachM", reach_m)?;
-        finite("cellSizeM", cell_size_m)?;
+        let reach_m = finite("reachM", &reach_m)?;
+        let cell_size_m = finite("cellSizeM", &cell_size_m)?;
         // Counted before they are read: each pose costs a few hundred bytes of the module's
         // memory on its way through JSON, which a wasm instance never gives back.
         if js_sys::Array::is_array(&poses) {
@@ -1533,13 +1515,13 @@ impl Mapper {
                 })
             };
             let (width, height) = (
-                whole("ism.width", number("width")?, 2, 1 << 14)?,
-                whole("ism.height", number("height")?, 2, 1 << 14)?,
+                whole_value("ism.width", number("width")?, 2, 1 << 14)?,
+                whole_value("ism.height", number("height")?, 2, 1 << 14)?,
             );
             let grid = crate::geometry::CartesianGrid::new(
                 height,
                 width,
-                finite("ism.resolution", number("resolution")?)?,
+                finite_value("ism.resolution", number("resolution")?)?,
             )?;
             let shape = Some((grid.len(), "ism.height x ism.width"));
             let (p, mu, gamma) = (
@@ -1632,8 +1614,8 @@ impl Mapper {
         #[wasm_bindgen(unchecked_param_type = "number")] x: JsValue,
         #[wasm_bindgen(unchecked_param_type = "number")] y: JsValue,
     ) -> Result<Vec<f64>, JsError> {
-        let x = number("x", &x)?;
-        let y = number("y", &y)?;
+        // The mapper checks the pose's range itself (finite, within 10,000 km).
+        let (x, y) = (number("x", &x)?, number("y", &y)?);
         let (e, n) = self.inner.recentre(x, y)?;
         Ok(vec![e as f64, n as f64])
     }
@@ -1778,12 +1760,10 @@ impl Ism {
         #[wasm_bindgen(unchecked_param_type = "number")] azimuths: JsValue,
         #[wasm_bindgen(unchecked_param_type = "number")] range_bins: JsValue,
     ) -> Result<OccupancyMap, JsError> {
-        let azimuths = number("azimuths", &azimuths)?;
-        let range_bins = number("rangeBins", &range_bins)?;
         let cfg = self.config.clone();
         let (azimuths, range_bins) = (
-            whole("azimuths", azimuths, 1, u32::MAX as u64)?,
-            whole("rangeBins", range_bins, 1, u32::MAX as u64)?,
+            whole("azimuths", &azimuths, 1, u32::MAX as u64)?,
+            whole("rangeBins", &range_bins, 1, u32::MAX as u64)?,
         );
         if azimuths != cfg.polar.azimuths || range_bins != cfg.polar.range_bins {
             return Err(JsError::new(&format!(
@@ -1943,8 +1923,8 @@ impl OccupancyMap {
         &self,
         #[wasm_bindgen(unchecked_param_type = "number")] gamma_threshold: JsValue,
     ) -> Result<Vec<u8>, JsError> {
-        let gamma_threshold = number("gammaThreshold", &gamma_threshold)?;
-        if !gamma_threshold.is_finite() || gamma_threshold < 0.0 {
+        let gamma_threshold = finite("gammaThreshold", &gamma_threshold)?;
+        if gamma_threshold < 0.0 {
             return Err(JsError::new(&format!(
                 "gammaThreshold: expected a finite number >= 0, got {gamma_threshold}"
             )));
