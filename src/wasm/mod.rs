@@ -1244,8 +1244,16 @@ fn auto() -> String {
 }
 
 /// The deep inverse sensor model in the browser or Node.
+///
+/// A handle on the model. An inference in flight holds the model too, so `free()` may be
+/// called while one is pending: the inference completes and the model is released after it.
 #[wasm_bindgen]
 pub struct Ism {
+    core: std::rc::Rc<IsmCore>,
+}
+
+/// What an [`Ism`] handle and its inferences in flight share.
+struct IsmCore {
     /// Replaced when WebGPU fails mid-stream and the model moves to the CPU.
     state: std::cell::RefCell<IsmState>,
     /// Kept to rebuild the model on the CPU.
@@ -1725,78 +1733,59 @@ impl Ism {
         };
         let model = Network::from_bytes(&config, &weights, &device)?;
         Ok(Ism {
-            state: std::cell::RefCell::new(IsmState { model, device, backend, fallback_reason }),
-            weights,
-            config,
-            fail_next_gpu_run: std::cell::Cell::new(false),
+            core: std::rc::Rc::new(IsmCore {
+                state: std::cell::RefCell::new(IsmState {
+                    model,
+                    device,
+                    backend,
+                    fallback_reason,
+                }),
+                weights,
+                config,
+                fail_next_gpu_run: std::cell::Cell::new(false),
+            }),
         })
     }
 
     /// `"webgpu"` or `"cpu"` (`"cpu"` also after WebGPU failed mid-stream).
     #[wasm_bindgen(getter)]
     pub fn backend(&self) -> String {
-        self.state.borrow().backend.clone()
+        self.core.state.borrow().backend.clone()
     }
 
     /// Why the model runs on the CPU although `auto` or `webgpu` was asked for: WebGPU was
     /// unavailable at creation, or failed later while streaming (undefined if neither).
     #[wasm_bindgen(getter, js_name = fallbackReason)]
     pub fn fallback_reason(&self) -> Option<String> {
-        self.state.borrow().fallback_reason.clone()
+        self.core.state.borrow().fallback_reason.clone()
     }
 
     /// Makes the next WebGPU inference fail as a lost GPU device would (its readback errors),
     /// so that the fallback to the CPU can be exercised; no effect on the CPU backend.
     #[wasm_bindgen(js_name = simulateGpuLoss)]
     pub fn simulate_gpu_loss(&self) {
-        self.fail_next_gpu_run.set(true);
+        self.core.fail_next_gpu_run.set(true);
     }
 
     /// Runs the model on one scan (`Float32Array` in `[0, 1]` or `Uint8Array` of raw bytes) of
     /// `azimuths x rangeBins`, which must match the model's grid.
-    pub async fn infer(
+    #[wasm_bindgen(js_name = infer, unchecked_return_type = "Promise<OccupancyMap>")]
+    pub fn infer_promise(
         &self,
         #[wasm_bindgen(unchecked_param_type = "Float32Array | Uint8Array")] scan: JsValue,
         #[wasm_bindgen(unchecked_param_type = "number")] azimuths: JsValue,
         #[wasm_bindgen(unchecked_param_type = "number")] range_bins: JsValue,
-    ) -> Result<OccupancyMap, JsError> {
-        let cfg = self.config.clone();
-        let (azimuths, range_bins) = (
-            whole("azimuths", &azimuths, 1, u32::MAX as u64)?,
-            whole("rangeBins", &range_bins, 1, u32::MAX as u64)?,
-        );
-        if azimuths != cfg.polar.azimuths || range_bins != cfg.polar.range_bins {
-            return Err(JsError::new(&format!(
-                "scan shape {azimuths} x {range_bins} does not match the model's {} x {}",
-                cfg.polar.azimuths, cfg.polar.range_bins
-            )));
-        }
-        let shape = Some((cfg.polar.len(), "azimuths x rangeBins"));
-        let values = PolarScan::new(
-            cfg.polar,
-            if is_typed_array(&scan, "Float32Array")
-                || scan.dyn_ref::<js_sys::Float32Array>().is_some()
-            {
-                floats("scan", &scan, shape)?
-            } else if is_typed_array(&scan, "Uint8Array")
-                || scan.dyn_ref::<js_sys::Uint8Array>().is_some()
-            {
-                bytes("scan", &scan, shape)?.into_iter().map(|b| b as f32 / 255.0).collect()
-            } else {
-                return Err(JsError::new(&format!(
-                    "scan: expected a Float32Array (values in [0, 1]) or a Uint8Array (raw 8-bit), got {}",
-                    describe(&scan)
-                )));
-            },
-        )?;
-        self.infer_scan(&values).await
+    ) -> js_sys::Promise {
+        let (core, input) =
+            (self.core.clone(), self.core.infer_input(&scan, &azimuths, &range_bins));
+        settle(async move { Ok(core.infer_scan(&input?).await?.into()) })
     }
 
     /// [`frame_pictures`] and the model's maps of the same scan in one call: adds `p` and
     /// `gamma` (RGBA), `pValues`, `muValues`, `gammaValues`, `timings.model` (ms) and, with
     /// labels, `iouModel` (p > 0.5 occupied).
-    #[wasm_bindgen(js_name = framePictures, unchecked_return_type = "FramePictures")]
-    pub async fn frame_pictures(
+    #[wasm_bindgen(js_name = framePictures, unchecked_return_type = "Promise<FramePictures>")]
+    pub fn frame_pictures_promise(
         &self,
         #[wasm_bindgen(unchecked_param_type = "Float32Array")] scan: JsValue,
         #[wasm_bindgen(unchecked_param_type = "DetectorOptions")] detector: JsValue,
@@ -1805,10 +1794,105 @@ impl Ism {
         #[wasm_bindgen(unchecked_param_type = "Uint8Array | null | undefined")]
         observability: JsValue,
         #[wasm_bindgen(unchecked_param_type = "Uint8Array | null | undefined")] truth: JsValue,
+    ) -> js_sys::Promise {
+        let core = self.core.clone();
+        let input = self.core.frame_input(&scan, &detector, &beam, &labels, &observability, &truth);
+        settle(async move { Ok(core.frame_maps(input?).await?.into()) })
+    }
+}
+
+/// A JS promise of a Rust future's result, its error a JS `Error`.
+fn settle(
+    result: impl std::future::Future<Output = Result<JsValue, JsError>> + 'static,
+) -> js_sys::Promise {
+    wasm_bindgen_futures::future_to_promise(async move { result.await.map_err(JsValue::from) })
+}
+
+/// The checked arguments of a frame's pictures.
+type FrameInput = (PolarScan, Detector, Option<crate::mapping::BeamModel>, Option<FrameTruth>);
+
+/// The model as Rust futures, for Rust callers (the tests among them); JS calls
+/// [`Ism::infer_promise`] and [`Ism::frame_pictures_promise`], which hold no borrow of the
+/// handle while they wait.
+impl Ism {
+    /// [`Ism::infer_promise`] as a future.
+    pub async fn infer(
+        &self,
+        scan: JsValue,
+        azimuths: JsValue,
+        range_bins: JsValue,
+    ) -> Result<OccupancyMap, JsError> {
+        let input = self.core.infer_input(&scan, &azimuths, &range_bins)?;
+        self.core.infer_scan(&input).await
+    }
+
+    /// [`Ism::frame_pictures_promise`] as a future.
+    pub async fn frame_pictures(
+        &self,
+        scan: JsValue,
+        detector: JsValue,
+        beam: JsValue,
+        labels: JsValue,
+        observability: JsValue,
+        truth: JsValue,
     ) -> Result<js_sys::Object, JsError> {
-        // Every argument is read before the first await: the caller may reuse its buffers.
-        let (scan, detector, beam, frame_truth) =
-            frame_arguments(&scan, &detector, &beam, &labels, &observability, &truth)?;
+        let input =
+            self.core.frame_input(&scan, &detector, &beam, &labels, &observability, &truth)?;
+        self.core.frame_maps(input).await
+    }
+}
+
+impl IsmCore {
+    /// The scan of an inference, read and checked before anything waits (the caller may
+    /// reuse its buffers).
+    fn infer_input(
+        &self,
+        scan: &JsValue,
+        azimuths: &JsValue,
+        range_bins: &JsValue,
+    ) -> Result<PolarScan, JsError> {
+        let cfg = self.config.clone();
+        let (azimuths, range_bins) = (
+            whole("azimuths", azimuths, 1, u32::MAX as u64)?,
+            whole("rangeBins", range_bins, 1, u32::MAX as u64)?,
+        );
+        if azimuths != cfg.polar.azimuths || range_bins != cfg.polar.range_bins {
+            return Err(JsError::new(&format!(
+                "scan shape {azimuths} x {range_bins} does not match the model's {} x {}",
+                cfg.polar.azimuths, cfg.polar.range_bins
+            )));
+        }
+        let shape = Some((cfg.polar.len(), "azimuths x rangeBins"));
+        Ok(PolarScan::new(
+            cfg.polar,
+            if is_typed_array(scan, "Float32Array")
+                || scan.dyn_ref::<js_sys::Float32Array>().is_some()
+            {
+                floats("scan", scan, shape)?
+            } else if is_typed_array(scan, "Uint8Array")
+                || scan.dyn_ref::<js_sys::Uint8Array>().is_some()
+            {
+                bytes("scan", scan, shape)?.into_iter().map(|b| b as f32 / 255.0).collect()
+            } else {
+                return Err(JsError::new(&format!(
+                    "scan: expected a Float32Array (values in [0, 1]) or a Uint8Array (raw 8-bit), got {}",
+                    describe(scan)
+                )));
+            },
+        )?)
+    }
+
+    /// The arguments of a frame's pictures, read and checked before anything waits.
+    fn frame_input(
+        &self,
+        scan: &JsValue,
+        detector: &JsValue,
+        beam: &JsValue,
+        labels: &JsValue,
+        observability: &JsValue,
+        truth: &JsValue,
+    ) -> Result<FrameInput, JsError> {
+        let input = frame_arguments(scan, detector, beam, labels, observability, truth)?;
         if self.config.polar != PolarGrid::paper()
             || self.config.cartesian != CartesianGrid::paper()
         {
@@ -1820,6 +1904,12 @@ impl Ism {
                 self.config.cartesian.width
             )));
         }
+        Ok(input)
+    }
+
+    /// The classical pictures of a frame, then the model's maps of it.
+    async fn frame_maps(&self, input: FrameInput) -> Result<js_sys::Object, JsError> {
+        let (scan, detector, beam, frame_truth) = input;
         let out = js_sys::Object::new();
         classical_pictures(&out, &scan, &detector, beam.as_ref(), frame_truth.as_ref())?;
         let t0 = now_ms();

@@ -254,3 +254,20 @@ test('Ism.create: unknown options, a flipped byte, a foreign architecture, a hug
   assert.throws(() => out.segment(NaN), /gammaThreshold: expected a finite number/);
   stillWorks();
 });
+
+test('Ism.free() while an inference is pending: the inference completes, the handle is dead', async () => {
+  for (let i = 0; i < 3; i++) {
+    const net = await ism.Ism.create(weights, { config, backend: 'cpu' });
+    const pending = net.infer(scan, 400, 300);
+    const frame = net.framePictures(scan, cfar);
+    // wasm-bindgen's free() threw "attempted to take ownership of Rust value while it was
+    // borrowed" while an async method held the object, and the model was never released.
+    net.free();
+    const out = await pending;
+    assert.equal(out.probability.length, 600 * 600);
+    assert.equal((await frame).pValues.length, 600 * 600);
+    out.free();
+    assert.throws(() => net.backend, /null pointer/);
+  }
+  stillWorks();
+});
