@@ -1022,8 +1022,11 @@ fn classical_pictures(
     Ok(())
 }
 
-/// Reads the arguments every frame call shares.
-#[allow(clippy::type_complexity)]
+/// The arguments every frame call shares.
+type FrameInput = (PolarScan, Detector, Option<crate::mapping::BeamModel>, Option<FrameTruth>);
+
+/// Reads the arguments every frame call shares, before anything waits (the caller may reuse
+/// its buffers).
 fn frame_arguments(
     scan: &JsValue,
     detector: &JsValue,
@@ -1031,7 +1034,7 @@ fn frame_arguments(
     labels: &JsValue,
     observability: &JsValue,
     truth: &JsValue,
-) -> Result<(PolarScan, Detector, Option<crate::mapping::BeamModel>, Option<FrameTruth>), JsError> {
+) -> Result<FrameInput, JsError> {
     let scan = polar_scan(scan, PolarGrid::paper(), "400 azimuths x 300 range bins")?;
     let detector: Detector = self::options("detector options", detector)?
         .ok_or_else(|| JsError::new("detector options: expected an object such as { method: \"cfar-1d-polar\", guard, train, pfa }, got undefined"))?;
@@ -1796,7 +1799,7 @@ impl Ism {
         #[wasm_bindgen(unchecked_param_type = "Uint8Array | null | undefined")] truth: JsValue,
     ) -> js_sys::Promise {
         let core = self.core.clone();
-        let input = self.core.frame_input(&scan, &detector, &beam, &labels, &observability, &truth);
+        let input = frame_arguments(&scan, &detector, &beam, &labels, &observability, &truth);
         settle(async move { Ok(core.frame_maps(input?).await?.into()) })
     }
 }
@@ -1807,9 +1810,6 @@ fn settle(
 ) -> js_sys::Promise {
     wasm_bindgen_futures::future_to_promise(async move { result.await.map_err(JsValue::from) })
 }
-
-/// The checked arguments of a frame's pictures.
-type FrameInput = (PolarScan, Detector, Option<crate::mapping::BeamModel>, Option<FrameTruth>);
 
 /// The model as Rust futures, for Rust callers (the tests among them); JS calls
 /// [`Ism::infer_promise`] and [`Ism::frame_pictures_promise`], which hold no borrow of the
@@ -1836,8 +1836,7 @@ impl Ism {
         observability: JsValue,
         truth: JsValue,
     ) -> Result<js_sys::Object, JsError> {
-        let input =
-            self.core.frame_input(&scan, &detector, &beam, &labels, &observability, &truth)?;
+        let input = frame_arguments(&scan, &detector, &beam, &labels, &observability, &truth)?;
         self.core.frame_maps(input).await
     }
 }
@@ -1882,17 +1881,8 @@ impl IsmCore {
         )?)
     }
 
-    /// The arguments of a frame's pictures, read and checked before anything waits.
-    fn frame_input(
-        &self,
-        scan: &JsValue,
-        detector: &JsValue,
-        beam: &JsValue,
-        labels: &JsValue,
-        observability: &JsValue,
-        truth: &JsValue,
-    ) -> Result<FrameInput, JsError> {
-        let input = frame_arguments(scan, detector, beam, labels, observability, truth)?;
+    /// The classical pictures of a frame, then the model's maps of it.
+    async fn frame_maps(&self, input: FrameInput) -> Result<js_sys::Object, JsError> {
         if self.config.polar != PolarGrid::paper()
             || self.config.cartesian != CartesianGrid::paper()
         {
@@ -1904,11 +1894,6 @@ impl IsmCore {
                 self.config.cartesian.width
             )));
         }
-        Ok(input)
-    }
-
-    /// The classical pictures of a frame, then the model's maps of it.
-    async fn frame_maps(&self, input: FrameInput) -> Result<js_sys::Object, JsError> {
         let (scan, detector, beam, frame_truth) = input;
         let out = js_sys::Object::new();
         classical_pictures(&out, &scan, &detector, beam.as_ref(), frame_truth.as_ref())?;
