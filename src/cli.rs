@@ -10,6 +10,27 @@ use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+/// `--range-resolution`: metres per range bin in `(0, MAX_RANGE_RESOLUTION_M]`, refused as a
+/// bad argument (exit 2) before any scan is read, not blamed on each scan.
+fn range_resolution_m(text: &str) -> std::result::Result<f64, String> {
+    let max = radar_ism::navtech::MAX_RANGE_RESOLUTION_M;
+    match text.parse::<f64>() {
+        Ok(r) if r.is_finite() && r > 0.0 && r <= max => Ok(r),
+        _ => Err(format!("expected metres per range bin in (0, {max}], got {text:?}")),
+    }
+}
+
+/// A line of a command's report on standard output. A failed write (a full disk) is an error
+/// of the environment, exit 74, where `println!` panicked; a closed pipe ends the process
+/// quietly ([`radar_ism::process::exit_quietly_on_closed_pipe`]).
+macro_rules! report {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*)
+            .map_err(|e| Error::io("standard output", e))?
+    }};
+}
+
 /// Deep inverse sensor model for scanning radar (Weston et al., ICRA 2019).
 #[derive(Parser)]
 #[command(name = "radar-ism", version, about)]
@@ -124,7 +145,7 @@ enum Command {
         #[arg(long, default_value = "results/realism")]
         out: PathBuf,
         /// Metres per range bin of the real scans (default: guessed from the bin count).
-        #[arg(long)]
+        #[arg(long, value_parser = range_resolution_m)]
         range_resolution: Option<f64>,
     },
     /// Label-free checks of a model on real Navtech scans (strict CFAR detections held, line of
@@ -144,7 +165,7 @@ enum Command {
         #[arg(long, default_value = "results/real")]
         out: PathBuf,
         /// Metres per range bin of the real scans (default: guessed from the bin count).
-        #[arg(long)]
+        #[arg(long, value_parser = range_resolution_m)]
         range_resolution: Option<f64>,
         /// Also check this many simulated test frames of the Oxford sensor, where the truth
         /// and the lidar labels are known and can be put through the same checks: what a model
@@ -208,7 +229,7 @@ enum Command {
         #[arg(long, default_value_t = 501)]
         width: usize,
         /// Metres per range bin (default: guessed from the bin count).
-        #[arg(long)]
+        #[arg(long, value_parser = range_resolution_m)]
         range_resolution: Option<f64>,
     },
     /// Run the shipped deep ISM on a Navtech polar PNG: occupancy and uncertainty as PNG and .npy.
@@ -228,7 +249,7 @@ enum Command {
         #[arg(long = "index", alias = "models", value_name = "INDEX", default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
         models: PathBuf,
         /// Metres per range bin (default: guessed from the bin count).
-        #[arg(long)]
+        #[arg(long, value_parser = range_resolution_m)]
         range_resolution: Option<f64>,
         /// Only shard K of N of the scans (split by a hash of their file name; `radar-ism merge
         /// OUT` joins the shards' summaries); `env` reads K from JOB_COMPLETION_INDEX or
@@ -269,7 +290,7 @@ enum Command {
         #[arg(long)]
         hit_p: Option<f32>,
         /// Metres per range bin of the scans (default: guessed from the bin count).
-        #[arg(long)]
+        #[arg(long, value_parser = range_resolution_m)]
         range_resolution: Option<f64>,
     },
     /// Fuse whole simulated drives into maps (deep ISM, CFAR beam ISM, lidar labels) with the
@@ -735,24 +756,26 @@ fn infer(
     std::fs::create_dir_all(out).map_err(|e| Error::io(out.display(), e))?;
     let bar = progress(files.len(), "inferring");
     let (mut entries, mut done, mut failed) = (Vec::new(), 0usize, Vec::new());
-    // A finished scan is skipped only if the same model read it the same way; otherwise it is
-    // inferred again (a resumed run with another --model must not mix two models' maps).
-    let settings = serde_json::json!({ "model": m.id, "range_resolution_m": range_resolution });
     for scan in &files {
         let stem = scan.file_stem().and_then(|s| s.to_str()).unwrap_or("scan").to_string();
         let entry_path = out.join(format!("{stem}.infer.json"));
-        if let Some(entry) = radar_ism::error::read_file(&entry_path)
-            .ok()
-            .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
-            .filter(|e| e["settings"] == settings)
-        {
-            entries.push(entry);
-            done += 1;
-            bar.inc(1);
-            continue;
-        }
-        let result = (|| -> Result<serde_json::Value> {
-            let s = NavtechScan::decode_png(&radar_ism::error::read_file(scan)?, range_resolution)
+        let names =
+            ["p.png", "gamma.png", "p.npy", "gamma.npy"].map(|k| out.join(format!("{stem}.{k}")));
+        let result = (|| -> Result<(serde_json::Value, bool)> {
+            let bytes = radar_ism::error::read_file(scan)?;
+            // A finished scan is skipped only if the same model read the same bytes the same
+            // way and its outputs are there as they were written; otherwise it is inferred
+            // again (a resumed run with another --model, or a scan replaced under its name,
+            // must not keep the old maps).
+            let settings = serde_json::json!({
+                "model": m.id,
+                "range_resolution_m": range_resolution,
+                "scan_sha256": radar_ism::model::weights_sha256(&bytes),
+            });
+            if let Some(entry) = finished_entry(&entry_path, &settings, &names) {
+                return Ok((entry, true));
+            }
+            let s = NavtechScan::decode_png(&bytes, range_resolution)
                 .map_err(|e| Error::data(format!("{}: {e}", scan.display())))?;
             let polar = s.to_polar_grid(&cfg.polar)?;
             let maps = radar_ism::zoo::infer_scans(&m, &[&polar])?;
@@ -773,6 +796,7 @@ fn infer(
             let entry = serde_json::json!({
                 "scan": scan.file_name().map(|n| n.to_string_lossy().into_owned()),
                 "outputs": stem,
+                "output_bytes": [p_png.len(), gamma_png.len(), p_npy.len(), gamma_npy.len()],
                 "settings": settings,
                 "occupied_fraction": frac(&|p| p > 0.65),
                 "free_fraction": frac(&|p| p < 0.196),
@@ -781,8 +805,6 @@ fn infer(
             // One set, the entry last: a scan is done when its entry is there, and a failure
             // leaves none of its files.
             let entry_json = serde_json::to_string_pretty(&entry).expect("json");
-            let names = ["p.png", "gamma.png", "p.npy", "gamma.npy"]
-                .map(|k| out.join(format!("{stem}.{k}")));
             radar_ism::files::write_set_atomic(&[
                 (&names[0], &p_png),
                 (&names[1], &gamma_png),
@@ -790,10 +812,13 @@ fn infer(
                 (&names[3], &gamma_npy),
                 (&entry_path, entry_json.as_bytes()),
             ])?;
-            Ok(entry)
+            Ok((entry, false))
         })();
         match result {
-            Ok(entry) => entries.push(entry),
+            Ok((entry, skipped)) => {
+                done += skipped as usize;
+                entries.push(entry);
+            }
             Err(e) => {
                 say(&bar, format!("{}: {e}", scan.display()));
                 failed.push(e);
@@ -825,6 +850,24 @@ fn infer(
         1 if files.len() == 1 => Err(failed.remove(0)),
         n => Err(Error::data(format!("{n} of {} scans failed (named above)", files.len()))),
     }
+}
+
+/// The entry `infer` wrote for a scan, if it was written with `settings` and its outputs
+/// `names` still have the lengths it recorded (a deleted or truncated map is made again).
+fn finished_entry(
+    entry_path: &Path,
+    settings: &serde_json::Value,
+    names: &[PathBuf],
+) -> Option<serde_json::Value> {
+    let entry: serde_json::Value =
+        serde_json::from_slice(&radar_ism::error::read_file(entry_path).ok()?).ok()?;
+    let lengths = entry["output_bytes"].as_array()?;
+    let intact = lengths.len() == names.len()
+        && names.iter().zip(lengths).all(|(name, want)| {
+            std::fs::symlink_metadata(name)
+                .is_ok_and(|m| m.is_file() && Some(m.len()) == want.as_u64())
+        });
+    (entry["settings"] == *settings && intact).then_some(entry)
 }
 
 fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
@@ -1405,33 +1448,34 @@ fn eval(args: &EvalArgs) -> Result<()> {
     bar.finish();
     let table = |rows: &[radar_ism::eval::Row]| radar_ism::eval::markdown(rows);
     if args.data.is_empty() {
-        println!(
+        report!(
             "Split {} (seed {}), {count} frames. IoU counts are accumulated over the whole split, not averaged per frame.\n",
-            args.split, args.seed
+            args.split,
+            args.seed
         );
     } else {
         let names: Vec<String> = args.data.iter().map(|d| d.display().to_string()).collect();
-        println!(
+        report!(
             "Labelled folders {}, {count} frames. IoU counts are accumulated over all frames, not averaged per frame.\n",
             names.join(", ")
         );
     }
-    println!(
+    report!(
         "Against the lidar labels, observed cells (the paper's Table I):\n\n{}",
         table(&result.observed)
     );
     if source.has_truth() {
-        println!(
+        report!(
             "Against the true occupancy, every cell within radar range:\n\n{}",
             table(&result.truth)
         );
-        println!(
+        report!(
             "Against the true occupancy, occluded cells only (o = 0 or 2):\n\n{}",
             table(&result.occluded)
         );
     }
     for r in result.observed.iter().filter(|r| r.auroc_occlusion.is_some()) {
-        println!(
+        report!(
             "{}: AUROC of gamma for occluded vs observed cells {:.3}, ECE of p on observed cells {:.3}",
             r.method,
             r.auroc_occlusion.unwrap_or(0.0),
@@ -1439,7 +1483,7 @@ fn eval(args: &EvalArgs) -> Result<()> {
         );
     }
     for r in &result.occluded_calibration {
-        println!(
+        report!(
             "\n{}: p against the truth in occluded cells ({} cells, {:.3} truly occupied), by deciles of gamma; ECE against the truth {:.3}; mean |p - 0.5| {:.3} in the more uncertain half of them, {:.3} on observed cells:\n",
             r.method,
             r.cells,
@@ -1448,18 +1492,24 @@ fn eval(args: &EvalArgs) -> Result<()> {
             r.uncertain_half_mean_gap,
             r.observed_mean_gap
         );
-        println!(
+        report!(
             "| gamma | cells | mean p | truly occupied | mean abs(p - 0.5) |\n|---|---|---|---|---|"
         );
         for b in &r.bins {
-            println!(
+            report!(
                 "| {:.3} - {:.3} | {} | {:.3} | {:.3} | {:.3} |",
-                b.gamma_lo, b.gamma_hi, b.cells, b.mean_p, b.truth_occupied, b.mean_gap
+                b.gamma_lo,
+                b.gamma_hi,
+                b.cells,
+                b.mean_p,
+                b.truth_occupied,
+                b.mean_gap
             );
         }
-        println!(
+        report!(
             "\n{}: unobserved cells (o = 0) with p in (0.5, 0.51]: {:.3}",
-            r.method, r.unobserved_just_above_half
+            r.method,
+            r.unobserved_just_above_half
         );
     }
     // Each deep model against the best classical detector (by occupied IoU), with intervals:
@@ -2070,16 +2120,16 @@ fn run(cli: Cli) -> Result<()> {
             let q = probit::quadrature(mu, gamma)?;
             let a = probit::analytic(mu, gamma);
             let mc = probit::monte_carlo(mu, gamma, samples, seed)?;
-            println!("mu = {mu}, gamma = {gamma}");
-            println!(
+            report!("mu = {mu}, gamma = {gamma}");
+            report!(
                 "analytic   sigmoid(mu / sqrt(1 + pi gamma^2 / 8)) = {a:.6}  (error {:+.2e})",
                 a - q
             );
-            println!(
+            report!(
                 "monte-carlo ({samples} samples, seed {seed})       = {mc:.6}  (error {:+.2e})",
                 mc - q
             );
-            println!("quadrature (true integral)                        = {q:.6}");
+            report!("quadrature (true integral)                        = {q:.6}");
         }
         Command::Simulate { data, out, png, export: None } => simulate(&data, &out, png)?,
         Command::Simulate { data, out, export: Some(kind), .. } => export(&data, kind, &out)?,
@@ -2172,7 +2222,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::MapEval { args } => map_eval(&args)?,
         Command::Plan { config } => {
             let plan = radar_ism::model::IsmConfig::load(&config)?.plan()?;
-            println!(
+            report!(
                 "{}",
                 serde_json::to_string_pretty(&plan).map_err(|e| Error::data(e.to_string()))?
             );

@@ -28,6 +28,10 @@ pub const MAX_BINS: usize = 16_384;
 
 /// The coarsest range bin a scan may declare (m): every reader and the JS API share it.
 pub const MAX_RANGE_RESOLUTION_M: f64 = 10.0;
+
+/// The widest part of the turn a scan may leave without a valid row (Navtech sensors write 400
+/// azimuths of 0.9 degrees; the Oxford data marks a few of them invalid now and then).
+pub const MAX_AZIMUTH_GAP_DEG: f64 = 30.0;
 /// 2021-09-21 00:00 UTC in UNIX microseconds: Boreas scans from then on have 0.04381 m bins.
 pub const BOREAS_RECONFIGURED_US: i64 = 1_632_182_400_000_000;
 /// 2015-01-01 in UNIX microseconds: row timestamps before it are not real times.
@@ -360,10 +364,7 @@ impl NavtechScan {
     /// bins (source bin centres within each target bin), azimuths interpolated linearly from the
     /// encoder angles of the valid rows (not assumed uniform), wrapping at 360 degrees.
     pub fn to_polar_grid(&self, grid: &PolarGrid) -> Result<PolarScan> {
-        let rows: Vec<usize> = (0..self.rows()).filter(|&i| self.valid[i]).collect();
-        if rows.is_empty() {
-            return Err(Error::data("the scan has no valid azimuth rows"));
-        }
+        let rows = self.covering_rows()?;
         // Range pooling: each target bin averages the source bins whose centres fall inside it.
         let mut pooled = vec![0f32; rows.len() * grid.range_bins];
         let mut starts = Vec::with_capacity(grid.range_bins + 1);
@@ -415,6 +416,43 @@ impl NavtechScan {
         PolarScan::new(*grid, out)
     }
 
+    /// The valid rows, checked to cover the turn: at least two distinct azimuths and no gap
+    /// between neighbours wider than [`MAX_AZIMUTH_GAP_DEG`] (or two of the scan's own steps,
+    /// where it has few rows). A scan of one azimuth, of one azimuth repeated or of part of a
+    /// turn would otherwise be interpolated round the whole circle into a scan that never was.
+    fn covering_rows(&self) -> Result<Vec<usize>> {
+        let rows: Vec<usize> = (0..self.rows()).filter(|&i| self.valid[i]).collect();
+        if rows.is_empty() {
+            return Err(Error::data("the scan has no valid azimuth rows"));
+        }
+        let mut angles: Vec<u16> = rows.iter().map(|&i| self.encoders[i]).collect();
+        angles.sort_unstable();
+        angles.dedup();
+        if angles.len() < 2 {
+            return Err(Error::data(format!(
+                "the scan's {} valid rows all lie at one azimuth (encoder {}): expected a sweep round the turn",
+                rows.len(),
+                angles[0]
+            )));
+        }
+        let turn = ENCODER_SIZE as u32;
+        let (gap, after) = angles
+            .iter()
+            .zip(angles.iter().cycle().skip(1))
+            .map(|(&a, &b)| ((b as u32 + turn - a as u32) % turn, a))
+            .map(|(g, a)| (if g == 0 { turn } else { g }, a))
+            .max()
+            .expect("two angles");
+        let gap_deg = gap as f64 / ENCODER_SIZE * 360.0;
+        let limit_deg = MAX_AZIMUTH_GAP_DEG.max(2.0 * 360.0 / self.rows() as f64);
+        if gap_deg > limit_deg + 1e-9 {
+            return Err(Error::data(format!(
+                "the scan's valid rows leave {gap_deg:.1} degrees of the turn without a measurement (from encoder {after}), expected at most {limit_deg:.1}: a partial sweep or missing rows"
+            )));
+        }
+        Ok(rows)
+    }
+
     /// The scan as the sensor wrote it, on its own grid (its rows and bins, azimuth 0 first):
     /// what the detectors run on at native resolution.
     pub fn native_scan(&self) -> Result<PolarScan> {
@@ -444,6 +482,7 @@ impl NavtechScan {
         if rows < 2 {
             return Err(Error::data(format!("expected at least 2 azimuth rows, got {rows}")));
         }
+        self.covering_rows()?;
         let min_range = if width.is_multiple_of(2) {
             (width as f64 / 2.0 - 0.5) * resolution_m
         } else {
@@ -501,6 +540,32 @@ mod tests {
         let grid = PolarGrid::new(rows, bins, res).unwrap();
         let power: Vec<u8> = (0..rows * bins).map(|i| ((i * 7) % 256) as u8).collect();
         NavtechScan::from_grid(&grid, &power, 1_500_000_000_000_000, 250_000).unwrap()
+    }
+
+    #[test]
+    fn a_scan_that_does_not_cover_the_turn_is_refused_by_both_resamplers() {
+        let paper = PolarGrid::paper();
+        let refused = |s: &NavtechScan, what: &str| {
+            let e = s.to_polar_grid(&paper).unwrap_err().to_string();
+            assert!(e.contains(what), "to_polar_grid: {e}");
+            let e = s.to_cartesian(0.5, 100, true).unwrap_err().to_string();
+            assert!(e.contains(what), "to_cartesian: {e}");
+        };
+        let full = uniform_scan(400, 20, 0.3);
+        let mut repeated = full.clone();
+        repeated.encoders.fill(1400);
+        refused(&repeated, "all lie at one azimuth");
+        let mut quarter = full.clone();
+        quarter.valid[100..].fill(false);
+        refused(&quarter, "270.9 degrees of the turn without a measurement");
+        let mut gap = full.clone();
+        gap.valid[50..90].fill(false); // 36 degrees
+        refused(&gap, "without a measurement");
+        // A few missing rows, as real scans have, are interpolated over.
+        let mut few = full.clone();
+        few.valid[50..80].fill(false); // 27.9 degrees
+        assert!(few.to_polar_grid(&paper).is_ok());
+        assert!(full.to_cartesian(0.5, 100, true).is_ok());
     }
 
     #[test]

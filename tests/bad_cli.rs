@@ -412,3 +412,48 @@ fn a_run_before_its_first_validation_plots_its_loss_and_probit_reads_a_negative_
         "expected a finite standard deviation >= 0, got -1",
     );
 }
+
+#[test]
+fn a_report_to_a_full_disk_or_a_closed_pipe_is_no_panic() {
+    let dir = tempdir("stdout");
+    let plan = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/models/fast.json");
+    let plan = plan.to_str().unwrap();
+    if let Ok(full) = std::fs::File::create("/dev/full") {
+        let o = Command::new(env!("CARGO_BIN_EXE_radar-ism"))
+            .args(["plan", plan])
+            .stdout(full)
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(74), "{err}");
+        assert!(err.contains("standard output") && !err.contains("panicked"), "{err}");
+    }
+    // A reader that has gone (`| head -1`): the process ends quietly as Unix tools do.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_radar-ism"))
+        .args(["probit", "--mu", "1", "--gamma", "1"])
+        .current_dir(&dir)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_bad_range_resolution_is_the_callers_error_before_any_scan_is_read() {
+    let dir = tempdir("range-resolution");
+    let missing = dir.join("never-read.png");
+    for bad in ["0", "-0.04", "nan", "11", "wide"] {
+        let flag = format!("--range-resolution={bad}");
+        let out = dir.join("c.png");
+        let o = radar_ism(
+            &["cart", missing.to_str().unwrap(), "--out", out.to_str().unwrap(), &flag],
+            &dir,
+        );
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {err}");
+        assert!(err.contains("--range-resolution") && err.contains("(0, 10]"), "{bad}: {err}");
+    }
+}

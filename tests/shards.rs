@@ -220,6 +220,32 @@ fn a_resumed_infer_redoes_what_another_model_made_and_twin_names_are_refused() {
     for entry in summary["scans"].as_array().unwrap() {
         assert_eq!(entry["settings"]["model"], summary["model"], "{entry}");
     }
+    // A scan replaced under its name, or a map deleted or cut short, is inferred again.
+    let changed = dir.join("changed");
+    std::fs::create_dir_all(&changed).unwrap();
+    let scan = changed.join("a.png");
+    let infer_one = || {
+        let o = Command::new(env!("CARGO_BIN_EXE_radar-ism"))
+            .args(["infer", scan.to_str().unwrap(), "--out", dir.join("out2").to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    std::fs::copy(&scans[0], &scan).unwrap();
+    infer_one();
+    assert!(infer_one().contains("(1 already done,"));
+    std::fs::copy(&scans[1], &scan).unwrap();
+    let said = infer_one();
+    assert!(said.contains("(0 already done,"), "the old scan's maps were kept: {said}");
+    let p_npy = dir.join("out2/a.p.npy");
+    let bytes = std::fs::read(&p_npy).unwrap();
+    std::fs::write(&p_npy, &bytes[..bytes.len() / 2]).unwrap();
+    let said = infer_one();
+    assert!(said.contains("(0 already done,"), "a truncated map was kept: {said}");
+    assert_eq!(std::fs::read(&p_npy).unwrap(), bytes);
+    std::fs::remove_file(dir.join("out2/a.gamma.png")).unwrap();
+    assert!(infer_one().contains("(0 already done,"), "a deleted picture was not made again");
     // The same file name from two folders would write the same outputs.
     let twin = dir.join("twin");
     std::fs::create_dir_all(&twin).unwrap();
