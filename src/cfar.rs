@@ -454,14 +454,18 @@ pub enum Detector {
 }
 
 impl Detector {
+    /// Every detector's [`Detector::id`] (their serde tags too).
+    pub const IDS: [&'static str; 4] =
+        ["cfar-1d-polar", "cfar-2d-cartesian", "static-threshold", "os-cfar-1d"];
+
     /// The method id used in tables and JSON.
     pub fn id(&self) -> &'static str {
-        match self {
-            Detector::Cfar1dPolar(_) => "cfar-1d-polar",
-            Detector::Cfar2dCartesian(_) => "cfar-2d-cartesian",
-            Detector::StaticThreshold(_) => "static-threshold",
-            Detector::OsCfar1d(_) => "os-cfar-1d",
-        }
+        Self::IDS[match self {
+            Detector::Cfar1dPolar(_) => 0,
+            Detector::Cfar2dCartesian(_) => 1,
+            Detector::StaticThreshold(_) => 2,
+            Detector::OsCfar1d(_) => 3,
+        }]
     }
 
     /// The occupancy map (true = occupied) of a polar scan on the sampler's Cartesian grid.
@@ -496,6 +500,22 @@ mod tests {
 
     fn on(grid: &PolarGrid, values: &[f32]) -> PolarScan {
         PolarScan::new(*grid, values.to_vec()).unwrap()
+    }
+
+    #[test]
+    fn each_detectors_id_is_its_json_tag() {
+        let ca = CaCfar { guard: 1, train: 4, pfa: 1e-3 };
+        let os = OsCfar { guard: 1, train: 4, rank: 0.75, pfa: 1e-3 };
+        let all = [
+            Detector::Cfar1dPolar(ca),
+            Detector::Cfar2dCartesian(ca),
+            Detector::StaticThreshold(StaticThreshold { threshold: 0.5 }),
+            Detector::OsCfar1d(os),
+        ];
+        for d in all {
+            assert_eq!(serde_json::to_value(d).unwrap()["method"], d.id());
+        }
+        assert_eq!(all.map(|d| d.id()), Detector::IDS);
     }
     use crate::sim::rng::SimRng;
 

@@ -132,8 +132,8 @@ enum Command {
     /// Compare real Navtech scans with simulated ones imitating the same sensor, statistic by
     /// statistic (table, JSON and pictures in OUT).
     Realism {
-        /// Folder of real Navtech polar PNGs.
-        #[arg(long, default_value = "www/samples/oxford-radar-robotcar")]
+        /// Real Navtech polar PNGs: a folder (its STEM.png files), a .txt list of them or one scan.
+        #[arg(long, default_value_os_t = radar_ism::zoo::shipped("www/samples/oxford-radar-robotcar"))]
         real: PathBuf,
         /// Simulated scans to compare (one per drive of the training split).
         #[arg(long, default_value_t = 40)]
@@ -151,8 +151,8 @@ enum Command {
     /// Label-free checks of a model on real Navtech scans (strict CFAR detections held, line of
     /// sight free, silence not occupied), with a picture of every scan, into OUT.
     RealEval {
-        /// Folder of real Navtech polar PNGs.
-        #[arg(long, default_value = "www/samples/oxford-radar-robotcar")]
+        /// Real Navtech polar PNGs: a folder (its STEM.png files), a .txt list of them or one scan.
+        #[arg(long, default_value_os_t = radar_ism::zoo::shipped("www/samples/oxford-radar-robotcar"))]
         real: PathBuf,
         /// Models to check: deep-ism or deep-ism:NAME, comma-separated.
         #[arg(long, default_value = "deep-ism")]
@@ -384,11 +384,12 @@ struct EvalArgs {
     /// Data-set seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Comma-separated method ids (default: every detector, and deep-ism if a model ships).
+    /// Comma-separated method ids (default: every detector of --baselines and every model of
+    /// the index: deep-ism and each deep-ism:NAME).
     #[arg(long)]
     methods: Option<String>,
     /// Tuned detector parameters.
-    #[arg(long, default_value = "results/tuned-baselines.json")]
+    #[arg(long, default_value_os_t = radar_ism::zoo::shipped("results/tuned-baselines.json"))]
     baselines: PathBuf,
     /// Shipped models index [default: $RADAR_ISM_MODELS, else www/models/index.json in the
     /// working directory, else in the source tree this binary was built from].
@@ -458,7 +459,7 @@ fn progress(len: usize, what: &str) -> ProgressBar {
 
 fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
     let ds = data.dataset()?;
-    std::fs::create_dir_all(out)?;
+    radar_ism::files::create_folder(out)?;
     let cfg = ds.config.clone();
     let sampler = PolarToCartesian::new(cfg.polar, cfg.cartesian);
     let bar = progress(data.count, "simulating");
@@ -703,7 +704,7 @@ fn scan_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
                 let path = e.map_err(|e| Error::io(input.display(), e))?.path();
                 let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
                 // `STEM.png` only: a labelled folder's labels.png, truth.png... are not scans.
-                if name.ends_with(".png") && name.matches('.').count() == 1 {
+                if name.to_ascii_lowercase().ends_with(".png") && name.matches('.').count() == 1 {
                     out.push(path);
                 }
             }
@@ -900,7 +901,7 @@ fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
     }
     bar.finish();
     if let Some(dir) = out.parent() {
-        std::fs::create_dir_all(dir)?;
+        radar_ism::files::create_folder(dir)?;
     }
     let json = serde_json::json!({
         "command": format!("radar-ism tune-baselines --count {count} --seed {seed}"),
@@ -964,7 +965,7 @@ fn map_drive(
         bar.inc(1);
     }
     bar.finish();
-    std::fs::create_dir_all(out)?;
+    radar_ism::files::create_folder(out)?;
     let (pgm, yaml) = mapper.to_map_server(
         "map.pgm",
         radar_ism::mapping::ROS_OCCUPIED_THRESH,
@@ -1024,7 +1025,7 @@ struct MapEvalArgs {
     #[arg(long, default_value_t = 0.3)]
     cell: f64,
     /// Tuned detector parameters (the 1D CA-CFAR's are used).
-    #[arg(long, default_value = "results/tuned-baselines.json")]
+    #[arg(long, default_value_os_t = radar_ism::zoo::shipped("results/tuned-baselines.json"))]
     baselines: PathBuf,
     /// Shipped models index.
     #[arg(long = "index", alias = "models", value_name = "INDEX", default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
@@ -1074,7 +1075,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     let cfg = SimConfig::default();
     let sampler = PolarToCartesian::new(cfg.polar, cfg.cartesian);
     let t = Thresholds::default();
-    std::fs::create_dir_all(&a.out)?;
+    radar_ism::files::create_folder(&a.out)?;
     // The CFAR beam model, tuned on training drives as the detectors were.
     let train = Dataset::new(cfg.clone(), Split::Train, 0)?;
     let bar = progress(a.tune_drives, "simulating training drives");
@@ -1417,10 +1418,18 @@ fn eval(args: &EvalArgs) -> Result<()> {
                 ))
             })?;
             methods.push(radar_ism::scoring::Method::Deep(Box::new(z.model(id)?)));
+        } else if radar_ism::cfar::Detector::IDS.contains(&id.as_str()) {
+            return Err(Error::data(format!(
+                "{}: holds no parameters for {id} (run `radar-ism tune-baselines`, or leave {id} out of --methods)",
+                args.baselines.display()
+            )));
         } else {
             return Err(Error::param(
                 "methods",
-                "ids among cfar-1d-polar, cfar-2d-cartesian, static-threshold, os-cfar-1d, deep-ism, deep-ism:NAME",
+                format!(
+                    "ids among {}, deep-ism, deep-ism:NAME",
+                    radar_ism::cfar::Detector::IDS.join(", ")
+                ),
                 id,
             ));
         }
@@ -1586,7 +1595,7 @@ fn eval(args: &EvalArgs) -> Result<()> {
             "note": "IoU counts accumulated over the whole split",
         });
         if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir)?;
+            radar_ism::files::create_folder(dir)?;
         }
         write_atomic(path, serde_json::to_string_pretty(&json).expect("json").as_bytes())?;
     }
@@ -1694,24 +1703,29 @@ fn read_real_scans(
     dir: &Path,
     range_resolution: Option<f64>,
 ) -> Result<Vec<(String, NavtechScan)>> {
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| Error::io(dir.display(), e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("png")) && p.is_file())
-        .collect();
-    paths.sort();
-    if paths.is_empty() {
-        return Err(Error::data(format!("{}: no .png scans in the folder", dir.display())));
+    // The scans as `infer` finds them (a folder's `STEM.png`, a `.txt` list, one file); one
+    // that cannot be read is named and left out, and the report counts what it read.
+    let paths = scan_files(&[dir.to_path_buf()])?;
+    let mut scans = Vec::with_capacity(paths.len());
+    for p in &paths {
+        let read = radar_ism::error::read_file(p).and_then(|bytes| {
+            NavtechScan::decode_png(&bytes, range_resolution)
+                .map_err(|e| Error::data(format!("{}: {e}", p.display())))
+        });
+        match read {
+            Ok(scan) => scans
+                .push((p.file_stem().and_then(|s| s.to_str()).unwrap_or("scan").to_string(), scan)),
+            Err(e) => eprintln!("left out: {e}"),
+        }
     }
-    paths
-        .iter()
-        .map(|p| {
-            let bytes = radar_ism::error::read_file(p)?;
-            let scan = NavtechScan::decode_png(&bytes, range_resolution)
-                .map_err(|e| Error::data(format!("{}: {e}", p.display())))?;
-            Ok((p.file_stem().and_then(|s| s.to_str()).unwrap_or("scan").to_string(), scan))
-        })
-        .collect()
+    if scans.is_empty() {
+        return Err(Error::data(format!(
+            "{}: none of its {} scans could be read (named above)",
+            dir.display(),
+            paths.len()
+        )));
+    }
+    Ok(scans)
 }
 
 fn realism(
@@ -1757,7 +1771,7 @@ fn realism(
     let sim_stats: Vec<ScanStats> =
         sims.par_iter().map(|s| ScanStats::of(s, &model_grid)).collect::<Result<_>>()?;
     let rows = compare(&real_stats, &sim_stats)?;
-    std::fs::create_dir_all(out)?;
+    radar_ism::files::create_folder(out)?;
     let within = rows.iter().filter(|r| r.within).count();
     let covered = rows.iter().filter(|r| r.covered).count();
     let head = format!(
@@ -1839,7 +1853,7 @@ fn robustness(
     let frames =
         (0..count).into_par_iter().map(|i| data.frame(i * 10)).collect::<Result<Vec<_>>>()?;
     let zoo = radar_ism::zoo::Zoo::load(index)?;
-    std::fs::create_dir_all(out)?;
+    radar_ism::files::create_folder(out)?;
     let mut md = format!(
         "# Robustness to nuisances real scans show\n\nCommand: `radar-ism robustness --split {split} --seed {seed} --count {count} --models {models}`, {} ({count} frames of the {split} split: every tenth, so four per drive). Each case gives every frame's scan one nuisance at a fixed level (`radar_ism::augment::robustness_cases`): a range tail behind every return, 30 or 22 dB below it and decaying over 8 bins; weak clutter (each cell at least 0.25 u^3); a Gaussian blur of one azimuth row across azimuth. IoUs on observed cells against the lidar labels (p > 0.5 occupied); held: labelled occupied cells with p > 0.65; gamma: their mean gamma.\n\n| model | case | occupied IoU | free IoU | held | gamma |\n|---|---|---|---|---|---|\n",
         today()
@@ -1879,7 +1893,7 @@ fn real_eval(
     model_ids(models)?;
     let real = read_real_scans(real_dir, range_resolution)?;
     let zoo = radar_ism::zoo::Zoo::load(index)?;
-    std::fs::create_dir_all(out)?;
+    radar_ism::files::create_folder(out)?;
     let mut md = format!(
         "# Label-free checks on {} real scans ({})
 
@@ -2083,7 +2097,12 @@ fn first_returns_by_zone_table(rows: &NamedCounts) -> String {
     let table = |what: &dyn Fn(&radar_ism::proxy::ZoneFractions) -> f64| {
         let mut md = header.clone();
         for (id, zones) in &fractions {
-            let cells: Vec<String> = zones.iter().map(|z| format!("{:.3}", what(z))).collect();
+            // A zone without first-return cells has no fraction: a dash, not NaN.
+            let cells: Vec<String> = zones
+                .iter()
+                .map(what)
+                .map(|f| if f.is_finite() { format!("{f:.3}") } else { "-".into() })
+                .collect();
             md.push_str(&format!("| {id} | {} |\n", cells.join(" | ")));
         }
         md

@@ -36,7 +36,8 @@ fn temporary(path: &Path) -> Result<(PathBuf, std::fs::File)> {
         match std::fs::OpenOptions::new().write(true).create_new(true).open(&tmp) {
             Ok(f) => return Ok((tmp, f)),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(Error::io(tmp.display(), e)),
+            // Named by the target the user asked for, not our temporary's name.
+            Err(e) => return Err(Error::io(path.display(), e)),
         }
     }
     Err(Error::io(
@@ -48,14 +49,25 @@ fn temporary(path: &Path) -> Result<(PathBuf, std::fs::File)> {
 /// Writes `data` to a new temporary beside `path` and returns its name; nothing is left on
 /// failure.
 fn write_temporary(path: &Path, data: &[u8]) -> Result<PathBuf> {
+    // The target's folder is made as `--out` folders are (`cart --out maps/a.png`).
+    if let Some(folder) = path.parent().filter(|f| !f.as_os_str().is_empty()) {
+        std::fs::create_dir_all(folder).map_err(|e| {
+            Error::io(format!("{} (making its folder {})", path.display(), folder.display()), e)
+        })?;
+    }
     let (tmp, mut file) = temporary(path)?;
     if let Err(e) = file.write_all(data).and_then(|()| file.flush()) {
         // A partial temporary (a full disk) is not left behind.
         drop(file);
         let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(tmp.display(), e));
+        return Err(Error::io(path.display(), e));
     }
     Ok(tmp)
+}
+
+/// Makes folder `path` and those above it, an error naming it (a file of that name, say).
+pub fn create_folder(path: &Path) -> Result<()> {
+    std::fs::create_dir_all(path).map_err(|e| Error::io(path.display(), e))
 }
 
 /// Writes `data` to `path` atomically.
@@ -65,8 +77,8 @@ pub fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
 
 /// Writes several files atomically as one set: every target is checked and every file's
 /// temporary is written first, and only when all are on disk are they renamed into place. A
-/// failure while writing (a full disk, a folder that vanished, a target that is a folder or a
-/// link) leaves the previous set as it was and no temporaries; only a failed rename, which does
+/// failure while writing (a full disk, a folder that cannot be made, a target that is a folder
+/// or a link) leaves the previous set as it was and no temporaries; only a failed rename, which does
 /// not move data, can mix the sets.
 pub fn write_set_atomic(files: &[(&Path, &[u8])]) -> Result<()> {
     for (path, _) in files {
@@ -127,8 +139,8 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let (a, b) = (dir.join("map.pgm"), dir.join("map.yaml"));
         write_set_atomic(&[(&a, b"old pgm"), (&b, b"old yaml")]).unwrap();
-        // The third file's folder does not exist: its temporary cannot be written.
-        let c = dir.join("missing").join("map.json");
+        // The third file's folder is a file: its temporary cannot be written.
+        let c = a.join("map.json");
         let e = write_set_atomic(&[(&a, b"new pgm"), (&b, b"new yaml"), (&c, b"{}")]);
         assert!(e.unwrap_err().to_string().contains("map.json"));
         assert_eq!(std::fs::read(&a).unwrap(), b"old pgm");
@@ -139,6 +151,10 @@ mod tests {
             .collect();
         names.sort();
         assert_eq!(names, ["map.pgm", "map.yaml"], "no temporaries left");
+        // A folder that is not there yet is made.
+        let d = dir.join("new").join("map.json");
+        write_set_atomic(&[(&d, b"{}")]).unwrap();
+        assert_eq!(std::fs::read(&d).unwrap(), b"{}");
         write_set_atomic(&[(&a, b"new pgm"), (&b, b"new yaml")]).unwrap();
         assert_eq!(std::fs::read(&b).unwrap(), b"new yaml");
         std::fs::remove_dir_all(&dir).unwrap();

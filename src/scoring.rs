@@ -106,7 +106,7 @@ pub fn evaluate(
     let mut observed_gap: Vec<(f64, u64)> = vec![(0.0, 0); methods.len()];
     let mut just_above_half: Vec<(u64, u64)> = vec![(0, 0); methods.len()];
     if let Some(dir) = png {
-        std::fs::create_dir_all(dir)?;
+        crate::files::create_folder(dir)?;
     }
     let chunk = 32;
     for start in (0..count).step_by(chunk) {

@@ -58,24 +58,40 @@ pub struct DeepModel {
     pub device: Device,
 }
 
-/// Where the shipped models' index is looked for when none is named: `$RADAR_ISM_MODELS`, else
+/// Where the shipped models' index is looked for when none is named: `$RADAR_ISM_MODELS` (the
+/// index, or the folder holding it), else
 /// `www/models/index.json` under the working directory, else the one in the source tree this
 /// binary was built from, so that `radar-ism infer` works from any directory.
 pub fn default_index() -> PathBuf {
-    if let Some(p) = std::env::var_os("RADAR_ISM_MODELS") {
-        return PathBuf::from(p);
+    match std::env::var_os("RADAR_ISM_MODELS") {
+        Some(p) => PathBuf::from(p),
+        None => shipped("www/models/index.json"),
     }
-    let here = PathBuf::from("www/models/index.json");
-    if here.is_file() {
+}
+
+/// A file or folder that ships with the repository (`www/samples/...`, `results/...`), by its
+/// path in the repository: under the working directory if it is there, else in the source tree
+/// this binary was built from, so that defaults work from any directory.
+pub fn shipped(relative: &str) -> PathBuf {
+    let here = PathBuf::from(relative);
+    if here.exists() {
         return here;
     }
-    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/models/index.json");
-    if built.is_file() { built } else { here }
+    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join(relative);
+    if built.exists() { built } else { here }
 }
 
 impl Zoo {
     /// Reads an index file.
     pub fn load(path: &Path) -> Result<Self> {
+        // A folder of models (`$RADAR_ISM_MODELS=www/models`) means the index inside it.
+        let inside;
+        let path = if path.is_dir() {
+            inside = path.join("index.json");
+            &inside
+        } else {
+            path
+        };
         let text = crate::error::read_file(path)?;
         let index: Index = serde_json::from_slice(&text)
             .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;

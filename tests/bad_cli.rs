@@ -457,3 +457,37 @@ fn a_bad_range_resolution_is_the_callers_error_before_any_scan_is_read() {
         assert!(err.contains("--range-resolution") && err.contains("(0, 10]"), "{bad}: {err}");
     }
 }
+
+#[test]
+fn real_eval_reads_scans_as_infer_does_and_leaves_out_a_broken_one() {
+    let dir = tempdir("real-eval-folder");
+    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar");
+    let real = dir.join("real");
+    std::fs::create_dir_all(&real).unwrap();
+    let scan = std::fs::read(samples.join("1547131046353776.png")).unwrap();
+    std::fs::write(real.join("1547131046353776.png"), &scan).unwrap();
+    std::fs::write(real.join("1547131046353776.fig2.png"), &scan).unwrap(); // not a scan
+    std::fs::write(real.join("broken.png"), &scan[..3000]).unwrap();
+    // The output goes into a folder that is not there yet.
+    let out = dir.join("new").join("out");
+    let o = radar_ism(
+        &["real-eval", "--real", real.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        &dir,
+    );
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("left out") && err.contains("broken.png"), "{err}");
+    let md = std::fs::read_to_string(out.join("real-eval.md")).unwrap();
+    assert!(md.contains("on 1 real scans"), "{md}");
+    assert!(!md.contains("NaN"), "an empty zone printed NaN:\n{md}");
+    // A detector the baselines file lacks is named with the file.
+    let baselines = dir.join("b.json");
+    std::fs::write(
+        &baselines,
+        r#"{"detectors":[{"method":"cfar-1d-polar","guard":1,"train":8,"pfa":0.001}]}"#,
+    )
+    .unwrap();
+    let b = baselines.to_str().unwrap();
+    let methods = "--methods=cfar-1d-polar,cfar-2d-cartesian";
+    fails_with(&["eval", "--count", "1", methods, "--baselines", b], "holds no parameters for");
+}
