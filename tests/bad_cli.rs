@@ -491,3 +491,34 @@ fn real_eval_reads_scans_as_infer_does_and_leaves_out_a_broken_one() {
     let methods = "--methods=cfar-1d-polar,cfar-2d-cartesian";
     fails_with(&["eval", "--count", "1", methods, "--baselines", b], "holds no parameters for");
 }
+
+#[test]
+fn eval_reads_a_folder_of_labelled_drives_and_refuses_one_named_twice() {
+    let dir = tempdir("folder-of-drives");
+    let drives = dir.join("drives");
+    for (name, seed) in [("a", "1"), ("b", "2")] {
+        let out = drives.join(name);
+        let o = radar_ism(
+            &["simulate", "--count", "2", "--seed", seed, "--out", out.to_str().unwrap()],
+            &dir,
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let baselines = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/tuned-baselines.json");
+    let eval = |data: &[&Path]| {
+        let mut args = vec!["eval", "--count", "10", "--methods", "cfar-1d-polar", "--baselines"];
+        args.push(baselines.to_str().unwrap());
+        for d in data {
+            args.extend(["--data", d.to_str().unwrap()]);
+        }
+        radar_ism(&args, &dir)
+    };
+    let o = eval(&[&drives]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains(", 4 frames."), "both drives' frames");
+    let a = drives.join("a");
+    let o = eval(&[&a, &drives]);
+    assert!(!o.status.success() && stderr(&o).contains("twice"), "{}", stderr(&o));
+    let o = eval(&[&dir.join("drives").join("..")]);
+    assert!(stderr(&o).contains("no manifest.json here or in its folders"), "{}", stderr(&o));
+}

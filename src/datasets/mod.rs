@@ -541,14 +541,51 @@ pub struct Folders {
     truth: bool,
 }
 
+/// `dir` if it holds a `manifest.json`, else its folders that do (sorted), else an error
+/// saying what was looked for.
+fn labelled_folders(dir: &Path) -> Result<Vec<PathBuf>> {
+    if dir.join("manifest.json").exists() {
+        return Ok(vec![dir.to_path_buf()]);
+    }
+    let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir.display(), e))?;
+    let mut inside: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("manifest.json").is_file())
+        .collect();
+    inside.sort();
+    if inside.is_empty() {
+        return Err(Error::data(format!(
+            "{}: no manifest.json here or in its folders (a folder `label` or `simulate` wrote)",
+            dir.display()
+        )));
+    }
+    Ok(inside)
+}
+
 impl Folders {
-    /// Opens `dirs`, each a labelled folder; all must share one pair of grids.
+    /// Opens `dirs`, each a labelled folder or a folder of them (what `label` writes for a
+    /// folder of drives: one labelled folder per drive); all must share one pair of grids, and
+    /// none may be named twice (its frames would count twice).
     pub fn open(dirs: &[PathBuf]) -> Result<Self> {
         if dirs.is_empty() {
             return Err(Error::param("data", "at least one labelled folder", "none"));
         }
+        let mut labelled: Vec<PathBuf> = Vec::new();
+        for d in dirs {
+            labelled.extend(labelled_folders(d)?);
+        }
+        let mut seen = std::collections::HashSet::new();
+        for d in &labelled {
+            if !seen.insert(std::fs::canonicalize(d).unwrap_or_else(|_| d.clone())) {
+                return Err(Error::param(
+                    "data",
+                    "each labelled folder once",
+                    format!("{} twice", d.display()),
+                ));
+            }
+        }
         let folders =
-            dirs.iter().map(|d| folder::LabelledFolder::open(d)).collect::<Result<Vec<_>>>()?;
+            labelled.iter().map(|d| folder::LabelledFolder::open(d)).collect::<Result<Vec<_>>>()?;
         let first = (folders[0].polar, folders[0].cartesian);
         if let Some(f) = folders.iter().find(|f| (f.polar, f.cartesian) != first) {
             return Err(Error::data(format!(
