@@ -322,7 +322,7 @@ enum Command {
     },
     /// Train the deep ISM on frames generated on the fly (resumes from OUT/checkpoint).
     Train {
-        /// Model variant: fast or large.
+        /// Model variant: fast, large or tiny (a toy for tests).
         #[arg(long, default_value = "fast")]
         variant: String,
         /// Output folder (weights, config, metrics.csv, checkpoint/).
@@ -1058,8 +1058,14 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
             return Err(Error::param(name, "1 to 1000", n));
         }
     }
-    if !(1..=100_000).contains(&a.frames) {
-        return Err(Error::param("frames", "1 to 100000", a.frames));
+    // A drive of the simulator holds its `frames_per_drive`: more would be reported, not fused.
+    let per_drive = SimConfig::default().frames_per_drive;
+    if !(1..=per_drive).contains(&a.frames) {
+        return Err(Error::param(
+            "frames",
+            format!("1 to {per_drive} (a drive's frames)"),
+            a.frames,
+        ));
     }
     let cfar = load_detectors(&a.baselines)?
         .into_iter()

@@ -113,6 +113,13 @@ impl TrainConfig {
         if !(0.0..=1.0).contains(&self.data_fraction) {
             return Err(Error::param("data_fraction", "a fraction in [0, 1]", self.data_fraction));
         }
+        if self.data.is_empty() && self.data_fraction != 1.0 {
+            return Err(Error::param(
+                "data_fraction",
+                "labelled folders to draw that fraction from (--data)",
+                format!("{} and no --data", self.data_fraction),
+            ));
+        }
         Ok(())
     }
 }
@@ -202,6 +209,25 @@ pub fn validate(model: &Ism, frames: &[Frame], device: &Device) -> Result<Confus
     Ok(total)
 }
 
+/// Why a checkpoint in `out` does not load, where the run that wrote it (its `train.json`) had
+/// another architecture than `cfg`'s: the caller's mistake (another `--variant`, or the `--out`
+/// of another run), said in place of burn's long shape mismatch.
+fn another_architectures_run(cfg: &TrainConfig, out: &Path) -> Option<Error> {
+    let before: serde_json::Value =
+        serde_json::from_slice(&crate::error::read_file(&out.join("train.json")).ok()?).ok()?;
+    if before["model"] == serde_json::to_value(&cfg.model).expect("json") {
+        return None;
+    }
+    Some(Error::param(
+        "out",
+        format!(
+            "a new folder, or the architecture of the run in it ({})",
+            before["model"]["name"].as_str().unwrap_or("another variant")
+        ),
+        format!("{} resumed as {}", out.display(), cfg.model.name),
+    ))
+}
+
 /// Trains into `out` (resuming from its checkpoint if one exists).
 pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
     cfg.validate()?;
@@ -219,7 +245,10 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
                 .map_err(named(ck.join("state.json")))?;
         let model =
             Ism::from_bytes(&cfg.model, &crate::error::read_file(&ck.join("model.bpk"))?, &device)
-                .map_err(named(ck.join("model.bpk")))?;
+                .map_err(|e| {
+                    another_architectures_run(cfg, out)
+                        .unwrap_or_else(|| named(ck.join("model.bpk"))(e))
+                })?;
         let record = burn::optim::OptimizerRecord::load(ck.join("optim.bpk"))
             .map_err(|e| Error::io_other(ck.join("optim.bpk").display(), e))?;
         let optim = AdamConfig::new().init().load_record(record);
@@ -233,7 +262,9 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
     } else if let Some(init) = &cfg.init {
         let bytes = crate::error::read_file(init)?;
         eprintln!("starting from {}", init.display());
-        (Ism::from_bytes(&cfg.model, &bytes, &device)?, AdamConfig::new().init(), State::default())
+        let model = Ism::from_bytes(&cfg.model, &bytes, &device)
+            .map_err(|e| Error::data(format!("{} (--init): {e}", init.display())))?;
+        (model, AdamConfig::new().init(), State::default())
     } else {
         (cfg.model.init(&device)?, AdamConfig::new().init(), State::default())
     };

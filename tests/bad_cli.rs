@@ -246,6 +246,7 @@ fn map_eval_scores_every_map_of_a_short_drive_and_refuses_an_empty_run() {
     let o = out.to_str().unwrap();
     fails_with(&["map-eval", "--drives", "0", "--out", o], "drives");
     fails_with(&["map-eval", "--frames", "0", "--out", o], "frames");
+    fails_with(&["map-eval", "--frames", "41", "--out", o], "1 to 40");
     let args = ["map-eval", "--drives", "1", "--frames", "3", "--tune-drives", "1"];
     let r = radar_ism(
         &[&args[..], &["--gamma-max", "0.8", "--hit-p", "0.65", "--out", o]].concat(),
@@ -521,4 +522,23 @@ fn eval_reads_a_folder_of_labelled_drives_and_refuses_one_named_twice() {
     assert!(!o.status.success() && stderr(&o).contains("twice"), "{}", stderr(&o));
     let o = eval(&[&dir.join("drives").join("..")]);
     assert!(stderr(&o).contains("no manifest.json here or in its folders"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_run_resumed_as_another_architecture_or_a_fraction_of_no_data_is_the_callers_error() {
+    let out = tempdir("resume-variant");
+    let o = out.to_str().unwrap();
+    let first = radar_ism(
+        &["train", "--variant", "tiny", "--out", o, "--minutes", "0.02", "--epoch-frames", "8"],
+        &out,
+    );
+    assert!(first.status.success(), "{}", stderr(&first));
+    let again = radar_ism(&["train", "--variant", "fast", "--out", o, "--minutes", "0.02"], &out);
+    assert_eq!(again.status.code(), Some(2), "{}", stderr(&again));
+    assert!(
+        stderr(&again).contains("the architecture of the run in it (tiny)"),
+        "{}",
+        stderr(&again)
+    );
+    fails_with(&["train", "--out", o, "--data-fraction", "0.5", "--minutes", "0.01"], "no --data");
 }
