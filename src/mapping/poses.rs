@@ -52,6 +52,10 @@ pub fn from_manifest(json: &[u8]) -> Result<Vec<PosedScan>> {
         .collect()
 }
 
+/// The longest motion one row of a radar odometry file may hold (the radar turns at 4 Hz: 100 m
+/// a row is 400 m/s).
+pub const MAX_ODOMETRY_STEP_M: f64 = 100.0;
+
 /// Chains Oxford Radar RobotCar's relative radar odometry into poses, the first scan's
 /// (the first row's destination) at the origin facing east.
 ///
@@ -96,6 +100,14 @@ pub fn from_oxford_odometry(csv: &str) -> Result<Vec<PosedScan>> {
             })
         };
         let (x, y, yaw) = (number(cx, "x")?, number(cy, "y")?, number(cyaw, "yaw")?);
+        // One row is the motion between two scans a quarter of a second apart: a step that
+        // long is a corrupt row, which would otherwise surface as an absurd map size.
+        if x.hypot(y) > MAX_ODOMETRY_STEP_M {
+            return Err(Error::data(format!(
+                "radar_odometry.csv line {}: a step of ({x}, {y}) m between two scans, expected at most {MAX_ODOMETRY_STEP_M} m",
+                n + 1
+            )));
+        }
         let (src, dst) =
             (field(csrc, "source_radar_timestamp")?, field(cdst, "destination_radar_timestamp")?);
         match out.last() {
@@ -183,6 +195,9 @@ mod tests {
         assert!(e.contains("no column \"x\""), "{e}");
         let gap = format!("{HEADER}\n1,0,1,0,0,0,0,0,11,10\n3,2,1,0,0,0,0,0,13,12\n");
         assert!(from_oxford_odometry(&gap).unwrap_err().to_string().contains("line 3"));
+        let leap = format!("{HEADER}\n1,0,2.0,0,0,0,0,0,11,10\n2,1,1e30,0,0,0,0,0,12,11\n");
+        let e = from_oxford_odometry(&leap).unwrap_err().to_string();
+        assert!(e.contains("line 3") && e.contains("at most 100 m"), "{e}");
         assert!(from_oxford_odometry("").is_err());
         assert!(from_manifest(b"{}").is_err());
         assert!(from_manifest(b"{\"frames\": [{\"scan_png\": \"a.png\"}]}").is_err());
