@@ -603,6 +603,20 @@ fn label(
     };
     for (dir, dest) in drives {
         let drive = open(&dir)?;
+        // What the labels will be made of, said before the work: a missing lidar folder or
+        // missing poses change the labels without failing.
+        let lidars: Vec<&str> = drive.lidars.iter().map(|l| l.name.as_str()).collect();
+        eprintln!(
+            "{}: {} radar scans, lidars: {}; {}",
+            dir.display(),
+            drive.radar.len(),
+            if lidars.is_empty() { "none".to_string() } else { lidars.join(", ") },
+            if drive.radar_poses.is_some() {
+                "sweeps motion-compensated with the drive's poses"
+            } else {
+                "no poses: sweeps taken as they are (no motion compensation)"
+            }
+        );
         let bar = progress(drive.radar.len(), "labelling");
         let run = label_drive(&drive, &dest, &cfg.polar, &cfg.cartesian, &options, shard, &|| {
             bar.inc(1)
@@ -925,6 +939,12 @@ fn map_drive(
     range_resolution: Option<f64>,
 ) -> Result<()> {
     use radar_ism::mapping::{Mapper, MapperConfig, poses as posed};
+    if !scans.is_dir() {
+        return Err(Error::io(
+            scans.display(),
+            std::io::Error::new(std::io::ErrorKind::NotFound, "expected a folder of radar scans"),
+        ));
+    }
     let text = radar_ism::error::read_file(poses)?;
     let named = if poses.extension().is_some_and(|e| e.eq_ignore_ascii_case("json")) {
         posed::from_manifest(&text)
@@ -946,6 +966,16 @@ fn map_drive(
             scans.display()
         )));
     }
+    // Said, not silent: scans the poses name that are not here, and scans here with no pose.
+    let in_folder = scan_files(&[scans.to_path_buf()]).map(|f| f.len()).unwrap_or(0);
+    eprintln!(
+        "mapping {} scans: {} of the poses' {} are not in {}, {} of its {in_folder} scans have no pose",
+        found.len(),
+        named.len().saturating_sub(found.len()),
+        named.len(),
+        scans.display(),
+        in_folder.saturating_sub(found.len())
+    );
     let zoo = radar_ism::zoo::Zoo::load(models)?;
     let m = zoo.model(model)?;
     let cfg = m.model.config().clone();
