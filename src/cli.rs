@@ -20,14 +20,18 @@ fn range_resolution_m(text: &str) -> std::result::Result<f64, String> {
     }
 }
 
-/// A line of a command's report on standard output. A failed write (a full disk) is an error
-/// of the environment, exit 74, where `println!` panicked; a closed pipe ends the process
-/// quietly ([`radar_ism::process::exit_quietly_on_closed_pipe`]).
+/// A line of a command's report on standard output. A reader that has gone (`| head -1`) is
+/// no error: the report is dropped and the run and its files go on (`println!` panicked); any
+/// other failure to write (a full disk) is an error of the environment, exit 74.
 macro_rules! report {
     ($($arg:tt)*) => {{
         use std::io::Write as _;
-        writeln!(std::io::stdout().lock(), $($arg)*)
-            .map_err(|e| Error::io("standard output", e))?
+        match writeln!(std::io::stdout().lock(), $($arg)*) {
+            Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+                return Err(Error::io("standard output", e));
+            }
+            _ => {}
+        }
     }};
 }
 
@@ -522,7 +526,7 @@ fn simulate(data: &DataArgs, out: &Path, png: bool) -> Result<()> {
     header.insert("seed".into(), ds.seed.into());
     header.insert("config".into(), serde_json::to_value(&cfg).expect("json"));
     radar_ism::datasets::folder::write_manifest(out, header, &cfg.polar, &cfg.cartesian, entries)?;
-    eprintln!("wrote {} frames to {}", data.count, out.display());
+    radar_ism::note!("wrote {} frames to {}", data.count, out.display());
     Ok(())
 }
 
@@ -533,7 +537,7 @@ fn export(data: &DataArgs, kind: radar_ism::datasets::DatasetKind, out: &Path) -
     let bar = progress(data.count, "exporting");
     let written = export::export(kind, &ds, 0..data.count, out, &|| bar.inc(1))?;
     bar.finish();
-    eprintln!("wrote {} frames in the {kind} layout under {}", written.len(), out.display());
+    radar_ism::note!("wrote {} frames in the {kind} layout under {}", written.len(), out.display());
     Ok(())
 }
 
@@ -606,7 +610,7 @@ fn label(
         // What the labels will be made of, said before the work: a missing lidar folder or
         // missing poses change the labels without failing.
         let lidars: Vec<&str> = drive.lidars.iter().map(|l| l.name.as_str()).collect();
-        eprintln!(
+        radar_ism::note!(
             "{}: {} radar scans, lidars: {}; {}",
             dir.display(),
             drive.radar.len(),
@@ -622,7 +626,7 @@ fn label(
             bar.inc(1)
         })?;
         bar.finish();
-        eprintln!(
+        radar_ism::note!(
             "shard {shard}: labelled {} scans of {} into {} ({} already done)",
             run.labelled,
             dir.display(),
@@ -667,11 +671,11 @@ fn merge(dir: &Path) -> Result<()> {
         // A `label` run's manifests, an `infer` run's summaries, or both.
         if has_files(&d, "manifest.shard-") {
             let merged = radar_ism::shards::merge(&d, "manifest.json", "frames", "scan_png")?;
-            eprintln!("wrote {}", merged.display());
+            radar_ism::note!("wrote {}", merged.display());
         }
         if has_files(&d, "summary.shard-") {
             let merged = radar_ism::shards::merge(&d, "summary.json", "scans", "scan")?;
-            eprintln!("wrote {}", merged.display());
+            radar_ism::note!("wrote {}", merged.display());
         }
     }
     Ok(())
@@ -682,7 +686,7 @@ fn tune_on_folders(dirs: &[PathBuf]) -> Result<Vec<radar_ism::cfar::Detector>> {
     let folders = radar_ism::datasets::Folders::open(dirs)?;
     let (polar, cartesian) = folders.grids();
     let n = folders.count().unwrap_or(0);
-    eprintln!("reading {n} frames to tune the detectors on");
+    radar_ism::note!("reading {n} frames to tune the detectors on");
     let frames = (0..n).into_par_iter().map(|i| folders.frame(i)).collect::<Result<Vec<_>>>()?;
     let sampler = PolarToCartesian::new(polar, cartesian);
     let total: usize = radar_ism::baselines::grid().iter().map(|g| g.1.len()).sum();
@@ -693,7 +697,7 @@ fn tune_on_folders(dirs: &[PathBuf]) -> Result<Vec<radar_ism::cfar::Detector>> {
         })?;
     bar.finish();
     for t in &tuned {
-        eprintln!(
+        radar_ism::note!(
             "{}: tuned mean IoU {:.3} with {}",
             t.id,
             t.observed.iou_mean(),
@@ -705,7 +709,7 @@ fn tune_on_folders(dirs: &[PathBuf]) -> Result<Vec<radar_ism::cfar::Detector>> {
 
 /// Prints `line` above the progress bar, or plainly where the bar is hidden (not a terminal).
 fn say(bar: &ProgressBar, line: String) {
-    if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) }
+    if bar.is_hidden() { radar_ism::note!("{line}") } else { bar.println(line) }
 }
 
 /// The scans named by `inputs` (files, folders of `STEM.png`, `.txt` lists), by file name.
@@ -853,7 +857,7 @@ fn infer(
         &out.join(&name),
         serde_json::to_string_pretty(&summary).expect("json").as_bytes(),
     )?;
-    eprintln!(
+    radar_ism::note!(
         "shard {shard}: {} scans into {} ({done} already done, {} failed); {name}",
         files.len() - failed.len(),
         out.display(),
@@ -892,7 +896,7 @@ fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
     }
     let ds = Dataset::new(SimConfig::default(), Split::Train, seed)?;
     let sampler = PolarToCartesian::new(ds.config.polar, ds.config.cartesian);
-    eprintln!("generating {count} training frames");
+    radar_ism::note!("generating {count} training frames");
     let frames = radar_ism::baselines::frames(&ds, count)?;
     let total: usize = radar_ism::baselines::grid().iter().map(|g| g.1.len()).sum();
     let bar = progress(total, "tuning");
@@ -923,7 +927,7 @@ fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
         "detectors": chosen, "search": report,
     });
     write_atomic(out, serde_json::to_string_pretty(&json).expect("json").as_bytes())?;
-    eprintln!("wrote {}", out.display());
+    radar_ism::note!("wrote {}", out.display());
     Ok(())
 }
 
@@ -968,7 +972,7 @@ fn map_drive(
     }
     // Said, not silent: scans the poses name that are not here, and scans here with no pose.
     let in_folder = scan_files(&[scans.to_path_buf()]).map(|f| f.len()).unwrap_or(0);
-    eprintln!(
+    radar_ism::note!(
         "mapping {} scans: {} of the poses' {} are not in {}, {} of its {in_folder} scans have no pose",
         found.len(),
         named.len().saturating_sub(found.len()),
@@ -1022,7 +1026,7 @@ fn map_drive(
         (&names[2], &json),
         (&names[3], &png),
     ])?;
-    eprintln!(
+    radar_ism::note!(
         "fused {} scans into a {} x {} map of {} m cells: {}/map.pgm, map.yaml, map.json, map.png",
         found.len(),
         c.width,
@@ -1726,11 +1730,11 @@ fn plot_training(metrics: &[PathBuf], out: &Path, from_frames: f64) -> Result<()
         )?;
         figures::Picture::row(&[left, right])?
     } else {
-        eprintln!("no validation yet in these rows: the loss alone");
+        radar_ism::note!("no validation yet in these rows: the loss alone");
         left
     };
     write_atomic(out, &picture.png()?)?;
-    eprintln!("wrote {}", out.display());
+    radar_ism::note!("wrote {}", out.display());
     Ok(())
 }
 
@@ -1751,7 +1755,7 @@ fn read_real_scans(
         match read {
             Ok(scan) => scans
                 .push((p.file_stem().and_then(|s| s.to_str()).unwrap_or("scan").to_string(), scan)),
-            Err(e) => eprintln!("left out: {e}"),
+            Err(e) => radar_ism::note!("left out: {e}"),
         }
     }
     if scans.is_empty() {
@@ -1851,7 +1855,7 @@ Command: `radar-ism realism --real {} --sim-count {sim_count} --out {}`, commit 
     write_atomic(&out.join("real_vs_sim.png"), &figures::Picture::row(&top)?.png()?)?;
     write_atomic(&out.join("real_vs_sim_input.png"), &figures::Picture::row(&bottom)?.png()?)?;
     print!("{md}");
-    eprintln!(
+    radar_ism::note!(
         "wrote {}/realism.md, realism.json, real_vs_sim.png (2 real, 3 simulated; the 8-bit scans) and real_vs_sim_input.png (what the network reads)",
         out.display()
     );
@@ -2219,7 +2223,7 @@ fn run(cli: Cli) -> Result<()> {
                 (0..sim.len()).map(|k| sim.pose(k)).map(|p| [p.x_m, p.y_m]).collect();
             let w = sim.world();
             write_atomic(&out, &figures::town_plan(w, &sim.config().lidar, &route, cell)?.png()?)?;
-            eprintln!(
+            radar_ism::note!(
                 "wrote {}: {:?} town, {} built-over street segments (T junctions), {} roundabouts, {} frames of route",
                 out.display(),
                 w.style,
@@ -2235,7 +2239,7 @@ fn run(cli: Cli) -> Result<()> {
             let bytes: Vec<u8> =
                 img.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
             write_atomic(&out, &radar_ism::render::png_grey(width, width, &bytes)?)?;
-            eprintln!("wrote {} ({width} x {width} px of {resolution} m)", out.display());
+            radar_ism::note!("wrote {} ({width} x {width} px of {resolution} m)", out.display());
         }
         Command::Infer { scans, out, model, models, range_resolution, shard, shards } => {
             let shard = if shard == "env" {
@@ -2316,7 +2320,7 @@ fn run(cli: Cli) -> Result<()> {
             cfg.data_fraction = data_fraction;
             cfg.augment = augment;
             let w = radar_ism::train::train(&cfg, &out)?;
-            eprintln!("weights written to {}", w.display());
+            radar_ism::note!("weights written to {}", w.display());
         }
     }
     Ok(())
@@ -2326,7 +2330,7 @@ pub fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            radar_ism::note!("error: {e}");
             // sysexits(3): a bad argument is a usage error (as clap's own), bad input is
             // EX_DATAERR, a failed file or stream EX_IOERR.
             ExitCode::from(match e.fault() {

@@ -6,7 +6,6 @@ mod cli;
 #[cfg(not(target_arch = "wasm32"))]
 fn main() -> std::process::ExitCode {
     radar_ism::process::retain_freed_memory();
-    radar_ism::process::exit_quietly_on_closed_pipe();
     cli::main()
 }
 

@@ -160,10 +160,21 @@ impl MapperConfig {
         // not overflow in `as usize`; the grid's own side limit is the bound.
         let sides = [0, 1].map(|k| ((hi[k] - lo[k] + 2.0 * reach_m) / cell_size_m).ceil() + 1.0);
         if sides.iter().any(|&n| n > MAX_GRID_SIDE as f64) {
+            // Said in what the caller chose: the poses' extent, the reach and the cell size.
+            let need_m = (0..2).map(|k| hi[k] - lo[k] + 2.0 * reach_m).fold(0.0, f64::max);
             return Err(Error::param(
-                "reach_m / cell_size_m",
-                format!("a map at most {MAX_GRID_SIDE} cells a side"),
-                format!("{} x {} cells", sides[0], sides[1]),
+                "cell_size_m",
+                format!(
+                    "a map at most {MAX_GRID_SIDE} cells a side: a cell of at least {:.3e} m for these poses, or the drive mapped in parts",
+                    need_m / (MAX_GRID_SIDE as f64 - 1.0)
+                ),
+                format!(
+                    "{cell_size_m} m cells over poses spanning {:.3e} x {:.3e} m (reach {reach_m} m): {:.3e} x {:.3e} cells",
+                    hi[0] - lo[0],
+                    hi[1] - lo[1],
+                    sides[0],
+                    sides[1]
+                ),
             ));
         }
         let config = Self {
@@ -699,6 +710,10 @@ mod tests {
                 "reach {reach}, cell {cell}: {e}"
             );
         }
+        // Poses 100 km apart: the message says what to change, in the caller's terms.
+        let far = [pose(0.0, 0.0, 0.0), pose(1e5, 0.0, 0.0)];
+        let e = MapperConfig::covering(&far, 90.0, 0.3).unwrap_err().to_string();
+        assert!(e.contains("poses spanning 1.000e5") && e.contains("a cell of at least"), "{e}");
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! What the native binaries ask of their process: that the C allocator keep the memory they
-//! free for their next frame instead of handing it back to the kernel, and that a closed pipe
-//! end them as it ends other Unix tools.
+//! free for their next frame instead of handing it back to the kernel; and how they write their
+//! notes to a reader who may have gone ([`note!`](crate::note)).
 //!
 //! A simulated frame allocates and frees some 100 MB of buffers (ray profiles and speckle
 //! fields at a sensor's native bins). glibc maps blocks that large afresh and trims its heap on
@@ -32,16 +32,15 @@ pub fn retain_freed_memory() -> bool {
     }
 }
 
-/// Lets a closed pipe end the process quietly, as it ends `cat` or `grep` (`radar-ism plan
-/// www/models/fast.json | head -1`): Rust programs ignore `SIGPIPE`, so the write failed with
-/// `EPIPE` and the report panicked. Unix only; the CLI calls it first.
-pub fn exit_quietly_on_closed_pipe() {
-    #[cfg(unix)]
-    // SAFETY: restoring the default disposition of one signal before any thread is started;
-    // no handler of this program is replaced.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
+/// Writes a line of progress or a note to standard error and ignores a failure to: the notes
+/// are for a reader who may have gone (`radar-ism infer ... 2>&1 | head -1`), and the run and
+/// its files go on without one, where `eprintln!` panicked and lost the batch.
+#[macro_export]
+macro_rules! note {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
 }
 
 #[cfg(test)]

@@ -252,7 +252,7 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
         let record = burn::optim::OptimizerRecord::load(ck.join("optim.bpk"))
             .map_err(|e| Error::io_other(ck.join("optim.bpk").display(), e))?;
         let optim = AdamConfig::new().init().load_record(record);
-        eprintln!(
+        crate::note!(
             "resuming at step {} ({} frames, {:.1} min)",
             state.step,
             state.frames_seen,
@@ -261,7 +261,7 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
         (model, optim, state)
     } else if let Some(init) = &cfg.init {
         let bytes = crate::error::read_file(init)?;
-        eprintln!("starting from {}", init.display());
+        crate::note!("starting from {}", init.display());
         let model = Ism::from_bytes(&cfg.model, &bytes, &device)
             .map_err(|e| Error::data(format!("{} (--init): {e}", init.display())))?;
         (model, AdamConfig::new().init(), State::default())
@@ -362,7 +362,7 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
         );
         // Without a terminal the bar draws nothing: log plain lines instead.
         if bar.is_hidden() && state.step % 10 == 0 {
-            eprintln!("[{:.1} min] {msg}", state.elapsed_s / 60.0);
+            crate::note!("[{:.1} min] {msg}", state.elapsed_s / 60.0);
         }
         bar.set_message(msg);
         let epoch_done = state.frames_seen / cfg.epoch_frames as u64 > state.epoch;
@@ -377,7 +377,7 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
                 state.epoch, state.frames_seen
             );
             if bar.is_hidden() {
-                eprintln!("{line}");
+                crate::note!("{line}");
             } else {
                 bar.println(line);
             }

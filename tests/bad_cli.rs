@@ -415,7 +415,7 @@ fn a_run_before_its_first_validation_plots_its_loss_and_probit_reads_a_negative_
 }
 
 #[test]
-fn a_report_to_a_full_disk_or_a_closed_pipe_is_no_panic() {
+fn a_report_or_notes_to_a_full_disk_or_a_closed_pipe_are_no_panic() {
     let dir = tempdir("stdout");
     let plan = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/models/fast.json");
     let plan = plan.to_str().unwrap();
@@ -429,7 +429,7 @@ fn a_report_to_a_full_disk_or_a_closed_pipe_is_no_panic() {
         assert_eq!(o.status.code(), Some(74), "{err}");
         assert!(err.contains("standard output") && !err.contains("panicked"), "{err}");
     }
-    // A reader that has gone (`| head -1`): the process ends quietly as Unix tools do.
+    // A reader that has gone (`| head -1`): the report is dropped, the command succeeds.
     let mut child = Command::new(env!("CARGO_BIN_EXE_radar-ism"))
         .args(["probit", "--mu", "1", "--gamma", "1"])
         .current_dir(&dir)
@@ -439,7 +439,19 @@ fn a_report_to_a_full_disk_or_a_closed_pipe_is_no_panic() {
         .unwrap();
     drop(child.stdout.take());
     let o = child.wait_with_output().unwrap();
-    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    assert!(o.status.success() && !stderr(&o).contains("panicked"), "{}", stderr(&o));
+    // Notes to a reader that has gone (`infer ... 2>&1 | head -1`): the batch goes on whole.
+    let scans = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_radar-ism"))
+        .args(["infer", scans.to_str().unwrap(), "--out", "maps"])
+        .current_dir(&dir)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stderr.take());
+    assert!(child.wait().unwrap().success());
+    let written = std::fs::read_dir(dir.join("maps")).unwrap().count();
+    assert_eq!(written, 11 * 5 + 1, "every scan's four maps and entry, and the summary");
 }
 
 #[test]

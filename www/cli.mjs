@@ -224,7 +224,13 @@ function writeSet(dir, files) {
   try {
     for (const [name, data] of Object.entries(files)) fs.writeFileSync(path.join(tmp, name), data);
     // A previous run's set is moved aside first: a kill in between leaves no set, never half.
-    if (lexists(dir)) { fs.renameSync(dir, old); movedAside = true; }
+    // Only a folder can be one: a file of the user's that bears a scan's name is kept.
+    if (lexists(dir)) {
+      const st = fs.lstatSync(dir);
+      if (!st.isDirectory()) throw new Error(`${dir} is ${st.isFile() ? 'a file' : fileKind(st)}, not a previous run's outputs: move it away or choose another --out`);
+      fs.renameSync(dir, old);
+      movedAside = true;
+    }
     fs.renameSync(tmp, dir);
   } catch (e) {
     fs.rmSync(tmp, { recursive: true, force: true });
@@ -329,7 +335,13 @@ function baselineOptions() {
 
 // Shipped weights are checked against the digest the index records for them.
 function createNet(ism, model, backend) {
-  return ism.Ism.create(readInput(model.weights, 'weights'), { backend, config: JSON.parse(readText(model.config)), ...(model.sha256 ? { sha256: model.sha256 } : {}) });
+  let config;
+  try {
+    config = JSON.parse(readText(model.config));
+  } catch (e) {
+    throw new Error(`${model.config}: ${e.message}`);
+  }
+  return ism.Ism.create(readInput(model.weights, 'weights'), { backend, config, ...(model.sha256 ? { sha256: model.sha256 } : {}) });
 }
 
 // ---- worker: one wasm instance and model per thread ------------------------------------------
@@ -431,26 +443,34 @@ function parse(argv) {
   if (!fs.existsSync(inDir) || !fs.statSync(inDir).isDirectory()) throw new UsageError(`${inDir} is not a folder`);
   if (!values.out) throw new UsageError('--out OUT_DIR is required');
   checkOutDir(values.out);
-  const workers = Number(values.workers);
+  const workers = /^\d{1,3}$/.test(values.workers) ? Number(values.workers) : NaN;
   if (!Number.isInteger(workers) || workers < 1 || workers > 64) throw new UsageError(`--workers ${values.workers}: expected an integer from 1 to 64`);
-  const gammaThreshold = Number(values['gamma-threshold']);
+  const gammaThreshold = decimal(values['gamma-threshold']);
   if (!Number.isFinite(gammaThreshold) || gammaThreshold < 0) throw new UsageError(`--gamma-threshold ${values['gamma-threshold']}: expected a number >= 0`);
-  const rangeResolution = Number(values['range-resolution']);
+  const rangeResolution = decimal(values['range-resolution']);
   if (!Number.isFinite(rangeResolution) || rangeResolution < 0 || rangeResolution > 10) throw new UsageError(`--range-resolution ${values['range-resolution']}: expected metres per bin in (0, 10] (0 guesses from the bin count)`);
   if (!['auto', 'cpu'].includes(values.backend)) throw new UsageError(`--backend ${values.backend}: expected auto or cpu`);
   const common = { command, inDir: path.resolve(inDir), outDir: path.resolve(values.out), model: resolveModel(values.model), rangeResolution, backend: values.backend };
   if (command === 'map') {
     if (!values.poses) throw new UsageError('map: --poses FILE is required (manifest.json or radar_odometry.csv)');
     if (!fs.existsSync(values.poses)) throw new UsageError(`--poses ${values.poses} does not exist`);
-    const cell = Number(values.cell);
+    const cell = decimal(values.cell);
     if (!Number.isFinite(cell) || cell < 0.05 || cell > 10) throw new UsageError(`--cell ${values.cell}: expected metres in [0.05, 10]`);
-    const gammaMax = values['gamma-max'] === undefined ? undefined : Number(values['gamma-max']);
+    const gammaMax = values['gamma-max'] === undefined ? undefined : decimal(values['gamma-max']);
     if (gammaMax !== undefined && !(Number.isFinite(gammaMax) && gammaMax > 0)) throw new UsageError(`--gamma-max ${values['gamma-max']}: expected a number > 0`);
-    const hitP = values['hit-p'] === undefined ? undefined : Number(values['hit-p']);
+    const hitP = values['hit-p'] === undefined ? undefined : decimal(values['hit-p']);
     if (hitP !== undefined && !(Number.isFinite(hitP) && hitP > 0.5 && hitP < 1)) throw new UsageError(`--hit-p ${values['hit-p']}: expected a probability in (0.5, 1)`);
     return { ...common, poses: path.resolve(values.poses), cell, gammaMax, hitP };
   }
   return { ...common, workers, gammaThreshold };
+}
+
+/**
+ * A flag's number as the native CLI reads one: plain decimal digits with an optional exponent.
+ * `Number()` also takes '' (as 0), '0x1', ' 2 ' and 'Infinity', which are refused here.
+ */
+function decimal(text) {
+  return /^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$/.test(text ?? '') ? Number(text) : NaN;
 }
 
 /**
@@ -481,7 +501,10 @@ function checkOutDir(out) {
 /** Creates --out, with a file in the way (put there since `checkOutDir`) a usage error too. */
 function makeOutDir(out) {
   try {
-    fs.mkdirSync(out, { recursive: true });
+    // Folder by folder: Node's recursive mkdir never returns under /proc (`--out /proc/x`).
+    const missing = [];
+    for (let p = path.resolve(out); !lexists(p) && p !== path.dirname(p); p = path.dirname(p)) missing.push(p);
+    for (const p of missing.reverse()) fs.mkdirSync(p);
   } catch (e) {
     if (e.code === 'EEXIST' || e.code === 'ENOTDIR') checkOutDir(out);
     throw e;
@@ -541,6 +564,10 @@ async function mapMain(opts) {
 async function main() {
   const opts = parse(process.argv.slice(2));
   if (opts.command === 'map') return mapMain(opts);
+  // The model is loaded once here before --out is made: weights that do not load leave no
+  // empty output folder behind, and the error names them before any worker starts.
+  const probe = loadWasm();
+  (await createNet(probe, opts.model, 'cpu')).free();
   makeOutDir(opts.outDir);
   // Sets a killed run left half-written are dropped.
   for (const n of fs.readdirSync(opts.outDir)) if (n.startsWith(PARTIAL_PREFIX)) fs.rmSync(path.join(opts.outDir, n), { recursive: true, force: true });
@@ -618,6 +645,11 @@ async function main() {
 
 const invokedDirectly = process.argv[1] && path.resolve(process.argv[1]) === fileURLToPath(import.meta.url);
 if (isMainThread && invokedDirectly) {
+  // A reader that has gone (`| head -1`, `2>&1 | head`): the notes and the report are dropped,
+  // and the run and its files go on (an unhandled EPIPE ended the batch after a scan or two).
+  for (const stream of [process.stdout, process.stderr]) {
+    stream.on('error', (e) => { if (e.code !== 'EPIPE' && e.code !== 'ERR_STREAM_DESTROYED') throw e; });
+  }
   main().then((code) => { process.exitCode = code; }, (e) => {
     process.stderr.write(`error: ${e.message}\n${e instanceof UsageError ? `\n${USAGE}\n` : ''}`);
     process.exitCode = e instanceof UsageError ? 2 : 1;

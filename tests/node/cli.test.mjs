@@ -324,3 +324,41 @@ fs.renameSync = (from, to) => { if (/^\\.radar-ism-partial-frame_1-\\d+-\\d+$/.t
   assert.deepEqual(fs.readdirSync(path.join(out, 'frame_1')).sort(), OUTPUTS);
   assert.deepEqual(fs.readFileSync(path.join(out, 'frame_1', 'p.npy')), before);
 });
+
+test('a reader that has gone, a user\'s file under a scan\'s name, /proc and lenient numbers', () => {
+  const { dir } = makeFolder();
+  const out = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-pipe-'));
+  // stderr and stdout closed at once (`2>&1 | head -c 1`): an unhandled EPIPE ended the batch.
+  const r = spawnSync('sh', ['-c', `("${process.execPath}" "${cli}" infer "${dir}" --out "${out}" 2>&1) | head -c 1 >/dev/null`], { encoding: 'utf8', timeout: 600_000 });
+  assert.equal(r.status, 0, r.stderr);
+  assert.ok(fs.existsSync(path.join(out, 'summary.json')), 'the batch ran to its summary');
+  // A file of the user's bearing a scan's name is kept, and that scan fails naming it.
+  const clobber = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-keep-'));
+  fs.writeFileSync(path.join(clobber, 'frame_0'), 'precious');
+  const k = run(['infer', dir, '--out', clobber]);
+  assert.equal(k.code, 1);
+  assert.match(k.stdout, /frame_0 is a file, not a previous run's outputs/);
+  assert.equal(fs.readFileSync(path.join(clobber, 'frame_0'), 'utf8'), 'precious');
+  // Node's recursive mkdir never returned under /proc.
+  if (fs.existsSync('/proc/self')) {
+    const p = run(['infer', dir, '--out', '/proc/radar-ism-no-such/x'], { timeout: 60_000 });
+    assert.notEqual(p.code, null, 'the run returned');
+    assert.match(p.stderr, /\/proc\/radar-ism-no-such/);
+  }
+  for (const [flag, value] of [['--gamma-threshold', ''], ['--range-resolution', '0x1'], ['--workers', '1e1'], ['--workers', ' 2 ']]) {
+    const u = run(['infer', dir, '--out', out, flag, value]);
+    assert.equal(u.code, 2, `${flag} ${JSON.stringify(value)}: ${u.stderr}`);
+  }
+});
+
+test('a custom model whose config is not JSON is named, and no --out is made for it', () => {
+  const { dir } = makeFolder();
+  const models = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-model-'));
+  fs.copyFileSync(path.join(root, 'www', 'models', 'fast.bpk'), path.join(models, 'mine.bpk'));
+  fs.writeFileSync(path.join(models, 'mine.json'), '{ bad');
+  const out = path.join(models, 'out');
+  const r = run(['infer', dir, '--out', out, '--model', path.join(models, 'mine.bpk')]);
+  assert.equal(r.code, 1);
+  assert.match(r.stderr, /mine\.json: /);
+  assert.ok(!fs.existsSync(out), 'an empty --out was left');
+});
