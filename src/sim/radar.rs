@@ -410,6 +410,87 @@ fn glints(object: &Object, spacing_m: f64, spread_db: f64) -> Vec<(Glint, f64)> 
     out
 }
 
+/// Range bins the beam is summed over at a time ([`Radar::beam`]).
+const BEAM_BAND: usize = 256;
+
+/// The rays one azimuth's beam sums: its main lobe's, in the order of [`Radar::beam`]'s gains
+/// (`beam`), and the runs `start..end` of rays of its side lobes' wide and the main lobe's
+/// narrow window.
+struct BeamRows {
+    main: Vec<usize>,
+    wide: Vec<(usize, usize)>,
+    narrow: Vec<(usize, usize)>,
+}
+
+/// One azimuth's main lobe over a band of bins: `out[b] = sum_t gains[t] rays[rows[t]][b0 + b]`
+/// for the diffuse and the specular profiles, summed from `0.0` in the order of `t`.
+fn main_lobe(
+    gains: &[f64],
+    rows: &[usize],
+    profiles: [&[f64]; 2],
+    b_n: usize,
+    b0: usize,
+    out: [&mut [f64]; 2],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU has AVX.
+        return unsafe { main_lobe_avx(gains, rows, profiles, b_n, b0, out) };
+    }
+    main_lobe_blocks(gains, rows, profiles, b_n, b0, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn main_lobe_avx(
+    gains: &[f64],
+    rows: &[usize],
+    profiles: [&[f64]; 2],
+    b_n: usize,
+    b0: usize,
+    out: [&mut [f64]; 2],
+) {
+    main_lobe_blocks(gains, rows, profiles, b_n, b0, out)
+}
+
+#[inline(always)]
+fn main_lobe_blocks(
+    gains: &[f64],
+    rows: &[usize],
+    [dif, spe]: [&[f64]; 2],
+    b_n: usize,
+    b0: usize,
+    [out_d, out_s]: [&mut [f64]; 2],
+) {
+    const L: usize = 8;
+    let band = out_d.len();
+    let mut x = 0;
+    while x + L <= band {
+        let (mut acc_d, mut acc_s) = ([0.0f64; L], [0.0f64; L]);
+        for (&g, &j) in gains.iter().zip(rows) {
+            let at = j * b_n + b0 + x;
+            let (d, s): (&[f64; L], &[f64; L]) =
+                (dif[at..at + L].try_into().unwrap(), spe[at..at + L].try_into().unwrap());
+            for l in 0..L {
+                acc_d[l] += g * d[l];
+                acc_s[l] += g * s[l];
+            }
+        }
+        out_d[x..x + L].copy_from_slice(&acc_d);
+        out_s[x..x + L].copy_from_slice(&acc_s);
+        x += L;
+    }
+    for x in x..band {
+        let (mut acc_d, mut acc_s) = (0.0f64, 0.0f64);
+        for (&g, &j) in gains.iter().zip(rows) {
+            acc_d += g * dif[j * b_n + b0 + x];
+            acc_s += g * spe[j * b_n + b0 + x];
+        }
+        out_d[x] = acc_d;
+        out_s[x] = acc_s;
+    }
+}
+
 /// Scratch for casting lines of sight.
 #[derive(Default)]
 struct LineOfSight<'s> {
@@ -487,6 +568,10 @@ pub struct Radar {
     level_power: f64,
     /// `10 log10(n)` for the first whole levels `n` (most cells of a scan are near the noise).
     level_db: Vec<f64>,
+    /// The 8-bit value of the first whole levels `n` (what [`Radar::compress`] gives for a
+    /// power in `[n, n + 1)` levels), so that a cell near the noise costs a division and a
+    /// look-up.
+    level_byte: Vec<u8>,
 }
 
 /// Whole quantisation levels whose dB value is tabulated.
@@ -542,7 +627,10 @@ impl Radar {
             Vec::new()
         };
         let level_power = db(config.floor_db);
-        let level_db = (0..LEVEL_TABLE).map(|n| 10.0 * libm::log10(n as f64)).collect();
+        let level_db: Vec<f64> = (0..LEVEL_TABLE).map(|n| 10.0 * libm::log10(n as f64)).collect();
+        let level_byte = (0..LEVEL_TABLE)
+            .map(|n| byte_of_db(if n < 1 { 0.0 } else { level_db[n] }, config.span_db))
+            .collect();
         Ok(Self {
             config,
             grid,
@@ -555,6 +643,7 @@ impl Radar {
             noise_amplitude,
             level_power,
             level_db,
+            level_byte,
         })
     }
 
@@ -617,11 +706,8 @@ impl Radar {
         let s = self.sweep(origin, heading_rad);
         let (diffuse, specular) = self.ray_returns(scene, &s);
         let points = self.point_returns(scene, &s);
-        let mut r = self.beam_pattern(&s, &diffuse, &specular);
         let side = if art.side_lobes { db(self.config.beam_side_lobe_db) } else { 0.0 };
-        if side > 0.0 {
-            self.beam_side_lobes(&s, &diffuse, &specular, side, &mut r);
-        }
+        let mut r = self.beam(&s, &diffuse, &specular, side);
         self.add_points(&s, &points, side, &mut r);
         self.apply_range_gain(&mut r);
         if art.ghosts {
@@ -854,70 +940,88 @@ impl Radar {
         Some((az, r, t * t))
     }
 
-    /// The beam's main lobe: per azimuth, the gain-weighted sum of the rays around it.
-    fn beam_pattern(&self, s: &Sweep, diffuse: &[f64], specular: &[f64]) -> Returns {
-        let (a_n, b_n, rpa, rays) = (s.a_n, s.b_n, s.rpa, s.rays);
-        let k = (self.beam.len() / 2) as i64;
-        let mut dif = vec![0.0f64; a_n * b_n];
-        let mut spe = vec![0.0f64; a_n * b_n];
-        for i in 0..a_n {
-            let centre = (i * rpa + rpa / 2) as i64;
-            for (t, &g) in (-k..=k).zip(&self.beam) {
-                let j = (centre + t).rem_euclid(rays as i64) as usize;
-                let (src_d, src_s) =
-                    (&diffuse[j * b_n..(j + 1) * b_n], &specular[j * b_n..(j + 1) * b_n]);
-                let (dst_d, dst_s) =
-                    (&mut dif[i * b_n..(i + 1) * b_n], &mut spe[i * b_n..(i + 1) * b_n]);
-                for b in 0..b_n {
-                    dst_d[b] += g * src_d[b];
-                    dst_s[b] += g * src_s[b];
-                }
-            }
-        }
-        Returns { dif, spe }
-    }
-
-    /// The beam's flat side-lobe floor within +-10 degrees, `side` below the main lobe: a
-    /// windowed sum over rays by prefix sums.
-    fn beam_side_lobes(
-        &self,
-        s: &Sweep,
-        diffuse: &[f64],
-        specular: &[f64],
-        side: f64,
-        r: &mut Returns,
-    ) {
+    /// The beam across azimuth: per azimuth, its main lobe (the gain-weighted sum of the rays
+    /// around it) and, where `side > 0`, its flat side-lobe floor within +-10 degrees, `side`
+    /// below the main lobe (a windowed sum over rays by prefix sums, minus the main lobe's rays).
+    ///
+    /// One pass over the rays' profiles, a band of range bins at a time, so that the rays an
+    /// azimuth reads stay in cache for its neighbours; each cell's sums run in the order of
+    /// the rays as they did azimuth by azimuth (the same bits).
+    fn beam(&self, s: &Sweep, diffuse: &[f64], specular: &[f64], side: f64) -> Returns {
         let (a_n, b_n, rpa, rays, ray_step) = (s.a_n, s.b_n, s.rpa, s.rays, s.ray_step);
         let k = (self.beam.len() / 2) as i64;
-        let dif = &mut r.dif;
-        // Flat side-lobe floor within +-10 deg: a windowed sum over rays via prefix sums.
-        let w = ((10f64.to_radians() / ray_step) as usize).min(rays / 2);
-        let mut prefix = vec![0.0f64; (rays + 1) * b_n];
-        for j in 0..rays {
-            for b in 0..b_n {
-                prefix[(j + 1) * b_n + b] =
-                    prefix[j * b_n + b] + diffuse[j * b_n + b] + specular[j * b_n + b];
-            }
-        }
-        let window = |lo: i64, hi: i64, b: usize| -> f64 {
-            // Sum of rays lo..hi (inclusive), wrapping.
-            let mut s = 0.0;
+        let w = ((10f64.to_radians() / ray_step) as usize).min(rays / 2) as i64;
+        // Rays lo..=hi (wrapping) as runs of consecutive rays `start..end`.
+        let runs = |lo: i64, hi: i64| {
+            let mut out = Vec::new();
             let mut lo = lo;
             while lo <= hi {
                 let start = lo.rem_euclid(rays as i64) as usize;
                 let len = ((hi - lo + 1) as usize).min(rays - start);
-                s += prefix[(start + len) * b_n + b] - prefix[start * b_n + b];
+                out.push((start, start + len));
                 lo += len as i64;
             }
-            s
+            out
         };
-        for i in 0..a_n {
-            let c = (i * rpa + rpa / 2) as i64;
-            for b in 0..b_n {
-                let total = window(c - w as i64, c + w as i64, b) - window(c - k, c + k, b);
-                dif[i * b_n + b] += side * total;
+        let lobes: Vec<BeamRows> = (0..a_n)
+            .map(|i| {
+                let c = (i * rpa + rpa / 2) as i64;
+                BeamRows {
+                    main: (-k..=k).map(|t| (c + t).rem_euclid(rays as i64) as usize).collect(),
+                    wide: runs(c - w, c + w),
+                    narrow: runs(c - k, c + k),
+                }
+            })
+            .collect();
+        let mut dif = vec![0.0f64; a_n * b_n];
+        let mut spe = vec![0.0f64; a_n * b_n];
+        let mut prefix = vec![0.0f64; if side > 0.0 { (rays + 1) * BEAM_BAND } else { 0 }];
+        let (mut wide, mut narrow) = ([0.0f64; BEAM_BAND], [0.0f64; BEAM_BAND]);
+        for b0 in (0..b_n).step_by(BEAM_BAND) {
+            let band = BEAM_BAND.min(b_n - b0);
+            let ray = |j: usize| j * b_n + b0..j * b_n + b0 + band;
+            if side > 0.0 {
+                for j in 0..rays {
+                    let (done, next) = prefix.split_at_mut((j + 1) * BEAM_BAND);
+                    let before = &done[j * BEAM_BAND..j * BEAM_BAND + band];
+                    let terms = before.iter().zip(&diffuse[ray(j)]).zip(&specular[ray(j)]);
+                    for (p, ((q, d), s)) in next[..band].iter_mut().zip(terms) {
+                        *p = q + d + s;
+                    }
+                }
+            }
+            for (i, lobe) in lobes.iter().enumerate() {
+                let cells = i * b_n + b0..i * b_n + b0 + band;
+                main_lobe(
+                    &self.beam,
+                    &lobe.main,
+                    [diffuse, specular],
+                    b_n,
+                    b0,
+                    [&mut dif[cells.clone()], &mut spe[cells.clone()]],
+                );
+                if side > 0.0 {
+                    for (sum, runs) in [(&mut wide, &lobe.wide), (&mut narrow, &lobe.narrow)] {
+                        let sum = &mut sum[..band];
+                        sum.fill(0.0);
+                        for &(start, end) in runs {
+                            let (hi, lo) = (
+                                &prefix[end * BEAM_BAND..end * BEAM_BAND + band],
+                                &prefix[start * BEAM_BAND..start * BEAM_BAND + band],
+                            );
+                            for (s, (h, l)) in sum.iter_mut().zip(hi.iter().zip(lo)) {
+                                *s += h - l;
+                            }
+                        }
+                    }
+                    let sums = wide[..band].iter().zip(&narrow[..band]);
+                    for (d, (w, n)) in dif[cells].iter_mut().zip(sums) {
+                        *d += side * (w - n);
+                    }
+                }
             }
         }
+        Returns { dif, spe }
     }
 
     /// Point scatterers through the beam (its Gaussian main lobe, `side` beyond 1.5 widths).
@@ -1106,6 +1210,7 @@ impl Radar {
             // signal's speckle is also shared by neighbouring azimuths, whose beams overlap
             // (amplitude taps [c, 1, c]: Oxford's neighbouring rows correlate ~0.5 in
             // intensity); the thermal noise's by `noise_azimuth_tap` (0: each azimuth its own).
+            let taps: Vec<f32> = taps.iter().map(|&t| t as f32).collect();
             let fields = |rng: &mut SimRng| {
                 let mut field = ComplexField::zeros(a_n * b_n);
                 let mut white = ComplexField::zeros(0);
@@ -1126,35 +1231,22 @@ impl Radar {
             } else {
                 self.noise_amplitude.iter().map(|&g| g as f32).collect()
             };
-            let mut amplitude = vec![0.0f32; b_n];
-            let mut mixed =
-                [vec![0.0f32; b_n], vec![0.0f32; b_n], vec![0.0f32; b_n], vec![0.0f32; b_n]];
             for i in 0..a_n {
                 let (prev, next) = ((i + a_n - 1) % a_n, (i + 1) % a_n);
-                let mix = |plane: &[f32], tap: f32, norm: f32, out: &mut [f32]| {
-                    let row = |j: usize| &plane[j * b_n..(j + 1) * b_n];
-                    let rows = row(i).iter().zip(row(prev)).zip(row(next));
-                    for (o, ((h, p), n)) in out.iter_mut().zip(rows) {
-                        *o = (h + tap * (p + n)) * norm;
-                    }
-                };
-                let [zr, zi, wr, wi] = &mut mixed;
-                mix(&field_s.re, c, norm, zr);
-                mix(&field_s.im, c, norm, zi);
-                mix(&field_n.re, cn, norm_n, wr);
-                mix(&field_n.im, cn, norm_n, wi);
+                fn rows(plane: &[f32], b_n: usize, [i, prev, next]: [usize; 3]) -> [&[f32]; 3] {
+                    [i, prev, next].map(|j| &plane[j * b_n..(j + 1) * b_n])
+                }
+                let ipn = [i, prev, next];
                 let cells = i * b_n..(i + 1) * b_n;
-                for (a, &d) in amplitude.iter_mut().zip(&dif[cells.clone()]) {
-                    *a = (d as f32).sqrt();
-                }
                 let out = &mut power[cells.clone()];
-                let terms = amplitude.iter().zip(&gain).zip(zr.iter().zip(zi.iter()));
-                for ((o, ((a, g), (zr, zi))), (wr, wi)) in
-                    out.iter_mut().zip(terms).zip(wr.iter().zip(wi.iter()))
-                {
-                    let (re, im) = (a * zr + g * wr, a * zi + g * wi);
-                    *o = re * re + im * im;
-                }
+                let row = SpeckleRow {
+                    signal: [rows(&field_s.re, b_n, ipn), rows(&field_s.im, b_n, ipn)],
+                    noise: [rows(&field_n.re, b_n, ipn), rows(&field_n.im, b_n, ipn)],
+                    taps: [(c, norm), (cn, norm_n)],
+                    dif: &dif[cells.clone()],
+                    gain: &gain,
+                };
+                row.detect(out);
                 // Specular glints fluctuate as Gamma(4); most cells hold none (no draw).
                 for (o, &sp) in out.iter_mut().zip(&spe[cells]) {
                     if sp > 0.0 {
@@ -1188,7 +1280,12 @@ impl Radar {
     pub fn compress(&self, p: f64) -> u8 {
         let cfg = &self.config;
         let db_above_floor = if cfg.integer_levels {
-            let n = libm::floor(p / self.level_power);
+            let levels = p / self.level_power;
+            if (0.0..LEVEL_TABLE as f64).contains(&levels) {
+                // `levels as usize` is `floor(levels)` here; the table holds what follows.
+                return self.level_byte[levels as usize];
+            }
+            let n = libm::floor(levels);
             if n < 1.0 {
                 0.0
             } else if n < LEVEL_TABLE as f64 {
@@ -1199,13 +1296,18 @@ impl Radar {
         } else {
             10.0 * libm::log10(p) - cfg.floor_db
         };
-        libm::round((db_above_floor / cfg.span_db).clamp(0.0, 1.0) * 255.0) as u8
+        byte_of_db(db_above_floor, cfg.span_db)
     }
 
     /// Linear power of an 8-bit value (the inverse of the log compression, to within a step).
     pub fn byte_to_power(&self, v: u8) -> f64 {
         db(self.config.floor_db + v as f64 / 255.0 * self.config.span_db)
     }
+}
+
+/// The 8-bit value of a power `db_above_floor` dB above the floor, over `span_db`.
+fn byte_of_db(db_above_floor: f64, span_db: f64) -> u8 {
+    libm::round((db_above_floor / span_db).clamp(0.0, 1.0) * 255.0) as u8
 }
 
 /// Taps (unit energy) of the Gaussian smoothing that gives speckle a correlation length of
@@ -1241,7 +1343,7 @@ impl ComplexField {
 /// row by `taps` (a white field, drawn into `white`, convolved with them).
 fn correlated_field(
     rng: &mut SimRng,
-    taps: &[f64],
+    taps: &[f32],
     white: &mut ComplexField,
     re: &mut [f32],
     im: &mut [f32],
@@ -1250,20 +1352,101 @@ fn correlated_field(
     let width = n + taps.len() - 1;
     white.re.resize(width, 0.0);
     white.im.resize(width, 0.0);
-    for (wr, wi) in white.re.iter_mut().zip(white.im.iter_mut()) {
-        let (a, b) = rng.normal_pair();
-        *wr = (a * std::f64::consts::FRAC_1_SQRT_2) as f32;
-        *wi = (b * std::f64::consts::FRAC_1_SQRT_2) as f32;
+    rng.fill_normal_pairs_f32(std::f64::consts::FRAC_1_SQRT_2, &mut white.re, &mut white.im);
+    convolve(taps, &white.re, re);
+    convolve(taps, &white.im, im);
+}
+
+/// Outputs computed at once by [`convolve`]: held in registers while the taps stream past.
+const CONVOLVE_BLOCK: usize = 32;
+
+/// `out[k] = sum_j taps[j] src[k + j]`, summed from `0.0` in the order of `j` (each output's
+/// additions in the same order however the loop is blocked, so the same bits on every target;
+/// Rust never fuses a product and a sum into one `fma`).
+fn convolve(taps: &[f32], src: &[f32], out: &mut [f32]) {
+    assert!(src.len() + 1 >= out.len() + taps.len());
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU has AVX.
+        return unsafe { convolve_avx(taps, src, out) };
     }
-    re.fill(0.0);
-    im.fill(0.0);
-    for (j, &t) in taps.iter().enumerate() {
-        let t = t as f32;
-        for (o, w) in re.iter_mut().zip(&white.re[j..j + n]) {
-            *o += t * w;
+    convolve_blocks(taps, src, out)
+}
+
+/// [`convolve`] compiled with 8-lane vectors (the same operations, in the same order).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn convolve_avx(taps: &[f32], src: &[f32], out: &mut [f32]) {
+    convolve_blocks(taps, src, out)
+}
+
+#[inline(always)]
+fn convolve_blocks(taps: &[f32], src: &[f32], out: &mut [f32]) {
+    const L: usize = CONVOLVE_BLOCK;
+    let blocks = out.len() / L;
+    for k in 0..blocks {
+        let mut acc = [0.0f32; L];
+        for (j, &t) in taps.iter().enumerate() {
+            let w: &[f32; L] = src[k * L + j..k * L + j + L].try_into().unwrap();
+            for l in 0..L {
+                acc[l] += t * w[l];
+            }
         }
-        for (o, w) in im.iter_mut().zip(&white.im[j..j + n]) {
-            *o += t * w;
+        out[k * L..(k + 1) * L].copy_from_slice(&acc);
+    }
+    for k in blocks * L..out.len() {
+        let mut acc = 0.0f32;
+        for (j, &t) in taps.iter().enumerate() {
+            acc += t * src[k + j];
+        }
+        out[k] = acc;
+    }
+}
+
+/// One azimuth's detection with speckle: its rows of the signal's and the noise's fields (real
+/// and imaginary planes, each as `[this, previous, next]` azimuth), their azimuth taps and
+/// norms, the diffuse power and the noise's amplitude per bin.
+struct SpeckleRow<'a> {
+    signal: [[&'a [f32]; 3]; 2],
+    noise: [[&'a [f32]; 3]; 2],
+    taps: [(f32, f32); 2],
+    dif: &'a [f64],
+    gain: &'a [f32],
+}
+
+impl SpeckleRow<'_> {
+    /// `out[b] = |sqrt(dif) z + g w|^2`, with `z` and `w` the signal's and noise's fields mixed
+    /// across azimuth as `(h + tap (p + n)) norm`.
+    fn detect(&self, out: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX.
+            return unsafe { self.detect_avx(out) };
+        }
+        self.detect_lanes(out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn detect_avx(&self, out: &mut [f32]) {
+        self.detect_lanes(out)
+    }
+
+    #[inline(always)]
+    fn detect_lanes(&self, out: &mut [f32]) {
+        let n = out.len();
+        let [[sr, sr_p, sr_n], [si, si_p, si_n]] = self.signal.map(|r| r.map(|p| &p[..n]));
+        let [[nr, nr_p, nr_n], [ni, ni_p, ni_n]] = self.noise.map(|r| r.map(|p| &p[..n]));
+        let [(c, norm), (cn, norm_n)] = self.taps;
+        let (dif, gain) = (&self.dif[..n], &self.gain[..n]);
+        for b in 0..n {
+            let zr = (sr[b] + c * (sr_p[b] + sr_n[b])) * norm;
+            let zi = (si[b] + c * (si_p[b] + si_n[b])) * norm;
+            let wr = (nr[b] + cn * (nr_p[b] + nr_n[b])) * norm_n;
+            let wi = (ni[b] + cn * (ni_p[b] + ni_n[b])) * norm_n;
+            let a = (dif[b] as f32).sqrt();
+            let (re, im) = (a * zr + gain[b] * wr, a * zi + gain[b] * wi);
+            out[b] = re * re + im * im;
         }
     }
 }

@@ -69,15 +69,40 @@ impl SimRng {
 
     /// Standard normal (Ziggurat: see the module doc).
     pub fn normal(&mut self) -> f64 {
+        self.normal_with(ziggurat())
+    }
+
+    /// Fills `re[k]` and `im[k]` with `(a * scale) as f32` and `(b * scale) as f32` for
+    /// `(a, b)` [`SimRng::normal_pair`] after pair: the same draws in the same order, without a
+    /// call and a table look-up per normal (the speckle fields draw millions a frame).
+    pub fn fill_normal_pairs_f32(&mut self, scale: f64, re: &mut [f32], im: &mut [f32]) {
         let z = ziggurat();
+        for (r, i) in re.iter_mut().zip(im.iter_mut()) {
+            let a = self.normal_with(z);
+            let b = self.normal_with(z);
+            *r = (a * scale) as f32;
+            *i = (b * scale) as f32;
+        }
+    }
+
+    /// A normal from the Ziggurat `z`: the rectangle's fast path inline, the rest out of line.
+    #[inline(always)]
+    fn normal_with(&mut self, z: &Ziggurat) -> f64 {
+        // One draw gives the layer (its low 7 bits) and a uniform in (-1, 1) (its high 53).
+        let bits = self.0.next_u64();
+        let layer = (bits & 0x7F) as usize;
+        let u = 2.0 * unit_from_high_bits(bits) - 1.0;
+        if u.abs() < z.ratio[layer] {
+            return u * z.x[layer];
+        }
+        self.normal_rejected(z, layer, u)
+    }
+
+    /// The Ziggurat's steps after a draw `(layer, u)` fell outside its layer's rectangle (1 %).
+    #[cold]
+    #[inline(never)]
+    fn normal_rejected(&mut self, z: &Ziggurat, mut layer: usize, mut u: f64) -> f64 {
         loop {
-            // One draw gives the layer (its low 7 bits) and a uniform in (-1, 1) (its high 53).
-            let bits = self.0.next_u64();
-            let layer = (bits & 0x7F) as usize;
-            let u = 2.0 * unit_from_high_bits(bits) - 1.0;
-            if u.abs() < z.ratio[layer] {
-                return u * z.x[layer];
-            }
             if layer == 0 {
                 return self.normal_tail(u < 0.0);
             }
@@ -87,6 +112,12 @@ impl SimRng {
             let f1 = libm::exp(-0.5 * (z.x[layer + 1] * z.x[layer + 1] - x * x));
             if f1 + self.uniform() * (f0 - f1) < 1.0 {
                 return x;
+            }
+            let bits = self.0.next_u64();
+            layer = (bits & 0x7F) as usize;
+            u = 2.0 * unit_from_high_bits(bits) - 1.0;
+            if u.abs() < z.ratio[layer] {
+                return u * z.x[layer];
             }
         }
     }

@@ -185,7 +185,9 @@ impl Object {
         let mut normal = [0.0, 0.0];
         for k in 0..n {
             let a = self.footprint[k];
-            let b = self.footprint[(k + 1) % n];
+            // The next vertex, wrapping (without a division per edge: a ray meets every
+            // footprint near it).
+            let b = self.footprint[if k + 1 < n { k + 1 } else { 0 }];
             // Outward normal of a counter-clockwise edge.
             let nx = b[1] - a[1];
             let ny = a[0] - b[0];
