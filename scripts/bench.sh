@@ -19,3 +19,5 @@ echo "== download sizes (bytes raw / gzip -9)"
 for f in pkg/radar_ism_bg.wasm pkg-webgpu/radar_ism_bg.wasm pkg-node/radar_ism_bg.wasm www/models/*.bpk; do
   [ -f "$f" ] && echo "$f: $(stat -c %s "$f") / $(gzip -9c "$f" | wc -c)"
 done
+echo "== the training peer: PyTorch on the twin of the same training step (scripts/train_bench.sh)"
+bash scripts/train_bench.sh fast 4 4

@@ -323,6 +323,10 @@ enum Command {
         /// Only points at or after this many frames seen (e.g. to look at a fine-tune).
         #[arg(long, default_value_t = 0.0)]
         from_frames: f64,
+        /// The horizontal axis: frames seen, or seconds of training (to compare trainers at
+        /// equal wall time).
+        #[arg(long, value_enum, default_value_t = PlotAxis::Frames)]
+        against: PlotAxis,
     },
     /// Train the deep ISM on frames generated on the fly (resumes from OUT/checkpoint).
     Train {
@@ -373,6 +377,10 @@ enum Command {
         /// weak clutter, a wider beam), the labels unchanged.
         #[arg(long)]
         augment: bool,
+        /// How gradients are computed: cpu (written out for the CPU, the default) or
+        /// autodiff (burn's, over the tensor path).
+        #[arg(long, default_value = "cpu")]
+        trainer: radar_ism::train::Trainer,
     },
 }
 
@@ -1682,11 +1690,29 @@ fn read_metrics(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
     Ok(cols)
 }
 
-fn plot_training(metrics: &[PathBuf], out: &Path, from_frames: f64) -> Result<()> {
+/// What `plot-training` draws its curves against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum PlotAxis {
+    /// Frames seen (`frames_seen`).
+    Frames,
+    /// Seconds of training, across resumes (`elapsed_s`).
+    Seconds,
+}
+
+fn plot_training(
+    metrics: &[PathBuf],
+    out: &Path,
+    from_frames: f64,
+    against: PlotAxis,
+) -> Result<()> {
     let mut loss = Vec::new();
     let mut val = Vec::new();
+    let (x_column, x_label) = match against {
+        PlotAxis::Frames => ("frames_seen", "frames seen"),
+        PlotAxis::Seconds => ("elapsed_s", "seconds of training"),
+    };
     for path in metrics {
-        let c = read_metrics(path, &["frames_seen", "loss", "val_occupied_iou"])?;
+        let c = read_metrics(path, &["frames_seen", "loss", "val_occupied_iou", x_column])?;
         // runs/NAME/metrics.csv is named NAME, www/models/NAME.metrics.csv too.
         let stem =
             path.file_stem().and_then(|s| s.to_str()).unwrap_or("run").trim_end_matches(".metrics");
@@ -1696,18 +1722,14 @@ fn plot_training(metrics: &[PathBuf], out: &Path, from_frames: f64) -> Result<()
             _ => stem.to_string(),
         };
         // Batches of 4 make the logged loss noisy: an exponential moving average over ~10 logs.
-        let points: Vec<(f64, f64)> = c[0].iter().copied().zip(c[1].iter().copied()).collect();
-        let smoothed = radar_ism::plots::moving_average(&points, 0.1);
-        loss.push((
-            name.clone(),
-            smoothed.into_iter().filter(|&(x, _)| x >= from_frames).collect(),
-        ));
+        let kept: Vec<usize> = (0..c[0].len()).filter(|&i| c[0][i] >= from_frames).collect();
+        let points: Vec<(f64, f64)> = kept.iter().map(|&i| (c[3][i], c[1][i])).collect();
+        loss.push((name.clone(), radar_ism::plots::moving_average(&points, 0.1)));
         val.push((
             name,
-            c[0].iter()
-                .zip(&c[2])
-                .filter(|&(&x, y)| y.is_finite() && x >= from_frames)
-                .map(|(&x, &y)| (x, y))
+            kept.iter()
+                .filter(|&&i| c[2][i].is_finite())
+                .map(|&i| (c[3][i], c[2][i]))
                 .collect::<Vec<_>>(),
         ));
     }
@@ -1717,7 +1739,7 @@ fn plot_training(metrics: &[PathBuf], out: &Path, from_frames: f64) -> Result<()
     let left = radar_ism::plots::training_curves(
         &as_curves(&loss),
         "training loss, eq. (final_loss) (moving average)",
-        "frames seen",
+        x_label,
         "loss",
     )?;
     // A run's first rows come before its first validation (`train` writes NaN there).
@@ -1725,7 +1747,7 @@ fn plot_training(metrics: &[PathBuf], out: &Path, from_frames: f64) -> Result<()
         let right = radar_ism::plots::training_curves(
             &as_curves(&val),
             "validation occupied IoU",
-            "frames seen",
+            x_label,
             "IoU",
         )?;
         figures::Picture::row(&[left, right])?
@@ -2286,8 +2308,8 @@ fn run(cli: Cli) -> Result<()> {
                 serde_json::to_string_pretty(&plan).map_err(|e| Error::data(e.to_string()))?
             );
         }
-        Command::PlotTraining { metrics, out, from_frames } => {
-            plot_training(&metrics, &out, from_frames)?
+        Command::PlotTraining { metrics, out, from_frames, against } => {
+            plot_training(&metrics, &out, from_frames, against)?
         }
         Command::Train {
             variant,
@@ -2305,6 +2327,7 @@ fn run(cli: Cli) -> Result<()> {
             data,
             data_fraction,
             augment,
+            trainer,
         } => {
             let mut cfg =
                 radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);
@@ -2319,6 +2342,7 @@ fn run(cli: Cli) -> Result<()> {
             cfg.data = data;
             cfg.data_fraction = data_fraction;
             cfg.augment = augment;
+            cfg.trainer = trainer;
             let w = radar_ism::train::train(&cfg, &out)?;
             radar_ism::note!("weights written to {}", w.display());
         }

@@ -94,13 +94,27 @@ pub fn weighted_bce_logits<const D: usize>(z: Tensor<D>, y: Tensor<D>, alpha: f6
 /// Eq. (final_loss) for a batch, with `L` fresh reparameterised samples.
 pub fn variational_loss(out: &IsmOutput, t: &Targets, cfg: &LossConfig) -> LossParts {
     let [b, _, h, w] = out.mu.dims();
+    let eps = Tensor::<5>::random(
+        [cfg.samples, b, 1, h, w],
+        Distribution::Normal(0.0, 1.0),
+        &out.mu.device(),
+    );
+    variational_loss_with_noise(out, t, cfg, eps)
+}
+
+/// [`variational_loss`] with the reparameterisation noise given: `eps` is `[L, batch, 1, H, W]`
+/// (the CPU trainer's is [`crate::model::grad::loss_noise`]).
+pub fn variational_loss_with_noise(
+    out: &IsmOutput,
+    t: &Targets,
+    cfg: &LossConfig,
+    eps: Tensor<5>,
+) -> LossParts {
+    let [b, _, h, w] = out.mu.dims();
     let hw = (h * w) as f64;
-    let l = cfg.samples;
-    let device = out.mu.device();
     // Samples: [L, batch, 1, H, W] broadcast against [1, batch, 1, H, W].
     let mu = out.mu.clone().unsqueeze::<5>();
     let gamma = out.gamma.clone().unsqueeze::<5>();
-    let eps = Tensor::<5>::random([l, b, 1, h, w], Distribution::Normal(0.0, 1.0), &device);
     let z = mu.add(gamma.mul(eps));
     let y = t.occupied.clone().unsqueeze::<5>();
     let bce = weighted_bce_logits(z, y, cfg.alpha).mean_dim(0); // [1, batch, 1, H, W]

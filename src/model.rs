@@ -30,6 +30,8 @@ use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 mod cpu;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod grad;
 pub mod input;
 pub mod plan;
 
@@ -638,7 +640,7 @@ impl Ism {
         let (h, w) = (self.config.cartesian.height, self.config.cartesian.width);
         let (mut mu, mut gamma) = (Vec::with_capacity(b * h * w), Vec::with_capacity(b * h * w));
         for s in scans.chunks_exact(a * r) {
-            let maps = net.forward(&self.plan, &samplers, s);
+            let maps = net.forward(&self.plan, &samplers, s, None);
             mu.extend_from_slice(&maps.mu);
             gamma.extend_from_slice(&maps.gamma);
         }
@@ -814,6 +816,17 @@ pub fn scans_to_tensor(
     device: &Device,
 ) -> crate::Result<Tensor<4>> {
     let polar = &config.polar;
+    let data = scans_to_input(scans, config)?;
+    Ok(Tensor::from_data(
+        TensorData::new(data, [scans.len(), 1, polar.azimuths, polar.range_bins]),
+        device,
+    ))
+}
+
+/// [`scans_to_tensor`]'s values on the host, `batch x azimuths x range_bins` (what the CPU
+/// trainer reads, [`Ism::train_step_cpu`]).
+pub fn scans_to_input(scans: &[&PolarScan], config: &IsmConfig) -> crate::Result<Vec<f32>> {
+    let polar = &config.polar;
     if scans.is_empty() {
         return Err(Error::data("empty batch: expected at least one scan"));
     }
@@ -836,10 +849,7 @@ pub fn scans_to_tensor(
             InputMode::NoiseFloor => data.extend(input::normalise(s)),
         }
     }
-    Ok(Tensor::from_data(
-        TensorData::new(data, [scans.len(), 1, polar.azimuths, polar.range_bins]),
-        device,
-    ))
+    Ok(data)
 }
 
 #[cfg(test)]

@@ -39,7 +39,7 @@ thread_local! {
 
 /// A buffer of `len` floats, from [`SCRATCH`] when one is large enough: its contents are
 /// whatever was there (callers overwrite every element).
-fn take(len: usize) -> Vec<f32> {
+pub(super) fn take(len: usize) -> Vec<f32> {
     let reused = SCRATCH.with_borrow_mut(|pool| {
         let best = pool
             .iter()
@@ -57,12 +57,12 @@ fn take(len: usize) -> Vec<f32> {
 }
 
 /// Returns a buffer to [`SCRATCH`].
-fn give(v: Vec<f32>) {
+pub(super) fn give(v: Vec<f32>) {
     SCRATCH.with_borrow_mut(|pool| pool.push(v));
 }
 
 /// Runs `f` on each of `items`: on rayon's threads natively, in turn in wasm.
-fn for_each<T: Send>(items: impl IntoIterator<Item = T>, f: impl Fn(T) + Sync + Send) {
+pub(super) fn for_each<T: Send>(items: impl IntoIterator<Item = T>, f: impl Fn(T) + Sync + Send) {
     #[cfg(not(target_arch = "wasm32"))]
     {
         use rayon::prelude::*;
@@ -73,11 +73,11 @@ fn for_each<T: Send>(items: impl IntoIterator<Item = T>, f: impl Fn(T) + Sync + 
 }
 
 /// A stack of zero-initialised padded planes: `channels x rows x stride`.
-struct Padded {
-    data: Vec<f32>,
-    channels: usize,
-    rows: usize,
-    stride: usize,
+pub(super) struct Padded {
+    pub(super) data: Vec<f32>,
+    pub(super) channels: usize,
+    pub(super) rows: usize,
+    pub(super) stride: usize,
 }
 
 impl Drop for Padded {
@@ -89,18 +89,18 @@ impl Drop for Padded {
 impl Padded {
     /// Planes whose contents are undefined until [`Padded::fill`] or
     /// [`Padded::fill_upsampled`] writes each channel, borders included.
-    fn new(channels: usize, rows: usize, stride: usize) -> Self {
+    pub(super) fn new(channels: usize, rows: usize, stride: usize) -> Self {
         Self { data: take(channels * rows * stride), channels, rows, stride }
     }
 
-    fn plane_len(&self) -> usize {
+    pub(super) fn plane_len(&self) -> usize {
         self.rows * self.stride
     }
 
     /// Copies `src` (`channels x h x w`) into channels `c0..`, offset by `pad` rows and columns,
     /// zeros around it; with `circular_rows` the `pad` rows above and below wrap around instead
     /// (the azimuth axis).
-    fn fill(
+    pub(super) fn fill(
         &mut self,
         c0: usize,
         src: &[f32],
@@ -137,7 +137,14 @@ impl Padded {
 
     /// Copies `src` (`channels x h x w`) upsampled 2x (nearest) into channels `c0..`, offset
     /// by `pad`, zeros around it.
-    fn fill_upsampled(&mut self, c0: usize, src: &[f32], h: usize, w: usize, pad: usize) {
+    pub(super) fn fill_upsampled(
+        &mut self,
+        c0: usize,
+        src: &[f32],
+        h: usize,
+        w: usize,
+        pad: usize,
+    ) {
         let (plane, stride) = (self.plane_len(), self.stride);
         for (c, s) in src.chunks_exact(h * w).enumerate() {
             let dst = &mut self.data[(c0 + c) * plane..(c0 + c + 1) * plane];
@@ -180,7 +187,23 @@ impl Layer {
             return None;
         }
         let data = w.into_data();
-        let src = data.as_slice::<f32>().ok()?;
+        let bias = match &conv.bias {
+            Some(b) => b.val().into_data().as_slice::<f32>().ok()?.to_vec(),
+            None => vec![0.0; c_out],
+        };
+        Some(Self::from_weights(data.as_slice::<f32>().ok()?, bias, c_in, k, portable))
+    }
+
+    /// A layer from burn's weight layout, `[c_out][c_in][k][k]` (`c_out` is `bias.len()`).
+    pub(super) fn from_weights(
+        src: &[f32],
+        bias: Vec<f32>,
+        c_in: usize,
+        k: usize,
+        portable: bool,
+    ) -> Self {
+        let c_out = bias.len();
+        debug_assert_eq!(src.len(), c_out * c_in * k * k);
         let blocks = c_out.div_ceil(OB);
         let mut weights = vec![0f32; blocks * c_in * k * k * OB];
         for o in 0..c_out {
@@ -192,22 +215,18 @@ impl Layer {
                 }
             }
         }
-        let bias = match &conv.bias {
-            Some(b) => b.val().into_data().as_slice::<f32>().ok()?.to_vec(),
-            None => vec![0.0; c_out],
-        };
-        Some(Self { weights, bias, c_in, c_out, k, portable })
+        Self { weights, bias, c_in, c_out, k, portable }
     }
 
     /// The scratch buffer this layer reads for an `h x w` output: `k - 1` rows and columns of
     /// padding, rows wide enough for whole strips.
-    fn padded_input(&self, h: usize, w: usize) -> Padded {
+    pub(super) fn padded_input(&self, h: usize, w: usize) -> Padded {
         Padded::new(self.c_in, h + self.k - 1, w.div_ceil(MAX_STRIP) * MAX_STRIP + self.k - 1)
     }
 
     /// `out[o][y][x] = act(bias[o] + sum w[o][c][i][j] src[c][y + i][x + j])` for an `h x w`
     /// output (`c_out x h x w`), with ReLU when `relu`.
-    fn forward(&self, src: &Padded, h: usize, w: usize, relu: bool) -> Vec<f32> {
+    pub(super) fn forward(&self, src: &Padded, h: usize, w: usize, relu: bool) -> Vec<f32> {
         debug_assert_eq!(src.channels, self.c_in);
         debug_assert!(src.rows >= h + self.k - 1);
         let mut out = take(self.c_out * h * w);
@@ -254,6 +273,52 @@ impl Layer {
     }
 }
 
+// What only the CPU trainer (`model::grad`, native) asks of a layer.
+#[cfg(not(target_arch = "wasm32"))]
+impl Layer {
+    /// The weight of output `o`, input `c`, tap `t` (`i * k + j`).
+    fn weight(&self, o: usize, c: usize, t: usize) -> f32 {
+        self.weights[(((o / OB) * self.c_in + c) * self.k * self.k + t) * OB + o % OB]
+    }
+
+    /// The layer whose forward pass is this one's gradient with respect to its input: inputs
+    /// and outputs swapped, the kernel turned by 180 degrees, no bias. For a stride-1 layer
+    /// padded to keep its size, circularly or with zeros, the adjoint of the convolution is
+    /// the same convolution of the output's gradient, padded the same way, with that kernel.
+    pub(super) fn adjoint(&self) -> Self {
+        let (k, kk) = (self.k, self.k * self.k);
+        let mut src = vec![0f32; self.c_out * self.c_in * kk];
+        for c in 0..self.c_in {
+            for o in 0..self.c_out {
+                for t in 0..kk {
+                    src[(c * self.c_out + o) * kk + (kk - 1 - t)] = self.weight(o, c, t);
+                }
+            }
+        }
+        Self::from_weights(&src, vec![0.0; self.c_in], self.c_out, k, self.portable)
+    }
+
+    /// Input channels.
+    pub(super) fn c_in(&self) -> usize {
+        self.c_in
+    }
+
+    /// Output channels.
+    pub(super) fn c_out(&self) -> usize {
+        self.c_out
+    }
+
+    /// Kernel size.
+    pub(super) fn k(&self) -> usize {
+        self.k
+    }
+
+    /// Whether the plain-loop kernels are forced.
+    pub(super) fn portable(&self) -> bool {
+        self.portable
+    }
+}
+
 /// Rows per task: enough tasks to keep two threads busy (natively), few enough to amortise.
 fn band_rows(h: usize, blocks: usize) -> usize {
     let wanted_tasks = 8usize.div_ceil(blocks).max(1);
@@ -261,7 +326,7 @@ fn band_rows(h: usize, blocks: usize) -> usize {
 }
 
 #[cfg(target_arch = "x86_64")]
-fn has_avx2_fma() -> bool {
+pub(super) fn has_avx2_fma() -> bool {
     std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
 }
 
@@ -471,7 +536,7 @@ pub(super) fn pool2(src: &[f32], h: usize, w: usize) -> Vec<f32> {
 /// first interleaved (`[azimuth][range][channel]`), so that each of a cell's four neighbours is
 /// one cache line of all its channels rather than one line per channel, and the bilinear table
 /// is read once for all channels.
-fn resample(s: &PolarToCartesian, src: &[f32]) -> Vec<f32> {
+pub(super) fn resample(s: &PolarToCartesian, src: &[f32]) -> Vec<f32> {
     let n = s.cartesian.len();
     let m = s.polar.len();
     let channels = src.len() / m;
@@ -517,19 +582,75 @@ pub(super) struct Maps {
     pub(super) gamma: Vec<f32>,
 }
 
+/// What a training pass keeps of a forward pass for its backward pass: each convolution's
+/// padded input (its weights' gradient reads it) and activated output (the ReLU's mask, and
+/// the pooling's choice), and the head's raw output (softplus' slope).
+#[derive(Default)]
+pub(super) struct Tape {
+    /// Per encoder convolution, in order.
+    pub(super) encoder: Vec<Recorded>,
+    /// Per decoder convolution, in order.
+    pub(super) decoder: Vec<Recorded>,
+    /// The head's input.
+    pub(super) head_input: Option<Padded>,
+    /// The head's output: `mu`, then gamma before softplus.
+    pub(super) head_output: Vec<f32>,
+}
+
+/// One convolution as the forward pass ran it.
+#[cfg_attr(target_arch = "wasm32", allow(dead_code))] // only `model::grad` reads it
+pub(super) struct Recorded {
+    pub(super) input: Padded,
+    pub(super) output: Vec<f32>,
+}
+
+impl Drop for Recorded {
+    fn drop(&mut self) {
+        give(std::mem::take(&mut self.output));
+    }
+}
+
+impl Drop for Tape {
+    fn drop(&mut self) {
+        give(std::mem::take(&mut self.head_output));
+    }
+}
+
 impl CpuIsm {
     /// The forward pass of one scan (`azimuths x range_bins`): the plan's steps in the order
-    /// [`Ism::forward_tensor`](super::Ism::forward_tensor) takes them.
+    /// [`Ism::forward_tensor`](super::Ism::forward_tensor) takes them. With a `tape`, what
+    /// the backward pass needs is kept there ([`Tape`]) instead of being reused.
     pub(super) fn forward(
         &self,
         plan: &super::plan::Plan,
         samplers: &[&PolarToCartesian],
         scan: &[f32],
+        mut tape: Option<&mut Tape>,
     ) -> Maps {
         let mut x = take(scan.len());
         for (o, &v) in x.iter_mut().zip(scan) {
             *o = (v - plan.input_offset) * plan.input_scale;
         }
+        // Runs one layer on its filled input, keeping both on the tape when there is one.
+        let mut run = |layer: &Layer,
+                       input: Padded,
+                       h: usize,
+                       w: usize,
+                       relu: bool,
+                       encoder: bool|
+         -> Vec<f32> {
+            let output = layer.forward(&input, h, w, relu);
+            match tape.as_deref_mut() {
+                Some(t) => {
+                    let mut kept = take(output.len());
+                    kept.copy_from_slice(&output);
+                    let kept = Recorded { input, output: kept };
+                    if encoder { t.encoder.push(kept) } else { t.decoder.push(kept) }
+                }
+                None => drop(input),
+            }
+            output
+        };
         let mut layers = self.encoder.iter();
         let mut skips = Vec::with_capacity(plan.encoder.len());
         let (mut h, mut w) = (0, 0);
@@ -543,7 +664,7 @@ impl CpuIsm {
                 let layer = layers.next().expect("encoder layer");
                 let mut input = layer.padded_input(h, w);
                 input.fill(0, &x, h, w, c.kernel / 2, c.circular_rows > 0);
-                give(std::mem::replace(&mut x, layer.forward(&input, h, w, c.relu)));
+                give(std::mem::replace(&mut x, run(layer, input, h, w, c.relu, true)));
             }
             skips.push(resample(sampler, &x));
         }
@@ -565,7 +686,7 @@ impl CpuIsm {
                     }
                     None => input.fill(0, &z, h, w, pad, false),
                 }
-                give(std::mem::replace(&mut z, layer.forward(&input, h, w, c.relu)));
+                give(std::mem::replace(&mut z, run(layer, input, h, w, c.relu, false)));
             }
             below = Some((z, h, w));
         }
@@ -585,7 +706,13 @@ impl CpuIsm {
             }
         });
         let maps = Maps { mu: mu.to_vec(), gamma };
-        give(out);
+        match tape {
+            Some(t) => {
+                t.head_input = Some(input);
+                t.head_output = out;
+            }
+            None => give(out),
+        }
         maps
     }
 }
