@@ -96,6 +96,14 @@ enum Command {
         /// Height band: metres above the lidars (the paper: 1.0).
         #[arg(long, default_value_t = 1.0)]
         band_above: f64,
+        /// Which returns are obstacles: paper (the band above) or map (every return at least
+        /// --obstacle-min-height above the local ground, up to the band's top: kerbs and
+        /// parked cars occupied, for maps; `src/labels.rs`).
+        #[arg(long, default_value = "paper")]
+        rule: radar_ism::labels::RuleKind,
+        /// The map rule's least obstacle height above the ground (m).
+        #[arg(long, default_value_t = 0.25)]
+        obstacle_min_height: f64,
         /// Label only shard K of N (scans split by a hash of their file name; `radar-ism
         /// merge OUT` joins the shards' manifests). `env` takes K from JOB_COMPLETION_INDEX or
         /// SLURM_ARRAY_TASK_ID (0-based) and N from --shards.
@@ -381,6 +389,14 @@ enum Command {
         /// autodiff (burn's, over the tensor path).
         #[arg(long, default_value = "cpu")]
         trainer: radar_ism::train::Trainer,
+        /// The simulated frames' labels: paper (Table I's rule) or map (every obstacle above the
+        /// ground occupied: a model for maps; `label --rule`).
+        #[arg(long, default_value = "paper")]
+        label_rule: radar_ism::labels::RuleKind,
+        /// Simulated validation frames scored after each epoch (more: a steadier choice of the
+        /// best weights, a longer validation).
+        #[arg(long, default_value_t = 24)]
+        validation_frames: usize,
     },
 }
 
@@ -441,16 +457,23 @@ struct DataArgs {
     /// Use the native-resolution Navtech profile (400 x 3768 bins of 0.0438 m).
     #[arg(long)]
     navtech: bool,
+    /// The labels' rule: paper (Table I's) or map (every obstacle above the ground; see
+    /// `label --rule`). Overrides the configuration's `lidar.label_rule`.
+    #[arg(long)]
+    label_rule: Option<radar_ism::labels::RuleKind>,
 }
 
 impl DataArgs {
     fn dataset(&self) -> Result<Dataset> {
-        let config = match &self.config {
+        let mut config: SimConfig = match &self.config {
             Some(p) => serde_json::from_slice(&radar_ism::error::read_file(p)?)
                 .map_err(|e| Error::data(format!("{}: {e}", p.display())))?,
             None if self.navtech => SimConfig::navtech(),
             None => SimConfig::default(),
         };
+        if let Some(rule) = self.label_rule {
+            config.lidar.label_rule = rule;
+        }
         if self.count == 0 || self.count > 10_000_000 {
             return Err(Error::param("count", "an integer in [1, 1e7]", self.count));
         }
@@ -554,7 +577,7 @@ fn label(
     src: &Path,
     out: &Path,
     sweeps: usize,
-    (band_below, band_above): (f64, f64),
+    rule: radar_ism::labels::LabelRule,
     shard: radar_ism::shards::Shard,
     calib: Option<&Path>,
 ) -> Result<()> {
@@ -562,11 +585,11 @@ fn label(
     if !(1..=16).contains(&sweeps) {
         return Err(Error::param("sweeps", "an integer in [1, 16]", sweeps));
     }
+    rule.validate()?;
     let cfg = SimConfig::default();
-    let mut options = LabelOptions::paper(cfg.polar.max_range_m());
+    let mut options = LabelOptions::paper(rule.radar_range_m);
     options.sweeps = sweeps;
-    options.rule.band_below_m = band_below;
-    options.rule.band_above_m = band_above;
+    options.rule = rule;
     // One drive, or a folder of drives (each into its own folder under `out`).
     let open = |dir: &Path| Drive::open_with(kind, dir, calib);
     let drives: Vec<(PathBuf, PathBuf)> = match open(src) {
@@ -2221,6 +2244,8 @@ fn run(cli: Cli) -> Result<()> {
             sweeps,
             band_below,
             band_above,
+            rule,
+            obstacle_min_height,
             shard,
             shards,
             calib,
@@ -2230,8 +2255,14 @@ fn run(cli: Cli) -> Result<()> {
             } else {
                 shard.parse()?
             };
-            let band = (band_below, band_above);
-            label(dataset, &src, &out, sweeps, band, shard, calib.as_deref())?
+            let rule = radar_ism::labels::LabelRule {
+                kind: rule,
+                obstacle_min_height_m: obstacle_min_height,
+                band_below_m: band_below,
+                band_above_m: band_above,
+                ..radar_ism::labels::LabelRule::paper(SimConfig::default().polar.max_range_m())
+            };
+            label(dataset, &src, &out, sweeps, rule, shard, calib.as_deref())?
         }
         Command::Merge { dir } => merge(&dir)?,
         Command::TuneBaselines { count, seed, out } => tune_baselines(count, seed, &out)?,
@@ -2328,6 +2359,8 @@ fn run(cli: Cli) -> Result<()> {
             data_fraction,
             augment,
             trainer,
+            label_rule,
+            validation_frames,
         } => {
             let mut cfg =
                 radar_ism::train::TrainConfig::new(radar_ism::model::IsmConfig::variant(&variant)?);
@@ -2343,6 +2376,8 @@ fn run(cli: Cli) -> Result<()> {
             cfg.data_fraction = data_fraction;
             cfg.augment = augment;
             cfg.trainer = trainer;
+            cfg.sim.lidar.label_rule = label_rule;
+            cfg.validation_frames = validation_frames;
             let w = radar_ism::train::train(&cfg, &out)?;
             radar_ism::note!("weights written to {}", w.display());
         }

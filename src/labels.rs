@@ -13,6 +13,19 @@
 //! - cells behind the last return are unobserved (`o = 0`), and so is everything beyond the
 //!   radar's reach (the radar cannot see there, so no label can teach it anything).
 //!
+//! Beside the paper's rule, [`RuleKind::Map`] labels what a map is built from. The paper's band
+//! starts 1.2 m above the ground, so its lidar passes over kerbs, bollards, low walls and most
+//! of a parked car (the radar's beam does not: its elevation beam reaches the ground within a
+//! few metres) and the paper's labels call those cells free: a map fused from them drives a
+//! robot into kerbside cars. The map rule counts every return at least
+//! [`LabelRule::obstacle_min_height_m`] above the local ground (and at most
+//! [`LabelRule::band_above_m`] above the lidars, as the paper's) as an obstacle, so a cell is
+//! free only in front of the nearest object of any height the lidar saw on that azimuth. The
+//! local ground under a return is the lowest return within [`GROUND_WINDOW_M`] of it, capped at
+//! a road's steepest grade from the ground near the vehicle: no dataset's ground height is
+//! assumed, so the rule works for real drives on sloped streets as for the simulator's flat
+//! town. Everything else (ray tracing, partial and unobserved cells) is the paper's.
+//!
 //! Choices the paper leaves open, named here: the ray tracing runs on
 //! [`LabelRule::azimuths`] azimuth bins (720: 0.5 deg, about the beam spacing of two HDL-32E
 //! lidars at the grid's far corners); a cell counts as in front of the first return when its
@@ -56,9 +69,55 @@ pub fn check_binary(name: &str, values: &[u8]) -> Result<()> {
     }
 }
 
+/// Which lidar returns count as obstacles.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RuleKind {
+    /// The paper's (section IV-A): returns in a height band about the lidars. Table I is
+    /// scored with it.
+    #[default]
+    Paper,
+    /// For maps: every return above the local ground up to the band's top (module doc).
+    Map,
+}
+
+impl std::str::FromStr for RuleKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "map" => Ok(Self::Map),
+            _ => Err(Error::param("label rule", "paper or map", s)),
+        }
+    }
+}
+
+impl std::fmt::Display for RuleKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Paper => "paper",
+            Self::Map => "map",
+        })
+    }
+}
+
+/// Half-width (m) of the square around a return whose lowest return is its local ground
+/// ([`RuleKind::Map`]): wide enough to reach the road beside a parked car or a wall's foot.
+pub const GROUND_WINDOW_M: f64 = 2.5;
+
+/// The steepest grade (rise over run) the map rule allows the ground between the vehicle and a
+/// return: a wall seen only above its foot is not taken for ground. Public roads stay within
+/// about 15 %.
+pub const MAX_GROUND_GRADE: f64 = 0.15;
+
 /// The labelling rule's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LabelRule {
+    /// Which returns are obstacles: the paper's band or the map rule.
+    pub kind: RuleKind,
+    /// [`RuleKind::Map`]: the least height (m) above the local ground of an obstacle's return
+    /// (the simulator's truth counts objects from 0.25 m up).
+    pub obstacle_min_height_m: f64,
     /// Lower edge of the height band, metres below the lidars (the paper: 0.7 m below the roof).
     pub band_below_m: f64,
     /// Upper edge of the height band, metres above the lidars (the paper: 1 m above the roof).
@@ -70,6 +129,42 @@ pub struct LabelRule {
 }
 
 impl LabelRule {
+    /// The paper's rule (section V): band 0.7 m below to 1 m above the lidars, 720 azimuths.
+    pub fn paper(radar_range_m: f64) -> Self {
+        Self {
+            kind: RuleKind::Paper,
+            obstacle_min_height_m: 0.25,
+            band_below_m: 0.7,
+            band_above_m: 1.0,
+            azimuths: 720,
+            radar_range_m,
+        }
+    }
+
+    /// The obstacle returns of `points` (sensor frame: x forward, y right, z up from the
+    /// lidars; metres) projected to the ground plane, the input of [`from_points`]: the
+    /// paper's band, or the map rule's returns above the local ground (module doc).
+    pub fn obstacles(&self, points: &[[f64; 3]]) -> Vec<[f32; 2]> {
+        match self.kind {
+            RuleKind::Paper => points
+                .iter()
+                .filter(|p| self.in_band(p[2]))
+                .map(|p| [p[0] as f32, p[1] as f32])
+                .collect(),
+            RuleKind::Map => {
+                let ground = LocalGround::new(points);
+                points
+                    .iter()
+                    .filter(|p| {
+                        p[2] <= self.band_above_m
+                            && p[2] - ground.under(p) >= self.obstacle_min_height_m
+                    })
+                    .map(|p| [p[0] as f32, p[1] as f32])
+                    .collect()
+            }
+        }
+    }
+
     /// Whether a return `height_m` above (negative: below) the lidars is in the band.
     pub fn in_band(&self, height_m: f64) -> bool {
         height_m >= -self.band_below_m && height_m <= self.band_above_m
@@ -83,6 +178,15 @@ impl LabelRule {
                 "band",
                 "0 to 10 metres below and above the lidars",
                 format!("{} / {}", self.band_below_m, self.band_above_m),
+            ));
+        }
+        if !(self.obstacle_min_height_m.is_finite()
+            && (0.05..=2.0).contains(&self.obstacle_min_height_m))
+        {
+            return Err(Error::param(
+                "obstacle min height",
+                "0.05 to 2 metres above the ground",
+                self.obstacle_min_height_m,
             ));
         }
         if !(8..=16_384).contains(&self.azimuths) {
@@ -99,6 +203,89 @@ impl LabelRule {
     }
 }
 
+/// The ground under a point cloud: the lowest return of each cell of a coarse square grid
+/// about the sensor, spread over [`GROUND_WINDOW_M`] by a separable minimum filter.
+struct LocalGround {
+    /// Cells per side.
+    side: usize,
+    /// Metres from the grid's corner to the sensor, along x and y.
+    half_m: f64,
+    /// Per cell the lowest return within the window (infinite where none).
+    ground: Vec<f64>,
+    /// The ground near the vehicle: the median of the lowest returns of the cells within
+    /// [`NEAR_GROUND_M`].
+    near: f64,
+}
+
+/// Cell size (m) of the ground grid.
+const GROUND_CELL_M: f64 = 0.5;
+/// The reach (m) of the ground near the vehicle.
+const NEAR_GROUND_M: f64 = 20.0;
+/// The ground grid's largest half-width (m); farther returns get the grade's cap alone.
+const GROUND_REACH_M: f64 = 150.0;
+
+impl LocalGround {
+    fn new(points: &[[f64; 3]]) -> Self {
+        let finite = || points.iter().filter(|p| p.iter().all(|v| v.is_finite()));
+        let extent = finite().map(|p| p[0].abs().max(p[1].abs())).fold(0.0, f64::max);
+        let half_m =
+            (extent.min(GROUND_REACH_M) / GROUND_CELL_M).ceil() * GROUND_CELL_M + GROUND_CELL_M;
+        let side = (2.0 * half_m / GROUND_CELL_M) as usize;
+        let mut lowest = vec![f64::INFINITY; side * side];
+        let mut this = Self { side, half_m, ground: Vec::new(), near: f64::NEG_INFINITY };
+        for p in finite() {
+            if let Some(c) = this.cell(p) {
+                lowest[c] = lowest[c].min(p[2]);
+            }
+        }
+        let reach = NEAR_GROUND_M / GROUND_CELL_M;
+        let centre = half_m / GROUND_CELL_M;
+        let mut near: Vec<f64> = (0..side * side)
+            .filter(|&c| {
+                let (i, j) = ((c / side) as f64 + 0.5 - centre, (c % side) as f64 + 0.5 - centre);
+                lowest[c].is_finite() && i * i + j * j <= reach * reach
+            })
+            .map(|c| lowest[c])
+            .collect();
+        near.sort_by(f64::total_cmp);
+        this.near = near.get(near.len() / 2).copied().unwrap_or(f64::NEG_INFINITY);
+        this.ground = window_min(&lowest, side, (GROUND_WINDOW_M / GROUND_CELL_M).round() as usize);
+        this
+    }
+
+    fn cell(&self, p: &[f64; 3]) -> Option<usize> {
+        let i = ((p[0] + self.half_m) / GROUND_CELL_M).floor();
+        let j = ((p[1] + self.half_m) / GROUND_CELL_M).floor();
+        let n = self.side as f64;
+        (i >= 0.0 && j >= 0.0 && i < n && j < n).then(|| i as usize * self.side + j as usize)
+    }
+
+    /// The ground height under `p`.
+    fn under(&self, p: &[f64; 3]) -> f64 {
+        let local = self.cell(p).map_or(f64::INFINITY, |c| self.ground[c]);
+        let range = (p[0] * p[0] + p[1] * p[1]).sqrt();
+        local.min(self.near + MAX_GROUND_GRADE * range)
+    }
+}
+
+/// The minimum of each cell's `(2 w + 1)^2` neighbourhood on a `side x side` grid.
+fn window_min(values: &[f64], side: usize, w: usize) -> Vec<f64> {
+    let pass = |src: &[f64], stride: usize, step: usize| -> Vec<f64> {
+        let mut out = vec![f64::INFINITY; src.len()];
+        for line in 0..side {
+            for k in 0..side {
+                let (lo, hi) = (k.saturating_sub(w), (k + w).min(side - 1));
+                let m =
+                    (lo..=hi).map(|t| src[line * stride + t * step]).fold(f64::INFINITY, f64::min);
+                out[line * stride + k * step] = m;
+            }
+        }
+        out
+    };
+    let rows = pass(values, side, 1);
+    pass(&rows, 1, side)
+}
+
 /// Cartesian labels of one frame.
 #[derive(Debug, Clone)]
 pub struct Labels {
@@ -106,7 +293,8 @@ pub struct Labels {
     pub occupancy: CartesianMap<u8>,
     /// `o`: 0 unobserved, 1 observed, 2 partially observed.
     pub observability: CartesianMap<u8>,
-    /// In-band lidar points in the sensor frame `(x forward, y right)`, metres.
+    /// The obstacle returns ([`LabelRule::obstacles`]) in the sensor frame `(x forward, y
+    /// right)`, metres.
     pub points: Vec<[f32; 2]>,
 }
 
@@ -144,7 +332,7 @@ fn azimuth_bin(angle_rad: f64, azimuths: usize) -> usize {
     (angle_rad / std::f64::consts::TAU * azimuths as f64) as usize % azimuths
 }
 
-/// The paper's labels from in-band returns `points` (sensor frame, x forward, y right, metres)
+/// The labels from obstacle returns `points` ([`LabelRule::obstacles`]) (sensor frame, x forward, y right, metres)
 /// on `grid` (whose precomputed lookup is `cells`, made with `rule.azimuths`).
 pub fn from_points(
     points: Vec<[f32; 2]>,
@@ -205,7 +393,7 @@ mod tests {
     use super::*;
 
     fn rule() -> LabelRule {
-        LabelRule { band_below_m: 0.7, band_above_m: 1.0, azimuths: 720, radar_range_m: 50.0 }
+        LabelRule::paper(50.0)
     }
 
     #[test]
@@ -231,6 +419,66 @@ mod tests {
         // Behind the sensor no return: partially observed; beyond the radar's reach: unobserved.
         assert_eq!(at(-10.0, 0.0).1, observability::PARTIAL);
         assert_eq!(at(-49.0, -49.0).1, observability::UNOBSERVED);
+    }
+
+    /// A street seen by the lidars (2 m up): road returns every half metre on every azimuth
+    /// (rising at `grade`), a kerb-high box 10 m ahead and a wall 20 m ahead.
+    fn street(grade: f64) -> Vec<[f64; 3]> {
+        let ground = |x: f64, y: f64| -2.0 + grade * (x * x + y * y).sqrt();
+        let mut points = Vec::new();
+        for a in 0..360 {
+            let (s, c) = (a as f64).to_radians().sin_cos();
+            for k in 2..80 {
+                let r = k as f64 * 0.5;
+                points.push([r * c, r * s, ground(r * c, r * s)]);
+            }
+        }
+        for k in -25..=25 {
+            let y = k as f64 * 0.1;
+            points.push([10.0, y, ground(10.0, y) + 0.4]);
+            for z in [0.5, 1.5, 2.0] {
+                points.push([20.0, y, ground(20.0, y) + z]);
+            }
+        }
+        points
+    }
+
+    #[test]
+    fn the_map_rule_sees_a_kerb_the_papers_band_passes_over() {
+        let grid = CartesianGrid { width: 200, height: 200, cell_size_m: 0.5 };
+        let cells = CellPolar::new(&grid, 720);
+        for grade in [0.0, 0.06] {
+            let at = |rule: &LabelRule, x: f64| {
+                let l = from_points(rule.obstacles(&street(grade)), &grid, &cells, rule);
+                let (row, col) = grid.cell_of(x, 0.0).unwrap();
+                let c = row * grid.width + col;
+                (l.occupancy[c], l.observability[c])
+            };
+            let paper = LabelRule::paper(50.0);
+            let map = LabelRule { kind: RuleKind::Map, ..paper };
+            // The paper's band (1.3 to 3 m above this road) sees the wall only: the kerb is free.
+            assert_eq!(at(&paper, 10.0), (0, observability::OBSERVED), "grade {grade}");
+            assert_eq!(at(&paper, 20.0), (1, observability::OBSERVED), "grade {grade}");
+            // The map rule: the kerb occupied, behind it partially observed, the road before
+            // it free, however the road climbs.
+            assert_eq!(at(&map, 10.0), (1, observability::OBSERVED), "grade {grade}");
+            assert_eq!(at(&map, 15.0), (0, observability::PARTIAL), "grade {grade}");
+            assert_eq!(at(&map, 5.0), (0, observability::OBSERVED), "grade {grade}");
+            // No road return is an obstacle; every kerb return is.
+            let obstacles = map.obstacles(&street(grade));
+            assert!(obstacles.iter().all(|p| p[0] == 10.0 || p[0] == 20.0), "grade {grade}");
+            assert_eq!(obstacles.iter().filter(|p| p[0] == 10.0).count(), 51, "grade {grade}");
+        }
+    }
+
+    #[test]
+    fn rules_are_named_and_checked() {
+        assert_eq!("map".parse::<RuleKind>().unwrap(), RuleKind::Map);
+        assert_eq!(RuleKind::Paper.to_string(), "paper");
+        let e = "lidar".parse::<RuleKind>().unwrap_err().to_string();
+        assert!(e.contains("paper or map"), "{e}");
+        let r = LabelRule { kind: RuleKind::Map, obstacle_min_height_m: 0.0, ..rule() };
+        assert!(r.validate().is_err());
     }
 
     #[test]

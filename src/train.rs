@@ -128,6 +128,13 @@ impl TrainConfig {
                 "other grids",
             ));
         }
+        if !(1..=100_000).contains(&self.validation_frames) {
+            return Err(Error::param(
+                "validation_frames",
+                "1 to 100000 frames",
+                self.validation_frames,
+            ));
+        }
         if self.epoch_frames == 0 {
             return Err(Error::param("epoch_frames", "at least 1 frame per epoch", 0));
         }

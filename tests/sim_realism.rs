@@ -236,6 +236,37 @@ fn labels_obey_the_papers_rules_on_generated_towns() {
     }
 }
 
+/// Truly occupied cells labelled free, and cells labelled free, over a few generated frames.
+fn free_labels(rule: radar_ism::labels::RuleKind) -> (usize, usize) {
+    let mut cfg = SimConfig::default();
+    cfg.lidar.label_rule = rule;
+    let (mut occupied_called_free, mut free) = (0, 0);
+    for seed in [3, 8] {
+        let sim = Simulator::new(cfg.clone(), seed).unwrap();
+        for i in [0, 17] {
+            let f = sim.frame(i);
+            for c in 0..f.labels.len() {
+                if f.observability[c] == 1 && f.labels[c] == 0 {
+                    free += 1;
+                    occupied_called_free += f.truth[c] as usize;
+                }
+            }
+        }
+    }
+    (occupied_called_free, free)
+}
+
+#[test]
+fn the_map_rule_calls_far_fewer_obstacles_free_and_keeps_most_free_space() {
+    use radar_ism::labels::RuleKind;
+    let (paper_wrong, paper_free) = free_labels(RuleKind::Paper);
+    let (map_wrong, map_free) = free_labels(RuleKind::Map);
+    // The paper's band passes over kerbside cars and low walls: their cells come out free.
+    assert!(paper_wrong > 200, "paper: {paper_wrong} truly occupied cells free");
+    assert!(map_wrong * 4 < paper_wrong, "map {map_wrong} vs paper {paper_wrong} wrongly free");
+    assert!(map_free * 2 > paper_free, "free cells: map {map_free}, paper {paper_free}");
+}
+
 #[test]
 fn every_artefact_can_be_switched_off() {
     let mut cfg = physics();

@@ -138,7 +138,7 @@ pub const NAVTECH_ROTATION_US: i64 = 250_000;
 /// What `label` does with one scan.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LabelOptions {
-    /// The paper's labelling rule.
+    /// The labelling rule: the paper's, or the map rule ([`crate::labels::RuleKind`]).
     pub rule: LabelRule,
     /// Sweeps of each lidar merged per radar scan (the nearest in time).
     pub sweeps: usize,
@@ -150,11 +150,7 @@ impl LabelOptions {
     /// The paper's (section V): band 0.7 m below to 1 m above the lidars, the nearest sweep of
     /// each lidar, at most 0.2 s away (two periods of a 10 Hz lidar).
     pub fn paper(radar_range_m: f64) -> Self {
-        Self {
-            rule: LabelRule { band_below_m: 0.7, band_above_m: 1.0, azimuths: 720, radar_range_m },
-            sweeps: 1,
-            max_gap_us: 200_000,
-        }
+        Self { rule: LabelRule::paper(radar_range_m), sweeps: 1, max_gap_us: 200_000 }
     }
 }
 
@@ -213,7 +209,8 @@ pub fn label_scan(
         Some(track) => Some(track.at(t_scan)?),
         None => None,
     };
-    let mut in_band = Vec::new();
+    // Every point with its height above the lidars; the rule picks the obstacles.
+    let mut cloud = Vec::new();
     let mut used = Vec::new();
     for (l, k) in drive.sweeps_near(t_scan, options.sweeps) {
         let lidar = &drive.lidars[l];
@@ -248,9 +245,7 @@ pub fn label_scan(
                     row = next;
                 }
             }
-            if options.rule.in_band(-p[2] - lidar_height) {
-                in_band.push([p[0] as f32, p[1] as f32]);
-            }
+            cloud.push([p[0], p[1], -p[2] - lidar_height]);
         }
     }
     if used.is_empty() {
@@ -259,7 +254,8 @@ pub fn label_scan(
             options.max_gap_us / 1000
         )));
     }
-    let labels = crate::labels::from_points(in_band, cartesian, cells, &options.rule);
+    let labels =
+        crate::labels::from_points(options.rule.obstacles(&cloud), cartesian, cells, &options.rule);
     Ok(LabelledScan { timestamp_us: t_scan, scan, labels, sweeps: used, pose: scan_pose })
 }
 
@@ -409,6 +405,8 @@ pub fn label_drive(
         })
         .collect();
     let labelling = serde_json::json!({
+        "rule": options.rule.kind,
+        "obstacle_min_height_m": options.rule.obstacle_min_height_m,
         "band_below_m": options.rule.band_below_m,
         "band_above_m": options.rule.band_above_m,
         "azimuths": options.rule.azimuths,

@@ -39,6 +39,11 @@ pub struct LidarConfig {
     pub label_azimuths: usize,
     /// Height band (m above ground) of what counts as truly occupied.
     pub truth_band_m: [f64; 2],
+    /// Which returns the labels count as obstacles: the paper's band or the map rule
+    /// ([`crate::labels::RuleKind`]).
+    pub label_rule: crate::labels::RuleKind,
+    /// The map rule's least obstacle height above the ground (m).
+    pub obstacle_min_height_m: f64,
 }
 
 impl Default for LidarConfig {
@@ -55,6 +60,8 @@ impl Default for LidarConfig {
             band_above_roof_m: 1.0,
             label_azimuths: 720,
             truth_band_m: [0.25, 3.0],
+            label_rule: crate::labels::RuleKind::Paper,
+            obstacle_min_height_m: 0.25,
         }
     }
 }
@@ -90,6 +97,7 @@ impl LidarConfig {
             }
         };
         check("roof_m", self.roof_m, 0.2, 10.0)?;
+        check("obstacle_min_height_m", self.obstacle_min_height_m, 0.05, 2.0)?;
         check("azimuth_step_deg", self.azimuth_step_deg, 0.05, 10.0)?;
         check("max_range_m", self.max_range_m, 1.0, 500.0)?;
         check("band_below_roof_m", self.band_below_roof_m, 0.0, 10.0)?;
@@ -112,6 +120,8 @@ impl LidarConfig {
     /// `radar_range_m`.
     pub fn rule(&self, radar_range_m: f64) -> LabelRule {
         LabelRule {
+            kind: self.label_rule,
+            obstacle_min_height_m: self.obstacle_min_height_m,
             band_below_m: self.band_below_roof_m,
             band_above_m: self.band_above_roof_m,
             azimuths: self.label_azimuths,
@@ -171,14 +181,13 @@ pub fn scan(
     returns
 }
 
-/// The in-band returns of `returns` projected to the ground plane (sensor frame), the input of
-/// [`crate::labels::from_points`].
-pub fn in_band(cfg: &LidarConfig, rule: &LabelRule, returns: &[Return]) -> Vec<[f32; 2]> {
-    returns
-        .iter()
-        .filter(|r| rule.in_band(r.z_m - cfg.roof_m))
-        .map(|r| [r.x_m as f32, r.y_m as f32])
-        .collect()
+/// The obstacle returns of `returns` under `rule` projected to the ground plane (sensor frame),
+/// the input of [`crate::labels::from_points`]: heights are taken from the lidars, as for a
+/// real drive.
+pub fn obstacles(cfg: &LidarConfig, rule: &LabelRule, returns: &[Return]) -> Vec<[f32; 2]> {
+    let points: Vec<[f64; 3]> =
+        returns.iter().map(|r| [r.x_m, r.y_m, r.z_m - cfg.roof_m]).collect();
+    rule.obstacles(&points)
 }
 
 /// Casts the lidars and builds the paper's labels on `grid`.
@@ -195,7 +204,7 @@ pub fn label(
 ) -> Labels {
     let rule = cfg.rule(radar_range_m);
     let returns = scan(cfg, scene, origin, heading_rad, seed);
-    crate::labels::from_points(in_band(cfg, &rule, &returns), grid, cells, &rule)
+    crate::labels::from_points(obstacles(cfg, &rule, &returns), grid, cells, &rule)
 }
 
 /// Where a beam of slope `k` from height `h` first stops: `(distance, height)`.

@@ -320,7 +320,8 @@ pub struct Frame {
     pub observability: CartesianMap<u8>,
     /// True occupancy (1 where an object spans the truth band).
     pub truth: CartesianMap<u8>,
-    /// In-band lidar points, sensor frame (x forward, y right).
+    /// The lidar returns the labels count as obstacles (the rule's: in-band for the paper's),
+    /// sensor frame (x forward, y right).
     pub lidar_points: Vec<[f32; 2]>,
     /// Ego pose.
     pub pose: Pose,
