@@ -148,7 +148,7 @@ function resetMap() {
 // (results/mapping/: without the cut, unobserved space drifts to grey over the frames).
 const MAP_GAMMA_MAX = 0.9;
 // Hits win above this p (both ISMs): a thin wall is not blended away with the free space in
-// front of it (README, "Maps of whole drives").
+// front of it (MODEL.md, "Maps of whole drives").
 const MAP_HIT_P = 0.65;
 function fuseIntoMap(f) {
   const deep = state.map.source === 'deep';
