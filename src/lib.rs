@@ -52,3 +52,9 @@ pub mod sim;
 pub mod train;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod zoo;
+
+/// The README's Rust snippet, compiled and run by `cargo test` as a doctest so that it cannot
+/// drift from the API (its other code blocks are marked `sh`, `js` or `text` and not compiled).
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
