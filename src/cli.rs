@@ -288,9 +288,10 @@ enum Command {
         /// Shipped models index.
         #[arg(long = "index", alias = "models", value_name = "INDEX", default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
         models: PathBuf,
-        /// The deep model.
-        #[arg(long, default_value = "deep-ism")]
-        model: String,
+        /// The deep model: deep-ism or deep-ism:NAME [default: the index's model for maps,
+        /// `maps` in index.json, else deep-ism].
+        #[arg(long)]
+        model: Option<String>,
         /// Map cell size (m).
         #[arg(long, default_value_t = 0.3)]
         cell: f64,
@@ -795,7 +796,7 @@ fn infer(
     shard: radar_ism::shards::Shard,
 ) -> Result<()> {
     let zoo = radar_ism::zoo::Zoo::load(models)?;
-    let m = zoo.model(model)?;
+    let m = zoo.model(&model.map_or_else(|| zoo.map_method_id(), str::to_string))?;
     let cfg = m.model.config().clone();
     let g = cfg.cartesian;
     let inside = PolarToCartesian::new(cfg.polar, cfg.cartesian).inside;
@@ -968,7 +969,7 @@ fn map_drive(
     poses: &Path,
     out: &Path,
     models: &Path,
-    model: &str,
+    model: Option<&str>,
     cell: f64,
     (gamma_max, hit_p): (Option<f32>, Option<f32>),
     range_resolution: Option<f64>,
@@ -1012,7 +1013,7 @@ fn map_drive(
         in_folder.saturating_sub(found.len())
     );
     let zoo = radar_ism::zoo::Zoo::load(models)?;
-    let m = zoo.model(model)?;
+    let m = zoo.model(&model.map_or_else(|| zoo.map_method_id(), str::to_string))?;
     let cfg = m.model.config().clone();
     let trail: Vec<radar_ism::sim::Pose> = found.iter().map(|(_, p)| *p).collect();
     let mut mapper = Mapper::new(MapperConfig {
@@ -1095,9 +1096,10 @@ struct MapEvalArgs {
     /// Shipped models index.
     #[arg(long = "index", alias = "models", value_name = "INDEX", default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
     models: PathBuf,
-    /// The deep model.
-    #[arg(long, default_value = "deep-ism")]
-    model: String,
+    /// The deep model: deep-ism or deep-ism:NAME [default: the index's model for maps, `maps`
+    /// in index.json, else deep-ism].
+    #[arg(long)]
+    model: Option<String>,
     /// Also fuse the deep ISM dropping cells whose gamma exceeds each of these (Fig. 5(d);
     /// comma-separated).
     #[arg(long, value_delimiter = ',')]
@@ -1142,7 +1144,8 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
             Error::data(format!("{}: no cfar-1d-polar detector", a.baselines.display()))
         })?;
     let zoo = radar_ism::zoo::Zoo::load(&a.models)?;
-    let deep = zoo.model(&a.model)?;
+    let model_id = a.model.clone().unwrap_or_else(|| zoo.map_method_id());
+    let deep = zoo.model(&model_id)?;
     let cfg = SimConfig::default();
     let sampler = PolarToCartesian::new(cfg.polar, cfg.cartesian);
     let t = Thresholds::default();
@@ -1187,11 +1190,11 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     let mut sources: Vec<(String, Source<'_>, Fusion, bool)> = vec![
         ("lidar labels".into(), Source::Lidar(lidar), plain, true),
         ("CFAR beam ISM".into(), Source::Beam { detector: cfar, model: beam }, plain, true),
-        (a.model.clone(), Source::Deep(&deep), plain, true),
+        (model_id.clone(), Source::Deep(&deep), plain, true),
     ];
     for &g in &a.gamma_max {
         sources.push((
-            format!("{} (gamma <= {g})", a.model),
+            format!("{} (gamma <= {g})", model_id),
             Source::Deep(&deep),
             Fusion { gamma_max: Some(g), ..plain },
             true,
@@ -1200,14 +1203,14 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     if let Some([lo, hi]) = bounds {
         let bounded = Fusion { p_bounds: bounds, ..plain };
         sources.push((
-            format!("{}, p bounded to [{lo}, {hi}]", a.model),
+            format!("{}, p bounded to [{lo}, {hi}]", model_id),
             Source::Deep(&deep),
             bounded,
             true,
         ));
         for &g in &a.gamma_max {
             sources.push((
-                format!("{}, p bounded to [{lo}, {hi}], gamma <= {g}", a.model),
+                format!("{}, p bounded to [{lo}, {hi}], gamma <= {g}", model_id),
                 Source::Deep(&deep),
                 Fusion { gamma_max: Some(g), ..bounded },
                 false,
@@ -1223,14 +1226,14 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
             false,
         ));
         sources.push((
-            format!("{}, hits win above p {h}", a.model),
+            format!("{}, hits win above p {h}", model_id),
             Source::Deep(&deep),
             hits,
             true,
         ));
         for &g in &a.gamma_max {
             sources.push((
-                format!("{}, hits win above p {h}, gamma <= {g}", a.model),
+                format!("{}, hits win above p {h}, gamma <= {g}", model_id),
                 Source::Deep(&deep),
                 Fusion { gamma_max: Some(g), ..hits },
                 false,
@@ -1247,7 +1250,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         false,
     ));
     sources.push((
-        format!("{}, log-odds unclamped", a.model),
+        format!("{}, log-odds unclamped", model_id),
         Source::Deep(&deep),
         unclamped,
         false,
@@ -1258,7 +1261,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         decay,
         false,
     ));
-    sources.push((format!("{}, decay 0.05 per frame", a.model), Source::Deep(&deep), decay, false));
+    sources.push((format!("{}, decay 0.05 per frame", model_id), Source::Deep(&deep), decay, false));
     let noise_name = "poses with 1 % drift, 1 deg / 100 m, jitter 0.2 m / 0.5 deg";
     sources.push((
         format!("CFAR beam ISM, {noise_name}"),
@@ -1266,7 +1269,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         noisy,
         false,
     ));
-    sources.push((format!("{}, {noise_name}", a.model), Source::Deep(&deep), noisy, false));
+    sources.push((format!("{}, {noise_name}", model_id), Source::Deep(&deep), noisy, false));
     // The maps whose errors are drawn (`driveK_errors.png`): the CFAR beam map and the deep
     // map of the best fusion asked for (hits win, the first gamma cut).
     let best_deep = Fusion { hit_p: a.hit_p, gamma_max: a.gamma_max.first().copied(), ..plain };
@@ -1345,7 +1348,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         a.frames,
         a.tune_drives,
         a.cell,
-        a.model,
+        model_id,
         if a.gamma_max.is_empty() {
             String::new()
         } else {
@@ -2326,7 +2329,7 @@ fn run(cli: Cli) -> Result<()> {
             &poses,
             &out,
             &models,
-            &model,
+            model.as_deref(),
             cell,
             (gamma_max, hit_p),
             range_resolution,

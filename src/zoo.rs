@@ -35,6 +35,11 @@ pub struct Variant {
 pub struct Index {
     /// The variant behind the method id `deep-ism`.
     pub default: String,
+    /// The variant the map commands use when none is named (`radar-ism map`, `map-eval`, the
+    /// demo's map panel): one trained for maps ([`crate::labels::RuleKind::Map`]); absent, the
+    /// default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub maps: Option<String>,
     /// All variants.
     pub variants: Vec<Variant>,
 }
@@ -125,6 +130,15 @@ impl Zoo {
                 }
             })
             .collect()
+    }
+
+    /// The method id of the model the map commands use when none is named: `deep-ism:NAME` of
+    /// the index's `maps` variant, else `deep-ism`.
+    pub fn map_method_id(&self) -> String {
+        match &self.index.maps {
+            Some(name) if *name != self.index.default => format!("deep-ism:{name}"),
+            _ => "deep-ism".to_string(),
+        }
     }
 
     /// Loads the model behind a method id on the flex CPU device.
