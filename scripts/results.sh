@@ -69,7 +69,7 @@ for s in "${steps[@]}"; do
         ;;
     mapping)
         step "maps of 20 whole test drives"
-        "$bin" map-eval --split test --drives 20 --frames 40 --gamma-max 0.8,0.9 --hit-p 0.65 \
+        "$bin" map-eval --split test --drives 20 --frames 40 --gamma-max 0.8,0.9 --hit-p 0.65 --unclamped --decay 0.05 --pose-noise 0.01,1,0.2,0.5 \
             --out results/mapping
         cp results/mapping/beam-model.json www/models/beam-model.json
         step "the real scans fused with their odometry"

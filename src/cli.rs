@@ -288,8 +288,9 @@ enum Command {
         /// Shipped models index.
         #[arg(long = "index", alias = "models", value_name = "INDEX", default_value_os_t = radar_ism::zoo::default_index(), hide_default_value = true)]
         models: PathBuf,
-        /// The deep model: deep-ism or deep-ism:NAME [default: the index's model for maps,
-        /// `maps` in index.json, else deep-ism].
+        /// The model: deep-ism or deep-ism:NAME [default: the index's model for maps, `maps`
+        /// in index.json, else deep-ism], or cfar-beam (the classical map: Table I's 1D
+        /// CA-CFAR through the beam model map-eval tuned, www/models/beam-model.json).
         #[arg(long)]
         model: Option<String>,
         /// Map cell size (m).
@@ -796,7 +797,7 @@ fn infer(
     shard: radar_ism::shards::Shard,
 ) -> Result<()> {
     let zoo = radar_ism::zoo::Zoo::load(models)?;
-    let m = zoo.model(&model.map_or_else(|| zoo.map_method_id(), str::to_string))?;
+    let m = zoo.model(model)?;
     let cfg = m.model.config().clone();
     let g = cfg.cartesian;
     let inside = PolarToCartesian::new(cfg.polar, cfg.cartesian).inside;
@@ -963,6 +964,15 @@ fn tune_baselines(count: usize, seed: u64, out: &Path) -> Result<()> {
     Ok(())
 }
 
+/// `map --model`'s name of the classical map: CFAR detections through the beam model.
+const CFAR_BEAM_MAP: &str = "cfar-beam";
+
+/// What `map` fuses: the deep ISM, or CFAR detections through a beam model.
+enum MapIsm {
+    Deep(Box<radar_ism::zoo::DeepModel>),
+    Cfar(radar_ism::cfar::CaCfar, radar_ism::mapping::BeamModel, Box<PolarToCartesian>),
+}
+
 #[allow(clippy::too_many_arguments)]
 fn map_drive(
     scans: &Path,
@@ -1013,21 +1023,52 @@ fn map_drive(
         in_folder.saturating_sub(found.len())
     );
     let zoo = radar_ism::zoo::Zoo::load(models)?;
-    let m = zoo.model(&model.map_or_else(|| zoo.map_method_id(), str::to_string))?;
-    let cfg = m.model.config().clone();
+    let id = model.map_or_else(|| zoo.map_method_id(), str::to_string);
+    // The classical map beside the deep one: Table I's 1D CA-CFAR through the beam model that
+    // `map-eval` tuned (www/models/beam-model.json), on the shipped model's grids.
+    let ism: MapIsm = if id == CFAR_BEAM_MAP {
+        let cfar = load_detectors(&radar_ism::zoo::shipped("results/tuned-baselines.json"))?
+            .into_iter()
+            .find_map(|d| match d {
+                radar_ism::cfar::Detector::Cfar1dPolar(c) => Some(c),
+                _ => None,
+            })
+            .ok_or_else(|| {
+                Error::data("results/tuned-baselines.json: no cfar-1d-polar detector")
+            })?;
+        let path = radar_ism::zoo::shipped("www/models/beam-model.json");
+        let v: serde_json::Value = serde_json::from_slice(&radar_ism::error::read_file(&path)?)
+            .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
+        let beam: radar_ism::mapping::BeamModel =
+            serde_json::from_value(v["beam_model"].clone())
+                .map_err(|e| Error::data(format!("{}: beam_model: {e}", path.display())))?;
+        let sim = SimConfig::default();
+        MapIsm::Cfar(cfar, beam, Box::new(PolarToCartesian::new(sim.polar, sim.cartesian)))
+    } else {
+        MapIsm::Deep(Box::new(zoo.model(&id)?))
+    };
+    let polar = match &ism {
+        MapIsm::Deep(m) => m.model.config().polar,
+        MapIsm::Cfar(.., sampler) => sampler.polar,
+    };
     let trail: Vec<radar_ism::sim::Pose> = found.iter().map(|(_, p)| *p).collect();
     let mut mapper = Mapper::new(MapperConfig {
         gamma_max,
         hit_p,
-        ..MapperConfig::covering(&trail, cfg.polar.max_range_m(), cell)?
+        ..MapperConfig::covering(&trail, polar.max_range_m(), cell)?
     })?;
     let bar = progress(found.len(), "mapping");
     for (path, pose) in &found {
         let s = NavtechScan::decode_png(&radar_ism::error::read_file(path)?, range_resolution)
             .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
-        let polar = s.to_polar_grid(&cfg.polar)?;
-        let ism = radar_ism::zoo::infer_scans(&m, &[&polar])?;
-        mapper.update(&ism[0], *pose)?;
+        let scan = s.to_polar_grid(&polar)?;
+        let map = match &ism {
+            MapIsm::Deep(m) => radar_ism::zoo::infer_scans(m, &[&scan])?.remove(0),
+            MapIsm::Cfar(cfar, beam, sampler) => {
+                beam.map(&cfar.detect_polar(&scan, radar_ism::cfar::DEFAULT_SPAN_DB)?, sampler)?
+            }
+        };
+        mapper.update(&map, *pose)?;
         bar.inc(1);
     }
     bar.finish();
@@ -1108,6 +1149,24 @@ struct MapEvalArgs {
     /// (`MapperConfig::hit_p`), with each `--gamma-max` too.
     #[arg(long)]
     hit_p: Option<f32>,
+    /// Also fuse each map fading towards the prior by these amounts per frame (comma-separated,
+    /// e.g. 0.05): what decay does to moving objects' trails.
+    #[arg(long, value_delimiter = ',')]
+    decay: Vec<f32>,
+    /// Also fuse each map with the log-odds unclamped ([-50, 50]).
+    #[arg(long)]
+    unclamped: bool,
+    /// Also fuse each map with odometry-like pose errors: drift as a fraction of the distance
+    /// driven, heading drift (deg per 100 m), jitter (m) and heading jitter (deg), e.g.
+    /// 0.01,1,0.2,0.5.
+    #[arg(long, value_delimiter = ',', num_args = 4)]
+    pose_noise: Vec<f64>,
+    /// The lidar labels' rule (the "lidar labels" map; what the truth is, is the simulator's).
+    #[arg(long, default_value = "paper")]
+    label_rule: radar_ism::labels::RuleKind,
+    /// Bootstrap resamples of the drives for the 95 % intervals.
+    #[arg(long, default_value_t = 1000)]
+    resamples: usize,
     /// Pictures of the first drives.
     #[arg(long, default_value_t = 3)]
     pictures: usize,
@@ -1146,7 +1205,8 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     let zoo = radar_ism::zoo::Zoo::load(&a.models)?;
     let model_id = a.model.clone().unwrap_or_else(|| zoo.map_method_id());
     let deep = zoo.model(&model_id)?;
-    let cfg = SimConfig::default();
+    let mut cfg = SimConfig::default();
+    cfg.lidar.label_rule = a.label_rule;
     let sampler = PolarToCartesian::new(cfg.polar, cfg.cartesian);
     let t = Thresholds::default();
     radar_ism::files::create_folder(&a.out)?;
@@ -1179,14 +1239,6 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     let lidar = radar_ism::mapping::BeamModel { p_occ: 0.9, p_free: 0.2, later_detections: false };
     // Each map: its name, source, how it is fused, and whether it is drawn.
     let plain = Fusion::default();
-    let noise = PoseNoise {
-        drift: 0.01,
-        heading_drift_deg_per_100m: 1.0,
-        jitter_m: 0.2,
-        jitter_deg: 0.5,
-        seed: a.seed,
-    };
-    let noisy = Fusion { pose_noise: Some(noise), ..plain };
     let mut sources: Vec<(String, Source<'_>, Fusion, bool)> = vec![
         ("lidar labels".into(), Source::Lidar(lidar), plain, true),
         ("CFAR beam ISM".into(), Source::Beam { detector: cfar, model: beam }, plain, true),
@@ -1240,36 +1292,51 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
             ));
         }
     }
-    // What clamping and decay do, to moving objects' trails (the ghosts column) above all.
-    let unclamped = Fusion { clamp: Some([-50.0, 50.0]), ..plain };
-    let decay = Fusion { decay: 0.05, ..plain };
-    sources.push((
-        "CFAR beam ISM, log-odds unclamped".into(),
-        Source::Beam { detector: cfar, model: beam },
-        unclamped,
-        false,
-    ));
-    sources.push((
-        format!("{}, log-odds unclamped", model_id),
-        Source::Deep(&deep),
-        unclamped,
-        false,
-    ));
-    sources.push((
-        "CFAR beam ISM, decay 0.05 per frame".into(),
-        Source::Beam { detector: cfar, model: beam },
-        decay,
-        false,
-    ));
-    sources.push((format!("{}, decay 0.05 per frame", model_id), Source::Deep(&deep), decay, false));
-    let noise_name = "poses with 1 % drift, 1 deg / 100 m, jitter 0.2 m / 0.5 deg";
-    sources.push((
-        format!("CFAR beam ISM, {noise_name}"),
-        Source::Beam { detector: cfar, model: beam },
-        noisy,
-        false,
-    ));
-    sources.push((format!("{}, {noise_name}", model_id), Source::Deep(&deep), noisy, false));
+    // What clamping, decay and pose errors do, to moving objects' trails (the ghosts column)
+    // above all: rows asked for by option.
+    let mut experiments: Vec<(String, Fusion)> = Vec::new();
+    if a.unclamped {
+        experiments
+            .push(("log-odds unclamped".into(), Fusion { clamp: Some([-50.0, 50.0]), ..plain }));
+    }
+    for &d in &a.decay {
+        if !(d.is_finite() && (0.0..1.0).contains(&d)) {
+            return Err(Error::param("decay", "fractions in [0, 1) per frame", d));
+        }
+        experiments.push((format!("decay {d} per frame"), Fusion { decay: d, ..plain }));
+    }
+    if let [drift, heading, jitter_m, jitter_deg] = a.pose_noise[..] {
+        if ![drift, heading, jitter_m, jitter_deg]
+            .iter()
+            .all(|v| v.is_finite() && (0.0..=10.0).contains(v))
+        {
+            return Err(Error::param(
+                "pose-noise",
+                "four numbers in [0, 10]: drift, deg per 100 m, jitter m, jitter deg",
+                format!("{:?}", a.pose_noise),
+            ));
+        }
+        let noise = PoseNoise {
+            drift,
+            heading_drift_deg_per_100m: heading,
+            jitter_m,
+            jitter_deg,
+            seed: a.seed,
+        };
+        experiments.push((
+            format!("poses with {} % drift, {heading} deg / 100 m, jitter {jitter_m} m / {jitter_deg} deg", drift * 100.0),
+            Fusion { pose_noise: Some(noise), ..plain },
+        ));
+    }
+    for (name, how) in experiments {
+        sources.push((
+            format!("CFAR beam ISM, {name}"),
+            Source::Beam { detector: cfar, model: beam },
+            how,
+            false,
+        ));
+        sources.push((format!("{model_id}, {name}"), Source::Deep(&deep), how, false));
+    }
     // The maps whose errors are drawn (`driveK_errors.png`): the CFAR beam map and the deep
     // map of the issue's best fusion asked for (hits win, the first gamma cut).
     let best_deep = Fusion { hit_p: a.hit_p, gamma_max: a.gamma_max.first().copied(), ..plain };
@@ -1285,6 +1352,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         .collect();
     let ds = Dataset::new(cfg.clone(), a.split, a.seed)?;
     let mut totals = vec![MapCounts::default(); sources.len()];
+    let mut drive_counts: Vec<Vec<MapCounts>> = vec![Vec::new(); sources.len()];
     let mut totals_in_band = vec![MapCounts::default(); sources.len()];
     let bar = progress(a.drives, "fusing drives");
     for d in 0..a.drives {
@@ -1305,7 +1373,9 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
                 Source::Lidar(_) => &drive.isms(source, &sampler)?,
             };
             let map = drive.fuse(isms, how)?;
-            totals[k].merge(&drive.score(&map, t));
+            let counts = drive.score(&map, t);
+            totals[k].merge(&counts);
+            drive_counts[k].push(counts);
             totals_in_band[k].merge(&drive.score_against(&drive.truth_in_label_band, &map, t));
             if d < a.pictures && errors_drawn.contains(&k) {
                 let (p, known) = (map.probability(), map.known());
@@ -1341,26 +1411,47 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     }
     bar.finish();
     let command = format!(
-        "radar-ism map-eval --split {} --seed {} --drives {} --frames {} --tune-drives {} --cell {} --model {}{}{} --out {}",
+        "radar-ism map-eval --split {} --seed {} --drives {} --frames {} --tune-drives {} --cell {} --model {model_id}{}{}{}{}{}{}{} --out {}",
         a.split,
         a.seed,
         a.drives,
         a.frames,
         a.tune_drives,
         a.cell,
-        model_id,
-        if a.gamma_max.is_empty() {
+        list_flag("gamma-max", &a.gamma_max),
+        list_flag("hit-p", a.hit_p.as_slice()),
+        if a.label_rule == radar_ism::labels::RuleKind::Paper {
             String::new()
         } else {
-            format!(
-                " --gamma-max {}",
-                a.gamma_max.iter().map(|g| g.to_string()).collect::<Vec<_>>().join(",")
-            )
+            format!(" --label-rule {}", a.label_rule)
         },
-        a.hit_p.map(|h| format!(" --hit-p {h}")).unwrap_or_default(),
+        list_flag("decay", &a.decay),
+        if a.unclamped { " --unclamped" } else { "" },
+        list_flag("pose-noise", &a.pose_noise),
+        list_flag("resamples", &[a.resamples]),
         a.out.display()
     );
     let scores: Vec<_> = totals.iter().map(MapCounts::scores).collect();
+    let intervals: Vec<_> = drive_counts
+        .iter()
+        .map(|c| radar_ism::mapping::eval::drive_intervals(c, None, a.resamples, a.seed))
+        .collect::<Result<_>>()?;
+    // Each deep map against the CFAR beam map of the same drives (the issue's targets).
+    const CFAR_ROW: usize = 1;
+    let against_cfar: Vec<Option<radar_ism::mapping::eval::ScoreIntervals>> = sources
+        .iter()
+        .zip(&drive_counts)
+        .map(|((_, source, _, _), c)| match source {
+            Source::Deep(_) => radar_ism::mapping::eval::drive_intervals(
+                c,
+                Some(&drive_counts[CFAR_ROW]),
+                a.resamples,
+                a.seed,
+            )
+            .map(Some),
+            _ => Ok(None),
+        })
+        .collect::<Result<_>>()?;
     let mut md = format!(
         "# Maps of whole drives against the true occupancy\n\nCommand: `{command}`, {}.\n\n{} drives of the {} split, {} frames each, fused with the binary Bayes filter (cells of {} m, log-odds clamped to [-2, 3.5], bilinear in the ISM's log-odds, or, in the rows that say hits win, the most occupied of the four ISM cells where one is a hit: `MapperConfig::hit_p`). Occupied means p > {}, free p < {} (map_server's defaults). Scored: cells within the radar's reach of some pose, less the inside of objects. The CFAR beam ISM is the 1D CA-CFAR of Table I through the textbook beam model, p_occ {} / p_free {}{}, tuned on {} training drives (mean IoU {:.3}); the deep ISM's bounds on each frame's p (the grid of `mapping::eval::bound_candidates`) tuned on the same drives by the same objective: {} (mean IoU {:.3}); the lidar map puts p 0.9 on observed occupied and 0.2 on observed free labels.\n\n",
         today(),
@@ -1382,11 +1473,34 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         bounds.map_or("none".to_string(), |[lo, hi]| format!("[{lo}, {hi}]")),
         0.5 * (bounds_tuned.occupied_iou + bounds_tuned.free_iou),
     );
+    md.push_str(&format!("Brackets: 95 % intervals over the {} drives (a bootstrap of {} resamples drawing whole drives).\n\n", a.drives, a.resamples));
     md.push_str("| map | occupied IoU | free IoU | truly occupied called free | unknown | ECE | movers' cells left occupied |\n|---|---|---|---|---|---|---|\n");
-    for ((name, _, _, _), s) in sources.iter().zip(&scores) {
+    let ci = |v: f64, i: [f64; 2]| format!("{v:.3} [{:.3}, {:.3}]", i[0], i[1]);
+    for (((name, _, _, _), s), i) in sources.iter().zip(&scores).zip(&intervals) {
         md.push_str(&format!(
-            "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |\n",
-            s.occupied_iou, s.free_iou, s.wrongly_free, s.unknown, s.ece, s.ghosts
+            "| {name} | {} | {} | {} | {:.3} | {:.3} | {:.3} |\n",
+            ci(s.occupied_iou, i.occupied_iou),
+            ci(s.free_iou, i.free_iou),
+            ci(s.wrongly_free, i.wrongly_free),
+            s.unknown,
+            s.ece,
+            s.ghosts
+        ));
+    }
+    let cfar_scores = scores[CFAR_ROW];
+    md.push_str(&format!("\nEach deep map against the CFAR beam map of the same drives (paired over drives; the targets of issue 37: truly occupied called free at most the CFAR map's, occupied IoU at least the CFAR map's + 0.03, free IoU at least twice the CFAR map's):\n\n| map | occupied IoU - CFAR's | truly occupied called free - CFAR's | free IoU / CFAR's | targets met |\n|---|---|---|---|---|\n"));
+    let signed = |v: f64, i: [f64; 2]| format!("{v:+.3} [{:+.3}, {:+.3}]", i[0], i[1]);
+    for (((name, _, _, _), s), d) in sources.iter().zip(&scores).zip(&against_cfar) {
+        let Some(d) = d else { continue };
+        let occupied = s.occupied_iou - cfar_scores.occupied_iou;
+        let wrongly_free = s.wrongly_free - cfar_scores.wrongly_free;
+        let free_ratio = s.free_iou / cfar_scores.free_iou.max(f64::MIN_POSITIVE);
+        let met = occupied >= 0.03 && wrongly_free <= 0.0 && free_ratio >= 2.0;
+        md.push_str(&format!(
+            "| {name} | {} | {} | {free_ratio:.2} | {} |\n",
+            signed(occupied, d.occupied_iou),
+            signed(wrongly_free, d.wrongly_free),
+            if met { "yes" } else { "no" }
         ));
     }
     let lidar_cfg = &cfg.lidar;
@@ -1424,7 +1538,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         "beam_model_training_scores": tuned,
         "deep_p_bounds": bounds,
         "deep_p_bounds_training_scores": bounds_tuned,
-        "maps": sources.iter().zip(&scores).zip(&scores_in_band).map(|(((name, _, how, _), s), b)| serde_json::json!({"map": name, "fusion": how, "scores": s, "scores_in_label_band": b})).collect::<Vec<_>>(),
+        "maps": sources.iter().zip(&scores).zip(&scores_in_band).zip(&intervals).zip(&against_cfar).map(|((((( name, _, how, _), s), b), i), d)| serde_json::json!({"map": name, "fusion": how, "scores": s, "intervals_95": i, "minus_cfar_intervals_95": d, "scores_in_label_band": b})).collect::<Vec<_>>(),
     });
     // The tuned beam model on its own, for the demo's map panel (www/models/beam-model.json).
     let beam_json =
@@ -1438,6 +1552,15 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         serde_json::to_string_pretty(&json).expect("json").as_bytes(),
     )?;
     Ok(())
+}
+
+/// ` --NAME V1,V2` as a command line repeats a list flag, or nothing for an empty list.
+fn list_flag<T: std::fmt::Display>(name: &str, values: &[T]) -> String {
+    if values.is_empty() {
+        return String::new();
+    }
+    let joined: Vec<String> = values.iter().map(T::to_string).collect();
+    format!(" --{name} {}", joined.join(","))
 }
 
 fn load_detectors(path: &Path) -> Result<Vec<radar_ism::cfar::Detector>> {

@@ -377,6 +377,70 @@ pub struct MapScores {
     pub cells: u64,
 }
 
+/// 95 % intervals of a map's scores over drives (`[2.5th, 97.5th]` percentiles).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ScoreIntervals {
+    /// Of [`MapScores::occupied_iou`].
+    pub occupied_iou: [f64; 2],
+    /// Of [`MapScores::free_iou`].
+    pub free_iou: [f64; 2],
+    /// Of [`MapScores::wrongly_free`].
+    pub wrongly_free: [f64; 2],
+}
+
+/// Intervals of the scores of the maps `a` (one [`MapCounts`] per drive), or of their
+/// difference from the maps `b` of the same drives (`a - b`, paired), from a bootstrap that
+/// draws whole drives with replacement: the cells of one drive see the same streets and are
+/// not independent. Each resample pools the drawn drives' counts, as the point figure does.
+pub fn drive_intervals(
+    a: &[MapCounts],
+    b: Option<&[MapCounts]>,
+    resamples: usize,
+    seed: u64,
+) -> Result<ScoreIntervals> {
+    if a.is_empty() || resamples == 0 || b.is_some_and(|b| b.len() != a.len()) {
+        return Err(crate::Error::data(format!(
+            "drive bootstrap: expected at least one drive, one resample and as many drives of each map, got {} drives, {resamples} resamples and {:?}",
+            a.len(),
+            b.map(<[MapCounts]>::len)
+        )));
+    }
+    let mut rng = crate::sim::rng::SimRng::new(seed);
+    let n = a.len() as u64;
+    let scores = |maps: &[MapCounts], picks: &[usize]| {
+        let mut pooled = MapCounts::default();
+        for &k in picks {
+            pooled.merge(&maps[k]);
+        }
+        let s = pooled.scores();
+        [s.occupied_iou, s.free_iou, s.wrongly_free]
+    };
+    let draws: Vec<[f64; 3]> = (0..resamples)
+        .map(|_| {
+            let picks: Vec<usize> = (0..a.len()).map(|_| rng.below(n) as usize).collect();
+            let x = scores(a, &picks);
+            match b {
+                Some(b) => {
+                    let y = scores(b, &picks);
+                    [x[0] - y[0], x[1] - y[1], x[2] - y[2]]
+                }
+                None => x,
+            }
+        })
+        .collect();
+    let interval = |j: usize| {
+        let mut v: Vec<f64> = draws.iter().map(|d| d[j]).collect();
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+        [at(0.025), at(0.975)]
+    };
+    Ok(ScoreIntervals {
+        occupied_iou: interval(0),
+        free_iou: interval(1),
+        wrongly_free: interval(2),
+    })
+}
+
 /// The beam models a grid search tries for the CFAR ISM.
 pub fn beam_candidates() -> Vec<BeamModel> {
     let mut out = Vec::new();
@@ -473,6 +537,43 @@ pub fn tune_bounds(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn counts(occ_tp: u64, truth: u64, wrongly_free: u64) -> MapCounts {
+        MapCounts {
+            cells: 1000,
+            truth_occupied: truth,
+            occ_tp,
+            occ_union: truth + 20,
+            free_tp: 500,
+            free_union: 900,
+            wrongly_free,
+            ..MapCounts::default()
+        }
+    }
+
+    #[test]
+    fn drive_intervals_hold_the_pooled_score_and_pair_maps_of_the_same_drives() {
+        let a: Vec<MapCounts> =
+            (0..12).map(|d| counts(40 + 3 * (d % 4), 100, 10 + d % 5)).collect();
+        let pooled = {
+            let mut p = MapCounts::default();
+            a.iter().for_each(|c| p.merge(c));
+            p.scores()
+        };
+        let i = drive_intervals(&a, None, 400, 7).unwrap();
+        assert!(i.occupied_iou[0] < pooled.occupied_iou && pooled.occupied_iou < i.occupied_iou[1]);
+        assert!(i.wrongly_free[0] < pooled.wrongly_free && pooled.wrongly_free < i.wrongly_free[1]);
+        // A map better by the same margin on every drive: a paired interval that is narrow
+        // and excludes zero, though the drives differ among themselves.
+        let b: Vec<MapCounts> =
+            a.iter().map(|c| MapCounts { occ_tp: c.occ_tp - 5, ..*c }).collect();
+        let d = drive_intervals(&a, Some(&b), 400, 7).unwrap();
+        assert!(d.occupied_iou[0] > 0.0, "{d:?}");
+        assert!(d.occupied_iou[1] - d.occupied_iou[0] < i.occupied_iou[1] - i.occupied_iou[0]);
+        assert_eq!(d.wrongly_free, [0.0, 0.0]);
+        assert!(drive_intervals(&a, Some(&b[1..]), 10, 1).is_err());
+        assert!(drive_intervals(&[], None, 10, 1).is_err());
+    }
     use crate::sim::{Dataset, SimConfig, Split};
 
     #[test]
