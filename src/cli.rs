@@ -1488,7 +1488,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         ));
     }
     let cfar_scores = scores[CFAR_ROW];
-    md.push_str(&format!("\nEach deep map against the CFAR beam map of the same drives (paired over drives; the targets of issue 37: truly occupied called free at most the CFAR map's, occupied IoU at least the CFAR map's + 0.03, free IoU at least twice the CFAR map's):\n\n| map | occupied IoU - CFAR's | truly occupied called free - CFAR's | free IoU / CFAR's | targets met |\n|---|---|---|---|---|\n"));
+    md.push_str("\nEach deep map against the CFAR beam map of the same drives (paired over drives; the targets of issue 37: truly occupied called free at most the CFAR map's, occupied IoU at least the CFAR map's + 0.03, free IoU at least twice the CFAR map's):\n\n| map | occupied IoU - CFAR's | truly occupied called free - CFAR's | free IoU / CFAR's | targets met |\n|---|---|---|---|---|\n");
     let signed = |v: f64, i: [f64; 2]| format!("{v:+.3} [{:+.3}, {:+.3}]", i[0], i[1]);
     for (((name, _, _, _), s), d) in sources.iter().zip(&scores).zip(&against_cfar) {
         let Some(d) = d else { continue };
