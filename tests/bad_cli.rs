@@ -249,7 +249,11 @@ fn map_eval_scores_every_map_of_a_short_drive_and_refuses_an_empty_run() {
     fails_with(&["map-eval", "--frames", "41", "--out", o], "1 to 40");
     let args = ["map-eval", "--drives", "1", "--frames", "3", "--tune-drives", "1"];
     let r = radar_ism(
-        &[&args[..], &["--gamma-max", "0.8", "--hit-p", "0.65", "--out", o]].concat(),
+        &[&args[..], &["--model", "deep-ism", "--gamma-max", "0.8", "--hit-p", "0.65"]]
+            .concat()
+            .into_iter()
+            .chain(["--unclamped", "--resamples", "50", "--out", o])
+            .collect::<Vec<_>>(),
         root,
     );
     assert!(r.status.success(), "{}", stderr(&r));
@@ -267,15 +271,25 @@ fn map_eval_scores_every_map_of_a_short_drive_and_refuses_an_empty_run() {
             assert!((0.0..=1.0).contains(&v), "{}: {k} = {v}", m["map"]);
         }
         assert!(s["cells"].as_u64().unwrap() > 10_000, "{}", m["map"]);
+        // A 95 % interval over drives holds each score; with one drive it is the score.
+        for k in ["occupied_iou", "free_iou", "wrongly_free"] {
+            let i = m["intervals_95"][k].as_array().unwrap();
+            let (lo, hi) = (i[0].as_f64().unwrap(), i[1].as_f64().unwrap());
+            assert!(lo <= s[k].as_f64().unwrap() + 1e-12 && s[k].as_f64().unwrap() <= hi + 1e-12);
+        }
+        let deep = m["map"].as_str().unwrap().starts_with("deep-ism");
+        assert_eq!(m["minus_cfar_intervals_95"].is_object(), deep, "{}", m["map"]);
         let b = &m["scores_in_label_band"];
         assert_eq!(b["cells"], s["cells"], "the same cells against either truth");
         assert!(b["wrongly_free"].as_f64().unwrap() <= 1.0);
     }
     let md = std::fs::read_to_string(out.join("map-eval.md")).unwrap();
-    // Two tables: against the truth, and against the objects in the labels' band.
+    // Three tables: against the truth, each deep map against the CFAR map, and against the
+    // objects in the labels' band.
+    let deep_maps = names.iter().filter(|n| n.starts_with("deep-ism")).count();
     assert_eq!(
         md.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| map")).count(),
-        2 * maps.len()
+        2 * maps.len() + deep_maps
     );
     assert!(out.join("drive0.png").is_file() && out.join("beam-model.json").is_file());
     assert!(out.join("drive0_errors.png").is_file());
