@@ -54,7 +54,8 @@ pub mod train;
 pub mod zoo;
 
 /// The README's Rust snippet, compiled and run by `cargo test` as a doctest so that it cannot
-/// drift from the API (its other code blocks are marked `sh`, `js` or `text` and not compiled).
-#[cfg(doctest)]
+/// drift from the API (its other code blocks are marked `sh`, `js` or `text` and not compiled);
+/// natively only, since the snippet reads the shipped models from disk.
+#[cfg(all(doctest, not(target_arch = "wasm32")))]
 #[doc = include_str!("../README.md")]
 pub struct ReadmeDoctests;
