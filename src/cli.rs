@@ -296,13 +296,23 @@ enum Command {
         /// Map cell size (m).
         #[arg(long, default_value_t = 0.3)]
         cell: f64,
-        /// Drop cells whose gamma exceeds this (the Fig. 5(d) "unknown").
+        /// Drop cells whose gamma exceeds this (the Fig. 5(d) "unknown") [default: the model's
+        /// `map_fusion` in index.json, else none].
         #[arg(long)]
         gamma_max: Option<f32>,
         /// Hits win above this p: a map cell one of whose four ISM cells says more takes the
-        /// most occupied of them, not their blend (`map-eval`'s best deep rows use 0.65).
+        /// most occupied of them, not their blend [default: the model's `map_fusion`, else
+        /// none].
         #[arg(long)]
         hit_p: Option<f32>,
+        /// No free evidence within this many metres of a hit (needs a hit p) [default: the
+        /// model's `map_fusion`, else 0].
+        #[arg(long)]
+        free_margin: Option<f64>,
+        /// Fuse p as is: no gamma cut, hits win or margin but those the flags ask for (the
+        /// model's `map_fusion` is not applied).
+        #[arg(long)]
+        plain: bool,
         /// Metres per range bin of the scans (default: guessed from the bin count).
         #[arg(long, value_parser = range_resolution_m)]
         range_resolution: Option<f64>,
@@ -981,7 +991,7 @@ fn map_drive(
     models: &Path,
     model: Option<&str>,
     cell: f64,
-    (gamma_max, hit_p): (Option<f32>, Option<f32>),
+    (gamma_max, hit_p, free_margin, plain): (Option<f32>, Option<f32>, Option<f64>, bool),
     range_resolution: Option<f64>,
 ) -> Result<()> {
     use radar_ism::mapping::{Mapper, MapperConfig, poses as posed};
@@ -1052,11 +1062,18 @@ fn map_drive(
         MapIsm::Cfar(.., sampler) => sampler.polar,
     };
     let trail: Vec<radar_ism::sim::Pose> = found.iter().map(|(_, p)| *p).collect();
-    let mut mapper = Mapper::new(MapperConfig {
-        gamma_max,
-        hit_p,
-        ..MapperConfig::covering(&trail, polar.max_range_m(), cell)?
-    })?;
+    // The model's own fusion (index.json), each part the flags name replaced.
+    let rule = match &ism {
+        MapIsm::Deep(_) if !plain => zoo.map_fusion(&id)?,
+        _ => radar_ism::mapping::FusionRule::default(),
+    }
+    .overridden(gamma_max, hit_p, free_margin);
+    radar_ism::note!(
+        "fusing {id}'s maps with {}",
+        serde_json::to_string(&rule).unwrap_or_default()
+    );
+    let mut mapper =
+        Mapper::new(rule.apply(MapperConfig::covering(&trail, polar.max_range_m(), cell)?)?)?;
     let bar = progress(found.len(), "mapping");
     for (path, pose) in &found {
         let s = NavtechScan::decode_png(&radar_ism::error::read_file(path)?, range_resolution)
@@ -1149,6 +1166,10 @@ struct MapEvalArgs {
     /// (`MapperConfig::hit_p`), with each `--gamma-max` too.
     #[arg(long)]
     hit_p: Option<f32>,
+    /// Also fuse the hits-win rows with no free evidence within each of these distances (m) of
+    /// a hit (`MapperConfig::free_margin_m`; comma-separated; needs `--hit-p`).
+    #[arg(long, value_delimiter = ',')]
+    free_margin: Vec<f64>,
     /// Also fuse each map fading towards the prior by these amounts per frame (comma-separated,
     /// e.g. 0.05): what decay does to moving objects' trails.
     #[arg(long, value_delimiter = ',')]
@@ -1183,6 +1204,22 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         if !(1..=1000).contains(&n) {
             return Err(Error::param(name, "1 to 1000", n));
         }
+    }
+    // Said now, not after the drives are simulated: a margin is kept round hits.
+    for &m in &a.free_margin {
+        let Some(h) = a.hit_p else {
+            return Err(Error::param(
+                "free-margin",
+                "--hit-p as well (a margin is kept round hits)",
+                format!("{:?}", a.free_margin),
+            ));
+        };
+        let rule = radar_ism::mapping::FusionRule {
+            hit_p: Some(h),
+            free_margin_m: m,
+            ..Default::default()
+        };
+        rule.apply(radar_ism::mapping::MapperConfig::default())?;
     }
     // A drive of the simulator holds its `frames_per_drive`: more would be reported, not fused.
     let per_drive = SimConfig::default().frames_per_drive;
@@ -1244,6 +1281,16 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         ("CFAR beam ISM".into(), Source::Beam { detector: cfar, model: beam }, plain, true),
         (model_id.clone(), Source::Deep(&deep), plain, true),
     ];
+    // The map `radar-ism map` writes with this model: its own fusion from index.json.
+    let own = Fusion::from(zoo.map_fusion(&model_id)?);
+    if own != plain {
+        sources.push((
+            format!("{model_id} as `radar-ism map` fuses it ({})", describe_fusion(&own)),
+            Source::Deep(&deep),
+            own,
+            true,
+        ));
+    }
     for &g in &a.gamma_max {
         sources.push((
             format!("{} (gamma <= {g})", model_id),
@@ -1269,6 +1316,8 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
             ));
         }
     }
+    // Fusions asked for by option, each given a CFAR row and a deep row.
+    let mut experiments: Vec<(String, Fusion)> = Vec::new();
     if let Some(h) = a.hit_p {
         let hits = Fusion { hit_p: Some(h), ..plain };
         sources.push((
@@ -1291,10 +1340,23 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
                 false,
             ));
         }
+        for &m in &a.free_margin {
+            let margin = Fusion { free_margin_m: m, ..hits };
+            let said = format!("hits win above p {h}, no free within {m} m of a hit");
+            for &g in &a.gamma_max {
+                sources.push((
+                    format!("{model_id}, {said}, gamma <= {g}"),
+                    Source::Deep(&deep),
+                    Fusion { gamma_max: Some(g), ..margin },
+                    false,
+                ));
+            }
+            // (Its CFAR and plain deep rows with the experiments below.)
+            experiments.push((said, margin));
+        }
     }
     // What clamping, decay and pose errors do, to moving objects' trails (the ghosts column)
     // above all: rows asked for by option.
-    let mut experiments: Vec<(String, Fusion)> = Vec::new();
     if a.unclamped {
         experiments
             .push(("log-odds unclamped".into(), Fusion { clamp: Some([-50.0, 50.0]), ..plain }));
@@ -1339,7 +1401,12 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     }
     // The maps whose errors are drawn (`driveK_errors.png`): the CFAR beam map and the deep
     // map of the best fusion asked for (hits win, the first gamma cut).
-    let best_deep = Fusion { hit_p: a.hit_p, gamma_max: a.gamma_max.first().copied(), ..plain };
+    // (The model's own fusion where it has one and no hits-win rows were asked for.)
+    let best_deep = if own != plain && a.hit_p.is_none() {
+        own
+    } else {
+        Fusion { hit_p: a.hit_p, gamma_max: a.gamma_max.first().copied(), ..plain }
+    };
     let errors_drawn: Vec<usize> = sources
         .iter()
         .enumerate()
@@ -1411,7 +1478,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
     }
     bar.finish();
     let command = format!(
-        "radar-ism map-eval --split {} --seed {} --drives {} --frames {} --tune-drives {} --cell {} --model {model_id}{}{}{}{}{}{}{} --out {}",
+        "radar-ism map-eval --split {} --seed {} --drives {} --frames {} --tune-drives {} --cell {} --model {model_id}{}{}{}{}{}{}{}{} --out {}",
         a.split,
         a.seed,
         a.drives,
@@ -1420,6 +1487,7 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
         a.cell,
         list_flag("gamma-max", &a.gamma_max),
         list_flag("hit-p", a.hit_p.as_slice()),
+        list_flag("free-margin", &a.free_margin),
         if a.label_rule == radar_ism::labels::RuleKind::Paper {
             String::new()
         } else {
@@ -1555,6 +1623,21 @@ fn map_eval(a: &MapEvalArgs) -> Result<()> {
 }
 
 /// ` --NAME V1,V2` as a command line repeats a list flag, or nothing for an empty list.
+/// A model's own fusion in words, as the table's rows say it.
+fn describe_fusion(f: &radar_ism::mapping::eval::Fusion) -> String {
+    let mut parts = Vec::new();
+    if let Some(h) = f.hit_p {
+        parts.push(format!("hits win above p {h}"));
+    }
+    if f.free_margin_m > 0.0 {
+        parts.push(format!("no free within {} m of a hit", f.free_margin_m));
+    }
+    if let Some(g) = f.gamma_max {
+        parts.push(format!("gamma <= {g}"));
+    }
+    parts.join(", ")
+}
+
 fn list_flag<T: std::fmt::Display>(name: &str, values: &[T]) -> String {
     if values.is_empty() {
         return String::new();
@@ -2446,6 +2529,8 @@ fn run(cli: Cli) -> Result<()> {
             cell,
             gamma_max,
             hit_p,
+            free_margin,
+            plain,
             range_resolution,
         } => map_drive(
             &scans,
@@ -2454,7 +2539,7 @@ fn run(cli: Cli) -> Result<()> {
             &models,
             model.as_deref(),
             cell,
-            (gamma_max, hit_p),
+            (gamma_max, hit_p, free_margin, plain),
             range_resolution,
         )?,
         Command::MapEval { args } => map_eval(&args)?,

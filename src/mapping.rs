@@ -23,6 +23,9 @@ use crate::model::IsmMap;
 use crate::probit::logit;
 use crate::sim::Pose;
 
+/// The widest [`MapperConfig::free_margin_m`]: a margin is a cell or a few, not a blindfold.
+pub const MAX_FREE_MARGIN_M: f64 = 10.0;
+
 /// `map_server`'s default thresholds: occupied above 0.65, free below 0.196.
 pub const ROS_OCCUPIED_THRESH: f32 = 0.65;
 /// See [`ROS_OCCUPIED_THRESH`].
@@ -67,6 +70,14 @@ pub struct MapperConfig {
     /// read as free whenever the map's cell centre falls between the two, frame after frame.
     /// `None`: always bilinear.
     pub hit_p: Option<f32>,
+    /// Free space stops short of what a frame hits: within this distance (m) of an ISM cell
+    /// that is a hit (p above [`Self::hit_p`], which a margin needs), the frame says nothing of
+    /// free space (its negative increments become 0; its occupied evidence stays). An object's
+    /// face is known only to a cell or so (the ISM's grid, the beam's width, the pose's error),
+    /// and free evidence that lands on the face frame after frame adds up in the filter to a
+    /// wrongly free outline, the one error a planner cannot afford; occupancy mappers stop
+    /// their clearing short of the hit for the same reason. 0: no margin.
+    pub free_margin_m: f64,
 }
 
 impl Default for MapperConfig {
@@ -84,6 +95,7 @@ impl Default for MapperConfig {
             decay: 0.0,
             p_bounds: None,
             hit_p: None,
+            free_margin_m: 0.0,
         }
     }
 }
@@ -131,6 +143,22 @@ impl MapperConfig {
             && !(h > 0.5 && h < 1.0)
         {
             return Err(Error::param("hit_p", "a probability in (0.5, 1)", h));
+        }
+        if !(self.free_margin_m.is_finite()
+            && (0.0..=MAX_FREE_MARGIN_M).contains(&self.free_margin_m))
+        {
+            return Err(Error::param(
+                "free_margin_m",
+                format!("metres in [0, {MAX_FREE_MARGIN_M}]"),
+                self.free_margin_m,
+            ));
+        }
+        if self.free_margin_m > 0.0 && self.hit_p.is_none() {
+            return Err(Error::param(
+                "free_margin_m",
+                "0 unless hit_p says what a hit is",
+                self.free_margin_m,
+            ));
         }
         Ok(())
     }
@@ -221,6 +249,78 @@ fn check_poses(poses: &[Pose]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// How a model's frames are fused into a map, where the model's and not the map's layout
+/// decides: the gamma cut, hits win and the free margin. `index.json` gives one per variant
+/// (`map_fusion`, chosen on validation drives by `radar-ism map-eval`), which `radar-ism map`,
+/// the Node CLI and the demo apply unless told otherwise.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FusionRule {
+    /// [`MapperConfig::gamma_max`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gamma_max: Option<f32>,
+    /// [`MapperConfig::hit_p`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hit_p: Option<f32>,
+    /// [`MapperConfig::free_margin_m`].
+    pub free_margin_m: f64,
+}
+
+impl FusionRule {
+    /// `config` fused by this rule (its layout, prior and clamping kept), checked.
+    pub fn apply(&self, config: MapperConfig) -> Result<MapperConfig> {
+        let c = MapperConfig {
+            gamma_max: self.gamma_max,
+            hit_p: self.hit_p,
+            free_margin_m: self.free_margin_m,
+            ..config
+        };
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// This rule with each of `gamma_max`, `hit_p` and `free_margin_m` replaced where given.
+    pub fn overridden(
+        self,
+        gamma_max: Option<f32>,
+        hit_p: Option<f32>,
+        free_margin_m: Option<f64>,
+    ) -> Self {
+        Self {
+            gamma_max: gamma_max.or(self.gamma_max),
+            hit_p: hit_p.or(self.hit_p),
+            free_margin_m: free_margin_m.unwrap_or(self.free_margin_m),
+        }
+    }
+}
+
+/// [`MapperConfig::free_margin_m`] on one frame's increments (one per ISM cell of `grid`):
+/// every negative increment whose cell centre lies within `margin_m` of a hit's (an increment
+/// above `hit`) becomes 0. The hits are found before any increment changes, so the order of
+/// the walk does not matter; NaN (cells the gamma cut drops) stays NaN.
+fn withhold_free_near_hits(increment: &mut [f32], grid: &CartesianGrid, hit: f32, margin_m: f64) {
+    let reach = margin_m / grid.cell_size_m;
+    let r = reach.floor() as isize;
+    let disc: Vec<(isize, isize)> = (-r..=r)
+        .flat_map(|dr| (-r..=r).map(move |dc| (dr, dc)))
+        .filter(|&(dr, dc)| ((dr * dr + dc * dc) as f64) <= reach * reach + 1e-9)
+        .collect();
+    let (h, w) = (grid.height as isize, grid.width as isize);
+    let hits: Vec<usize> = (0..increment.len()).filter(|&k| increment[k] > hit).collect();
+    for k in hits {
+        let (row, col) = ((k / grid.width) as isize, (k % grid.width) as isize);
+        for &(dr, dc) in &disc {
+            let (rr, cc) = (row + dr, col + dc);
+            if rr >= 0 && rr < h && cc >= 0 && cc < w {
+                let v = &mut increment[(rr * w + cc) as usize];
+                if *v < 0.0 {
+                    *v = 0.0;
+                }
+            }
+        }
+    }
 }
 
 /// A global occupancy grid in log-odds, updated frame by frame.
@@ -324,8 +424,9 @@ impl Mapper {
     /// log-odds increments (computed once per ISM cell): nearest sampling would take some ISM
     /// cells twice and skip others at oblique headings, bilinear uses each in proportion.
     /// With [`MapperConfig::hit_p`], a cell one of whose four ISM neighbours is a hit takes
-    /// the most occupied of them instead. Cells whose four ISM neighbours are not all within
-    /// the ISM grid are left alone.
+    /// the most occupied of them instead, and with [`MapperConfig::free_margin_m`] the ISM's
+    /// free evidence near its hits is withheld first. Cells whose four ISM neighbours are not
+    /// all within the ISM grid are left alone.
     pub fn update(&mut self, ism: &IsmMap, pose: Pose) -> Result<()> {
         check_poses(&[pose])?;
         let cfg = &self.config;
@@ -337,7 +438,7 @@ impl Mapper {
         let cap = logit(1.0 - 1e-4);
         let (lo, hi) = cfg.p_bounds.map_or((-cap, cap), |[lo, hi]| (logit(lo), logit(hi)));
         let k = crate::probit::PI_OVER_8 as f32;
-        let increment: Vec<f32> = ism
+        let mut increment: Vec<f32> = ism
             .mu()
             .iter()
             .zip(ism.gamma())
@@ -349,6 +450,12 @@ impl Mapper {
                 }
             })
             .collect();
+        // Increments above this are hits (`hit_p`); infinity: none is. (Above `p_bounds`' upper
+        // bound nothing is a hit: the increments are clamped below it.)
+        let hit = cfg.hit_p.map_or(f32::INFINITY, |h| logit(h) - l0);
+        if cfg.free_margin_m > 0.0 {
+            withhold_free_near_hits(&mut increment, &g, hit, cfg.free_margin_m);
+        }
         if cfg.decay > 0.0 {
             let keep = 1.0 - cfg.decay;
             for l in &mut self.log_odds {
@@ -371,9 +478,6 @@ impl Mapper {
         let (ih, iw, ics) = (g.height as f64, g.width as f64, g.cell_size_m);
         // The ISM grid's fractional (row, column) is affine in the map's column along a row.
         let (step_r, step_c) = (-cs * fwd[0] / ics, cs * right[0] / ics);
-        // Increments above this are hits (`hit_p`); infinity: none is. (Above `p_bounds`' upper
-        // bound nothing is a hit: the increments are clamped below it.)
-        let hit = cfg.hit_p.map_or(f32::INFINITY, |h| logit(h) - l0);
         for row in r0..=r1 {
             let wy = cfg.origin_m[1] + (cfg.height as f64 - 0.5 - row as f64) * cs - pose.y_m;
             if wy.abs() > reach {
@@ -753,10 +857,9 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_thin_wall_behind_free_space_survives_a_half_cell_offset_only_when_hits_win() {
-        // The ISM: free (0.05) up to a one-cell wall (0.8) 5 m ahead, unknown behind. The pose
-        // puts every map cell centre half an ISM cell off, so each reads two ISM rows.
+    /// An ISM of 40 x 40 cells of 0.5 m: free (0.05) up to a one-cell wall (0.8) 5 m ahead,
+    /// unknown (0.5) behind it.
+    fn wall_ahead() -> IsmMap {
         let g = CartesianGrid::new(40, 40, 0.5).unwrap();
         let (wall, _) = g.cell_of(5.0, 0.0).unwrap();
         let p: Vec<f32> = (0..g.len())
@@ -766,7 +869,14 @@ mod tests {
                 _ => 0.5,
             })
             .collect();
-        let ism = IsmMap::from_probability(g, p).unwrap();
+        IsmMap::from_probability(g, p).unwrap()
+    }
+
+    #[test]
+    fn a_thin_wall_behind_free_space_survives_a_half_cell_offset_only_when_hits_win() {
+        // The ISM: free (0.05) up to a one-cell wall (0.8) 5 m ahead, unknown behind. The pose
+        // puts every map cell centre half an ISM cell off, so each reads two ISM rows.
+        let ism = wall_ahead();
         let at_wall = |hit_p: Option<f32>| {
             let mut m = Mapper::new(MapperConfig { hit_p, ..small() }).unwrap();
             // The map cell centred at (0.25, 5.25) is 4.5 m ahead: between the wall's ISM row
@@ -778,6 +888,54 @@ mod tests {
         assert!(at_wall(None) < 0.5, "blended with the free cell in front: {}", at_wall(None));
         assert!((at_wall(Some(0.65)) - 0.8).abs() < 1e-4, "the hit: {}", at_wall(Some(0.65)));
         assert!(MapperConfig { hit_p: Some(0.5), ..small() }.validate().is_err());
+    }
+
+    #[test]
+    fn a_free_margin_keeps_a_face_seen_two_cells_apart_from_being_called_free() {
+        // The ISM of the test above, its cells on the map's, fused from two poses a metre (two
+        // ISM cells) apart along the heading, turn about: the face the first pose sees is free
+        // space to the second, as a misregistered face is frame after frame. (Hits win already
+        // covers one cell: a map cell whose 2 x 2 ISM neighbours hold a hit takes it.)
+        let ism = wall_ahead();
+        let column = |free_margin_m: f64| {
+            let mut m =
+                Mapper::new(MapperConfig { hit_p: Some(0.65), free_margin_m, ..small() }).unwrap();
+            for k in 0..20 {
+                let y = if k % 2 == 0 { 0.0 } else { 1.0 };
+                m.update(&ism, pose(0.0, y, std::f64::consts::FRAC_PI_2)).unwrap();
+            }
+            let prob = m.probability();
+            let cfg = m.config().clone();
+            (0..16)
+                .map(|k| {
+                    let (r, c) = cfg.cell_of(0.25, 0.25 + 0.5 * k as f64).unwrap();
+                    prob[r * cfg.width + c]
+                })
+                .collect::<Vec<f32>>()
+        };
+        let occupied = |col: &[f32]| col.iter().filter(|&&p| p > ROS_OCCUPIED_THRESH).count();
+        let free = |col: &[f32]| col.iter().filter(|&&p| p < ROS_FREE_THRESH).count();
+        let (plain, margin) = (column(0.0), column(1.0));
+        // Without the margin the nearer face (two map cells with hits winning) is outvoted by
+        // the other pose's free space; with it, both faces stand.
+        assert_eq!(occupied(&plain), 2, "{plain:?}");
+        assert_eq!(occupied(&margin), 4, "both faces: {margin:?}");
+        // What the margin costs: the two cells in front of the nearer face, which only the
+        // other pose calls free now, are free all the same; the street before them is too.
+        assert_eq!(free(&margin), free(&plain) - 2, "plain {plain:?}, margin {margin:?}");
+        assert!(free(&margin) >= 8, "{margin:?}");
+    }
+
+    #[test]
+    fn a_free_margin_needs_hits_and_a_sane_distance() {
+        let ok = MapperConfig { hit_p: Some(0.65), free_margin_m: 0.6, ..small() };
+        assert!(ok.validate().is_ok());
+        let e = MapperConfig { hit_p: None, ..ok.clone() }.validate().unwrap_err().to_string();
+        assert!(e.contains("free_margin_m") && e.contains("hit_p"), "{e}");
+        for bad in [-0.1, f64::NAN, f64::INFINITY, MAX_FREE_MARGIN_M + 1.0] {
+            let e = MapperConfig { free_margin_m: bad, ..ok.clone() }.validate().unwrap_err();
+            assert!(e.to_string().contains("free_margin_m"), "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -22,6 +22,10 @@ pub struct Variant {
     pub omega: f64,
     /// SHA-256 of the weights file (hex), checked on every load.
     pub sha256: String,
+    /// How its maps are fused unless told otherwise (the map commands, the demo's map panel);
+    /// absent: plain fusion.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_fusion: Option<crate::mapping::FusionRule>,
     /// Free-form training summary.
     #[serde(default)]
     pub training: serde_json::Value,
@@ -114,6 +118,13 @@ impl Zoo {
                 v.name
             )));
         }
+        for v in &index.variants {
+            if let Some(rule) = v.map_fusion {
+                rule.apply(crate::mapping::MapperConfig::default()).map_err(|e| {
+                    Error::data(format!("{}: {}'s map_fusion: {e}", path.display(), v.name))
+                })?;
+            }
+        }
         Ok(Self { dir: path.parent().unwrap_or(Path::new(".")).to_path_buf(), index })
     }
 
@@ -141,8 +152,8 @@ impl Zoo {
         }
     }
 
-    /// Loads the model behind a method id on the flex CPU device.
-    pub fn model(&self, id: &str) -> Result<DeepModel> {
+    /// The variant behind a method id (`deep-ism`, `deep-ism:NAME`).
+    pub fn variant(&self, id: &str) -> Result<&Variant> {
         let name = match id.strip_prefix("deep-ism") {
             Some("") => self.index.default.as_str(),
             Some(rest) if rest.starts_with(':') => &rest[1..],
@@ -154,7 +165,7 @@ impl Zoo {
                 ));
             }
         };
-        let v = self.index.variants.iter().find(|v| v.name == name).ok_or_else(|| {
+        self.index.variants.iter().find(|v| v.name == name).ok_or_else(|| {
             Error::param(
                 "model",
                 format!(
@@ -163,7 +174,18 @@ impl Zoo {
                 ),
                 name,
             )
-        })?;
+        })
+    }
+
+    /// How the maps of the model behind a method id are fused unless told otherwise (its
+    /// `map_fusion`; plain fusion where it gives none).
+    pub fn map_fusion(&self, id: &str) -> Result<crate::mapping::FusionRule> {
+        Ok(self.variant(id)?.map_fusion.unwrap_or_default())
+    }
+
+    /// Loads the model behind a method id on the flex CPU device.
+    pub fn model(&self, id: &str) -> Result<DeepModel> {
+        let v = self.variant(id)?;
         let config_path = self.dir.join(&v.config);
         let config = IsmConfig::load(&config_path.to_string_lossy())?;
         let device = crate::device::cpu();
@@ -195,4 +217,46 @@ pub fn infer_scans(m: &DeepModel, all: &[&PolarScan]) -> Result<Vec<IsmMap>> {
         out.extend(o.to_maps(cfg.cartesian)?);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn index_with(map_fusion: &str) -> Result<Zoo> {
+        let dir = std::env::temp_dir().join(format!("radar-ism-zoo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(format!("index-{}.json", map_fusion.len()));
+        let text = format!(
+            r#"{{"default": "a", "maps": "b", "variants": [
+                {{"name": "a", "weights": "a.bpk", "config": "a.json", "omega": 1, "sha256": ""}},
+                {{"name": "b", "weights": "b.bpk", "config": "b.json", "omega": 1, "sha256": "",
+                  "map_fusion": {map_fusion}}}]}}"#
+        );
+        std::fs::write(&path, text).unwrap();
+        Zoo::load(&path)
+    }
+
+    #[test]
+    fn a_models_map_fusion_is_read_checked_and_plain_where_absent() {
+        let zoo = index_with(r#"{"hit_p": 0.65, "free_margin_m": 0.6, "gamma_max": 0.9}"#).unwrap();
+        assert_eq!(zoo.map_method_id(), "deep-ism:b");
+        let rule = zoo.map_fusion("deep-ism:b").unwrap();
+        assert_eq!(
+            rule,
+            crate::mapping::FusionRule {
+                gamma_max: Some(0.9),
+                hit_p: Some(0.65),
+                free_margin_m: 0.6
+            }
+        );
+        assert_eq!(zoo.map_fusion("deep-ism").unwrap(), Default::default());
+        assert!(zoo.map_fusion("deep-ism:c").is_err());
+        // A margin with no hit p, a hit p that is no hit, a misspelt field: the index's fault,
+        // said when it is loaded.
+        for bad in [r#"{"free_margin_m": 0.6}"#, r#"{"hit_p": 0.4}"#, r#"{"hitP": 0.65}"#] {
+            let e = index_with(bad).unwrap_err().to_string();
+            assert!(e.contains("index-"), "{bad}: {e}");
+        }
+    }
 }

@@ -201,6 +201,18 @@ fn map_writes_the_ros_pair_of_the_oxford_drive_and_nothing_on_bad_poses() {
     assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
     assert!(stderr(&r).contains("hit_p"), "{}", stderr(&r));
     assert!(!bad.join("no-hits").exists());
+    // A free margin round hits fuses; without a hit p to keep it round, it is refused.
+    let d = bad.join("margin");
+    let margin = |extra: &[&str]| {
+        let args = ["map", s, "--poses", o, "--out", d.to_str().unwrap(), "--free-margin", "0.6"];
+        radar_ism(&[&args[..], extra].concat(), root)
+    };
+    let r = margin(&["--plain"]);
+    assert_eq!(r.status.code(), Some(2), "{}", stderr(&r));
+    assert!(stderr(&r).contains("free_margin_m") && stderr(&r).contains("hit_p"), "{}", stderr(&r));
+    assert!(!d.exists());
+    let r = margin(&["--plain", "--hit-p", "0.65"]);
+    assert!(r.status.success() && d.join("map.json").is_file(), "{}", stderr(&r));
 }
 
 #[test]
@@ -247,12 +259,13 @@ fn map_eval_scores_every_map_of_a_short_drive_and_refuses_an_empty_run() {
     fails_with(&["map-eval", "--drives", "0", "--out", o], "drives");
     fails_with(&["map-eval", "--frames", "0", "--out", o], "frames");
     fails_with(&["map-eval", "--frames", "41", "--out", o], "1 to 40");
+    fails_with(&["map-eval", "--free-margin", "0.6", "--out", o], "--hit-p");
     let args = ["map-eval", "--drives", "1", "--frames", "3", "--tune-drives", "1"];
     let r = radar_ism(
         &[&args[..], &["--model", "deep-ism", "--gamma-max", "0.8", "--hit-p", "0.65"]]
             .concat()
             .into_iter()
-            .chain(["--unclamped", "--resamples", "50", "--out", o])
+            .chain(["--free-margin", "0.6", "--unclamped", "--resamples", "50", "--out", o])
             .collect::<Vec<_>>(),
         root,
     );
@@ -261,7 +274,13 @@ fn map_eval_scores_every_map_of_a_short_drive_and_refuses_an_empty_run() {
         serde_json::from_slice(&std::fs::read(out.join("map-eval.json")).unwrap()).unwrap();
     let maps = json["maps"].as_array().unwrap();
     let names: Vec<&str> = maps.iter().map(|m| m["map"].as_str().unwrap()).collect();
-    for want in ["lidar labels", "CFAR beam ISM", "deep-ism", "deep-ism, log-odds unclamped"] {
+    for want in [
+        "lidar labels",
+        "CFAR beam ISM",
+        "deep-ism",
+        "deep-ism, log-odds unclamped",
+        "deep-ism, hits win above p 0.65, no free within 0.6 m of a hit, gamma <= 0.8",
+    ] {
         assert!(names.contains(&want), "{want} missing from {names:?}");
     }
     for m in maps {

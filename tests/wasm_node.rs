@@ -240,6 +240,20 @@ fn the_mapper_fuses_a_drive_as_natively_and_refuses_bad_input() {
     assert!(wasm::Mapper::new(obj(serde_json::json!({ "pBounds": [0.4] }))).is_err());
     assert!(wasm::Mapper::new(obj(serde_json::json!({ "hitP": 0.65 }))).is_ok());
     assert!(wasm::Mapper::new(obj(serde_json::json!({ "hitP": 0.4 }))).is_err());
+    // A free margin needs hits; a model's fusion is checked as the flags are.
+    let margin = |o: serde_json::Value| wasm::Mapper::new(obj(o)).map(|_| ());
+    assert!(margin(serde_json::json!({ "hitP": 0.65, "freeMarginM": 0.6 })).is_ok());
+    assert!(margin(serde_json::json!({ "freeMarginM": 0.6 })).is_err());
+    assert!(margin(serde_json::json!({ "hitP": 0.65, "freeMarginM": -1.0 })).is_err());
+    assert!(
+        margin(serde_json::json!({ "fusion": { "hit_p": 0.65, "free_margin_m": 0.6 } })).is_ok()
+    );
+    assert!(margin(serde_json::json!({ "fusion": { "free_margin_m": 0.6 } })).is_err());
+    assert!(margin(serde_json::json!({ "fusion": { "hitP": 0.65 } })).is_err(), "snake_case");
+    assert!(
+        margin(serde_json::json!({ "fusion": { "free_margin_m": 0.6 }, "hitP": 0.65 })).is_ok(),
+        "a flag completes the model's fusion"
+    );
     let pose = || obj(serde_json::json!({ "x": 0.0, "y": 0.0, "yaw": 0.0 }));
     assert!(m.update(f32a(&[0.5; 10]), pose()).is_err());
     assert!(m.update(f32a(&mapper_drive::p(0)), obj(serde_json::json!({ "x": 0.0 }))).is_err());
@@ -301,6 +315,16 @@ fn the_mapper_cuts_by_gamma_and_lets_hits_win_as_natively() {
     assert_eq!(got.len(), want.len());
     let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(worst < 1e-5, "wasm vs native {worst}");
+    // The same fusion as a model's `map_fusion` (index.json's snake_case), passed as it stands.
+    let options = obj(serde_json::json!({
+        "cellSizeM": 0.5, "width": 120, "height": 100, "originM": [-30.0, -25.0],
+        "maxRangeM": 20.0, "fusion": { "gamma_max": 0.9, "hit_p": 0.65 }
+    }));
+    let mut m = wasm::Mapper::new(options).unwrap();
+    for (k, (x, y, yaw)) in mapper_drive::POSES.into_iter().enumerate() {
+        m.update(ism(k), obj(serde_json::json!({ "x": x, "y": y, "yaw": yaw }))).unwrap();
+    }
+    assert_eq!(m.log_odds(), got, "fusion {{ gamma_max, hit_p }} is gammaMax + hitP");
 }
 
 #[wasm_bindgen_test]

@@ -130,6 +130,7 @@ function showFrame(f) {
 // rolling window: `Mapper.recentre`); dropped scans have no pose and are not fused.
 const MAP_SIDE = 1200;
 let mapper = null;
+let modelMapFusion = null; // the shown model's `map_fusion` from index.json (worker.js)
 let mapOrigin = null;
 let mapTrail = [];
 let mapLastIndex = -1;
@@ -165,7 +166,10 @@ function fuseIntoMap(f) {
   const cell = f.size.cellSizeM;
   if (!mapper) {
     mapOrigin = [x - (MAP_SIDE / 2) * cell, y - (MAP_SIDE / 2) * cell];
-    mapper = new ism.Mapper({ width: MAP_SIDE, height: MAP_SIDE, cellSizeM: cell, originM: mapOrigin, maxRangeM: f.size.maxRangeM, hitP: MAP_HIT_P, ...(deep ? { gammaMax: MAP_GAMMA_MAX } : {}) });
+    // The deep model's own fusion where index.json gives one (`map_fusion`, chosen by
+    // `radar-ism map-eval`), else the cut and hits win above.
+    const fusion = deep ? (modelMapFusion ? { fusion: modelMapFusion } : { hitP: MAP_HIT_P, gammaMax: MAP_GAMMA_MAX }) : { hitP: MAP_HIT_P };
+    mapper = new ism.Mapper({ width: MAP_SIDE, height: MAP_SIDE, cellSizeM: cell, originM: mapOrigin, maxRangeM: f.size.maxRangeM, ...fusion });
   }
   // The window follows the car: when the radar's reach would cross its edge, it is slid (by
   // whole cells, keeping what it shares with the old one) to centre on the car.
@@ -260,6 +264,7 @@ function onWorkerMessage(w, m) {
     progress(1, '');
     const b = $('backend');
     if (m.info) {
+      if (JSON.stringify(m.info.mapFusion ?? null) !== JSON.stringify(modelMapFusion)) { modelMapFusion = m.info.mapFusion ?? null; resetMap(); }
       b.textContent = m.info.backend === 'webgpu' ? 'WebGPU' : 'CPU';
       b.className = `badge ${m.info.backend === 'webgpu' ? '' : 'cpu'}`;
       b.title = m.info.fallbackReason ? `fell back to the CPU: ${m.info.fallbackReason}` : 'running on WebGPU';

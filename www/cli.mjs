@@ -6,7 +6,8 @@
 //                    [--gamma-threshold G] [--range-resolution M] [--backend auto|cpu]
 //
 //   node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model NAME|WEIGHTS.bpk]
-//                    [--gamma-max G] [--hit-p P] [--cell M] [--range-resolution M]
+//                    [--gamma-max G] [--hit-p P] [--free-margin M] [--plain] [--cell M]
+//                    [--range-resolution M]
 //
 // `map` fuses the scans of IN_DIR that FILE names (the manifest.json `radar-ism simulate`
 // writes, or an Oxford Radar RobotCar radar_odometry.csv) into one occupancy grid with the
@@ -31,7 +32,6 @@ import { createRequire } from 'node:module';
 import { fileURLToPath } from 'node:url';
 import crypto from 'node:crypto';
 import fs from 'node:fs';
-import os from 'node:os';
 import path from 'node:path';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
@@ -42,18 +42,22 @@ const LABEL_SUFFIXES = ['.labels.png', '.observability.png', '.truth.png', '.fig
 const WORKER_ROLE = 'radar-ism-cli-worker';
 
 const USAGE = `usage: node www/cli.mjs infer IN_DIR --out OUT_DIR [options]
-       node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model M] [--gamma-max G] [--hit-p P] [--cell M]
+       node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model M] [--gamma-max G] [--hit-p P] [--free-margin M] [--plain] [--cell M]
 
 options:
-  --model NAME|FILE.bpk    shipped variant from www/models/index.json (default: its default)
+  --model NAME|FILE.bpk    shipped variant from www/models/index.json (default: its default;
+                           for map its \`maps\` variant)
                            or a weights file with its config FILE.json beside it
   --workers N              parallel worker threads (default 1)
   --gamma-threshold G      cells with gamma above G are unknown in the segmentation (default 1)
   --range-resolution M     metres per range bin of the PNG scans (default: from the bin count)
   --backend auto|cpu       inference backend (default cpu; Node has no WebGPU)
   --poses FILE             (map) manifest.json of \`radar-ism simulate\` or radar_odometry.csv
-  --gamma-max G            (map) cells whose gamma exceeds G are not fused (default: none)
-  --hit-p P                (map) hits win: a cell one of whose four ISM cells has p > P takes the most occupied of them (default: none)
+  --gamma-max G            (map) cells whose gamma exceeds G are not fused
+  --hit-p P                (map) hits win: a cell one of whose four ISM cells has p > P takes the most occupied of them
+  --free-margin M          (map) no free evidence within M metres of a hit (needs a hit p)
+                           (these three default to the model's map_fusion in index.json, else none)
+  --plain                  (map) fuse p as is: no gamma cut, hits win or margin unless given
   --cell M                 (map) map cell size in metres (default 0.3)
   -h, --help               this text`;
 
@@ -190,7 +194,7 @@ const RUN_FILES = ['summary.json', 'summary.md'];
  * (`''`, `.`, `..`, or anything that resolves elsewhere).
  */
 export function outputFolder(outDir, stem) {
-  if (!stem || /^\.+$/.test(stem) || stem.startsWith(PARTIAL_PREFIX) || /[\/\\\0]/.test(stem)) {
+  if (!stem || /^\.+$/.test(stem) || stem.startsWith(PARTIAL_PREFIX) || /[/\\\0]/.test(stem)) {
     throw new Error(`the file name gives the output name ${JSON.stringify(stem)}, which cannot name a folder inside --out: rename the file`);
   }
   if (RUN_FILES.includes(stem.toLowerCase())) {
@@ -313,7 +317,9 @@ export function listScans(dir) {
   return [...byStem.entries()].map(([stem, file]) => ({ stem, file }));
 }
 
-function resolveModel(spec) {
+// The model a command uses: a shipped variant (the index's default, or for maps its `maps`
+// variant, when none is named) or a weights file.
+function resolveModel(spec, forMaps = false) {
   const models = path.join(here, 'models');
   if (spec && spec.endsWith('.bpk')) {
     const config = spec.replace(/\.bpk$/, '.json');
@@ -321,10 +327,10 @@ function resolveModel(spec) {
     return { name: path.basename(spec, '.bpk'), weights: path.resolve(spec), config: path.resolve(config) };
   }
   const index = JSON.parse(fs.readFileSync(path.join(models, 'index.json'), 'utf8'));
-  const name = spec ? spec.replace(/^deep-ism:/, '') : index.default;
+  const name = spec ? spec.replace(/^deep-ism:/, '') : ((forMaps && index.maps) || index.default);
   const v = index.variants.find((x) => x.name === name);
   if (!v) throw new UsageError(`--model ${spec}: expected one of ${index.variants.map((x) => x.name).join(', ')} or a .bpk file`);
-  return { name: v.name, weights: path.join(models, v.weights), config: path.join(models, v.config), sha256: v.sha256 };
+  return { name: v.name, weights: path.join(models, v.weights), config: path.join(models, v.config), sha256: v.sha256, mapFusion: v.map_fusion };
 }
 
 function baselineOptions() {
@@ -428,6 +434,8 @@ function parse(argv) {
       poses: { type: 'string' },
       'gamma-max': { type: 'string' },
       'hit-p': { type: 'string' },
+      'free-margin': { type: 'string' },
+      plain: { type: 'boolean' },
       cell: { type: 'string', default: '0.3' },
       help: { type: 'boolean', short: 'h' },
     },
@@ -450,7 +458,7 @@ function parse(argv) {
   const rangeResolution = decimal(values['range-resolution']);
   if (!Number.isFinite(rangeResolution) || rangeResolution < 0 || rangeResolution > 10) throw new UsageError(`--range-resolution ${values['range-resolution']}: expected metres per bin in (0, 10] (0 guesses from the bin count)`);
   if (!['auto', 'cpu'].includes(values.backend)) throw new UsageError(`--backend ${values.backend}: expected auto or cpu`);
-  const common = { command, inDir: path.resolve(inDir), outDir: path.resolve(values.out), model: resolveModel(values.model), rangeResolution, backend: values.backend };
+  const common = { command, inDir: path.resolve(inDir), outDir: path.resolve(values.out), model: resolveModel(values.model, command === 'map'), rangeResolution, backend: values.backend };
   if (command === 'map') {
     if (!values.poses) throw new UsageError('map: --poses FILE is required (manifest.json or radar_odometry.csv)');
     if (!fs.existsSync(values.poses)) throw new UsageError(`--poses ${values.poses} does not exist`);
@@ -460,7 +468,12 @@ function parse(argv) {
     if (gammaMax !== undefined && !(Number.isFinite(gammaMax) && gammaMax > 0)) throw new UsageError(`--gamma-max ${values['gamma-max']}: expected a number > 0`);
     const hitP = values['hit-p'] === undefined ? undefined : decimal(values['hit-p']);
     if (hitP !== undefined && !(Number.isFinite(hitP) && hitP > 0.5 && hitP < 1)) throw new UsageError(`--hit-p ${values['hit-p']}: expected a probability in (0.5, 1)`);
-    return { ...common, poses: path.resolve(values.poses), cell, gammaMax, hitP };
+    const freeMargin = values['free-margin'] === undefined ? undefined : decimal(values['free-margin']);
+    if (freeMargin !== undefined && !Number.isFinite(freeMargin)) throw new UsageError(`--free-margin ${values['free-margin']}: expected metres`);
+    // The model's own fusion (index.json's map_fusion, passed to the library as it stands),
+    // each part the flags name replaced; the library's Mapper checks the values.
+    const fusion = { ...(values.plain || !common.model.mapFusion ? {} : { fusion: common.model.mapFusion }), ...(gammaMax !== undefined ? { gammaMax } : {}), ...(hitP !== undefined ? { hitP } : {}), ...(freeMargin !== undefined ? { freeMarginM: freeMargin } : {}) };
+    return { ...common, poses: path.resolve(values.poses), cell, fusion };
   }
   return { ...common, workers, gammaThreshold };
 }
@@ -530,8 +543,7 @@ async function mapMain(opts) {
   const isFile = (n) => { try { return fs.statSync(path.join(opts.inDir, n)).isFile(); } catch { return false; } };
   const scans = ism.scansIn(posed, fs.readdirSync(opts.inDir).filter(isFile));
   if (!scans.length) throw new UsageError(`none of the ${posed.length} scans ${opts.poses} names is in ${opts.inDir}`);
-  const options = { ...(opts.gammaMax ? { gammaMax: opts.gammaMax } : {}), ...(opts.hitP ? { hitP: opts.hitP } : {}) };
-  const mapper = ism.Mapper.covering(scans, REACH, opts.cell, options);
+  const mapper = ism.Mapper.covering(scans, REACH, opts.cell, opts.fusion);
   const net = await createNet(ism, opts.model, opts.backend);
   for (const [k, s] of scans.entries()) {
     // A map is one result: the first scan that fails stops it, and says which scan it was.

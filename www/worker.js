@@ -124,7 +124,7 @@ async function loadModel(name) {
   const config = await fetchJson(`models/${v.config}`);
   const weights = await verifiedWeights(`models/${v.weights}`, v.sha256, (f) => postMessage({ status: 'progress', what: `weights ${v.name}`, fraction: f }));
   model = await ism.Ism.create(weights, { backend: cpuOnlyReason ? 'cpu' : 'auto', config, sha256: v.sha256 });
-  modelInfo = { name: v.name, backend: model.backend, fallbackReason: cpuOnlyReason ?? model.fallbackReason ?? null, variants: index.variants.map((x) => x.name), omega: v.omega, warning };
+  modelInfo = { name: v.name, backend: model.backend, fallbackReason: cpuOnlyReason ?? model.fallbackReason ?? null, variants: index.variants.map((x) => x.name), omega: v.omega, mapFusion: v.map_fusion ?? null, warning };
   return modelInfo;
 }
 

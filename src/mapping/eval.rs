@@ -150,6 +150,7 @@ impl Drive {
             decay: how.decay,
             p_bounds: how.p_bounds,
             hit_p: how.hit_p,
+            free_margin_m: how.free_margin_m,
             l_min: how.clamp.map_or(self.map.l_min, |c| c[0]),
             l_max: how.clamp.map_or(self.map.l_max, |c| c[1]),
             ..self.map.clone()
@@ -217,10 +218,24 @@ pub struct Fusion {
     pub p_bounds: Option<[f32; 2]>,
     /// Hits win above this p ([`MapperConfig::hit_p`]).
     pub hit_p: Option<f32>,
+    /// No free evidence this near a hit ([`MapperConfig::free_margin_m`]).
+    pub free_margin_m: f64,
     /// Pose errors, as odometry makes them.
     pub pose_noise: Option<PoseNoise>,
     /// The log-odds clamp `[l_min, l_max]` instead of the map's (OctoMap's -2 / 3.5).
     pub clamp: Option<[f32; 2]>,
+}
+
+impl From<super::FusionRule> for Fusion {
+    /// A model's own fusion (`index.json`'s `map_fusion`), the rest plain.
+    fn from(r: super::FusionRule) -> Self {
+        Self {
+            gamma_max: r.gamma_max,
+            hit_p: r.hit_p,
+            free_margin_m: r.free_margin_m,
+            ..Self::default()
+        }
+    }
 }
 
 /// Odometry-like pose errors: a drift that grows with the distance driven (position along a

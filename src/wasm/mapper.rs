@@ -96,6 +96,18 @@ struct MapperOptions {
     decay: Option<f32>,
     p_bounds: Option<[f32; 2]>,
     hit_p: Option<f32>,
+    free_margin_m: Option<f64>,
+    /// A model's `map_fusion` as `index.json` gives it (snake_case); `gammaMax`, `hitP` and
+    /// `freeMarginM` replace its parts.
+    fusion: Option<crate::mapping::FusionRule>,
+}
+
+impl MapperOptions {
+    /// The fusion asked for: `fusion` (a model's `map_fusion`), its parts replaced by
+    /// `gammaMax`, `hitP` and `freeMarginM` where given.
+    fn rule(&self) -> crate::mapping::FusionRule {
+        self.fusion.unwrap_or_default().overridden(self.gamma_max, self.hit_p, self.free_margin_m)
+    }
 }
 
 /// A sensor pose as JS writes it.
@@ -134,16 +146,15 @@ impl Mapper {
             l_min: o.l_min.unwrap_or(d.l_min),
             l_max: o.l_max.unwrap_or(d.l_max),
             max_range_m: o.max_range_m.unwrap_or(d.max_range_m),
-            gamma_max: o.gamma_max.or(d.gamma_max),
             decay: o.decay.unwrap_or(d.decay),
             p_bounds: o.p_bounds.or(d.p_bounds),
-            hit_p: o.hit_p.or(d.hit_p),
+            ..d
         };
-        Ok(Mapper { inner: crate::mapping::Mapper::new(config)? })
+        Ok(Mapper { inner: crate::mapping::Mapper::new(o.rule().apply(config)?)? })
     }
 
     /// A map whose cells of `cellSizeM` cover every point within `reachM` of `poses` (each
-    /// `{ x, y, ... }`), the rest of `options` (prior, clamping, gammaMax, decay) as for
+    /// `{ x, y, ... }`), the rest of `options` (prior, clamping, gammaMax, decay, pBounds, hitP, freeMarginM, fusion) as for
     /// `new Mapper`: what `radar-ism map` and `node www/cli.mjs map` build for a drive.
     pub fn covering(
         #[wasm_bindgen(unchecked_param_type = "Pose[]")] poses: JsValue,
@@ -188,7 +199,7 @@ impl Mapper {
             || o.max_range_m.is_some()
         {
             return Err(JsError::new(
-                "mapper options: covering() sets cellSizeM, width, height, originM and maxRangeM itself; pass only prior, lMin, lMax, gammaMax, decay, pBounds or hitP",
+                "mapper options: covering() sets cellSizeM, width, height, originM and maxRangeM itself; pass only prior, lMin, lMax, gammaMax, decay, pBounds, hitP, freeMarginM or fusion",
             ));
         }
         let d = crate::mapping::MapperConfig::covering(&trail, reach_m, cell_size_m)?;
@@ -196,13 +207,11 @@ impl Mapper {
             prior: o.prior.unwrap_or(d.prior),
             l_min: o.l_min.unwrap_or(d.l_min),
             l_max: o.l_max.unwrap_or(d.l_max),
-            gamma_max: o.gamma_max.or(d.gamma_max),
             decay: o.decay.unwrap_or(d.decay),
             p_bounds: o.p_bounds.or(d.p_bounds),
-            hit_p: o.hit_p.or(d.hit_p),
             ..d
         };
-        Ok(Mapper { inner: crate::mapping::Mapper::new(config)? })
+        Ok(Mapper { inner: crate::mapping::Mapper::new(o.rule().apply(config)?)? })
     }
 
     /// Fuses one ISM map seen from `pose` (`{ x, y, yaw }`): either an `OccupancyMap` from

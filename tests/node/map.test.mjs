@@ -38,14 +38,20 @@ test('the Oxford sample drive fuses into a map ROS can load', () => {
   const pgm = fs.readFileSync(path.join(out, 'map.pgm'));
   assert.equal(pgm.subarray(0, 3).toString(), 'P5\n');
   assert.equal(fs.readFileSync(path.join(out, 'map.png')).subarray(1, 4).toString(), 'PNG');
-  // Hits win: a wall is never blended away, so no fewer cells are occupied than without.
-  const hits = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-map-hits-'));
-  const h = run(['map', sample, '--poses', path.join(sample, 'radar_odometry.csv'), '--out', hits, '--hit-p', '0.65']);
-  assert.equal(h.code, 0, h.stderr);
+  // Hits win: a wall is never blended away, so no fewer cells are occupied than without (both
+  // --plain: the maps model's own fusion, which the default run used, is set aside).
+  const fused = (extra) => {
+    const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-map-plain-'));
+    const r = run(['map', sample, '--poses', path.join(sample, 'radar_odometry.csv'), '--out', dir, '--plain', ...extra]);
+    assert.equal(r.code, 0, r.stderr);
+    return JSON.parse(fs.readFileSync(path.join(dir, 'map.json'), 'utf8'));
+  };
   const occupied = (g) => g.data.filter((v) => v > 65).length;
-  const withHits = JSON.parse(fs.readFileSync(path.join(hits, 'map.json'), 'utf8'));
+  const [plain, withHits] = [fused([]), fused(['--hit-p', '0.65'])];
   assert.equal(withHits.data.length, grid.data.length);
-  assert.ok(occupied(withHits) > occupied(grid), `${occupied(withHits)} occupied cells with hits winning, ${occupied(grid)} without`);
+  assert.ok(occupied(withHits) > occupied(plain), `${occupied(withHits)} occupied cells with hits winning, ${occupied(plain)} without`);
+  // The default run applied the maps model's own fusion (index.json's map_fusion), not plain.
+  assert.notDeepEqual(grid.data, plain.data, "the model's fusion is applied by default");
 });
 
 test('bad poses are usage errors and leave nothing', () => {
@@ -66,5 +72,9 @@ test('bad poses are usage errors and leave nothing', () => {
   r = run(['map', sample, '--poses', path.join(sample, 'radar_odometry.csv'), '--out', out, '--hit-p', '0.4']);
   assert.equal(r.code, 2);
   assert.match(r.stderr, /--hit-p 0\.4: expected a probability in \(0\.5, 1\)/);
+  // A margin needs hits, which --plain sets aside: the library says so.
+  r = run(['map', sample, '--poses', path.join(sample, 'radar_odometry.csv'), '--out', out, '--plain', '--free-margin', '0.6']);
+  assert.notEqual(r.code, 0);
+  assert.match(r.stderr, /free_margin_m/);
   assert.ok(!fs.existsSync(out), 'nothing is written');
 });
