@@ -1,5 +1,5 @@
 //! Training on the CPU without burn's autodiff: the forward pass of `model::cpu` keeping what
-//! the backward pass needs ([`cpu::Tape`]), the paper's loss and its gradient fused into one
+//! the backward pass needs (`cpu::Tape`), the paper's loss and its gradient fused into one
 //! loop over the map (eq. final_loss, `crate::loss` holds the tensor form), and the backward
 //! pass written out for the plan's few layer kinds. The gradients it returns are registered
 //! with burn's optimiser ([`Ism::register_gradients`]), so the model, its weights' format, the
@@ -7,7 +7,7 @@
 //!
 //! The backward pass, layer by layer (each tested against burn's autodiff,
 //! `cpu_gradients_equal_burns_autodiff`):
-//! - a convolution's input gradient is a convolution ([`cpu::Layer::adjoint`]): the output's
+//! - a convolution's input gradient is a convolution (`cpu::Layer::adjoint`): the output's
 //!   gradient padded as the input was (circularly in azimuth, zeros elsewhere) through the
 //!   kernel turned by 180 degrees, inputs and outputs swapped, on the inference kernel;
 //! - its weights' gradient `dW[o][c][i][j] = sum_yx dy[o][y][x] xpad[c][y + i][x + j]` reads

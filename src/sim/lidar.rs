@@ -3,7 +3,7 @@
 //!
 //! The labels follow the paper's rule, written once in [`crate::labels`] for simulated and real
 //! point clouds alike: this module only casts the beams ([`scan`]) and keeps the returns in the
-//! height band ([`in_band`]).
+//! height band ([`crate::labels::LabelRule::in_band`]).
 //!
 //! Lidar and radar share one timestamp per frame: the world is frozen for the sweep, so no
 //! ego-motion compensation is needed (the paper compensated its 10 Hz lidar to the radar's
