@@ -19,7 +19,11 @@ cargo_bin="$(dirname "$(command -v cargo)")"
 
 rm -rf "$work"
 mkdir -p "$work/shim" "$work/home"
-for tool in cargo rustc rustdoc rustup; do ln -s "$cargo_bin/$tool" "$work/shim/$tool"; done
+# The toolchain's own tools, the lint gate's too (rustfmt, clippy); not what `cargo install` put
+# beside them (wasm-pack, wasm-bindgen), which a cold run builds again.
+for tool in cargo rustc rustdoc rustup cargo-fmt rustfmt cargo-clippy clippy-driver; do
+  ln -s "$cargo_bin/$tool" "$work/shim/$tool"
+done
 git clone -q "$repo_root" "$work/repo"
 
 start=$(date +%s)
