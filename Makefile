@@ -49,15 +49,15 @@ demo: pkg
 test: setup lint test-native test-wasm-node test-wasm-browser test-node-cli test-e2e
 
 # The formatter (rustfmt.toml) and clippy with warnings as errors, natively and for wasm32 (the
-# library and its wasm tests with WebGPU, which holds all the wasm code but two small
-# `not(feature = "wgpu")` items; the build without it is compiled by the Node tests anyway, and
-# a third clippy build of every dependency cost minutes of a cold CI run).
+# library and its wasm tests without WebGPU: the code behind `feature = "wgpu"` is a handful of
+# lines, compiled by the browser tests, while clippy's own build of burn-wgpu and cubecl for
+# wasm32 took 13 of a cold CI run's minutes, 2026-12-23).
 # Then the API docs with warnings as errors (broken links, bad examples), and ESLint (pinned in
 # package-lock.json, eslint.config.js) over the demo, the Node CLI, the JS tests and benchmarks.
 lint: node_modules/.package-lock.json
 	cargo fmt --check
 	cargo clippy --all-targets -- -D warnings
-	cargo clippy --target wasm32-unknown-unknown --lib --tests --features wgpu -- -D warnings
+	cargo clippy --target wasm32-unknown-unknown --lib --tests -- -D warnings
 	RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --lib
 	node_modules/.bin/eslint www tests/node tests/e2e benches eslint.config.js
 
