@@ -24,7 +24,22 @@
 //! local ground under a return is the lowest return within [`GROUND_WINDOW_M`] of it, capped at
 //! a road's steepest grade from the ground near the vehicle: no dataset's ground height is
 //! assumed, so the rule works for real drives on sloped streets as for the simulator's flat
-//! town. Everything else (ray tracing, partial and unobserved cells) is the paper's.
+//! town.
+//!
+//! The map rule also counts as free what the lidar saw of the ground beyond the first obstacle.
+//! The first object of any height on an azimuth ends that azimuth's free ray, so one bollard,
+//! kerb or pedestrian would hide the whole pavement behind it, though the lidar's beams pass
+//! over it and land on the ground beyond. A beam that returns from the ground crossed the last
+//! stretch before its return lower than [`LabelRule::obstacle_min_height_m`] above the ground:
+//! an obstacle of that height there would have stopped it. The cells of that stretch are free
+//! ([`LabelRule::label`]), with three exceptions. Cells near an obstacle's cell
+//! ([`LOW_BEAM_MARGIN_M`]: the lidar hits a face at a few points, the truth's outline is every
+//! cell an object touches). Ground returns in the shadow of a nearer obstacle return on their
+//! azimuth, whose beam was no steeper than it and so passed under or through it rather than
+//! over: the ground under a car's body or a canopy. And ground returns with no ground seen
+//! nearer on their azimuth within [`GROUND_WINDOW_M`]: far out, between two of the lidars'
+//! rings on the ground, a low object's face is the lowest return about it and looks like
+//! ground. Everything else (ray tracing, partial and unobserved cells) is the paper's.
 //!
 //! Choices the paper leaves open, named here: the ray tracing runs on
 //! [`LabelRule::azimuths`] azimuth bins (720: 0.5 deg, about the beam spacing of two HDL-32E
@@ -151,18 +166,127 @@ impl LabelRule {
                 .filter(|p| self.in_band(p[2]))
                 .map(|p| [p[0] as f32, p[1] as f32])
                 .collect(),
+            RuleKind::Map => self.obstacles_above(points, &LocalGround::new(points)),
+        }
+    }
+
+    /// The labels of one lidar cloud `points` (sensor frame: x forward, y right, z up from the
+    /// lidars; metres) on `grid` (whose lookup `cells` was made with [`LabelRule::azimuths`]):
+    /// [`from_points`] of the [`LabelRule::obstacles`], and for [`RuleKind::Map`] the ground
+    /// its beams were seen to cross free too (module doc).
+    pub fn label(&self, points: &[[f64; 3]], grid: &CartesianGrid, cells: &CellPolar) -> Labels {
+        match self.kind {
+            RuleKind::Paper => from_points(self.obstacles(points), grid, cells, self),
             RuleKind::Map => {
                 let ground = LocalGround::new(points);
-                points
-                    .iter()
-                    .filter(|p| {
-                        p[2] <= self.band_above_m
-                            && p[2] - ground.under(p) >= self.obstacle_min_height_m
-                    })
-                    .map(|p| [p[0] as f32, p[1] as f32])
-                    .collect()
+                let mut labels =
+                    from_points(self.obstacles_above(points, &ground), grid, cells, self);
+                let crossed = self.low_beam_cells(points, &ground, grid);
+                free_where_crossed(&mut labels, &crossed, cells, self.radar_range_m);
+                labels
             }
         }
+    }
+
+    /// [`RuleKind::Map`]'s obstacles: returns at least the least height above `ground`, and
+    /// not above the band's top.
+    fn obstacles_above(&self, points: &[[f64; 3]], ground: &LocalGround) -> Vec<[f32; 2]> {
+        points
+            .iter()
+            .filter(|p| {
+                p[2] <= self.band_above_m && p[2] - ground.under(p) >= self.obstacle_min_height_m
+            })
+            .map(|p| [p[0] as f32, p[1] as f32])
+            .collect()
+    }
+
+    /// Per ray-tracing azimuth bin, the obstacle returns (at least the least obstacle height
+    /// above the ground, however high) by range, each with the steepest elevation slope
+    /// (height over range from the lidars) of it and the returns nearer on the bin: a beam
+    /// beyond them passes above them only if it is steeper (module doc).
+    fn shadows(&self, points: &[[f64; 3]], ground: &LocalGround) -> Shadows {
+        let mut per_bin: Vec<Vec<(f32, f32)>> = vec![Vec::new(); self.azimuths];
+        for p in points.iter().filter(|p| p.iter().all(|v| v.is_finite())) {
+            let (range, a) = crate::geometry::to_polar(p[0], p[1]);
+            if range > 0.0 && p[2] - ground.under(p) >= self.obstacle_min_height_m {
+                per_bin[azimuth_bin(a, self.azimuths)].push((range as f32, (p[2] / range) as f32));
+            }
+        }
+        for returns in &mut per_bin {
+            returns.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let mut steepest = f32::NEG_INFINITY;
+            for r in returns.iter_mut() {
+                steepest = steepest.max(r.1);
+                r.1 = steepest;
+            }
+        }
+        Shadows { per_bin }
+    }
+
+    /// The cells of `grid` that a beam ending in a ground return (less than the least obstacle
+    /// height above `ground`) crossed lower than that height: no obstacle stands there.
+    ///
+    /// Two kinds of ground return are not traced. One in the shadow of an obstacle return
+    /// nearer on its azimuth bin (its beam is no steeper, so it passed under or through it):
+    /// the ground under a car's body or a canopy. And one with no ground seen nearer on its
+    /// bin within [`GROUND_WINDOW_M`]: between two of the lidars' rings on the ground a low
+    /// object's face is the lowest return about it and looks like ground.
+    ///
+    /// A beam's height above the ground is taken along the straight line from the ground near
+    /// the vehicle to the ground under its return (exact on a street of constant grade, with
+    /// no flat road assumed): it falls from the lidars' height `h0` to the return's `e` and
+    /// runs below the least height `h` over the last `(h - e) / (h0 - e)` of the beam. Beams
+    /// are traced from the sensor's origin (the lidars' offsets from it are a few tens of
+    /// centimetres, a few centimetres over that stretch).
+    fn low_beam_cells(
+        &self,
+        points: &[[f64; 3]],
+        ground: &LocalGround,
+        grid: &CartesianGrid,
+    ) -> Vec<bool> {
+        let least = self.obstacle_min_height_m;
+        let shadows = self.shadows(points, ground);
+        let mut seen_ground: Vec<Vec<(f32, usize)>> = vec![Vec::new(); self.azimuths];
+        for (i, p) in points.iter().enumerate().filter(|(_, p)| p.iter().all(|v| v.is_finite())) {
+            let (range, a) = crate::geometry::to_polar(p[0], p[1]);
+            let bin = azimuth_bin(a, self.azimuths);
+            if range > 0.0
+                && p[2] - ground.under(p) < least
+                && !shadows.hides(bin, range as f32, (p[2] / range) as f32)
+            {
+                seen_ground[bin].push((range as f32, i));
+            }
+        }
+        let window = GROUND_WINDOW_M as f32;
+        let step = 0.5 * grid.cell_size_m;
+        let mut crossed = vec![false; grid.len()];
+        let lidars_above_ground = -ground.near;
+        if !(lidars_above_ground.is_finite() && lidars_above_ground > least) {
+            return crossed;
+        }
+        for bin in &mut seen_ground {
+            bin.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for &(range, i) in bin.iter() {
+                let nearest = bin.partition_point(|g| g.0 < range - window);
+                let ground_before = bin[nearest].0 <= range - 0.5 * GROUND_CELL_M as f32;
+                if !ground_before {
+                    continue;
+                }
+                let p = &points[i];
+                let range = f64::from(range);
+                let end_above = p[2] - ground.under(p);
+                let low_from = (lidars_above_ground - least) / (lidars_above_ground - end_above);
+                let start = low_from.clamp(0.0, 1.0) * range;
+                let steps = ((range - start) / step).ceil() as usize;
+                for k in 0..=steps {
+                    let t = (start + k as f64 * step).min(range) / range;
+                    if let Some((row, col)) = grid.cell_of(p[0] * t, p[1] * t) {
+                        crossed[row * grid.width + col] = true;
+                    }
+                }
+            }
+        }
+        crossed
     }
 
     /// Whether a return `height_m` above (negative: below) the lidars is in the band.
@@ -388,6 +512,46 @@ pub fn from_points(
     }
 }
 
+/// How far (m) a cell that a low beam crossed must be from an obstacle's cell to be labelled
+/// free ([`RuleKind::Map`]): the lidar hits a face at a few points, the truth's outline is
+/// every cell the object touches.
+pub const LOW_BEAM_MARGIN_M: f64 = 0.3;
+
+/// The obstacle returns of each ray-tracing azimuth bin, nearest first, each with the steepest
+/// elevation slope of it and every nearer return.
+struct Shadows {
+    per_bin: Vec<Vec<(f32, f32)>>,
+}
+
+impl Shadows {
+    /// Whether a beam of elevation slope `slope` to `range_m` on `bin` is no steeper than an
+    /// obstacle return nearer on the bin: it passed under or through it.
+    fn hides(&self, bin: usize, range_m: f32, slope: f32) -> bool {
+        let returns = &self.per_bin[bin];
+        let nearer = returns.partition_point(|r| r.0 < range_m);
+        nearer > 0 && returns[nearer - 1].1 >= slope
+    }
+}
+
+/// Marks free the cells of `labels` that a low beam `crossed`, within `reach_m` of the sensor,
+/// unless an obstacle's cell lies within [`LOW_BEAM_MARGIN_M`].
+fn free_where_crossed(labels: &mut Labels, crossed: &[bool], cells: &CellPolar, reach_m: f64) {
+    let grid = *labels.occupancy.grid();
+    let (h, w) = (grid.height, grid.width);
+    let m = (LOW_BEAM_MARGIN_M / grid.cell_size_m).ceil() as usize;
+    let occupied = labels.occupancy.values();
+    let near_obstacle = |row: usize, col: usize| {
+        (row.saturating_sub(m)..=(row + m).min(h - 1)).any(|r| {
+            (col.saturating_sub(m)..=(col + m).min(w - 1)).any(|c| occupied[r * w + c] > 0)
+        })
+    };
+    for (c, o) in labels.observability.values_mut().iter_mut().enumerate() {
+        if crossed[c] && f64::from(cells.range_m[c]) <= reach_m && !near_obstacle(c / w, c % w) {
+            *o = observability::OBSERVED;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -422,9 +586,9 @@ mod tests {
     }
 
     /// A street seen by the lidars (2 m up): road returns every half metre on every azimuth
-    /// (rising at `grade`), a kerb-high box 10 m ahead and a wall 20 m ahead.
+    /// (rising ahead at `grade`), a kerb-high box 10 m ahead and a wall 20 m ahead.
     fn street(grade: f64) -> Vec<[f64; 3]> {
-        let ground = |x: f64, y: f64| -2.0 + grade * (x * x + y * y).sqrt();
+        let ground = |x: f64, _y: f64| -2.0 + grade * x;
         let mut points = Vec::new();
         for a in 0..360 {
             let (s, c) = (a as f64).to_radians().sin_cos();
@@ -449,7 +613,7 @@ mod tests {
         let cells = CellPolar::new(&grid, 720);
         for grade in [0.0, 0.06] {
             let at = |rule: &LabelRule, x: f64| {
-                let l = from_points(rule.obstacles(&street(grade)), &grid, &cells, rule);
+                let l = rule.label(&street(grade), &grid, &cells);
                 let (row, col) = grid.cell_of(x, 0.0).unwrap();
                 let c = row * grid.width + col;
                 (l.occupancy[c], l.observability[c])
@@ -459,16 +623,56 @@ mod tests {
             // The paper's band (1.3 to 3 m above this road) sees the wall only: the kerb is free.
             assert_eq!(at(&paper, 10.0), (0, observability::OBSERVED), "grade {grade}");
             assert_eq!(at(&paper, 20.0), (1, observability::OBSERVED), "grade {grade}");
-            // The map rule: the kerb occupied, behind it partially observed, the road before
-            // it free, however the road climbs.
+            // The map rule: the kerb occupied, the road before it free, however the road
+            // climbs; behind it the road its beams reached is free too, but not the cell that
+            // touches the kerb's.
             assert_eq!(at(&map, 10.0), (1, observability::OBSERVED), "grade {grade}");
-            assert_eq!(at(&map, 15.0), (0, observability::PARTIAL), "grade {grade}");
             assert_eq!(at(&map, 5.0), (0, observability::OBSERVED), "grade {grade}");
+            assert_eq!(at(&map, 15.0), (0, observability::OBSERVED), "grade {grade}");
+            assert_eq!(at(&map, 10.3), (0, observability::PARTIAL), "grade {grade}");
             // No road return is an obstacle; every kerb return is.
             let obstacles = map.obstacles(&street(grade));
             assert!(obstacles.iter().all(|p| p[0] == 10.0 || p[0] == 20.0), "grade {grade}");
             assert_eq!(obstacles.iter().filter(|p| p[0] == 10.0).count(), 51, "grade {grade}");
         }
+    }
+
+    #[test]
+    fn the_map_rule_leaves_the_ground_no_beam_reached_unknown() {
+        let grid = CartesianGrid { width: 200, height: 200, cell_size_m: 0.5 };
+        let cells = CellPolar::new(&grid, 720);
+        let map = LabelRule { kind: RuleKind::Map, ..LabelRule::paper(50.0) };
+        // The kerb's shadow: no road return between it and the wall.
+        let shadowed: Vec<[f64; 3]> = street(0.0)
+            .into_iter()
+            .filter(|p| !(p[0] > 10.0 && p[0] < 20.0 && p[1].abs() < 2.5 && p[2] < -1.9))
+            .collect();
+        let l = map.label(&shadowed, &grid, &cells);
+        let at = |x: f64, y: f64| {
+            let (row, col) = grid.cell_of(x, y).unwrap();
+            l.observability[row * grid.width + col]
+        };
+        assert_eq!(at(15.0, 0.0), observability::PARTIAL);
+        // Beside the shadow the road was seen.
+        assert_eq!(at(15.0, 4.0), observability::OBSERVED);
+        // A beam from 2 m up landing on the road 15 m ahead ran below 0.25 m over its last
+        // 1.875 m: from (2 - 0.25) / 2 of 15 m on.
+        let ring = [[13.0, 0.0, -2.0], [15.0, 0.0, -2.0]];
+        let ground = LocalGround::new(&[ring[0], ring[1], [1.0, 0.0, -2.0]]);
+        // Alone on its bin it is not traced: a low object's face between two rings looks the
+        // same. With the ground seen 2 m nearer, it is.
+        let crossed = map.low_beam_cells(&ring[1..], &ground, &grid);
+        assert!(!crossed.contains(&true));
+        let crossed = map.low_beam_cells(&ring, &ground, &grid);
+        let free: Vec<f64> = (0..grid.len())
+            .filter(|&c| crossed[c])
+            .map(|c| grid.cell_centre_m(c / grid.width, c % grid.width).0)
+            .collect();
+        let nearest = free.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!((12.9..13.3).contains(&nearest), "nearest crossed cell at {nearest} m");
+        assert!(free.iter().all(|&x| x <= 15.25), "{free:?}");
+        // The 13 m return had no ground before it: only the 15 m beam was traced.
+        assert!(!free.iter().any(|&x| x < 12.5), "{free:?}");
     }
 
     #[test]

@@ -261,11 +261,19 @@ fn the_map_rule_calls_far_fewer_obstacles_free_and_keeps_the_open_road() {
     use radar_ism::labels::RuleKind;
     let (paper_wrong, paper_free) = free_labels(RuleKind::Paper);
     let (map_wrong, map_free) = free_labels(RuleKind::Map);
+    eprintln!(
+        "free labels: paper {paper_free} ({paper_wrong} truly occupied), map {map_free} ({map_wrong})"
+    );
     // The paper's band passes over kerbside cars and low walls: their cells come out free.
     assert!(paper_wrong > 200, "paper: {paper_wrong} truly occupied cells free");
-    assert!(map_wrong * 4 < paper_wrong, "map {map_wrong} vs paper {paper_wrong} wrongly free");
-    // Rays now stop at the first low object too, so less is free, but not the road itself.
-    assert!(map_free * 3 > paper_free, "free cells: map {map_free}, paper {paper_free}");
+    assert!(map_wrong * 3 < paper_wrong, "map {map_wrong} vs paper {paper_wrong} wrongly free");
+    // Rays now stop at the first low object too, but the ground the lidar saw beyond it is
+    // free: most of the paper's free cells stay, half as often wrongly.
+    assert!(map_free * 3 > paper_free * 2, "free cells: map {map_free}, paper {paper_free}");
+    assert!(
+        map_wrong * paper_free * 2 < paper_wrong * map_free,
+        "wrongly free: map {map_wrong} of {map_free}, paper {paper_wrong} of {paper_free}"
+    );
 }
 
 #[test]

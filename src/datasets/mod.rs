@@ -254,8 +254,7 @@ pub fn label_scan(
             options.max_gap_us / 1000
         )));
     }
-    let labels =
-        crate::labels::from_points(options.rule.obstacles(&cloud), cartesian, cells, &options.rule);
+    let labels = options.rule.label(&cloud, cartesian, cells);
     Ok(LabelledScan { timestamp_us: t_scan, scan, labels, sweeps: used, pose: scan_pose })
 }
 

@@ -181,16 +181,12 @@ pub fn scan(
     returns
 }
 
-/// The obstacle returns of `returns` under `rule` projected to the ground plane (sensor frame),
-/// the input of [`crate::labels::from_points`]: heights are taken from the lidars, as for a
-/// real drive.
-pub fn obstacles(cfg: &LidarConfig, rule: &LabelRule, returns: &[Return]) -> Vec<[f32; 2]> {
-    let points: Vec<[f64; 3]> =
-        returns.iter().map(|r| [r.x_m, r.y_m, r.z_m - cfg.roof_m]).collect();
-    rule.obstacles(&points)
+/// The returns as a point cloud with heights from the lidars (what [`LabelRule`] reads).
+fn from_lidars(cfg: &LidarConfig, returns: &[Return]) -> Vec<[f64; 3]> {
+    returns.iter().map(|r| [r.x_m, r.y_m, r.z_m - cfg.roof_m]).collect()
 }
 
-/// Casts the lidars and builds the paper's labels on `grid`.
+/// Casts the lidars and labels `grid` by the lidar's rule ([`LidarConfig::rule`]).
 #[allow(clippy::too_many_arguments)]
 pub fn label(
     cfg: &LidarConfig,
@@ -204,7 +200,7 @@ pub fn label(
 ) -> Labels {
     let rule = cfg.rule(radar_range_m);
     let returns = scan(cfg, scene, origin, heading_rad, seed);
-    crate::labels::from_points(obstacles(cfg, &rule, &returns), grid, cells, &rule)
+    rule.label(&from_lidars(cfg, &returns), grid, cells)
 }
 
 /// Where a beam of slope `k` from height `h` first stops: `(distance, height)`.
