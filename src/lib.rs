@@ -10,8 +10,6 @@
 #![warn(missing_docs)]
 
 #[cfg(not(target_arch = "wasm32"))]
-pub mod augment;
-#[cfg(not(target_arch = "wasm32"))]
 pub mod baselines;
 pub mod cfar;
 #[cfg(not(target_arch = "wasm32"))]
@@ -28,14 +26,10 @@ pub mod loss;
 pub mod mapping;
 pub mod model;
 pub mod navtech;
-#[cfg(not(target_arch = "wasm32"))]
-pub mod plots;
 pub mod probit;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod process;
-#[cfg(not(target_arch = "wasm32"))]
 pub mod proxy;
-#[cfg(not(target_arch = "wasm32"))]
 pub mod realism;
 pub mod render;
 

@@ -53,6 +53,9 @@ pub struct Evaluation {
     pub per_frame_observed: Vec<Vec<Confusion>>,
     /// The drive of each frame ([`FrameSource::drive`]).
     pub drives: Vec<usize>,
+    /// Deep models only: the reliability of `p` on observed cells against the labels (method
+    /// id, bins), what a reliability diagram draws.
+    pub observed_calibration: Vec<(String, Calibration)>,
 }
 
 /// How a deep model's `p` sits against the truth in occluded cells (o = 0 or 2), by how
@@ -82,7 +85,8 @@ pub struct OccludedReport {
 
 /// Scores `methods` on frames `0..count` of `source` (a simulated split or labelled folders);
 /// `tick` is called once per frame. With `png`, writes Fig. 5-like pictures of the first frames
-/// there. Where `source` has no true occupancy (real drives), only the table against the lidar
+/// there (the charts of [`Evaluation::observed_calibration`] and
+/// [`OccludedReport::bins`] are the caller's to draw). Where `source` has no true occupancy (real drives), only the table against the lidar
 /// labels is filled: the truth and occluded tables and the occluded calibration stay empty.
 pub fn evaluate(
     methods: &[Method],
@@ -208,6 +212,7 @@ pub fn evaluate(
         occluded_calibration: Vec::new(),
         per_frame_observed,
         drives: (0..count).map(|i| source.drive(i)).collect(),
+        observed_calibration: Vec::new(),
     };
     for (mi, m) in methods.iter().enumerate() {
         let id = m.id();
@@ -215,16 +220,7 @@ pub fn evaluate(
         if let Method::Deep(_) = m {
             row.auroc_occlusion = Some(rocs[mi].auroc());
             row.ece = Some(cals[mi].ece());
-            if let Some(dir) = png {
-                crate::files::write_atomic(
-                    &dir.join(format!("{}_reliability.png", id.replace(':', "_"))),
-                    &crate::plots::reliability_diagram(
-                        &cals[mi],
-                        &format!("{id}, observed cells"),
-                    )?
-                    .png()?,
-                )?;
-            }
+            ev.observed_calibration.push((id.clone(), cals[mi].clone()));
             if !has_truth {
                 ev.observed.push(row);
                 continue;
@@ -248,16 +244,6 @@ pub fn evaluate(
                     / just_above_half[mi].1.max(1) as f64,
                 bins,
             };
-            if let Some(dir) = png {
-                crate::files::write_atomic(
-                    &dir.join(format!("{}_occluded_calibration.png", id.replace(':', "_"))),
-                    &crate::plots::occluded_calibration(
-                        &report.bins,
-                        &format!("{id}: p against the truth in occluded cells"),
-                    )?
-                    .png()?,
-                )?;
-            }
             ev.occluded_calibration.push(report);
         }
         ev.observed.push(row);

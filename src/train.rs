@@ -1,9 +1,9 @@
 //! Training (native only): Adam at 1e-3 on frames generated on the fly from the training split,
 //! each randomly rotated about the origin (an azimuth shift of the scan with the label maps
 //! rotated to match, as the paper), minimising eq. (final_loss); validation IoU every epoch,
-//! checkpoints with resume, a progress bar and a metrics CSV.
+//! checkpoints with resume, progress told to an observer ([`TrainObserver`]: the CLI draws a
+//! bar of it) and a metrics CSV.
 
-use crate::augment::Nuisances;
 use crate::datasets::FrameSource;
 use crate::error::{Error, Result};
 use crate::eval::{Confusion, Masks};
@@ -54,10 +54,6 @@ pub struct TrainConfig {
     /// Fraction of the training frames drawn from `data` (the rest from the simulator).
     #[serde(default = "all_from_data")]
     pub data_fraction: f64,
-    /// Whether each training example is given nuisances real scans show (a range tail behind
-    /// returns, weak clutter, a wider beam: [`crate::augment`]), the labels unchanged.
-    #[serde(default)]
-    pub augment: bool,
     /// How gradients are computed: on the CPU by hand (the default) or by burn's autodiff.
     #[serde(default)]
     pub trainer: Trainer,
@@ -112,7 +108,6 @@ impl TrainConfig {
             init: None,
             data: Vec::new(),
             data_fraction: 1.0,
-            augment: false,
             trainer: Trainer::Cpu,
         }
     }
@@ -161,7 +156,7 @@ impl TrainConfig {
     }
 }
 
-/// A training example: scan and targets after augmentation.
+/// A training example: scan and targets after the random rotation.
 pub struct Example {
     /// The scan, rotated.
     pub scan: PolarScan,
@@ -381,8 +376,103 @@ fn another_architectures_run(cfg: &TrainConfig, out: &Path) -> Option<Error> {
     ))
 }
 
-/// Trains into `out` (resuming from its checkpoint if one exists).
+/// How far a run is after a step, as its observer is told.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepProgress {
+    /// Steps done (across resumes).
+    pub step: u64,
+    /// Seconds of training done (across resumes).
+    pub elapsed_s: f64,
+    /// The run's budget in seconds ([`TrainConfig::minutes`]).
+    pub budget_s: f64,
+    /// Frames per second over the last steps.
+    pub frames_per_s: f64,
+    /// The step's loss: total, likelihood term, KL term (eq. (final_loss)).
+    pub loss: [f64; 3],
+}
+
+impl StepProgress {
+    /// Seconds of the budget left.
+    pub fn eta_s(&self) -> f64 {
+        (self.budget_s - self.elapsed_s).max(0.0)
+    }
+
+    /// The step in words: `step N loss L (lik A kl B) F frames/s`.
+    pub fn message(&self) -> String {
+        let [total, likelihood, kl] = self.loss;
+        format!(
+            "step {} loss {total:.4} (lik {likelihood:.4} kl {kl:.4}) {:.2} frames/s",
+            self.step, self.frames_per_s
+        )
+    }
+}
+
+/// An epoch's validation, as its observer is told.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Validation {
+    /// Epochs done.
+    pub epoch: u64,
+    /// Frames seen (across resumes).
+    pub frames_seen: u64,
+    /// Occupied IoU on the validation frames.
+    pub occupied_iou: f64,
+    /// Free IoU on the validation frames.
+    pub free_iou: f64,
+    /// Their mean.
+    pub mean_iou: f64,
+}
+
+impl Validation {
+    /// The validation in words, as a line of the run's log.
+    pub fn line(&self) -> String {
+        format!(
+            "epoch {} ({} frames): validation IoU occupied {:.3} free {:.3} mean {:.3}",
+            self.epoch, self.frames_seen, self.occupied_iou, self.free_iou, self.mean_iou
+        )
+    }
+}
+
+/// What a training run tells as it goes: after every step and every validation.
+pub trait TrainObserver {
+    /// After each step.
+    fn step(&mut self, progress: &StepProgress);
+    /// After each epoch's validation.
+    fn validated(&mut self, validation: &Validation);
+}
+
+/// Plain lines on standard error: every tenth step and each validation (what [`train`] logs).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LogProgress;
+
+impl TrainObserver for LogProgress {
+    fn step(&mut self, p: &StepProgress) {
+        if p.step.is_multiple_of(10) {
+            crate::note!(
+                "[{:.1} min, ETA {:.1} min] {}",
+                p.elapsed_s / 60.0,
+                p.eta_s() / 60.0,
+                p.message()
+            );
+        }
+    }
+
+    fn validated(&mut self, v: &Validation) {
+        crate::note!("{}", v.line());
+    }
+}
+
+/// Trains into `out` (resuming from its checkpoint if one exists), logging its progress as
+/// [`LogProgress`] does.
 pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
+    train_observed(cfg, out, &mut LogProgress)
+}
+
+/// [`train`], telling `observer` of every step and validation.
+pub fn train_observed(
+    cfg: &TrainConfig,
+    out: &Path,
+    observer: &mut dyn TrainObserver,
+) -> Result<PathBuf> {
     cfg.validate()?;
     std::fs::create_dir_all(out.join("checkpoint"))?;
     let device = crate::device::named(&cfg.backend, true)?;
@@ -448,14 +538,6 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
         )?;
     }
     let budget_s = cfg.minutes * 60.0;
-    let bar = indicatif::ProgressBar::new(budget_s as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "train [{bar:30}] {elapsed_precise} of the budget, ETA {eta} {msg}",
-        )
-        .expect("template")
-        .progress_chars("=> "),
-    );
     let session = Instant::now();
     let start_elapsed = state.elapsed_s;
     let mut last_ck = Instant::now();
@@ -479,12 +561,7 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
                     _ => train_set.frame(index as usize)?,
                 };
                 let rot = crate::sim::rng::mix(cfg.seed ^ i) as usize % cfg.sim.polar.azimuths;
-                let mut example = rotate_example(&f, &cfg.sim, rot);
-                if cfg.augment {
-                    let seed = crate::sim::rng::mix(cfg.seed ^ i ^ 0x6175_6720);
-                    example.scan = Nuisances::draw(seed).apply(&example.scan, seed);
-                }
-                Ok(example)
+                Ok(rotate_example(&f, &cfg.sim, rot))
             })
             .collect()
     };
@@ -520,17 +597,13 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
         let step_s = t0.elapsed().as_secs_f64();
         window.add(values, cfg.batch, step_s, data_s, computed.times, optimiser_s);
         let fps = window.frames_per_s();
-        bar.set_position(state.elapsed_s.min(budget_s) as u64);
-        let msg = format!(
-            "step {} loss {:.4} (lik {:.4} kl {:.4}) {:.2} frames/s",
-            state.step, values[0], values[1], values[2], fps
-        );
-        // Without a terminal the bar draws nothing: log plain lines instead.
-        if bar.is_hidden() && state.step % 10 == 0 {
-            let eta = (budget_s - state.elapsed_s).max(0.0) / 60.0;
-            crate::note!("[{:.1} min, ETA {eta:.1} min] {msg}", state.elapsed_s / 60.0);
-        }
-        bar.set_message(msg);
+        observer.step(&StepProgress {
+            step: state.step,
+            elapsed_s: state.elapsed_s,
+            budget_s,
+            frames_per_s: fps,
+            loss: values,
+        });
         let epoch_done = state.frames_seen / cfg.epoch_frames as u64 > state.epoch;
         let finished = state.elapsed_s >= budget_s;
         let (mut vo, mut vf, mut vm) = (f64::NAN, f64::NAN, f64::NAN);
@@ -538,15 +611,13 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
             state.epoch = state.frames_seen / cfg.epoch_frames as u64;
             let c = validate(&model.valid(), &val_frames, &infer_device)?;
             (vo, vf, vm) = (c.iou_occupied(), c.iou_free(), c.iou_mean());
-            let line = format!(
-                "epoch {} ({} frames): validation IoU occupied {vo:.3} free {vf:.3} mean {vm:.3}",
-                state.epoch, state.frames_seen
-            );
-            if bar.is_hidden() {
-                crate::note!("{line}");
-            } else {
-                bar.println(line);
-            }
+            observer.validated(&Validation {
+                epoch: state.epoch,
+                frames_seen: state.frames_seen,
+                occupied_iou: vo,
+                free_iou: vf,
+                mean_iou: vm,
+            });
             state.best_val_mean_iou = state.best_val_mean_iou.max(vm);
         }
         if window.steps >= 10 || epoch_done || finished {
@@ -578,7 +649,6 @@ pub fn train(cfg: &TrainConfig, out: &Path) -> Result<PathBuf> {
             last_ck = Instant::now();
         }
     }
-    bar.finish();
     // The weights, their architecture and the summary as one set: a crash or a full disk never
     // leaves a truncated `model.bpk` beside a `model.json` that vouches for it.
     let weights = out.join("model.bpk");

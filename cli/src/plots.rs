@@ -1,15 +1,15 @@
 //! Charts with axes and labels (plotters, drawn into memory): the reliability diagram of `p` on
 //! observed cells, `p` against the truth in occluded cells by deciles of `gamma`, and training
-//! curves. Native only; the text uses an embedded DejaVu Sans, so a chart looks the same on
-//! every machine and needs no system fonts.
+//! curves (`eval --png`, `radar-ism-lab plot-training`). The text uses an embedded DejaVu Sans,
+//! so a chart looks the same on every machine and needs no system fonts.
 
 use std::sync::Once;
 
 use plotters::prelude::*;
 
-use crate::error::{Error, Result};
-use crate::eval::{Calibration, GammaBin};
-use crate::figures::Picture;
+use radar_ism::eval::{Calibration, GammaBin};
+use radar_ism::figures::Picture;
+use radar_ism::{Error, Result};
 
 const FONT: &str = "sans-serif";
 const BLUE_P: RGBColor = RGBColor(60, 110, 200);

@@ -1,5 +1,7 @@
-//! Nuisances a training scan may be given (native training only): the ways real Navtech scans
-//! differ from the simulator's that leave the world, and so the labels, as they are.
+//! Nuisances a scan may be given: the ways real Navtech scans differ from the simulator's that
+//! leave the world, and so the labels, as they are. `radar-ism-lab robustness` scores models
+//! under them ([`robustness_cases`], [`robustness`]); training with them (`train --augment`,
+//! each example given [`Nuisances::draw`]) was tried and removed (below).
 //!
 //! Why: a model trained on the simulator alone is fragile to small departures from the
 //! simulator's look that real scans show. `radar-ism robustness` (48 validation frames) on the
@@ -13,17 +15,18 @@
 //!
 //! Measured (MODEL.md, "Tried, not shipped"): a 78-minute fine-tune with these draws made the
 //! model more unsure everywhere instead (validation occupied IoU 0.363 against 0.387, first
-//! returns of real scans held 0.072 against 0.105), so `--augment` is off by default and the
-//! shipped model was not trained with it.
+//! returns of real scans held 0.072 against 0.105), so `--augment` was off by default, the
+//! shipped model was not trained with it, and it left `train` when the lab commands left the
+//! user's CLI (CHANGELOG, "Removed"); the draw stays here with its test, for a retrial.
 //!
 //! Every nuisance acts on the scan on the model's polar grid (values `byte / 255`), in power
 //! at the CTS350-X's 2 counts per dB ([`COUNTS_PER_DB`]; other sensors' compressions differ by
 //! a factor the random levels cover). Draws are a pure function of a seed (the frame's place in
 //! the training stream), so a resumed run sees the same examples.
 
-use crate::geometry::PolarScan;
-use crate::realism::COUNTS_PER_DB;
-use crate::sim::rng::SimRng;
+use radar_ism::geometry::PolarScan;
+use radar_ism::realism::COUNTS_PER_DB;
+use radar_ism::sim::rng::SimRng;
 
 /// The nuisances of one example (each `None` when not drawn).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,6 +48,10 @@ impl Nuisances {
 
     /// The nuisances of the example with this seed: each drawn with probability one half, at a
     /// level drawn within what real scans show and somewhat beyond.
+    #[cfg_attr(
+        not(test),
+        expect(dead_code, reason = "the removed `train --augment`'s draw, kept for a retrial")
+    )]
     pub fn draw(seed: u64) -> Self {
         let mut rng = SimRng::stream(seed, 0x6e75_6973);
         let range_tail = rng.chance(0.5).then(|| {
@@ -120,7 +127,7 @@ fn blur_azimuth(power: &[f64], rows: usize, bins: usize, sigma: f64) -> Vec<f64>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::PolarGrid;
+    use radar_ism::geometry::PolarGrid;
 
     /// A dark scan with one bright cell at row 10, bin 20.
     fn point() -> PolarScan {
@@ -215,22 +222,22 @@ pub struct Robustness {
 /// Scores `model` on `frames` under each case of [`robustness_cases`] (the same clutter texture
 /// per frame for every model).
 pub fn robustness(
-    model: &crate::zoo::DeepModel,
-    frames: &[crate::sim::Frame],
-) -> crate::Result<Vec<Robustness>> {
-    use crate::labels::observability::OBSERVED;
+    model: &radar_ism::zoo::DeepModel,
+    frames: &[radar_ism::sim::Frame],
+) -> radar_ism::Result<Vec<Robustness>> {
+    use radar_ism::labels::observability::OBSERVED;
     let cfg = model.model.config();
-    let masks = crate::eval::Masks::new(&cfg.cartesian, cfg.polar.max_range_m());
+    let masks = radar_ism::eval::Masks::new(&cfg.cartesian, cfg.polar.max_range_m());
     let mut rows = Vec::new();
     for (name, nuisances) in robustness_cases() {
         let scans: Vec<PolarScan> =
             frames.iter().enumerate().map(|(k, f)| nuisances.apply(&f.scan, k as u64)).collect();
-        let maps = crate::zoo::infer_scans(model, &scans.iter().collect::<Vec<_>>())?;
-        let mut scores = crate::eval::Scores::default();
+        let maps = radar_ism::zoo::infer_scans(model, &scans.iter().collect::<Vec<_>>())?;
+        let mut scores = radar_ism::eval::Scores::default();
         let (mut occupied, mut held, mut gamma) = (0u64, 0u64, 0.0f64);
         for (f, map) in frames.iter().zip(&maps) {
             let predicted: Vec<bool> = map.p().iter().map(|&p| p > 0.5).collect();
-            scores.merge(&crate::eval::score_frame(
+            scores.merge(&radar_ism::eval::score_frame(
                 &predicted,
                 &f.labels,
                 &f.observability,

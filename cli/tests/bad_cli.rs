@@ -1,32 +1,24 @@
 //! The native CLI against careless use (issue 16): bad options are errors that name the option
 //! and exit non-zero (never a panic, never a silent success), errors about files name the
-//! file, and the shipped models are found from any working directory.
+//! file, and the shipped models are found from any working directory. The lab's commands are
+//! `lab/tests/bad_lab.rs`'s.
 
-#![cfg(not(target_arch = "wasm32"))]
+mod common;
 
+use common::{root, stderr};
 use std::path::Path;
 use std::process::{Command, Output};
 
 fn radar_ism(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_radar-ism"))
-        .args(args)
-        .current_dir(cwd)
-        .env_remove("RADAR_ISM_MODELS")
-        .output()
-        .expect("the binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    common::run(env!("CARGO_BIN_EXE_radar-ism"), args, cwd)
 }
 
 fn fails_with(args: &[&str], needle: &str) {
-    let tmp = std::env::temp_dir();
-    let o = radar_ism(args, &tmp);
-    let err = stderr(&o);
-    assert!(!o.status.success(), "{args:?} succeeded");
-    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
-    assert!(err.contains(needle), "{args:?}: expected {needle:?} in\n{err}");
+    common::fails_with(env!("CARGO_BIN_EXE_radar-ism"), args, needle)
+}
+
+fn tempdir(name: &str) -> std::path::PathBuf {
+    common::tempdir("bad-cli", name)
 }
 
 #[test]
@@ -97,8 +89,7 @@ fn a_missing_or_corrupt_file_is_named() {
 #[test]
 fn infer_finds_the_shipped_models_from_any_directory() {
     let dir = tempdir("anywhere");
-    let scan = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("www/samples/oxford-radar-robotcar/1547131046353776.png");
+    let scan = root().join("www/samples/oxford-radar-robotcar/1547131046353776.png");
     let o = radar_ism(&["infer", scan.to_str().unwrap(), "--out", "maps"], &dir);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(dir.join("maps").read_dir().unwrap().count() >= 2);
@@ -107,7 +98,7 @@ fn infer_finds_the_shipped_models_from_any_directory() {
 #[test]
 fn a_weights_file_that_does_not_match_its_digest_is_refused() {
     let dir = tempdir("digest");
-    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/models");
+    let models = root().join("www/models");
     let index: serde_json::Value =
         serde_json::from_slice(&std::fs::read(models.join("index.json")).unwrap()).unwrap();
     let default = index["default"].as_str().unwrap();
@@ -119,8 +110,7 @@ fn a_weights_file_that_does_not_match_its_digest_is_refused() {
     std::fs::copy(models.join(v["config"].as_str().unwrap()), dir.join("c.json")).unwrap();
     let one = serde_json::json!({"default": default, "variants": [{"name": default, "weights": "w.bpk", "config": "c.json", "omega": 1.0, "sha256": v["sha256"]}]});
     std::fs::write(dir.join("index.json"), serde_json::to_vec(&one).unwrap()).unwrap();
-    let scan = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("www/samples/oxford-radar-robotcar/1547131046353776.png");
+    let scan = root().join("www/samples/oxford-radar-robotcar/1547131046353776.png");
     fails_with(
         &[
             "infer",
@@ -134,28 +124,9 @@ fn a_weights_file_that_does_not_match_its_digest_is_refused() {
     );
 }
 
-fn tempdir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("radar-ism-bad-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-#[test]
-fn the_plan_command_prints_the_structure_the_model_walks() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let o = radar_ism(&["plan", "www/models/fast.json"], root);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let plan: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let want = radar_ism::model::IsmConfig::fast().flops_per_frame().unwrap();
-    assert_eq!(plan["flops"].as_u64(), Some(want));
-    assert_eq!(plan["encoder"].as_array().map(Vec::len), Some(4));
-    fails_with(&["plan", "no-such-model.json"], "no-such-model.json");
-}
-
 #[test]
 fn map_writes_the_ros_pair_of_the_oxford_drive_and_nothing_on_bad_poses() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = root();
     let sample = root.join("www/samples/oxford-radar-robotcar");
     let out = tempdir("map").join("out");
     let (s, o) = (sample.to_str().unwrap(), out.to_str().unwrap());
@@ -217,7 +188,7 @@ fn map_writes_the_ros_pair_of_the_oxford_drive_and_nothing_on_bad_poses() {
 
 #[test]
 fn map_fuses_a_simulated_drive_from_its_manifest() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = root();
     let dir = tempdir("map-manifest");
     let (frames, out) = (dir.join("frames"), dir.join("map"));
     let f = frames.to_str().unwrap();
@@ -252,129 +223,9 @@ fn map_fuses_a_simulated_drive_from_its_manifest() {
 }
 
 #[test]
-fn map_eval_scores_every_map_of_a_short_drive_and_refuses_an_empty_run() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = tempdir("map-eval");
-    let o = out.to_str().unwrap();
-    fails_with(&["map-eval", "--drives", "0", "--out", o], "drives");
-    fails_with(&["map-eval", "--frames", "0", "--out", o], "frames");
-    fails_with(&["map-eval", "--frames", "41", "--out", o], "1 to 40");
-    fails_with(&["map-eval", "--free-margin", "0.6", "--out", o], "--hit-p");
-    let args = ["map-eval", "--drives", "1", "--frames", "3", "--tune-drives", "1"];
-    let r = radar_ism(
-        &[&args[..], &["--model", "deep-ism", "--gamma-max", "0.8", "--hit-p", "0.65"]]
-            .concat()
-            .into_iter()
-            .chain(["--free-margin", "0.6", "--unclamped", "--resamples", "50", "--out", o])
-            .collect::<Vec<_>>(),
-        root,
-    );
-    assert!(r.status.success(), "{}", stderr(&r));
-    let json: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("map-eval.json")).unwrap()).unwrap();
-    let maps = json["maps"].as_array().unwrap();
-    let names: Vec<&str> = maps.iter().map(|m| m["map"].as_str().unwrap()).collect();
-    for want in [
-        "lidar labels",
-        "CFAR beam ISM",
-        "deep-ism",
-        "deep-ism, log-odds unclamped",
-        "deep-ism, hits win above p 0.65, no free within 0.6 m of a hit, gamma <= 0.8",
-    ] {
-        assert!(names.contains(&want), "{want} missing from {names:?}");
-    }
-    for m in maps {
-        let s = &m["scores"];
-        for k in ["occupied_iou", "free_iou", "wrongly_free", "unknown", "ece", "ghosts"] {
-            let v = s[k].as_f64().unwrap();
-            assert!((0.0..=1.0).contains(&v), "{}: {k} = {v}", m["map"]);
-        }
-        assert!(s["cells"].as_u64().unwrap() > 10_000, "{}", m["map"]);
-        // A 95 % interval over drives holds each score; with one drive it is the score.
-        for k in ["occupied_iou", "free_iou", "wrongly_free"] {
-            let i = m["intervals_95"][k].as_array().unwrap();
-            let (lo, hi) = (i[0].as_f64().unwrap(), i[1].as_f64().unwrap());
-            assert!(lo <= s[k].as_f64().unwrap() + 1e-12 && s[k].as_f64().unwrap() <= hi + 1e-12);
-        }
-        let deep = m["map"].as_str().unwrap().starts_with("deep-ism");
-        assert_eq!(m["minus_cfar_intervals_95"].is_object(), deep, "{}", m["map"]);
-        let b = &m["scores_in_label_band"];
-        assert_eq!(b["cells"], s["cells"], "the same cells against either truth");
-        assert!(b["wrongly_free"].as_f64().unwrap() <= 1.0);
-    }
-    let md = std::fs::read_to_string(out.join("map-eval.md")).unwrap();
-    // Three tables: against the truth, each deep map against the CFAR map, and against the
-    // objects in the labels' band.
-    let deep_maps = names.iter().filter(|n| n.starts_with("deep-ism")).count();
-    assert_eq!(
-        md.lines().filter(|l| l.starts_with("| ") && !l.starts_with("| map")).count(),
-        2 * maps.len() + deep_maps
-    );
-    assert!(out.join("drive0.png").is_file() && out.join("beam-model.json").is_file());
-    assert!(out.join("drive0_errors.png").is_file());
-    assert!(md.contains("driveK_errors.png` = \"CFAR beam ISM\", then \"deep-ism, hits win above p 0.65, gamma <= 0.8\""), "{md}");
-}
-
-#[test]
-fn robustness_scores_every_nuisance_and_refuses_an_empty_run() {
-    let out = tempdir("robustness");
-    let o = out.to_str().unwrap();
-    fails_with(&["robustness", "--count", "0", "--out", o], "count");
-    assert!(!out.join("robustness.md").exists(), "a refused run writes nothing");
-    let r = radar_ism(
-        &["robustness", "--count", "2", "--out", o],
-        Path::new(env!("CARGO_MANIFEST_DIR")),
-    );
-    assert!(r.status.success(), "{}", stderr(&r));
-    let rows: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("robustness.json")).unwrap()).unwrap();
-    let rows = rows.as_array().unwrap();
-    let cases: Vec<&str> = rows.iter().map(|r| r["result"]["case"].as_str().unwrap()).collect();
-    assert_eq!(cases.len(), 6, "{cases:?}");
-    assert_eq!(cases[0], "none");
-    let value = |case: &str, what: &str| {
-        rows.iter().find(|r| r["result"]["case"] == case).unwrap()["result"][what].as_f64().unwrap()
-    };
-    for case in &cases {
-        let iou = value(case, "occupied_iou");
-        assert!(iou > 0.0 && iou < 1.0, "{case}: {iou}");
-    }
-    // A nuisance is applied: the scan the model reads is not the clean one.
-    assert_ne!(value("none", "occupied_gamma"), value("range tail -22 dB", "occupied_gamma"));
-    assert!(
-        std::fs::read_to_string(out.join("robustness.md"))
-            .unwrap()
-            .contains("| deep-ism | all three |")
-    );
-}
-
-#[test]
-fn counts_lists_and_model_ids_out_of_range_are_refused_before_any_work() {
+fn method_lists_and_inputs_that_are_not_files_are_refused_before_any_work() {
     let dir = tempdir("limits");
-    let out = dir.join("out");
-    let o = out.to_str().unwrap();
-    let real = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar");
-    let r = real.to_str().unwrap();
-    // Each of these held every frame in memory until it ran out (1.2-1.9 GB a minute).
-    fails_with(&["tune-baselines", "--count", "100000000", "--out", o], "1 to 10000");
-    fails_with(&["tune-baselines", "--count", "0", "--out", o], "1 to 10000");
-    fails_with(&["robustness", "--count", "100000000", "--out", o], "1 to 10000");
-    fails_with(&["real-eval", "--real", r, "--sim-count", "100000000", "--out", o], "0 to 10000");
     fails_with(&["eval", "--methods", ",,,", "--count", "1"], "at least one method id");
-    fails_with(
-        &["real-eval", "--real", r, "--models", ",,", "--sim-count", "0", "--out", o],
-        "at least one model id",
-    );
-    fails_with(
-        &["map-eval", "--drives", "0", "--out", o],
-        "invalid drives: expected 1 to 1000, got 0",
-    );
-    // A model id is deep-ism[:NAME]: anything else once became part of an output's file name.
-    fails_with(
-        &["real-eval", "--real", r, "--models", "../../escaped", "--sim-count", "0", "--out", o],
-        "expected deep-ism or deep-ism:NAME",
-    );
-    assert!(!dir.join("escaped_1547131046353776.png").exists());
     // Inputs that are not regular files are refused unread (a FIFO hung, /dev/zero never ended).
     fails_with(
         &["cart", "/dev/zero", "--out", dir.join("c.png").to_str().unwrap()],
@@ -430,51 +281,10 @@ fn a_drive_exported_at_the_models_own_grid_and_a_broken_drive_among_good_ones() 
 }
 
 #[test]
-fn a_run_before_its_first_validation_plots_its_loss_and_probit_reads_a_negative_gamma() {
-    let dir = tempdir("early-run");
-    let csv = dir.join("metrics.csv");
-    std::fs::write(&csv, "frames_seen,loss,val_occupied_iou\n4,2.5,NaN\n8,2.1,NaN\n12,1.9,NaN\n")
-        .unwrap();
-    let png = dir.join("curves.png");
-    let o =
-        radar_ism(&["plot-training", csv.to_str().unwrap(), "--out", png.to_str().unwrap()], &dir);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
-    // A negative value is the parameter's fault, not an unknown flag.
-    fails_with(
-        &["probit", "--mu", "0", "--gamma", "-1"],
-        "expected a finite standard deviation >= 0, got -1",
-    );
-}
-
-#[test]
-fn a_report_or_notes_to_a_full_disk_or_a_closed_pipe_are_no_panic() {
+fn notes_to_a_closed_pipe_are_no_panic() {
     let dir = tempdir("stdout");
-    let plan = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/models/fast.json");
-    let plan = plan.to_str().unwrap();
-    if let Ok(full) = std::fs::File::create("/dev/full") {
-        let o = Command::new(env!("CARGO_BIN_EXE_radar-ism"))
-            .args(["plan", plan])
-            .stdout(full)
-            .output()
-            .unwrap();
-        let err = stderr(&o);
-        assert_eq!(o.status.code(), Some(74), "{err}");
-        assert!(err.contains("standard output") && !err.contains("panicked"), "{err}");
-    }
-    // A reader that has gone (`| head -1`): the report is dropped, the command succeeds.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_radar-ism"))
-        .args(["probit", "--mu", "1", "--gamma", "1"])
-        .current_dir(&dir)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    drop(child.stdout.take());
-    let o = child.wait_with_output().unwrap();
-    assert!(o.status.success() && !stderr(&o).contains("panicked"), "{}", stderr(&o));
     // Notes to a reader that has gone (`infer ... 2>&1 | head -1`): the batch goes on whole.
-    let scans = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar");
+    let scans = root().join("www/samples/oxford-radar-robotcar");
     let mut child = Command::new(env!("CARGO_BIN_EXE_radar-ism"))
         .args(["infer", scans.to_str().unwrap(), "--out", "maps"])
         .current_dir(&dir)
@@ -505,27 +315,8 @@ fn a_bad_range_resolution_is_the_callers_error_before_any_scan_is_read() {
 }
 
 #[test]
-fn real_eval_reads_scans_as_infer_does_and_leaves_out_a_broken_one() {
+fn eval_names_the_baselines_file_that_lacks_a_detector() {
     let dir = tempdir("real-eval-folder");
-    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar");
-    let real = dir.join("real");
-    std::fs::create_dir_all(&real).unwrap();
-    let scan = std::fs::read(samples.join("1547131046353776.png")).unwrap();
-    std::fs::write(real.join("1547131046353776.png"), &scan).unwrap();
-    std::fs::write(real.join("1547131046353776.fig2.png"), &scan).unwrap(); // not a scan
-    std::fs::write(real.join("broken.png"), &scan[..3000]).unwrap();
-    // The output goes into a folder that is not there yet.
-    let out = dir.join("new").join("out");
-    let o = radar_ism(
-        &["real-eval", "--real", real.to_str().unwrap(), "--out", out.to_str().unwrap()],
-        &dir,
-    );
-    let err = stderr(&o);
-    assert!(o.status.success(), "{err}");
-    assert!(err.contains("left out") && err.contains("broken.png"), "{err}");
-    let md = std::fs::read_to_string(out.join("real-eval.md")).unwrap();
-    assert!(md.contains("on 1 real scans"), "{md}");
-    assert!(!md.contains("NaN"), "an empty zone printed NaN:\n{md}");
     // A detector the baselines file lacks is named with the file.
     let baselines = dir.join("b.json");
     std::fs::write(
@@ -550,7 +341,7 @@ fn eval_reads_a_folder_of_labelled_drives_and_refuses_one_named_twice() {
         );
         assert!(o.status.success(), "{}", stderr(&o));
     }
-    let baselines = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/tuned-baselines.json");
+    let baselines = root().join("results/tuned-baselines.json");
     let eval = |data: &[&Path]| {
         let mut args = vec!["eval", "--count", "10", "--methods", "cfar-1d-polar", "--baselines"];
         args.push(baselines.to_str().unwrap());

@@ -2,8 +2,9 @@
 //! exactly once and, merged, equal a single run byte for byte; a run killed midway and started
 //! again finishes with the same outputs and redoes no finished scan.
 
-#![cfg(not(target_arch = "wasm32"))]
+mod common;
 
+use common::root;
 use radar_ism::datasets::{DatasetKind, export};
 use radar_ism::sim::{Dataset, SimConfig, Split};
 use std::collections::BTreeMap;
@@ -143,7 +144,7 @@ fn a_killed_run_restarts_where_it_stopped() {
 #[test]
 fn infer_shards_from_a_list_and_an_array_jobs_index_merge_to_a_single_run() {
     let dir = scratch("infer-shards");
-    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar");
+    let samples = root().join("www/samples/oxford-radar-robotcar");
     let mut scans: Vec<String> = std::fs::read_dir(&samples)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -189,7 +190,7 @@ fn infer_shards_from_a_list_and_an_array_jobs_index_merge_to_a_single_run() {
 #[test]
 fn a_resumed_infer_redoes_what_another_model_made_and_twin_names_are_refused() {
     let dir = scratch("infer-resume");
-    let samples = Path::new(env!("CARGO_MANIFEST_DIR")).join("www/samples/oxford-radar-robotcar");
+    let samples = root().join("www/samples/oxford-radar-robotcar");
     let mut scans: Vec<PathBuf> = std::fs::read_dir(&samples)
         .unwrap()
         .map(|e| e.unwrap().path())
