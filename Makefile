@@ -48,21 +48,22 @@ demo: pkg
 
 test: setup lint test-native test-wasm-node test-wasm-browser test-node-cli test-e2e
 
-# The formatter (rustfmt.toml) and clippy with warnings as errors, natively and for wasm32 (the
-# library and its wasm tests without WebGPU: the code behind `feature = "wgpu"` is a handful of
+# The formatter (rustfmt.toml) and clippy with warnings as errors, natively over the workspace
+# (the library, cli/ and lab/) and for wasm32 (the library and its wasm tests without WebGPU: the code behind `feature = "wgpu"` is a handful of
 # lines, compiled by the browser tests, while clippy's own build of burn-wgpu and cubecl for
 # wasm32 took 13 of a cold CI run's minutes, 2026-12-23).
 # Then the API docs with warnings as errors (broken links, bad examples), and ESLint (pinned in
 # package-lock.json, eslint.config.js) over the demo, the Node CLI, the JS tests and benchmarks.
 lint: node_modules/.package-lock.json
-	cargo fmt --check
-	cargo clippy --all-targets -- -D warnings
+	cargo fmt --all --check
+	cargo clippy --workspace --all-targets -- -D warnings
 	cargo clippy --target wasm32-unknown-unknown --lib --tests -- -D warnings
-	RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --lib
+	RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --workspace
 	node_modules/.bin/eslint www tests/node tests/e2e benches eslint.config.js
 
+# The library's tests and those of the two command lines (cli/tests/, lab/tests/).
 test-native:
-	cargo test
+	cargo test --workspace
 
 test-wasm-node:
 	wasm-pack test --node --release
