@@ -4,7 +4,7 @@
 #   jobid=$(sbatch --parsable deploy/label-array.slurm /scratch/boreas /scratch/labelled)
 #   sbatch --dependency=afterok:$jobid --wrap "radar-ism merge /scratch/labelled"
 # Install once on the cluster (a Rust toolchain from rustup, no GPU needed):
-#   cargo install --locked --path . --bin radar-ism
+#   cargo install --locked --path cli --bin radar-ism
 # or run the container of deploy/Containerfile through Apptainer:
 #   apptainer exec docker-archive://radar-ism.tar radar-ism ...
 #SBATCH --job-name=radar-ism-label

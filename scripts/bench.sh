@@ -13,7 +13,7 @@ node benches/wasm.mjs
 echo "== the peer: onnxruntime on the ONNX twin of the same network (scripts/onnx_twin.py)"
 venv=/var/cache/radar-ism/venv
 [ -x "$venv/bin/python" ] || { python3 -m venv "$venv" && "$venv/bin/pip" install -q numpy onnx onnxruntime; }
-cargo run -q --release -- plan www/models/fast.json > "$venv/fast-plan.json"
+cargo run -q --release -p radar-ism-lab -- plan www/models/fast.json > "$venv/fast-plan.json"
 "$venv/bin/python" scripts/onnx_twin.py "$venv/fast-plan.json" --threads 1,2
 echo "== download sizes (bytes raw / gzip -9)"
 for f in pkg/radar_ism_bg.wasm pkg-webgpu/radar_ism_bg.wasm pkg-node/radar_ism_bg.wasm www/models/*.bpk; do

@@ -4,10 +4,10 @@ onnxruntime on the CPU, so that our burn kernels can be compared with the best-k
 exactly our network in one run (`scripts/bench.sh` runs it beside `cargo bench --bench model_step`).
 
     pip install numpy onnx onnxruntime
-    radar-ism plan www/models/fast.json > plan.json
+    radar-ism-lab plan www/models/fast.json > plan.json
     python3 scripts/onnx_twin.py plan.json [--threads 1,2] [--runs 7]
 
-It reads the network's plan (`radar-ism plan`: the structure as the Rust code walks it, written
+It reads the network's plan (`radar-ism-lab plan`: the structure as the Rust code walks it, written
 once in `src/model/plan.rs`) instead of re-deriving it from the config. The polar transformer
 units become GridSample nodes (bilinear, the sampler's cost), circular azimuth padding a Concat
 of wrapped rows, and the decoder's nearest upsampling a Resize.
@@ -22,7 +22,7 @@ import onnxruntime as ort
 from onnx import TensorProto, helper, numpy_helper
 
 ap = argparse.ArgumentParser()
-ap.add_argument("plan", help="JSON written by `radar-ism plan CONFIG`")
+ap.add_argument("plan", help="JSON written by `radar-ism-lab plan CONFIG`")
 ap.add_argument("--threads", default="1,2")
 ap.add_argument("--runs", type=int, default=7)
 args = ap.parse_args()

@@ -10,7 +10,7 @@ cd "$(dirname "$0")/.."
 work=${1:-/tmp/radar-ism-example}
 minutes=${2:-5}
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/cache/radar-ism/target}"
-cargo build -q --release --bin radar-ism
+cargo build -q --release -p radar-ism-cli
 bin="$CARGO_TARGET_DIR/release/radar-ism"
 echo "== $(date -u +%Y-%m-%dT%H:%MZ) on $(nproc) cores: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)"
 rm -rf "$work" && mkdir -p "$work"

@@ -11,14 +11,17 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# RADAR_ISM_BIN names a binary already built from this tree (e.g. while another cargo holds
-# the build directory's lock); otherwise the release binary is built first.
+# RADAR_ISM_BIN names a `radar-ism` already built from this tree (e.g. while another cargo
+# holds the build directory's lock), with `radar-ism-lab` beside it (or RADAR_ISM_LAB_BIN);
+# otherwise both release binaries are built first (cli/ and lab/).
 if [ -n "${RADAR_ISM_BIN:-}" ]; then
     bin="$RADAR_ISM_BIN"
+    lab="${RADAR_ISM_LAB_BIN:-$(dirname "$bin")/radar-ism-lab}"
 else
     export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/cache/radar-ism/target}"
-    cargo build --release --quiet --bin radar-ism
+    cargo build --release --quiet -p radar-ism-cli -p radar-ism-lab
     bin="$CARGO_TARGET_DIR/release/radar-ism"
+    lab="$CARGO_TARGET_DIR/release/radar-ism-lab"
 fi
 samples=www/samples/oxford-radar-robotcar
 
@@ -35,7 +38,7 @@ for s in "${steps[@]}"; do
     case "$s" in
     baselines)
         step "tune the classical detectors on the training split"
-        "$bin" tune-baselines --count 48 --seed 0 --out results/tuned-baselines.json
+        "$lab" tune-baselines --count 48 --seed 0 --out results/tuned-baselines.json
         cp results/tuned-baselines.json www/models/baselines.json
         ;;
     table1)
@@ -55,21 +58,21 @@ for s in "${steps[@]}"; do
         ;;
     realism)
         step "real scans against simulated ones"
-        "$bin" realism --real "$samples" --sim-count 40 --out results/realism
+        "$lab" realism --real "$samples" --sim-count 40 --out results/realism
         ;;
     real)
         step "label-free checks on the real scans"
-        "$bin" real-eval --real "$samples" --models deep-ism,deep-ism:fast-v1 --sim-count 24 \
+        "$lab" real-eval --real "$samples" --models deep-ism,deep-ism:fast-v1 --sim-count 24 \
             --out results/real
         ;;
     robustness)
         step "nuisances real scans show"
-        "$bin" robustness --split validation --count 48 --models deep-ism,deep-ism:fast-v1 \
+        "$lab" robustness --split validation --count 48 --models deep-ism,deep-ism:fast-v1 \
             --out results/robustness
         ;;
     mapping)
         step "maps of 20 whole test drives"
-        "$bin" map-eval --split test --drives 20 --frames 40 --gamma-max 0.8,0.9 --hit-p 0.65 --unclamped --decay 0.05 --pose-noise 0.01,1,0.2,0.5 \
+        "$lab" map-eval --split test --drives 20 --frames 40 --gamma-max 0.8,0.9 --hit-p 0.65 --unclamped --decay 0.05 --pose-noise 0.01,1,0.2,0.5 \
             --out results/mapping
         cp results/mapping/beam-model.json www/models/beam-model.json
         step "the real scans fused with their odometry"
@@ -84,8 +87,8 @@ for s in "${steps[@]}"; do
         ;;
     towns)
         step "plans of two test towns"
-        "$bin" town --split test --drive 1 --out results/figures/town-test-1.png
-        "$bin" town --split test --drive 3 --out results/figures/town-test-3.png
+        "$lab" town --split test --drive 1 --out results/figures/town-test-1.png
+        "$lab" town --split test --drive 3 --out results/figures/town-test-3.png
         ;;
     training)
         step "the shipped model's training curves"
@@ -93,7 +96,7 @@ for s in "${steps[@]}"; do
         for f in www/models/fast-stage*.metrics.csv www/models/fast.metrics.csv; do
             csvs+=("$f")
         done
-        "$bin" plot-training "${csvs[@]}" --out results/figures/training-fast.png
+        "$lab" plot-training "${csvs[@]}" --out results/figures/training-fast.png
         ;;
     *)
         echo "unknown step '$s' (baselines table1 realism real robustness mapping towns training)" >&2

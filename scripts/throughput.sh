@@ -3,7 +3,7 @@
 # inside one process, and one single-threaded process per core through --shard, as a cluster
 # job runs it) and the Node CLI's worker threads. Prints a markdown table.
 #   bash scripts/throughput.sh [SCANS]   (default 48 simulated scans at Oxford's native bins)
-# Needs the release binary (cargo build --release) and the Node package (make pkg-node).
+# Needs the release binary (cargo build --release -p radar-ism-cli) and the Node package (make pkg-node).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 count=${1:-48}

@@ -5,10 +5,10 @@ compared with the best-known training framework on exactly our network in one ru
 (`scripts/train_bench.sh` runs it beside `cargo bench --bench train_step`).
 
     bash scripts/train_bench.sh        # makes the venv (pinned torch, CPU use only) and runs both
-    radar-ism plan www/models/fast.json > plan.json
+    radar-ism-lab plan www/models/fast.json > plan.json
     python3 scripts/torch_twin_train.py plan.json [--batch 4] [--samples 4,25] [--threads 2] [--steps 7]
 
-It reads the network's plan (`radar-ism plan`: the structure as the Rust code walks it, written
+It reads the network's plan (`radar-ism-lab plan`: the structure as the Rust code walks it, written
 once in `src/model/plan.rs`) instead of re-deriving it from the config, and mirrors
 `Ism::forward_tensor` and `loss::variational_loss`:
 - input `(x - input_offset) * input_scale`; per encoder level a 2x2 max pool (floor) when
@@ -47,7 +47,7 @@ import torch
 import torch.nn.functional as F
 
 ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-ap.add_argument("plan", help="JSON written by `radar-ism plan CONFIG`")
+ap.add_argument("plan", help="JSON written by `radar-ism-lab plan CONFIG`")
 ap.add_argument("--batch", type=int, default=4)
 ap.add_argument("--samples", default="4", help="L, or a comma-separated list of L values")
 ap.add_argument("--threads", type=int, default=2)

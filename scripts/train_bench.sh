@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One training step of ours (burn autodiff on the CPU: `cargo bench --bench train_step`) beside
-# its PyTorch twin (scripts/torch_twin_train.py: the same network read from `radar-ism plan`,
+# its PyTorch twin (scripts/torch_twin_train.py: the same network read from `radar-ism-lab plan`,
 # the same loss, Adam) at the same batch and samples, on this machine, with a table and the
 # ratio of frames per second. `scripts/bench.sh` runs it; alone:
 #
@@ -32,7 +32,7 @@ if ! "$venv/bin/python" -c 'import torch, numpy' 2>/dev/null; then
 fi
 
 plan="$venv/$config-plan.json"
-cargo run -q --release -- plan "www/models/$config.json" > "$plan"
+cargo run -q --release -p radar-ism-lab -- plan "www/models/$config.json" > "$plan"
 echo "== ours: cargo bench --bench train_step -- $config $batch $samples" >&2
 ours_ok=1
 ours=$(cargo bench -q --bench train_step -- "$config" "$batch" "$samples" | grep -m1 '^{.*"who"') || ours_ok=0

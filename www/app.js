@@ -145,7 +145,7 @@ function resetMap() {
   $('map-stats').textContent = 'no frame fused yet';
 }
 // The deep ISM's cells whose gamma is near the prior's 1 carry no evidence (the paper's
-// "unknown", Fig. 5(d)): the map drops them, as `radar-ism map-eval` shows it should
+// "unknown", Fig. 5(d)): the map drops them, as `radar-ism-lab map-eval` shows it should
 // (results/mapping/: without the cut, unobserved space drifts to grey over the frames).
 const MAP_GAMMA_MAX = 0.9;
 // Hits win above this p (both ISMs): a thin wall is not blended away with the free space in
@@ -167,7 +167,7 @@ function fuseIntoMap(f) {
   if (!mapper) {
     mapOrigin = [x - (MAP_SIDE / 2) * cell, y - (MAP_SIDE / 2) * cell];
     // The deep model's own fusion where index.json gives one (`map_fusion`, chosen by
-    // `radar-ism map-eval`), else the cut and hits win above.
+    // `radar-ism-lab map-eval`), else the cut and hits win above.
     const fusion = deep ? (modelMapFusion ? { fusion: modelMapFusion } : { hitP: MAP_HIT_P, gammaMax: MAP_GAMMA_MAX }) : { hitP: MAP_HIT_P };
     mapper = new ism.Mapper({ width: MAP_SIDE, height: MAP_SIDE, cellSizeM: cell, originM: mapOrigin, maxRangeM: f.size.maxRangeM, ...fusion });
   }
@@ -546,7 +546,7 @@ function teach() {
     const d = tuned.detectors.find((x) => x.method === 'cfar-1d-polar');
     if (d) baselines = d;
   } catch { /* the defaults above */ }
-  // The CFAR beam ISM's p_occ / p_free, as `radar-ism map-eval` tuned them.
+  // The CFAR beam ISM's p_occ / p_free, as `radar-ism-lab map-eval` tuned them.
   let beamModel = null;
   try {
     beamModel = (await (await fetch('models/beam-model.json')).json()).beam_model ?? null;
