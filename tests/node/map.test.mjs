@@ -1,6 +1,6 @@
 // `node www/cli.mjs map` on the Oxford sample (11 real scans with their radar odometry) and on
 // bad input: it writes the ROS pair, the OccupancyGrid JSON and a PNG (the native `radar-ism
-// map` is tested on the same drive and on a `simulate` manifest in tests/bad_cli.rs; the wasm
+// map` is tested on the same drive and on a `simulate` manifest in cli/tests/bad_cli.rs; the wasm
 // Mapper equals the native one in tests/wasm_node.rs). Needs pkg-node/ (`make pkg-node`).
 import test from 'node:test';
 import assert from 'node:assert/strict';
