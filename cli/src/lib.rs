@@ -1,6 +1,6 @@
 //! What the two command lines of radar-ism share: `radar-ism` (this package's binary, the
 //! user's commands) and `radar-ism-lab` (reproduction and research). The flags several
-//! commands take ([`args`]), the report on standard output ([`report`]), progress bars
+//! commands take ([`args`]), the report on standard output ([`report`](mod@report)), progress bars
 //! ([`progress`]), the files commands read ([`inputs`]), the charts ([`plots`]) and the exit
 //! status of a failed run ([`exit_code`]). Native only: the library's wasm build has none of it.
 #![warn(missing_docs)]

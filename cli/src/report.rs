@@ -9,7 +9,7 @@ use radar_ism::{Error, Result};
 use std::fmt::{self, Display};
 use std::io::Write as _;
 
-/// Writes a line of a command's report on standard output ([`line`]); `return`s the error from
+/// Writes a line of a command's report on standard output ([`line()`]); `return`s the error from
 /// the calling function if standard output fails for another reason than a reader gone.
 #[macro_export]
 macro_rules! report {
