@@ -42,12 +42,14 @@ fn map_eval_scores_every_map_of_a_short_drive_and_refuses_an_empty_run() {
     fails_with(&["map-eval", "--frames", "0", "--out", o], "frames");
     fails_with(&["map-eval", "--frames", "41", "--out", o], "1 to 40");
     fails_with(&["map-eval", "--free-margin", "0.6", "--out", o], "--hit-p");
+    fails_with(&["map-eval", "--pose-noise", "0.01,1,0.2", "--out", o], "four numbers");
     let args = ["map-eval", "--drives", "1", "--frames", "3", "--tune-drives", "1"];
     let r = radar_ism_lab(
         &[&args[..], &["--model", "deep-ism", "--gamma-max", "0.8", "--hit-p", "0.65"]]
             .concat()
             .into_iter()
             .chain(["--free-margin", "0.6", "--unclamped", "--resamples", "50", "--out", o])
+            .chain(["--pose-noise", "0.01,1,0.2,0.5"])
             .collect::<Vec<_>>(),
         root,
     );
@@ -61,6 +63,7 @@ fn map_eval_scores_every_map_of_a_short_drive_and_refuses_an_empty_run() {
         "CFAR beam ISM",
         "deep-ism",
         "deep-ism, log-odds unclamped",
+        "deep-ism, poses with 1 % drift, 1 deg / 100 m, jitter 0.2 m / 0.5 deg",
         "deep-ism, hits win above p 0.65, no free within 0.6 m of a hit, gamma <= 0.8",
     ] {
         assert!(names.contains(&want), "{want} missing from {names:?}");

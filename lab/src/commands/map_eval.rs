@@ -75,7 +75,7 @@ pub struct Args {
     /// Also fuse each map with odometry-like pose errors: drift as a fraction of the distance
     /// driven, heading drift (deg per 100 m), jitter (m) and heading jitter (deg), e.g.
     /// 0.01,1,0.2,0.5.
-    #[arg(long, value_delimiter = ',', num_args = 4)]
+    #[arg(long, value_delimiter = ',', num_args = 1..=4)]
     pose_noise: Vec<f64>,
     /// The lidar labels' rule (the "lidar labels" map; what the truth is, is the simulator's).
     #[arg(long, default_value = "paper")]
@@ -131,7 +131,8 @@ fn validate(a: &Args) -> Result<()> {
     if let Some(&d) = a.decay.iter().find(|d| !(d.is_finite() && (0.0..1.0).contains(*d))) {
         return Err(Error::param("decay", "fractions in [0, 1) per frame", d));
     }
-    if !a.pose_noise.iter().all(|v| v.is_finite() && (0.0..=10.0).contains(v)) {
+    let in_range = a.pose_noise.iter().all(|v| v.is_finite() && (0.0..=10.0).contains(v));
+    if !in_range || !matches!(a.pose_noise.len(), 0 | 4) {
         return Err(Error::param(
             "pose-noise",
             "four numbers in [0, 10]: drift, deg per 100 m, jitter m, jitter deg",
