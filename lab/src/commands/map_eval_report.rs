@@ -96,21 +96,34 @@ fn how_made(s: &Summary<'_>) -> String {
         ", first detection only"
     };
     let bounds = s.bounds.map_or("none".to_string(), |[lo, hi]| format!("[{lo}, {hi}]"));
-    format!(
-        "{} drives of the {} split, {} frames each, fused with the binary Bayes filter (cells of {} m, log-odds clamped to [-2, 3.5], bilinear in the ISM's log-odds, or, in the rows that say hits win, the most occupied of the four ISM cells where one is a hit: `MapperConfig::hit_p`). Occupied means p > {}, free p < {} (map_server's defaults). Scored: cells within the radar's reach of some pose, less the inside of objects. The CFAR beam ISM is the 1D CA-CFAR of Table I through the textbook beam model, p_occ {} / p_free {}{later}, tuned on {} training drives (mean IoU {:.3}); the deep ISM's bounds on each frame's p (the grid of `mapping::eval::bound_candidates`) tuned on the same drives by the same objective: {bounds} (mean IoU {:.3}); the lidar map puts p 0.9 on observed occupied and 0.2 on observed free labels.\n\n",
-        s.drives,
-        s.split,
-        s.frames,
-        s.cell_m,
-        t.occupied,
-        t.free,
+    let mean = |m: &MapScores| 0.5 * (m.occupied_iou + m.free_iou);
+    let fused = format!(
+        "{} drives of the {} split, {} frames each, fused with the binary Bayes filter (cells of {} m, {FUSION}",
+        s.drives, s.split, s.frames, s.cell_m
+    );
+    let thresholds =
+        format!("Occupied means p > {}, free p < {} (map_server's defaults).", t.occupied, t.free);
+    let beam = format!(
+        "The CFAR beam ISM is the 1D CA-CFAR of Table I through the textbook beam model, p_occ {} / p_free {}{later}, tuned on {} training drives (mean IoU {:.3})",
         s.beam.p_occ,
         s.beam.p_free,
         s.tune_drives,
-        0.5 * (s.beam_tuned.occupied_iou + s.beam_tuned.free_iou),
-        0.5 * (s.bounds_tuned.occupied_iou + s.bounds_tuned.free_iou),
-    )
+        mean(s.beam_tuned)
+    );
+    let deep = format!(
+        "the deep ISM's bounds on each frame's p (the grid of `mapping::eval::bound_candidates`) tuned on the same drives by the same objective: {bounds} (mean IoU {:.3})",
+        mean(s.bounds_tuned)
+    );
+    let lidar = "the lidar map puts p 0.9 on observed occupied and 0.2 on observed free labels.";
+    format!("{fused} {thresholds} {SCORED} {beam}; {deep}; {lidar}\n\n")
 }
+
+/// How a map is fused, after its cell size.
+const FUSION: &str = "log-odds clamped to [-2, 3.5], bilinear in the ISM's log-odds, or, in the rows that say hits win, the most occupied of the four ISM cells where one is a hit: `MapperConfig::hit_p`).";
+
+/// Which cells are scored.
+const SCORED: &str =
+    "Scored: cells within the radar's reach of some pose, less the inside of objects.";
 
 /// Each deep map against the CFAR beam map of the same drives, with the targets.
 fn against_cfar(s: &Summary<'_>) -> String {

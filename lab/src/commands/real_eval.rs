@@ -255,6 +255,9 @@ fn proxies_on_simulated_frames(
 /// What the simulated table's two reference maps are.
 const KNOWN_WORLD: &str = "`truth` is the true occupancy and `lidar labels` the cells the lidar labels occupied, each as a map with p = 1 there: what a map that is right about the world scores on these checks.";
 
+/// Why the truth is free in first-return cells too.
+const FREE_NOTE: &str = "ROS map_server's `free_thresh`; the truth is free in many first-return cells too, where the beam smears a return across azimuth into the free space beside it";
+
 /// Where the first returns lie and how many of each zone (range band, along the vehicle's
 /// axis or across it) a map holds, real scans and simulated frames side by side: a model that
 /// holds fewer real first returns in every zone transfers worse; one that holds as many per
@@ -276,10 +279,20 @@ fn first_returns_by_zone_table(rows: &NamedCounts) -> String {
         }
         t
     };
-    format!(
-        "\n## First returns by zone\n\nZones: range bands, \"along\" within {ALONG_DEG} degrees of ahead or behind (the street, its facades at a grazing angle), \"across\" the rest. The share of the first-return cells in each zone:\n\n{}\nThe fraction of each zone's first-return cells called occupied (p > {OCCUPIED_P}):\n\n{}\nThe fraction called free (p < {FREE_P}, ROS map_server's `free_thresh`; the truth is free in many first-return cells too, where the beam smears a return across azimuth into the free space beside it):\n\n{}",
-        table(&|z| z.share),
-        table(&|z| z.occupied),
+    let zones = format!(
+        "Zones: range bands, \"along\" within {ALONG_DEG} degrees of ahead or behind (the street, its facades at a grazing angle), \"across\" the rest."
+    );
+    let share = table(&|z| z.share);
+    let mut md = format!(
+        "\n## First returns by zone\n\n{zones} The share of the first-return cells in each zone:\n\n{share}\n"
+    );
+    md.push_str(&format!(
+        "The fraction of each zone's first-return cells called occupied (p > {OCCUPIED_P}):\n\n{}\n",
+        table(&|z| z.occupied)
+    ));
+    md.push_str(&format!(
+        "The fraction called free (p < {FREE_P}, {FREE_NOTE}):\n\n{}",
         table(&|z| z.free)
-    )
+    ));
+    md
 }
