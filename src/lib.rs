@@ -2,7 +2,8 @@
 //!
 //! A deep inverse sensor model for scanning FMCW radar with calibrated uncertainty, after
 //! Weston, Cen, Newman and Posner, "Probably Unknown: Deep Inverse Sensor Modelling in Radar"
-//! (ICRA 2019). One crate, compiled natively and to WebAssembly.
+//! (ICRA 2019). One library, compiled natively and to WebAssembly; the command lines that use
+//! it natively are the workspace's `cli/` (`radar-ism`) and `lab/` (`radar-ism-lab`) packages.
 //!
 //! The data path reads in one direction: world -> scan and labels ([`sim`], [`navtech`]) ->
 //! CFAR ([`cfar`]) or the model ([`model`]) -> map -> metric ([`eval`]) or picture, and maps

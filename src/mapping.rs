@@ -253,7 +253,7 @@ fn check_poses(poses: &[Pose]) -> Result<()> {
 
 /// How a model's frames are fused into a map, where the model's and not the map's layout
 /// decides: the gamma cut, hits win and the free margin. `index.json` gives one per variant
-/// (`map_fusion`, chosen on validation drives by `radar-ism map-eval`), which `radar-ism map`,
+/// (`map_fusion`, chosen on validation drives by `radar-ism-lab map-eval`), which `radar-ism map`,
 /// the Node CLI and the demo apply unless told otherwise.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -4,7 +4,7 @@
 //! and hold more strict detections than it. Issue 15's own bar (>= 70% of strict detections
 //! called occupied) is not met yet by the shipped model (`results/real/real-eval.md`), so this
 //! test holds what is true today and fails if it regresses. The proxies are those of
-//! `radar-ism real-eval` (`radar_ism::proxy`).
+//! `radar-ism-lab real-eval` (`radar_ism::proxy`).
 
 #![cfg(not(target_arch = "wasm32"))]
 

@@ -4,9 +4,9 @@
 //! each example given [`Nuisances::draw`]) was tried and removed (below).
 //!
 //! Why: a model trained on the simulator alone is fragile to small departures from the
-//! simulator's look that real scans show. `radar-ism robustness` (48 validation frames) on the
+//! simulator's look that real scans show. `radar-ism-lab robustness` (48 validation frames) on the
 //! model shipped before this module (the fifth stage, on the simulator of its day): a range tail 30 dB below each return, decaying over 8 bins
-//! (the simulator's own tails are within the real scans' spread, `radar-ism realism`, so this
+//! (the simulator's own tails are within the real scans' spread, `radar-ism-lab realism`, so this
 //! is a stress, not a correction), cut its occupied IoU from 0.402 to 0.315 and its labelled
 //! occupied cells held at p > 0.65 from 0.268 to 0.155, raising gamma there from 0.55 to 0.65;
 //! a texture of weak returns (real clutter) held 0.203, all three nuisances together 0.169.
@@ -185,7 +185,7 @@ mod tests {
     }
 }
 
-/// The nuisance cases `radar-ism robustness` scores a model under, each at one fixed level
+/// The nuisance cases `radar-ism-lab robustness` scores a model under, each at one fixed level
 /// (name, nuisances): none, then each nuisance alone, then all three.
 pub fn robustness_cases() -> Vec<(&'static str, Nuisances)> {
     let tail = |db: f64| Some((libm::pow(10.0, db / 10.0), 8.0));

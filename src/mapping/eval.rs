@@ -1,5 +1,5 @@
 //! Maps of whole simulated drives, fused from the deep ISM, the CFAR beam ISM and the lidar's
-//! labels, scored against the town's true occupancy (`radar-ism map-eval`).
+//! labels, scored against the town's true occupancy (`radar-ism-lab map-eval`).
 //!
 //! The truth is the town's static objects in the truth height band, rasterised by the rule
 //! every frame's truth uses ([`crate::sim::lidar::truth`]) on the map's grid. It is scored

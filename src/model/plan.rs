@@ -3,7 +3,7 @@
 //! instead of re-deriving it: the initialisation ([`IsmConfig::init`]), the FLOP count, the
 //! tensor path ([`Ism::forward_tensor`](super::Ism::forward_tensor)), the CPU loops
 //! (`model::cpu`) and the ONNX twin (`scripts/onnx_twin.py` reads it as JSON from
-//! `radar-ism plan`).
+//! `radar-ism-lab plan`).
 
 use super::IsmConfig;
 use crate::geometry::{CartesianGrid, PolarGrid, PolarToCartesian};

@@ -181,7 +181,7 @@ impl SensorConfig {
 
     /// The sensor of one drive: its native grid (covering `polar`'s reach) and radar.
     ///
-    /// The spreads are what real Navtech scans show (`radar-ism realism`): Oxford's CTS350-X
+    /// The spreads are what real Navtech scans show (`radar-ism-lab realism`): Oxford's CTS350-X
     /// quantises whole power levels at 2 counts per dB with a third of its noise at 0, and its
     /// bins are correlated over ~0.2 m; gains and clutter differ by several dB between units,
     /// mounts and streets.
@@ -204,12 +204,12 @@ impl SensorConfig {
         radar.span_db = 127.5;
         radar.floor_db = -6.0;
         let radiate = layout == Layout::Radiate;
-        // A real scan's speckle decorrelates over ~0.35 m along range (`radar-ism realism`):
+        // A real scan's speckle decorrelates over ~0.35 m along range (`radar-ism-lab realism`):
         // the impulse response and the speckle's correlation are shorter than they first were.
         radar.range_resolution_m = if radiate { 0.21 } else { 0.14 };
         radar.speckle_range_m = if radiate { 0.245 } else { 0.21 };
         // Real streets are brighter than the first simulator's, relative to the noise, and their
-        // clutter falls more slowly with range (`radar-ism realism`).
+        // clutter falls more slowly with range (`radar-ism-lab realism`).
         radar.system_db += 12.0;
         radar.saturation_db += 12.0;
         radar.phase_noise_db += 12.0;
@@ -220,10 +220,10 @@ impl SensorConfig {
         radar.near_rolloff_m = 10.0;
         // The data sheet's 1.8 degrees: with the facade texture below, the neighbouring azimuths'
         // correlation (0.5) and the bright peaks' width across azimuth (~9 rows above half
-        // their height) match the real scans' (`radar-ism realism`).
+        // their height) match the real scans' (`radar-ism-lab realism`).
         radar.beam_width_deg = 1.8;
         // A fan beam a few degrees tall: what is low and close (parked cars, kerbs within
-        // ~10 m) is below it (real scans: dark at 2-10 m, `radar-ism realism`).
+        // ~10 m) is below it (real scans: dark at 2-10 m, `radar-ism-lab realism`).
         radar.elevation_beam_deg = 5.0;
         radar.elevation_side_lobe_db = -35.0;
         // A real antenna's side lobes sit lower than the first simulator's: its floor between
@@ -242,14 +242,14 @@ impl SensorConfig {
         radar.facade_texture_m = 1.5;
         // Real facades are chains of bright points (corners, frames, fittings) that the beam
         // spreads into arcs, and a real scan's noise is correlated across azimuth as its signal
-        // is (`radar-ism realism`: both raise the correlation between azimuths, the saturated
+        // is (`radar-ism-lab realism`: both raise the correlation between azimuths, the saturated
         // azimuths and the input's upper quantiles towards the real scans').
         radar.glint_spacing_m = 3.0;
         radar.glint_db = 6.0;
         radar.noise_azimuth_tap = 0.3;
         // Half of the receiver's noise enters before its high-pass filter and is darkened at
         // near range as the returns are: real Oxford scans' floor at 2-10 m is below the
-        // simulator's flat noise (`radar-ism realism`: 21 of 37 statistics within the real
+        // simulator's flat noise (`radar-ism-lab realism`: 21 of 37 statistics within the real
         // spread at 0.5 against 18 with flat noise, 22 drawn per drive in [0.35, 0.65] as
         // below; 0.6 overshoots the zero fraction there).
         radar.noise_before_high_pass = 0.5;

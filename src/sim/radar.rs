@@ -115,7 +115,7 @@ pub struct RadarConfig {
     /// the same roll-off as returns are: the noise power at range `r` is
     /// `1 - f + f (1 - exp(-(r / near_rolloff_m)^2))` (the rest enters after the filter: the
     /// converter's). 0 (the default): the noise is flat in range. Real Oxford scans are darker
-    /// at 2-10 m than the simulator's noise alone (`radar-ism realism`).
+    /// at 2-10 m than the simulator's noise alone (`radar-ism-lab realism`).
     pub noise_before_high_pass: f64,
     /// Two-way 3 dB width (deg) of the fan beam in elevation, centred on the horizon: an object
     /// whose height band does not reach the antenna's height is seen at the angle of its
@@ -128,7 +128,7 @@ pub struct RadarConfig {
     /// vehicles: window frames, drainpipes, sills, a car's corners and wheel arches are
     /// dihedrals and trihedrals that return strongly over a wide range of aspects, so a real
     /// facade reads as a chain of bright points, each spread by the beam into an arc at one
-    /// range (real walls run ~2 m across azimuth, `radar-ism realism`). 0 turns them off.
+    /// range (real walls run ~2 m across azimuth, `radar-ism-lab realism`). 0 turns them off.
     pub glint_spacing_m: f64,
     /// Mean radar cross-section of one dominant scatterer (dB, in units of a unit-reflectivity
     /// surface of 1 m).
@@ -139,7 +139,7 @@ pub struct RadarConfig {
     /// return along the face, in pieces of [`RadarConfig::facade_texture_m`]: windows, doors,
     /// recesses, pilasters and panel joints make a real facade's return rise and fall by
     /// several dB from metre to metre, so a wall seen broadside breaks up across azimuth instead
-    /// of staying bright over a dozen rows (`radar-ism realism`: bright peak width). A property
+    /// of staying bright over a dozen rows (`radar-ism-lab realism`: bright peak width). A property
     /// of the face, the same from frame to frame. 0 turns it off.
     pub facade_texture_db: f64,
     /// Length (m) of the pieces of [`RadarConfig::facade_texture_db`] along a face.
@@ -177,7 +177,7 @@ pub struct RadarConfig {
     pub speckle_range_m: f64,
     /// Amplitude weight of each neighbouring azimuth in the thermal noise (0: every azimuth's
     /// noise its own). A real scan's azimuths overlap in time, so its noise floor is
-    /// correlated across azimuth as its signal is (`radar-ism realism`).
+    /// correlated across azimuth as its signal is (`radar-ism-lab realism`).
     pub noise_azimuth_tap: f64,
     /// Which artefacts are simulated.
     pub artefacts: Artefacts,

@@ -504,7 +504,7 @@ pub struct TownConfig {
     pub furniture_gap_m: [f64; 2],
     /// Range of the gap between small street details along a pavement (sign posts, litter
     /// bins, cycle racks, guard railings, street cabinets), metres: the small strong
-    /// scatterers that fill a real street's radar scan (`radar-ism realism`: bright peaks per
+    /// scatterers that fill a real street's radar scan (`radar-ism-lab realism`: bright peaks per
     /// azimuth). Drawn from their own stream, so the rest of a town does not depend on them.
     pub detail_gap_m: [f64; 2],
     /// Layout styles, one drawn per town (uniformly).

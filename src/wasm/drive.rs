@@ -233,7 +233,7 @@ pub fn detect(
 
 /// The classical inverse sensor model of a 400 x 300 scan on the 600 x 600 map: a polar
 /// detector's detections along each beam through the textbook beam model (`beam`: `{ p_occ,
-/// p_free, later_detections }`, as `radar-ism map-eval` tunes it), p per cell, 0.5 unknown.
+/// p_free, later_detections }`, as `radar-ism-lab map-eval` tunes it), p per cell, 0.5 unknown.
 /// `detector` must be a polar one (`cfar-1d-polar`, `os-cfar-1d` or `static-threshold`).
 #[wasm_bindgen(js_name = beamIsm)]
 pub fn beam_ism(

@@ -57,7 +57,7 @@ export interface Pose { x: number; y: number; yaw: number; }
 export interface OccupancyGrid { header: { frame_id: string }; info: { resolution: number; width: number; height: number; origin: { position: [number, number, number]; orientation: [number, number, number, number] } }; data: number[]; }
 /** A scan's name (its file, or the timestamp its file is named by) and where it was taken. */
 export interface PosedScan { name: string; x: number; y: number; yaw: number; }
-/** The beam model of the classical inverse sensor model, as `radar-ism map-eval` tunes it. */
+/** The beam model of the classical inverse sensor model, as `radar-ism-lab map-eval` tunes it. */
 export interface BeamModel { p_occ: number; p_free: number; later_detections: boolean; }
 /** What `framePictures` returns: RGBA pictures of the shipped grids (the polar scan 300 x 400, the others 600 x 600), the values behind them and the frame's IoUs (occupied, free, mean) where labels were given. The `Ism.framePictures` fields come only from a model. */
 export interface FramePictures {
