@@ -760,6 +760,61 @@ mod tests {
         }
     }
 
+    /// What a run told its observer.
+    #[derive(Default)]
+    struct Heard {
+        steps: Vec<StepProgress>,
+        validations: Vec<Validation>,
+    }
+
+    impl TrainObserver for Heard {
+        fn step(&mut self, p: &StepProgress) {
+            self.steps.push(*p);
+        }
+        fn validated(&mut self, v: &Validation) {
+            self.validations.push(*v);
+        }
+    }
+
+    #[test]
+    fn an_observer_hears_every_step_and_validation_in_order() {
+        let out = std::env::temp_dir().join(format!("radar-ism-observer-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let mut cfg = TrainConfig::new(IsmConfig::variant("tiny").unwrap());
+        (cfg.minutes, cfg.epoch_frames, cfg.validation_frames, cfg.batch) = (0.01, 8, 2, 2);
+        let mut heard = Heard::default();
+        train_observed(&cfg, &out, &mut heard).unwrap();
+        let steps: Vec<u64> = heard.steps.iter().map(|p| p.step).collect();
+        assert_eq!(steps, (1..=steps.len() as u64).collect::<Vec<_>>());
+        let last = heard.steps.last().unwrap();
+        assert!(last.elapsed_s >= last.budget_s && last.budget_s == 0.6 && last.eta_s() == 0.0);
+        assert!(heard.steps.iter().all(|p| p.frames_per_s > 0.0 && p.loss[0].is_finite()));
+        // An epoch every 8 frames (4 steps), and one more at the end.
+        assert!(!heard.validations.is_empty());
+        assert_eq!(heard.validations.last().unwrap().frames_seen, 2 * steps.len() as u64);
+        let p = StepProgress {
+            step: 7,
+            elapsed_s: 1.0,
+            budget_s: 3.0,
+            frames_per_s: 2.5,
+            loss: [1.5, 0.5, 1.0],
+        };
+        assert_eq!(p.message(), "step 7 loss 1.5000 (lik 0.5000 kl 1.0000) 2.50 frames/s");
+        assert_eq!(p.eta_s(), 2.0);
+        let v = Validation {
+            epoch: 2,
+            frames_seen: 16,
+            occupied_iou: 0.25,
+            free_iou: 0.75,
+            mean_iou: 0.5,
+        };
+        assert_eq!(
+            v.line(),
+            "epoch 2 (16 frames): validation IoU occupied 0.250 free 0.750 mean 0.500"
+        );
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
     #[test]
     fn trainer_names_parse() {
         assert_eq!("cpu".parse::<Trainer>().unwrap(), Trainer::Cpu);
@@ -769,7 +824,10 @@ mod tests {
         let cfg = TrainConfig::new(IsmConfig::variant("tiny").unwrap());
         let mut json = serde_json::to_value(&cfg).unwrap();
         json.as_object_mut().unwrap().remove("trainer");
-        let read: TrainConfig = serde_json::from_value(json).unwrap();
+        let read: TrainConfig = serde_json::from_value(json.clone()).unwrap();
         assert_eq!(read.trainer, Trainer::Cpu);
+        // And one written while `--augment` existed (the option is gone; its flag is ignored).
+        json["augment"] = true.into();
+        assert!(serde_json::from_value::<TrainConfig>(json).is_ok());
     }
 }
