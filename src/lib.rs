@@ -2,15 +2,14 @@
 //!
 //! A deep inverse sensor model for scanning FMCW radar with calibrated uncertainty, after
 //! Weston, Cen, Newman and Posner, "Probably Unknown: Deep Inverse Sensor Modelling in Radar"
-//! (ICRA 2019). One crate, compiled natively and to WebAssembly.
+//! (ICRA 2019). One library, compiled natively and to WebAssembly; the command lines that use
+//! it natively are the workspace's `cli/` (`radar-ism`) and `lab/` (`radar-ism-lab`) packages.
 //!
 //! The data path reads in one direction: world -> scan and labels ([`sim`], [`navtech`]) ->
 //! CFAR ([`cfar`]) or the model ([`model`]) -> map -> metric ([`eval`]) or picture, and maps
 //! fused over a drive ([`mapping`]).
 #![warn(missing_docs)]
 
-#[cfg(not(target_arch = "wasm32"))]
-pub mod augment;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod baselines;
 pub mod cfar;
@@ -28,14 +27,10 @@ pub mod loss;
 pub mod mapping;
 pub mod model;
 pub mod navtech;
-#[cfg(not(target_arch = "wasm32"))]
-pub mod plots;
 pub mod probit;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod process;
-#[cfg(not(target_arch = "wasm32"))]
 pub mod proxy;
-#[cfg(not(target_arch = "wasm32"))]
 pub mod realism;
 pub mod render;
 
