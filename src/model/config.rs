@@ -42,14 +42,14 @@ pub struct IsmConfig {
     pub input: InputMode,
 }
 
-/// The representation of a scan the network reads (see [`input`]).
+/// The representation of a scan the network reads (see [`input`](super::input)).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum InputMode {
     /// The 8-bit value / 255, as the sensor wrote it: tied to one sensor's gain and compression.
     Raw,
     /// The power above the local noise floor in units of the noise spread
-    /// ([`input::normalise`]): the same for any gain, floor or compression.
+    /// ([`input::normalise`](super::input::normalise)): the same for any gain, floor or compression.
     NoiseFloor,
 }
 

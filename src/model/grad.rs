@@ -104,7 +104,7 @@ impl ConvGradient {
     }
 }
 
-/// The gradient of every parameter of the network, in the order of [`plan::Plan::convs`].
+/// The gradient of every parameter of the network, in the order of [`plan::Plan::convs`](super::plan::Plan::convs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gradients {
     /// Per encoder convolution.
@@ -126,7 +126,7 @@ impl Gradients {
         self.head.add(&other.head);
     }
 
-    /// Every convolution's gradient, in the order of [`plan::Plan::convs`].
+    /// Every convolution's gradient, in the order of [`plan::Plan::convs`](super::plan::Plan::convs).
     pub fn convs(&self) -> impl Iterator<Item = &ConvGradient> {
         self.encoder.iter().chain(&self.decoder).chain(std::iter::once(&self.head))
     }

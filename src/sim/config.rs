@@ -110,7 +110,7 @@ impl SimConfig {
 /// Which radars the simulator imitates. Each drive draws one native layout (its range bins and
 /// bin size) and, with `vary`, its gain, clutter, range gain and 8-bit compression within what
 /// real sensors show; the scan is rendered at the native bins and resampled onto the model's
-/// polar grid by [`NavtechScan::to_polar_grid`], exactly as a real scan is.
+/// polar grid by [`NavtechScan::to_polar_grid`](crate::navtech::NavtechScan::to_polar_grid), exactly as a real scan is.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorConfig {

@@ -15,7 +15,7 @@ fn draw_row_noise(seed: u64, frame: usize, row: usize, width: usize, samples: us
 }
 
 /// The noise of a whole batch as burn's loss reads it, `[samples][batch][height][width]`
-/// flattened: what [`Ism::train_step_cpu`] draws for `seed`, for checking one against the other.
+/// flattened: what [`Ism::train_step_cpu`](crate::model::Ism::train_step_cpu) draws for `seed`, for checking one against the other.
 pub fn loss_noise(
     seed: u64,
     batch: usize,
