@@ -18,10 +18,11 @@ mod config;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod eval;
 mod export;
+mod occlusion;
 pub mod poses;
 
 pub use beam::{BeamModel, lidar_map};
-pub use config::{FusionRule, MapperConfig};
+pub use config::{FusionOverrides, FusionRule, MapperConfig};
 pub use export::{
     Header, MapMetaData, OccupancyGrid, ROS_FREE_THRESH, ROS_OCCUPIED_THRESH, RosPose,
 };
@@ -165,8 +166,9 @@ impl Mapper {
     /// cells twice and skip others at oblique headings, bilinear uses each in proportion.
     /// With [`MapperConfig::hit_p`], a cell one of whose four ISM neighbours is a hit takes
     /// the most occupied of them instead, and with [`MapperConfig::free_margin_m`] the ISM's
-    /// free evidence near its hits is withheld first. Cells whose four ISM neighbours are not
-    /// all within the ISM grid are left alone.
+    /// free evidence near its hits is withheld first, and with [`MapperConfig::occlusion_p`]
+    /// its free evidence beyond the first hit on each bearing. Cells whose four ISM neighbours
+    /// are not all within the ISM grid are left alone.
     pub fn update(&mut self, ism: &IsmMap, pose: Pose) -> Result<()> {
         check_poses(&[pose])?;
         let cfg = &self.config;
@@ -195,6 +197,9 @@ impl Mapper {
         let hit = cfg.hit_p.map_or(f32::INFINITY, |h| logit(h) - l0);
         if cfg.free_margin_m > 0.0 {
             withhold_free_near_hits(&mut increment, &g, hit, cfg.free_margin_m);
+        }
+        if let Some(o) = cfg.occlusion_p {
+            occlusion::withhold_free_beyond_hits(&mut increment, &g, logit(o) - l0);
         }
         if cfg.decay > 0.0 {
             let keep = 1.0 - cfg.decay;
@@ -469,6 +474,38 @@ mod tests {
         // other pose calls free now, are free all the same; the street before them is too.
         assert_eq!(free(&margin), free(&plain) - 2, "plain {plain:?}, margin {margin:?}");
         assert!(free(&margin) >= 8, "{margin:?}");
+    }
+
+    #[test]
+    fn shadows_keep_what_lies_behind_a_wall_unknown_and_the_street_before_it_free() {
+        // An ISM that smooths free space across the wall: free (0.1) before and behind a
+        // one-cell wall (0.8) 5 m ahead, as a network does behind every parked car.
+        let g = CartesianGrid::new(40, 40, 0.5).unwrap();
+        let (wall, _) = g.cell_of(5.0, 0.0).unwrap();
+        let p: Vec<f32> =
+            (0..g.len()).map(|k| if k / g.width == wall { 0.8 } else { 0.1 }).collect();
+        let ism = IsmMap::from_probability(g, p).unwrap();
+        let fused = |occlusion_p: Option<f32>| {
+            let mut m = Mapper::new(MapperConfig { occlusion_p, ..small() }).unwrap();
+            m.update(&ism, pose(0.0, 0.0, std::f64::consts::FRAC_PI_2)).unwrap();
+            let at = |x: f64, y: f64| {
+                let (r, c) = m.config().cell_of(x, y).unwrap();
+                m.probability()[r * m.config().width + c]
+            };
+            (at(0.1, 3.0), at(0.1, 7.0), at(-3.0, -3.0))
+        };
+        let (before, behind, back) = fused(None);
+        assert!(before < 0.2 && behind < 0.2 && back < 0.2, "{before} {behind} {back}");
+        let (before, behind, back) = fused(Some(0.7));
+        assert!(before < 0.2, "the street before the wall stays free: {before}");
+        assert_eq!(behind, 0.5, "behind the wall the frame says nothing");
+        assert!(back < 0.2, "no wall behind the sensor, no shadow: {back}");
+        // A threshold above the wall's p casts no shadow.
+        assert!(fused(Some(0.9)).1 < 0.2);
+        for bad in [0.5, 1.0, f32::NAN] {
+            let e = MapperConfig { occlusion_p: Some(bad), ..small() }.validate().unwrap_err();
+            assert!(e.to_string().contains("occlusion_p"), "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -247,7 +247,8 @@ mod tests {
             crate::mapping::FusionRule {
                 gamma_max: Some(0.9),
                 hit_p: Some(0.65),
-                free_margin_m: 0.6
+                free_margin_m: 0.6,
+                occlusion_p: None,
             }
         );
         assert_eq!(zoo.map_fusion("deep-ism").unwrap(), Default::default());

@@ -54,6 +54,16 @@ pub struct MapperConfig {
     /// wrongly free outline, the one error a planner cannot afford; occupancy mappers stop
     /// their clearing short of the hit for the same reason. 0: no margin.
     pub free_margin_m: f64,
+    /// Free space ends where the frame's line of sight does: on each bearing from the sensor,
+    /// beyond the nearest ISM cell whose p exceeds this (and one cell more, the hit's own face),
+    /// the frame says nothing of free space; its occupied evidence stays. The radar did not see
+    /// what lies behind what it hit; the paper's labels leave those cells unobserved and the
+    /// ISM is meant to say "unknown" there, but a network that smooths free space across an
+    /// object's shadow says "a little free" behind every parked car, and the Bayes filter adds
+    /// that up frame after frame. The classical beam ISMs (and this crate's [`super::BeamModel`])
+    /// stop their free space at the first detection for the same reason. Applied to p after
+    /// [`Self::p_bounds`]: above their upper bound nothing casts a shadow. `None`: no shadows.
+    pub occlusion_p: Option<f32>,
 }
 
 impl Default for MapperConfig {
@@ -72,6 +82,7 @@ impl Default for MapperConfig {
             p_bounds: None,
             hit_p: None,
             free_margin_m: 0.0,
+            occlusion_p: None,
         }
     }
 }
@@ -128,6 +139,11 @@ impl MapperConfig {
                 format!("metres in [0, {MAX_FREE_MARGIN_M}]"),
                 self.free_margin_m,
             ));
+        }
+        if let Some(o) = self.occlusion_p
+            && !(o > 0.5 && o < 1.0)
+        {
+            return Err(Error::param("occlusion_p", "a probability in (0.5, 1)", o));
         }
         if self.free_margin_m > 0.0 && self.hit_p.is_none() {
             return Err(Error::param(
@@ -228,7 +244,7 @@ pub(super) fn check_poses(poses: &[Pose]) -> Result<()> {
 }
 
 /// How a model's frames are fused into a map, where the model's and not the map's layout
-/// decides: the gamma cut, hits win and the free margin. `index.json` gives one per variant
+/// decides: the gamma cut, hits win, the free margin and the shadows. `index.json` gives one per variant
 /// (`map_fusion`, chosen on validation drives by `radar-ism-lab map-eval`), which `radar-ism map`,
 /// the Node CLI and the demo apply unless told otherwise.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -242,6 +258,9 @@ pub struct FusionRule {
     pub hit_p: Option<f32>,
     /// [`MapperConfig::free_margin_m`].
     pub free_margin_m: f64,
+    /// [`MapperConfig::occlusion_p`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub occlusion_p: Option<f32>,
 }
 
 impl FusionRule {
@@ -251,23 +270,34 @@ impl FusionRule {
             gamma_max: self.gamma_max,
             hit_p: self.hit_p,
             free_margin_m: self.free_margin_m,
+            occlusion_p: self.occlusion_p,
             ..config
         };
         c.validate()?;
         Ok(c)
     }
 
-    /// This rule with each of `gamma_max`, `hit_p` and `free_margin_m` replaced where given.
-    pub fn overridden(
-        self,
-        gamma_max: Option<f32>,
-        hit_p: Option<f32>,
-        free_margin_m: Option<f64>,
-    ) -> Self {
+    /// This rule with each part that `by` gives replaced: a model's own rule under a user's
+    /// flags.
+    pub fn overridden(self, by: FusionOverrides) -> Self {
         Self {
-            gamma_max: gamma_max.or(self.gamma_max),
-            hit_p: hit_p.or(self.hit_p),
-            free_margin_m: free_margin_m.unwrap_or(self.free_margin_m),
+            gamma_max: by.gamma_max.or(self.gamma_max),
+            hit_p: by.hit_p.or(self.hit_p),
+            free_margin_m: by.free_margin_m.unwrap_or(self.free_margin_m),
+            occlusion_p: by.occlusion_p.or(self.occlusion_p),
         }
     }
+}
+
+/// The parts of a [`FusionRule`] a user gives (flags, JS options); `None` keeps the model's.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FusionOverrides {
+    /// [`MapperConfig::gamma_max`].
+    pub gamma_max: Option<f32>,
+    /// [`MapperConfig::hit_p`].
+    pub hit_p: Option<f32>,
+    /// [`MapperConfig::free_margin_m`].
+    pub free_margin_m: Option<f64>,
+    /// [`MapperConfig::occlusion_p`].
+    pub occlusion_p: Option<f32>,
 }

@@ -151,6 +151,7 @@ impl Drive {
             p_bounds: how.p_bounds,
             hit_p: how.hit_p,
             free_margin_m: how.free_margin_m,
+            occlusion_p: how.occlusion_p,
             l_min: how.clamp.map_or(self.map.l_min, |c| c[0]),
             l_max: how.clamp.map_or(self.map.l_max, |c| c[1]),
             ..self.map.clone()
@@ -220,6 +221,9 @@ pub struct Fusion {
     pub hit_p: Option<f32>,
     /// No free evidence this near a hit ([`MapperConfig::free_margin_m`]).
     pub free_margin_m: f64,
+    /// No free evidence beyond the first hit above this p on a bearing
+    /// ([`MapperConfig::occlusion_p`]).
+    pub occlusion_p: Option<f32>,
     /// Pose errors, as odometry makes them.
     pub pose_noise: Option<PoseNoise>,
     /// The log-odds clamp `[l_min, l_max]` instead of the map's (OctoMap's -2 / 3.5).
@@ -233,6 +237,7 @@ impl From<super::FusionRule> for Fusion {
             gamma_max: r.gamma_max,
             hit_p: r.hit_p,
             free_margin_m: r.free_margin_m,
+            occlusion_p: r.occlusion_p,
             ..Self::default()
         }
     }

@@ -97,16 +97,22 @@ struct MapperOptions {
     p_bounds: Option<[f32; 2]>,
     hit_p: Option<f32>,
     free_margin_m: Option<f64>,
-    /// A model's `map_fusion` as `index.json` gives it (snake_case); `gammaMax`, `hitP` and
-    /// `freeMarginM` replace its parts.
+    occlusion_p: Option<f32>,
+    /// A model's `map_fusion` as `index.json` gives it (snake_case); `gammaMax`, `hitP`,
+    /// `freeMarginM` and `occlusionP` replace its parts.
     fusion: Option<crate::mapping::FusionRule>,
 }
 
 impl MapperOptions {
     /// The fusion asked for: `fusion` (a model's `map_fusion`), its parts replaced by
-    /// `gammaMax`, `hitP` and `freeMarginM` where given.
+    /// `gammaMax`, `hitP`, `freeMarginM` and `occlusionP` where given.
     fn rule(&self) -> crate::mapping::FusionRule {
-        self.fusion.unwrap_or_default().overridden(self.gamma_max, self.hit_p, self.free_margin_m)
+        self.fusion.unwrap_or_default().overridden(crate::mapping::FusionOverrides {
+            gamma_max: self.gamma_max,
+            hit_p: self.hit_p,
+            free_margin_m: self.free_margin_m,
+            occlusion_p: self.occlusion_p,
+        })
     }
 }
 

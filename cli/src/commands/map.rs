@@ -4,7 +4,9 @@
 
 use radar_ism::files::write_set_atomic;
 use radar_ism::geometry::PolarToCartesian;
-use radar_ism::mapping::{BeamModel, FusionRule, Mapper, MapperConfig, poses as posed};
+use radar_ism::mapping::{
+    BeamModel, FusionOverrides, FusionRule, Mapper, MapperConfig, poses as posed,
+};
 use radar_ism::navtech::NavtechScan;
 use radar_ism::sim::{Pose, SimConfig};
 use radar_ism::{Error, Result, figures};
@@ -48,7 +50,11 @@ pub struct Args {
     /// model's `map_fusion`, else 0].
     #[arg(long)]
     free_margin: Option<f64>,
-    /// Fuse p as is: no gamma cut, hits win or margin but those the flags ask for (the
+    /// Shadows: on each bearing, no free evidence beyond the first ISM cell whose p exceeds
+    /// this (what the radar did not see) [default: the model's `map_fusion`, else none].
+    #[arg(long)]
+    occlusion_p: Option<f32>,
+    /// Fuse p as is: no gamma cut, hits win, margin or shadows but those the flags ask for (the
     /// model's `map_fusion` is not applied).
     #[arg(long)]
     plain: bool,
@@ -135,7 +141,12 @@ pub fn run(a: &Args) -> Result<()> {
         MapIsm::Deep(_) if !a.plain => zoo.map_fusion(&id)?,
         _ => FusionRule::default(),
     }
-    .overridden(a.gamma_max, a.hit_p, a.free_margin);
+    .overridden(FusionOverrides {
+        gamma_max: a.gamma_max,
+        hit_p: a.hit_p,
+        free_margin_m: a.free_margin,
+        occlusion_p: a.occlusion_p,
+    });
     radar_ism::note!(
         "fusing {id}'s maps with {}",
         serde_json::to_string(&rule).unwrap_or_default()

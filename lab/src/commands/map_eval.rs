@@ -65,6 +65,11 @@ pub struct Args {
     /// a hit (`MapperConfig::free_margin_m`; comma-separated; needs `--hit-p`).
     #[arg(long, value_delimiter = ',')]
     free_margin: Vec<f64>,
+    /// Also fuse the deep ISM with no free evidence beyond the first ISM cell above each of
+    /// these p on a bearing (`MapperConfig::occlusion_p`; comma-separated), alone, with each
+    /// `--gamma-max`, and with hits winning and each `--free-margin` where `--hit-p` is given.
+    #[arg(long, value_delimiter = ',')]
+    occlusion_p: Vec<f32>,
     /// Also fuse each map fading towards the prior by these amounts per frame (comma-separated,
     /// e.g. 0.05): what decay does to moving objects' trails.
     #[arg(long, value_delimiter = ',')]
@@ -106,6 +111,10 @@ fn validate(a: &Args) -> Result<()> {
         if !(1..=1000).contains(&n) {
             return Err(Error::param(name, "1 to 1000", n));
         }
+    }
+    for &o in &a.occlusion_p {
+        let rule = FusionRule { occlusion_p: Some(o), ..Default::default() };
+        rule.apply(MapperConfig::default())?;
     }
     // A margin is kept round hits.
     for &m in &a.free_margin {
@@ -206,6 +215,31 @@ fn map_rows<'a>(
             experiments.push((said, margin));
         }
     }
+    for &o in &a.occlusion_p {
+        let shadows = Fusion { occlusion_p: Some(o), ..plain };
+        let said = format!("no free beyond the first hit above p {o}");
+        rows.push((format!("{model_id}, {said}"), Source::Deep(deep), shadows, true));
+        let mut variants = vec![(said.clone(), shadows)];
+        if let Some(h) = a.hit_p {
+            let hits = Fusion { hit_p: Some(h), ..shadows };
+            let said = format!("{said}, hits win above p {h}");
+            rows.push((format!("{model_id}, {said}"), Source::Deep(deep), hits, false));
+            variants.push((said.clone(), hits));
+            for &m in &a.free_margin {
+                let margin = Fusion { free_margin_m: m, ..hits };
+                let said = format!("{said}, no free within {m} m of a hit");
+                rows.push((format!("{model_id}, {said}"), Source::Deep(deep), margin, false));
+                variants.push((said, margin));
+            }
+        }
+        for (said, how) in variants {
+            for &g in &a.gamma_max {
+                let how = Fusion { gamma_max: Some(g), ..how };
+                let name = format!("{model_id}, {said}, gamma <= {g}");
+                rows.push((name, Source::Deep(deep), how, false));
+            }
+        }
+    }
     // What clamping, decay and pose errors do, to moving objects' trails (the ghosts column)
     // above all.
     if a.unclamped {
@@ -244,6 +278,9 @@ fn describe_fusion(f: &Fusion) -> String {
     if f.free_margin_m > 0.0 {
         parts.push(format!("no free within {} m of a hit", f.free_margin_m));
     }
+    if let Some(o) = f.occlusion_p {
+        parts.push(format!("no free beyond the first hit above p {o}"));
+    }
     if let Some(g) = f.gamma_max {
         parts.push(format!("gamma <= {g}"));
     }
@@ -253,7 +290,7 @@ fn describe_fusion(f: &Fusion) -> String {
 /// The command line that made the result, as its files record it.
 fn command_line(a: &Args, model_id: &str) -> String {
     format!(
-        "radar-ism-lab map-eval --split {} --seed {} --drives {} --frames {} --tune-drives {} --cell {} --model {model_id}{}{}{}{}{}{}{}{} --out {}",
+        "radar-ism-lab map-eval --split {} --seed {} --drives {} --frames {} --tune-drives {} --cell {} --model {model_id}{}{}{}{}{}{}{}{}{} --out {}",
         a.split,
         a.seed,
         a.drives,
@@ -263,6 +300,7 @@ fn command_line(a: &Args, model_id: &str) -> String {
         list_flag("gamma-max", &a.gamma_max),
         list_flag("hit-p", a.hit_p.as_slice()),
         list_flag("free-margin", &a.free_margin),
+        list_flag("occlusion-p", &a.occlusion_p),
         if a.label_rule == RuleKind::Paper {
             String::new()
         } else {
