@@ -221,8 +221,6 @@ mod tests {
     use super::layers::pool2_host;
     use super::*;
     use crate::geometry::{CartesianGrid, PolarGrid};
-    use burn::nn::PaddingConfig2d;
-    use burn::nn::conv::Conv2dConfig;
     use burn::tensor::module::max_pool2d;
     use burn::tensor::ops::MaxPoolOptions;
 
@@ -308,6 +306,8 @@ mod tests {
     #[cfg(not(target_arch = "wasm32"))]
     #[test]
     fn training_kernels_match_burns_convolution() {
+        use burn::nn::PaddingConfig2d;
+        use burn::nn::conv::Conv2dConfig;
         let train = crate::device::cpu().autodiff();
         for (k, pad_h, pad_w) in [(3usize, 0usize, 1usize), (3, 1, 1), (5, 2, 2), (1, 0, 0)] {
             let layer = Conv2dConfig::new([3, 4], [k, k])
