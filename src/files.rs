@@ -128,6 +128,99 @@ pub fn write_npy_f32(path: &Path, shape: &[u64], data: &[f32]) -> Result<()> {
     write_atomic(path, &npy_f32(shape, data)?)
 }
 
+/// Writes a scan's outputs (name, bytes) as the folder `dir`, all or nothing (the batch
+/// layout, [`crate::batch`]): into a new hidden folder beside it (named by
+/// [`crate::batch::PARTIAL_PREFIX`], the scan and this process), a previous run's folder moved
+/// aside, then one rename. A failure leaves the previous folder; a kill leaves at most a
+/// hidden folder that [`remove_partials`] drops. Only a folder is replaced: a file or link of
+/// the user's under the scan's name is refused.
+pub fn write_folder_atomic(dir: &Path, files: &[(&str, &[u8])]) -> Result<()> {
+    let parent = dir.parent().unwrap_or(Path::new("."));
+    let name = dir.file_name().and_then(|n| n.to_str()).unwrap_or("scan");
+    let tmp = parent.join(format!("{}{name}-{}", crate::batch::PARTIAL_PREFIX, std::process::id()));
+    let old = tmp.with_file_name(format!(
+        "{}{name}-{}.old",
+        crate::batch::PARTIAL_PREFIX,
+        std::process::id()
+    ));
+    let io = |p: &Path, e| Error::io(p.display(), e);
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(parent).map_err(|e| io(parent, e))?;
+    std::fs::create_dir(&tmp).map_err(|e| io(&tmp, e))?;
+    let mut moved_aside = false;
+    let result = (|| -> Result<()> {
+        for (file, data) in files {
+            let path = tmp.join(file);
+            std::fs::write(&path, data).map_err(|e| io(&dir.join(file), e))?;
+        }
+        if let Ok(m) = std::fs::symlink_metadata(dir) {
+            if !m.is_dir() {
+                return Err(Error::param(
+                    dir.display().to_string(),
+                    "a previous run's output folder or a new name (move it away or choose another --out)",
+                    if m.file_type().is_symlink() { "a symbolic link" } else { "a file" },
+                ));
+            }
+            let _ = std::fs::remove_dir_all(&old);
+            std::fs::rename(dir, &old).map_err(|e| io(dir, e))?;
+            moved_aside = true;
+        }
+        std::fs::rename(&tmp, dir).map_err(|e| io(dir, e))
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_dir_all(&tmp);
+        if moved_aside && std::fs::symlink_metadata(dir).is_err() {
+            let _ = std::fs::rename(&old, dir);
+        }
+        return Err(e);
+    }
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// Drops the hidden folders of scans a killed run left half-written in `out`.
+pub fn remove_partials(out: &Path) {
+    for e in std::fs::read_dir(out).into_iter().flatten().flatten() {
+        if e.file_name().to_string_lossy().starts_with(crate::batch::PARTIAL_PREFIX) {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
+/// The values and shape of an `.npy` file of little-endian f32 or u8 (read as `v / 255`),
+/// C-ordered, with at most `max_values` values.
+pub fn read_npy(bytes: &[u8], max_values: u64) -> Result<(Vec<u64>, Vec<f32>)> {
+    let bad = |m: String| Error::data(format!(".npy: {m}"));
+    let npy = npyz::NpyFile::new(bytes).map_err(|e| bad(e.to_string()))?;
+    if npy.order() == npyz::Order::Fortran {
+        return Err(bad("Fortran-ordered arrays are not supported: save it C-ordered".into()));
+    }
+    let shape = npy.shape().to_vec();
+    let count = shape.iter().try_fold(1u64, |a, &d| a.checked_mul(d));
+    if count.is_none_or(|c| c > max_values) {
+        return Err(bad(format!("shape {shape:?}: expected at most {max_values} values")));
+    }
+    let descr = match npy.dtype() {
+        npyz::DType::Plain(t) => t.to_string(),
+        other => return Err(bad(format!("dtype {other:?}: expected '<f4' or '|u1'"))),
+    };
+    let data = match descr.as_str() {
+        "<f4" => npy.into_vec::<f32>().map_err(|e| bad(e.to_string()))?,
+        "|u1" | "<u1" => npy
+            .into_vec::<u8>()
+            .map_err(|e| bad(e.to_string()))?
+            .into_iter()
+            .map(|v| v as f32 / 255.0)
+            .collect(),
+        d => {
+            return Err(bad(format!(
+                "dtype {d}: expected little-endian f32 ('<f4') or u8 ('|u1')"
+            )));
+        }
+    };
+    Ok((shape, data))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -158,6 +251,38 @@ mod tests {
         write_set_atomic(&[(&a, b"new pgm"), (&b, b"new yaml")]).unwrap();
         assert_eq!(std::fs::read(&b).unwrap(), b"new yaml");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_scans_folder_is_replaced_whole_and_a_file_in_its_place_is_kept() {
+        let dir = std::env::temp_dir().join(format!("radar-ism-folder-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let scan = dir.join("a");
+        write_folder_atomic(&scan, &[("p.npy", b"1"), ("gamma.npy", b"2")]).unwrap();
+        write_folder_atomic(&scan, &[("p.npy", b"3")]).unwrap();
+        assert_eq!(std::fs::read(scan.join("p.npy")).unwrap(), b"3");
+        assert!(!scan.join("gamma.npy").exists(), "the old set is gone whole");
+        std::fs::write(dir.join("b"), b"mine").unwrap();
+        assert!(write_folder_atomic(&dir.join("b"), &[("p.npy", b"1")]).is_err());
+        assert_eq!(std::fs::read(dir.join("b")).unwrap(), b"mine");
+        std::fs::create_dir(dir.join(".radar-ism-partial-c-1")).unwrap();
+        remove_partials(&dir);
+        let mut names: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["a", "b"]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn npy_scans_of_f32_and_u8_are_read_and_others_refused() {
+        let bytes = npy_f32(&[2, 3], &[0.0, 0.5, 1.0, 0.25, 0.75, 1.0]).unwrap();
+        let (shape, data) = read_npy(&bytes, 100).unwrap();
+        assert_eq!((shape, data[1]), (vec![2, 3], 0.5));
+        assert!(read_npy(&bytes, 5).is_err(), "more values than allowed");
+        assert!(read_npy(b"not npy", 100).is_err());
     }
 
     #[cfg(unix)]

@@ -12,6 +12,7 @@
 
 #[cfg(not(target_arch = "wasm32"))]
 pub mod baselines;
+pub mod batch;
 pub mod cfar;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod datasets;
@@ -45,7 +46,6 @@ pub mod shards;
 pub mod sim;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod train;
-#[cfg(not(target_arch = "wasm32"))]
 pub mod zoo;
 
 /// The README's Rust snippet, compiled and run by `cargo test` as a doctest so that it cannot

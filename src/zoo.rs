@@ -1,12 +1,19 @@
 //! The shipped models (`www/models/index.json`: name, weights, config, omega, training summary,
-//! test metrics), loaded and checked against their digests, and inference with them (native
-//! only). Scoring them over a split is [`crate::scoring`]'s.
+//! test metrics): the one rule that finds a model in the index ([`Index::parse`],
+//! [`Index::variant`], also the wasm build's `modelInIndex` for the Node CLI and the demo's
+//! worker), and natively the models loaded, checked against their digests, and inference with
+//! them. Scoring them over a split is [`crate::scoring`]'s.
 
 use crate::error::{Error, Result};
+#[cfg(not(target_arch = "wasm32"))]
 use crate::geometry::PolarScan;
+#[cfg(not(target_arch = "wasm32"))]
 use crate::model::{Ism, IsmConfig, IsmMap, scans_to_tensor};
+#[cfg(not(target_arch = "wasm32"))]
 use crate::sim::Frame;
+#[cfg(not(target_arch = "wasm32"))]
 use burn::tensor::Device;
+#[cfg(not(target_arch = "wasm32"))]
 use std::path::{Path, PathBuf};
 
 /// One entry of `index.json`.
@@ -48,6 +55,7 @@ pub struct Index {
     pub variants: Vec<Variant>,
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 /// The shipped models.
 #[derive(Debug, Clone)]
 pub struct Zoo {
@@ -56,6 +64,7 @@ pub struct Zoo {
     pub index: Index,
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 /// A loaded deep model.
 #[derive(Debug)]
 pub struct DeepModel {
@@ -67,6 +76,7 @@ pub struct DeepModel {
     pub device: Device,
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 /// Where the shipped models' index is looked for when none is named: `$RADAR_ISM_MODELS` (the
 /// index, or the folder holding it), else
 /// `www/models/index.json` under the working directory, else the one in the source tree this
@@ -78,6 +88,7 @@ pub fn default_index() -> PathBuf {
     }
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 /// A file or folder that ships with the repository (`www/samples/...`, `results/...`), by its
 /// path in the repository: under the working directory if it is there, else in the source tree
 /// this binary was built from, so that defaults work from any directory.
@@ -90,6 +101,76 @@ pub fn shipped(relative: &str) -> PathBuf {
     if built.exists() { built } else { here }
 }
 
+impl Index {
+    /// Parses an index's text, `what` naming it in errors (its path), and checks the variants'
+    /// names and map fusion rules.
+    pub fn parse(text: &[u8], what: &str) -> Result<Self> {
+        let index: Index =
+            serde_json::from_slice(text).map_err(|e| Error::data(format!("{what}: {e}")))?;
+        // Names become parts of file names (`real-eval` writes `deep-ism:NAME_SCAN.png`).
+        let plain = |n: &str| {
+            !n.is_empty()
+                && n.len() <= 64
+                && !n.starts_with('.')
+                && n.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
+        };
+        if let Some(v) = index.variants.iter().find(|v| !plain(&v.name)) {
+            return Err(Error::data(format!(
+                "{what}: variant name {:?}: expected 1 to 64 letters, digits, '.', '_' or '-', not starting with '.'",
+                v.name
+            )));
+        }
+        for v in &index.variants {
+            if let Some(rule) = v.map_fusion {
+                rule.apply(crate::mapping::MapperConfig::default())
+                    .map_err(|e| Error::data(format!("{what}: {}'s map_fusion: {e}", v.name)))?;
+            }
+        }
+        Ok(index)
+    }
+
+    /// The method id of a variant: `deep-ism` for the default, else `deep-ism:NAME`.
+    pub fn method_id(&self, name: &str) -> String {
+        if name == self.default { "deep-ism".to_string() } else { format!("deep-ism:{name}") }
+    }
+
+    /// Method ids of the variants: the default as `deep-ism`, others as `deep-ism:NAME`.
+    pub fn method_ids(&self) -> Vec<String> {
+        self.variants.iter().map(|v| self.method_id(&v.name)).collect()
+    }
+
+    /// The method id of the model the map commands use when none is named: `deep-ism:NAME` of
+    /// the index's `maps` variant, else `deep-ism`.
+    pub fn map_method_id(&self) -> String {
+        self.method_id(self.maps.as_deref().unwrap_or(&self.default))
+    }
+
+    /// The variant `--model` names: a method id (`deep-ism`, `deep-ism:NAME`) or a variant's
+    /// bare name (`NAME`, as the Node CLI and the demo's `?model=` take it).
+    pub fn variant(&self, id: &str) -> Result<&Variant> {
+        let name = match id.strip_prefix("deep-ism") {
+            Some("") => self.default.as_str(),
+            Some(rest) if rest.starts_with(':') => &rest[1..],
+            _ if self.variants.iter().any(|v| v.name == id) => id,
+            _ => {
+                return Err(Error::param(
+                    "model",
+                    format!("deep-ism or deep-ism:NAME, one of {:?}", self.method_ids()),
+                    id,
+                ));
+            }
+        };
+        self.variants.iter().find(|v| v.name == name).ok_or_else(|| {
+            Error::param(
+                "model",
+                format!("one of {:?}", self.variants.iter().map(|v| &v.name).collect::<Vec<_>>()),
+                name,
+            )
+        })
+    }
+}
+
+#[cfg(not(target_arch = "wasm32"))]
 impl Zoo {
     /// Reads an index file.
     pub fn load(path: &Path) -> Result<Self> {
@@ -101,80 +182,24 @@ impl Zoo {
         } else {
             path
         };
-        let text = crate::error::read_file(path)?;
-        let index: Index = serde_json::from_slice(&text)
-            .map_err(|e| Error::data(format!("{}: {e}", path.display())))?;
-        // Names become parts of file names (`real-eval` writes `deep-ism:NAME_SCAN.png`).
-        let plain = |n: &str| {
-            !n.is_empty()
-                && n.len() <= 64
-                && !n.starts_with('.')
-                && n.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
-        };
-        if let Some(v) = index.variants.iter().find(|v| !plain(&v.name)) {
-            return Err(Error::data(format!(
-                "{}: variant name {:?}: expected 1 to 64 letters, digits, '.', '_' or '-', not starting with '.'",
-                path.display(),
-                v.name
-            )));
-        }
-        for v in &index.variants {
-            if let Some(rule) = v.map_fusion {
-                rule.apply(crate::mapping::MapperConfig::default()).map_err(|e| {
-                    Error::data(format!("{}: {}'s map_fusion: {e}", path.display(), v.name))
-                })?;
-            }
-        }
+        let index = Index::parse(&crate::error::read_file(path)?, &path.display().to_string())?;
         Ok(Self { dir: path.parent().unwrap_or(Path::new(".")).to_path_buf(), index })
     }
 
     /// Method ids of the shipped variants: the default as `deep-ism`, others as `deep-ism:NAME`.
     pub fn method_ids(&self) -> Vec<String> {
-        self.index
-            .variants
-            .iter()
-            .map(|v| {
-                if v.name == self.index.default {
-                    "deep-ism".to_string()
-                } else {
-                    format!("deep-ism:{}", v.name)
-                }
-            })
-            .collect()
+        self.index.method_ids()
     }
 
     /// The method id of the model the map commands use when none is named: `deep-ism:NAME` of
     /// the index's `maps` variant, else `deep-ism`.
     pub fn map_method_id(&self) -> String {
-        match &self.index.maps {
-            Some(name) if *name != self.index.default => format!("deep-ism:{name}"),
-            _ => "deep-ism".to_string(),
-        }
+        self.index.map_method_id()
     }
 
-    /// The variant behind a method id (`deep-ism`, `deep-ism:NAME`).
+    /// The variant behind a method id (`deep-ism`, `deep-ism:NAME`) or a bare variant name.
     pub fn variant(&self, id: &str) -> Result<&Variant> {
-        let name = match id.strip_prefix("deep-ism") {
-            Some("") => self.index.default.as_str(),
-            Some(rest) if rest.starts_with(':') => &rest[1..],
-            _ => {
-                return Err(Error::param(
-                    "model",
-                    format!("deep-ism or deep-ism:NAME, one of {:?}", self.method_ids()),
-                    id,
-                ));
-            }
-        };
-        self.index.variants.iter().find(|v| v.name == name).ok_or_else(|| {
-            Error::param(
-                "model",
-                format!(
-                    "one of {:?}",
-                    self.index.variants.iter().map(|v| &v.name).collect::<Vec<_>>()
-                ),
-                name,
-            )
-        })
+        self.index.variant(id)
     }
 
     /// How the maps of the model behind a method id are fused unless told otherwise (its
@@ -197,16 +222,18 @@ impl Zoo {
             &device,
         )
         .map_err(|e| Error::data(format!("{}: {e}", weights_path.display())))?;
-        Ok(DeepModel { id: id.to_string(), model, device })
+        Ok(DeepModel { id: self.index.method_id(&v.name), model, device })
     }
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 /// Runs a deep model on frames (batches of 4).
 pub fn infer(m: &DeepModel, frames: &[Frame]) -> Result<Vec<IsmMap>> {
     let scans: Vec<&PolarScan> = frames.iter().map(|f| &f.scan).collect();
     infer_scans(m, &scans)
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 /// Runs a deep model on scans on its polar grid, in batches of 4: real
 /// scans after [`crate::navtech::NavtechScan::to_polar_grid`], or simulated ones.
 pub fn infer_scans(m: &DeepModel, all: &[&PolarScan]) -> Result<Vec<IsmMap>> {

@@ -13,9 +13,11 @@
 //! The bindings are in files by role, their exports re-exported here: `args.rs` reads and
 //! checks arguments, `grids.rs` holds the shipped grids, `pictures.rs` the pictures and PNG,
 //! `drive.rs` the simulated drive, scan decoding, the classical detectors and IoU, `ism.rs` the
-//! model and its probit head, `mapper.rs` poses and the fused map of a drive.
+//! model and its probit head, `mapper.rs` poses and the fused map of a drive, `batch.rs` the batch contract the Node CLI
+//! shares with the native one (scan listing, layout, limits, the model lookup).
 
 mod args;
+mod batch;
 mod drive;
 mod grids;
 mod ism;
@@ -23,6 +25,9 @@ mod mapper;
 mod pictures;
 
 pub use args::MAX_ARRAY_LEN;
+pub use batch::{
+    batch_layout, check_batch_options, model_in_index, occupied_cells, scans_in_folder,
+};
 pub use drive::{
     Drive, IouAccumulator, SimFrame, beam_ism, cfar_polar, decode_dataset_scan, decode_navtech_png,
     detect, frame_iou,

@@ -1,0 +1,122 @@
+//! The batch contract for the Node CLI and the demo's worker ([`crate::batch`], [`crate::zoo`]):
+//! which files of a folder are scans (`scansInFolder`), the outputs' names (`batchLayout`),
+//! the flags' limits (`checkBatchOptions`), occupied cells (`occupiedCells`) and the model an
+//! index names (`modelInIndex`), each one rule in Rust that the native CLI keeps too.
+
+use super::args::{describe, floats, optional_text, options, text};
+use crate::batch;
+use wasm_bindgen::prelude::*;
+
+/// Plain JSON as a JS value.
+fn to_js(v: &serde_json::Value) -> Result<JsValue, JsError> {
+    js_sys::JSON::parse(&v.to_string()).map_err(|_| JsError::new("not JSON"))
+}
+
+/// The scans among a folder's file names (`STEM.png`, `STEM.npy`, `STEM.scan.npy`, STEM
+/// without a dot; one per stem, a PNG first), sorted by stem: `[{ stem, file, kind }]` with
+/// `kind` one of `png`, `npy`.
+#[wasm_bindgen(js_name = scansInFolder, unchecked_return_type = "{ stem: string; file: string; kind: 'png' | 'npy' }[]")]
+pub fn scans_in_folder(
+    #[wasm_bindgen(unchecked_param_type = "string[]")] names: JsValue,
+) -> Result<JsValue, JsError> {
+    let names: Vec<String> = options("names", &names)?
+        .ok_or_else(|| JsError::new("names: expected an array of file names"))?;
+    let rows: Vec<serde_json::Value> = batch::scans_in_folder(names.iter().map(String::as_str))
+        .into_iter()
+        .map(|s| {
+            let kind = if s.kind == batch::ScanKind::Png { "png" } else { "npy" };
+            serde_json::json!({ "stem": s.stem, "file": s.file, "kind": kind })
+        })
+        .collect();
+    to_js(&serde_json::Value::Array(rows))
+}
+
+/// The batch layout's names: a scan's `outputFiles` and `entryFile` in `OUT/STEM/`, the
+/// `partialPrefix` of the hidden folder they are written into, a map's `mapFiles`.
+#[wasm_bindgen(js_name = batchLayout, unchecked_return_type = "{ outputFiles: string[]; entryFile: string; partialPrefix: string; mapFiles: string[]; defaultGammaThreshold: number }")]
+pub fn batch_layout() -> Result<JsValue, JsError> {
+    to_js(&serde_json::json!({
+        "outputFiles": batch::OUTPUT_FILES,
+        "entryFile": batch::ENTRY_FILE,
+        "partialPrefix": batch::PARTIAL_PREFIX,
+        "mapFiles": batch::MAP_FILES,
+        "defaultGammaThreshold": batch::DEFAULT_GAMMA_THRESHOLD,
+    }))
+}
+
+/// The batch flags, each optional, as `checkBatchOptions` takes them.
+#[derive(serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, rename_all = "camelCase")]
+struct BatchOptions {
+    range_resolution_m: Option<f64>,
+    gamma_threshold: Option<f32>,
+    cell_m: Option<f64>,
+    fusion: Option<crate::mapping::FusionRule>,
+    gamma_max: Option<f32>,
+    hit_p: Option<f32>,
+    free_margin_m: Option<f64>,
+}
+
+/// Checks the batch flags against the library's limits (throws naming the flag, what was
+/// expected and what came) and returns the map's fusion rule: `fusion` (a model's
+/// `map_fusion`, absent for plain) with `gammaMax`, `hitP`, `freeMarginM` replacing its parts.
+#[wasm_bindgen(js_name = checkBatchOptions, unchecked_return_type = "{ fusion: { gamma_max?: number; hit_p?: number; free_margin_m: number } }")]
+pub fn check_batch_options(
+    #[wasm_bindgen(
+        unchecked_param_type = "{ rangeResolutionM?: number; gammaThreshold?: number; cellM?: number; fusion?: object; gammaMax?: number; hitP?: number; freeMarginM?: number }"
+    )]
+    o: JsValue,
+) -> Result<JsValue, JsError> {
+    let o: BatchOptions = options("options", &o)?.ok_or_else(|| {
+        JsError::new(&format!("options: expected an object, got {}", describe(&o)))
+    })?;
+    if let Some(m) = o.range_resolution_m {
+        batch::check_range_resolution_m(m)?;
+    }
+    if let Some(g) = o.gamma_threshold {
+        batch::check_gamma_threshold(g)?;
+    }
+    if let Some(m) = o.cell_m {
+        batch::check_cell_m(m)?;
+    }
+    let rule =
+        batch::check_fusion(o.fusion.unwrap_or_default(), o.gamma_max, o.hit_p, o.free_margin_m)?;
+    to_js(&serde_json::json!({ "fusion": rule }))
+}
+
+/// 1 where a map cell counts as occupied (p above the library's threshold), else 0.
+#[wasm_bindgen(js_name = occupiedCells)]
+pub fn occupied_cells(
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] p: JsValue,
+) -> Result<Vec<u8>, JsError> {
+    Ok(floats("p", &p, None)?.iter().map(|&v| batch::occupied(v) as u8).collect())
+}
+
+/// The model `spec` names in an index (its text, `what` naming it in errors): a method id
+/// (`deep-ism`, `deep-ism:NAME`) or a bare variant name; none: the index's default, or with
+/// `forMaps` its `maps` variant. `{ id, name, weights, config, sha256, omega, mapFusion }`,
+/// `weights` and `config` relative to the index.
+#[wasm_bindgen(js_name = modelInIndex, unchecked_return_type = "{ id: string; name: string; weights: string; config: string; sha256: string; omega: number; mapFusion: object | null; names: string[] }")]
+pub fn model_in_index(
+    #[wasm_bindgen(unchecked_param_type = "string")] index: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "string | undefined")] spec: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "boolean | undefined")] for_maps: JsValue,
+) -> Result<JsValue, JsError> {
+    let index = crate::zoo::Index::parse(text("index", &index)?.as_bytes(), "index.json")?;
+    let spec = match optional_text("spec", &spec)? {
+        Some(s) => s,
+        None if for_maps.is_truthy() => index.map_method_id(),
+        None => "deep-ism".to_string(),
+    };
+    let v = index.variant(&spec)?;
+    to_js(&serde_json::json!({
+        "id": index.method_id(&v.name),
+        "name": v.name,
+        "weights": v.weights,
+        "config": v.config,
+        "sha256": v.sha256,
+        "omega": v.omega,
+        "mapFusion": v.map_fusion,
+        "names": index.variants.iter().map(|v| &v.name).collect::<Vec<_>>(),
+    }))
+}
