@@ -9,10 +9,10 @@ use std::path::PathBuf;
 /// bad argument (exit 2) before any scan is read, not blamed on each scan.
 pub fn range_resolution_m(text: &str) -> std::result::Result<f64, String> {
     let max = radar_ism::navtech::MAX_RANGE_RESOLUTION_M;
-    match text.parse::<f64>() {
-        Ok(r) if r.is_finite() && r > 0.0 && r <= max => Ok(r),
-        _ => Err(format!("expected metres per range bin in (0, {max}], got {text:?}")),
-    }
+    text.parse::<f64>()
+        .ok()
+        .and_then(|r| radar_ism::batch::check_range_resolution_m(r).ok())
+        .ok_or_else(|| format!("expected metres per range bin in (0, {max}], got {text:?}"))
 }
 
 /// `--index`: the shipped models' index. The commands that took it as `--models` before

@@ -31,7 +31,8 @@ enum Command {
     Eval(commands::eval::Args),
     /// The Cartesian picture of a Navtech polar PNG (Oxford SDK convention), 8-bit greyscale.
     Cart(commands::cart::Args),
-    /// Run the shipped deep ISM on a Navtech polar PNG: occupancy and uncertainty as PNG and .npy.
+    /// Run the shipped deep ISM on Navtech polar PNGs: per scan OUT/STEM/ with p.npy, gamma.npy,
+    /// occupancy.png, uncertainty.png and segmentation.png (the layout the Node CLI writes).
     #[command(mut_arg("index", |a| a.alias("models")))]
     Infer(commands::infer::Args),
     /// Fuse a folder of Navtech scans into one occupancy grid map with their poses, written as

@@ -219,7 +219,7 @@ fn a_resumed_infer_redoes_what_another_model_made_and_twin_names_are_refused() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
     for entry in summary["scans"].as_array().unwrap() {
-        assert_eq!(entry["settings"]["model"], summary["model"], "{entry}");
+        assert_eq!(entry["model"], summary["model"], "{entry}");
     }
     // A scan replaced under its name, or a map deleted or cut short, is inferred again.
     let changed = dir.join("changed");
@@ -239,13 +239,13 @@ fn a_resumed_infer_redoes_what_another_model_made_and_twin_names_are_refused() {
     std::fs::copy(&scans[1], &scan).unwrap();
     let said = infer_one();
     assert!(said.contains("(0 already done,"), "the old scan's maps were kept: {said}");
-    let p_npy = dir.join("out2/a.p.npy");
+    let p_npy = dir.join("out2/a/p.npy");
     let bytes = std::fs::read(&p_npy).unwrap();
     std::fs::write(&p_npy, &bytes[..bytes.len() / 2]).unwrap();
     let said = infer_one();
     assert!(said.contains("(0 already done,"), "a truncated map was kept: {said}");
     assert_eq!(std::fs::read(&p_npy).unwrap(), bytes);
-    std::fs::remove_file(dir.join("out2/a.gamma.png")).unwrap();
+    std::fs::remove_file(dir.join("out2/a/uncertainty.png")).unwrap();
     assert!(infer_one().contains("(0 already done,"), "a deleted picture was not made again");
     // The same file name from two folders would write the same outputs.
     let twin = dir.join("twin");
@@ -261,6 +261,6 @@ fn a_resumed_infer_redoes_what_another_model_made_and_twin_names_are_refused() {
         .unwrap();
     assert!(!o.status.success());
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(e.contains("distinct file names"), "{e}");
+    assert!(e.contains("distinct stems"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -29,13 +29,13 @@ pub struct Args {
     out: PathBuf,
     #[command(flatten)]
     index: IndexArg,
-    /// The model: deep-ism or deep-ism:NAME [default: the index's model for maps, `maps`
+    /// The model: deep-ism, deep-ism:NAME or a variant's NAME [default: the index's model for maps, `maps`
     /// in index.json, else deep-ism], or cfar-beam (the classical map: Table I's 1D
     /// CA-CFAR through the beam model map-eval tuned, www/models/beam-model.json).
     #[arg(long)]
     model: Option<String>,
-    /// Map cell size (m).
-    #[arg(long, default_value_t = 0.3)]
+    /// Map cell size (m), in [0.05, 10].
+    #[arg(long, default_value_t = 0.3, value_parser = cell_m)]
     cell: f64,
     /// Drop cells whose gamma exceeds this (the Fig. 5(d) "unknown") [default: the model's
     /// `map_fusion` in index.json, else none].
@@ -60,6 +60,12 @@ pub struct Args {
     plain: bool,
     #[command(flatten)]
     range: RangeResolutionArg,
+}
+
+/// `--cell`, refused as a bad argument by the library's rule (the Node CLI's too).
+fn cell_m(text: &str) -> std::result::Result<f64, String> {
+    let m = text.parse::<f64>().map_err(|_| format!("expected metres, got {text:?}"))?;
+    radar_ism::batch::check_cell_m(m).map_err(|e| e.to_string())
 }
 
 /// `map --model`'s name of the classical map: CFAR detections through the beam model.
@@ -193,7 +199,7 @@ fn write_map(mapper: &Mapper, trail: &[Pose], out: &Path) -> Result<()> {
     )?
     .png()?;
     let json = serde_json::to_vec(&grid).map_err(|e| Error::data(e.to_string()))?;
-    let names = ["map.pgm", "map.yaml", "map.json", "map.png"].map(|n| out.join(n));
+    let names = radar_ism::batch::MAP_FILES.map(|n| out.join(n));
     write_set_atomic(&[
         (&names[0], &pgm),
         (&names[1], yaml.as_bytes()),
