@@ -2,12 +2,18 @@
 // Batch inference over a folder of radar scans with the wasm build of radar-ism (pkg-node/,
 // built by `make pkg`): the same model code path as the browser demo and the native library.
 //
-//   node www/cli.mjs infer IN_DIR --out OUT_DIR [--model NAME|WEIGHTS.bpk] [--workers N]
-//                    [--gamma-threshold G] [--range-resolution M] [--backend auto|cpu]
+//   node www/cli.mjs infer IN_DIR --out OUT_DIR [--model ID|WEIGHTS.bpk] [--index FILE]
+//                    [--workers N] [--gamma-threshold G] [--range-resolution M]
+//                    [--backend auto|cpu]
 //
-//   node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model NAME|WEIGHTS.bpk]
-//                    [--gamma-max G] [--hit-p P] [--free-margin M] [--plain] [--cell M]
-//                    [--range-resolution M]
+//   node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model ID|WEIGHTS.bpk]
+//                    [--index FILE] [--gamma-max G] [--hit-p P] [--free-margin M] [--plain]
+//                    [--cell M] [--range-resolution M]
+//
+// The batch contract is the native CLI's (`radar-ism infer` / `map`), each rule asked of the
+// wasm library rather than written here: which files of IN_DIR are scans (`scansInFolder`),
+// the output layout (`batchLayout`), the flags' limits (`checkBatchOptions`), the model an
+// index names (`modelInIndex`: deep-ism, deep-ism:NAME or NAME) and occupied cells.
 //
 // `map` fuses the scans of IN_DIR that FILE names (the manifest.json `radar-ism simulate`
 // writes, or an Oxford Radar RobotCar radar_odometry.csv) into one occupancy grid with the
@@ -17,8 +23,9 @@
 //
 // Scans: Navtech-layout polar PNGs (Oxford Radar RobotCar / Boreas, and what `radar-ism
 // simulate` writes) and `.npy` (f32 or u8, shape (400, 300)). Per scan it writes the folder
-// OUT_DIR/STEM/ with p.npy, gamma.npy, occupancy.png, uncertainty.png and segmentation.png,
-// all or nothing: they are written into a hidden temporary folder that one rename makes
+// OUT_DIR/STEM/ with p.npy, gamma.npy, occupancy.png, uncertainty.png, segmentation.png and
+// infer.json (what read what: a rerun skips a scan whose model, bytes and settings are the
+// same and whose files are whole, as the native CLI does), all or nothing: they are written into a hidden temporary folder that one rename makes
 // visible, so a scan that fails (a bad label file) or a run that is killed leaves no partial
 // set, and no output lands outside OUT_DIR whatever a file is called. When STEM.labels.png,
 // STEM.observability.png and
@@ -35,19 +42,16 @@ import fs from 'node:fs';
 import path from 'node:path';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
-// What `radar-ism simulate` / `label` / `infer` write beside a scan that is not a scan (the
-// native-bin copy `STEM.native.png` too: the scan itself is `STEM.png`).
-const LABEL_SUFFIXES = ['.labels.png', '.observability.png', '.truth.png', '.fig2.png', '.fig3.png',
-  '.occupancy.png', '.uncertainty.png', '.segmentation.png', '.p.npy', '.gamma.npy', '.native.png'];
 const WORKER_ROLE = 'radar-ism-cli-worker';
 
 const USAGE = `usage: node www/cli.mjs infer IN_DIR --out OUT_DIR [options]
        node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model M] [--gamma-max G] [--hit-p P] [--free-margin M] [--plain] [--cell M]
 
 options:
-  --model NAME|FILE.bpk    shipped variant from www/models/index.json (default: its default;
-                           for map its \`maps\` variant)
+  --model ID|FILE.bpk      a model of the index (deep-ism, deep-ism:NAME or NAME; default: its
+                           default, for map its \`maps\` variant)
                            or a weights file with its config FILE.json beside it
+  --index FILE             the models' index (default www/models/index.json)
   --workers N              parallel worker threads (default 1)
   --gamma-threshold G      cells with gamma above G are unknown in the segmentation (default 1)
   --range-resolution M     metres per range bin of the PNG scans (default: from the bin count)
@@ -298,39 +302,48 @@ export function npyBytes(shape, data) {
 
 // ---- the folder ---------------------------------------------------------------------------
 
-/** Scans of a folder: { stem, file } sorted by name; a PNG wins over the simulator's .scan.npy twin. */
+/**
+ * Scans of a folder, { stem, file, kind } sorted by stem, by the library's rule (the native
+ * CLI's): `STEM.png`, `STEM.npy` or `STEM.scan.npy` with no dot in STEM, a PNG first.
+ */
 export function listScans(dir) {
   // A name that cannot be stat'ed (a dangling symlink) stays in the list and fails alone.
-  const isFile = (n) => { try { return fs.statSync(path.join(dir, n)).isFile(); } catch { return true; } };
-  const names = fs.readdirSync(dir).filter(isFile);
-  const byStem = new Map();
-  for (const name of names.sort()) {
-    if (LABEL_SUFFIXES.some((s) => name.endsWith(s))) continue;
-    let stem;
-    if (name.endsWith('.png')) stem = name.slice(0, -4);
-    else if (name.endsWith('.scan.npy')) stem = name.slice(0, -9);
-    else if (name.endsWith('.npy')) stem = name.slice(0, -4);
-    else continue;
-    const prev = byStem.get(stem);
-    if (!prev || name.endsWith('.png')) byStem.set(stem, name);
-  }
-  return [...byStem.entries()].map(([stem, file]) => ({ stem, file }));
+  const isFile = (n) => { try { return !fs.statSync(path.join(dir, n)).isDirectory(); } catch { return true; } };
+  return loadWasm().scansInFolder(fs.readdirSync(dir).filter(isFile));
 }
 
-// The model a command uses: a shipped variant (the index's default, or for maps its `maps`
-// variant, when none is named) or a weights file.
-function resolveModel(spec, forMaps = false) {
-  const models = path.join(here, 'models');
+// The model a command uses: one the index names (the library's lookup: deep-ism,
+// deep-ism:NAME or a bare NAME; none: the index's default, or for maps its `maps` variant) or
+// a weights file.
+function resolveModel(spec, indexFile, forMaps = false) {
   if (spec && spec.endsWith('.bpk')) {
     const config = spec.replace(/\.bpk$/, '.json');
     for (const f of [spec, config]) if (!fs.existsSync(f)) throw new UsageError(`--model ${spec}: ${f} does not exist`);
-    return { name: path.basename(spec, '.bpk'), weights: path.resolve(spec), config: path.resolve(config) };
+    return { id: `file:${path.basename(spec)}`, name: path.basename(spec, '.bpk'), weights: path.resolve(spec), config: path.resolve(config) };
   }
-  const index = JSON.parse(fs.readFileSync(path.join(models, 'index.json'), 'utf8'));
-  const name = spec ? spec.replace(/^deep-ism:/, '') : ((forMaps && index.maps) || index.default);
-  const v = index.variants.find((x) => x.name === name);
-  if (!v) throw new UsageError(`--model ${spec}: expected one of ${index.variants.map((x) => x.name).join(', ')} or a .bpk file`);
-  return { name: v.name, weights: path.join(models, v.weights), config: path.join(models, v.config), sha256: v.sha256, mapFusion: v.map_fusion };
+  let file = path.resolve(indexFile ?? path.join(here, 'models', 'index.json'));
+  if (fs.existsSync(file) && fs.statSync(file).isDirectory()) file = path.join(file, 'index.json');
+  let v;
+  try {
+    v = loadWasm().modelInIndex(readText(file), spec, forMaps);
+  } catch (e) {
+    throw new UsageError(`--model ${spec ?? '(default)'} in ${file}: ${e.message}${spec ? ' (or a .bpk file)' : ''}`);
+  }
+  const models = path.dirname(file);
+  return { id: v.id, name: v.name, weights: path.join(models, v.weights), config: path.join(models, v.config), sha256: v.sha256, mapFusion: v.mapFusion };
+}
+
+/**
+ * A flag checked by the library's rule (`checkBatchOptions`); its error a usage error that
+ * names the flag as typed.
+ */
+function checked(flag, text, options) {
+  try {
+    return loadWasm().checkBatchOptions(options);
+  } catch (e) {
+    // `invalid hit_p: expected ...` names the library's field: the flag as typed replaces it.
+    throw new UsageError(text === undefined ? `${flag}: ${e.message}` : `${flag} ${text}: ${String(e.message).replace(/^invalid [^:]+: /, '')}`);
+  }
 }
 
 function baselineOptions() {
@@ -360,6 +373,7 @@ async function workerMain() {
   const [AZIMUTHS, RANGE_BINS] = [grids.azimuths, grids.rangeBins];
   grids.free();
   const { model, backend, inDir, outDir, gammaThreshold, rangeResolution } = workerData;
+  const { outputFiles, entryFile } = ism.batchLayout();
   const net = await createNet(ism, model, backend);
   const cfar = baselineOptions();
   parentPort.postMessage({ type: 'ready', backend: net.backend, fallbackReason: net.fallbackReason ?? null });
@@ -368,8 +382,13 @@ async function workerMain() {
     const t0 = performance.now();
     try {
       const bytes = readInput(path.join(inDir, job.file), 'scan');
+      const folder = outputFolder(outDir, job.stem);
+      // What read what, as the native CLI records it: a finished scan is skipped only if the
+      // same model read the same bytes the same way and its files are whole.
+      const settings = { model_sha256: model.sha256, scan_sha256: ism.sha256Hex(bytes), range_resolution_m: rangeResolution || null, gamma_threshold: gammaThreshold };
+      const prior = finishedEntry(folder, settings, outputFiles, entryFile);
       let scan;
-      if (job.file.endsWith('.png')) {
+      if (job.kind === 'png') {
         scan = ism.decodeNavtechPng(bytes, rangeResolution);
       } else {
         const npy = readNpy(bytes);
@@ -378,13 +397,22 @@ async function workerMain() {
         scan = npy.data;
       }
       const tDecode = performance.now();
-      const map = await net.infer(scan, AZIMUTHS, RANGE_BINS);
+      let map = null;
+      let p;
+      let gamma;
+      let [w, h] = [0, 0];
+      if (prior) {
+        const saved = readNpy(readInput(path.join(folder, 'p.npy'), 'scan'));
+        [h, w] = saved.shape;
+        p = saved.data;
+      } else {
+        map = await net.infer(scan, AZIMUTHS, RANGE_BINS);
+        [w, h] = [map.width, map.height];
+        p = map.probability;
+        gamma = map.gamma;
+      }
       const tInfer = performance.now();
-      const [w, h] = [map.width, map.height];
-      const p = map.probability;
-      const gamma = map.gamma;
-      const folder = outputFolder(outDir, job.stem);
-      const result = { type: 'done', file: job.file, ok: true, ms: { decode: tDecode - t0, infer: tInfer - tDecode } };
+      const result = { type: 'done', file: job.file, ok: true, skipped: Boolean(prior), ms: { decode: tDecode - t0, infer: tInfer - tDecode } };
       const transfer = [];
       // Everything that can fail (label files included) comes before anything is written.
       const labelFiles = ['labels', 'observability', 'truth'].map((k) => path.join(inDir, `${job.stem}.${k}.png`));
@@ -394,26 +422,55 @@ async function workerMain() {
           if (img.width !== w || img.height !== h) throw new Error(`${path.basename(f)} is ${img.width} x ${img.height}, the map ${w} x ${h}`);
           return img.data;
         });
-        const occupied = Uint8Array.from(p, (v) => (v > 0.5 ? 1 : 0));
+        const occupied = ism.occupiedCells(p);
         const cfarMap = ism.detect(scan, cfar);
         ism.frameIou(occupied, labels, observability, truth); // checks the label values
         result.labelled = { occupied, cfar: cfarMap, labels, observability, truth };
         transfer.push(occupied.buffer, cfarMap.buffer, labels.buffer, observability.buffer, truth.buffer);
       }
-      writeSet(folder, {
-        'p.npy': npyBytes([h, w], p),
-        'gamma.npy': npyBytes([h, w], gamma),
-        'occupancy.png': ism.encodePngRgba(ism.mapImage(p, 'greys', 0, 1), w, h),
-        'uncertainty.png': ism.encodePngRgba(ism.mapImage(gamma, 'inferno', 0, 2), w, h),
-        'segmentation.png': ism.encodePngRgba(ism.segmentationImage(p, gamma, gammaThreshold), w, h),
-      });
+      if (!prior) {
+        const data = {
+          'p.npy': npyBytes([h, w], p),
+          'gamma.npy': npyBytes([h, w], gamma),
+          'occupancy.png': ism.encodePngRgba(ism.mapImage(p, 'greys', 0, 1), w, h),
+          'uncertainty.png': ism.encodePngRgba(ism.mapImage(gamma, 'inferno', 0, 2), w, h),
+          'segmentation.png': ism.encodePngRgba(ism.segmentationImage(p, gamma, gammaThreshold), w, h),
+        };
+        const files = Object.fromEntries(outputFiles.map((n) => [n, data[n]]));
+        const entry = { scan: job.file, outputs: job.stem, model: model.id, output_bytes: Object.fromEntries(outputFiles.map((n) => [n, data[n].length])), settings };
+        files[entryFile] = JSON.stringify(entry, null, 2);
+        writeSet(folder, files);
+        map.free();
+      }
       result.ms.total = performance.now() - t0;
-      map.free();
       parentPort.postMessage(result, transfer);
     } catch (e) {
       parentPort.postMessage({ type: 'done', file: job.file, ok: false, error: String(e?.message ?? e), ms: { total: performance.now() - t0 } });
     }
   });
+}
+
+/**
+ * The entry (`infer.json`, native or Node) in a scan's folder if it was written with
+ * `settings` and the folder's outputs still have the lengths it recorded.
+ */
+function finishedEntry(folder, settings, outputFiles, entryFile) {
+  let entry;
+  try {
+    entry = JSON.parse(readText(path.join(folder, entryFile)));
+  } catch {
+    return null;
+  }
+  const same = (a, b) => JSON.stringify(Object.entries(a ?? {}).sort()) === JSON.stringify(Object.entries(b ?? {}).sort());
+  const whole = outputFiles.every((n) => {
+    try {
+      const st = fs.lstatSync(path.join(folder, n));
+      return st.isFile() && st.size === entry.output_bytes?.[n];
+    } catch {
+      return false;
+    }
+  });
+  return same(entry.settings, settings) && whole ? entry : null;
 }
 
 // ---- main thread ------------------------------------------------------------------------------
@@ -427,6 +484,7 @@ function parse(argv) {
     options: {
       out: { type: 'string' },
       model: { type: 'string' },
+      index: { type: 'string' },
       workers: { type: 'string', default: '1' },
       'gamma-threshold': { type: 'string', default: '1' },
       'range-resolution': { type: 'string', default: '0' },
@@ -453,27 +511,28 @@ function parse(argv) {
   checkOutDir(values.out);
   const workers = /^\d{1,3}$/.test(values.workers) ? Number(values.workers) : NaN;
   if (!Number.isInteger(workers) || workers < 1 || workers > 64) throw new UsageError(`--workers ${values.workers}: expected an integer from 1 to 64`);
-  const gammaThreshold = decimal(values['gamma-threshold']);
-  if (!Number.isFinite(gammaThreshold) || gammaThreshold < 0) throw new UsageError(`--gamma-threshold ${values['gamma-threshold']}: expected a number >= 0`);
-  const rangeResolution = decimal(values['range-resolution']);
-  if (!Number.isFinite(rangeResolution) || rangeResolution < 0 || rangeResolution > 10) throw new UsageError(`--range-resolution ${values['range-resolution']}: expected metres per bin in (0, 10] (0 guesses from the bin count)`);
+  // Each number by the library's rule (NaN, which JSON cannot carry, as a value it refuses).
+  const num = (flag) => (values[flag] === undefined ? undefined : (Number.isNaN(decimal(values[flag])) ? -1 : decimal(values[flag])));
+  const gammaThreshold = num('gamma-threshold');
+  checked('--gamma-threshold', values['gamma-threshold'], { gammaThreshold });
+  // 0 (the default) guesses from the bin count, as leaving the native flag out does.
+  const rangeResolution = num('range-resolution');
+  if (rangeResolution !== 0) checked('--range-resolution', values['range-resolution'], { rangeResolutionM: rangeResolution });
   if (!['auto', 'cpu'].includes(values.backend)) throw new UsageError(`--backend ${values.backend}: expected auto or cpu`);
-  const common = { command, inDir: path.resolve(inDir), outDir: path.resolve(values.out), model: resolveModel(values.model, command === 'map'), rangeResolution, backend: values.backend };
+  const common = { command, inDir: path.resolve(inDir), outDir: path.resolve(values.out), model: resolveModel(values.model, values.index, command === 'map'), rangeResolution, backend: values.backend };
   if (command === 'map') {
     if (!values.poses) throw new UsageError('map: --poses FILE is required (manifest.json or radar_odometry.csv)');
     if (!fs.existsSync(values.poses)) throw new UsageError(`--poses ${values.poses} does not exist`);
-    const cell = decimal(values.cell);
-    if (!Number.isFinite(cell) || cell < 0.05 || cell > 10) throw new UsageError(`--cell ${values.cell}: expected metres in [0.05, 10]`);
-    const gammaMax = values['gamma-max'] === undefined ? undefined : decimal(values['gamma-max']);
-    if (gammaMax !== undefined && !(Number.isFinite(gammaMax) && gammaMax > 0)) throw new UsageError(`--gamma-max ${values['gamma-max']}: expected a number > 0`);
-    const hitP = values['hit-p'] === undefined ? undefined : decimal(values['hit-p']);
-    if (hitP !== undefined && !(Number.isFinite(hitP) && hitP > 0.5 && hitP < 1)) throw new UsageError(`--hit-p ${values['hit-p']}: expected a probability in (0.5, 1)`);
-    const freeMargin = values['free-margin'] === undefined ? undefined : decimal(values['free-margin']);
-    if (freeMargin !== undefined && !Number.isFinite(freeMargin)) throw new UsageError(`--free-margin ${values['free-margin']}: expected metres`);
-    // The model's own fusion (index.json's map_fusion, passed to the library as it stands),
-    // each part the flags name replaced; the library's Mapper checks the values.
-    const fusion = { ...(values.plain || !common.model.mapFusion ? {} : { fusion: common.model.mapFusion }), ...(gammaMax !== undefined ? { gammaMax } : {}), ...(hitP !== undefined ? { hitP } : {}), ...(freeMargin !== undefined ? { freeMarginM: freeMargin } : {}) };
-    return { ...common, poses: path.resolve(values.poses), cell, fusion };
+    const cell = num('cell');
+    checked('--cell', values.cell, { cellM: cell });
+    const [gammaMax, hitP, freeMarginM] = [num('gamma-max'), num('hit-p'), num('free-margin')];
+    if (gammaMax !== undefined) checked('--gamma-max', values['gamma-max'], { gammaMax });
+    if (hitP !== undefined) checked('--hit-p', values['hit-p'], { hitP });
+    // The model's own fusion (index.json's map_fusion), each part the flags name replaced,
+    // checked whole (a margin needs a hit p) as the map will use it.
+    const base = values.plain || !common.model.mapFusion ? {} : { fusion: common.model.mapFusion };
+    const { fusion: rule } = checked('map fusion', undefined, { ...base, gammaMax, hitP, freeMarginM });
+    return { ...common, poses: path.resolve(values.poses), cell, fusion: { fusion: rule } };
   }
   return { ...common, workers, gammaThreshold };
 }
@@ -580,6 +639,8 @@ async function main() {
   // empty output folder behind, and the error names them before any worker starts.
   const probe = loadWasm();
   (await createNet(probe, opts.model, 'cpu')).free();
+  // A weights file's own digest names it in the scans' entries, as the index's does.
+  opts.model.sha256 ??= probe.sha256Hex(readInput(opts.model.weights, 'weights'));
   makeOutDir(opts.outDir);
   // Sets a killed run left half-written are dropped.
   for (const n of fs.readdirSync(opts.outDir)) if (n.startsWith(PARTIAL_PREFIX)) fs.rmSync(path.join(opts.outDir, n), { recursive: true, force: true });
@@ -594,7 +655,7 @@ async function main() {
   let done = 0;
   let backendInfo = null;
   const progress = (r) => {
-    const line = `[${done}/${scans.length}] ${r.file}: ${r.ok ? `ok, ${r.ms.total.toFixed(0)} ms` : `FAILED: ${r.error}`}`;
+    const line = `[${done}/${scans.length}] ${r.file}: ${r.ok ? `${r.skipped ? 'already done' : 'ok'}, ${r.ms.total.toFixed(0)} ms` : `FAILED: ${r.error}`}`;
     if (tty && r.ok) process.stderr.write(`\r\x1b[2K${line}`);
     else process.stderr.write(`${tty ? '\r\x1b[2K' : ''}${line}\n`);
   };
@@ -634,12 +695,13 @@ async function main() {
     workers: nWorkers,
     scans: scans.length,
     processed: ok.length,
+    already_done: ok.filter((r) => r.skipped).length,
     failed: failed.map((r) => ({ file: r.file, error: r.error })),
     seconds,
     frames_per_s: ok.length / seconds,
-    mean_infer_ms: ok.length ? ok.reduce((s, r) => s + r.ms.infer, 0) / ok.length : null,
+    mean_infer_ms: ok.some((r) => !r.skipped) ? ok.filter((r) => !r.skipped).reduce((s, r) => s + r.ms.infer, 0) / ok.filter((r) => !r.skipped).length : null,
     gamma_threshold: opts.gammaThreshold,
-    files: results.sort((a, b) => a.file.localeCompare(b.file)).map(({ file, ok: good, error, ms }) => ({ file, ok: good, error, ms })),
+    files: results.sort((a, b) => a.file.localeCompare(b.file)).map(({ file, ok: good, skipped, error, ms }) => ({ file, ok: good, skipped, error, ms })),
   };
   let md = `# Batch inference: ${ok.length} of ${scans.length} scans, model ${opts.model.name} (${summary.backend}), ${nWorkers} worker(s), ${summary.frames_per_s.toFixed(2)} frames/s\n`;
   if (acc.model.frames > 0) {

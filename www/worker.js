@@ -109,22 +109,27 @@ async function fetchJson(url) {
   try { return await res.json(); } catch (e) { throw new Error(`${url} is not JSON (${e.message})`); }
 }
 
-// Loads the model `name` (the index's default when none is asked for). A name the index does
-// not have is an error the page shows, with the default model loaded instead.
+// Loads the model `name` (the index's default when none is asked for), found by the library's
+// lookup (`modelInIndex`, the native CLI's rule: NAME, deep-ism or deep-ism:NAME). A name the
+// index does not have is an error the page shows, with the default model loaded instead.
 async function loadModel(name) {
   model = null;
-  const index = await fetchJson('models/index.json');
-  let v = index.variants.find((x) => x.name === (name || index.default));
+  const res = await fetch('models/index.json', { cache: 'no-cache' });
+  if (!res.ok) throw new Error(`models/index.json: HTTP ${res.status}`);
+  const text = await res.text();
+  let v;
   let warning = null;
-  if (!v) {
-    warning = `there is no model "${name}" (models: ${index.variants.map((x) => x.name).join(', ')}); showing ${index.default}`;
-    v = index.variants.find((x) => x.name === index.default);
-    if (!v) throw new Error(`models/index.json names a default model "${index.default}" it does not list`);
+  try {
+    v = ism.modelInIndex(text, name || undefined);
+  } catch (e) {
+    if (!name) throw new Error(`models/index.json: ${e.message}`);
+    v = ism.modelInIndex(text);
+    warning = `there is no model "${name}" (models: ${v.names.join(', ')}); showing ${v.name}`;
   }
   const config = await fetchJson(`models/${v.config}`);
   const weights = await verifiedWeights(`models/${v.weights}`, v.sha256, (f) => postMessage({ status: 'progress', what: `weights ${v.name}`, fraction: f }));
   model = await ism.Ism.create(weights, { backend: cpuOnlyReason ? 'cpu' : 'auto', config, sha256: v.sha256 });
-  modelInfo = { name: v.name, backend: model.backend, fallbackReason: cpuOnlyReason ?? model.fallbackReason ?? null, variants: index.variants.map((x) => x.name), omega: v.omega, mapFusion: v.map_fusion ?? null, warning };
+  modelInfo = { name: v.name, backend: model.backend, fallbackReason: cpuOnlyReason ?? model.fallbackReason ?? null, variants: v.names, omega: v.omega, mapFusion: v.mapFusion ?? null, warning };
   return modelInfo;
 }
 

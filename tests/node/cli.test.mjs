@@ -15,7 +15,8 @@ const root = path.join(path.dirname(fileURLToPath(import.meta.url)), '..', '..')
 const cli = path.join(root, 'www', 'cli.mjs');
 const ism = createRequire(import.meta.url)(path.join(root, 'pkg-node', 'radar_ism.js'));
 
-const OUTPUTS = ['gamma.npy', 'occupancy.png', 'p.npy', 'segmentation.png', 'uncertainty.png'];
+// A scan's folder, as both CLIs write it (cli/tests/batch_layout.rs asserts the same natively).
+const OUTPUTS = ['gamma.npy', 'infer.json', 'occupancy.png', 'p.npy', 'segmentation.png', 'uncertainty.png'];
 
 // `preload`: a CommonJS file run first in the CLI's process and its workers (node --require),
 // to break a file operation the test cannot break from outside (the tests may run as root).
@@ -131,7 +132,7 @@ test('usage errors exit with 2 and say what was expected', () => {
   assert.match(r.stderr, /--workers 0: expected an integer from 1 to 64/);
   r = run(['infer', dir, '--out', os.tmpdir(), '--model', 'nope']);
   assert.equal(r.code, 2);
-  assert.match(r.stderr, /expected one of fast/);
+  assert.match(r.stderr, /--model nope .*expected deep-ism or deep-ism:NAME/);
   r = run(['infer', dir, '--out', os.tmpdir(), '--bogus']);
   assert.equal(r.code, 2);
   r = run(['infer', path.join(dir, 'missing'), '--out', os.tmpdir()]);
@@ -154,7 +155,8 @@ test('hostile file names, a dangling symlink and bad labels: nothing outside --o
   const out = path.join(parent, 'a', 'out');
   const r = run(['infer', dir, '--out', out, '--workers', '2']);
   assert.equal(r.code, 1, r.stderr);
-  for (const name of ['.png', '..png', '...png']) assert.match(r.stderr, new RegExp(`${name.replace(/\./g, '\\.')}: FAILED: .*cannot name a folder inside --out`));
+  // Not scans by the library's rule (a stem with no dot): never listed, never written.
+  for (const name of ['.png', '..png', '...png']) assert.doesNotMatch(r.stderr, new RegExp(` ${name.replace(/\./g, '\\.')}: `));
   assert.match(r.stderr, /dangling\.png: FAILED: .*ENOENT/);
   assert.match(r.stderr, /badlabels\.png: FAILED: .*observability\[0\] is 7/);
   const summary = JSON.parse(fs.readFileSync(path.join(out, 'summary.json'), 'utf8'));
@@ -196,7 +198,7 @@ test('usage: a range resolution out of (0, 10] is a usage error', () => {
   const { dir } = makeFolder();
   const r = run(['infer', dir, '--out', os.tmpdir(), '--range-resolution', '20']);
   assert.equal(r.code, 2, r.stderr);
-  assert.match(r.stderr, /--range-resolution 20: expected metres per bin in \(0, 10\]/);
+  assert.match(r.stderr, /--range-resolution 20: expected metres per range bin in \(0, 10\]/);
 });
 
 test('map: a folder, link or FIFO in the way is refused before anything is replaced, and no temporary is left', () => {
@@ -361,4 +363,49 @@ test('a custom model whose config is not JSON is named, and no --out is made for
   assert.equal(r.code, 1);
   assert.match(r.stderr, /mine\.json: /);
   assert.ok(!fs.existsSync(out), 'an empty --out was left');
+});
+
+test('infer on the Oxford sample: the native layout, and a rerun skips what the same model made', () => {
+  const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-layout-'));
+  const sample = path.join(root, 'www', 'samples', 'oxford-radar-robotcar');
+  for (const n of ['1547131046353776.png', '1547131046606586.png']) fs.copyFileSync(path.join(sample, n), path.join(dir, n));
+  // Not scans by the rule both CLIs take from the library (cli/tests/batch_layout.rs: the same).
+  fs.copyFileSync(path.join(sample, '1547131046353776.png'), path.join(dir, '1547131046353776.native.png'));
+  fs.writeFileSync(path.join(dir, '.hidden.png'), 'x');
+  fs.writeFileSync(path.join(dir, 'notes.txt'), 'x');
+  assert.deepEqual(listScans(dir).map((s) => s.stem), ['1547131046353776', '1547131046606586']);
+  const out = path.join(dir, 'out');
+  let r = run(['infer', dir, '--out', out]);
+  assert.equal(r.code, 0, r.stderr);
+  assert.deepEqual(fs.readdirSync(out).sort(), ['1547131046353776', '1547131046606586', 'summary.json', 'summary.md']);
+  for (const stem of ['1547131046353776', '1547131046606586']) assert.deepEqual(fs.readdirSync(path.join(out, stem)).sort(), OUTPUTS, stem);
+  const before = fs.readFileSync(path.join(out, '1547131046353776', 'p.npy'));
+  r = run(['infer', dir, '--out', out]);
+  assert.equal(r.code, 0, r.stderr);
+  assert.equal(JSON.parse(fs.readFileSync(path.join(out, 'summary.json'), 'utf8')).already_done, 2);
+  // Another model, or a map cut short, is inferred again.
+  fs.writeFileSync(path.join(out, '1547131046606586', 'p.npy'), before.subarray(0, 100));
+  r = run(['infer', dir, '--out', out, '--model', 'deep-ism']);
+  assert.equal(r.code, 0, r.stderr);
+  assert.equal(JSON.parse(fs.readFileSync(path.join(out, 'summary.json'), 'utf8')).already_done, 1);
+  assert.deepEqual(fs.readFileSync(path.join(out, '1547131046353776', 'p.npy')), before);
+});
+
+test('the library gives the batch contract: listing, limits, layout and the model lookup', () => {
+  assert.deepEqual(ism.scansInFolder(['b.png', 'b.scan.npy', 'a.npy', 'a.labels.png', '.x.png']).map((s) => s.file), ['a.npy', 'b.png']);
+  assert.throws(() => ism.checkBatchOptions({ rangeResolutionM: 20 }), /range bin in \(0, 10\]/);
+  assert.throws(() => ism.checkBatchOptions({ hitP: 0.4 }), /hit_p/);
+  assert.throws(() => ism.checkBatchOptions({ freeMarginM: 0.6 }), /free_margin_m|hit/);
+  assert.throws(() => ism.checkBatchOptions({ bogus: 1 }), /bogus/);
+  assert.deepEqual(ism.checkBatchOptions({ hitP: 0.65, freeMarginM: 0.6 }).fusion, { hit_p: 0.65, free_margin_m: 0.6 });
+  assert.deepEqual([...ism.occupiedCells(new Float32Array([0.5, 0.51]))], [0, 1]);
+  assert.equal(ism.batchLayout().entryFile, 'infer.json');
+  const text = fs.readFileSync(path.join(root, 'www', 'models', 'index.json'), 'utf8');
+  const index = JSON.parse(text);
+  const v = ism.modelInIndex(text);
+  assert.equal(v.name, index.default);
+  assert.equal(v.id, 'deep-ism');
+  assert.equal(ism.modelInIndex(text, `deep-ism:${index.default}`).name, index.default);
+  if (index.maps) assert.equal(ism.modelInIndex(text, undefined, true).name, index.maps);
+  assert.throws(() => ism.modelInIndex(text, 'nope'), /expected deep-ism or deep-ism:NAME/);
 });
