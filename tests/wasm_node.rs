@@ -549,3 +549,30 @@ fn dataset_radar_files_decode_in_wasm_as_label_reads_them() {
     assert!(wasm::decode_dataset_scan(u8a(&png), "radiate".into(), num(f64::NAN)).is_err());
     assert!(wasm::decode_dataset_scan(u8a(&png[..40]), "radiate".into(), num(0.0)).is_err());
 }
+
+#[wasm_bindgen_test]
+fn the_batch_contract_is_the_librarys() {
+    let back = |v: wasm_bindgen::JsValue| -> serde_json::Value {
+        serde_json::from_str(&String::from(js_sys::JSON::stringify(&v).unwrap())).unwrap()
+    };
+    let names = obj(serde_json::json!(["b.png", "b.scan.npy", "a.npy", "a.labels.png", ".x.png"]));
+    let scans = back(wasm::scans_in_folder(names).unwrap());
+    assert_eq!(scans[0]["file"], "a.npy");
+    assert_eq!(scans[1]["file"], "b.png");
+    assert_eq!(scans.as_array().unwrap().len(), 2);
+    assert!(wasm::scans_in_folder(num(1.0)).is_err());
+    assert!(wasm::check_batch_options(obj(serde_json::json!({ "rangeResolutionM": 20 }))).is_err());
+    assert!(wasm::check_batch_options(obj(serde_json::json!({ "hitP": 0.4 }))).is_err());
+    assert!(wasm::check_batch_options(obj(serde_json::json!({ "freeMarginM": 0.6 }))).is_err());
+    assert!(
+        wasm::check_batch_options(obj(serde_json::json!({ "cellM": 0.3, "hitP": 0.65 }))).is_ok()
+    );
+    assert_eq!(&wasm::occupied_cells(f32a(&[0.5, 0.51])).unwrap()[..], [0, 1]);
+    let index = include_str!("../www/models/index.json");
+    let text = wasm_bindgen::JsValue::from_str(index);
+    let undefined = wasm_bindgen::JsValue::UNDEFINED;
+    let v = back(wasm::model_in_index(text.clone(), undefined.clone(), undefined.clone()).unwrap());
+    assert_eq!(v["id"], "deep-ism");
+    let nope = wasm_bindgen::JsValue::from_str("nope");
+    assert!(wasm::model_in_index(text, nope, undefined).is_err());
+}

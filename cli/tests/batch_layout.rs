@@ -37,7 +37,8 @@ fn infer_writes_a_folder_per_scan_with_the_node_clis_names_and_resumes() {
     std::fs::write(scans.join("notes.txt"), b"x").unwrap();
     let out = dir.join("out");
     let bin = env!("CARGO_BIN_EXE_radar-ism");
-    let infer = || run(bin, &["infer", scans.to_str().unwrap(), "--out", out.to_str().unwrap()], &dir);
+    let infer =
+        || run(bin, &["infer", scans.to_str().unwrap(), "--out", out.to_str().unwrap()], &dir);
     let o = infer();
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(names(&out), ["1547131046353776", "1547131046606586", "summary.json"]);
