@@ -222,7 +222,11 @@ impl Zoo {
             &device,
         )
         .map_err(|e| Error::data(format!("{}: {e}", weights_path.display())))?;
-        Ok(DeepModel { id: self.index.method_id(&v.name), model, device })
+        // A bare NAME is named by its method id; a method id as given (`deep-ism:fast`, the
+        // default by name, keeps its spelling in reports and file names).
+        let id =
+            if id.starts_with("deep-ism") { id.to_string() } else { self.index.method_id(&v.name) };
+        Ok(DeepModel { id, model, device })
     }
 }
 

@@ -294,7 +294,9 @@ fn notes_to_a_closed_pipe_are_no_panic() {
     drop(child.stderr.take());
     assert!(child.wait().unwrap().success());
     let written = std::fs::read_dir(dir.join("maps")).unwrap().count();
-    assert_eq!(written, 11 * 5 + 1, "every scan's four maps and entry, and the summary");
+    assert_eq!(written, 11 + 1, "every scan's folder, and the summary");
+    let stem = dir.join("maps/1547131046353776");
+    assert_eq!(std::fs::read_dir(stem).unwrap().count(), 6, "five maps and the entry");
 }
 
 #[test]
