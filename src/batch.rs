@@ -140,15 +140,13 @@ pub fn check_cell_m(m: f64) -> Result<f64> {
     }
 }
 
-/// `--gamma-max`, `--hit-p` and `--free-margin` over `rule` (a model's `map_fusion`, or
-/// plain), checked as the map will use them.
+/// `--gamma-max`, `--hit-p`, `--free-margin` and `--occlusion-p` over `rule` (a model's
+/// `map_fusion`, or plain), checked as the map will use them.
 pub fn check_fusion(
     rule: crate::mapping::FusionRule,
-    gamma_max: Option<f32>,
-    hit_p: Option<f32>,
-    free_margin_m: Option<f64>,
+    by: crate::mapping::FusionOverrides,
 ) -> Result<crate::mapping::FusionRule> {
-    let rule = rule.overridden(gamma_max, hit_p, free_margin_m);
+    let rule = rule.overridden(by);
     rule.apply(crate::mapping::MapperConfig::default())?;
     Ok(rule)
 }
@@ -193,9 +191,16 @@ mod tests {
         assert!(check_cell_m(0.3).is_ok() && check_cell_m(0.01).is_err());
         assert!(check_gamma_threshold(0.0).is_ok() && check_gamma_threshold(-0.1).is_err());
         let plain = crate::mapping::FusionRule::default();
-        assert!(check_fusion(plain, None, Some(0.65), Some(0.6)).is_ok());
-        assert!(check_fusion(plain, None, Some(0.5), None).is_err());
-        assert!(check_fusion(plain, None, None, Some(0.6)).is_err(), "a margin needs a hit p");
+        let by = |hit_p, free_margin_m, occlusion_p| crate::mapping::FusionOverrides {
+            hit_p,
+            free_margin_m,
+            occlusion_p,
+            ..Default::default()
+        };
+        assert!(check_fusion(plain, by(Some(0.65), Some(0.6), Some(0.7))).is_ok());
+        assert!(check_fusion(plain, by(Some(0.5), None, None)).is_err());
+        assert!(check_fusion(plain, by(None, Some(0.6), None)).is_err(), "a margin needs a hit p");
+        assert!(check_fusion(plain, by(None, None, Some(1.0))).is_err());
         assert!(check_output_stem("a").is_ok() && check_output_stem(".a").is_err());
         assert!(occupied(0.51) && !occupied(0.5));
     }

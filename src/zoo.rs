@@ -250,7 +250,7 @@ pub fn infer_scans(m: &DeepModel, all: &[&PolarScan]) -> Result<Vec<IsmMap>> {
     Ok(out)
 }
 
-#[cfg(test)]
+#[cfg(all(test, not(target_arch = "wasm32")))]
 mod tests {
     use super::*;
 

@@ -7,7 +7,8 @@
 //                    [--backend auto|cpu]
 //
 //   node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model ID|WEIGHTS.bpk]
-//                    [--index FILE] [--gamma-max G] [--hit-p P] [--free-margin M] [--plain]
+//                    [--index FILE] [--gamma-max G] [--hit-p P] [--free-margin M] [--occlusion-p P]
+//                    [--plain]
 //                    [--cell M] [--range-resolution M]
 //
 // The batch contract is the native CLI's (`radar-ism infer` / `map`), each rule asked of the
@@ -45,7 +46,7 @@ const here = path.dirname(fileURLToPath(import.meta.url));
 const WORKER_ROLE = 'radar-ism-cli-worker';
 
 const USAGE = `usage: node www/cli.mjs infer IN_DIR --out OUT_DIR [options]
-       node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model M] [--gamma-max G] [--hit-p P] [--free-margin M] [--plain] [--cell M]
+       node www/cli.mjs map IN_DIR --poses FILE --out OUT_DIR [--model M] [--gamma-max G] [--hit-p P] [--free-margin M] [--occlusion-p P] [--plain] [--cell M]
 
 options:
   --model ID|FILE.bpk      a model of the index (deep-ism, deep-ism:NAME or NAME; default: its
@@ -60,6 +61,7 @@ options:
   --gamma-max G            (map) cells whose gamma exceeds G are not fused
   --hit-p P                (map) hits win: a cell one of whose four ISM cells has p > P takes the most occupied of them
   --free-margin M          (map) no free evidence within M metres of a hit (needs a hit p)
+  --occlusion-p P          (map) shadows: on each bearing, no free evidence beyond the first ISM cell with p > P
                            (these three default to the model's map_fusion in index.json, else none)
   --plain                  (map) fuse p as is: no gamma cut, hits win or margin unless given
   --cell M                 (map) map cell size in metres (default 0.3)
@@ -493,6 +495,7 @@ function parse(argv) {
       'gamma-max': { type: 'string' },
       'hit-p': { type: 'string' },
       'free-margin': { type: 'string' },
+      'occlusion-p': { type: 'string' },
       plain: { type: 'boolean' },
       cell: { type: 'string', default: '0.3' },
       help: { type: 'boolean', short: 'h' },
@@ -525,13 +528,14 @@ function parse(argv) {
     if (!fs.existsSync(values.poses)) throw new UsageError(`--poses ${values.poses} does not exist`);
     const cell = num('cell');
     checked('--cell', values.cell, { cellM: cell });
-    const [gammaMax, hitP, freeMarginM] = [num('gamma-max'), num('hit-p'), num('free-margin')];
+    const [gammaMax, hitP, freeMarginM, occlusionP] = [num('gamma-max'), num('hit-p'), num('free-margin'), num('occlusion-p')];
     if (gammaMax !== undefined) checked('--gamma-max', values['gamma-max'], { gammaMax });
     if (hitP !== undefined) checked('--hit-p', values['hit-p'], { hitP });
+    if (occlusionP !== undefined) checked('--occlusion-p', values['occlusion-p'], { occlusionP });
     // The model's own fusion (index.json's map_fusion), each part the flags name replaced,
     // checked whole (a margin needs a hit p) as the map will use it.
     const base = values.plain || !common.model.mapFusion ? {} : { fusion: common.model.mapFusion };
-    const { fusion: rule } = checked('map fusion', undefined, { ...base, gammaMax, hitP, freeMarginM });
+    const { fusion: rule } = checked('map fusion', undefined, { ...base, gammaMax, hitP, freeMarginM, occlusionP });
     return { ...common, poses: path.resolve(values.poses), cell, fusion: { fusion: rule } };
   }
   return { ...common, workers, gammaThreshold };

@@ -55,15 +55,17 @@ struct BatchOptions {
     gamma_max: Option<f32>,
     hit_p: Option<f32>,
     free_margin_m: Option<f64>,
+    occlusion_p: Option<f32>,
 }
 
 /// Checks the batch flags against the library's limits (throws naming the flag, what was
 /// expected and what came) and returns the map's fusion rule: `fusion` (a model's
-/// `map_fusion`, absent for plain) with `gammaMax`, `hitP`, `freeMarginM` replacing its parts.
-#[wasm_bindgen(js_name = checkBatchOptions, unchecked_return_type = "{ fusion: { gamma_max?: number; hit_p?: number; free_margin_m: number } }")]
+/// `map_fusion`, absent for plain) with `gammaMax`, `hitP`, `freeMarginM`, `occlusionP`
+/// replacing its parts.
+#[wasm_bindgen(js_name = checkBatchOptions, unchecked_return_type = "{ fusion: { gamma_max?: number; hit_p?: number; free_margin_m: number; occlusion_p?: number } }")]
 pub fn check_batch_options(
     #[wasm_bindgen(
-        unchecked_param_type = "{ rangeResolutionM?: number; gammaThreshold?: number; cellM?: number; fusion?: object; gammaMax?: number; hitP?: number; freeMarginM?: number }"
+        unchecked_param_type = "{ rangeResolutionM?: number; gammaThreshold?: number; cellM?: number; fusion?: object; gammaMax?: number; hitP?: number; freeMarginM?: number; occlusionP?: number }"
     )]
     o: JsValue,
 ) -> Result<JsValue, JsError> {
@@ -79,8 +81,13 @@ pub fn check_batch_options(
     if let Some(m) = o.cell_m {
         batch::check_cell_m(m)?;
     }
-    let rule =
-        batch::check_fusion(o.fusion.unwrap_or_default(), o.gamma_max, o.hit_p, o.free_margin_m)?;
+    let by = crate::mapping::FusionOverrides {
+        gamma_max: o.gamma_max,
+        hit_p: o.hit_p,
+        free_margin_m: o.free_margin_m,
+        occlusion_p: o.occlusion_p,
+    };
+    let rule = batch::check_fusion(o.fusion.unwrap_or_default(), by)?;
     to_js(&serde_json::json!({ "fusion": rule }))
 }
 

@@ -81,7 +81,7 @@ fn read_scan(
         ))));
     }
     if !data.iter().all(|v| v.is_finite()) {
-        return Err(at(Error::data(".npy scan holds NaN or infinite values".into())));
+        return Err(at(Error::data(".npy scan holds NaN or infinite values")));
     }
     PolarScan::new(polar, data)
 }
