@@ -7,9 +7,11 @@ use super::args::{describe, floats, optional_text, options, text};
 use crate::batch;
 use wasm_bindgen::prelude::*;
 
-/// Plain JSON as a JS value.
-fn to_js(v: &serde_json::Value) -> Result<JsValue, JsError> {
-    js_sys::JSON::parse(&v.to_string()).map_err(|_| JsError::new("not JSON"))
+/// A value as JS reads its JSON: through the text, so that an f32 such as a fusion rule's 0.65
+/// stays 0.65 (a `serde_json::Value` would hold it as the f64 0.6499999761581421).
+fn to_js<T: serde::Serialize>(v: &T) -> Result<JsValue, JsError> {
+    let text = serde_json::to_string(v).map_err(|e| JsError::new(&e.to_string()))?;
+    js_sys::JSON::parse(&text).map_err(|_| JsError::new("not JSON"))
 }
 
 /// The scans among a folder's file names (`STEM.png`, `STEM.npy`, `STEM.scan.npy`, STEM
@@ -87,8 +89,11 @@ pub fn check_batch_options(
         free_margin_m: o.free_margin_m,
         occlusion_p: o.occlusion_p,
     };
-    let rule = batch::check_fusion(o.fusion.unwrap_or_default(), by)?;
-    to_js(&serde_json::json!({ "fusion": rule }))
+    #[derive(serde::Serialize)]
+    struct Checked {
+        fusion: crate::mapping::FusionRule,
+    }
+    to_js(&Checked { fusion: batch::check_fusion(o.fusion.unwrap_or_default(), by)? })
 }
 
 /// 1 where a map cell counts as occupied (p above the library's threshold), else 0.
@@ -116,14 +121,26 @@ pub fn model_in_index(
         None => "deep-ism".to_string(),
     };
     let v = index.variant(&spec)?;
-    to_js(&serde_json::json!({
-        "id": index.method_id(&v.name),
-        "name": v.name,
-        "weights": v.weights,
-        "config": v.config,
-        "sha256": v.sha256,
-        "omega": v.omega,
-        "mapFusion": v.map_fusion,
-        "names": index.variants.iter().map(|v| &v.name).collect::<Vec<_>>(),
-    }))
+    #[derive(serde::Serialize)]
+    #[serde(rename_all = "camelCase")]
+    struct Found<'a> {
+        id: String,
+        name: &'a str,
+        weights: &'a str,
+        config: &'a str,
+        sha256: &'a str,
+        omega: f64,
+        map_fusion: Option<crate::mapping::FusionRule>,
+        names: Vec<&'a str>,
+    }
+    to_js(&Found {
+        id: index.method_id(&v.name),
+        name: &v.name,
+        weights: &v.weights,
+        config: &v.config,
+        sha256: &v.sha256,
+        omega: v.omega,
+        map_fusion: v.map_fusion,
+        names: index.variants.iter().map(|v| v.name.as_str()).collect(),
+    })
 }

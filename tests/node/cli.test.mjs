@@ -316,10 +316,11 @@ fs.writeFileSync = (f, ...rest) => { if (String(f).includes('frame_1') && String
   r = run(['infer', dir, '--out', out]);
   assert.equal(r.code, 0, r.stderr);
   const before = fs.readFileSync(path.join(out, 'frame_1', 'p.npy'));
-  // A rerun whose new set cannot be renamed into place keeps the previous set, not none.
+  // A rerun whose new set cannot be renamed into place keeps the previous set, not none (another
+  // gamma threshold, so that the finished scans are inferred again rather than skipped).
   const failRename = preloadFile(`const fs = require('fs'); const path = require('path'); const rename = fs.renameSync;
 fs.renameSync = (from, to) => { if (/^\\.radar-ism-partial-frame_1-\\d+-\\d+$/.test(path.basename(String(from))) && path.basename(String(to)) === 'frame_1') { const e = new Error('EIO: injected, rename'); e.code = 'EIO'; throw e; } return rename(from, to); };`);
-  r = run(['infer', dir, '--out', out], { preload: failRename });
+  r = run(['infer', dir, '--out', out, '--gamma-threshold', '0.9'], { preload: failRename });
   assert.equal(r.code, 1, r.stderr);
   assert.match(r.stderr, /frame_1\.png: FAILED: EIO: injected, rename/);
   assert.deepEqual(fs.readdirSync(out).sort(), ['frame_0', 'frame_1', 'frame_2', 'summary.json', 'summary.md']);
