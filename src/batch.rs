@@ -2,8 +2,8 @@
 //! `node www/cli.mjs infer` / `map` on the wasm build: which files of a folder are scans, what
 //! a scan's outputs are called and where they go, and the limits of the flags both take.
 //! Rules over names and numbers only (no file is read here), compiled natively and to wasm
-//! (`scansInFolder`, `checkBatchOptions`, `occupiedCells` in [`crate::wasm`]), so that
-//! neither command line writes them again.
+//! (`scansInFolder`, `checkBatchOptions`, `occupiedCells` in the wasm build's `wasm::batch`),
+//! so that neither command line writes them again.
 //!
 //! The layout: per scan `OUT/STEM/` holding [`OUTPUT_FILES`] and the [`ENTRY_FILE`] that says
 //! which model read which bytes, the folder made visible by one rename of a hidden
