@@ -65,11 +65,15 @@ lint: node_modules/.package-lock.json
 test-native:
 	cargo test --workspace
 
+# Only the two test targets that hold wasm tests (tests/wasm_node.rs, tests/wasm_browser.rs;
+# `wasm_tests_live_in_two_files` in tests/cross_platform.rs keeps it so): built for wasm32
+# with every target, the eight native-only test files and the library's unit tests were each
+# linked with thin LTO to run nothing, 34 of a warm CI run's 46 minutes (2026-12-24).
 test-wasm-node:
-	wasm-pack test --node --release
+	wasm-pack test --node --release --test wasm_node
 
 test-wasm-browser:
-	wasm-pack test --headless --chrome --release --features wgpu
+	wasm-pack test --headless --chrome --release --features wgpu --test wasm_browser
 
 # The Node batch-inference CLI (www/cli.mjs) and the npm package under node's own test runner.
 test-node-cli: npm

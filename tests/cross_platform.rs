@@ -112,3 +112,34 @@ fn native_fused_map_with_the_gamma_cut_and_hits_winning_is_stable() {
     let changed = l.iter().zip(&plain).filter(|(a, b)| (*a - *b).abs() > 0.1).count();
     assert!(changed > 1000, "{changed} cells differ from the plain fusion");
 }
+
+/// `make test` builds for wasm32 only `tests/wasm_node.rs` and `tests/wasm_browser.rs` (each
+/// other target, linked for wasm with thin LTO, cost minutes to run nothing), so a wasm test
+/// written anywhere else would never run: this keeps them in those two files.
+#[test]
+fn wasm_tests_live_in_two_files() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    // Spelt in two halves so that this file does not match itself.
+    let attribute = concat!("#[wasm_bindgen", "_test]");
+    let mut stray = Vec::new();
+    let mut stack = vec![root.join("src"), root.join("tests")];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                let text = std::fs::read_to_string(&path).unwrap();
+                let rel = path.strip_prefix(root).unwrap().to_string_lossy().replace('\\', "/");
+                let allowed = rel == "tests/wasm_node.rs" || rel == "tests/wasm_browser.rs";
+                if !allowed && text.contains(attribute) {
+                    stray.push(rel);
+                }
+            }
+        }
+    }
+    assert!(
+        stray.is_empty(),
+        "wasm tests outside tests/wasm_node.rs and tests/wasm_browser.rs, which `make test` never builds for wasm: {stray:?}"
+    );
+}

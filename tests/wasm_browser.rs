@@ -1,5 +1,10 @@
-//! The same API checks in headless Chromium (`wasm-pack test --headless --chrome`).
-#![cfg(target_arch = "wasm32")]
+//! The same API checks in headless Chromium, with WebGPU where the browser has it
+//! (`wasm-pack test --headless --chrome --release --features wgpu`, as `make
+//! test-wasm-browser` runs them).
+//!
+//! Built with the `wgpu` feature only: without it (`make test-wasm-node`'s build) the file
+//! would be linked for wasm only to be skipped (browser tests do not run in Node).
+#![cfg(all(target_arch = "wasm32", feature = "wgpu"))]
 
 use radar_ism::wasm;
 
@@ -63,7 +68,6 @@ async fn cpu_inference_in_the_browser_equals_native() {
 
 /// With the `wgpu` feature and Chromium's `--enable-unsafe-webgpu`, WebGPU runs on the
 /// SwiftShader adapter and must agree with the CPU; `auto` lands on WebGPU and says nothing.
-#[cfg(feature = "wgpu")]
 #[wasm_bindgen_test]
 async fn webgpu_agrees_with_the_cpu() {
     let (backend, why, gpu) = probability("auto").await;
@@ -76,7 +80,6 @@ async fn webgpu_agrees_with_the_cpu() {
 
 /// A GPU lost mid-stream: the failing inference is redone on the CPU, later ones stay there,
 /// and `fallbackReason` says what happened.
-#[cfg(feature = "wgpu")]
 #[wasm_bindgen_test]
 async fn a_gpu_lost_mid_stream_falls_back_to_the_cpu_and_carries_on() {
     let ism =
@@ -101,19 +104,4 @@ async fn a_gpu_lost_mid_stream_falls_back_to_the_cpu_and_carries_on() {
     }
     let worst = first.iter().zip(&during).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(worst < 1e-3, "webgpu before vs cpu after {worst}");
-}
-
-/// Without WebGPU support compiled in, `auto` lands on the CPU and says why, and asking for
-/// `webgpu` explicitly is an error.
-#[cfg(not(feature = "wgpu"))]
-#[wasm_bindgen_test]
-async fn auto_falls_back_to_the_cpu_and_says_why() {
-    let (backend, why, _) = probability("auto").await;
-    assert_eq!(backend, "cpu");
-    assert!(why.unwrap().contains("wgpu"));
-    assert!(
-        wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), options("webgpu"))
-            .await
-            .is_err()
-    );
 }

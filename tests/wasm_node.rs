@@ -1,6 +1,10 @@
 //! wasm tests of the JS API that need no browser: they run under `wasm-pack test --node` (and
 //! natively as no-ops). Each checks real values and that bad input is an error, not a trap.
-#![cfg(target_arch = "wasm32")]
+//!
+//! Built without the `wgpu` feature only: `make test-wasm-browser` builds the crate with it,
+//! and this file, linked for wasm with thin LTO and burn-wgpu, cost 12 minutes of CPU there to
+//! be skipped (node tests do not run in a browser).
+#![cfg(all(target_arch = "wasm32", not(feature = "wgpu")))]
 
 use radar_ism::wasm;
 
@@ -116,6 +120,22 @@ async fn cpu_inference_equals_the_native_result() {
     let seg = map.segment(num(0.5)).unwrap();
     assert!(seg.iter().all(|c| *c <= 2));
     assert!(map.segment(num(f64::NAN)).is_err());
+}
+
+/// This build has no WebGPU support compiled in (the `pkg/` the demo loads first): `auto` lands
+/// on the CPU and says why, and asking for `webgpu` explicitly is an error.
+#[wasm_bindgen_test]
+async fn auto_falls_back_to_the_cpu_and_says_why() {
+    let ism = wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), tiny_options("auto"))
+        .await
+        .unwrap();
+    assert_eq!(ism.backend(), "cpu");
+    assert!(ism.fallback_reason().unwrap().contains("wgpu"));
+    assert!(
+        wasm::Ism::create(u8a(include_bytes!("fixtures/tiny.bpk")), tiny_options("webgpu"))
+            .await
+            .is_err()
+    );
 }
 
 #[wasm_bindgen_test]
