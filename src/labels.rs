@@ -41,13 +41,28 @@
 //! rings on the ground, a low object's face is the lowest return about it and looks like
 //! ground. Everything else (ray tracing, partial and unobserved cells) is the paper's.
 //!
+//! [`RuleKind::MapSilent`] adds what a silent radar beam says. On open ground the lidar sees
+//! nothing to stop its rays, and its rings on the ground lie metres apart beyond ~15 m, so
+//! the map rule leaves such ground partially observed: a model trained on it learns to call
+//! open ground unknown where a radar that saw nothing along its beam calls it free (the
+//! textbook beam model, [`crate::mapping::BeamModel`]). Where neither sensor saw anything on
+//! an azimuth, no lidar obstacle return on its ray-tracing bin and no radar detection
+//! ([`SILENT_BEAM_DETECTOR`] on the scan) on the radar azimuths the bin spans, the cells short
+//! of the radar's first detection (less [`LOW_BEAM_MARGIN_M`]) are free: the lidar's beams
+//! passed over them with nothing above the ground, and the radar's beam, which reaches the
+//! ground, returned nothing from them. Each sensor covers what the other misses: an object
+//! below the lidar's beams (a car 40 m off) is a radar detection and stops the ray, and weak
+//! radar echoes behind it stay unlabelled, as the paper's rule leaves the space behind a
+//! first return. Bins with a lidar return keep the map rule's ray tracing.
+//!
 //! Choices the paper leaves open, named here: the ray tracing runs on
 //! [`LabelRule::azimuths`] azimuth bins (720: 0.5 deg, about the beam spacing of two HDL-32E
 //! lidars at the grid's far corners); a cell counts as in front of the first return when its
 //! far edge (centre + half a cell) is, so a free cell never touches the return's cell.
 
+use crate::cfar::{CaCfar, DEFAULT_SPAN_DB};
 use crate::error::{Error, Result};
-use crate::geometry::{CartesianGrid, CartesianMap};
+use crate::geometry::{CartesianGrid, CartesianMap, PolarScan};
 
 /// Observability codes of the paper.
 pub mod observability {
@@ -94,6 +109,9 @@ pub enum RuleKind {
     Paper,
     /// For maps: every return above the local ground up to the band's top (module doc).
     Map,
+    /// The map rule, and free along the azimuths where neither the lidar nor the radar saw
+    /// anything (module doc): needs the radar scan.
+    MapSilent,
 }
 
 impl std::str::FromStr for RuleKind {
@@ -102,7 +120,8 @@ impl std::str::FromStr for RuleKind {
         match s {
             "paper" => Ok(Self::Paper),
             "map" => Ok(Self::Map),
-            _ => Err(Error::param("label rule", "paper or map", s)),
+            "map-silent" => Ok(Self::MapSilent),
+            _ => Err(Error::param("label rule", "paper, map or map-silent", s)),
         }
     }
 }
@@ -112,6 +131,7 @@ impl std::fmt::Display for RuleKind {
         f.write_str(match self {
             Self::Paper => "paper",
             Self::Map => "map",
+            Self::MapSilent => "map-silent",
         })
     }
 }
@@ -124,6 +144,13 @@ pub const GROUND_WINDOW_M: f64 = 2.5;
 /// return: a wall seen only above its foot is not taken for ground. Public roads stay within
 /// about 15 %.
 pub const MAX_GROUND_GRADE: f64 = 0.15;
+
+/// The radar detector of [`RuleKind::MapSilent`]: 1D CA-CFAR along range, more sensitive than
+/// the tuned baseline (`results/tuned-baselines.json`: guard 4, train 32, pfa 1e-2 at its
+/// design rate, but scored on IoU, which rewards missing weak echoes), so that a weak echo
+/// ends a silent ray rather than being labelled free. Noise alone ends a 300-bin ray early
+/// with probability about 1 - (1 - 1e-3)^300 = 0.26: the rule errs towards no label.
+pub const SILENT_BEAM_DETECTOR: CaCfar = CaCfar { guard: 2, train: 16, pfa: 1e-3 };
 
 /// The labelling rule's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -166,24 +193,44 @@ impl LabelRule {
                 .filter(|p| self.in_band(p[2]))
                 .map(|p| [p[0] as f32, p[1] as f32])
                 .collect(),
-            RuleKind::Map => self.obstacles_above(points, &LocalGround::new(points)),
+            RuleKind::Map | RuleKind::MapSilent => {
+                self.obstacles_above(points, &LocalGround::new(points))
+            }
         }
     }
 
     /// The labels of one lidar cloud `points` (sensor frame: x forward, y right, z up from the
     /// lidars; metres) on `grid` (whose lookup `cells` was made with [`LabelRule::azimuths`]):
-    /// [`from_points`] of the [`LabelRule::obstacles`], and for [`RuleKind::Map`] the ground
-    /// its beams were seen to cross free too (module doc).
-    pub fn label(&self, points: &[[f64; 3]], grid: &CartesianGrid, cells: &CellPolar) -> Labels {
+    /// [`from_points`] of the [`LabelRule::obstacles`]; for [`RuleKind::Map`] the ground its
+    /// beams were seen to cross free too; for [`RuleKind::MapSilent`] also what neither the
+    /// lidar nor the radar's `scan` (taken at the same time, on the model's polar grid) saw
+    /// anything on (module doc). The scan is read only by [`RuleKind::MapSilent`], which
+    /// refuses to label without one.
+    pub fn label(
+        &self,
+        points: &[[f64; 3]],
+        scan: Option<&PolarScan>,
+        grid: &CartesianGrid,
+        cells: &CellPolar,
+    ) -> Result<Labels> {
         match self.kind {
-            RuleKind::Paper => from_points(self.obstacles(points), grid, cells, self),
-            RuleKind::Map => {
+            RuleKind::Paper => Ok(from_points(self.obstacles(points), grid, cells, self)),
+            RuleKind::Map | RuleKind::MapSilent => {
                 let ground = LocalGround::new(points);
                 let mut labels =
                     from_points(self.obstacles_above(points, &ground), grid, cells, self);
                 let crossed = self.low_beam_cells(points, &ground, grid);
                 free_where_crossed(&mut labels, &crossed, cells, self.radar_range_m);
-                labels
+                if self.kind == RuleKind::MapSilent {
+                    let scan = scan.ok_or_else(|| {
+                        Error::data(
+                            "the map-silent label rule reads the radar scan, and none was given",
+                        )
+                    })?;
+                    let silence = radar_silence(scan, self.azimuths)?;
+                    free_where_silent(&mut labels, &silence, cells, self.radar_range_m);
+                }
+                Ok(labels)
             }
         }
     }
@@ -533,20 +580,78 @@ impl Shadows {
     }
 }
 
-/// Marks free the cells of `labels` that a low beam `crossed`, within `reach_m` of the sensor,
-/// unless an obstacle's cell lies within [`LOW_BEAM_MARGIN_M`].
-fn free_where_crossed(labels: &mut Labels, crossed: &[bool], cells: &CellPolar, reach_m: f64) {
+/// Per cell of `labels`' grid, whether an obstacle's cell lies within [`LOW_BEAM_MARGIN_M`]
+/// (the lidar hits a face at a few points, the truth's outline is every cell the object
+/// touches).
+fn near_obstacles(labels: &Labels) -> Vec<bool> {
     let grid = *labels.occupancy.grid();
     let (h, w) = (grid.height, grid.width);
     let m = (LOW_BEAM_MARGIN_M / grid.cell_size_m).ceil() as usize;
     let occupied = labels.occupancy.values();
-    let near_obstacle = |row: usize, col: usize| {
-        (row.saturating_sub(m)..=(row + m).min(h - 1)).any(|r| {
-            (col.saturating_sub(m)..=(col + m).min(w - 1)).any(|c| occupied[r * w + c] > 0)
+    (0..grid.len())
+        .map(|cell| {
+            let (row, col) = (cell / w, cell % w);
+            (row.saturating_sub(m)..=(row + m).min(h - 1)).any(|r| {
+                (col.saturating_sub(m)..=(col + m).min(w - 1)).any(|c| occupied[r * w + c] > 0)
+            })
         })
-    };
+        .collect()
+}
+
+/// Marks free the cells of `labels` that a low beam `crossed`, within `reach_m` of the sensor,
+/// unless an obstacle's cell lies within [`LOW_BEAM_MARGIN_M`].
+fn free_where_crossed(labels: &mut Labels, crossed: &[bool], cells: &CellPolar, reach_m: f64) {
+    let near = near_obstacles(labels);
     for (c, o) in labels.observability.values_mut().iter_mut().enumerate() {
-        if crossed[c] && f64::from(cells.range_m[c]) <= reach_m && !near_obstacle(c / w, c % w) {
+        if crossed[c] && f64::from(cells.range_m[c]) <= reach_m && !near[c] {
+            *o = observability::OBSERVED;
+        }
+    }
+}
+
+/// Per ray-tracing azimuth bin (of `azimuths`), how far (m) the radar's beam saw nothing: the
+/// near edge of the first [`SILENT_BEAM_DETECTOR`] detection on any radar azimuth of `scan`
+/// that the bin spans (the rows nearest its two edges and every row between), infinite where
+/// there is none.
+fn radar_silence(scan: &PolarScan, azimuths: usize) -> Result<Vec<f32>> {
+    let grid = scan.grid();
+    let detections = SILENT_BEAM_DETECTOR.detect_polar(scan, DEFAULT_SPAN_DB)?;
+    let per_row: Vec<f32> = detections
+        .chunks_exact(grid.range_bins)
+        .map(|beam| {
+            beam.iter()
+                .position(|&d| d)
+                .map_or(f32::INFINITY, |j| (j as f64 * grid.bin_size_m) as f32)
+        })
+        .collect();
+    let step = grid.azimuth_step_rad();
+    let rows = grid.azimuths as i64;
+    let row_of = |angle: f64| ((angle - grid.azimuth0_rad) / step).round() as i64;
+    Ok((0..azimuths)
+        .map(|b| {
+            let lo = row_of(b as f64 / azimuths as f64 * std::f64::consts::TAU);
+            let hi = row_of((b + 1) as f64 / azimuths as f64 * std::f64::consts::TAU);
+            (lo..=hi).map(|i| per_row[i.rem_euclid(rows) as usize]).fold(f32::INFINITY, f32::min)
+        })
+        .collect())
+}
+
+/// Marks free, on the ray-tracing bins with no obstacle return, the cells short of the radar's
+/// `silence` on their bin by [`LOW_BEAM_MARGIN_M`] (their far edge), within `reach_m`, unless
+/// an obstacle's cell lies within that margin ([`RuleKind::MapSilent`]).
+fn free_where_silent(labels: &mut Labels, silence: &[f32], cells: &CellPolar, reach_m: f64) {
+    let n = silence.len();
+    let mut returns = vec![false; n];
+    for p in &labels.points {
+        let (_, a) = crate::geometry::to_polar(f64::from(p[0]), f64::from(p[1]));
+        returns[azimuth_bin(a, n)] = true;
+    }
+    let grid = *labels.occupancy.grid();
+    let short = (0.5 * grid.cell_size_m + LOW_BEAM_MARGIN_M) as f32;
+    let near = near_obstacles(labels);
+    for (c, o) in labels.observability.values_mut().iter_mut().enumerate() {
+        let (r, b) = (cells.range_m[c], cells.bin[c] as usize);
+        if !returns[b] && f64::from(r) <= reach_m && r + short < silence[b] && !near[c] {
             *o = observability::OBSERVED;
         }
     }
@@ -613,7 +718,7 @@ mod tests {
         let cells = CellPolar::new(&grid, 720);
         for grade in [0.0, 0.06] {
             let at = |rule: &LabelRule, x: f64| {
-                let l = rule.label(&street(grade), &grid, &cells);
+                let l = rule.label(&street(grade), None, &grid, &cells).unwrap();
                 let (row, col) = grid.cell_of(x, 0.0).unwrap();
                 let c = row * grid.width + col;
                 (l.occupancy[c], l.observability[c])
@@ -647,7 +752,7 @@ mod tests {
             .into_iter()
             .filter(|p| !(p[0] > 10.0 && p[0] < 20.0 && p[1].abs() < 2.5 && p[2] < -1.9))
             .collect();
-        let l = map.label(&shadowed, &grid, &cells);
+        let l = map.label(&shadowed, None, &grid, &cells).unwrap();
         let at = |x: f64, y: f64| {
             let (row, col) = grid.cell_of(x, y).unwrap();
             l.observability[row * grid.width + col]
@@ -676,11 +781,73 @@ mod tests {
     }
 
     #[test]
+    fn the_silent_rule_frees_what_neither_sensor_saw_short_of_the_radars_first_detection() {
+        let grid = CartesianGrid { width: 200, height: 200, cell_size_m: 0.5 };
+        let cells = CellPolar::new(&grid, 720);
+        // Open ground, its rings seen to 8 m, with a wall 20 m to the left.
+        let mut points = Vec::new();
+        for a in 0..360 {
+            let (s, c) = (a as f64).to_radians().sin_cos();
+            for k in 2..16 {
+                let r = k as f64 * 0.5;
+                points.push([r * c, r * s, -2.0]);
+            }
+        }
+        for k in -50..=50 {
+            points.push([k as f64 * 0.1, -20.0, -1.0]);
+            for j in 0..12 {
+                // The road at the wall's foot, by which the rule knows the ground there.
+                points.push([k as f64 * 0.1, -17.0 - 0.5 * j as f64, -2.0]);
+            }
+        }
+        // The radar's noise floor, and an echo 30 m ahead on the azimuths within 5 deg of
+        // forward (a car below the lidar's beams).
+        let polar = crate::geometry::PolarGrid::new(400, 300, 0.3).unwrap();
+        let mut values = vec![0.2f32; polar.len()];
+        for row in 0..polar.azimuths {
+            let deg = polar.azimuth_rad(row).to_degrees();
+            if !(5.0..=355.0).contains(&deg) {
+                values[row * polar.range_bins + 100] = 0.9;
+            }
+        }
+        let scan = PolarScan::new(polar, values).unwrap();
+        let silent = LabelRule { kind: RuleKind::MapSilent, ..LabelRule::paper(50.0) };
+        let map = LabelRule { kind: RuleKind::Map, ..silent };
+        let l = silent.label(&points, Some(&scan), &grid, &cells).unwrap();
+        let m = map.label(&points, Some(&scan), &grid, &cells).unwrap();
+        let at = |l: &Labels, x: f64, y: f64| {
+            let (row, col) = grid.cell_of(x, y).unwrap();
+            let c = row * grid.width + col;
+            (l.occupancy[c], l.observability[c])
+        };
+        // Ahead: the map rule knows nothing past the rings; the silent rule frees the ground
+        // short of the echo (by the margin), not the echo's cells or beyond.
+        assert_eq!(at(&m, 20.0, 0.0), (0, observability::PARTIAL));
+        assert_eq!(at(&l, 20.0, 0.0), (0, observability::OBSERVED));
+        assert_eq!(at(&l, 29.2, 0.0), (0, observability::OBSERVED));
+        assert_eq!(at(&l, 29.7, 0.0).1, observability::PARTIAL);
+        assert_eq!(at(&l, 35.0, 0.0).1, observability::PARTIAL);
+        // Behind, the radar saw nothing to its reach: free to the rule's reach, no further.
+        assert_eq!(at(&l, -45.0, 0.0), (0, observability::OBSERVED));
+        assert_eq!(at(&l, -49.0, -49.0).1, observability::UNOBSERVED);
+        // Towards the wall the lidar's ray tracing stands: the same labels, behind it too.
+        for y in [-10.0, -20.0, -25.0] {
+            assert_eq!(at(&l, 0.0, y), at(&m, 0.0, y), "y = {y}");
+        }
+        assert_eq!(at(&l, 0.0, -10.0), (0, observability::OBSERVED));
+        assert_eq!(at(&l, 0.0, -20.0), (1, observability::OBSERVED));
+        assert_eq!(at(&l, 0.0, -25.0).1, observability::UNOBSERVED);
+        let e = silent.label(&points, None, &grid, &cells).unwrap_err().to_string();
+        assert!(e.contains("reads the radar scan"), "{e}");
+    }
+
+    #[test]
     fn rules_are_named_and_checked() {
         assert_eq!("map".parse::<RuleKind>().unwrap(), RuleKind::Map);
         assert_eq!(RuleKind::Paper.to_string(), "paper");
         let e = "lidar".parse::<RuleKind>().unwrap_err().to_string();
-        assert!(e.contains("paper or map"), "{e}");
+        assert!(e.contains("paper, map or map-silent"), "{e}");
+        assert_eq!("map-silent".parse::<RuleKind>().unwrap().to_string(), "map-silent");
         let r = LabelRule { kind: RuleKind::Map, obstacle_min_height_m: 0.0, ..rule() };
         assert!(r.validate().is_err());
     }

@@ -254,7 +254,7 @@ pub fn label_scan(
             options.max_gap_us / 1000
         )));
     }
-    let labels = options.rule.label(&cloud, cartesian, cells);
+    let labels = options.rule.label(&cloud, Some(&scan), cartesian, cells)?;
     Ok(LabelledScan { timestamp_us: t_scan, scan, labels, sweeps: used, pose: scan_pose })
 }
 

@@ -70,6 +70,15 @@ impl SimConfig {
         self.radar.validate()?;
         self.sensor.validate()?;
         self.lidar.validate()?;
+        if self.lidar.label_rule == crate::labels::RuleKind::MapSilent {
+            crate::labels::SILENT_BEAM_DETECTOR.validate(self.polar.range_bins).map_err(|e| {
+                Error::param(
+                    "lidar.label_rule",
+                    "a polar grid long enough for the map-silent rule's radar detector",
+                    e,
+                )
+            })?;
+        }
         let s = self.ego_speed_mps;
         if !(s[0].is_finite() && s[1].is_finite() && s[0] >= 0.0 && s[1] >= s[0] && s[1] <= 40.0) {
             return Err(Error::param(

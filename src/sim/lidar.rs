@@ -186,7 +186,8 @@ fn from_lidars(cfg: &LidarConfig, returns: &[Return]) -> Vec<[f64; 3]> {
     returns.iter().map(|r| [r.x_m, r.y_m, r.z_m - cfg.roof_m]).collect()
 }
 
-/// Casts the lidars and labels `grid` by the lidar's rule ([`LidarConfig::rule`]).
+/// Casts the lidars and labels `grid` by the lidar's rule ([`LidarConfig::rule`]), for a radar
+/// whose scan of the same scene is `radar` (read by [`crate::labels::RuleKind::MapSilent`]).
 #[allow(clippy::too_many_arguments)]
 pub fn label(
     cfg: &LidarConfig,
@@ -195,12 +196,12 @@ pub fn label(
     heading_rad: f64,
     grid: &CartesianGrid,
     cells: &CellPolar,
-    radar_range_m: f64,
+    radar: &crate::geometry::PolarScan,
     seed: u64,
-) -> Labels {
-    let rule = cfg.rule(radar_range_m);
+) -> Result<Labels> {
+    let rule = cfg.rule(radar.grid().max_range_m());
     let returns = scan(cfg, scene, origin, heading_rad, seed);
-    rule.label(&from_lidars(cfg, &returns), grid, cells)
+    rule.label(&from_lidars(cfg, &returns), Some(radar), grid, cells)
 }
 
 /// Where a beam of slope `k` from height `h` first stops: `(distance, height)`.

@@ -163,16 +163,6 @@ impl Simulator {
     ) -> Frame {
         let origin = [pose.x_m, pose.y_m];
         let radar = self.radar.scan(scene, origin, pose.heading_rad, mix(frame_seed ^ 1));
-        let labels = lidar::label(
-            &self.config.lidar,
-            scene,
-            origin,
-            pose.heading_rad,
-            &self.config.cartesian,
-            &self.cells,
-            self.config.polar.max_range_m(),
-            lidar_seed(frame_seed),
-        );
         let objects: Vec<&world::Object> = scene.objects().collect();
         let mut truth = lidar::truth(
             &self.config.lidar,
@@ -205,6 +195,17 @@ impl Simulator {
             (scan, pool_power(&radar.power, &self.native, &self.config.polar), Some(nav))
         };
         let scan_bytes = scan.values().iter().map(|&v| libm::roundf(v * 255.0) as u8).collect();
+        let labels = lidar::label(
+            &self.config.lidar,
+            scene,
+            origin,
+            pose.heading_rad,
+            &self.config.cartesian,
+            &self.cells,
+            &scan,
+            lidar_seed(frame_seed),
+        )
+        .expect("a validated configuration labels its own scans");
         Frame {
             scan,
             scan_bytes,

@@ -33,7 +33,8 @@ pub struct Args {
     band_above: f64,
     /// Which returns are obstacles: paper (the band above) or map (every return at least
     /// --obstacle-min-height above the local ground, up to the band's top: kerbs and
-    /// parked cars occupied, for maps; `src/labels.rs`).
+    /// parked cars occupied, for maps; `src/labels.rs`) or map-silent (map, and free along
+    /// the beams where neither the lidar nor the radar scan saw anything).
     #[arg(long, default_value = "paper")]
     rule: RuleKind,
     /// The map rule's least obstacle height above the ground (m).

@@ -47,8 +47,9 @@ struct DataArgs {
     /// Use the native-resolution Navtech profile (400 x 3768 bins of 0.0438 m).
     #[arg(long)]
     navtech: bool,
-    /// The labels' rule: paper (Table I's) or map (every obstacle above the ground; see
-    /// `label --rule`). Overrides the configuration's `lidar.label_rule`.
+    /// The labels' rule: paper (Table I's), map (every obstacle above the ground) or
+    /// map-silent (map, and free along beams neither sensor saw anything on); see
+    /// `label --rule`. Overrides the configuration's `lidar.label_rule`.
     #[arg(long)]
     label_rule: Option<radar_ism::labels::RuleKind>,
 }

@@ -59,8 +59,9 @@ pub struct Args {
     /// autodiff (burn's, over the tensor path).
     #[arg(long, default_value = "cpu")]
     trainer: Trainer,
-    /// The simulated frames' labels: paper (Table I's rule) or map (every obstacle above the
-    /// ground occupied: a model for maps; `label --rule`).
+    /// The simulated frames' labels: paper (Table I's rule), map (every obstacle above the
+    /// ground occupied: a model for maps) or map-silent (map, and free where neither the lidar
+    /// nor the radar saw anything on a beam); see `label --rule`.
     #[arg(long, default_value = "paper")]
     label_rule: RuleKind,
     /// Simulated validation frames scored after each epoch (more: a steadier choice of the
