@@ -94,7 +94,7 @@ for (const workers of process.env.RADAR_ISM_PKG ? [] : [1, 2]) {
   const r = spawnSync(process.execPath, [path.join(root, 'www', 'cli.mjs'), 'infer', dir, '--out', dest, '--workers', String(workers)], { encoding: 'utf8' });
   if (r.status !== 0) throw new Error(`cli failed: ${r.stderr}`);
   const s = JSON.parse(fs.readFileSync(path.join(dest, 'summary.json'), 'utf8'));
-  out[`cli_${workers}_workers_frames_per_s`] = s.frames_per_s;
-  console.log(`node batch CLI, ${count} scans, ${workers} worker(s): ${s.frames_per_s.toFixed(2)} frames/s (wall, including start-up)`);
+  out[`cli_${workers}_workers_frames_per_s`] = s.run.frames_per_s;
+  console.log(`node batch CLI, ${count} scans, ${workers} worker(s): ${s.run.frames_per_s.toFixed(2)} frames/s (wall, including start-up)`);
 }
 console.log(JSON.stringify(out));

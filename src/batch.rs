@@ -98,13 +98,87 @@ pub fn scans_in_folder<'a>(names: impl IntoIterator<Item = &'a str>) -> Vec<Scan
         .collect()
 }
 
-/// Refuses a stem that cannot name a scan's output folder inside `OUT/` (empty, hidden,
-/// holding a path separator).
+/// A scan's entry, its folder's [`ENTRY_FILE`], as both command lines write it: which scan
+/// file (`scan`) gave which folder (`outputs`), the model's id, each of [`OUTPUT_FILES`]'
+/// length in bytes (`output_bytes`, what a resumed run checks), the `settings` it was inferred
+/// with (what a resumed run compares), and over the cells within the radar's reach (`inside`)
+/// the fractions called occupied and free by map_server's thresholds
+/// ([`crate::mapping::ROS_OCCUPIED_THRESH`], [`crate::mapping::ROS_FREE_THRESH`]) and the mean
+/// gamma.
+#[allow(clippy::too_many_arguments)]
+pub fn entry(
+    scan: &str,
+    stem: &str,
+    model_id: &str,
+    output_bytes: &[usize],
+    settings: serde_json::Value,
+    p: &[f32],
+    gamma: &[f32],
+    inside: &[bool],
+) -> Result<serde_json::Value> {
+    let cells = inside.len();
+    crate::error::ensure_len(
+        "output_bytes",
+        output_bytes.len(),
+        OUTPUT_FILES.len(),
+        "one length per output file",
+    )?;
+    crate::error::ensure_len("p", p.len(), cells, "one value per map cell")?;
+    crate::error::ensure_len("gamma", gamma.len(), cells, "one value per map cell")?;
+    let within: Vec<usize> = (0..cells).filter(|&c| inside[c]).collect();
+    let n = within.len().max(1) as f64;
+    let fraction = |f: &dyn Fn(f32) -> bool| within.iter().filter(|&&c| f(p[c])).count() as f64 / n;
+    let lengths: serde_json::Map<String, serde_json::Value> =
+        OUTPUT_FILES.iter().zip(output_bytes).map(|(f, &b)| (f.to_string(), b.into())).collect();
+    Ok(serde_json::json!({
+        "scan": scan,
+        "outputs": stem,
+        "model": model_id,
+        "output_bytes": lengths,
+        "settings": settings,
+        "occupied_fraction": fraction(&|v| v > crate::mapping::ROS_OCCUPIED_THRESH),
+        "free_fraction": fraction(&|v| v < crate::mapping::ROS_FREE_THRESH),
+        "mean_gamma": within.iter().map(|&c| f64::from(gamma[c])).sum::<f64>() / n,
+    }))
+}
+
+/// A run's `summary.json`, as both command lines write it: the model's id, and the entry
+/// ([`ENTRY_FILE`]) of every scan whose folder the run wrote or found done, sorted by scan (one
+/// order for any listing, worker count or shard split; `radar-ism merge` joins shards' into
+/// this). The Node CLI adds its run's figures beside these (`run`, and `iou` for labelled
+/// scans); a failed scan has no entry, and is named on stderr and by the exit status.
+pub fn summary(model_id: &str, mut entries: Vec<serde_json::Value>) -> serde_json::Value {
+    sort_entries(&mut entries, "scan");
+    serde_json::json!({ "model": model_id, "count": entries.len(), "scans": entries })
+}
+
+/// Sorts summary entries by their field `key` (as JSON text), the one order of a single run
+/// and of a merge.
+pub fn sort_entries(items: &mut [serde_json::Value], key: &str) {
+    items.sort_by_cached_key(|v| v.get(key).map(|k| k.to_string()).unwrap_or_default());
+}
+
+/// What a run writes at the top of `OUT/` itself, beside the scans' folders: no scan's folder
+/// may take these names (compared without case: some file systems ignore it).
+pub const RUN_FILES: [&str; 2] = ["summary.json", "summary.md"];
+
+/// Refuses a stem that cannot name a scan's output folder inside `OUT/`: empty, hidden (a
+/// partial folder's [`PARTIAL_PREFIX`] among them), holding a path separator, or one of the
+/// run's own [`RUN_FILES`].
 pub fn check_output_stem(stem: &str) -> Result<()> {
     if stem.is_empty() || stem.starts_with('.') || stem.contains(['/', '\\', '\0']) {
         return Err(Error::param(
             "scan",
-            "a file name whose stem can name a folder inside --out: rename the file",
+            "a file name whose stem can name a folder inside --out, not empty, hidden or holding a path separator (this one cannot name a folder): rename the file",
+            format!("{stem:?}"),
+        ));
+    }
+    if RUN_FILES.iter().any(|f| stem.eq_ignore_ascii_case(f)) {
+        return Err(Error::param(
+            "scan",
+            format!(
+                "a stem other than the run's own files {RUN_FILES:?} (the run's own {stem} needs that name): rename the file"
+            ),
             format!("{stem:?}"),
         ));
     }
@@ -159,6 +233,31 @@ pub fn occupied(p: f32) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_summary_lists_the_entries_by_scan_whatever_order_they_came_in() {
+        let entry = |scan: &str| serde_json::json!({ "scan": scan, "outputs": scan });
+        let s = summary("deep-ism", vec![entry("b.png"), entry("a.png")]);
+        assert_eq!(s["model"], "deep-ism");
+        assert_eq!(s["count"], 2);
+        assert_eq!(s["scans"][0]["scan"], "a.png");
+        assert_eq!(s["scans"][1]["scan"], "b.png");
+    }
+
+    #[test]
+    fn a_stem_names_a_folder_inside_out_or_is_refused() {
+        for ok in ["scan", "scan.v2", "frame_1"] {
+            assert!(check_output_stem(ok).is_ok(), "{ok}");
+        }
+        for bad in ["", ".", "..", "..scan", ".radar-ism-partial-x", "a/b", "a\\b", "a\0"] {
+            let e = check_output_stem(bad).unwrap_err().to_string();
+            assert!(e.contains("cannot name a folder"), "{bad:?}: {e}");
+        }
+        for run in ["summary.json", "Summary.MD"] {
+            let e = check_output_stem(run).unwrap_err().to_string();
+            assert!(e.contains(&format!("the run's own {run} needs")), "{e}");
+        }
+    }
 
     #[test]
     fn a_folder_lists_one_scan_per_stem_and_never_what_is_written_beside_it() {

@@ -160,11 +160,7 @@ pub fn merge(dir: &Path, name: &str, list: &str, key: &str) -> Result<PathBuf> {
     Ok(path)
 }
 
-/// Sorts summary entries by their field `key` (as JSON text), the one order of a single run
-/// and of a merge.
-pub fn sort_entries(items: &mut [serde_json::Value], key: &str) {
-    items.sort_by_cached_key(|v| v.get(key).map(|k| k.to_string()).unwrap_or_default());
-}
+pub use crate::batch::sort_entries;
 
 #[cfg(test)]
 mod tests {

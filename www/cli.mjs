@@ -191,21 +191,20 @@ function writeFilesAtomic(files) {
   }
 }
 
-const PARTIAL_PREFIX = '.radar-ism-partial-';
-/** What a run writes at the top of --out itself: no scan's output folder may take these names. */
-const RUN_FILES = ['summary.json', 'summary.md'];
+let layout;
+/** The batch layout's names (`batchLayout`: the outputs, the partial folders' prefix), the library's, read once. */
+function batchLayout() {
+  layout ??= loadWasm().batchLayout();
+  return layout;
+}
 
 /**
- * The output folder of a scan stem, or an error when the stem cannot name one inside `outDir`
- * (`''`, `.`, `..`, or anything that resolves elsewhere).
+ * The output folder of a scan stem, or an error when the stem cannot name one inside `outDir`:
+ * the library's rule (`checkOutputStem`: empty, hidden, a path separator, the run's own files),
+ * then the path itself, which must resolve inside `outDir`.
  */
 export function outputFolder(outDir, stem) {
-  if (!stem || /^\.+$/.test(stem) || stem.startsWith(PARTIAL_PREFIX) || /[/\\\0]/.test(stem)) {
-    throw new Error(`the file name gives the output name ${JSON.stringify(stem)}, which cannot name a folder inside --out: rename the file`);
-  }
-  if (RUN_FILES.includes(stem.toLowerCase())) {
-    throw new Error(`the file name gives the output name ${JSON.stringify(stem)}, which the run's own ${stem} needs: rename the file`);
-  }
+  loadWasm().checkOutputStem(stem);
   const dir = path.join(outDir, stem);
   const rel = path.relative(outDir, dir);
   if (!rel || rel === '..' || rel.startsWith(`..${path.sep}`) || path.isAbsolute(rel)) throw new Error(`output ${JSON.stringify(stem)} would land outside --out`);
@@ -226,7 +225,7 @@ function lexists(file) {
 /** Writes a scan's outputs (name -> bytes) as the folder `dir`, all or nothing. */
 function writeSet(dir, files) {
   const parent = path.dirname(dir);
-  const tmp = path.join(parent, `${PARTIAL_PREFIX}${path.basename(dir)}-${process.pid}-${threadId}`);
+  const tmp = path.join(parent, `${batchLayout().partialPrefix}${path.basename(dir)}-${process.pid}-${threadId}`);
   fs.rmSync(tmp, { recursive: true, force: true });
   fs.mkdirSync(tmp);
   const old = `${tmp}.old`;
@@ -375,7 +374,7 @@ async function workerMain() {
   const [AZIMUTHS, RANGE_BINS] = [grids.azimuths, grids.rangeBins];
   grids.free();
   const { model, backend, inDir, outDir, gammaThreshold, rangeResolution } = workerData;
-  const { outputFiles, entryFile } = ism.batchLayout();
+  const { outputFiles, entryFile } = batchLayout();
   const net = await createNet(ism, model, backend);
   const cfar = baselineOptions();
   parentPort.postMessage({ type: 'ready', backend: net.backend, fallbackReason: net.fallbackReason ?? null });
@@ -414,7 +413,7 @@ async function workerMain() {
         gamma = map.gamma;
       }
       const tInfer = performance.now();
-      const result = { type: 'done', file: job.file, ok: true, skipped: Boolean(prior), ms: { decode: tDecode - t0, infer: tInfer - tDecode } };
+      const result = { type: 'done', file: job.file, ok: true, skipped: Boolean(prior), entry: prior, ms: { decode: tDecode - t0, infer: tInfer - tDecode } };
       const transfer = [];
       // Everything that can fail (label files included) comes before anything is written.
       const labelFiles = ['labels', 'observability', 'truth'].map((k) => path.join(inDir, `${job.stem}.${k}.png`));
@@ -439,8 +438,10 @@ async function workerMain() {
           'segmentation.png': ism.encodePngRgba(ism.segmentationImage(p, gamma, gammaThreshold), w, h),
         };
         const files = Object.fromEntries(outputFiles.map((n) => [n, data[n]]));
-        const entry = { scan: job.file, outputs: job.stem, model: model.id, output_bytes: Object.fromEntries(outputFiles.map((n) => [n, data[n].length])), settings };
+        // The library's entry (`scanEntry`), as the native `infer` writes it.
+        const entry = ism.scanEntry({ scan: job.file, outputs: job.stem, model: model.id, outputBytes: outputFiles.map((n) => data[n].length), settings }, p, gamma);
         files[entryFile] = JSON.stringify(entry, null, 2);
+        result.entry = entry;
         writeSet(folder, files);
         map.free();
       }
@@ -647,7 +648,7 @@ async function main() {
   opts.model.sha256 ??= probe.sha256Hex(readInput(opts.model.weights, 'weights'));
   makeOutDir(opts.outDir);
   // Sets a killed run left half-written are dropped.
-  for (const n of fs.readdirSync(opts.outDir)) if (n.startsWith(PARTIAL_PREFIX)) fs.rmSync(path.join(opts.outDir, n), { recursive: true, force: true });
+  for (const n of fs.readdirSync(opts.outDir)) if (n.startsWith(batchLayout().partialPrefix)) fs.rmSync(path.join(opts.outDir, n), { recursive: true, force: true });
   const scans = listScans(opts.inDir);
   if (!scans.length) throw new UsageError(`${opts.inDir} holds no .png or .npy scans`);
   const ism = loadWasm();
@@ -692,22 +693,26 @@ async function main() {
   const failed = results.filter((r) => !r.ok);
   const ok = results.filter((r) => r.ok);
   const row = (method, a, key) => { const [occupied, free, mean] = a[key](); return { method, occupied, free, mean }; };
+  // The library's summary (`batchSummary`: model, count, the scans' entries by scan), as the
+  // native `infer` writes it, and this run's own figures beside it.
   const summary = {
-    model: opts.model.name,
-    backend: backendInfo?.backend ?? null,
-    fallback_reason: backendInfo?.fallbackReason ?? null,
-    workers: nWorkers,
-    scans: scans.length,
-    processed: ok.length,
-    already_done: ok.filter((r) => r.skipped).length,
-    failed: failed.map((r) => ({ file: r.file, error: r.error })),
-    seconds,
-    frames_per_s: ok.length / seconds,
-    mean_infer_ms: ok.some((r) => !r.skipped) ? ok.filter((r) => !r.skipped).reduce((s, r) => s + r.ms.infer, 0) / ok.filter((r) => !r.skipped).length : null,
-    gamma_threshold: opts.gammaThreshold,
-    files: results.sort((a, b) => a.file.localeCompare(b.file)).map(({ file, ok: good, skipped, error, ms }) => ({ file, ok: good, skipped, error, ms })),
+    ...ism.batchSummary(opts.model.id, ok.map((r) => r.entry)),
+    run: {
+      backend: backendInfo?.backend ?? null,
+      fallback_reason: backendInfo?.fallbackReason ?? null,
+      workers: nWorkers,
+      listed: scans.length,
+      processed: ok.length,
+      already_done: ok.filter((r) => r.skipped).length,
+      failed: failed.map((r) => ({ file: r.file, error: r.error })),
+      seconds,
+      frames_per_s: ok.length / seconds,
+      mean_infer_ms: ok.some((r) => !r.skipped) ? ok.filter((r) => !r.skipped).reduce((s, r) => s + r.ms.infer, 0) / ok.filter((r) => !r.skipped).length : null,
+      gamma_threshold: opts.gammaThreshold,
+      files: results.sort((a, b) => a.file.localeCompare(b.file)).map(({ file, ok: good, skipped, error, ms }) => ({ file, ok: good, skipped, error, ms })),
+    },
   };
-  let md = `# Batch inference: ${ok.length} of ${scans.length} scans, model ${opts.model.name} (${summary.backend}), ${nWorkers} worker(s), ${summary.frames_per_s.toFixed(2)} frames/s\n`;
+  let md = `# Batch inference: ${ok.length} of ${scans.length} scans, model ${opts.model.name} (${summary.run.backend}), ${nWorkers} worker(s), ${summary.run.frames_per_s.toFixed(2)} frames/s\n`;
   if (acc.model.frames > 0) {
     const table = (key) => [row(`deep-ism:${opts.model.name}`, acc.model, key), row('cfar-1d-polar', acc.cfar, key)];
     summary.iou = { frames: acc.model.frames, counts: 'summed over the frames, not averaged per frame', observed: table('observed'), truth: table('truth'), occluded: table('occluded') };

@@ -15,9 +15,9 @@ pub fn range_resolution_m(text: &str) -> std::result::Result<f64, String> {
         .ok_or_else(|| format!("expected metres per range bin in (0, {max}], got {text:?}"))
 }
 
-/// `--index`: the shipped models' index. The commands that took it as `--models` before
-/// `--models` meant a list of model ids keep that name as an alias
-/// (`#[command(mut_arg("index", |a| a.alias("models")))]`).
+/// `--index`: the shipped models' index. (`--models` is a list of model ids wherever a command
+/// takes one, never the index: the alias it was of `--index` in `eval`, `infer`, `map` and
+/// `map-eval` is gone.)
 #[derive(clap::Args, Clone, Debug)]
 pub struct IndexArg {
     /// Shipped models index [default: $RADAR_ISM_MODELS, else www/models/index.json in the

@@ -27,18 +27,15 @@ enum Command {
     /// folder under it) into manifest.json / summary.json, as a single run writes them.
     Merge(commands::merge::Args),
     /// Score detectors (and deep models) with the paper's IoU protocol and print Table I.
-    #[command(mut_arg("index", |a| a.alias("models")))]
     Eval(commands::eval::Args),
     /// The Cartesian picture of a Navtech polar PNG (Oxford SDK convention), 8-bit greyscale.
     Cart(commands::cart::Args),
     /// Run the shipped deep ISM on Navtech polar PNGs: per scan OUT/STEM/ with p.npy, gamma.npy,
     /// occupancy.png, uncertainty.png and segmentation.png (the layout the Node CLI writes).
-    #[command(mut_arg("index", |a| a.alias("models")))]
     Infer(commands::infer::Args),
     /// Fuse a folder of Navtech scans into one occupancy grid map with their poses, written as
     /// ROS users load it: map.pgm + map.yaml (map_server), map.json (nav_msgs/OccupancyGrid)
     /// and map.png, into OUT.
-    #[command(mut_arg("index", |a| a.alias("models")))]
     Map(commands::map::Args),
     /// Train the deep ISM on frames generated on the fly (resumes from OUT/checkpoint).
     Train(commands::train::Args),

@@ -67,11 +67,22 @@ fn a_missing_or_corrupt_file_is_named() {
             junk.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
-            // The index's old flag name, kept as an alias of `--index`.
-            "--models",
+            "--index",
             dir.join("none.json").to_str().unwrap(),
         ],
         "none.json",
+    );
+    // `--models` is a list of model ids where a command takes one, never the index's path.
+    fails_with(
+        &[
+            "infer",
+            junk.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--models",
+            dir.join("none.json").to_str().unwrap(),
+        ],
+        "unexpected argument '--models'",
     );
     fails_with(
         &[

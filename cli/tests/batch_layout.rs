@@ -45,6 +45,17 @@ fn infer_writes_a_folder_per_scan_with_the_node_clis_names_and_resumes() {
     for stem in ["1547131046353776", "1547131046606586"] {
         assert_eq!(names(&out.join(stem)), LAYOUT, "{stem}");
     }
+    // The summary the Node CLI writes too (`radar_ism::batch::summary`): the model's id and
+    // each scan's infer.json, by scan.
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    };
+    let summary = read(&out.join("summary.json"));
+    assert_eq!(summary["model"], "deep-ism");
+    assert_eq!(summary["count"], 2);
+    for (k, stem) in ["1547131046353776", "1547131046606586"].iter().enumerate() {
+        assert_eq!(summary["scans"][k], read(&out.join(stem).join("infer.json")), "{stem}");
+    }
     let said = stderr(&infer());
     assert!(said.contains("(2 already done,"), "{said}");
     std::fs::remove_dir_all(&dir).ok();

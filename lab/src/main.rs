@@ -39,7 +39,6 @@ enum Command {
     /// Fuse whole simulated drives into maps (deep ISM, CFAR beam ISM, lidar labels) with the
     /// binary Bayes filter and score them against the town's true occupancy (table, JSON and
     /// pictures in OUT).
-    #[command(mut_arg("index", |a| a.alias("models")))]
     MapEval(commands::map_eval::Args),
     /// Print a model's structure as JSON (levels, channels, kernels, paddings, skips, FLOPs):
     /// what `scripts/onnx_twin.py` builds its twin from.

@@ -35,15 +35,86 @@ pub fn scans_in_folder(
 
 /// The batch layout's names: a scan's `outputFiles` and `entryFile` in `OUT/STEM/`, the
 /// `partialPrefix` of the hidden folder they are written into, a map's `mapFiles`.
-#[wasm_bindgen(js_name = batchLayout, unchecked_return_type = "{ outputFiles: string[]; entryFile: string; partialPrefix: string; mapFiles: string[]; defaultGammaThreshold: number }")]
+#[wasm_bindgen(js_name = batchLayout, unchecked_return_type = "{ outputFiles: string[]; entryFile: string; partialPrefix: string; runFiles: string[]; mapFiles: string[]; defaultGammaThreshold: number }")]
 pub fn batch_layout() -> Result<JsValue, JsError> {
     to_js(&serde_json::json!({
         "outputFiles": batch::OUTPUT_FILES,
         "entryFile": batch::ENTRY_FILE,
         "partialPrefix": batch::PARTIAL_PREFIX,
+        "runFiles": batch::RUN_FILES,
         "mapFiles": batch::MAP_FILES,
         "defaultGammaThreshold": batch::DEFAULT_GAMMA_THRESHOLD,
     }))
+}
+
+/// A run's `summary.json` core ([`batch::summary`]): `{ model, count, scans }`, the entries
+/// (each a scan's `infer.json` object) sorted by scan, as the native `infer` writes it.
+#[wasm_bindgen(js_name = batchSummary, unchecked_return_type = "{ model: string; count: number; scans: object[] }")]
+pub fn batch_summary(model_id: &str, entries: JsValue) -> Result<JsValue, JsError> {
+    let text =
+        js_sys::JSON::stringify(&entries).ok().and_then(|t| t.as_string()).ok_or_else(|| {
+            JsError::new(
+                "entries: expected an array of infer.json objects, got a value JSON cannot write",
+            )
+        })?;
+    let entries: Vec<serde_json::Value> = serde_json::from_str(&text).map_err(|e| {
+        JsError::new(&format!(
+            "entries: expected an array of infer.json objects, got {}: {e}",
+            describe(&entries)
+        ))
+    })?;
+    to_js(&batch::summary(model_id, entries))
+}
+
+/// Refuses a scan's stem that cannot name its output folder `OUT/STEM/`
+/// ([`batch::check_output_stem`]): empty, hidden, holding a path separator, or one of the
+/// run's own files.
+#[wasm_bindgen(js_name = checkOutputStem)]
+pub fn check_output_stem(stem: &str) -> Result<(), JsError> {
+    Ok(batch::check_output_stem(stem)?)
+}
+
+/// What a scan's entry names, as `scanEntry` takes it.
+#[derive(serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, rename_all = "camelCase")]
+struct EntryFields {
+    scan: String,
+    outputs: String,
+    model: String,
+    output_bytes: Vec<usize>,
+    settings: serde_json::Value,
+}
+
+/// A scan's `infer.json` entry ([`batch::entry`]), as the native `infer` writes it: the names
+/// and settings given, each output's length (`outputBytes`, in `batchLayout().outputFiles`'
+/// order), and from the model's `p` and `gamma` (Cartesian, on the shipped models' grid) the
+/// fractions called occupied and free within the radar's reach and the mean gamma.
+#[wasm_bindgen(js_name = scanEntry, unchecked_return_type = "object")]
+pub fn scan_entry(
+    #[wasm_bindgen(
+        unchecked_param_type = "{ scan: string; outputs: string; model: string; outputBytes: number[]; settings: object }"
+    )]
+    fields: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] p: JsValue,
+    #[wasm_bindgen(unchecked_param_type = "Float32Array")] gamma: JsValue,
+) -> Result<JsValue, JsError> {
+    let f: EntryFields = options("entry", &fields)?.ok_or_else(|| {
+        JsError::new(&format!("entry: expected an object, got {}", describe(&fields)))
+    })?;
+    let inside = &super::grids::sampler().inside;
+    let shape = (inside.len(), "one value per cell of the model's Cartesian grid");
+    let (p, gamma) = (floats("p", &p, Some(shape))?, floats("gamma", &gamma, Some(shape))?);
+    let entry = batch::entry(
+        &f.scan,
+        &f.outputs,
+        &f.model,
+        &f.output_bytes,
+        f.settings,
+        &p,
+        &gamma,
+        inside,
+    )?;
+    to_js(&entry)
 }
 
 /// The batch flags, each optional, as `checkBatchOptions` takes them.

@@ -84,10 +84,16 @@ test('batch inference with 2 workers: maps, IoU table, bad files named and skipp
   assert.match(r.stderr, /corrupt\.png: FAILED: .*PNG/);
   assert.match(r.stderr, /wrong\.npy: FAILED: .*shape \(10, 10\): expected \(400, 300\)/);
   const summary = JSON.parse(fs.readFileSync(path.join(out, 'summary.json'), 'utf8'));
-  assert.equal(summary.processed, 3);
-  assert.deepEqual(summary.failed.map((f) => f.file), ['corrupt.png', 'wrong.npy']);
-  assert.equal(summary.workers, 2);
-  assert.equal(summary.backend, 'cpu');
+  // The library's summary, as the native `infer` writes it: the model's id and each written
+  // scan's infer.json, by scan; the run's own figures under `run`.
+  assert.equal(summary.model, 'deep-ism');
+  assert.equal(summary.count, 3);
+  assert.deepEqual(summary.scans.map((e) => e.outputs), ['frame_0', 'frame_1', 'frame_2']);
+  for (const e of summary.scans) assert.deepEqual(e, JSON.parse(fs.readFileSync(path.join(out, e.outputs, 'infer.json'), 'utf8')));
+  assert.equal(summary.run.processed, 3);
+  assert.deepEqual(summary.run.failed.map((f) => f.file), ['corrupt.png', 'wrong.npy']);
+  assert.equal(summary.run.workers, 2);
+  assert.equal(summary.run.backend, 'cpu');
   assert.equal(summary.iou.frames, 2);
   for (const row of [...summary.iou.observed, ...summary.iou.truth, ...summary.iou.occluded]) {
     for (const k of ['occupied', 'free', 'mean']) assert.ok(row[k] >= 0 && row[k] <= 1, `${row.method} ${k} = ${row[k]}`);
@@ -160,15 +166,17 @@ test('hostile file names, a dangling symlink and bad labels: nothing outside --o
   assert.match(r.stderr, /dangling\.png: FAILED: .*ENOENT/);
   assert.match(r.stderr, /badlabels\.png: FAILED: .*observability\[0\] is 7/);
   const summary = JSON.parse(fs.readFileSync(path.join(out, 'summary.json'), 'utf8'));
-  assert.equal(summary.processed, 3, 'the good scans are still processed');
+  assert.equal(summary.run.processed, 3, 'the good scans are still processed');
   assert.deepEqual(fs.readdirSync(parent), ['a']);
   assert.deepEqual(fs.readdirSync(path.join(parent, 'a')), ['out']);
   assert.deepEqual(fs.readdirSync(out).sort(), ['frame_0', 'frame_1', 'frame_2', 'summary.json', 'summary.md']);
   assert.throws(() => outputFolder(out, '..'), /cannot name a folder/);
   assert.throws(() => outputFolder(out, ''), /cannot name a folder/);
   assert.equal(outputFolder(out, 'scan.v2'), path.join(out, 'scan.v2'));
-  // A name that starts with two dots is a name, not a way out; the run's own files are taken.
-  assert.equal(outputFolder(out, '..scan'), path.join(out, '..scan'));
+  // The library's rule, as the native CLI's: hidden names are refused (no folder listing
+  // offers one), and so are the run's own files.
+  assert.throws(() => outputFolder(out, '..scan'), /cannot name a folder/);
+  assert.throws(() => outputFolder(out, '.radar-ism-partial-x'), /cannot name a folder/);
   assert.throws(() => outputFolder(out, 'summary.json'), /the run's own summary.json needs/);
   assert.throws(() => outputFolder(out, 'Summary.MD'), /the run's own Summary.MD needs/);
 });
@@ -383,12 +391,12 @@ test('infer on the Oxford sample: the native layout, and a rerun skips what the 
   const before = fs.readFileSync(path.join(out, '1547131046353776', 'p.npy'));
   r = run(['infer', dir, '--out', out]);
   assert.equal(r.code, 0, r.stderr);
-  assert.equal(JSON.parse(fs.readFileSync(path.join(out, 'summary.json'), 'utf8')).already_done, 2);
+  assert.equal(JSON.parse(fs.readFileSync(path.join(out, 'summary.json'), 'utf8')).run.already_done, 2);
   // Another model, or a map cut short, is inferred again.
   fs.writeFileSync(path.join(out, '1547131046606586', 'p.npy'), before.subarray(0, 100));
   r = run(['infer', dir, '--out', out, '--model', 'deep-ism']);
   assert.equal(r.code, 0, r.stderr);
-  assert.equal(JSON.parse(fs.readFileSync(path.join(out, 'summary.json'), 'utf8')).already_done, 1);
+  assert.equal(JSON.parse(fs.readFileSync(path.join(out, 'summary.json'), 'utf8')).run.already_done, 1);
   assert.deepEqual(fs.readFileSync(path.join(out, '1547131046353776', 'p.npy')), before);
 });
 

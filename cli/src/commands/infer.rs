@@ -152,26 +152,17 @@ fn infer(
                 heat(map.gamma(), radar_ism::render::Colormap::Inferno, 2.0)?,
                 segmentation,
             ];
-            let cells: Vec<usize> = (0..g.len()).filter(|&c| inside[c]).collect();
-            let n = cells.len().max(1) as f64;
-            let frac = |f: &dyn Fn(f32) -> bool| {
-                cells.iter().filter(|&&c| f(map.p()[c])).count() as f64 / n
-            };
-            let output_bytes: serde_json::Map<String, serde_json::Value> = OUTPUT_FILES
-                .iter()
-                .zip(&data)
-                .map(|(n, d)| (n.to_string(), d.len().into()))
-                .collect();
-            let entry = serde_json::json!({
-                "scan": scan.file_name().map(|n| n.to_string_lossy().into_owned()),
-                "outputs": stem,
-                "model": m.id,
-                "output_bytes": output_bytes,
-                "settings": settings,
-                "occupied_fraction": frac(&|p| p > 0.65),
-                "free_fraction": frac(&|p| p < 0.196),
-                "mean_gamma": cells.iter().map(|&c| map.gamma()[c] as f64).sum::<f64>() / n,
-            });
+            let scan_name = scan.file_name().map(|n| n.to_string_lossy().into_owned());
+            let entry = radar_ism::batch::entry(
+                scan_name.as_deref().unwrap_or_default(),
+                &stem,
+                &m.id,
+                &data.iter().map(Vec::len).collect::<Vec<_>>(),
+                settings,
+                map.p(),
+                map.gamma(),
+                &inside,
+            )?;
             // One folder, one rename: a scan is done when its folder is there, and a failure
             // leaves none of its files.
             let entry_json = serde_json::to_string_pretty(&entry).expect("json");
@@ -194,12 +185,7 @@ fn infer(
         bar.inc(1);
     }
     bar.finish();
-    radar_ism::shards::sort_entries(&mut entries, "scan");
-    let summary = serde_json::json!({
-        "model": m.id,
-        "count": entries.len(),
-        "scans": entries,
-    });
+    let summary = radar_ism::batch::summary(&m.id, entries);
     let name = shard.summary_name("summary.json");
     write_atomic(
         &out.join(&name),
