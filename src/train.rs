@@ -1,6 +1,7 @@
 //! Training (native only): Adam at 1e-3 on frames generated on the fly from the training split,
 //! each randomly rotated about the origin (an azimuth shift of the scan with the label maps
 //! rotated to match, as the paper), minimising eq. (final_loss); validation IoU every epoch,
+//! the best validation's weights kept (`best.bpk`, `best.json`) beside the last (`model.bpk`),
 //! checkpoints with resume, progress told to an observer ([`TrainObserver`]: the CLI draws a
 //! bar of it) and a metrics CSV.
 
@@ -496,6 +497,22 @@ pub fn train_observed(
                 free_iou: vf,
                 mean_iou: vm,
             });
+            if vm.is_finite() && (vm > state.best_val_mean_iou || !out.join("best.bpk").exists()) {
+                // The best validation weights so far, beside the last ones `model.bpk` gets:
+                // at batch 4 validation swings by several points between epochs, and the last
+                // was the worst of a 60-minute run (MODEL.md, stage 4 of `map`).
+                let best = serde_json::json!({
+                    "epoch": state.epoch,
+                    "frames_seen": state.frames_seen,
+                    "occupied_iou": vo,
+                    "free_iou": vf,
+                    "mean_iou": vm,
+                });
+                let (weights, record) = (out.join("best.bpk"), out.join("best.json"));
+                let bytes = model.valid().to_bytes()?;
+                let text = serde_json::to_string_pretty(&best).expect("json");
+                crate::files::write_set_atomic(&[(&weights, &bytes), (&record, text.as_bytes())])?;
+            }
             state.best_val_mean_iou = state.best_val_mean_iou.max(vm);
         }
         if window.steps >= 10 || epoch_done || finished {
@@ -669,6 +686,12 @@ mod tests {
         assert!(heard.steps.iter().all(|p| p.frames_per_s > 0.0 && p.loss[0].is_finite()));
         // An epoch every 8 frames (4 steps), and one more at the end.
         assert!(!heard.validations.is_empty());
+        // The best validation's weights are kept beside the last, with when they were.
+        let best: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("best.json")).unwrap()).unwrap();
+        let top = heard.validations.iter().map(|v| v.mean_iou).fold(f64::NEG_INFINITY, f64::max);
+        assert_eq!(best["mean_iou"].as_f64().unwrap(), top);
+        assert!(out.join("best.bpk").exists());
         assert_eq!(heard.validations.last().unwrap().frames_seen, 2 * steps.len() as u64);
         let p = StepProgress {
             step: 7,

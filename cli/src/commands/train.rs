@@ -15,7 +15,8 @@ pub struct Args {
     /// Model variant: fast, large or tiny (a toy for tests).
     #[arg(long, default_value = "fast")]
     variant: String,
-    /// Output folder (weights, config, metrics.csv, checkpoint/).
+    /// Output folder (weights, the best validation's weights best.bpk, config, metrics.csv,
+    /// checkpoint/).
     #[arg(long)]
     out: PathBuf,
     /// Training budget in minutes of wall time (across resumes).
@@ -89,7 +90,11 @@ pub fn run(a: &Args) -> Result<()> {
     let mut bar = TrainBar::new(cfg.minutes * 60.0);
     let w = radar_ism::train::train_observed(&cfg, &a.out, &mut bar)?;
     bar.0.finish();
-    radar_ism::note!("weights written to {}", w.display());
+    radar_ism::note!(
+        "weights written to {} (the best validation's: {}, when in best.json)",
+        w.display(),
+        a.out.join("best.bpk").display()
+    );
     Ok(())
 }
 
