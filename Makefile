@@ -8,7 +8,7 @@ export WASM_BINDGEN_TEST_TIMEOUT ?= 300
 PORT ?= 8080
 WASM_BINDGEN_VERSION := 0.2.130
 
-.PHONY: setup demo test lint npm test-native test-wasm-node test-wasm-browser test-node-cli test-e2e pkg pkg-node pkg-small site
+.PHONY: setup demo test lint fmt-js npm test-native test-wasm-node test-wasm-browser test-node-cli test-e2e pkg pkg-node pkg-small site
 
 setup:
 	@bash scripts/setup.sh $(WASM_BINDGEN_VERSION)
@@ -52,14 +52,21 @@ test: setup lint test-native test-wasm-node test-wasm-browser test-node-cli test
 # (the library, cli/ and lab/) and for wasm32 (the library and its wasm tests without WebGPU: the code behind `feature = "wgpu"` is a handful of
 # lines, compiled by the browser tests, while clippy's own build of burn-wgpu and cubecl for
 # wasm32 took 13 of a cold CI run's minutes, 2026-12-23).
-# Then the API docs with warnings as errors (broken links, bad examples), and ESLint (pinned in
-# package-lock.json, eslint.config.js) over the demo, the Node CLI, the JS tests and benchmarks.
+# Then the API docs with warnings as errors (broken links, bad examples), and Prettier
+# (.prettierrc.json) and ESLint (eslint.config.js), both pinned in package-lock.json, over the
+# demo, the Node CLI, the JS tests and benchmarks (`make fmt-js` rewrites them in place).
 lint: node_modules/.package-lock.json
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets -- -D warnings
 	cargo clippy --target wasm32-unknown-unknown --lib --tests -- -D warnings
 	RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --workspace
+	node_modules/.bin/prettier --check $(JS_SOURCES)
 	node_modules/.bin/eslint www tests/node tests/e2e benches eslint.config.js
+
+JS_SOURCES = 'www/**/*.{js,mjs}' 'tests/{node,e2e}/**/*.mjs' 'benches/*.mjs' eslint.config.js
+
+fmt-js: node_modules/.package-lock.json
+	node_modules/.bin/prettier --write $(JS_SOURCES)
 
 # The library's tests and those of the two command lines (cli/tests/, lab/tests/).
 test-native:

@@ -4,7 +4,9 @@ import js from '@eslint/js';
 import globals from 'globals';
 
 export default [
-  { ignores: ['pkg*/**', 'www/pkg*/**', 'npm/**', 'dist/**', 'node_modules/**', 'target/**', 'tests/e2e/artifacts/**'] },
+  {
+    ignores: ['pkg*/**', 'www/pkg*/**', 'npm/**', 'dist/**', 'node_modules/**', 'target/**', 'tests/e2e/artifacts/**'],
+  },
   js.configs.recommended,
   {
     files: ['**/*.js', '**/*.mjs'],

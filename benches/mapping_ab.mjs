@@ -30,7 +30,10 @@ for (let round = 0; round < 3; round++) {
     for (const hitP of [null, 0.65]) {
       const m = new ism.Mapper({ width: 1200, height: 1200, originM: [-180, -180], ...(hitP ? { hitP } : {}) });
       let k = 0;
-      const ms = median(() => { k += 1; m.update(p, { x: 0.1 * k, y: 0, yaw: 0.37 }); }, 41);
+      const ms = median(() => {
+        k += 1;
+        m.update(p, { x: 0.1 * k, y: 0, yaw: 0.37 });
+      }, 41);
       m.free();
       (res[`${dir} ${hitP ? 'hits win' : 'plain'}`] ??= []).push(Number(ms.toFixed(2)));
     }

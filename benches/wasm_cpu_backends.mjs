@@ -25,7 +25,11 @@ const candidates = [];
 for (const dir of dirs) {
   const ism = require(path.join(dir, 'radar_ism.js'));
   for (const backend of ['cpu', 'cpu-ndarray']) {
-    candidates.push({ name: `${path.basename(dir)} ${backend === 'cpu' ? 'flex' : 'ndarray'}`, net: await ism.Ism.create(weights, { backend, config }), times: [] });
+    candidates.push({
+      name: `${path.basename(dir)} ${backend === 'cpu' ? 'flex' : 'ndarray'}`,
+      net: await ism.Ism.create(weights, { backend, config }),
+      times: [],
+    });
   }
 }
 const scan = new (require(path.join(dirs[0], 'radar_ism.js')).Drive)(7, {}).frame(3).scan;
@@ -39,4 +43,7 @@ for (let r = 0; r <= rounds; r++) {
 }
 const base = candidates[0];
 const median = (t) => [...t].sort((a, b) => a - b)[Math.floor(t.length / 2)];
-for (const c of candidates) console.log(`${c.name}: median ${median(c.times).toFixed(1)} ms per frame (${(median(base.times) / median(c.times)).toFixed(2)}x the speed of ${base.name})`);
+for (const c of candidates)
+  console.log(
+    `${c.name}: median ${median(c.times).toFixed(1)} ms per frame (${(median(base.times) / median(c.times)).toFixed(2)}x the speed of ${base.name})`,
+  );

@@ -40,10 +40,21 @@ function gammaParam() {
 }
 const state = {
   // A first-time visitor sees the stream at once; a share link of a paused frame says play=0.
-  seed: intParam('seed', 7, 0, 4294967295), frame: intParam('frame', 0, 0, 99999), playing: params.get('play') !== '0',
-  speed: choiceParam('speed', 1, [0.5, 1, 2]), gamma: gammaParam(), model: params.get('model') || null, sensor: sensorParam(),
-  artefacts: Object.fromEntries(['speckle', 'saturation', 'phaseNoise', 'ghosts', 'secondReturns'].map((k) => [k, params.get(k) !== '0'])),
-  busy: false, last: null, frames: 0, started: performance.now(), notices: [],
+  seed: intParam('seed', 7, 0, 4294967295),
+  frame: intParam('frame', 0, 0, 99999),
+  playing: params.get('play') !== '0',
+  speed: choiceParam('speed', 1, [0.5, 1, 2]),
+  gamma: gammaParam(),
+  model: params.get('model') || null,
+  sensor: sensorParam(),
+  artefacts: Object.fromEntries(
+    ['speckle', 'saturation', 'phaseNoise', 'ghosts', 'secondReturns'].map((k) => [k, params.get(k) !== '0']),
+  ),
+  busy: false,
+  last: null,
+  frames: 0,
+  started: performance.now(),
+  notices: [],
   map: { frames: 0, known: 0, source: 'deep' },
 };
 window.radarIsm = state; // for the end-to-end test and the curious
@@ -100,18 +111,29 @@ function showFrame(f) {
   else {
     // A dropped real scan has no lidar: say so instead of leaving the last frame's labels.
     const g = $('c-labels').getContext('2d');
-    g.fillStyle = PANEL; g.fillRect(0, 0, w, h);
-    g.fillStyle = '#8a8f98'; g.font = '28px system-ui, sans-serif'; g.textAlign = 'center';
+    g.fillStyle = PANEL;
+    g.fillRect(0, 0, w, h);
+    g.fillStyle = '#8a8f98';
+    g.font = '28px system-ui, sans-serif';
+    g.textAlign = 'center';
     g.fillText('no lidar labels for this scan', w / 2, h / 2);
   }
   draw('c-cfar', f.cfar, w, h);
-  if (f.p) { draw('c-p', f.p, w, h); draw('c-gamma', f.gamma, w, h); redrawSegmentation(); }
+  if (f.p) {
+    draw('c-p', f.p, w, h);
+    draw('c-gamma', f.gamma, w, h);
+    redrawSegmentation();
+  }
   if (f.pose) fuseIntoMap(f);
   const body = $('iou').tBodies[0];
   body.replaceChildren();
   const row = (cells, span) => {
     const tr = body.insertRow();
-    for (const c of cells) { const td = tr.insertCell(); td.textContent = c; if (span) td.colSpan = span; }
+    for (const c of cells) {
+      const td = tr.insertCell();
+      td.textContent = c;
+      if (span) td.colSpan = span;
+    }
   };
   const fmt = (v) => (v === undefined ? '–' : v.toFixed(3));
   if (f.iouCfar) row(['CFAR', ...f.iouCfar.slice(0, 3).map(fmt)]);
@@ -122,7 +144,8 @@ function showFrame(f) {
   const now = performance.now();
   state.recent = [...(state.recent ?? []), now].slice(-9);
   const fps = state.recent.length > 1 ? (state.recent.length - 1) / ((now - state.recent[0]) / 1000) : 0;
-  $('timing').textContent = `frame ${f.index >= 0 ? f.index : '–'} · model ${f.timings.model ? f.timings.model.toFixed(0) + ' ms' : 'n/a'} · CFAR ${f.timings.cfar.toFixed(0)} ms · ${fps.toFixed(1)} frames/s`;
+  $('timing').textContent =
+    `frame ${f.index >= 0 ? f.index : '–'} · model ${f.timings.model ? f.timings.model.toFixed(0) + ' ms' : 'n/a'} · CFAR ${f.timings.cfar.toFixed(0)} ms · ${fps.toFixed(1)} frames/s`;
 }
 
 // ---- The map of the drive: the library's Mapper (the binary Bayes filter, as natively) on
@@ -140,8 +163,10 @@ function resetMap() {
   mapTrail = [];
   mapLastIndex = -1;
   state.map = { frames: 0, known: 0, source: state.map.source };
-  const c = $('c-map'), g = c.getContext('2d');
-  g.fillStyle = PANEL; g.fillRect(0, 0, c.width, c.height);
+  const c = $('c-map'),
+    g = c.getContext('2d');
+  g.fillStyle = PANEL;
+  g.fillRect(0, 0, c.width, c.height);
   $('map-stats').textContent = 'no frame fused yet';
 }
 // The deep ISM's cells whose gamma is near the prior's 1 carry no evidence (the paper's
@@ -156,7 +181,14 @@ function fuseIntoMap(f) {
   if (deep ? !f.pValues : !f.beamP) return;
   const [w, h] = f.size.map;
   const values = deep
-    ? { probability: f.pValues, mu: f.muValues, gamma: f.gammaValues, width: w, height: h, resolution: f.size.cellSizeM }
+    ? {
+        probability: f.pValues,
+        mu: f.muValues,
+        gamma: f.gammaValues,
+        width: w,
+        height: h,
+        resolution: f.size.cellSizeM,
+      }
     : f.beamP;
   // Going back in the drive starts a new map: the filter assumes each frame is new evidence.
   // Real scans (index -1) carry their place in their drive instead.
@@ -168,8 +200,19 @@ function fuseIntoMap(f) {
     mapOrigin = [x - (MAP_SIDE / 2) * cell, y - (MAP_SIDE / 2) * cell];
     // The deep model's own fusion where index.json gives one (`map_fusion`, chosen by
     // `radar-ism-lab map-eval`), else the cut and hits win above.
-    const fusion = deep ? (modelMapFusion ? { fusion: modelMapFusion } : { hitP: MAP_HIT_P, gammaMax: MAP_GAMMA_MAX }) : { hitP: MAP_HIT_P };
-    mapper = new ism.Mapper({ width: MAP_SIDE, height: MAP_SIDE, cellSizeM: cell, originM: mapOrigin, maxRangeM: f.size.maxRangeM, ...fusion });
+    const fusion = deep
+      ? modelMapFusion
+        ? { fusion: modelMapFusion }
+        : { hitP: MAP_HIT_P, gammaMax: MAP_GAMMA_MAX }
+      : { hitP: MAP_HIT_P };
+    mapper = new ism.Mapper({
+      width: MAP_SIDE,
+      height: MAP_SIDE,
+      cellSizeM: cell,
+      originM: mapOrigin,
+      maxRangeM: f.size.maxRangeM,
+      ...fusion,
+    });
   }
   // The window follows the car: when the radar's reach would cross its edge, it is slid (by
   // whole cells, keeping what it shares with the old one) to centre on the car.
@@ -191,14 +234,19 @@ function fuseIntoMap(f) {
   draw('c-map', new Uint8ClampedArray(mapper.rgba().buffer), MAP_SIDE, MAP_SIDE);
   const g = $('c-map').getContext('2d');
   g.fillStyle = 'rgb(230,60,50)';
-  for (const [px, py] of mapTrail) g.fillRect((px - mapOrigin[0]) / cell - 2, MAP_SIDE - (py - mapOrigin[1]) / cell - 2, 4, 4);
+  for (const [px, py] of mapTrail)
+    g.fillRect((px - mapOrigin[0]) / cell - 2, MAP_SIDE - (py - mapOrigin[1]) / cell - 2, 4, 4);
   const l = mapper.logOdds();
   let known = 0;
   for (let i = 0; i < l.length; i++) if (l[i] !== 0) known += 1;
   state.map = { frames: mapper.frames, known, source: state.map.source, recentred: state.map.recentred ?? 0 };
-  $('map-stats').textContent = `${mapper.frames} frames fused · ${(known * cell * cell / 1e4).toFixed(2)} ha observed`;
+  $('map-stats').textContent =
+    `${mapper.frames} frames fused · ${((known * cell * cell) / 1e4).toFixed(2)} ha observed`;
 }
-$('map-source').onchange = () => { state.map.source = $('map-source').value; resetMap(); };
+$('map-source').onchange = () => {
+  state.map.source = $('map-source').value;
+  resetMap();
+};
 $('map-reset').onclick = () => resetMap();
 // The fused map as robotics users load it: the map_server pair (what `map_saver` writes) and
 // the OccupancyGrid message as JSON, made by the library (`Mapper.toMapServer` /
@@ -211,13 +259,19 @@ function save(name, bytes, type) {
   setTimeout(() => URL.revokeObjectURL(a.href), 1000);
 }
 $('map-ros').onclick = () => {
-  if (!mapper) { notice('map: no frame fused yet'); return; }
+  if (!mapper) {
+    notice('map: no frame fused yet');
+    return;
+  }
   const { pgm, yaml } = mapper.toMapServer('map.pgm');
   save('map.pgm', pgm, 'image/x-portable-graymap');
   save('map.yaml', yaml, 'text/yaml');
 };
 $('map-grid').onclick = () => {
-  if (!mapper) { notice('map: no frame fused yet'); return; }
+  if (!mapper) {
+    notice('map: no frame fused yet');
+    return;
+  }
   save('occupancy_grid.json', JSON.stringify(mapper.toOccupancyGrid('map')), 'application/json');
 };
 
@@ -252,19 +306,28 @@ function onWorkerMessage(w, m) {
     return;
   }
   // Its module is loaded: give it the drive (the model is loading meanwhile).
-  if (m.status === 'ready') w.postMessage({ type: 'drive', seed: state.seed, artefacts: state.artefacts, sensor: state.sensor });
+  if (m.status === 'ready')
+    w.postMessage({ type: 'drive', seed: state.seed, artefacts: state.artefacts, sensor: state.sensor });
   if (w.id !== 0 && (m.status === 'progress' || m.status === 'model')) {
-    if (m.status === 'model') { w.ready = true; if (pending) requestFrame(); }
+    if (m.status === 'model') {
+      w.ready = true;
+      if (pending) requestFrame();
+    }
     return; // worker 0 speaks for the model and the badge
   }
   if (m.status === 'progress') progress(0.3 + 0.7 * m.fraction, `loading ${m.what}…`);
-  if (m.status === 'ready') { progress(0.3, 'module ready, loading the model…'); }
+  if (m.status === 'ready') {
+    progress(0.3, 'module ready, loading the model…');
+  }
   if (m.status === 'model') {
     w.ready = true;
     progress(1, '');
     const b = $('backend');
     if (m.info) {
-      if (JSON.stringify(m.info.mapFusion ?? null) !== JSON.stringify(modelMapFusion)) { modelMapFusion = m.info.mapFusion ?? null; resetMap(); }
+      if (JSON.stringify(m.info.mapFusion ?? null) !== JSON.stringify(modelMapFusion)) {
+        modelMapFusion = m.info.mapFusion ?? null;
+        resetMap();
+      }
       b.textContent = m.info.backend === 'webgpu' ? 'WebGPU' : 'CPU';
       b.className = `badge ${m.info.backend === 'webgpu' ? '' : 'cpu'}`;
       b.title = m.info.fallbackReason ? `fell back to the CPU: ${m.info.fallbackReason}` : 'running on WebGPU';
@@ -275,7 +338,9 @@ function onWorkerMessage(w, m) {
       if (m.info.warning) notice(m.info.warning);
     } else {
       // No model: the scans, CFAR and labels still stream; the page says why.
-      b.textContent = 'no model'; b.className = 'badge cpu'; b.title = m.reason || '';
+      b.textContent = 'no model';
+      b.className = 'badge cpu';
+      b.title = m.reason || '';
       notice(`the model did not load: ${m.reason || 'unknown error'}`);
     }
     requestFrame();
@@ -285,8 +350,13 @@ function onWorkerMessage(w, m) {
     state.busy = workers.every((x) => x.busy);
     w.memory = m.frame.memory;
     // The memory of every worker together, so that growth in any of them shows.
-    const sum = (k) => (workers.every((x) => x.memory && x.memory[k] !== null) ? workers.reduce((a, x) => a + x.memory[k], 0) : null);
-    m.frame.memory = { wasmBytes: sum('wasmBytes'), jsHeapBytes: sum('jsHeapBytes'), perWorker: workers.map((x) => x.memory) };
+    const sum = (k) =>
+      workers.every((x) => x.memory && x.memory[k] !== null) ? workers.reduce((a, x) => a + x.memory[k], 0) : null;
+    m.frame.memory = {
+      wasmBytes: sum('wasmBytes'),
+      jsHeapBytes: sum('jsHeapBytes'),
+      perWorker: workers.map((x) => x.memory),
+    };
     const current = m.frame.seek === seekId;
     if (current && (m.frame.index === -1 || m.frame.index > shownIndex)) {
       if (m.frame.index >= 0) shownIndex = m.frame.index;
@@ -317,7 +387,10 @@ function requestFrame() {
 
 function sendFrame(index) {
   const w = idleWorker();
-  if (!w) { pending = true; return false; }
+  if (!w) {
+    pending = true;
+    return false;
+  }
   pending = false;
   w.busy = true;
   state.busy = workers.every((x) => x.busy);
@@ -357,28 +430,73 @@ function advance() {
 }
 
 $('play').onclick = () => setPlaying(!state.playing);
-$('step').onclick = () => { state.frame += 1; requestFrame(); };
+$('step').onclick = () => {
+  state.frame += 1;
+  requestFrame();
+};
 $('seed').value = state.seed;
-$('seed').onchange = () => { state.seed = Number($('seed').value) >>> 0; state.frame = 0; newDrive(); requestFrame(); };
-$('frame').onchange = () => { state.frame = Math.max(0, Number($('frame').value) | 0); requestFrame(); };
+$('seed').onchange = () => {
+  state.seed = Number($('seed').value) >>> 0;
+  state.frame = 0;
+  newDrive();
+  requestFrame();
+};
+$('frame').onchange = () => {
+  state.frame = Math.max(0, Number($('frame').value) | 0);
+  requestFrame();
+};
 $('sensor').value = state.sensor;
-$('sensor').onchange = () => { state.sensor = $('sensor').value; state.frame = 0; newDrive(); requestFrame(); };
+$('sensor').onchange = () => {
+  state.sensor = $('sensor').value;
+  state.frame = 0;
+  newDrive();
+  requestFrame();
+};
 $('speed').value = String(state.speed);
-$('speed').onchange = () => { state.speed = Number($('speed').value); setPlaying(state.playing); };
+$('speed').onchange = () => {
+  state.speed = Number($('speed').value);
+  setPlaying(state.playing);
+};
 for (const k of Object.keys(state.artefacts)) {
   $(k).checked = state.artefacts[k];
-  $(k).onchange = () => { state.artefacts[k] = $(k).checked; newDrive(); requestFrame(); };
+  $(k).onchange = () => {
+    state.artefacts[k] = $(k).checked;
+    newDrive();
+    requestFrame();
+  };
 }
-$('model').onchange = () => { resetMap(); workers.forEach((w) => { w.ready = false; }); broadcast({ type: 'model', name: $('model').value }); };
+$('model').onchange = () => {
+  resetMap();
+  workers.forEach((w) => {
+    w.ready = false;
+  });
+  broadcast({ type: 'model', name: $('model').value });
+};
 $('gamma').value = state.gamma;
 $('gamma-value').textContent = state.gamma.toFixed(2);
-$('gamma').oninput = () => { state.gamma = Number($('gamma').value); $('gamma-value').textContent = state.gamma.toFixed(2); redrawSegmentation(); };
+$('gamma').oninput = () => {
+  state.gamma = Number($('gamma').value);
+  $('gamma-value').textContent = state.gamma.toFixed(2);
+  redrawSegmentation();
+};
 $('share').onclick = async () => {
-  const p = new URLSearchParams({ seed: state.seed, frame: state.last && state.last.index >= 0 ? state.last.index : state.frame, gamma: state.gamma, speed: state.speed, model: $('model').value || '', play: state.playing ? '1' : '0' });
+  const p = new URLSearchParams({
+    seed: state.seed,
+    frame: state.last && state.last.index >= 0 ? state.last.index : state.frame,
+    gamma: state.gamma,
+    speed: state.speed,
+    model: $('model').value || '',
+    play: state.playing ? '1' : '0',
+  });
   for (const [k, v] of Object.entries(state.artefacts)) if (!v) p.set(k, '0');
   if (state.sensor) p.set('sensor', state.sensor);
   location.hash = p.toString();
-  try { await navigator.clipboard.writeText(location.href); $('share').textContent = 'link copied'; } catch { $('share').textContent = 'link in the address bar'; }
+  try {
+    await navigator.clipboard.writeText(location.href);
+    $('share').textContent = 'link copied';
+  } catch {
+    $('share').textContent = 'link in the address bar';
+  }
 };
 
 // Hover read-out.
@@ -391,22 +509,31 @@ for (const id of ['c-cart', 'c-labels', 'c-p', 'c-gamma', 'c-seg', 'c-cfar']) {
     const col = Math.floor(((e.clientX - r.left) / r.width) * w);
     const row = Math.floor(((e.clientY - r.top) / r.height) * h);
     // Forward is up, right is right (the map's convention, `geometry::CartesianGrid`).
-    const x = ((h - 1) / 2 - row) * f.size.cellSizeM, y = (col - (w - 1) / 2) * f.size.cellSizeM;
+    const x = ((h - 1) / 2 - row) * f.size.cellSizeM,
+      y = (col - (w - 1) / 2) * f.size.cellSizeM;
     const range = Math.hypot(x, y);
     const az = ((Math.atan2(y, x) * 180) / Math.PI + 360) % 360;
     const i = row * w + col;
-    const lab = f.obsValues ? ['unobserved', f.labelValues[i] ? 'occupied' : 'free', 'partially observed'][f.obsValues[i]] : 'no label';
-    const model = f.pValues ? ` · p ${f.pValues[i].toFixed(3)} · μ ${f.muValues[i].toFixed(2)} · γ ${f.gammaValues[i].toFixed(2)}` : '';
+    const lab = f.obsValues
+      ? ['unobserved', f.labelValues[i] ? 'occupied' : 'free', 'partially observed'][f.obsValues[i]]
+      : 'no label';
+    const model = f.pValues
+      ? ` · p ${f.pValues[i].toFixed(3)} · μ ${f.muValues[i].toFixed(2)} · γ ${f.gammaValues[i].toFixed(2)}`
+      : '';
     $('hover').textContent = `range ${range.toFixed(1)} m · azimuth ${az.toFixed(1)}°${model} · label ${lab}`;
   });
 }
 
 // Drop a Navtech PNG.
 const drop = $('drop');
-drop.ondragover = (e) => { e.preventDefault(); drop.classList.add('over'); };
+drop.ondragover = (e) => {
+  e.preventDefault();
+  drop.classList.add('over');
+};
 drop.ondragleave = () => drop.classList.remove('over');
 drop.ondrop = async (e) => {
-  e.preventDefault(); drop.classList.remove('over');
+  e.preventDefault();
+  drop.classList.remove('over');
   const file = e.dataTransfer.files[0];
   if (!file) return;
   setPlaying(false);
@@ -417,7 +544,10 @@ function pngToWorker(bytes, name, pose = null, driveIndex = -1) {
   workers[0].busy = true;
   workers[0].postMessage({ type: 'png', bytes, name, seek: seekId, pose, driveIndex });
 }
-window.radarIsmDropPng = (bytes, name) => { setPlaying(false); pngToWorker(bytes, name); };
+window.radarIsmDropPng = (bytes, name) => {
+  setPlaying(false);
+  pngToWorker(bytes, name);
+};
 
 // Real Oxford scans shipped with the demo (their own licence, shown beside the chooser).
 const REAL = 'samples/oxford-radar-robotcar/';
@@ -477,7 +607,13 @@ $('real-drive').onclick = async () => {
       const asked = performance.now();
       await new Promise((resolve, reject) => {
         const t = setInterval(() => {
-          if (state.frames > shown) { clearInterval(t); resolve(); } else if (performance.now() - asked > 30_000) { clearInterval(t); reject(new Error(`${s.name}.png was not drawn within 30 s`)); }
+          if (state.frames > shown) {
+            clearInterval(t);
+            resolve();
+          } else if (performance.now() - asked > 30_000) {
+            clearInterval(t);
+            reject(new Error(`${s.name}.png was not drawn within 30 s`));
+          }
         }, 50);
       });
     }
@@ -487,7 +623,7 @@ $('real-drive').onclick = async () => {
 };
 $('real-next').onclick = () => {
   const sel = $('real-scan');
-  sel.selectedIndex = sel.selectedIndex % (sel.options.length - 1) + 1;
+  sel.selectedIndex = (sel.selectedIndex % (sel.options.length - 1)) + 1;
   showReal(sel.value);
 };
 loadRealList();
@@ -496,34 +632,54 @@ loadRealList();
 const MUS = [-1, -0.3, 0.01, 0.3, 1];
 const COLOURS = ['#d9b310', '#888', '#7b3fa0', '#2a6fd6', '#d23c3c'];
 function teach() {
-  const mu = Number($('t-mu').value), gamma = Number($('t-gamma').value), L = 10 ** Number($('t-l').value);
-  $('t-mu-v').textContent = mu.toFixed(2); $('t-gamma-v').textContent = gamma.toFixed(2); $('t-l-v').textContent = $('t-l').value;
+  const mu = Number($('t-mu').value),
+    gamma = Number($('t-gamma').value),
+    L = 10 ** Number($('t-l').value);
+  $('t-mu-v').textContent = mu.toFixed(2);
+  $('t-gamma-v').textContent = gamma.toFixed(2);
+  $('t-l-v').textContent = $('t-l').value;
   const a = ism.probitAnalytic(Float32Array.of(mu), Float32Array.of(gamma))[0];
   const q = ism.probitQuadrature(mu, gamma);
   const mc = ism.probitMonteCarlo(mu, gamma, L, 1);
-  $('t-a').textContent = a.toFixed(4); $('t-mc').textContent = mc.toFixed(4); $('t-q').textContent = q.toFixed(4);
+  $('t-a').textContent = a.toFixed(4);
+  $('t-mc').textContent = mc.toFixed(4);
+  $('t-q').textContent = q.toFixed(4);
   window.radarIsmTeach = { mu, gamma, L, analytic: a, monteCarlo: mc, quadrature: q };
-  const c = $('c-teach'), g = c.getContext('2d');
+  const c = $('c-teach'),
+    g = c.getContext('2d');
   g.clearRect(0, 0, c.width, c.height);
-  const X = (v) => 40 + (v / 10) * (c.width - 60), Y = (p) => c.height - 30 - ((p - 0.2) / 0.6) * (c.height - 50);
-  g.strokeStyle = '#999'; g.beginPath(); g.moveTo(40, 10); g.lineTo(40, c.height - 30); g.lineTo(c.width - 20, c.height - 30); g.stroke();
-  g.fillStyle = '#333'; g.font = '11px sans-serif';
+  const X = (v) => 40 + (v / 10) * (c.width - 60),
+    Y = (p) => c.height - 30 - ((p - 0.2) / 0.6) * (c.height - 50);
+  g.strokeStyle = '#999';
+  g.beginPath();
+  g.moveTo(40, 10);
+  g.lineTo(40, c.height - 30);
+  g.lineTo(c.width - 20, c.height - 30);
+  g.stroke();
+  g.fillStyle = '#333';
+  g.font = '11px sans-serif';
   for (const p of [0.3, 0.5, 0.7]) g.fillText(p.toFixed(1), 12, Y(p) + 4);
   for (const v of [0, 2, 4, 6, 8, 10]) g.fillText(String(v), X(v) - 3, c.height - 14);
   g.fillText('γ', c.width - 14, c.height - 34);
   MUS.forEach((m, k) => {
     const gs = Float32Array.from({ length: 101 }, (_, i) => i / 10);
     const ps = ism.probitAnalytic(new Float32Array(101).fill(m), gs);
-    g.strokeStyle = COLOURS[k]; g.beginPath();
+    g.strokeStyle = COLOURS[k];
+    g.beginPath();
     gs.forEach((gv, i) => (i ? g.lineTo(X(gv), Y(ps[i])) : g.moveTo(X(gv), Y(ps[i]))));
     g.stroke();
     g.fillStyle = COLOURS[k];
     for (let i = 0; i <= 10; i++) {
       const p = ism.probitMonteCarlo(m, i, Math.min(L, 100000), 10 + i);
-      g.beginPath(); g.arc(X(i), Y(p), 3, 0, 2 * Math.PI); g.fill();
+      g.beginPath();
+      g.arc(X(i), Y(p), 3, 0, 2 * Math.PI);
+      g.fill();
     }
   });
-  g.strokeStyle = '#000'; g.beginPath(); g.arc(X(gamma), Y(a), 5, 0, 2 * Math.PI); g.stroke();
+  g.strokeStyle = '#000';
+  g.beginPath();
+  g.arc(X(gamma), Y(a), 5, 0, 2 * Math.PI);
+  g.stroke();
 }
 
 (async () => {
@@ -545,12 +701,16 @@ function teach() {
     const tuned = await (await fetch('models/baselines.json')).json();
     const d = tuned.detectors.find((x) => x.method === 'cfar-1d-polar');
     if (d) baselines = d;
-  } catch { /* the defaults above */ }
+  } catch {
+    /* the defaults above */
+  }
   // The CFAR beam ISM's p_occ / p_free, as `radar-ism-lab map-eval` tuned them.
   let beamModel = null;
   try {
     beamModel = (await (await fetch('models/beam-model.json')).json()).beam_model ?? null;
-  } catch { notice('models/beam-model.json could not be read: the map panel offers the deep ISM only'); }
+  } catch {
+    notice('models/beam-model.json could not be read: the map panel offers the deep ISM only');
+  }
   resetMap();
   broadcast({ type: 'init', baselines, beamModel, model: state.model });
   setPlaying(state.playing);

@@ -38,9 +38,20 @@ import { parseArgs } from 'node:util';
 import { Worker, isMainThread, parentPort, workerData, threadId } from 'node:worker_threads';
 import { createRequire } from 'node:module';
 import { fileURLToPath } from 'node:url';
-import crypto from 'node:crypto';
 import fs from 'node:fs';
 import path from 'node:path';
+import {
+  fileKind,
+  lexists,
+  npyBytes,
+  readInput,
+  readNpy,
+  readText,
+  writeAtomic,
+  writeFilesAtomic,
+} from './cli/files.mjs';
+
+export { npyBytes, readNpy };
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const WORKER_ROLE = 'radar-ism-cli-worker';
@@ -69,126 +80,11 @@ options:
 
 class UsageError extends Error {}
 
-
 function loadWasm() {
   const require = createRequire(import.meta.url);
   const pkg = path.join(here, '..', 'pkg-node', 'radar_ism.js');
   if (!fs.existsSync(pkg)) throw new UsageError(`${pkg} is missing: build it with \`make pkg\``);
   return require(pkg);
-}
-
-// Input caps, checked on the file's size before a byte is read: a scan is some MB and the
-// library refuses much less than these anyway, but only after the whole file sits in memory
-// (a sparse 1.5 GB "scan" cost 3.2 GB).
-const MiB = 2 ** 20;
-const CAP = {
-  scan: { bytes: 64 * MiB, what: 'a scan or label image' },
-  weights: { bytes: 256 * MiB, what: 'a weights file' },
-  text: { bytes: 64 * MiB, what: 'a JSON or CSV file' },
-};
-
-/**
- * The bytes of the regular file `file`, refused unread when it is anything else (a FIFO would
- * hang the run, /dev/zero never ends) or larger than the cap of its `kind` (a key of CAP).
- * A plain Uint8Array, not a Buffer: a Buffer's `slice` is a view, which `readNpy` must not get.
- */
-function readInput(file, kind) {
-  const cap = CAP[kind];
-  // Non-blocking, so that opening a FIFO returns at once and fstat can refuse it.
-  const fd = fs.openSync(file, fs.constants.O_RDONLY | (fs.constants.O_NONBLOCK ?? 0));
-  try {
-    const st = fs.fstatSync(fd);
-    if (!st.isFile()) throw new Error(`${file} is not a regular file (${fileKind(st)})`);
-    if (st.size > cap.bytes) throw new Error(`${file} is ${st.size} bytes (${(st.size / MiB).toFixed(1)} MiB): ${cap.what} may be at most ${cap.bytes / MiB} MiB`);
-    const bytes = new Uint8Array(st.size);
-    let n = 0;
-    for (let got; n < bytes.length && (got = fs.readSync(fd, bytes, n, bytes.length - n, n)) > 0;) n += got;
-    return n === bytes.length ? bytes : bytes.subarray(0, n);
-  } finally {
-    fs.closeSync(fd);
-  }
-}
-
-/** `readInput` of a JSON or CSV file, as text. */
-function readText(file) {
-  const bytes = readInput(file, 'text');
-  return Buffer.from(bytes.buffer, bytes.byteOffset, bytes.byteLength).toString('utf8');
-}
-
-function fileKind(st) {
-  if (st.isDirectory()) return 'a folder';
-  if (st.isSymbolicLink()) return 'a symbolic link';
-  if (st.isFIFO()) return 'a FIFO';
-  if (st.isSocket()) return 'a socket';
-  if (st.isCharacterDevice() || st.isBlockDevice()) return 'a device';
-  return 'not a plain file';
-}
-
-/**
- * A new temporary beside `file` holding `data`. Its name is random and it is created
- * exclusively ('wx'), so a link planted in --out under a guessable name cannot redirect the
- * write elsewhere.
- */
-function writeTemp(file, data) {
-  for (let attempt = 0; ; attempt++) {
-    const tmp = `${file}.tmp-${crypto.randomBytes(8).toString('hex')}`;
-    let fd;
-    try {
-      fd = fs.openSync(tmp, 'wx', 0o666);
-    } catch (e) {
-      if (e.code === 'EEXIST' && attempt < 8) continue;
-      throw e;
-    }
-    try {
-      fs.writeFileSync(fd, data);
-    } catch (e) {
-      fs.closeSync(fd);
-      fs.rmSync(tmp, { force: true });
-      throw e;
-    }
-    fs.closeSync(fd);
-    return tmp;
-  }
-}
-
-/** Writes `data` to `file` so that a reader never sees half of it. */
-function writeAtomic(file, data) {
-  writeFilesAtomic([[file, data]]);
-}
-
-/**
- * Writes files (path -> bytes) beside each other as one set: every temporary first, then
- * every target checked, the renames only once all of that has passed, so a failed write or a
- * folder in the way leaves the previous set and no temporaries (Rust's
- * `files::write_set_atomic`). A rename failing after others (a target swapped in between)
- * cannot be undone: the error says which files were already replaced.
- */
-function writeFilesAtomic(files) {
-  const temps = [];
-  const replaced = [];
-  try {
-    for (const [file, data] of files) temps.push([writeTemp(file, data), file]);
-    // Only a regular file is replaced: renaming over a link, a FIFO or a device would swap
-    // out something that is not ours, and a folder would fail only halfway through the set.
-    for (const [, file] of temps) {
-      let st;
-      try {
-        st = fs.lstatSync(file);
-      } catch (e) {
-        if (e.code === 'ENOENT') continue;
-        throw e;
-      }
-      if (!st.isFile()) throw new Error(`${file} is ${fileKind(st)}, not a regular file: refusing to replace it`);
-    }
-    for (const [tmp, file] of temps) {
-      fs.renameSync(tmp, file);
-      replaced.push(file);
-    }
-  } catch (e) {
-    for (const [tmp, file] of temps) if (!replaced.includes(file)) fs.rmSync(tmp, { force: true });
-    if (replaced.length) e.message += ` (already replaced: ${replaced.join(', ')}; the rest of the set is unchanged)`;
-    throw e;
-  }
 }
 
 let layout;
@@ -207,19 +103,9 @@ export function outputFolder(outDir, stem) {
   loadWasm().checkOutputStem(stem);
   const dir = path.join(outDir, stem);
   const rel = path.relative(outDir, dir);
-  if (!rel || rel === '..' || rel.startsWith(`..${path.sep}`) || path.isAbsolute(rel)) throw new Error(`output ${JSON.stringify(stem)} would land outside --out`);
+  if (!rel || rel === '..' || rel.startsWith(`..${path.sep}`) || path.isAbsolute(rel))
+    throw new Error(`output ${JSON.stringify(stem)} would land outside --out`);
   return dir;
-}
-
-/** Whether anything, a dangling link too, has the name `file`. */
-function lexists(file) {
-  try {
-    fs.lstatSync(file);
-    return true;
-  } catch (e) {
-    if (e.code === 'ENOENT') return false;
-    throw e;
-  }
 }
 
 /** Writes a scan's outputs (name -> bytes) as the folder `dir`, all or nothing. */
@@ -236,7 +122,10 @@ function writeSet(dir, files) {
     // Only a folder can be one: a file of the user's that bears a scan's name is kept.
     if (lexists(dir)) {
       const st = fs.lstatSync(dir);
-      if (!st.isDirectory()) throw new Error(`${dir} is ${st.isFile() ? 'a file' : fileKind(st)}, not a previous run's outputs: move it away or choose another --out`);
+      if (!st.isDirectory())
+        throw new Error(
+          `${dir} is ${st.isFile() ? 'a file' : fileKind(st)}, not a previous run's outputs: move it away or choose another --out`,
+        );
       fs.renameSync(dir, old);
       movedAside = true;
     }
@@ -250,57 +139,6 @@ function writeSet(dir, files) {
   fs.rmSync(old, { recursive: true, force: true });
 }
 
-// ---- .npy (format version 1.0 and 2.0/3.0 headers) --------------------------------------
-
-/** Parses an `.npy` file of little-endian f32 or u8 into { shape, data: Float32Array }. */
-export function readNpy(bytes) {
-  const magic = [0x93, 0x4e, 0x55, 0x4d, 0x50, 0x59];
-  if (bytes.length < 10 || !magic.every((b, i) => bytes[i] === b)) throw new Error('not an .npy file (no \\x93NUMPY magic)');
-  const major = bytes[6];
-  if (![1, 2, 3].includes(major)) throw new Error(`.npy format version ${major}: expected 1, 2 or 3`);
-  if (major > 1 && bytes.length < 12) throw new Error('truncated .npy header');
-  const view = new DataView(bytes.buffer, bytes.byteOffset, bytes.byteLength);
-  const [headerLen, start] = major === 1 ? [view.getUint16(8, true), 10] : [view.getUint32(8, true), 12];
-  if (start + headerLen > bytes.length) throw new Error('truncated .npy header');
-  const header = new TextDecoder('latin1').decode(bytes.subarray(start, start + headerLen));
-  const descr = /'descr':\s*'([^']+)'/.exec(header)?.[1];
-  const fortran = /'fortran_order':\s*(True|False)/.exec(header)?.[1];
-  const shapeText = /'shape':\s*\(([^)]*)\)/.exec(header)?.[1];
-  if (!descr || !fortran || shapeText === undefined) throw new Error(`unreadable .npy header: ${header.trim()}`);
-  if (fortran === 'True') throw new Error('Fortran-ordered .npy arrays are not supported: save it C-ordered');
-  const dims = shapeText.split(',').map((s) => s.trim()).filter(Boolean);
-  if (!dims.every((d) => /^\d{1,9}$/.test(d))) throw new Error(`.npy shape (${shapeText}): expected non-negative integers`);
-  const shape = dims.map(Number);
-  const count = shape.reduce((a, b) => a * b, 1);
-  if (!Number.isSafeInteger(count) || count > 2 ** 28) throw new Error(`.npy shape (${shapeText}): ${count} values, expected at most ${2 ** 28}`);
-  const body = bytes.subarray(start + headerLen);
-  let data;
-  if (descr === '<f4') {
-    if (body.length < count * 4) throw new Error(`truncated .npy data: ${body.length} bytes for ${count} f32 values`);
-    data = new Float32Array(body.slice(0, count * 4).buffer);
-  } else if (descr === '|u1' || descr === '<u1') {
-    if (body.length < count) throw new Error(`truncated .npy data: ${body.length} bytes for ${count} u8 values`);
-    data = Float32Array.from(body.subarray(0, count), (v) => v / 255);
-  } else {
-    throw new Error(`.npy dtype ${descr}: expected little-endian f32 ('<f4') or u8 ('|u1')`);
-  }
-  return { shape, data };
-}
-
-/** Serialises a C-ordered little-endian f32 array as `.npy` (version 1.0). */
-export function npyBytes(shape, data) {
-  const dims = shape.length === 1 ? `${shape[0]},` : shape.join(', ');
-  let header = `{'descr': '<f4', 'fortran_order': False, 'shape': (${dims}), }`;
-  const pad = 64 - ((10 + header.length + 1) % 64);
-  header += ' '.repeat(pad % 64) + '\n';
-  const out = new Uint8Array(10 + header.length + data.length * 4);
-  out.set([0x93, 0x4e, 0x55, 0x4d, 0x50, 0x59, 1, 0]);
-  new DataView(out.buffer).setUint16(8, header.length, true);
-  out.set(new TextEncoder().encode(header), 10);
-  out.set(new Uint8Array(data.buffer, data.byteOffset, data.length * 4), 10 + header.length);
-  return out;
-}
-
 // ---- the folder ---------------------------------------------------------------------------
 
 /**
@@ -309,7 +147,13 @@ export function npyBytes(shape, data) {
  */
 export function listScans(dir) {
   // A name that cannot be stat'ed (a dangling symlink) stays in the list and fails alone.
-  const isFile = (n) => { try { return !fs.statSync(path.join(dir, n)).isDirectory(); } catch { return true; } };
+  const isFile = (n) => {
+    try {
+      return !fs.statSync(path.join(dir, n)).isDirectory();
+    } catch {
+      return true;
+    }
+  };
   return loadWasm().scansInFolder(fs.readdirSync(dir).filter(isFile));
 }
 
@@ -320,7 +164,12 @@ function resolveModel(spec, indexFile, forMaps = false) {
   if (spec && spec.endsWith('.bpk')) {
     const config = spec.replace(/\.bpk$/, '.json');
     for (const f of [spec, config]) if (!fs.existsSync(f)) throw new UsageError(`--model ${spec}: ${f} does not exist`);
-    return { id: `file:${path.basename(spec)}`, name: path.basename(spec, '.bpk'), weights: path.resolve(spec), config: path.resolve(config) };
+    return {
+      id: `file:${path.basename(spec)}`,
+      name: path.basename(spec, '.bpk'),
+      weights: path.resolve(spec),
+      config: path.resolve(config),
+    };
   }
   let file = path.resolve(indexFile ?? path.join(here, 'models', 'index.json'));
   if (fs.existsSync(file) && fs.statSync(file).isDirectory()) file = path.join(file, 'index.json');
@@ -331,7 +180,14 @@ function resolveModel(spec, indexFile, forMaps = false) {
     throw new UsageError(`--model ${spec ?? '(default)'} in ${file}: ${e.message}${spec ? ' (or a .bpk file)' : ''}`);
   }
   const models = path.dirname(file);
-  return { id: v.id, name: v.name, weights: path.join(models, v.weights), config: path.join(models, v.config), sha256: v.sha256, mapFusion: v.mapFusion };
+  return {
+    id: v.id,
+    name: v.name,
+    weights: path.join(models, v.weights),
+    config: path.join(models, v.config),
+    sha256: v.sha256,
+    mapFusion: v.mapFusion,
+  };
 }
 
 /**
@@ -343,7 +199,11 @@ function checked(flag, text, options) {
     return loadWasm().checkBatchOptions(options);
   } catch (e) {
     // `invalid hit_p: expected ...` names the library's field: the flag as typed replaces it.
-    throw new UsageError(text === undefined ? `${flag}: ${e.message}` : `${flag} ${text}: ${String(e.message).replace(/^invalid [^:]+: /, '')}`);
+    throw new UsageError(
+      text === undefined
+        ? `${flag}: ${e.message}`
+        : `${flag} ${text}: ${String(e.message).replace(/^invalid [^:]+: /, '')}`,
+    );
   }
 }
 
@@ -361,7 +221,11 @@ function createNet(ism, model, backend) {
   } catch (e) {
     throw new Error(`${model.config}: ${e.message}`);
   }
-  return ism.Ism.create(readInput(model.weights, 'weights'), { backend, config, ...(model.sha256 ? { sha256: model.sha256 } : {}) });
+  return ism.Ism.create(readInput(model.weights, 'weights'), {
+    backend,
+    config,
+    ...(model.sha256 ? { sha256: model.sha256 } : {}),
+  });
 }
 
 // ---- worker: one wasm instance and model per thread ------------------------------------------
@@ -379,21 +243,32 @@ async function workerMain() {
   const cfar = baselineOptions();
   parentPort.postMessage({ type: 'ready', backend: net.backend, fallbackReason: net.fallbackReason ?? null });
   parentPort.on('message', async (job) => {
-    if (job.type === 'exit') { parentPort.close(); return; }
+    if (job.type === 'exit') {
+      parentPort.close();
+      return;
+    }
     const t0 = performance.now();
     try {
       const bytes = readInput(path.join(inDir, job.file), 'scan');
       const folder = outputFolder(outDir, job.stem);
       // What read what, as the native CLI records it: a finished scan is skipped only if the
       // same model read the same bytes the same way and its files are whole.
-      const settings = { model_sha256: model.sha256, scan_sha256: ism.sha256Hex(bytes), range_resolution_m: rangeResolution || null, gamma_threshold: gammaThreshold };
+      const settings = {
+        model_sha256: model.sha256,
+        scan_sha256: ism.sha256Hex(bytes),
+        range_resolution_m: rangeResolution || null,
+        gamma_threshold: gammaThreshold,
+      };
       const prior = finishedEntry(folder, settings, outputFiles, entryFile);
       let scan;
       if (job.kind === 'png') {
         scan = ism.decodeNavtechPng(bytes, rangeResolution);
       } else {
         const npy = readNpy(bytes);
-        if (npy.shape.length !== 2 || npy.shape[0] !== AZIMUTHS || npy.shape[1] !== RANGE_BINS) throw new Error(`.npy shape (${npy.shape.join(', ')}): expected (${AZIMUTHS}, ${RANGE_BINS}), azimuths x range bins`);
+        if (npy.shape.length !== 2 || npy.shape[0] !== AZIMUTHS || npy.shape[1] !== RANGE_BINS)
+          throw new Error(
+            `.npy shape (${npy.shape.join(', ')}): expected (${AZIMUTHS}, ${RANGE_BINS}), azimuths x range bins`,
+          );
         if (!npy.data.every(Number.isFinite)) throw new Error('.npy scan holds NaN or infinite values');
         scan = npy.data;
       }
@@ -413,14 +288,22 @@ async function workerMain() {
         gamma = map.gamma;
       }
       const tInfer = performance.now();
-      const result = { type: 'done', file: job.file, ok: true, skipped: Boolean(prior), entry: prior, ms: { decode: tDecode - t0, infer: tInfer - tDecode } };
+      const result = {
+        type: 'done',
+        file: job.file,
+        ok: true,
+        skipped: Boolean(prior),
+        entry: prior,
+        ms: { decode: tDecode - t0, infer: tInfer - tDecode },
+      };
       const transfer = [];
       // Everything that can fail (label files included) comes before anything is written.
       const labelFiles = ['labels', 'observability', 'truth'].map((k) => path.join(inDir, `${job.stem}.${k}.png`));
       if (labelFiles.every((f) => fs.existsSync(f))) {
         const [labels, observability, truth] = labelFiles.map((f) => {
           const img = ism.decodeGreyPng(readInput(f, 'scan'));
-          if (img.width !== w || img.height !== h) throw new Error(`${path.basename(f)} is ${img.width} x ${img.height}, the map ${w} x ${h}`);
+          if (img.width !== w || img.height !== h)
+            throw new Error(`${path.basename(f)} is ${img.width} x ${img.height}, the map ${w} x ${h}`);
           return img.data;
         });
         const occupied = ism.occupiedCells(p);
@@ -439,7 +322,17 @@ async function workerMain() {
         };
         const files = Object.fromEntries(outputFiles.map((n) => [n, data[n]]));
         // The library's entry (`scanEntry`), as the native `infer` writes it.
-        const entry = ism.scanEntry({ scan: job.file, outputs: job.stem, model: model.id, outputBytes: outputFiles.map((n) => data[n].length), settings }, p, gamma);
+        const entry = ism.scanEntry(
+          {
+            scan: job.file,
+            outputs: job.stem,
+            model: model.id,
+            outputBytes: outputFiles.map((n) => data[n].length),
+            settings,
+          },
+          p,
+          gamma,
+        );
         files[entryFile] = JSON.stringify(entry, null, 2);
         result.entry = entry;
         writeSet(folder, files);
@@ -448,7 +341,13 @@ async function workerMain() {
       result.ms.total = performance.now() - t0;
       parentPort.postMessage(result, transfer);
     } catch (e) {
-      parentPort.postMessage({ type: 'done', file: job.file, ok: false, error: String(e?.message ?? e), ms: { total: performance.now() - t0 } });
+      parentPort.postMessage({
+        type: 'done',
+        file: job.file,
+        ok: false,
+        error: String(e?.message ?? e),
+        ms: { total: performance.now() - t0 },
+      });
     }
   });
 }
@@ -464,7 +363,8 @@ function finishedEntry(folder, settings, outputFiles, entryFile) {
   } catch {
     return null;
   }
-  const same = (a, b) => JSON.stringify(Object.entries(a ?? {}).sort()) === JSON.stringify(Object.entries(b ?? {}).sort());
+  const same = (a, b) =>
+    JSON.stringify(Object.entries(a ?? {}).sort()) === JSON.stringify(Object.entries(b ?? {}).sort());
   const whole = outputFiles.every((n) => {
     try {
       const st = fs.lstatSync(path.join(folder, n));
@@ -482,54 +382,74 @@ function parse(argv) {
   let parsed;
   try {
     parsed = parseArgs({
-    args: argv,
-    allowPositionals: true,
-    options: {
-      out: { type: 'string' },
-      model: { type: 'string' },
-      index: { type: 'string' },
-      workers: { type: 'string', default: '1' },
-      'gamma-threshold': { type: 'string', default: '1' },
-      'range-resolution': { type: 'string', default: '0' },
-      backend: { type: 'string', default: 'cpu' },
-      poses: { type: 'string' },
-      'gamma-max': { type: 'string' },
-      'hit-p': { type: 'string' },
-      'free-margin': { type: 'string' },
-      'occlusion-p': { type: 'string' },
-      plain: { type: 'boolean' },
-      cell: { type: 'string', default: '0.3' },
-      help: { type: 'boolean', short: 'h' },
-    },
+      args: argv,
+      allowPositionals: true,
+      options: {
+        out: { type: 'string' },
+        model: { type: 'string' },
+        index: { type: 'string' },
+        workers: { type: 'string', default: '1' },
+        'gamma-threshold': { type: 'string', default: '1' },
+        'range-resolution': { type: 'string', default: '0' },
+        backend: { type: 'string', default: 'cpu' },
+        poses: { type: 'string' },
+        'gamma-max': { type: 'string' },
+        'hit-p': { type: 'string' },
+        'free-margin': { type: 'string' },
+        'occlusion-p': { type: 'string' },
+        plain: { type: 'boolean' },
+        cell: { type: 'string', default: '0.3' },
+        help: { type: 'boolean', short: 'h' },
+      },
     });
   } catch (e) {
     throw new UsageError(e.message);
   }
   const { values, positionals } = parsed;
-  if (values.help) { console.log(USAGE); process.exit(0); }
+  if (values.help) {
+    console.log(USAGE);
+    process.exit(0);
+  }
   const [command, inDir, ...rest] = positionals;
-  if (command !== 'infer' && command !== 'map') throw new UsageError(`unknown command ${command ?? '(none)'}: expected \`infer\` or \`map\``);
+  if (command !== 'infer' && command !== 'map')
+    throw new UsageError(`unknown command ${command ?? '(none)'}: expected \`infer\` or \`map\``);
   if (!inDir || rest.length) throw new UsageError('expected exactly one input folder');
   if (!fs.existsSync(inDir) || !fs.statSync(inDir).isDirectory()) throw new UsageError(`${inDir} is not a folder`);
   if (!values.out) throw new UsageError('--out OUT_DIR is required');
   checkOutDir(values.out);
   const workers = /^\d{1,3}$/.test(values.workers) ? Number(values.workers) : NaN;
-  if (!Number.isInteger(workers) || workers < 1 || workers > 64) throw new UsageError(`--workers ${values.workers}: expected an integer from 1 to 64`);
+  if (!Number.isInteger(workers) || workers < 1 || workers > 64)
+    throw new UsageError(`--workers ${values.workers}: expected an integer from 1 to 64`);
   // Each number by the library's rule (NaN, which JSON cannot carry, as a value it refuses).
-  const num = (flag) => (values[flag] === undefined ? undefined : (Number.isNaN(decimal(values[flag])) ? -1 : decimal(values[flag])));
+  const num = (flag) =>
+    values[flag] === undefined ? undefined : Number.isNaN(decimal(values[flag])) ? -1 : decimal(values[flag]);
   const gammaThreshold = num('gamma-threshold');
   checked('--gamma-threshold', values['gamma-threshold'], { gammaThreshold });
   // 0 (the default) guesses from the bin count, as leaving the native flag out does.
   const rangeResolution = num('range-resolution');
-  if (rangeResolution !== 0) checked('--range-resolution', values['range-resolution'], { rangeResolutionM: rangeResolution });
-  if (!['auto', 'cpu'].includes(values.backend)) throw new UsageError(`--backend ${values.backend}: expected auto or cpu`);
-  const common = { command, inDir: path.resolve(inDir), outDir: path.resolve(values.out), model: resolveModel(values.model, values.index, command === 'map'), rangeResolution, backend: values.backend };
+  if (rangeResolution !== 0)
+    checked('--range-resolution', values['range-resolution'], { rangeResolutionM: rangeResolution });
+  if (!['auto', 'cpu'].includes(values.backend))
+    throw new UsageError(`--backend ${values.backend}: expected auto or cpu`);
+  const common = {
+    command,
+    inDir: path.resolve(inDir),
+    outDir: path.resolve(values.out),
+    model: resolveModel(values.model, values.index, command === 'map'),
+    rangeResolution,
+    backend: values.backend,
+  };
   if (command === 'map') {
     if (!values.poses) throw new UsageError('map: --poses FILE is required (manifest.json or radar_odometry.csv)');
     if (!fs.existsSync(values.poses)) throw new UsageError(`--poses ${values.poses} does not exist`);
     const cell = num('cell');
     checked('--cell', values.cell, { cellM: cell });
-    const [gammaMax, hitP, freeMarginM, occlusionP] = [num('gamma-max'), num('hit-p'), num('free-margin'), num('occlusion-p')];
+    const [gammaMax, hitP, freeMarginM, occlusionP] = [
+      num('gamma-max'),
+      num('hit-p'),
+      num('free-margin'),
+      num('occlusion-p'),
+    ];
     if (gammaMax !== undefined) checked('--gamma-max', values['gamma-max'], { gammaMax });
     if (hitP !== undefined) checked('--hit-p', values['hit-p'], { hitP });
     if (occlusionP !== undefined) checked('--occlusion-p', values['occlusion-p'], { occlusionP });
@@ -564,14 +484,22 @@ function checkOutDir(out) {
     } catch (e) {
       if (e.code !== 'ENOENT' && e.code !== 'ENOTDIR') throw e;
       let link = false;
-      try { link = fs.lstatSync(p).isSymbolicLink(); } catch { /* absent: look at the parent */ }
+      try {
+        link = fs.lstatSync(p).isSymbolicLink();
+      } catch {
+        /* absent: look at the parent */
+      }
       if (link) throw new UsageError(`--out ${out}: ${p} is a dangling symbolic link; --out must be a folder`);
       if (p === path.dirname(p)) return;
       continue;
     }
     if (st.isDirectory()) return;
     const kind = st.isFile() ? 'a file' : fileKind(st);
-    throw new UsageError(p === full ? `--out ${out} is ${kind}: --out must be a folder` : `--out ${out}: ${p} is ${kind}, so --out cannot be a folder inside it`);
+    throw new UsageError(
+      p === full
+        ? `--out ${out} is ${kind}: --out must be a folder`
+        : `--out ${out}: ${p} is ${kind}, so --out cannot be a folder inside it`,
+    );
   }
 }
 
@@ -590,7 +518,11 @@ function makeOutDir(out) {
 
 function markdownTable(rows) {
   const f = (v) => (Number.isFinite(v) ? v.toFixed(3) : 'n/a');
-  return ['| Method | Occupied | Free | Mean |', '| --- | --- | --- | --- |', ...rows.map((r) => `| ${r.method} | ${f(r.occupied)} | ${f(r.free)} | ${f(r.mean)} |`)].join('\n');
+  return [
+    '| Method | Occupied | Free | Mean |',
+    '| --- | --- | --- | --- |',
+    ...rows.map((r) => `| ${r.method} | ${f(r.occupied)} | ${f(r.free)} | ${f(r.mean)} |`),
+  ].join('\n');
 }
 
 /** `map`: every posed scan fused in order on this thread, then the four files written. */
@@ -604,7 +536,13 @@ async function mapMain(opts) {
   // The scans the poses name that IN_DIR holds (Rust's rule: plain file names only, so a
   // manifest cannot point elsewhere), and a map covering the radar's reach around them.
   // A dangling link or an unreadable entry is not a scan (as `infer` lists them), not a crash.
-  const isFile = (n) => { try { return fs.statSync(path.join(opts.inDir, n)).isFile(); } catch { return false; } };
+  const isFile = (n) => {
+    try {
+      return fs.statSync(path.join(opts.inDir, n)).isFile();
+    } catch {
+      return false;
+    }
+  };
   const scans = ism.scansIn(posed, fs.readdirSync(opts.inDir).filter(isFile));
   if (!scans.length) throw new UsageError(`none of the ${posed.length} scans ${opts.poses} names is in ${opts.inDir}`);
   const mapper = ism.Mapper.covering(scans, REACH, opts.cell, opts.fusion);
@@ -619,7 +557,9 @@ async function mapMain(opts) {
     } catch (e) {
       throw new Error(`${path.join(opts.inDir, s.file)}: ${e && e.message ? e.message : e}`);
     }
-    process.stderr.write(`${process.stderr.isTTY ? '\r\x1b[2K' : ''}[${k + 1}/${scans.length}] ${s.file} fused${process.stderr.isTTY ? '' : '\n'}`);
+    process.stderr.write(
+      `${process.stderr.isTTY ? '\r\x1b[2K' : ''}[${k + 1}/${scans.length}] ${s.file} fused${process.stderr.isTTY ? '' : '\n'}`,
+    );
   }
   if (process.stderr.isTTY) process.stderr.write('\n');
   // Everything is encoded before the first file is written.
@@ -648,7 +588,9 @@ async function main() {
   opts.model.sha256 ??= probe.sha256Hex(readInput(opts.model.weights, 'weights'));
   makeOutDir(opts.outDir);
   // Sets a killed run left half-written are dropped.
-  for (const n of fs.readdirSync(opts.outDir)) if (n.startsWith(batchLayout().partialPrefix)) fs.rmSync(path.join(opts.outDir, n), { recursive: true, force: true });
+  for (const n of fs.readdirSync(opts.outDir))
+    if (n.startsWith(batchLayout().partialPrefix))
+      fs.rmSync(path.join(opts.outDir, n), { recursive: true, force: true });
   const scans = listScans(opts.inDir);
   if (!scans.length) throw new UsageError(`${opts.inDir} holds no .png or .npy scans`);
   const ism = loadWasm();
@@ -665,38 +607,57 @@ async function main() {
     else process.stderr.write(`${tty ? '\r\x1b[2K' : ''}${line}\n`);
   };
   const nWorkers = Math.min(opts.workers, scans.length);
-  await Promise.all(Array.from({ length: nWorkers }, () => new Promise((resolve, reject) => {
-    const worker = new Worker(fileURLToPath(import.meta.url), { workerData: { ...opts, role: WORKER_ROLE } });
-    const feed = () => {
-      if (next < scans.length) worker.postMessage(scans[next++]);
-      else worker.postMessage({ type: 'exit' });
-    };
-    worker.on('message', (m) => {
-      if (m.type === 'fatal') { reject(new Error(`worker failed to start: ${m.error}`)); return; }
-      if (m.type === 'ready') { backendInfo ??= { backend: m.backend, fallbackReason: m.fallbackReason }; feed(); return; }
-      done += 1;
-      if (m.labelled) {
-        const { occupied, cfar, labels, observability, truth } = m.labelled;
-        acc.model.add(occupied, labels, observability, truth);
-        acc.cfar.add(cfar, labels, observability, truth);
-        delete m.labelled;
-      }
-      results.push(m);
-      progress(m);
-      feed();
-    });
-    worker.on('error', reject);
-    worker.on('exit', (code) => (code === 0 ? resolve() : reject(new Error(`worker stopped with code ${code}`))));
-  })));
+  await Promise.all(
+    Array.from(
+      { length: nWorkers },
+      () =>
+        new Promise((resolve, reject) => {
+          const worker = new Worker(fileURLToPath(import.meta.url), { workerData: { ...opts, role: WORKER_ROLE } });
+          const feed = () => {
+            if (next < scans.length) worker.postMessage(scans[next++]);
+            else worker.postMessage({ type: 'exit' });
+          };
+          worker.on('message', (m) => {
+            if (m.type === 'fatal') {
+              reject(new Error(`worker failed to start: ${m.error}`));
+              return;
+            }
+            if (m.type === 'ready') {
+              backendInfo ??= { backend: m.backend, fallbackReason: m.fallbackReason };
+              feed();
+              return;
+            }
+            done += 1;
+            if (m.labelled) {
+              const { occupied, cfar, labels, observability, truth } = m.labelled;
+              acc.model.add(occupied, labels, observability, truth);
+              acc.cfar.add(cfar, labels, observability, truth);
+              delete m.labelled;
+            }
+            results.push(m);
+            progress(m);
+            feed();
+          });
+          worker.on('error', reject);
+          worker.on('exit', (code) => (code === 0 ? resolve() : reject(new Error(`worker stopped with code ${code}`))));
+        }),
+    ),
+  );
   if (tty) process.stderr.write('\n');
   const seconds = (performance.now() - started) / 1000;
   const failed = results.filter((r) => !r.ok);
   const ok = results.filter((r) => r.ok);
-  const row = (method, a, key) => { const [occupied, free, mean] = a[key](); return { method, occupied, free, mean }; };
+  const row = (method, a, key) => {
+    const [occupied, free, mean] = a[key]();
+    return { method, occupied, free, mean };
+  };
   // The library's summary (`batchSummary`: model, count, the scans' entries by scan), as the
   // native `infer` writes it, and this run's own figures beside it.
   const summary = {
-    ...ism.batchSummary(opts.model.id, ok.map((r) => r.entry)),
+    ...ism.batchSummary(
+      opts.model.id,
+      ok.map((r) => r.entry),
+    ),
     run: {
       backend: backendInfo?.backend ?? null,
       fallback_reason: backendInfo?.fallbackReason ?? null,
@@ -707,15 +668,25 @@ async function main() {
       failed: failed.map((r) => ({ file: r.file, error: r.error })),
       seconds,
       frames_per_s: ok.length / seconds,
-      mean_infer_ms: ok.some((r) => !r.skipped) ? ok.filter((r) => !r.skipped).reduce((s, r) => s + r.ms.infer, 0) / ok.filter((r) => !r.skipped).length : null,
+      mean_infer_ms: ok.some((r) => !r.skipped)
+        ? ok.filter((r) => !r.skipped).reduce((s, r) => s + r.ms.infer, 0) / ok.filter((r) => !r.skipped).length
+        : null,
       gamma_threshold: opts.gammaThreshold,
-      files: results.sort((a, b) => a.file.localeCompare(b.file)).map(({ file, ok: good, skipped, error, ms }) => ({ file, ok: good, skipped, error, ms })),
+      files: results
+        .sort((a, b) => a.file.localeCompare(b.file))
+        .map(({ file, ok: good, skipped, error, ms }) => ({ file, ok: good, skipped, error, ms })),
     },
   };
   let md = `# Batch inference: ${ok.length} of ${scans.length} scans, model ${opts.model.name} (${summary.run.backend}), ${nWorkers} worker(s), ${summary.run.frames_per_s.toFixed(2)} frames/s\n`;
   if (acc.model.frames > 0) {
     const table = (key) => [row(`deep-ism:${opts.model.name}`, acc.model, key), row('cfar-1d-polar', acc.cfar, key)];
-    summary.iou = { frames: acc.model.frames, counts: 'summed over the frames, not averaged per frame', observed: table('observed'), truth: table('truth'), occluded: table('occluded') };
+    summary.iou = {
+      frames: acc.model.frames,
+      counts: 'summed over the frames, not averaged per frame',
+      observed: table('observed'),
+      truth: table('truth'),
+      occluded: table('occluded'),
+    };
     md += `\nIoU over the ${acc.model.frames} labelled frames (counts summed over the set), observed cells against the lidar labels:\n\n${markdownTable(summary.iou.observed)}\n`;
     md += `\nAgainst the true occupancy of all cells in range:\n\n${markdownTable(summary.iou.truth)}\n`;
   }
@@ -731,12 +702,22 @@ if (isMainThread && invokedDirectly) {
   // A reader that has gone (`| head -1`, `2>&1 | head`): the notes and the report are dropped,
   // and the run and its files go on (an unhandled EPIPE ended the batch after a scan or two).
   for (const stream of [process.stdout, process.stderr]) {
-    stream.on('error', (e) => { if (e.code !== 'EPIPE' && e.code !== 'ERR_STREAM_DESTROYED') throw e; });
+    stream.on('error', (e) => {
+      if (e.code !== 'EPIPE' && e.code !== 'ERR_STREAM_DESTROYED') throw e;
+    });
   }
-  main().then((code) => { process.exitCode = code; }, (e) => {
-    process.stderr.write(`error: ${e.message}\n${e instanceof UsageError ? `\n${USAGE}\n` : ''}`);
-    process.exitCode = e instanceof UsageError ? 2 : 1;
-  });
+  main().then(
+    (code) => {
+      process.exitCode = code;
+    },
+    (e) => {
+      process.stderr.write(`error: ${e.message}\n${e instanceof UsageError ? `\n${USAGE}\n` : ''}`);
+      process.exitCode = e instanceof UsageError ? 2 : 1;
+    },
+  );
 } else if (!isMainThread && workerData?.role === WORKER_ROLE) {
-  workerMain().catch((e) => { parentPort.postMessage({ type: 'fatal', error: String(e?.message ?? e) }); process.exit(3); });
+  workerMain().catch((e) => {
+    parentPort.postMessage({ type: 'fatal', error: String(e?.message ?? e) });
+    process.exit(3);
+  });
 }

@@ -13,11 +13,15 @@ let cpuOnlyReason = null; // why the CPU build was chosen, if it was
 // i8x16.popcnt): both builds are compiled for SIMD128 (the model's convolution kernel is
 // written for it), so an engine without it (before Chrome 91, Firefox 89, Safari 16.4) is told
 // so instead of failing with a compile error.
-const SIMD_PROBE = new Uint8Array([0, 97, 115, 109, 1, 0, 0, 0, 1, 5, 1, 96, 0, 1, 123, 3, 2, 1, 0, 10, 10, 1, 8, 0, 65, 0, 253, 15, 253, 98, 11]);
+const SIMD_PROBE = new Uint8Array([
+  0, 97, 115, 109, 1, 0, 0, 0, 1, 5, 1, 96, 0, 1, 123, 3, 2, 1, 0, 10, 10, 1, 8, 0, 65, 0, 253, 15, 253, 98, 11,
+]);
 
 async function loadBuild() {
   if (!WebAssembly.validate(SIMD_PROBE)) {
-    throw new Error('this browser runs WebAssembly without SIMD128, which radar-ism needs (Chrome 91+, Firefox 89+, Safari 16.4+)');
+    throw new Error(
+      'this browser runs WebAssembly without SIMD128, which radar-ism needs (Chrome 91+, Firefox 89+, Safari 16.4+)',
+    );
   }
   let reason = null;
   if (!('gpu' in navigator) || !navigator.gpu) reason = 'navigator.gpu is missing (no WebGPU in this browser)';
@@ -74,7 +78,10 @@ async function download(url, onProgress) {
   }
   const bytes = new Uint8Array(got);
   let o = 0;
-  for (const c of chunks) { bytes.set(c, o); o += c.length; }
+  for (const c of chunks) {
+    bytes.set(c, o);
+    o += c.length;
+  }
   return bytes;
 }
 
@@ -82,7 +89,11 @@ async function verifiedWeights(url, sha256, onProgress) {
   if (!/^[0-9a-f]{64}$/.test(sha256 ?? '')) throw new Error(`models/index.json gives no valid sha256 for ${url}`);
   const key = `${url}?sha256=${sha256}`;
   let cache = null;
-  try { cache = 'caches' in self ? await caches.open(MODEL_CACHE) : null; } catch { cache = null; }
+  try {
+    cache = 'caches' in self ? await caches.open(MODEL_CACHE) : null;
+  } catch {
+    cache = null;
+  }
   if (cache) {
     const hit = await cache.match(key);
     if (hit) {
@@ -93,12 +104,18 @@ async function verifiedWeights(url, sha256, onProgress) {
   }
   const bytes = await download(url, onProgress);
   const got = ism.sha256Hex(bytes);
-  if (got !== sha256) throw new Error(`${url}: the download (${bytes.length} bytes, sha256 ${got.slice(0, 12)}…) is not the file models/index.json names (sha256 ${sha256.slice(0, 12)}…)`);
+  if (got !== sha256)
+    throw new Error(
+      `${url}: the download (${bytes.length} bytes, sha256 ${got.slice(0, 12)}…) is not the file models/index.json names (sha256 ${sha256.slice(0, 12)}…)`,
+    );
   if (cache) {
     try {
-      for (const k of await cache.keys()) if (k.url.split('?')[0] === new URL(url, self.location.href).href) await cache.delete(k);
+      for (const k of await cache.keys())
+        if (k.url.split('?')[0] === new URL(url, self.location.href).href) await cache.delete(k);
       await cache.put(key, new Response(bytes.slice()));
-    } catch { /* a full or unavailable cache only costs a download next time */ }
+    } catch {
+      /* a full or unavailable cache only costs a download next time */
+    }
   }
   return bytes;
 }
@@ -106,7 +123,11 @@ async function verifiedWeights(url, sha256, onProgress) {
 async function fetchJson(url) {
   const res = await fetch(url, { cache: 'no-cache' });
   if (!res.ok) throw new Error(`${url}: HTTP ${res.status}`);
-  try { return await res.json(); } catch (e) { throw new Error(`${url} is not JSON (${e.message})`); }
+  try {
+    return await res.json();
+  } catch (e) {
+    throw new Error(`${url} is not JSON (${e.message})`);
+  }
 }
 
 // Loads the model `name` (the index's default when none is asked for), found by the library's
@@ -127,20 +148,40 @@ async function loadModel(name) {
     warning = `there is no model "${name}" (models: ${v.names.join(', ')}); showing ${v.name}`;
   }
   const config = await fetchJson(`models/${v.config}`);
-  const weights = await verifiedWeights(`models/${v.weights}`, v.sha256, (f) => postMessage({ status: 'progress', what: `weights ${v.name}`, fraction: f }));
+  const weights = await verifiedWeights(`models/${v.weights}`, v.sha256, (f) =>
+    postMessage({ status: 'progress', what: `weights ${v.name}`, fraction: f }),
+  );
   model = await ism.Ism.create(weights, { backend: cpuOnlyReason ? 'cpu' : 'auto', config, sha256: v.sha256 });
-  modelInfo = { name: v.name, backend: model.backend, fallbackReason: cpuOnlyReason ?? model.fallbackReason ?? null, variants: v.names, omega: v.omega, mapFusion: v.mapFusion ?? null, warning };
+  modelInfo = {
+    name: v.name,
+    backend: model.backend,
+    fallbackReason: cpuOnlyReason ?? model.fallbackReason ?? null,
+    variants: v.names,
+    omega: v.omega,
+    mapFusion: v.mapFusion ?? null,
+    warning,
+  };
   return modelInfo;
 }
 
-function rgba(bytes) { return new Uint8ClampedArray(bytes.buffer, bytes.byteOffset, bytes.length); }
+function rgba(bytes) {
+  return new Uint8ClampedArray(bytes.buffer, bytes.byteOffset, bytes.length);
+}
 
 async function run(scan, labels, observability, truth, t0) {
   // The grids come from the library (the one place that knows them); so does every rule the
   // pictures follow (colour maps, the radar's reach masked in the map images).
   if (!grids) {
     const m = ism.modelGrids();
-    grids = { azimuths: m.azimuths, rangeBins: m.rangeBins, rangeBinM: m.rangeBinM, maxRangeM: m.maxRangeM, width: m.width, height: m.height, cellSizeM: m.cellSizeM };
+    grids = {
+      azimuths: m.azimuths,
+      rangeBins: m.rangeBins,
+      rangeBinM: m.rangeBinM,
+      maxRangeM: m.maxRangeM,
+      width: m.width,
+      height: m.height,
+      cellSizeM: m.cellSizeM,
+    };
     m.free();
   }
   const g = grids;
@@ -154,18 +195,36 @@ async function run(scan, labels, observability, truth, t0) {
     modelInfo = { ...modelInfo, backend: model.backend, fallbackReason: model.fallbackReason };
     postMessage({ status: 'model', info: modelInfo });
   }
-  const out = { timings: pictures.timings, size: { polar: [g.rangeBins, g.azimuths], map: [g.width, g.height], cellSizeM: g.cellSizeM, maxRangeM: g.maxRangeM } };
+  const out = {
+    timings: pictures.timings,
+    size: {
+      polar: [g.rangeBins, g.azimuths],
+      map: [g.width, g.height],
+      cellSizeM: g.cellSizeM,
+      maxRangeM: g.maxRangeM,
+    },
+  };
   const transfer = [];
   const images = ['polar', 'cart', 'labels', 'cfar', 'p', 'gamma'];
-  for (const k of images) if (pictures[k]) { out[k] = rgba(pictures[k]); transfer.push(pictures[k].buffer); }
+  for (const k of images)
+    if (pictures[k]) {
+      out[k] = rgba(pictures[k]);
+      transfer.push(pictures[k].buffer);
+    }
   for (const k of ['beamP', 'pValues', 'gammaValues', 'muValues', 'labelValues', 'obsValues']) {
-    if (pictures[k]) { out[k] = pictures[k]; transfer.push(pictures[k].buffer); }
+    if (pictures[k]) {
+      out[k] = pictures[k];
+      transfer.push(pictures[k].buffer);
+    }
   }
   if (pictures.iouCfar) out.iouCfar = Array.from(pictures.iouCfar);
   if (pictures.iouModel) out.iouModel = Array.from(pictures.iouModel);
   out.timings.total = performance.now() - t0;
   // Memory, so that a long stream can be checked for growth (the end-to-end test does).
-  out.memory = { wasmBytes: wasm ? wasm.memory.buffer.byteLength : null, jsHeapBytes: performance.memory ? performance.memory.usedJSHeapSize : null };
+  out.memory = {
+    wasmBytes: wasm ? wasm.memory.buffer.byteLength : null,
+    jsHeapBytes: performance.memory ? performance.memory.usedJSHeapSize : null,
+  };
   return [out, transfer];
 }
 
@@ -208,7 +267,10 @@ self.onmessage = async (e) => {
       out.index = -1;
       out.seek = m.seek;
       out.name = m.name;
-      if (m.pose) { out.pose = m.pose; out.driveIndex = m.driveIndex; }
+      if (m.pose) {
+        out.pose = m.pose;
+        out.driveIndex = m.driveIndex;
+      }
       postMessage({ frame: out }, transfer);
     }
   } catch (err) {

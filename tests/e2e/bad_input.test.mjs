@@ -8,34 +8,36 @@ import fs from 'node:fs';
 import path from 'node:path';
 import { createRequire } from 'node:module';
 import { fileURLToPath } from 'node:url';
-import { chromium } from 'playwright-core';
-import { serve } from './serve.mjs';
+import { launch } from './serve.mjs';
 
 const root = path.join(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
 const ism = createRequire(import.meta.url)(path.join(root, 'pkg-node', 'radar_ism.js'));
-const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const index = JSON.parse(fs.readFileSync(path.join(root, 'www', 'models', 'index.json'), 'utf8'));
 const shipped = index.variants.find((v) => v.name === index.default);
 
 async function open(t) {
-  const server = await serve();
-  const browser = await chromium.launch({ executablePath: CHROMIUM, args: ['--no-sandbox', '--disable-dev-shm-usage', '--disable-gpu'] });
-  t.after(async () => { await browser.close(); server.close(); });
+  const { url, browser } = await launch(t, ['--disable-gpu']);
   const page = await browser.newPage({ viewport: { width: 1440, height: 1100 } });
   const errors = [];
   page.on('pageerror', (e) => errors.push(e.message));
-  page.on('dialog', (d) => { errors.push(`a dialog opened: ${d.message()}`); d.dismiss(); });
-  return { url: server.url, page, errors };
+  page.on('dialog', (d) => {
+    errors.push(`a dialog opened: ${d.message()}`);
+    d.dismiss();
+  });
+  return { url, page, errors };
 }
 
 const mapDrawn = () => window.radarIsm?.last?.pValues;
 
 async function drop(page, bytes, name) {
-  const dataTransfer = await page.evaluateHandle(([b, n]) => {
-    const dt = new DataTransfer();
-    dt.items.add(new File([new Uint8Array(b)], n, { type: 'image/png' }));
-    return dt;
-  }, [[...bytes], name]);
+  const dataTransfer = await page.evaluateHandle(
+    ([b, n]) => {
+      const dt = new DataTransfer();
+      dt.items.add(new File([new Uint8Array(b)], n, { type: 'image/png' }));
+      return dt;
+    },
+    [[...bytes], name],
+  );
   await page.dispatchEvent('#drop', 'drop', { dataTransfer });
 }
 
@@ -46,7 +48,11 @@ test('a hostile file name is text, a corrupt PNG is said, and the page goes on',
   const name = '<img src=x onerror="window.__pwned=1">.png';
   const frames = await page.evaluate(() => window.radarIsm.frames);
   await drop(page, new ism.Drive(3, {}).frame(5).navtechPng(), name);
-  await page.waitForFunction(([n, f]) => window.radarIsm.frames > f && window.radarIsm.last.name === n, [name, frames], { timeout: 30_000 });
+  await page.waitForFunction(
+    ([n, f]) => window.radarIsm.frames > f && window.radarIsm.last.name === n,
+    [name, frames],
+    { timeout: 30_000 },
+  );
   assert.equal(await page.evaluate(() => window.__pwned), undefined, 'the file name ran as HTML');
   assert.equal(await page.locator('#iou img').count(), 0);
   assert.ok((await page.textContent('#iou tbody')).includes(name), 'the name is shown as text');
@@ -67,7 +73,8 @@ test('a bad share link and an unknown model are said, and the default model draw
   await page.goto(`${url}#model=bogus&frame=abc&seed=-4&gamma=NaN&speed=9`);
   await page.waitForFunction(mapDrawn, null, { timeout: 120_000 });
   const said = await page.textContent('#notices');
-  for (const needle of ['frame="abc"', 'seed="-4"', 'gamma="NaN"', 'speed="9"', 'no model "bogus"']) assert.ok(said.includes(needle), `${needle} not said in: ${said}`);
+  for (const needle of ['frame="abc"', 'seed="-4"', 'gamma="NaN"', 'speed="9"', 'no model "bogus"'])
+    assert.ok(said.includes(needle), `${needle} not said in: ${said}`);
   assert.equal(await page.textContent('#backend'), 'CPU');
   assert.equal(await page.inputValue('#model'), index.default);
   assert.deepEqual(errors, []);
@@ -78,12 +85,22 @@ test('a corrupt model in the cache is dropped and fetched anew', async (t) => {
   await page.goto(`${url}favicon.svg`);
   const key = `models/${shipped.weights}?sha256=${shipped.sha256}`;
   // What an error page served with status 200, or a truncated download, would have left.
-  await page.evaluate(async (k) => { const c = await caches.open('radar-ism-models-v2'); await c.put(new URL(k, location.href).href, new Response('<html>502 Bad Gateway</html>')); }, key);
+  await page.evaluate(async (k) => {
+    const c = await caches.open('radar-ism-models-v2');
+    await c.put(new URL(k, location.href).href, new Response('<html>502 Bad Gateway</html>'));
+  }, key);
   await page.goto(url);
   await page.waitForFunction(mapDrawn, null, { timeout: 120_000 });
   assert.notEqual(await page.textContent('#backend'), 'no model');
-  const cached = await page.evaluate(async (k) => { const r = await (await caches.open('radar-ism-models-v2')).match(new URL(k, location.href).href); return r ? (await r.arrayBuffer()).byteLength : -1; }, key);
-  assert.equal(cached, fs.statSync(path.join(root, 'www', 'models', shipped.weights)).size, 'the good weights replaced the bad entry');
+  const cached = await page.evaluate(async (k) => {
+    const r = await (await caches.open('radar-ism-models-v2')).match(new URL(k, location.href).href);
+    return r ? (await r.arrayBuffer()).byteLength : -1;
+  }, key);
+  assert.equal(
+    cached,
+    fs.statSync(path.join(root, 'www', 'models', shipped.weights)).size,
+    'the good weights replaced the bad entry',
+  );
   assert.deepEqual(errors, []);
 });
 
@@ -100,13 +117,27 @@ test('10,000 rejected calls of the JS API in the page leave the instance working
       colorizeNumber: () => m.colorize(scan, 5, 0, 1),
       probitObjects: () => m.probitAnalytic({}, {}),
       legendNaN: () => m.colormapLegend('inferno', NaN, 2, 5),
-      driveGetter: () => new m.Drive(1, { get speckle() { throw new Error('boom'); } }),
+      driveGetter: () =>
+        new m.Drive(1, {
+          get speckle() {
+            throw new Error('boom');
+          },
+        }),
       driveUnknown: () => new m.Drive(1, { speckel: false }),
     };
     const bad = [];
     for (const [k, call] of Object.entries(kinds)) {
       for (let i = 0; i < 10_000; i++) {
-        try { call(); bad.push(`${k}: no error`); break; } catch (e) { if (!(e instanceof Error) || /unreachable|out of bounds/.test(e.message)) { bad.push(`${k} #${i}: ${e}`); break; } }
+        try {
+          call();
+          bad.push(`${k}: no error`);
+          break;
+        } catch (e) {
+          if (!(e instanceof Error) || /unreachable|out of bounds/.test(e.message)) {
+            bad.push(`${k} #${i}: ${e}`);
+            break;
+          }
+        }
       }
     }
     const p = m.probitAnalytic(Float32Array.of(0.5), Float32Array.of(1))[0];

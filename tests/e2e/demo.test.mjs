@@ -12,43 +12,45 @@ import fs from 'node:fs';
 import path from 'node:path';
 import { createRequire } from 'node:module';
 import { fileURLToPath } from 'node:url';
-import { chromium } from 'playwright-core';
-import { serve } from './serve.mjs';
+import { launch } from './serve.mjs';
 
 const root = path.join(path.dirname(fileURLToPath(import.meta.url)), '..', '..');
 const www = path.join(root, 'www');
 const artifacts = path.join(root, 'tests', 'e2e', 'artifacts');
 const ism = createRequire(import.meta.url)(path.join(root, 'pkg-node', 'radar_ism.js'));
-const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const STREAM_FRAMES = Number(process.env.E2E_FRAMES ?? 40);
 const SENSOR = process.env.E2E_SENSOR ? `&sensor=${encodeURIComponent(process.env.E2E_SENSOR)}` : '';
 
 // A signature of every canvas: a hash of its pixels and whether it holds more than one colour.
-const signatures = () => Object.fromEntries([...document.querySelectorAll('main canvas')].map((c) => {
-  const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
-  let h = 2166136261;
-  let first = -1;
-  let varied = false;
-  for (let i = 0; i < d.length; i += 4) {
-    const v = (d[i] << 16) | (d[i + 1] << 8) | d[i + 2];
-    if (first < 0) first = v; else if (v !== first) varied = true;
-    h = Math.imul(h ^ v, 16777619);
-  }
-  return [c.id, { hash: h >>> 0, varied }];
-}));
+const signatures = () =>
+  Object.fromEntries(
+    [...document.querySelectorAll('main canvas')].map((c) => {
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      let h = 2166136261;
+      let first = -1;
+      let varied = false;
+      for (let i = 0; i < d.length; i += 4) {
+        const v = (d[i] << 16) | (d[i + 1] << 8) | d[i + 2];
+        if (first < 0) first = v;
+        else if (v !== first) varied = true;
+        h = Math.imul(h ^ v, 16777619);
+      }
+      return [c.id, { hash: h >>> 0, varied }];
+    }),
+  );
 
 test('the demo streams, draws every map and teaches', async (t) => {
   fs.mkdirSync(artifacts, { recursive: true });
   assert.ok(fs.existsSync(path.join(www, 'pkg', 'radar_ism.js')), 'www/pkg is missing: run `make pkg`');
-  const server = await serve();
-  const { url } = server;
-  const browser = await chromium.launch({ executablePath: CHROMIUM, args: ['--no-sandbox', '--disable-dev-shm-usage', '--disable-gpu'] });
-  t.after(async () => { await browser.close(); server.close(); });
+  const { url, browser } = await launch(t, ['--disable-gpu']);
   const page = await browser.newPage({ viewport: { width: 1440, height: 1100 } });
   const problems = [];
   // The one warning the test itself causes (its repeated getImageData) is not the page's.
   const ours = /Canvas2D: Multiple readback operations using getImageData/;
-  page.on('console', (m) => { if ((m.type() === 'error' || m.type() === 'warning') && !ours.test(m.text())) problems.push(`${m.type()}: ${m.text()}`); });
+  page.on('console', (m) => {
+    if ((m.type() === 'error' || m.type() === 'warning') && !ours.test(m.text()))
+      problems.push(`${m.type()}: ${m.text()}`);
+  });
   page.on('pageerror', (e) => problems.push(`page error: ${e.message}`));
   const measurements = {};
 
@@ -72,7 +74,8 @@ test('the demo streams, draws every map and teaches', async (t) => {
   await page.click('#step');
   await page.waitForFunction((n) => window.radarIsm.frames > n, frames0);
   const after = await page.evaluate(signatures);
-  for (const id of Object.keys(before)) assert.notEqual(after[id].hash, before[id].hash, `${id} did not change with the frame`);
+  for (const id of Object.keys(before))
+    assert.notEqual(after[id].hash, before[id].hash, `${id} did not change with the frame`);
   const iouRows = await page.$$eval('#iou tbody tr', (rows) => rows.map((r) => r.textContent));
   assert.equal(iouRows.length, 2, iouRows.join(' | '));
   assert.match(iouRows[0], /^CFAR(0\.\d{3}){3}$/);
@@ -80,22 +83,46 @@ test('the demo streams, draws every map and teaches', async (t) => {
 
   // The gamma slider changes the segmentation.
   const seg0 = (await page.evaluate(signatures))['c-seg'].hash;
-  await page.$eval('#gamma', (el) => { el.value = '0.05'; el.dispatchEvent(new Event('input')); });
+  await page.$eval('#gamma', (el) => {
+    el.value = '0.05';
+    el.dispatchEvent(new Event('input'));
+  });
   const seg1 = (await page.evaluate(signatures))['c-seg'].hash;
   assert.notEqual(seg1, seg0, 'moving the gamma threshold left the segmentation unchanged');
   assert.equal(await page.textContent('#gamma-value'), '0.05');
-  await page.$eval('#gamma', (el) => { el.value = '1'; el.dispatchEvent(new Event('input')); });
-  assert.equal((await page.evaluate(signatures))['c-seg'].hash, seg0, 'the threshold back at 1 gives the first segmentation again');
+  await page.$eval('#gamma', (el) => {
+    el.value = '1';
+    el.dispatchEvent(new Event('input'));
+  });
+  assert.equal(
+    (await page.evaluate(signatures))['c-seg'].hash,
+    seg0,
+    'the threshold back at 1 gives the first segmentation again',
+  );
 
   // Hovering a map reads a cell.
   const box = await page.locator('#c-p').boundingBox();
   await page.mouse.move(box.x + box.width * 0.75, box.y + box.height * 0.5);
-  assert.match(await page.textContent('#hover'), /range 4\d\.\d m · azimuth (89|90)\.\d° · p 0\.\d{3} · μ -?\d+\.\d\d · γ \d+\.\d\d · label \w+/);
+  assert.match(
+    await page.textContent('#hover'),
+    /range 4\d\.\d m · azimuth (89|90)\.\d° · p 0\.\d{3} · μ -?\d+\.\d\d · γ \d+\.\d\d · label \w+/,
+  );
 
   // The teaching panel shows what the library computes.
-  await page.$eval('#t-mu', (el) => { el.value = '0.7'; el.dispatchEvent(new Event('input')); });
-  await page.$eval('#t-gamma', (el) => { el.value = '3.5'; el.dispatchEvent(new Event('input')); });
-  const shown = await page.evaluate(() => ({ a: document.getElementById('t-a').textContent, mc: document.getElementById('t-mc').textContent, q: document.getElementById('t-q').textContent, L: window.radarIsmTeach.L }));
+  await page.$eval('#t-mu', (el) => {
+    el.value = '0.7';
+    el.dispatchEvent(new Event('input'));
+  });
+  await page.$eval('#t-gamma', (el) => {
+    el.value = '3.5';
+    el.dispatchEvent(new Event('input'));
+  });
+  const shown = await page.evaluate(() => ({
+    a: document.getElementById('t-a').textContent,
+    mc: document.getElementById('t-mc').textContent,
+    q: document.getElementById('t-q').textContent,
+    L: window.radarIsmTeach.L,
+  }));
   assert.equal(shown.a, ism.probitAnalytic(Float32Array.of(0.7), Float32Array.of(3.5))[0].toFixed(4));
   assert.equal(shown.q, ism.probitQuadrature(0.7, 3.5).toFixed(4));
   assert.equal(shown.mc, ism.probitMonteCarlo(0.7, 3.5, shown.L, 1).toFixed(4));
@@ -106,7 +133,11 @@ test('the demo streams, draws every map and teaches', async (t) => {
   // Warm-up: every worker has run frames and sized its heap (the page sums their memory, null
   // until each has reported), then the rate and the memory are measured over the stream.
   const warm = await page.evaluate(() => window.radarIsm.frames);
-  await page.waitForFunction((n) => window.radarIsm.frames >= n && window.radarIsm.last.memory.wasmBytes !== null, warm + 6, { timeout: 60_000, polling: 100 });
+  await page.waitForFunction(
+    (n) => window.radarIsm.frames >= n && window.radarIsm.last.memory.wasmBytes !== null,
+    warm + 6,
+    { timeout: 60_000, polling: 100 },
+  );
   // The page's JS heap after a full garbage collection, through the DevTools protocol (the
   // workers' JS heaps are not reachable this way; their wasm memory is in the frames).
   const cdp = await page.context().newCDPSession(page);
@@ -116,9 +147,22 @@ test('the demo streams, draws every map and teaches', async (t) => {
     return (await cdp.send('Performance.getMetrics')).metrics.find((m) => m.name === 'JSHeapUsedSize').value;
   };
   const heapBefore = await jsHeap();
-  const start = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now(), memory: window.radarIsm.last.memory, workers: window.radarIsm.workers }));
-  await page.waitForFunction((n) => window.radarIsm.frames >= n, start.frames + STREAM_FRAMES, { timeout: 60_000 + STREAM_FRAMES * 2_000, polling: 200 });
-  const stop = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now(), memory: window.radarIsm.last.memory, model: window.radarIsm.last.timings.model }));
+  const start = await page.evaluate(() => ({
+    frames: window.radarIsm.frames,
+    t: performance.now(),
+    memory: window.radarIsm.last.memory,
+    workers: window.radarIsm.workers,
+  }));
+  await page.waitForFunction((n) => window.radarIsm.frames >= n, start.frames + STREAM_FRAMES, {
+    timeout: 60_000 + STREAM_FRAMES * 2_000,
+    polling: 200,
+  });
+  const stop = await page.evaluate(() => ({
+    frames: window.radarIsm.frames,
+    t: performance.now(),
+    memory: window.radarIsm.last.memory,
+    model: window.radarIsm.last.timings.model,
+  }));
   // At 2x the page asks for 8 frames a second: what it delivers is the most it can do.
   await page.selectOption('#speed', '2');
   const fast = await page.evaluate(() => ({ frames: window.radarIsm.frames, t: performance.now() }));
@@ -136,9 +180,15 @@ test('the demo streams, draws every map and teaches', async (t) => {
   measurements.page_js_heap_before_stream = heapBefore;
   measurements.page_js_heap_after_stream = await jsHeap();
   // A retained frame (six 600 x 600 RGBA images, 8.6 MB) would show; allow a few MB of noise.
-  assert.ok(measurements.page_js_heap_after_stream <= heapBefore + 4e6, `page JS heap grew from ${heapBefore} to ${measurements.page_js_heap_after_stream} bytes over ${measurements.frames_streamed} frames`);
+  assert.ok(
+    measurements.page_js_heap_after_stream <= heapBefore + 4e6,
+    `page JS heap grew from ${heapBefore} to ${measurements.page_js_heap_after_stream} bytes over ${measurements.frames_streamed} frames`,
+  );
   // wasm memory never shrinks, so a leak of even one map per frame shows as growth here.
-  assert.ok(stop.memory.wasmBytes <= start.memory.wasmBytes * 1.1, `wasm memory grew from ${start.memory.wasmBytes} to ${stop.memory.wasmBytes} bytes over ${measurements.frames_streamed} frames`);
+  assert.ok(
+    stop.memory.wasmBytes <= start.memory.wasmBytes * 1.1,
+    `wasm memory grew from ${start.memory.wasmBytes} to ${stop.memory.wasmBytes} bytes over ${measurements.frames_streamed} frames`,
+  );
   await page.screenshot({ path: path.join(artifacts, '3-after-stream.png'), fullPage: true });
 
   // The map of the drive grew over the stream, one update per frame shown; a new drive starts
@@ -150,10 +200,17 @@ test('the demo streams, draws every map and teaches', async (t) => {
   const downloads = [];
   page.on('download', (d) => downloads.push(d));
   await page.click('#map-ros');
-  const waitFor = async (n) => { for (let i = 0; i < 100 && downloads.length < n; i++) await new Promise((r) => setTimeout(r, 50)); };
+  const waitFor = async (n) => {
+    for (let i = 0; i < 100 && downloads.length < n; i++) await new Promise((r) => setTimeout(r, 50));
+  };
   await waitFor(2);
-  const read = async (d) => { const p = await d.path(); return fs.readFileSync(p); };
-  const byName = Object.fromEntries(await Promise.all(downloads.map(async (d) => [d.suggestedFilename(), await read(d)])));
+  const read = async (d) => {
+    const p = await d.path();
+    return fs.readFileSync(p);
+  };
+  const byName = Object.fromEntries(
+    await Promise.all(downloads.map(async (d) => [d.suggestedFilename(), await read(d)])),
+  );
   assert.ok(byName['map.pgm'] && byName['map.yaml'], `downloads: ${Object.keys(byName)}`);
   assert.equal(byName['map.pgm'].subarray(0, 2).toString(), 'P5');
   const yaml = byName['map.yaml'].toString();
@@ -167,20 +224,27 @@ test('the demo streams, draws every map and teaches', async (t) => {
   assert.equal(grid.info.width, 1200);
   assert.equal(grid.data.length, 1200 * 1200);
   assert.ok(grid.data.some((v) => v === -1) && grid.data.some((v) => v >= 0), 'known and unknown cells');
-  const mapHash = async () => page.evaluate(() => {
-    const c = document.getElementById('c-map');
-    const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
-    let h = 2166136261;
-    for (let i = 0; i < d.length; i += 16) h = Math.imul(h ^ d[i], 16777619);
-    return h >>> 0;
-  });
+  const mapHash = async () =>
+    page.evaluate(() => {
+      const c = document.getElementById('c-map');
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      let h = 2166136261;
+      for (let i = 0; i < d.length; i += 16) h = Math.imul(h ^ d[i], 16777619);
+      return h >>> 0;
+    });
   const grownHash = await mapHash();
   // The reset button empties the map at once (the click handler runs before any next frame).
-  const afterReset = await page.evaluate(() => { document.getElementById('map-reset').click(); return { ...window.radarIsm.map }; });
+  const afterReset = await page.evaluate(() => {
+    document.getElementById('map-reset').click();
+    return { ...window.radarIsm.map };
+  });
   assert.equal(afterReset.frames, 0, `after reset: ${JSON.stringify(afterReset)}`);
   assert.equal(afterReset.known, 0);
   const seedFrames = await page.evaluate(() => window.radarIsm.frames);
-  await page.$eval('#seed', (el) => { el.value = '8'; el.dispatchEvent(new Event('change')); });
+  await page.$eval('#seed', (el) => {
+    el.value = '8';
+    el.dispatchEvent(new Event('change'));
+  });
   await page.waitForFunction((n) => window.radarIsm.frames > n, seedFrames);
   const fresh = await page.evaluate(() => window.radarIsm.map);
   assert.equal(fresh.frames, 1, `a new drive starts a new map: ${JSON.stringify(fresh)}`);
@@ -189,7 +253,11 @@ test('the demo streams, draws every map and teaches', async (t) => {
   // Picking the sensor the drive imitates renders it at that sensor's bins.
   const sensorFrames = await page.evaluate(() => window.radarIsm.frames);
   await page.selectOption('#sensor', 'radiate');
-  await page.waitForFunction((n) => window.radarIsm.frames > n && window.radarIsm.last.native && window.radarIsm.last.native.binM === 0.1736, sensorFrames, { timeout: 30_000 });
+  await page.waitForFunction(
+    (n) => window.radarIsm.frames > n && window.radarIsm.last.native && window.radarIsm.last.native.binM === 0.1736,
+    sensorFrames,
+    { timeout: 30_000 },
+  );
   assert.match(await page.textContent('#sensor-info'), /^\d+ bins of 0\.1736 m$/);
   await page.selectOption('#sensor', '');
   await page.selectOption('#map-source', 'cfar');
@@ -201,16 +269,24 @@ test('the demo streams, draws every map and teaches', async (t) => {
 
   // Dropping a Navtech PNG made by the simulator runs CFAR and the model on it.
   const png = new ism.Drive(3, {}).frame(5).navtechPng();
-  const dataTransfer = await page.evaluateHandle((bytes) => {
-    const dt = new DataTransfer();
-    dt.items.add(new File([new Uint8Array(bytes)], 'dropped-scan.png', { type: 'image/png' }));
-    return dt;
-  }, [...png]);
+  const dataTransfer = await page.evaluateHandle(
+    (bytes) => {
+      const dt = new DataTransfer();
+      dt.items.add(new File([new Uint8Array(bytes)], 'dropped-scan.png', { type: 'image/png' }));
+      return dt;
+    },
+    [...png],
+  );
   const dropFrames = await page.evaluate(() => window.radarIsm.frames);
   await page.dispatchEvent('#drop', 'drop', { dataTransfer });
-  await page.waitForFunction((n) => window.radarIsm.frames > n && window.radarIsm.last.name === 'dropped-scan.png', dropFrames, { timeout: 30_000 });
+  await page.waitForFunction(
+    (n) => window.radarIsm.frames > n && window.radarIsm.last.name === 'dropped-scan.png',
+    dropFrames,
+    { timeout: 30_000 },
+  );
   const dropped = await page.evaluate(signatures);
-  for (const id of ['c-polar', 'c-cart', 'c-p', 'c-gamma', 'c-seg', 'c-cfar']) assert.ok(dropped[id].varied, `${id} blank after the drop`);
+  for (const id of ['c-polar', 'c-cart', 'c-p', 'c-gamma', 'c-seg', 'c-cfar'])
+    assert.ok(dropped[id].varied, `${id} blank after the drop`);
   assert.match(await page.textContent('#iou tbody'), /dropped-scan\.png: no labels/);
   await page.screenshot({ path: path.join(artifacts, '4-dropped-png.png'), fullPage: true });
 
@@ -219,9 +295,14 @@ test('the demo streams, draws every map and teaches', async (t) => {
   assert.equal(await page.locator('#real-scan option').count(), 12);
   const realFrames = await page.evaluate(() => window.radarIsm.frames);
   await page.selectOption('#real-scan', { index: 1 });
-  await page.waitForFunction((n) => window.radarIsm.frames > n && /^Oxford \d+\.png$/.test(window.radarIsm.last.name), realFrames, { timeout: 30_000 });
+  await page.waitForFunction(
+    (n) => window.radarIsm.frames > n && /^Oxford \d+\.png$/.test(window.radarIsm.last.name),
+    realFrames,
+    { timeout: 30_000 },
+  );
   const real = await page.evaluate(signatures);
-  for (const id of ['c-polar', 'c-cart', 'c-p', 'c-gamma', 'c-seg', 'c-cfar']) assert.ok(real[id].varied, `${id} blank on a real scan`);
+  for (const id of ['c-polar', 'c-cart', 'c-p', 'c-gamma', 'c-seg', 'c-cfar'])
+    assert.ok(real[id].varied, `${id} blank on a real scan`);
   await page.screenshot({ path: path.join(artifacts, '5-real-scan.png'), fullPage: true });
 
   // The Oxford sample as a drive: its 11 scans fused with their radar odometry.
@@ -237,15 +318,14 @@ test('the demo streams, draws every map and teaches', async (t) => {
 
 test('with a WebGPU adapter the demo loads the WebGPU build and draws on it', async (t) => {
   assert.ok(fs.existsSync(path.join(www, 'pkg-webgpu', 'radar_ism.js')), 'www/pkg-webgpu is missing: run `make pkg`');
-  const server = await serve();
-  const { url } = server;
   // SwiftShader's software WebGPU adapter, as in the wasm browser tests.
-  const browser = await chromium.launch({ executablePath: CHROMIUM, args: ['--no-sandbox', '--disable-dev-shm-usage', '--enable-unsafe-webgpu'] });
-  t.after(async () => { await browser.close(); server.close(); });
+  const { url, browser } = await launch(t, ['--enable-unsafe-webgpu']);
   const page = await browser.newPage({ viewport: { width: 1440, height: 1100 } });
   const problems = [];
   page.on('pageerror', (e) => problems.push(`page error: ${e.message}`));
-  page.on('console', (m) => { if (m.type() === 'error') problems.push(`error: ${m.text()}`); });
+  page.on('console', (m) => {
+    if (m.type() === 'error') problems.push(`error: ${m.text()}`);
+  });
   const t0 = Date.now();
   await page.goto(url);
   await page.waitForFunction(() => window.radarIsm?.last?.pValues, null, { timeout: 240_000 });

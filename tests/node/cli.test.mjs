@@ -21,7 +21,11 @@ const OUTPUTS = ['gamma.npy', 'infer.json', 'occupancy.png', 'p.npy', 'segmentat
 // `preload`: a CommonJS file run first in the CLI's process and its workers (node --require),
 // to break a file operation the test cannot break from outside (the tests may run as root).
 function run(args, { preload, env, timeout = 600_000 } = {}) {
-  const r = spawnSync(process.execPath, [...(preload ? ['--require', preload] : []), cli, ...args], { encoding: 'utf8', timeout, env: { ...process.env, ...env } });
+  const r = spawnSync(process.execPath, [...(preload ? ['--require', preload] : []), cli, ...args], {
+    encoding: 'utf8',
+    timeout,
+    env: { ...process.env, ...env },
+  });
   return { code: r.status, stdout: r.stdout, stderr: r.stderr };
 }
 
@@ -58,7 +62,10 @@ function makeFolder() {
   });
   fs.writeFileSync(path.join(dir, 'frame_2.npy'), npyBytes([400, 300], frames[2].scan));
   const junk = new Uint8Array(3000).map((_, i) => (i * 37) % 251);
-  fs.writeFileSync(path.join(dir, 'corrupt.png'), Buffer.concat([Buffer.from([0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a]), Buffer.from(junk)]));
+  fs.writeFileSync(
+    path.join(dir, 'corrupt.png'),
+    Buffer.concat([Buffer.from([0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a]), Buffer.from(junk)]),
+  );
   fs.writeFileSync(path.join(dir, 'wrong.npy'), npyBytes([10, 10], new Float32Array(100)));
   return { dir, frames };
 }
@@ -68,8 +75,12 @@ test('npy round trip and bad headers', () => {
   const back = readNpy(npyBytes([3, 4], data));
   assert.deepEqual(back.shape, [3, 4]);
   assert.deepEqual([...back.data], [...data]);
-  const edit = (bytes, from, to) => new Uint8Array(Buffer.from(Buffer.from(bytes).toString('latin1').replace(from, to), 'latin1'));
-  assert.throws(() => readNpy(edit(npyBytes([3, 4], data), "'fortran_order': False", "'fortran_order': True ")), /Fortran/);
+  const edit = (bytes, from, to) =>
+    new Uint8Array(Buffer.from(Buffer.from(bytes).toString('latin1').replace(from, to), 'latin1'));
+  assert.throws(
+    () => readNpy(edit(npyBytes([3, 4], data), "'fortran_order': False", "'fortran_order': True ")),
+    /Fortran/,
+  );
   assert.throws(() => readNpy(new Uint8Array([1, 2, 3])), /magic/);
   assert.throws(() => readNpy(edit(npyBytes([3, 4], data), '<f4', '<f8')), /dtype <f8/);
   assert.throws(() => readNpy(npyBytes([3, 4], data).subarray(0, 100)), /truncated/);
@@ -77,7 +88,10 @@ test('npy round trip and bad headers', () => {
 
 test('batch inference with 2 workers: maps, IoU table, bad files named and skipped', () => {
   const { dir } = makeFolder();
-  assert.deepEqual(listScans(dir).map((s) => s.file), ['corrupt.png', 'frame_0.png', 'frame_1.png', 'frame_2.npy', 'wrong.npy']);
+  assert.deepEqual(
+    listScans(dir).map((s) => s.file),
+    ['corrupt.png', 'frame_0.png', 'frame_1.png', 'frame_2.npy', 'wrong.npy'],
+  );
   const out = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-out-'));
   const r = run(['infer', dir, '--out', out, '--workers', '2']);
   assert.equal(r.code, 1, `exit code says some failed\n${r.stderr}`);
@@ -88,15 +102,23 @@ test('batch inference with 2 workers: maps, IoU table, bad files named and skipp
   // scan's infer.json, by scan; the run's own figures under `run`.
   assert.equal(summary.model, 'deep-ism');
   assert.equal(summary.count, 3);
-  assert.deepEqual(summary.scans.map((e) => e.outputs), ['frame_0', 'frame_1', 'frame_2']);
-  for (const e of summary.scans) assert.deepEqual(e, JSON.parse(fs.readFileSync(path.join(out, e.outputs, 'infer.json'), 'utf8')));
+  assert.deepEqual(
+    summary.scans.map((e) => e.outputs),
+    ['frame_0', 'frame_1', 'frame_2'],
+  );
+  for (const e of summary.scans)
+    assert.deepEqual(e, JSON.parse(fs.readFileSync(path.join(out, e.outputs, 'infer.json'), 'utf8')));
   assert.equal(summary.run.processed, 3);
-  assert.deepEqual(summary.run.failed.map((f) => f.file), ['corrupt.png', 'wrong.npy']);
+  assert.deepEqual(
+    summary.run.failed.map((f) => f.file),
+    ['corrupt.png', 'wrong.npy'],
+  );
   assert.equal(summary.run.workers, 2);
   assert.equal(summary.run.backend, 'cpu');
   assert.equal(summary.iou.frames, 2);
   for (const row of [...summary.iou.observed, ...summary.iou.truth, ...summary.iou.occluded]) {
-    for (const k of ['occupied', 'free', 'mean']) assert.ok(row[k] >= 0 && row[k] <= 1, `${row.method} ${k} = ${row[k]}`);
+    for (const k of ['occupied', 'free', 'mean'])
+      assert.ok(row[k] >= 0 && row[k] <= 1, `${row.method} ${k} = ${row[k]}`);
   }
   assert.match(r.stdout, /\| cfar-1d-polar \| 0\.\d{3} \| 0\.\d{3} \| 0\.\d{3} \|/);
   const written = fs.readdirSync(out).sort();
@@ -119,7 +141,10 @@ test('the CLI writes what the library computes for the same scan', async () => {
   const models = path.join(root, 'www', 'models');
   const index = JSON.parse(fs.readFileSync(path.join(models, 'index.json'), 'utf8'));
   const v = index.variants.find((x) => x.name === index.default);
-  const net = await ism.Ism.create(new Uint8Array(fs.readFileSync(path.join(models, v.weights))), { backend: 'cpu', config: JSON.parse(fs.readFileSync(path.join(models, v.config), 'utf8')) });
+  const net = await ism.Ism.create(new Uint8Array(fs.readFileSync(path.join(models, v.weights))), {
+    backend: 'cpu',
+    config: JSON.parse(fs.readFileSync(path.join(models, v.config), 'utf8')),
+  });
   const direct = (await net.infer(frames[2].scan, 400, 300)).gamma;
   const fromCli = readNpy(new Uint8Array(fs.readFileSync(path.join(out, 'frame_2', 'gamma.npy')))).data;
   assert.equal(fromCli.length, direct.length);
@@ -155,14 +180,19 @@ test('hostile file names, a dangling symlink and bad labels: nothing outside --o
   fs.symlinkSync(path.join(dir, 'nowhere.png'), path.join(dir, 'dangling.png'));
   // A scan whose labels are bad: its outputs must not be left behind.
   fs.writeFileSync(path.join(dir, 'badlabels.png'), png);
-  for (const k of ['labels', 'truth']) fs.writeFileSync(path.join(dir, `badlabels.${k}.png`), ism.encodePngGrey(frames[0].labels, 600, 600));
-  fs.writeFileSync(path.join(dir, 'badlabels.observability.png'), ism.encodePngGrey(new Uint8Array(600 * 600).fill(7), 600, 600));
+  for (const k of ['labels', 'truth'])
+    fs.writeFileSync(path.join(dir, `badlabels.${k}.png`), ism.encodePngGrey(frames[0].labels, 600, 600));
+  fs.writeFileSync(
+    path.join(dir, 'badlabels.observability.png'),
+    ism.encodePngGrey(new Uint8Array(600 * 600).fill(7), 600, 600),
+  );
   const parent = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-parent-'));
   const out = path.join(parent, 'a', 'out');
   const r = run(['infer', dir, '--out', out, '--workers', '2']);
   assert.equal(r.code, 1, r.stderr);
   // Not scans by the library's rule (a stem with no dot): never listed, never written.
-  for (const name of ['.png', '..png', '...png']) assert.doesNotMatch(r.stderr, new RegExp(` ${name.replace(/\./g, '\\.')}: `));
+  for (const name of ['.png', '..png', '...png'])
+    assert.doesNotMatch(r.stderr, new RegExp(` ${name.replace(/\./g, '\\.')}: `));
   assert.match(r.stderr, /dangling\.png: FAILED: .*ENOENT/);
   assert.match(r.stderr, /badlabels\.png: FAILED: .*observability\[0\] is 7/);
   const summary = JSON.parse(fs.readFileSync(path.join(out, 'summary.json'), 'utf8'));
@@ -190,7 +220,9 @@ test('a run killed midway leaves whole sets only, and the next run tidies up', a
   const child = spawn(process.execPath, [cli, 'infer', dir, '--out', out], { stdio: ['ignore', 'ignore', 'pipe'] });
   // Killed as soon as the first scan is reported done, while the next is being written.
   await new Promise((resolve) => {
-    child.stderr.on('data', (d) => { if (/\[1\/3\]/.test(String(d))) child.kill('SIGKILL'); });
+    child.stderr.on('data', (d) => {
+      if (/\[1\/3\]/.test(String(d))) child.kill('SIGKILL');
+    });
     child.on('exit', resolve);
   });
   for (const n of fs.readdirSync(out)) {
@@ -216,7 +248,12 @@ test('map: a folder, link or FIFO in the way is refused before anything is repla
   fs.mkdirSync(path.join(out, 'map.png', 'x'), { recursive: true });
   let r = run(['map', dir, '--poses', poses, '--out', out]);
   assert.equal(r.code, 1, r.stderr);
-  assert.match(r.stderr, new RegExp(`${path.join(out, 'map.png').replace(/[.\\/]/g, '\\$&')} is a folder, not a regular file: refusing to replace it`));
+  assert.match(
+    r.stderr,
+    new RegExp(
+      `${path.join(out, 'map.png').replace(/[.\\/]/g, '\\$&')} is a folder, not a regular file: refusing to replace it`,
+    ),
+  );
   assert.equal(fs.readFileSync(path.join(out, 'map.pgm'), 'utf8'), 'previous', 'nothing was replaced');
   assert.deepEqual(fs.readdirSync(out).sort(), ['map.pgm', 'map.png']);
   fs.rmSync(path.join(out, 'map.png'), { recursive: true });
@@ -247,7 +284,10 @@ test('map: a rename failing halfway names what was replaced and leaves no tempor
 fs.renameSync = (from, to) => { if (String(to).includes('map.') && ++n === 3) { const e = new Error('EIO: injected, rename'); e.code = 'EIO'; throw e; } return rename(from, to); };`);
   const r = run(['map', dir, '--poses', poses, '--out', out], { preload });
   assert.equal(r.code, 1, r.stderr);
-  assert.match(r.stderr, /EIO: injected, rename \(already replaced: .*map\.pgm, .*map\.yaml; the rest of the set is unchanged\)/);
+  assert.match(
+    r.stderr,
+    /EIO: injected, rename \(already replaced: .*map\.pgm, .*map\.yaml; the rest of the set is unchanged\)/,
+  );
   assert.deepEqual(fs.readdirSync(out).sort(), ['map.pgm', 'map.yaml'], 'no temporary is left');
 });
 
@@ -277,7 +317,10 @@ test('inputs: oversized files and FIFOs are refused unread, named with size and 
   const out = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-out-'));
   let r = run(['infer', dir, '--out', out], { timeout: 120_000 });
   assert.equal(r.code, 1, r.stderr);
-  assert.match(r.stderr, /big\.png: FAILED: .*big\.png is 67108865 bytes \(64\.0 MiB\): a scan or label image may be at most 64 MiB/);
+  assert.match(
+    r.stderr,
+    /big\.png: FAILED: .*big\.png is 67108865 bytes \(64\.0 MiB\): a scan or label image may be at most 64 MiB/,
+  );
   assert.match(r.stderr, /frame_1\.png: FAILED: .*frame_1\.truth\.png is not a regular file \(a FIFO\)/);
   assert.deepEqual(fs.readdirSync(out).sort(), ['frame_0', 'frame_2', 'summary.json', 'summary.md']);
   const { dir: mapDir, poses } = makeMapInput();
@@ -289,7 +332,15 @@ test('inputs: oversized files and FIFOs are refused unread, named with size and 
   const weights = path.join(mapDir, 'big.bpk');
   fs.writeFileSync(weights, '');
   fs.truncateSync(weights, 256 * 2 ** 20 + 1);
-  fs.copyFileSync(path.join(root, 'www', 'models', JSON.parse(fs.readFileSync(path.join(root, 'www', 'models', 'index.json'), 'utf8')).variants[0].config), path.join(mapDir, 'big.json'));
+  fs.copyFileSync(
+    path.join(
+      root,
+      'www',
+      'models',
+      JSON.parse(fs.readFileSync(path.join(root, 'www', 'models', 'index.json'), 'utf8')).variants[0].config,
+    ),
+    path.join(mapDir, 'big.json'),
+  );
   r = run(['map', mapDir, '--poses', poses, '--out', path.join(mapDir, 'out'), '--model', weights]);
   assert.equal(r.code, 1, r.stderr);
   assert.match(r.stderr, /big\.bpk is 268435457 bytes \(256\.0 MiB\): a weights file may be at most 256 MiB/);
@@ -336,11 +387,15 @@ fs.renameSync = (from, to) => { if (/^\\.radar-ism-partial-frame_1-\\d+-\\d+$/.t
   assert.deepEqual(fs.readFileSync(path.join(out, 'frame_1', 'p.npy')), before);
 });
 
-test('a reader that has gone, a user\'s file under a scan\'s name, /proc and lenient numbers', () => {
+test("a reader that has gone, a user's file under a scan's name, /proc and lenient numbers", () => {
   const { dir } = makeFolder();
   const out = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-pipe-'));
   // stderr and stdout closed at once (`2>&1 | head -c 1`): an unhandled EPIPE ended the batch.
-  const r = spawnSync('sh', ['-c', `("${process.execPath}" "${cli}" infer "${dir}" --out "${out}" 2>&1) | head -c 1 >/dev/null`], { encoding: 'utf8', timeout: 600_000 });
+  const r = spawnSync(
+    'sh',
+    ['-c', `("${process.execPath}" "${cli}" infer "${dir}" --out "${out}" 2>&1) | head -c 1 >/dev/null`],
+    { encoding: 'utf8', timeout: 600_000 },
+  );
   assert.equal(r.status, 0, r.stderr);
   assert.ok(fs.existsSync(path.join(out, 'summary.json')), 'the batch ran to its summary');
   // A file of the user's bearing a scan's name is kept, and that scan fails naming it.
@@ -356,7 +411,12 @@ test('a reader that has gone, a user\'s file under a scan\'s name, /proc and len
     assert.notEqual(p.code, null, 'the run returned');
     assert.match(p.stderr, /\/proc\/radar-ism-no-such/);
   }
-  for (const [flag, value] of [['--gamma-threshold', ''], ['--range-resolution', '0x1'], ['--workers', '1e1'], ['--workers', ' 2 ']]) {
+  for (const [flag, value] of [
+    ['--gamma-threshold', ''],
+    ['--range-resolution', '0x1'],
+    ['--workers', '1e1'],
+    ['--workers', ' 2 '],
+  ]) {
     const u = run(['infer', dir, '--out', out, flag, value]);
     assert.equal(u.code, 2, `${flag} ${JSON.stringify(value)}: ${u.stderr}`);
   }
@@ -377,17 +437,22 @@ test('a custom model whose config is not JSON is named, and no --out is made for
 test('infer on the Oxford sample: the native layout, and a rerun skips what the same model made', () => {
   const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-cli-layout-'));
   const sample = path.join(root, 'www', 'samples', 'oxford-radar-robotcar');
-  for (const n of ['1547131046353776.png', '1547131046606586.png']) fs.copyFileSync(path.join(sample, n), path.join(dir, n));
+  for (const n of ['1547131046353776.png', '1547131046606586.png'])
+    fs.copyFileSync(path.join(sample, n), path.join(dir, n));
   // Not scans by the rule both CLIs take from the library (cli/tests/batch_layout.rs: the same).
   fs.copyFileSync(path.join(sample, '1547131046353776.png'), path.join(dir, '1547131046353776.native.png'));
   fs.writeFileSync(path.join(dir, '.hidden.png'), 'x');
   fs.writeFileSync(path.join(dir, 'notes.txt'), 'x');
-  assert.deepEqual(listScans(dir).map((s) => s.stem), ['1547131046353776', '1547131046606586']);
+  assert.deepEqual(
+    listScans(dir).map((s) => s.stem),
+    ['1547131046353776', '1547131046606586'],
+  );
   const out = path.join(dir, 'out');
   let r = run(['infer', dir, '--out', out]);
   assert.equal(r.code, 0, r.stderr);
   assert.deepEqual(fs.readdirSync(out).sort(), ['1547131046353776', '1547131046606586', 'summary.json', 'summary.md']);
-  for (const stem of ['1547131046353776', '1547131046606586']) assert.deepEqual(fs.readdirSync(path.join(out, stem)).sort(), OUTPUTS, stem);
+  for (const stem of ['1547131046353776', '1547131046606586'])
+    assert.deepEqual(fs.readdirSync(path.join(out, stem)).sort(), OUTPUTS, stem);
   const before = fs.readFileSync(path.join(out, '1547131046353776', 'p.npy'));
   r = run(['infer', dir, '--out', out]);
   assert.equal(r.code, 0, r.stderr);
@@ -401,7 +466,10 @@ test('infer on the Oxford sample: the native layout, and a rerun skips what the 
 });
 
 test('the library gives the batch contract: listing, limits, layout and the model lookup', () => {
-  assert.deepEqual(ism.scansInFolder(['b.png', 'b.scan.npy', 'a.npy', 'a.labels.png', '.x.png']).map((s) => s.file), ['a.npy', 'b.png']);
+  assert.deepEqual(
+    ism.scansInFolder(['b.png', 'b.scan.npy', 'a.npy', 'a.labels.png', '.x.png']).map((s) => s.file),
+    ['a.npy', 'b.png'],
+  );
   assert.throws(() => ism.checkBatchOptions({ rangeResolutionM: 20 }), /range bin in \(0, 10\]/);
   assert.throws(() => ism.checkBatchOptions({ hitP: 0.4 }), /hit_p/);
   assert.throws(() => ism.checkBatchOptions({ freeMarginM: 0.6 }), /free_margin_m|hit/);

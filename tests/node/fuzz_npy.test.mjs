@@ -14,7 +14,14 @@ const SECONDS = Number(process.env.FUZZ_SECONDS ?? 3);
 // xorshift32: the same inputs on every run.
 function rng(seed) {
   let s = seed >>> 0 || 1;
-  return (n) => { s ^= s << 13; s >>>= 0; s ^= s >>> 17; s ^= s << 5; s >>>= 0; return s % n; };
+  return (n) => {
+    s ^= s << 13;
+    s >>>= 0;
+    s ^= s >>> 17;
+    s ^= s << 5;
+    s >>>= 0;
+    return s % n;
+  };
 }
 
 const u8npy = (shape, values) => {
@@ -25,11 +32,28 @@ const u8npy = (shape, values) => {
 };
 
 const seeds = [
-  npyBytes([4, 3], Float32Array.from({ length: 12 }, (_, i) => i / 11)),
+  npyBytes(
+    [4, 3],
+    Float32Array.from({ length: 12 }, (_, i) => i / 11),
+  ),
   npyBytes([5], Float32Array.of(0, 0.25, 0.5, 0.75, 1)),
   u8npy([2, 4], [0, 9, 80, 255, 1, 2, 3, 4]),
 ];
-const tokens = ["'<f4'", "'|u1'", "'<f8'", 'True', 'False', '(4, 3)', '(0,)', '(99999999, 99999999)', '(-1, 3)', '()', "'shape'", '{', '}'];
+const tokens = [
+  "'<f4'",
+  "'|u1'",
+  "'<f8'",
+  'True',
+  'False',
+  '(4, 3)',
+  '(0,)',
+  '(99999999, 99999999)',
+  '(-1, 3)',
+  '()',
+  "'shape'",
+  '{',
+  '}',
+];
 
 function mutate(bytes, r) {
   let b = Array.from(bytes);
@@ -37,10 +61,18 @@ function mutate(bytes, r) {
   for (let k = 0; k < n; k++) {
     const i = r(b.length + 1);
     switch (r(5)) {
-      case 0: if (b.length) b[i % b.length] = r(256); break;
-      case 1: b = b.slice(0, i); break;
-      case 2: b.splice(i, 0, r(256)); break;
-      case 3: b.splice(i, 1 + r(8)); break;
+      case 0:
+        if (b.length) b[i % b.length] = r(256);
+        break;
+      case 1:
+        b = b.slice(0, i);
+        break;
+      case 2:
+        b.splice(i, 0, r(256));
+        break;
+      case 3:
+        b.splice(i, 1 + r(8));
+        break;
       default: {
         const t = Buffer.from(b).toString('latin1');
         const from = tokens[r(tokens.length)];
@@ -56,7 +88,11 @@ test(`readNpy on mutated files for ${SECONDS} s: a consistent array or an Error`
   const end = Date.now() + SECONDS * 1000;
   let tried = 0;
   let parsed = 0;
-  for (const s of seeds) assert.equal(readNpy(s).data.length, readNpy(s).shape.reduce((a, c) => a * c, 1));
+  for (const s of seeds)
+    assert.equal(
+      readNpy(s).data.length,
+      readNpy(s).shape.reduce((a, c) => a * c, 1),
+    );
   while (Date.now() < end) {
     const input = mutate(seeds[r(seeds.length)], r);
     tried += 1;
@@ -64,12 +100,18 @@ test(`readNpy on mutated files for ${SECONDS} s: a consistent array or an Error`
     try {
       out = readNpy(input);
     } catch (e) {
-      assert.ok(e instanceof Error && !(e instanceof RangeError) && !(e instanceof TypeError), `input #${tried} (${Buffer.from(input).toString('base64')}): ${e?.name}: ${e?.message}`);
+      assert.ok(
+        e instanceof Error && !(e instanceof RangeError) && !(e instanceof TypeError),
+        `input #${tried} (${Buffer.from(input).toString('base64')}): ${e?.name}: ${e?.message}`,
+      );
       continue;
     }
     parsed += 1;
     const count = out.shape.reduce((a, c) => a * c, 1);
-    assert.ok(out.shape.every((d) => Number.isInteger(d) && d >= 0), `input #${tried}: shape ${out.shape}`);
+    assert.ok(
+      out.shape.every((d) => Number.isInteger(d) && d >= 0),
+      `input #${tried}: shape ${out.shape}`,
+    );
     assert.equal(out.data.length, count, `input #${tried}: ${out.data.length} values for shape ${out.shape}`);
     assert.ok(out.data.length * 4 <= input.length * 4 + 64, `input #${tried}: more values than bytes`);
   }

@@ -43,14 +43,26 @@ test('the Oxford sample drive fuses into a map ROS can load', () => {
   // --plain: the maps model's own fusion, which the default run used, is set aside).
   const fused = (extra) => {
     const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'radar-ism-map-plain-'));
-    const r = run(['map', sample, '--poses', path.join(sample, 'radar_odometry.csv'), '--out', dir, '--plain', ...extra]);
+    const r = run([
+      'map',
+      sample,
+      '--poses',
+      path.join(sample, 'radar_odometry.csv'),
+      '--out',
+      dir,
+      '--plain',
+      ...extra,
+    ]);
     assert.equal(r.code, 0, r.stderr);
     return JSON.parse(fs.readFileSync(path.join(dir, 'map.json'), 'utf8'));
   };
   const occupied = (g) => g.data.filter((v) => v > 65).length;
   const [plain, withHits] = [fused([]), fused(['--hit-p', '0.65'])];
   assert.equal(withHits.data.length, grid.data.length);
-  assert.ok(occupied(withHits) > occupied(plain), `${occupied(withHits)} occupied cells with hits winning, ${occupied(plain)} without`);
+  assert.ok(
+    occupied(withHits) > occupied(plain),
+    `${occupied(withHits)} occupied cells with hits winning, ${occupied(plain)} without`,
+  );
   // The default run applied the maps model's own fusion (index.json's map_fusion), not plain.
   assert.notDeepEqual(grid.data, plain.data, "the model's fusion is applied by default");
 });
@@ -66,7 +78,10 @@ test('bad poses are usage errors and leave nothing', () => {
   assert.notEqual(r.code, 0);
   assert.match(r.stderr, /line 2/);
   const elsewhere = path.join(os.tmpdir(), `radar-ism-manifest-${process.pid}.json`);
-  fs.writeFileSync(elsewhere, JSON.stringify({ frames: [{ scan_png: '../secret.png', pose: { x_m: 0, y_m: 0, heading_rad: 0 } }] }));
+  fs.writeFileSync(
+    elsewhere,
+    JSON.stringify({ frames: [{ scan_png: '../secret.png', pose: { x_m: 0, y_m: 0, heading_rad: 0 } }] }),
+  );
   r = run(['map', sample, '--poses', elsewhere, '--out', out]);
   assert.equal(r.code, 2);
   assert.match(r.stderr, /none of the 1 scans/);
@@ -74,7 +89,17 @@ test('bad poses are usage errors and leave nothing', () => {
   assert.equal(r.code, 2);
   assert.match(r.stderr, /--hit-p 0\.4: expected a probability in \(0\.5, 1\)/);
   // A margin needs hits, which --plain sets aside: the library says so.
-  r = run(['map', sample, '--poses', path.join(sample, 'radar_odometry.csv'), '--out', out, '--plain', '--free-margin', '0.6']);
+  r = run([
+    'map',
+    sample,
+    '--poses',
+    path.join(sample, 'radar_odometry.csv'),
+    '--out',
+    out,
+    '--plain',
+    '--free-margin',
+    '0.6',
+  ]);
   assert.notEqual(r.code, 0);
   assert.match(r.stderr, /free_margin_m/);
   assert.ok(!fs.existsSync(out), 'nothing is written');
