@@ -259,7 +259,7 @@ pub struct OccludedCalibration {
 }
 
 /// One bin of [`OccludedCalibration::quantile_bins`].
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct GammaBin {
     /// Lowest `gamma` of the bin (histogram resolution).
     pub gamma_lo: f64,
@@ -310,17 +310,7 @@ impl OccludedCalibration {
         let total = self.cells();
         let width = (self.hi - self.lo) / self.count.len() as f64;
         let mut out = Vec::new();
-        let (mut start, mut acc) = (
-            0usize,
-            GammaBin {
-                gamma_lo: 0.0,
-                gamma_hi: 0.0,
-                cells: 0,
-                mean_p: 0.0,
-                truth_occupied: 0.0,
-                mean_gap: 0.0,
-            },
-        );
+        let (mut start, mut acc) = (0usize, GammaBin::default());
         let mut seen = 0u64;
         for b in 0..self.count.len() {
             if acc.cells == 0 {
@@ -342,14 +332,7 @@ impl OccludedCalibration {
                     truth_occupied: acc.truth_occupied / n,
                     mean_gap: acc.mean_gap / n,
                 });
-                acc = GammaBin {
-                    gamma_lo: 0.0,
-                    gamma_hi: 0.0,
-                    cells: 0,
-                    mean_p: 0.0,
-                    truth_occupied: 0.0,
-                    mean_gap: 0.0,
-                };
+                acc = GammaBin::default();
             }
         }
         out

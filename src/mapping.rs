@@ -21,7 +21,7 @@ mod export;
 mod occlusion;
 pub mod poses;
 
-pub use beam::{BeamModel, lidar_map};
+pub use beam::{BeamModel, lidar_map, truth_detections};
 pub use config::{FusionOverrides, FusionRule, MapperConfig};
 pub use export::{
     Header, MapMetaData, OccupancyGrid, ROS_FREE_THRESH, ROS_OCCUPIED_THRESH, RosPose,

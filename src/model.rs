@@ -218,11 +218,9 @@ pub fn scans_to_input(scans: &[&PolarScan], config: &IsmConfig) -> crate::Result
 
 #[cfg(test)]
 mod tests {
-    use super::layers::pool2_host;
+    use super::layers::{self, pool2_host};
     use super::*;
     use crate::geometry::{CartesianGrid, PolarGrid};
-    use burn::tensor::module::max_pool2d;
-    use burn::tensor::ops::MaxPoolOptions;
 
     fn device() -> Device {
         crate::device::cpu()
@@ -377,16 +375,7 @@ mod tests {
     #[test]
     fn host_pooling_equals_burns_max_pool() {
         let x = Tensor::<4>::random([2, 3, 9, 7], burn::tensor::Distribution::Default, &device());
-        let want = max_pool2d(
-            x.clone(),
-            MaxPoolOptions {
-                kernel_size: [2, 2],
-                stride: [2, 2],
-                padding: [(0, 0), (0, 0)],
-                dilation: [1, 1],
-                ceil_mode: false,
-            },
-        );
+        let want = layers::pool2_tensor_ops(x.clone());
         let got = pool2_host(&x).unwrap();
         assert_eq!(got.dims(), [2, 3, 4, 3]);
         assert_eq!(

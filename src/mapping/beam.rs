@@ -1,5 +1,6 @@
 //! The classical inverse sensor model of detections along a beam ([`BeamModel`]): free up to
-//! the first detection, occupied there, unknown beyond; and the lidar's map ([`lidar_map`]).
+//! the first detection, occupied there, unknown beyond; the lidar's map ([`lidar_map`]); and
+//! what a perfect range sensor would detect of the true occupancy ([`truth_detections`]).
 
 use crate::error::{Error, Result};
 use crate::geometry::{CartesianMap, PolarGrid, PolarToCartesian};
@@ -90,9 +91,67 @@ pub fn lidar_map(
     IsmMap::from_probability(grid, p)
 }
 
+/// The bins of `polar` that a perfect range sensor would report of `truth` (a Cartesian map on
+/// the sensor's frame, 1 occupied): those covering a truly occupied cell. Through
+/// [`BeamModel::map`] this is the ceiling of the beam-model maps: free space seen along every
+/// line of sight up to the first object, which no ISM whose free evidence stops at its first
+/// hit can exceed. Each bin is probed at three ranges (its centre and a third of a bin either
+/// side) so that a diagonal wall one cell thick is not stepped over.
+pub fn truth_detections(truth: &CartesianMap<u8>, polar: &PolarGrid) -> Vec<bool> {
+    let grid = truth.grid();
+    let third = polar.bin_size_m / 3.0;
+    let occupied = |r: f64, a: f64| {
+        let (x, y) = crate::geometry::from_polar(r, a);
+        grid.cell_of(x, y).is_some_and(|(row, col)| truth.values()[row * grid.width + col] > 0)
+    };
+    let mut d = vec![false; polar.len()];
+    for (i, beam) in d.chunks_exact_mut(polar.range_bins).enumerate() {
+        let a = polar.azimuth_rad(i);
+        for (j, bin) in beam.iter_mut().enumerate() {
+            let r = polar.range_m(j);
+            *bin = [r - third, r, r + third].into_iter().any(|r| r >= 0.0 && occupied(r, a));
+        }
+    }
+    d
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_perfect_sensor_detects_the_nearest_face_of_the_truth_and_nothing_behind_the_sensor() {
+        use crate::geometry::CartesianGrid;
+        let grid = CartesianGrid::paper();
+        let mut truth = CartesianMap::filled(grid, 0u8);
+        // A wall across the grid 10 m ahead (x forward): the cells whose centre is 9.9 to 10.2 m.
+        let (row, _) = grid.cell_of(10.0, 0.0).unwrap();
+        truth.values_mut()[row * grid.width..(row + 1) * grid.width].fill(1);
+        let polar = PolarGrid::paper();
+        let d = truth_detections(&truth, &polar);
+        let ahead = (0..polar.azimuths)
+            .min_by(|&a, &b| {
+                let off = |i: usize| {
+                    polar.azimuth_rad(i).sin().abs()
+                        + (polar.azimuth_rad(i).cos() < 0.0) as u8 as f64
+                };
+                off(a).total_cmp(&off(b))
+            })
+            .unwrap();
+        let beam = &d[ahead * polar.range_bins..(ahead + 1) * polar.range_bins];
+        let first = beam.iter().position(|&b| b).expect("the wall ahead is detected");
+        let first_m = polar.range_m(first);
+        assert!((9.6..=10.3).contains(&first_m), "first detection at {first_m} m");
+        let behind = (ahead + polar.azimuths / 2) % polar.azimuths;
+        assert!(!d[behind * polar.range_bins..(behind + 1) * polar.range_bins].contains(&true));
+        // Through the beam model: free in front of the wall, unknown past it.
+        let m = BeamModel { p_occ: 0.9, p_free: 0.2, later_detections: false };
+        let p = m.polar(&d, &polar).unwrap();
+        let beam_p = &p[ahead * polar.range_bins..(ahead + 1) * polar.range_bins];
+        assert!(beam_p[..first].iter().all(|&v| v == 0.2));
+        assert_eq!(beam_p[first], 0.9);
+        assert!(beam_p[first + 5..].iter().all(|&v| v == 0.5));
+    }
 
     #[test]
     fn the_beam_model_frees_up_to_the_first_detection_and_leaves_the_rest_unknown() {

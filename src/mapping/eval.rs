@@ -10,7 +10,7 @@
 //! stays. What they leave behind is scored apart: the cells some mover covered during the drive
 //! (and no static object does) that the final map still calls occupied, its ghosts.
 
-use super::{BeamModel, Mapper, MapperConfig, lidar_map};
+use super::{BeamModel, Mapper, MapperConfig, lidar_map, truth_detections};
 use crate::cfar::{CaCfar, DEFAULT_SPAN_DB};
 use crate::error::Result;
 use crate::geometry::{CartesianMap, PolarToCartesian};
@@ -47,6 +47,10 @@ pub enum Source<'a> {
     },
     /// The lidar's labels (the upper reference).
     Lidar(BeamModel),
+    /// Each frame's true occupancy as a perfect range sensor at the radar's bins reports it
+    /// ([`super::truth_detections`]) through a beam model: the ceiling of maps whose free space
+    /// ends at the first object on a bearing, which the lidar's labels and every beam ISM are.
+    LineOfSight(BeamModel),
 }
 
 /// One drive's frames with everything a map needs.
@@ -139,6 +143,11 @@ impl Drive {
             Source::Lidar(model) => {
                 self.frames.iter().map(|f| lidar_map(&f.labels, &f.observability, model)).collect()
             }
+            Source::LineOfSight(model) => self
+                .frames
+                .par_iter()
+                .map(|f| model.map(&truth_detections(&f.truth, &sampler.polar), sampler))
+                .collect(),
         }
     }
 

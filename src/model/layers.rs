@@ -166,6 +166,12 @@ pub(super) fn pool2(x: Tensor<4>) -> Tensor<4> {
     {
         return y;
     }
+    pool2_tensor_ops(x)
+}
+
+/// [`pool2`] as burn's tensor op (2 x 2, stride 2, no padding): the autodiff and WebGPU path,
+/// and what the host loop is tested against.
+pub(super) fn pool2_tensor_ops(x: Tensor<4>) -> Tensor<4> {
     max_pool2d(
         x,
         MaxPoolOptions {

@@ -85,6 +85,11 @@ pub struct Args {
     /// The lidar labels' rule (the "lidar labels" map; what the truth is, is the simulator's).
     #[arg(long, default_value = "paper")]
     label_rule: RuleKind,
+    /// Also fuse the true occupancy as a perfect range sensor at the radar's bins would see it
+    /// (free up to the first object on each bearing, occupied there, p as the lidar map's):
+    /// the ceiling of free space for maps that stop their free evidence at the first object.
+    #[arg(long)]
+    line_of_sight: bool,
     /// Bootstrap resamples of the drives for the 95 % intervals.
     #[arg(long, default_value_t = 1000)]
     resamples: usize,
@@ -101,6 +106,9 @@ pub(super) type MapRow<'a> = (String, Source<'a>, Fusion, bool);
 
 /// The bound of the log-odds of the "unclamped" rows.
 const UNCLAMPED: [f32; 2] = [-50.0, 50.0];
+
+/// The name of the `--line-of-sight` row.
+pub(super) const LINE_OF_SIGHT_ROW: &str = "line of sight of the truth (a perfect range sensor)";
 
 /// The row of the CFAR beam map, which the deep maps are paired against.
 pub(super) const CFAR_ROW: usize = 1;
@@ -170,6 +178,9 @@ fn map_rows<'a>(
         ("CFAR beam ISM".into(), cfar_beam(), plain, true),
         (model_id.to_string(), Source::Deep(deep), plain, true),
     ];
+    if a.line_of_sight {
+        rows.push((LINE_OF_SIGHT_ROW.into(), Source::LineOfSight(lidar), plain, false));
+    }
     // The map `radar-ism map` writes with this model: its own fusion from index.json.
     if own != plain {
         let name = format!("{model_id} as `radar-ism map` fuses it ({})", describe_fusion(&own));
@@ -290,7 +301,7 @@ fn describe_fusion(f: &Fusion) -> String {
 /// The command line that made the result, as its files record it.
 fn command_line(a: &Args, model_id: &str) -> String {
     format!(
-        "radar-ism-lab map-eval --split {} --seed {} --drives {} --frames {} --tune-drives {} --cell {} --model {model_id}{}{}{}{}{}{}{}{}{} --out {}",
+        "radar-ism-lab map-eval --split {} --seed {} --drives {} --frames {} --tune-drives {} --cell {} --model {model_id}{}{}{}{}{}{}{}{}{}{} --out {}",
         a.split,
         a.seed,
         a.drives,
@@ -308,6 +319,7 @@ fn command_line(a: &Args, model_id: &str) -> String {
         },
         list_flag("decay", &a.decay),
         if a.unclamped { " --unclamped" } else { "" },
+        if a.line_of_sight { " --line-of-sight" } else { "" },
         list_flag("pose-noise", &a.pose_noise),
         list_flag("resamples", &[a.resamples]),
         a.out.display()
@@ -365,7 +377,7 @@ pub fn run(a: &Args) -> Result<()> {
         .filter(|(_, (_, source, how, _))| match source {
             Source::Beam { .. } => *how == plain,
             Source::Deep(_) => *how == best_deep,
-            Source::Lidar(_) => false,
+            Source::Lidar(_) | Source::LineOfSight(_) => false,
         })
         .map(|(k, _)| k)
         .collect();
@@ -389,7 +401,7 @@ pub fn run(a: &Args) -> Result<()> {
             let isms = match source {
                 Source::Deep(_) => &*deep_isms.get_or_insert(drive.isms(source, &sampler)?),
                 Source::Beam { .. } => &*beam_isms.get_or_insert(drive.isms(source, &sampler)?),
-                Source::Lidar(_) => &drive.isms(source, &sampler)?,
+                Source::Lidar(_) | Source::LineOfSight(_) => &drive.isms(source, &sampler)?,
             };
             let map = drive.fuse(isms, how)?;
             let counts = drive.score(&map, t);

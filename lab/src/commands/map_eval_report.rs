@@ -2,7 +2,7 @@
 //! each deep map against the CFAR beam map, the same maps against the objects in the lidar's
 //! height band, and what the pictures show.
 
-use super::map_eval::{CFAR_ROW, MapRow};
+use super::map_eval::{CFAR_ROW, LINE_OF_SIGHT_ROW, MapRow};
 use radar_ism::mapping::BeamModel;
 use radar_ism::mapping::eval::{MapScores, ScoreIntervals, Thresholds};
 use radar_ism::sim::Split;
@@ -114,8 +114,13 @@ fn how_made(s: &Summary<'_>) -> String {
         "the deep ISM's bounds on each frame's p (the grid of `mapping::eval::bound_candidates`) tuned on the same drives by the same objective: {bounds} (mean IoU {:.3})",
         mean(s.bounds_tuned)
     );
-    let lidar = "the lidar map puts p 0.9 on observed occupied and 0.2 on observed free labels.";
-    format!("{fused} {thresholds} {SCORED} {beam}; {deep}; {lidar}\n\n")
+    let lidar = "the lidar map puts p 0.9 on observed occupied and 0.2 on observed free labels";
+    let sight = if s.rows.iter().any(|r| r.0 == LINE_OF_SIGHT_ROW) {
+        format!("; \"{LINE_OF_SIGHT_ROW}\" {LINE_OF_SIGHT}")
+    } else {
+        String::new()
+    };
+    format!("{fused} {thresholds} {SCORED} {beam}; {deep}; {lidar}{sight}.\n\n")
 }
 
 /// How a map is fused, after its cell size.
@@ -160,3 +165,6 @@ const PICTURES: &str = "Pictures: `driveK.png` = truth (occupied white), then th
 
 /// How `driveK_errors.png` colours the errors.
 const ERRORS: &str = " against the truth: truly occupied cells called free in red, called occupied in green, left unknown in amber; free cells called occupied in magenta, called free in dark grey; never updated in blue.";
+
+/// What the `--line-of-sight` row is.
+const LINE_OF_SIGHT: &str = "is each frame's true occupancy as a range sensor with a perfect detector at the radar's bins would report it, through the lidar map's beam model (free up to the first truly occupied bin of each azimuth, occupied there): the most free space a map can hold whose free evidence ends at the first object on a bearing, as the lidar labels' and the beam ISMs' does";
