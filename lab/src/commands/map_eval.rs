@@ -371,16 +371,17 @@ pub fn run(a: &Args) -> Result<()> {
     } else {
         Fusion { hit_p: a.hit_p, gamma_max: a.gamma_max.first().copied(), ..plain }
     };
-    let errors_drawn: Vec<usize> = rows
-        .iter()
-        .enumerate()
-        .filter(|(_, (_, source, how, _))| match source {
-            Source::Beam { .. } => *how == plain,
-            Source::Deep(_) => *how == best_deep,
-            Source::Lidar(_) | Source::LineOfSight(_) => false,
-        })
-        .map(|(k, _)| k)
-        .collect();
+    // Each once: the model's own fusion may also be an option's row.
+    let first_row = |wanted: &dyn Fn(&Source<'_>, &Fusion) -> bool| {
+        rows.iter().position(|(_, source, how, _)| wanted(source, how))
+    };
+    let errors_drawn: Vec<usize> = [
+        first_row(&|source, how| matches!(source, Source::Beam { .. }) && *how == plain),
+        first_row(&|source, how| matches!(source, Source::Deep(_)) && *how == best_deep),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
     let ds = Dataset::new(cfg.clone(), a.split, a.seed)?;
     let mut totals = vec![MapCounts::default(); rows.len()];
     let mut drive_counts: Vec<Vec<MapCounts>> = vec![Vec::new(); rows.len()];
