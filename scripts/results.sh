@@ -72,9 +72,17 @@ for s in "${steps[@]}"; do
         ;;
     mapping)
         step "maps of 20 whole test drives"
-        "$lab" map-eval --split test --drives 20 --frames 40 --gamma-max 0.8,0.9 --hit-p 0.65 --unclamped --decay 0.05 --pose-noise 0.01,1,0.2,0.5 \
+        "$lab" map-eval --split test --drives 20 --frames 40 --model deep-ism --gamma-max 0.8,0.9 --hit-p 0.65 --unclamped --decay 0.05 --pose-noise 0.01,1,0.2,0.5 \
             --out results/mapping
         cp results/mapping/beam-model.json www/models/beam-model.json
+        step "the model for maps on 20 test and 20 ood drives, with the line-of-sight ceiling"
+        for split in test ood; do
+            out=results/mapping/deep-ism-map
+            [ "$split" = ood ] && out=results/mapping/deep-ism-map-ood
+            "$lab" map-eval --split "$split" --seed 0 --drives 20 --frames 40 --tune-drives 4 --cell 0.3 \
+                --model deep-ism:map --gamma-max 0.9 --hit-p 0.55 --occlusion-p 0.75 --label-rule map \
+                --line-of-sight --resamples 1000 --out "$out"
+        done
         step "the real scans fused with their odometry"
         tmp=$(mktemp -d)
         trap 'rm -rf "$tmp"' EXIT
