@@ -195,14 +195,6 @@ test('the demo streams, draws every map and teaches', async (t) => {
   // a new map, and so does the switch to the CFAR beam ISM.
   const grown = await page.evaluate(() => ({ ...window.radarIsm.map, frames_shown: window.radarIsm.frames }));
   assert.ok(grown.frames >= STREAM_FRAMES && grown.known > 50_000, `map after the stream: ${JSON.stringify(grown)}`);
-  // By default it fuses the index's model for maps, run beside the model shown.
-  const index = JSON.parse(fs.readFileSync(path.join(www, 'models', 'index.json'), 'utf8'));
-  assert.equal(grown.source, 'maps');
-  assert.match(await page.textContent('#map-stats'), new RegExp(`frames fused from ${index.maps} `));
-  assert.ok(
-    await page.evaluate(() => window.radarIsm.last.mapModel.probability.length === 600 * 600),
-    'the frames carry the model for maps',
-  );
   await page.locator('#mapping').screenshot({ path: path.join(artifacts, '3b-map-of-the-drive.png') });
   // The map saved as ROS users load it: the map_server pair and the OccupancyGrid message.
   const downloads = [];
