@@ -8,7 +8,7 @@ export WASM_BINDGEN_TEST_TIMEOUT ?= 300
 PORT ?= 8080
 WASM_BINDGEN_VERSION := 0.2.130
 
-.PHONY: setup demo test lint fmt-js npm test-native test-wasm-node test-wasm-browser test-node-cli test-e2e pkg pkg-node pkg-small site
+.PHONY: setup demo test test-lane-native test-lane-wasm lint fmt-js npm test-native test-wasm-node test-wasm-browser test-node-cli test-e2e pkg pkg-node pkg-small site
 
 setup:
 	@bash scripts/setup.sh $(WASM_BINDGEN_VERSION)
@@ -46,7 +46,21 @@ demo: pkg
 	@echo "radar-ism demo: http://127.0.0.1:$(PORT)/"
 	python3 -m http.server $(PORT) --bind 127.0.0.1 --directory www
 
-test: setup lint test-native test-wasm-node test-wasm-browser test-node-cli test-e2e
+# Two lanes at once, each line marked with its lane: the native one (the lint gate, then the
+# native tests) and the wasm one (the wasm tests, the three packages, then the Node CLI's and
+# the demo's tests on them). They build into different parts of the target dir (target/debug
+# against target/release and target/wasm32-unknown-unknown/release), so neither waits on the
+# other's lock, and each fills the core the other leaves idle: a cold build of burn is long
+# chains of one crate at a time (BENCHMARKS.md, CI). `make -j1 <target>` runs one step alone.
+test: setup node_modules/.package-lock.json
+	$(MAKE) --no-print-directory -j2 test-lane-native test-lane-wasm
+
+test-lane-native:
+	@set -o pipefail; $(MAKE) --no-print-directory -j1 lint test-native 2>&1 | sed -u 's/^/[native] /'
+
+test-lane-wasm:
+	@set -o pipefail; $(MAKE) --no-print-directory -j1 test-wasm-node pkg test-wasm-browser test-node-cli test-e2e 2>&1 \
+	  | sed -u 's/^/[wasm] /'
 
 # The formatter (rustfmt.toml) and clippy with warnings as errors, natively over the workspace
 # (the library, cli/ and lab/) and for wasm32 (the library and its wasm tests without WebGPU: the code behind `feature = "wgpu"` is a handful of

@@ -4,6 +4,9 @@
 //
 //   node benches/wasm_cpu_backends.mjs [EXTRA_PKG_DIR ...]
 //
+// burn's ndarray backend is behind the crate's `ndarray` feature (off by default): time it in a
+// build with it, e.g. `wasm-pack build --target nodejs --release --out-dir /tmp/pkg-node-nd --
+// --features ndarray`; a build without it is timed with flex only.
 // pkg-node/ (SIMD128, .cargo/config.toml) is always timed; pass another nodejs build to
 // compare, e.g. one without SIMD128 (which runs the plain-loop convolution kernel):
 //   CARGO_TARGET_DIR=/var/cache/radar-ism/target-nosimd RUSTFLAGS="-C target-feature=-simd128" \
@@ -25,11 +28,14 @@ const candidates = [];
 for (const dir of dirs) {
   const ism = require(path.join(dir, 'radar_ism.js'));
   for (const backend of ['cpu', 'cpu-ndarray']) {
-    candidates.push({
-      name: `${path.basename(dir)} ${backend === 'cpu' ? 'flex' : 'ndarray'}`,
-      net: await ism.Ism.create(weights, { backend, config }),
-      times: [],
-    });
+    let net;
+    try {
+      net = await ism.Ism.create(weights, { backend, config });
+    } catch (e) {
+      console.log(`${path.basename(dir)}: no ${backend} (${e.message})`);
+      continue;
+    }
+    candidates.push({ name: `${path.basename(dir)} ${backend === 'cpu' ? 'flex' : 'ndarray'}`, net, times: [] });
   }
 }
 const scan = new (require(path.join(dirs[0], 'radar_ism.js')).Drive)(7, {}).frame(3).scan;

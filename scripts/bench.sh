@@ -7,7 +7,8 @@ echo "== $(date -u +%Y-%m-%dT%H:%MZ) on $(nproc) cores: $(grep -m1 'model name' 
 echo "== native (cargo bench, release)"
 cargo bench -q --bench pipeline 2>/dev/null
 cargo bench -q --bench model_step -- fast flex 4 2>/dev/null
-cargo bench -q --bench model_step -- fast ndarray 1 2>/dev/null | grep inference | sed 's/^/ndarray: /'
+# burn's ndarray backend is behind a feature (off by default): this line builds the bench with it.
+cargo bench -q --features ndarray --bench model_step -- fast ndarray 1 2>/dev/null | grep inference | sed 's/^/ndarray: /'
 echo "== wasm in Node (pkg-node, CPU)"
 node benches/wasm.mjs
 echo "== the peer: onnxruntime on the ONNX twin of the same network (scripts/onnx_twin.py)"

@@ -27,10 +27,21 @@ if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
   apt-get update -q
   DEBIAN_FRONTEND=noninteractive apt-get install -y -q nodejs npm
 fi
+# wasm-pack and wasm-bindgen-cli: built side by side, each in a target dir of its own (one dir
+# would lock them into one at a time), at opt-level 1: a cold CI run pays for their compile,
+# while what they do (run cargo, rewrite a few wasm files) takes seconds at any level.
+tools_target="${CARGO_TARGET_DIR:-$PWD/target}/tools"
+export CARGO_PROFILE_RELEASE_OPT_LEVEL=1
+builds=()
 if ! command -v wasm-pack >/dev/null; then
-  cargo install --locked wasm-pack --version 0.15.1
+  CARGO_TARGET_DIR="$tools_target/wasm-pack" cargo install --locked wasm-pack --version 0.15.1 &
+  builds+=($!)
 fi
 if ! wasm-bindgen --version 2>/dev/null | grep -q "$bindgen_version"; then
   # Not --locked: its lock file pins a webpki-roots version the registry no longer has.
-  cargo install wasm-bindgen-cli --version "$bindgen_version" --force
+  CARGO_TARGET_DIR="$tools_target/wasm-bindgen" cargo install wasm-bindgen-cli --version "$bindgen_version" --force &
+  builds+=($!)
 fi
+for build in "${builds[@]}"; do
+  wait "$build"
+done

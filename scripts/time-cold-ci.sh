@@ -8,7 +8,8 @@
 #
 #   bash scripts/time-cold-ci.sh [--apt] [WORKDIR]      (WORKDIR defaults to /tmp/radar-ism-cold)
 #
-# Prints the times and the total; the whole log, each line time-stamped, is in WORKDIR/ci.log.
+# Prints the times and the total; the whole log, each line time-stamped, is in WORKDIR/ci.log,
+# and the cores' use every 30 s in WORKDIR/vmstat.log.
 set -euo pipefail
 apt=0
 if [[ "${1:-}" == "--apt" ]]; then apt=1; shift; fi
@@ -36,6 +37,10 @@ if (( apt )); then
 fi
 
 ci_start=$(date +%s)
+# How busy both cores were, every 30 s (vmstat's us + sy columns; its first line, the average since boot, left out), to see where a lane idles.
+vmstat -n 30 | while IFS= read -r line; do printf '%(%H:%M:%S)T %s\n' -1 "$line"; done >"$work/vmstat.log" &
+vmstat_pid=$!
+trap 'kill $vmstat_pid 2>/dev/null || true' EXIT
 (
   cd "$work/repo"
   export HOME="$work/home" RUSTUP_HOME="$rustup_home" CARGO_HOME="$work/cargo-home" \
@@ -47,3 +52,4 @@ ci_start=$(date +%s)
 end=$(date +%s)
 echo "bash .ci/run, cold (crates, tools and every build from scratch): $(( end - ci_start )) s"
 echo "total: $(( end - start )) s on $(nproc) cores, $(date -u +%Y-%m-%d)"
+awk 'NF >= 17 && $14 ~ /^[0-9]+$/ && seen++ { busy += $14 + $15; n++ } END { if (n) printf "cores busy: %.0f %% on average (%d samples of 30 s, %s)\n", busy / n, n, FILENAME }' "$work/vmstat.log"

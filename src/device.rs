@@ -3,8 +3,9 @@
 //! [`Device`] it is given and asks only what that device can do ([`host_readable`]).
 //!
 //! burn 0.22 picks the backend at run time through `Device` (`../shared/TOOLCHAIN.md`):
-//! `flex` is the CPU default (native and wasm), `ndarray` burn's other CPU backend (kept so
-//! that the choice of flex stays measurable), `wgpu` WebGPU or Vulkan with the `wgpu` feature.
+//! `flex` is the CPU default (native and wasm), `ndarray` burn's other CPU backend with the
+//! `ndarray` feature (kept so that the choice of flex stays measurable), `wgpu` WebGPU or
+//! Vulkan with the `wgpu` feature.
 
 use crate::error::{Error, Result};
 use burn::tensor::Device;
@@ -14,13 +15,22 @@ pub fn cpu() -> Device {
     Device::flex()
 }
 
-/// The device named `backend` (`flex`, `ndarray`, or `wgpu` with the `wgpu` feature, natively),
-/// with autodiff when `train` (native only).
+/// The device named `backend` (`flex`; `ndarray` with the `ndarray` feature; `wgpu` with the
+/// `wgpu` feature, natively), with autodiff when `train` (native only).
 pub fn named(backend: &str, train: bool) -> Result<Device> {
-    #[allow(deprecated)] // `Device::ndarray`: still a supported CPU backend
+    #[cfg_attr(feature = "ndarray", allow(deprecated))] // `Device::ndarray`: still supported
     let d = match backend {
         "flex" => cpu(),
+        #[cfg(feature = "ndarray")]
         "ndarray" => Device::ndarray(),
+        #[cfg(not(feature = "ndarray"))]
+        "ndarray" => {
+            return Err(Error::Device(
+                "this build has no ndarray backend (built without the ndarray feature: \
+                 cargo build --features ndarray)"
+                    .into(),
+            ));
+        }
         // A GPU (or Mesa's llvmpipe Vulkan on a machine without one), natively.
         #[cfg(all(feature = "wgpu", not(target_arch = "wasm32")))]
         "wgpu" => Device::wgpu_options()
@@ -48,9 +58,13 @@ pub fn named(backend: &str, train: bool) -> Result<Device> {
 
 /// Whether `device` is one of burn's CPU backends, whose tensors can be read synchronously
 /// (so the model may run its host kernels on them).
-#[allow(deprecated)] // `Device::ndarray`: still a supported CPU backend
+#[cfg_attr(feature = "ndarray", allow(deprecated))] // `Device::ndarray`: still supported
 pub fn host_readable(device: &Device) -> bool {
-    *device == Device::flex() || *device == Device::ndarray()
+    #[cfg(feature = "ndarray")]
+    if *device == Device::ndarray() {
+        return true;
+    }
+    *device == Device::flex()
 }
 
 /// The browser's (or Node's) WebGPU device, created once per thread and shared; an error says
@@ -89,7 +103,13 @@ mod tests {
     #[test]
     fn backends_are_named_and_unknown_ones_are_errors() {
         assert!(host_readable(&named("flex", false).unwrap()));
+        #[cfg(feature = "ndarray")]
         assert!(host_readable(&named("ndarray", false).unwrap()));
+        #[cfg(not(feature = "ndarray"))]
+        {
+            let e = named("ndarray", false).unwrap_err().to_string();
+            assert!(e.contains("ndarray feature"), "{e}");
+        }
         assert!(named("flex", true).unwrap().is_autodiff());
         let e = named("tpu", false).unwrap_err().to_string();
         assert!(e.contains("backend") && e.contains("flex"), "{e}");

@@ -48,7 +48,7 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Minutes between checkpoints.
     pub checkpoint_minutes: f64,
-    /// CPU backend: `flex` or `ndarray`.
+    /// CPU backend: `flex`, or `ndarray` in a build with the `ndarray` feature.
     pub backend: String,
     /// Weights to start from (a fine-tune) instead of a fresh initialisation.
     #[serde(default)]

@@ -147,8 +147,9 @@ pub struct OccupancyMap {
 impl Ism {
     /// Loads weights (burnpack bytes) with `options`: `{ backend: "auto" | "webgpu" | "cpu",
     /// config?: <the variant's JSON config>, variant?: "fast" | "large" }` (`"cpu-ndarray"` picks
-    /// burn's ndarray backend instead of flex, for comparison). `auto` tries WebGPU
-    /// and falls back to the CPU (burn's flex backend), saying why in `fallbackReason`.
+    /// burn's ndarray backend instead of flex, for comparison, in a build with the `ndarray`
+    /// feature). `auto` tries WebGPU and falls back to the CPU (burn's flex backend), saying
+    /// why in `fallbackReason`.
     pub async fn create(
         #[wasm_bindgen(unchecked_param_type = "Uint8Array")] weights: JsValue,
         #[wasm_bindgen(unchecked_param_type = "IsmOptions | undefined")] options: JsValue,
@@ -177,7 +178,7 @@ impl Ism {
         let (device, backend, fallback_reason) = match o.backend.as_str() {
             "cpu" => (crate::device::cpu(), "cpu".to_string(), None),
             // burn's other CPU backend, kept selectable so that the choice of flex stays
-            // measurable (`benches/wasm_cpu_backends.mjs`).
+            // measurable (`benches/wasm_cpu_backends.mjs`); an error without the feature.
             "cpu-ndarray" => {
                 (crate::device::named("ndarray", false)?, "cpu-ndarray".to_string(), None)
             }

@@ -40,7 +40,7 @@ pub struct Args {
     /// Frames per epoch.
     #[arg(long, default_value_t = 400)]
     epoch_frames: usize,
-    /// CPU backend: flex or ndarray.
+    /// CPU backend: flex, or ndarray in a build with the ndarray feature.
     #[arg(long, default_value = "flex")]
     backend: String,
     /// Training stream seed.
