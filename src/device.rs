@@ -58,13 +58,19 @@ pub fn named(backend: &str, train: bool) -> Result<Device> {
 
 /// Whether `device` is one of burn's CPU backends, whose tensors can be read synchronously
 /// (so the model may run its host kernels on them).
-#[cfg_attr(feature = "ndarray", allow(deprecated))] // `Device::ndarray`: still supported
 pub fn host_readable(device: &Device) -> bool {
-    #[cfg(feature = "ndarray")]
-    if *device == Device::ndarray() {
-        return true;
-    }
-    *device == Device::flex()
+    *device == Device::flex() || is_ndarray(device)
+}
+
+#[cfg(feature = "ndarray")]
+#[allow(deprecated)] // `Device::ndarray`: still a supported CPU backend
+fn is_ndarray(device: &Device) -> bool {
+    *device == Device::ndarray()
+}
+
+#[cfg(not(feature = "ndarray"))]
+fn is_ndarray(_: &Device) -> bool {
+    false
 }
 
 /// The browser's (or Node's) WebGPU device, created once per thread and shared; an error says
@@ -103,10 +109,9 @@ mod tests {
     #[test]
     fn backends_are_named_and_unknown_ones_are_errors() {
         assert!(host_readable(&named("flex", false).unwrap()));
-        #[cfg(feature = "ndarray")]
-        assert!(host_readable(&named("ndarray", false).unwrap()));
-        #[cfg(not(feature = "ndarray"))]
-        {
+        if cfg!(feature = "ndarray") {
+            assert!(host_readable(&named("ndarray", false).unwrap()));
+        } else {
             let e = named("ndarray", false).unwrap_err().to_string();
             assert!(e.contains("ndarray feature"), "{e}");
         }
