@@ -55,7 +55,7 @@ const state = {
   frames: 0,
   started: performance.now(),
   notices: [],
-  map: { frames: 0, known: 0, source: 'deep' },
+  map: { frames: 0, known: 0, source: 'maps' },
 };
 window.radarIsm = state; // for the end-to-end test and the curious
 
@@ -154,6 +154,10 @@ function showFrame(f) {
 const MAP_SIDE = 1200;
 let mapper = null;
 let modelMapFusion = null; // the shown model's `map_fusion` from index.json (worker.js)
+let shownModel = null; // the shown model's name
+// The index's model for maps (`maps` in index.json, what `radar-ism map` fuses by default):
+// its name and `map_fusion` (worker.js runs it beside the shown model while the panel asks).
+let mapModel = null;
 let mapOrigin = null;
 let mapTrail = [];
 let mapLastIndex = -1;
@@ -176,20 +180,40 @@ const MAP_GAMMA_MAX = 0.9;
 // Hits win above this p (both ISMs): a thin wall is not blended away with the free space in
 // front of it (MODEL.md, "Maps of whole drives").
 const MAP_HIT_P = 0.65;
-function fuseIntoMap(f) {
-  const deep = state.map.source === 'deep';
-  if (deep ? !f.pValues : !f.beamP) return;
+// The model for maps runs beside the shown one on every 4th frame of a drive (one map update a
+// second at the radar's 4 Hz), on every real scan: on every frame the second inference cost a
+// third of the stream's rate (BENCHMARKS.md). The other sources fuse every frame.
+const MAP_MODEL_EVERY = 4;
+state.mapModelEvery = MAP_MODEL_EVERY;
+// The ISM maps the panel fuses from frame `f`, or null where the frame has none for it: the
+// model for maps (the shown model's own maps when it is that model), the shown model, or the
+// CFAR beam ISM.
+function mapInput(f) {
   const [w, h] = f.size.map;
-  const values = deep
-    ? {
-        probability: f.pValues,
-        mu: f.muValues,
-        gamma: f.gammaValues,
-        width: w,
-        height: h,
-        resolution: f.size.cellSizeM,
-      }
-    : f.beamP;
+  const deepMaps = (m) => (m.probability ? { ...m, width: w, height: h, resolution: f.size.cellSizeM } : null);
+  const shown = f.pValues ? deepMaps({ probability: f.pValues, mu: f.muValues, gamma: f.gammaValues }) : null;
+  switch (state.map.source) {
+    case 'cfar':
+      return f.beamP ?? null;
+    case 'maps':
+      if (f.mapModel) return deepMaps(f.mapModel);
+      // Only where the shown model is the model for maps: a frame computed before the model
+      // for maps was loaded carries another model's maps.
+      return mapModel && mapModel.name === shownModel ? shown : null;
+    default:
+      return shown;
+  }
+}
+// The fusion of the panel's source: a deep model's own (`map_fusion`, chosen by
+// `radar-ism-lab map-eval`), else the gamma cut and hits win above.
+function mapFusion() {
+  const own = state.map.source === 'maps' ? mapModel?.mapFusion : modelMapFusion;
+  if (state.map.source === 'cfar') return { hitP: MAP_HIT_P };
+  return own ? { fusion: own } : { hitP: MAP_HIT_P, gammaMax: MAP_GAMMA_MAX };
+}
+function fuseIntoMap(f) {
+  const values = mapInput(f);
+  if (!values) return;
   // Going back in the drive starts a new map: the filter assumes each frame is new evidence.
   // Real scans (index -1) carry their place in their drive instead.
   const order = f.index >= 0 ? f.index : f.driveIndex;
@@ -198,13 +222,7 @@ function fuseIntoMap(f) {
   const cell = f.size.cellSizeM;
   if (!mapper) {
     mapOrigin = [x - (MAP_SIDE / 2) * cell, y - (MAP_SIDE / 2) * cell];
-    // The deep model's own fusion where index.json gives one (`map_fusion`, chosen by
-    // `radar-ism-lab map-eval`), else the cut and hits win above.
-    const fusion = deep
-      ? modelMapFusion
-        ? { fusion: modelMapFusion }
-        : { hitP: MAP_HIT_P, gammaMax: MAP_GAMMA_MAX }
-      : { hitP: MAP_HIT_P };
+    const fusion = mapFusion();
     mapper = new ism.Mapper({
       width: MAP_SIDE,
       height: MAP_SIDE,
@@ -240,13 +258,17 @@ function fuseIntoMap(f) {
   let known = 0;
   for (let i = 0; i < l.length; i++) if (l[i] !== 0) known += 1;
   state.map = { frames: mapper.frames, known, source: state.map.source, recentred: state.map.recentred ?? 0 };
+  const from = { maps: mapModel?.name, deep: shownModel, cfar: 'CFAR beam ISM' }[state.map.source];
   $('map-stats').textContent =
-    `${mapper.frames} frames fused · ${((known * cell * cell) / 1e4).toFixed(2)} ha observed`;
+    `${mapper.frames} frames fused from ${from} · ${((known * cell * cell) / 1e4).toFixed(2)} ha observed`;
 }
-$('map-source').onchange = () => {
-  state.map.source = $('map-source').value;
+function setMapSource(source) {
+  state.map.source = source;
+  $('map-source').value = source;
+  broadcast({ type: 'mapModel', enabled: source === 'maps', every: MAP_MODEL_EVERY });
   resetMap();
-};
+}
+$('map-source').onchange = () => setMapSource($('map-source').value);
 $('map-reset').onclick = () => resetMap();
 // The fused map as robotics users load it: the map_server pair (what `map_saver` writes) and
 // the OccupancyGrid message as JSON, made by the library (`Mapper.toMapServer` /
@@ -308,6 +330,18 @@ function onWorkerMessage(w, m) {
   // Its module is loaded: give it the drive (the model is loading meanwhile).
   if (m.status === 'ready')
     w.postMessage({ type: 'drive', seed: state.seed, artefacts: state.artefacts, sensor: state.sensor });
+  // The model for maps that the workers run beside the shown one (worker 0 speaks for them).
+  if (m.status === 'mapModel') {
+    if (w.id !== 0) return;
+    if (!m.info) {
+      mapModel = null;
+      notice(`the model for maps did not load: ${m.reason || 'unknown error'}`);
+    } else if (JSON.stringify(m.info) !== JSON.stringify(mapModel)) {
+      mapModel = m.info;
+      resetMap();
+    }
+    return;
+  }
   if (w.id !== 0 && (m.status === 'progress' || m.status === 'model')) {
     if (m.status === 'model') {
       w.ready = true;
@@ -324,8 +358,9 @@ function onWorkerMessage(w, m) {
     progress(1, '');
     const b = $('backend');
     if (m.info) {
-      if (JSON.stringify(m.info.mapFusion ?? null) !== JSON.stringify(modelMapFusion)) {
+      if (JSON.stringify(m.info.mapFusion ?? null) !== JSON.stringify(modelMapFusion) || m.info.name !== shownModel) {
         modelMapFusion = m.info.mapFusion ?? null;
+        shownModel = m.info.name;
         resetMap();
       }
       b.textContent = m.info.backend === 'webgpu' ? 'WebGPU' : 'CPU';
@@ -596,9 +631,8 @@ $('real-drive').onclick = async () => {
     const names = new Set([...$('real-scan').options].map((o) => o.value));
     const drive = posed.filter((s) => names.has(`${s.name}.png`));
     if (!drive.length) throw new Error('no scan of the sample has a pose');
-    state.map.source = 'deep';
-    $('map-source').value = 'deep';
-    resetMap();
+    if (state.map.source === 'cfar') setMapSource('maps');
+    else resetMap();
     for (const [k, s] of drive.entries()) {
       const png = await (await fetch(REAL + encodeURIComponent(`${s.name}.png`))).arrayBuffer();
       const shown = state.frames;
@@ -712,6 +746,13 @@ function teach() {
     notice('models/beam-model.json could not be read: the map panel offers the deep ISM only');
   }
   resetMap();
-  broadcast({ type: 'init', baselines, beamModel, model: state.model });
+  broadcast({
+    type: 'init',
+    baselines,
+    beamModel,
+    model: state.model,
+    mapModel: state.map.source === 'maps',
+    mapModelEvery: MAP_MODEL_EVERY,
+  });
   setPlaying(state.playing);
 })();

@@ -1,6 +1,6 @@
 // Inference worker: owns the wasm module, the simulated drive, the detector and the model, so
-// the page never stutters. Messages in: {type: 'init'|'drive'|'frame'|'model'|'png'}; out:
-// {status}, {frame}, {error}.
+// the page never stutters. Messages in: {type: 'init'|'drive'|'frame'|'model'|'mapModel'|'png'};
+// out: {status}, {frame}, {error}.
 //
 // Two builds of the same crate: pkg/ (CPU only, ~10x smaller) and pkg-webgpu/ (with burn-wgpu).
 // The worker downloads the WebGPU build only where a WebGPU adapter exists, so most visitors
@@ -54,6 +54,14 @@ let model = null;
 let baselines = null;
 let beamModel = null; // the CFAR beam ISM's p_occ / p_free, as map-eval tuned them
 let modelInfo = null;
+// The index's model for maps (its `maps` variant, `radar-ism map`'s default), run beside the
+// shown one while the map panel fuses it, on the drive's frames whose index is a multiple of
+// `mapModelEvery` (the page's rule) and on every real scan; null while it is not asked for,
+// or when it is the shown model (whose maps every frame carries already).
+let mapModel = null;
+let mapModelInfo = null;
+let wantMapModel = false;
+let mapModelEvery = 1;
 let wasm = null; // the module's exports, for its memory size
 
 // Weights are cached by content: the key carries the digest that `models/index.json` gives
@@ -164,11 +172,54 @@ async function loadModel(name) {
   return modelInfo;
 }
 
+// Loads the index's model for maps unless the shown model is it; tells the page its name and
+// fusion (`map_fusion`), which the map panel fuses it with.
+async function loadMapModel() {
+  // Loaded once per shown model (the panel may switch back and forth).
+  if (mapModelInfo && mapModelInfo.besideModel === modelInfo?.name) return mapModelInfo;
+  // Dropped, not freed: a frame may still be inferring with it (as `loadModel` does).
+  mapModel = null;
+  mapModelInfo = null;
+  const res = await fetch('models/index.json', { cache: 'no-cache' });
+  if (!res.ok) throw new Error(`models/index.json: HTTP ${res.status}`);
+  const v = ism.modelInIndex(await res.text(), undefined, true);
+  if (modelInfo && v.name !== modelInfo.name) {
+    const config = await fetchJson(`models/${v.config}`);
+    const weights = await verifiedWeights(`models/${v.weights}`, v.sha256, (f) =>
+      postMessage({ status: 'progress', what: `weights ${v.name}`, fraction: f }),
+    );
+    mapModel = await ism.Ism.create(weights, { backend: cpuOnlyReason ? 'cpu' : 'auto', config, sha256: v.sha256 });
+  }
+  mapModelInfo = { name: v.name, mapFusion: v.mapFusion ?? null, besideModel: modelInfo?.name };
+  return mapModelInfo;
+}
+
+async function announceMapModel() {
+  try {
+    postMessage({ status: 'mapModel', info: await loadMapModel() });
+  } catch (err) {
+    mapModel = null;
+    postMessage({ status: 'mapModel', info: null, reason: String(err && err.message ? err.message : err) });
+  }
+}
+
+// The map model's p, mu and gamma of `scan`, for the map panel; null where the shown model's
+// maps serve (it is the model for maps), the panel does not ask for them or `due` is false.
+async function mapModelMaps(scan, due) {
+  if (!due || !wantMapModel || !mapModel) return null;
+  const m = await mapModel.infer(scan, grids.azimuths, grids.rangeBins);
+  try {
+    return { probability: m.probability, mu: m.mu, gamma: m.gamma };
+  } finally {
+    m.free();
+  }
+}
+
 function rgba(bytes) {
   return new Uint8ClampedArray(bytes.buffer, bytes.byteOffset, bytes.length);
 }
 
-async function run(scan, labels, observability, truth, t0) {
+async function run(scan, labels, observability, truth, t0, mapModelDue) {
   // The grids come from the library (the one place that knows them); so does every rule the
   // pictures follow (colour maps, the radar's reach masked in the map images).
   if (!grids) {
@@ -217,6 +268,11 @@ async function run(scan, labels, observability, truth, t0) {
       transfer.push(pictures[k].buffer);
     }
   }
+  const forMap = await mapModelMaps(scan, mapModelDue);
+  if (forMap) {
+    out.mapModel = forMap;
+    transfer.push(forMap.probability.buffer, forMap.mu.buffer, forMap.gamma.buffer);
+  }
   if (pictures.iouCfar) out.iouCfar = Array.from(pictures.iouCfar);
   if (pictures.iouModel) out.iouModel = Array.from(pictures.iouModel);
   out.timings.total = performance.now() - t0;
@@ -241,6 +297,9 @@ self.onmessage = async (e) => {
       } catch (err) {
         postMessage({ status: 'model', info: null, reason: String(err && err.message ? err.message : err) });
       }
+      wantMapModel = Boolean(m.mapModel);
+      mapModelEvery = Math.max(1, m.mapModelEvery | 0);
+      if (wantMapModel) await announceMapModel();
     } else if (m.type === 'drive') {
       if (drive) drive.free();
       drive = new ism.Drive(m.seed >>> 0, { ...m.artefacts, ...(m.sensor ? { sensor: m.sensor } : {}) });
@@ -250,10 +309,16 @@ self.onmessage = async (e) => {
       } catch (err) {
         postMessage({ status: 'model', info: null, reason: String(err && err.message ? err.message : err) });
       }
+      if (wantMapModel) await announceMapModel();
+    } else if (m.type === 'mapModel') {
+      wantMapModel = Boolean(m.enabled);
+      mapModelEvery = Math.max(1, m.every | 0);
+      if (wantMapModel) await announceMapModel();
     } else if (m.type === 'frame') {
       const t0 = performance.now();
       const f = drive.frame(m.index);
-      const [out, transfer] = await run(f.scan, f.labels, f.observability, f.truth, t0);
+      const due = m.index % mapModelEvery === 0;
+      const [out, transfer] = await run(f.scan, f.labels, f.observability, f.truth, t0, due);
       out.pose = Array.from(f.pose);
       out.native = { bins: drive.nativeRangeBins, binM: drive.nativeBinSizeM };
       f.free();
@@ -263,7 +328,7 @@ self.onmessage = async (e) => {
     } else if (m.type === 'png') {
       const t0 = performance.now();
       const scan = ism.decodeNavtechPng(new Uint8Array(m.bytes), 0);
-      const [out, transfer] = await run(scan, null, null, null, t0);
+      const [out, transfer] = await run(scan, null, null, null, t0, true);
       out.index = -1;
       out.seek = m.seek;
       out.name = m.name;

@@ -194,7 +194,17 @@ test('the demo streams, draws every map and teaches', async (t) => {
   // The map of the drive grew over the stream, one update per frame shown; a new drive starts
   // a new map, and so does the switch to the CFAR beam ISM.
   const grown = await page.evaluate(() => ({ ...window.radarIsm.map, frames_shown: window.radarIsm.frames }));
-  assert.ok(grown.frames >= STREAM_FRAMES && grown.known > 50_000, `map after the stream: ${JSON.stringify(grown)}`);
+  // By default it fuses the index's model for maps, run beside the model shown on every
+  // `mapModelEvery`-th frame of the drive.
+  const index = JSON.parse(fs.readFileSync(path.join(www, 'models', 'index.json'), 'utf8'));
+  const every = await page.evaluate(() => window.radarIsm.mapModelEvery);
+  assert.equal(grown.source, 'maps');
+  assert.ok(
+    grown.frames >= Math.floor(STREAM_FRAMES / every) && grown.frames <= grown.frames_shown / every + 1,
+    `map after the stream, fused every ${every} frames: ${JSON.stringify(grown)}`,
+  );
+  assert.ok(grown.known > 50_000, `map after the stream: ${JSON.stringify(grown)}`);
+  assert.match(await page.textContent('#map-stats'), new RegExp(`frames fused from ${index.maps} `));
   await page.locator('#mapping').screenshot({ path: path.join(artifacts, '3b-map-of-the-drive.png') });
   // The map saved as ROS users load it: the map_server pair and the OccupancyGrid message.
   const downloads = [];
