@@ -17,10 +17,12 @@ setup:
 # WebGPU adapter exists) and the Node package (pkg-node/).
 # wasm-strip removes the custom sections (function names for debuggers and profilers), which
 # nothing loads at run time: -8% gzip for pkg/, -18% for pkg-webgpu/ (BENCHMARKS.md).
+# `make test` builds pkg-webgpu/ with its tests' cheaper profile (Cargo.toml, `wasm-test`).
+WEBGPU_PROFILE ?= --release
 pkg: setup pkg-node
 	wasm-pack build --target web --release --out-dir pkg
 	wasm-strip pkg/radar_ism_bg.wasm
-	wasm-pack build --target web --release --out-dir pkg-webgpu --features wgpu
+	wasm-pack build --target web $(WEBGPU_PROFILE) --out-dir pkg-webgpu --features wgpu
 	wasm-strip pkg-webgpu/radar_ism_bg.wasm
 	@ln -sfn ../pkg www/pkg
 	@ln -sfn ../pkg-webgpu www/pkg-webgpu
@@ -59,7 +61,8 @@ test-lane-native:
 	@set -o pipefail; $(MAKE) --no-print-directory -j1 lint test-native 2>&1 | sed -u 's/^/[native] /'
 
 test-lane-wasm:
-	@set -o pipefail; $(MAKE) --no-print-directory -j1 test-wasm-node pkg test-wasm-browser test-node-cli test-e2e 2>&1 \
+	@set -o pipefail; $(MAKE) --no-print-directory -j1 WEBGPU_PROFILE="--profile wasm-test" \
+	  test-wasm-node pkg test-wasm-browser test-node-cli test-e2e 2>&1 \
 	  | sed -u 's/^/[wasm] /'
 
 # The formatter (rustfmt.toml) and clippy with warnings as errors, natively over the workspace
@@ -93,8 +96,9 @@ test-native:
 test-wasm-node:
 	wasm-pack test --node --release --test wasm_node
 
+# With the `wasm-test` profile, which pkg-webgpu/ shares in `make test` (Cargo.toml).
 test-wasm-browser:
-	wasm-pack test --headless --chrome --release --features wgpu --test wasm_browser
+	wasm-pack test --headless --chrome --features wgpu --test wasm_browser --profile wasm-test
 
 # The Node batch-inference CLI (www/cli.mjs) and the npm package under node's own test runner.
 test-node-cli: npm
