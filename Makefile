@@ -89,16 +89,21 @@ fmt-js: node_modules/.package-lock.json
 test-native:
 	cargo test --workspace
 
-# Only the two test targets that hold wasm tests (tests/wasm_node.rs, tests/wasm_browser.rs;
-# `wasm_tests_live_in_two_files` in tests/cross_platform.rs keeps it so): built for wasm32
-# with every target, the eight native-only test files and the library's unit tests were each
-# linked with thin LTO to run nothing, 34 of a warm CI run's 46 minutes (2026-12-24).
-test-wasm-node:
-	wasm-pack test --node --release --test wasm_node
+# The wasm tests as `wasm-pack test --node` / `--headless --chrome` run them: `cargo test` for
+# wasm32 with wasm-bindgen-test-runner as the target's runner, in Node or in headless Chromium
+# through Debian's chromedriver (webdriver.json). Not through wasm-pack itself: its first step,
+# `cargo build --tests`, builds every test target for wasm32 whatever `--test` asks, and so
+# compiled the library's own unit tests (native ones, nothing to run in wasm) with thin LTO,
+# 5-8 minutes of a core per build in the cold run of 2026-12-24 (BENCHMARKS.md, CI).
+# Only the two test files that hold wasm tests are built (`wasm_tests_live_in_two_files` in
+# tests/cross_platform.rs keeps them two); the browser's with the `wasm-test` profile, which
+# pkg-webgpu/ shares in `make test` (Cargo.toml).
+WASM_TEST = CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner cargo test --target wasm32-unknown-unknown
+test-wasm-node: setup
+	WASM_BINDGEN_TEST_ONLY_NODE=1 $(WASM_TEST) --release --test wasm_node
 
-# With the `wasm-test` profile, which pkg-webgpu/ shares in `make test` (Cargo.toml).
-test-wasm-browser:
-	wasm-pack test --headless --chrome --features wgpu --test wasm_browser --profile wasm-test
+test-wasm-browser: setup
+	WASM_BINDGEN_TEST_ONLY_WEB=1 CHROMEDRIVER="$$(command -v chromedriver)" $(WASM_TEST) --profile wasm-test --features wgpu --test wasm_browser
 
 # The Node batch-inference CLI (www/cli.mjs) and the npm package under node's own test runner.
 test-node-cli: npm
